@@ -1,0 +1,32 @@
+"""``python -m eco.bench <name> [options]``: run one benchmark and print its figures.
+
+Each benchmark lives in ``eco.bench.<name>`` and exposes ``main(argv) -> int``; its last printed
+line is one JSON object with the measured figures.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+BENCHMARKS = {
+    "morph": "body-plan generator and compiler throughput, validity rate per grid size",
+    "sim": "batched soft-robot physics: ours vs Newton's SolverVBD",
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help") or argv[0] not in BENCHMARKS:
+        if argv and argv[0] not in ("-h", "--help"):
+            print(f"unknown benchmark {argv[0]!r}", file=sys.stderr)
+        print("usage: python -m eco.bench <name> [options]\n\nbenchmarks:")
+        for name, what in BENCHMARKS.items():
+            print(f"  {name:8s} {what}")
+        return 0 if argv and argv[0] in ("-h", "--help") else 2
+    module = importlib.import_module(f"eco.bench.{argv[0]}")
+    return int(module.main(argv[1:]) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

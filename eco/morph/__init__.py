@@ -3,6 +3,10 @@
 Numpy and scipy only: this layer imports neither warp nor torch.
 """
 
+from eco.morph.bodyplans import generate_body_plans
+from eco.morph.compiler import CompilerThresholds, compile_robot
+from eco.morph.demos import DEMO_JOINTS, QUADRUPED_DEMOS, demo_design, demo_names, revoxelize
+from eco.morph.metrics import effective_limb_count, mass_bias_magnitude, mass_bias_vector, root_bone
 from eco.morph.spec import (
     BONE_DENSITY,
     EMPTY,
@@ -17,6 +21,18 @@ from eco.morph.spec import (
 )
 
 __all__ = [
+    "CompilerThresholds",
+    "DEMO_JOINTS",
+    "QUADRUPED_DEMOS",
+    "compile_robot",
+    "demo_design",
+    "demo_names",
+    "effective_limb_count",
+    "generate_body_plans",
+    "mass_bias_magnitude",
+    "mass_bias_vector",
+    "revoxelize",
+    "root_bone",
     "BONE_DENSITY",
     "EMPTY",
     "FIRST_BONE",

@@ -1,0 +1,27 @@
+"""Controllers: the flat graph batch, graph-transformer experts, the ECo-MoE mixture and the critic.
+
+Imports torch, numpy and eco.config only (never the physics or the loop).
+"""
+
+from eco.policy.batch import BONE_FEATURE_DIM, EDGE_FEATURE_DIM, GraphBatch, RobotObservation, joint_edge_features
+from eco.policy.config import (
+    ACTION_ANGLES,
+    PAPER_CRITIC,
+    PAPER_EXPERTS,
+    CriticConfig,
+    ExpertConfig,
+    GraphEncoderConfig,
+    PolicyConfig,
+    paper_policy_config,
+    tiny_policy_config,
+)
+from eco.policy.critic import Critic
+from eco.policy.expert import GraphTransformerExpert
+from eco.policy.mixture import MixtureDistribution, MixturePolicy, action_angles, routing_diversity_loss
+
+__all__ = [
+    "ACTION_ANGLES", "BONE_FEATURE_DIM", "EDGE_FEATURE_DIM", "PAPER_CRITIC", "PAPER_EXPERTS", "Critic",
+    "CriticConfig", "ExpertConfig", "GraphBatch", "GraphEncoderConfig", "GraphTransformerExpert",
+    "MixtureDistribution", "MixturePolicy", "PolicyConfig", "RobotObservation", "action_angles",
+    "joint_edge_features", "paper_policy_config", "routing_diversity_loss", "tiny_policy_config",
+]

@@ -1,0 +1,131 @@
+"""Controller configs: frozen dataclasses (the schema; YAML only overrides via ``eco.config.from_dict``).
+
+The paper's named configs (``PAPER_EXPERTS``, ``PAPER_CRITIC``) set width and depth so that each
+variant matches the parameter budget of the ECo-MoE paper's Table 3 (``python -m eco.policy.sizes``
+prints the table). ``tiny_policy_config`` is a small variant for tests and CPU smoke runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+#: Target joint angles [rad] of the categorical action (index 0..4).
+ACTION_ANGLES = (-1.4, -0.7, 0.0, 0.7, 1.4)
+
+
+@dataclasses.dataclass(frozen=True)
+class GraphEncoderConfig:
+    """Voxel branch + graph-transformer trunk shared by experts and the critic."""
+
+    voxel_mlp_widths: tuple[int, ...] = (64,)
+    """Hidden/output widths of the per-voxel MLP on (velocity, strain); the last is the voxel feature width."""
+    voxel_pooling: Literal["unet", "sparse"] = "unet"
+    """How voxel features reach the bones: "unet" = scatter-max into a dense grid around the robot COM,
+    a 2-level 3D U-Net, each bone reads the cell of its COM (the reference); "sparse" = segment-max of
+    the voxel features onto each voxel's bone (no grid, much cheaper)."""
+    unet_channels: tuple[int, int] = (64, 128)
+    """U-Net channels at full and half resolution; the bone reads ``unet_channels[0]`` features."""
+    grid_cells: int = 64
+    """Cells per side of the dense voxel grid (even; "unet" only)."""
+    grid_half_width: float = 0.384
+    """Half the side of the dense grid [m], centred on the robot COM ("unet" only)."""
+    sparse_position_input: bool = True
+    """"sparse" only: also feed each voxel's position relative to its bone's COM to the voxel MLP
+    (the dense grid encodes where a voxel is; segment pooling would otherwise lose it)."""
+    graph_widths: tuple[int, ...] = (256, 512, 512)
+    """Output width of each transformer-convolution layer (depth = number of entries)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class ExpertConfig:
+    """One graph-transformer expert: encoder + per-joint categorical head."""
+
+    encoder: GraphEncoderConfig = GraphEncoderConfig()
+    """The voxel branch and graph trunk."""
+    head_widths: tuple[int, ...] = (256,)
+    """Hidden widths of the per-joint head MLP on [layer-1 feature of both bones, pooled feature]."""
+    action_count: int = len(ACTION_ANGLES)
+    """Number of categorical target angles per joint."""
+
+
+@dataclasses.dataclass(frozen=True)
+class CriticConfig:
+    """The value network: its own encoder + an MLP on the pooled graph feature."""
+
+    encoder: GraphEncoderConfig = GraphEncoderConfig(unet_channels=(56, 120), graph_widths=(240, 472, 472))
+    """The voxel branch and graph trunk (separate from every expert's); default: the reference's
+    widths times 0.925, which matches the paper's 2.038M critic."""
+    head_widths: tuple[int, ...] = (240,)
+    """Hidden widths of the value MLP on the pooled feature."""
+
+
+@dataclasses.dataclass(frozen=True)
+class PolicyConfig:
+    """The ECo-MoE controller: K experts mixed by a linear gate on the latent genotype, plus the critic."""
+
+    expert_count: int = 4
+    """Number of experts K (1 = the non-modular baseline)."""
+    latent_dim: int = 512
+    """Width of the latent genotype z read by the gate."""
+    expert: ExpertConfig = ExpertConfig()
+    """Architecture of every expert (all experts share it)."""
+    critic: CriticConfig = CriticConfig()
+    """Architecture of the critic (the same for every expert count)."""
+
+
+# Paper budgets (Table 3): per-expert parameters for 1, 2, 4, 8 experts and the critic. The
+# widths below were found with ``eco.policy.sizes.search``; each lands within 2% of its budget.
+PAPER_EXPERT_PARAMETERS = {1: 2_563_000, 2: 1_168_000, 4: 597_000, 8: 304_000}
+PAPER_CRITIC_PARAMETERS = 2_038_000
+#: Table 3's total policy sizes (as printed; 8 x 0.304M rounds to 2.432M, the table says 2.439M).
+PAPER_POLICY_PARAMETERS = {1: 2_563_000, 2: 2_337_000, 4: 2_388_000, 8: 2_439_000}
+
+PAPER_EXPERTS: dict[int, ExpertConfig] = {
+    # Every width of the reference (U-Net 64/128, graph 256-512-512, head 256) times a factor.
+    1: ExpertConfig(  # factor 1: the reference expert
+        encoder=GraphEncoderConfig(unet_channels=(64, 128), graph_widths=(256, 512, 512)),
+        head_widths=(256,),
+    ),
+    2: ExpertConfig(  # factor 0.675
+        encoder=GraphEncoderConfig(unet_channels=(40, 88), graph_widths=(176, 344, 344)),
+        head_widths=(176,),
+    ),
+    4: ExpertConfig(  # factor 0.455
+        encoder=GraphEncoderConfig(unet_channels=(32, 56), graph_widths=(120, 232, 232)),
+        head_widths=(120,),
+    ),
+    8: ExpertConfig(  # factor 0.315
+        encoder=GraphEncoderConfig(unet_channels=(24, 40), graph_widths=(80, 160, 160)),
+        head_widths=(80,),
+    ),
+}
+"""Per-expert architectures of the paper's 1-, 2-, 4- and 8-expert controllers."""
+
+PAPER_CRITIC = CriticConfig()
+"""The paper's critic (about 2.04M parameters for every expert count)."""
+
+
+def paper_policy_config(expert_count: int = 4, latent_dim: int = 512) -> PolicyConfig:
+    """The paper's controller with ``expert_count`` in {1, 2, 4, 8} experts."""
+    if expert_count not in PAPER_EXPERTS:
+        raise ValueError(f"the paper has configs for {sorted(PAPER_EXPERTS)} experts, not {expert_count}")
+    return PolicyConfig(expert_count=expert_count, latent_dim=latent_dim, expert=PAPER_EXPERTS[expert_count], critic=PAPER_CRITIC)
+
+
+def tiny_policy_config(expert_count: int = 2, latent_dim: int = 8, voxel_pooling: str = "sparse", width: int = 16) -> PolicyConfig:
+    """A small controller for tests and CPU smoke runs (8^3 grid when ``voxel_pooling="unet"``)."""
+    encoder = GraphEncoderConfig(
+        voxel_mlp_widths=(width,),
+        voxel_pooling=voxel_pooling,
+        unet_channels=(width, 2 * width),
+        grid_cells=8,
+        grid_half_width=0.2,
+        graph_widths=(width, 2 * width),
+    )
+    return PolicyConfig(
+        expert_count=expert_count,
+        latent_dim=latent_dim,
+        expert=ExpertConfig(encoder=encoder, head_widths=(width,)),
+        critic=CriticConfig(encoder=encoder, head_widths=(width,)),
+    )

@@ -1,0 +1,105 @@
+"""The graph-transformer expert: per-joint categorical logits over the target angles.
+
+Head input per joint (as in the reference): [layer-1 feature of the parent bone, layer-1 feature of
+the child bone, the robot's pooled graph feature] -> MLP -> ``action_count`` logits.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+import torch
+from torch import nn
+
+from eco.config import from_dict, to_dict
+from eco.policy.batch import GraphBatch
+from eco.policy.config import ExpertConfig
+from eco.policy.graph import GraphEncoder
+from eco.policy.voxel import mlp
+
+#: Marker stored in expert checkpoints.
+EXPERT_CHECKPOINT_KIND = "eco.policy.expert"
+
+
+class GraphTransformerExpert(nn.Module):
+    """One expert pi^k(a | s): ``forward(batch)`` -> per-joint logits, shape (J, action_count)."""
+
+    def __init__(self, config: ExpertConfig = ExpertConfig()):
+        super().__init__()
+        self.config = config
+        self.encoder = GraphEncoder(config.encoder)
+        head_in = 2 * self.encoder.first_width + self.encoder.pooled_width
+        self.head = mlp([head_in, *config.head_widths, config.action_count], final_activation=False)
+
+    def forward(self, batch: GraphBatch) -> torch.Tensor:
+        features, pooled = self.encoder(batch)
+        first = features[0]
+        head_in = torch.cat([first[batch.joint_parent], first[batch.joint_child], pooled[batch.joint_robot]], dim=1)
+        return self.head(head_in)
+
+    # ----------------------------------------------------------------------------- checkpoints
+    def checkpoint(self) -> dict[str, Any]:
+        """A self-describing checkpoint: architecture config + parameters."""
+        return {"kind": EXPERT_CHECKPOINT_KIND, "config": to_dict(self.config), "state_dict": self.state_dict()}
+
+    def save(self, path: str | Path) -> None:
+        torch.save(self.checkpoint(), Path(path))
+
+    @staticmethod
+    def load(path: str | Path) -> "GraphTransformerExpert":
+        """Build the expert a checkpoint describes and load its parameters."""
+        checkpoint = torch.load(Path(path), map_location="cpu", weights_only=True)
+        expert = GraphTransformerExpert(from_dict(ExpertConfig, checkpoint["config"]))
+        expert.load_state_dict(checkpoint["state_dict"])
+        return expert
+
+
+def _flatten(mapping: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out = {}
+    for key, value in mapping.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, name + "."))
+        else:
+            out[name] = value
+    return out
+
+
+def check_fits(target: nn.Module, state_dict: Mapping[str, torch.Tensor], what: str) -> None:
+    """Raise ValueError naming the first parameter whose name or shape differs between the two."""
+    own = target.state_dict()
+    for name, tensor in own.items():
+        if name not in state_dict:
+            raise ValueError(f"{what}: parameter {name!r} (shape {tuple(tensor.shape)}) is missing from the checkpoint")
+        if tuple(state_dict[name].shape) != tuple(tensor.shape):
+            raise ValueError(
+                f"{what}: parameter {name!r} has shape {tuple(state_dict[name].shape)} in the checkpoint "
+                f"but {tuple(tensor.shape)} in the mixture's expert architecture"
+            )
+    for name in state_dict:
+        if name not in own:
+            raise ValueError(f"{what}: the checkpoint has parameter {name!r}, which the mixture's expert architecture lacks")
+
+
+def expert_state(source: "GraphTransformerExpert | Mapping[str, Any] | str | Path", target: GraphTransformerExpert, what: str) -> dict[str, torch.Tensor]:
+    """Parameters from ``source`` (an expert, a checkpoint dict or path, or a bare state dict),
+    checked against ``target``'s architecture; mismatches raise ValueError naming the parameter
+    (or, when the parameters fit, the config setting that differs, e.g. ``encoder.grid_cells``).
+    """
+    config = None
+    if isinstance(source, (str, Path)):
+        source = torch.load(Path(source), map_location="cpu", weights_only=True)
+    if isinstance(source, GraphTransformerExpert):
+        config, state = to_dict(source.config), source.state_dict()
+    elif isinstance(source, Mapping) and source.get("kind") == EXPERT_CHECKPOINT_KIND:
+        config, state = source["config"], source["state_dict"]
+    else:
+        state = dict(source)
+    check_fits(target, state, what)
+    if config is not None:
+        mine, theirs = _flatten(to_dict(target.config)), _flatten(config)
+        for key in sorted(set(mine) | set(theirs)):
+            if mine.get(key) != theirs.get(key):
+                raise ValueError(f"{what}: setting {key!r} is {theirs.get(key)!r} in the checkpoint but {mine.get(key)!r} in the mixture")
+    return {name: tensor.detach().clone() for name, tensor in state.items()}

@@ -1,0 +1,170 @@
+"""PPO for the ECo-MoE controller: clipped surrogate + entropy bonus + routing diversity (actor),
+squared-error value loss (critic), separate AdamW optimisers, gradient-norm clipping.
+
+Per robot-step sample n: log pi(a_n | s_n, z_n) and the entropy are summed over the robot's joints.
+Actor loss = L_clip - entropy_weight * mean(entropy) + diversity_weight * L_div(latents of the
+generation); critic loss = value_weight * mean((V - G)^2).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import nn
+
+from eco.config import from_dict, to_dict
+from eco.policy.batch import GraphBatch
+from eco.policy.critic import Critic
+from eco.policy.mixture import MixturePolicy
+from eco.rl.config import PPOConfig
+from eco.rl.losses import approx_kl, clip_fraction, clipped_surrogate_loss, explained_variance, normalize
+from eco.rl.storage import RolloutSamples
+
+
+@dataclasses.dataclass(frozen=True)
+class ActStep:
+    """What ``PPO.act`` returns for one control step of R robots.
+
+    ``actions`` (J,) int64 action indices; ``log_probs``, ``values`` (R,); ``gate_weights`` (R, K).
+    """
+
+    actions: torch.Tensor
+    log_probs: torch.Tensor
+    values: torch.Tensor
+    gate_weights: torch.Tensor
+
+
+def gate_statistics(gate_weights: torch.Tensor) -> tuple[float, list[float]]:
+    """(mean gate entropy [nats], per-expert usage = mean gate weight) over robots; (R, K) input."""
+    entropy = -(gate_weights * torch.log(gate_weights.clamp_min(1e-12))).sum(dim=1).mean()
+    return float(entropy), [float(u) for u in gate_weights.mean(dim=0)]
+
+
+class PPO:
+    """The learner: owns the optimisers and the generator for sampling and minibatching."""
+
+    def __init__(self, policy: MixturePolicy, critic: Critic, config: PPOConfig = PPOConfig()):
+        self.policy = policy
+        self.critic = critic
+        self.config = config
+        self.generator = torch.Generator(device="cpu").manual_seed(config.seed)
+        self._build_optimizers()
+        self.update_count = 0
+
+    def _build_optimizers(self) -> None:
+        # Only trainable parameters: a frozen (pretrained) expert is never handed to the optimiser,
+        # so neither gradients nor weight decay can move it.
+        self.actor_optimizer = torch.optim.AdamW(
+            self.policy.trainable_parameters(), lr=self.config.actor_lr, weight_decay=self.config.weight_decay
+        )
+        self.critic_optimizer = torch.optim.AdamW(
+            self.critic.parameters(), lr=self.config.critic_lr, weight_decay=self.config.weight_decay
+        )
+
+    # ----------------------------------------------------------------------------- acting
+    @torch.no_grad()
+    def act(self, batch: GraphBatch, deterministic: bool = False) -> ActStep:
+        """Sample (or, ``deterministic``, take the mode of) one action per joint, with V(s)."""
+        distribution = self.policy(batch)
+        actions = distribution.mode() if deterministic else distribution.sample(self.generator)
+        return ActStep(actions, distribution.log_prob(actions), self.critic(batch), distribution.gate_weights)
+
+    @torch.no_grad()
+    def values(self, batch: GraphBatch) -> torch.Tensor:
+        """V(s) per robot, (R,) (e.g. to bootstrap ``RolloutStorage.finish``)."""
+        return self.critic(batch)
+
+    # ----------------------------------------------------------------------------- learning
+    def _minibatches(self, sample_count: int):
+        """Indices of ``steps_per_epoch`` minibatches: a permutation used chunk by chunk, redrawn when spent."""
+        size = min(self.config.batch_size, sample_count)
+        order, cursor = torch.randperm(sample_count, generator=self.generator), 0
+        for _ in range(self.config.steps_per_epoch):
+            if cursor + size > sample_count:
+                order, cursor = torch.randperm(sample_count, generator=self.generator), 0
+            yield order[cursor : cursor + size]
+            cursor += size
+
+    def update(self, samples: RolloutSamples) -> dict[str, Any]:
+        """``steps_per_epoch`` actor and critic steps on the rollout; returns the logs (means over steps)."""
+        config = self.config
+        advantages = normalize(samples.advantages) if config.normalize_advantages else samples.advantages
+        samples = dataclasses.replace(samples, advantages=advantages)
+        sums: dict[str, float] = {}
+
+        def log(name: str, value: torch.Tensor | float) -> None:
+            sums[name] = sums.get(name, 0.0) + float(value)
+
+        self.policy.train()
+        self.critic.train()
+        for index in self._minibatches(samples.sample_count):
+            batch = samples.select(index)
+            distribution = self.policy(batch.observations)
+            log_prob = distribution.log_prob(batch.actions)
+            entropy = distribution.entropy()
+            policy_loss = clipped_surrogate_loss(log_prob, batch.log_probs, batch.advantages, config.clip_ratio)
+            diversity = self.policy.diversity_loss(samples.latent)
+            # The entropy bonus is subtracted: minimising the loss raises the entropy.
+            actor_loss = policy_loss - config.entropy_weight * entropy.mean() + config.diversity_weight * diversity
+            self.actor_optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            actor_norm = nn.utils.clip_grad_norm_(self.policy.trainable_parameters(), config.max_grad_norm)
+            self.actor_optimizer.step()
+
+            value = self.critic(batch.observations)
+            value_loss = config.value_weight * (value - batch.returns).pow(2).mean()
+            self.critic_optimizer.zero_grad(set_to_none=True)
+            value_loss.backward()
+            critic_norm = nn.utils.clip_grad_norm_(self.critic.parameters(), config.max_grad_norm)
+            self.critic_optimizer.step()
+
+            with torch.no_grad():
+                log("policy_loss", policy_loss)
+                log("value_loss", value_loss)
+                log("entropy", entropy.mean())
+                log("diversity_loss", diversity)
+                log("approx_kl", approx_kl(log_prob, batch.log_probs))
+                log("clip_fraction", clip_fraction(log_prob, batch.log_probs, config.clip_ratio))
+                log("actor_grad_norm", actor_norm)
+                log("critic_grad_norm", critic_norm)
+        self.update_count += 1
+        logs: dict[str, Any] = {name: total / config.steps_per_epoch for name, total in sums.items()}
+        logs["explained_variance"] = explained_variance(samples.values, samples.returns)
+        with torch.no_grad():
+            logs["gate_entropy"], logs["expert_usage"] = gate_statistics(self.policy.gate_weights(samples.latent))
+        return logs
+
+    # ----------------------------------------------------------------------------- checkpoints
+    def state_dict(self) -> dict[str, Any]:
+        """Policy, critic, both optimisers, the generator state and the config."""
+        return {
+            "policy": self.policy.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_optimizer": self.actor_optimizer.state_dict(),
+            "critic_optimizer": self.critic_optimizer.state_dict(),
+            "generator": self.generator.get_state(),
+            "update_count": self.update_count,
+            "config": to_dict(self.config),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore everything ``state_dict`` saved (the networks must have the same architecture)."""
+        saved_config = from_dict(PPOConfig, state["config"])
+        if saved_config != self.config:
+            raise ValueError(f"the checkpoint's PPO config {saved_config} differs from this learner's {self.config}")
+        self.policy.load_state_dict(state["policy"])  # also restores which experts are frozen
+        self.critic.load_state_dict(state["critic"])
+        self._build_optimizers()  # the trainable set may have changed with the frozen flags
+        self.actor_optimizer.load_state_dict(state["actor_optimizer"])
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        self.generator.set_state(state["generator"])
+        self.update_count = int(state["update_count"])
+
+    def save(self, path: str | Path) -> None:
+        torch.save(self.state_dict(), Path(path))
+
+    def load(self, path: str | Path) -> None:
+        self.load_state_dict(torch.load(Path(path), map_location="cpu", weights_only=True))

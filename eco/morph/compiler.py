@@ -27,6 +27,7 @@ on coarse grids.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from collections import deque
 
 import numpy as np
@@ -115,6 +116,15 @@ def check_label_grid(labels: np.ndarray, max_bone_labels: int = MAX_BONE_LABELS)
     if lo < 0 or hi > top:
         raise ValueError(f"labels must lie in 0..{top} (0 empty, 1 soft, 2..{top} bone ids), found values in {lo}..{hi}")
     return arr.astype(np.uint8, copy=False)
+
+
+@functools.lru_cache(maxsize=16)
+def _ball(radius: float) -> np.ndarray:
+    """Structuring element of the integer offsets within Euclidean ``radius`` (bool, odd cube)."""
+    r = int(np.floor(radius))
+    offsets = np.arange(-r, r + 1)
+    x, y, z = np.meshgrid(offsets, offsets, offsets, indexing="ij")
+    return (x * x + y * y + z * z) <= radius * radius + 1e-9
 
 
 def _largest_component(occupied: np.ndarray) -> np.ndarray:
@@ -294,8 +304,8 @@ def _find_joints(bone_index: np.ndarray, bone_count: int, th: CompilerThresholds
         hi = np.minimum(coords.max(axis=0) + reach + 1, shape)
         sl = tuple(slice(l, h) for l, h in zip(lo, hi))
         block = bone_index[sl]
-        dist = ndimage.distance_transform_edt(block != b)
-        close = (dist <= th.joint_distance) & (block >= 0) & (block != b)
+        within = ndimage.binary_dilation(block == b, structure=_ball(th.joint_distance))
+        close = within & (block >= 0) & (block != b)
         found = {}
         if np.any(close):
             pts = np.argwhere(close)
@@ -368,9 +378,12 @@ def compile_robot(
     occupied = occupied[box]
     work = np.where(occupied, grid[box], EMPTY).astype(np.uint8)
 
-    # 2. soft shell; pad so that the grid edge counts as outside (the reference's bug skipped it)
-    depth = ndimage.distance_transform_edt(np.pad(occupied, 1))[1:-1, 1:-1, 1:-1]
-    work[(work >= FIRST_BONE) & (depth <= th.shell_distance)] = SOFT
+    # 2. soft shell: a voxel is within d of the outside when the ball of radius d around it
+    # holds an empty cell. Pad so that beyond the grid edge counts as outside (the reference's
+    # bug skipped bones near the edge).
+    if th.shell_distance >= 1.0:
+        inner = ndimage.binary_erosion(np.pad(occupied, 1), structure=_ball(th.shell_distance))[1:-1, 1:-1, 1:-1]
+        work[(work >= FIRST_BONE) & ~inner] = SOFT
 
     # 3. rigid ratio
     bone_voxels = int(np.count_nonzero(work >= FIRST_BONE))

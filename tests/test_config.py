@@ -1,0 +1,57 @@
+"""The strict config loader: unknown keys and wrong types are refused with a useful message."""
+
+import dataclasses
+
+import pytest
+
+from eco.config import ConfigError, from_dict, merge, parse_overrides, to_dict
+
+
+@dataclasses.dataclass(frozen=True)
+class Inner:
+    rate: float = 0.1
+    """a rate"""
+    steps: int = 3
+    """a count"""
+
+
+@dataclasses.dataclass(frozen=True)
+class Outer:
+    name: str = "x"
+    """a name"""
+    inner: Inner = Inner()
+    """nested"""
+    sizes: tuple[int, ...] = (1, 2)
+    """sizes"""
+    lam: float | None = None
+    """optional"""
+
+
+def test_round_trip_and_coercion():
+    cfg = from_dict(Outer, {"inner": {"rate": 1, "steps": 5}, "sizes": [3, 4, 5], "lam": 0.9})
+    assert cfg.inner == Inner(rate=1.0, steps=5) and isinstance(cfg.inner.rate, float)
+    assert cfg.sizes == (3, 4, 5)
+    assert from_dict(Outer, to_dict(cfg)) == cfg
+
+
+def test_unknown_key_names_the_key_and_the_valid_ones():
+    with pytest.raises(ConfigError, match=r"inner\.rte.*valid keys of inner: rate, steps"):
+        from_dict(Outer, {"inner": {"rte": 1}})
+
+
+@pytest.mark.parametrize(
+    "data, where",
+    [({"inner": {"steps": 1.5}}, "inner.steps"), ({"name": 3}, "name"), ({"sizes": "12"}, "sizes"), ({"lam": "a"}, "lam")],
+)
+def test_wrong_types_name_the_key(data, where):
+    with pytest.raises(ConfigError, match=where):
+        from_dict(Outer, data)
+
+
+def test_overrides_and_merge():
+    over = parse_overrides(["inner.steps=7", "name=abc", "lam=null"])
+    assert over == {"inner": {"steps": 7}, "name": "abc", "lam": None}
+    cfg = from_dict(Outer, merge(to_dict(Outer()), over))
+    assert cfg.inner.steps == 7 and cfg.inner.rate == 0.1 and cfg.lam is None
+    with pytest.raises(ConfigError, match="key=value"):
+        parse_overrides(["oops"])

@@ -103,6 +103,9 @@ def test_loaded_expert_is_frozen_and_exposes_compatibility(tmp_path):
     path = tmp_path / "expert.pt"
     pretrained.save(path)
     policy.load_expert(0, path)
+    reloaded = GraphTransformerExpert.load(path)  # the checkpoint rebuilds its own architecture
+    assert reloaded.config == pretrained.config
+    assert all(torch.equal(a, b) for a, b in zip(reloaded.parameters(), pretrained.parameters()))
     for (name, mine), theirs in zip(policy.experts[0].named_parameters(), pretrained.parameters()):
         assert torch.equal(mine, theirs), name
         assert not mine.requires_grad

@@ -29,8 +29,8 @@ def test_clipped_surrogate_by_hand():
     loss.backward()
     # Clipped samples (1.5 with A > 0, 0.7 with A < 0) give no gradient; the others d(-rho A / 4)/dlog rho.
     assert new.grad.tolist() == pytest.approx([0.0, -0.5 / 4, 1.1 / 4, 0.0])
-    assert float(clip_fraction(new, old, 0.2)) == pytest.approx(0.75)
-    assert float(approx_kl(new, old)) == pytest.approx(sum(r - 1 - math.log(r) for r in ratio.tolist()) / 4)
+    assert float(clip_fraction(new.detach(), old, 0.2)) == pytest.approx(0.75)
+    assert float(approx_kl(new.detach(), old)) == pytest.approx(sum(r - 1 - math.log(r) for r in ratio.tolist()) / 4)
 
 
 def test_explained_variance_by_hand():

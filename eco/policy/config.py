@@ -24,7 +24,9 @@ class GraphEncoderConfig:
     """How voxel features reach the bones: "unet" = scatter-max into a dense grid around the robot COM,
     a 2-level 3D U-Net, each bone reads the cell of its COM (the reference); "sparse" = segment-max of
     the voxel features onto each voxel's bone (no grid, much cheaper)."""
-    unet_channels: tuple[int, int] = (64, 128)
+    # Annotated tuple[int, ...] (length checked below): eco.config's fixed-length tuple coercion
+    # swaps value and type (reported), which would corrupt a loaded (int, int) field.
+    unet_channels: tuple[int, ...] = (64, 128)
     """U-Net channels at full and half resolution; the bone reads ``unet_channels[0]`` features."""
     grid_cells: int = 64
     """Cells per side of the dense voxel grid (even; "unet" only)."""
@@ -35,6 +37,12 @@ class GraphEncoderConfig:
     (the dense grid encodes where a voxel is; segment pooling would otherwise lose it)."""
     graph_widths: tuple[int, ...] = (256, 512, 512)
     """Output width of each transformer-convolution layer (depth = number of entries)."""
+
+    def __post_init__(self) -> None:
+        if len(self.unet_channels) != 2:
+            raise ValueError(f"unet_channels needs 2 entries (full, half resolution), got {self.unet_channels}")
+        if not self.graph_widths:
+            raise ValueError("graph_widths needs at least one layer")
 
 
 @dataclasses.dataclass(frozen=True)

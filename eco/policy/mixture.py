@@ -70,8 +70,14 @@ class MixtureDistribution:
         return segment_sum(per_joint, self.joint_robot, self.robot_count)
 
     def sample(self, generator: torch.Generator | None = None) -> torch.Tensor:
-        """One action index per joint, (J,) int64, drawn with ``generator``."""
-        return torch.multinomial(self.joint_probs.detach(), 1, generator=generator).squeeze(1)
+        """One action index per joint, (J,) int64 on the distribution's device, drawn with ``generator``.
+
+        The draw happens on the generator's device (a CPU generator keeps runs reproducible across
+        devices), then moves back.
+        """
+        probs = self.joint_probs.detach()
+        device = generator.device if generator is not None else probs.device
+        return torch.multinomial(probs.to(device), 1, generator=generator).squeeze(1).to(probs.device)
 
     def mode(self) -> torch.Tensor:
         """The most probable action per joint, (J,) int64."""

@@ -38,6 +38,7 @@ class RolloutSamples:
 
     def select(self, index: torch.Tensor) -> "RolloutSamples":
         """The samples ``index`` (M,), observations and per-joint actions sliced together."""
+        index = index.to(self.log_probs.device)
         return RolloutSamples(
             observations=self.observations.select(index),
             actions=self.actions[self.observations.joint_rows(index)],

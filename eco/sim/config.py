@@ -1,0 +1,135 @@
+"""Configuration of the physics layer: one frozen dataclass, one docstring per field."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Literal
+
+from eco.morph.spec import BONE_DENSITY, SOFT_DENSITY
+
+
+@dataclasses.dataclass(frozen=True)
+class SimConfig:
+    """Material, contact, actuation and stepping parameters of ``eco.sim``.
+
+    Material numbers default to the reference system (Li et al., ICLR 2025); see
+    ``shared/spec/reference-facts.md``. All units SI.
+    """
+
+    voxel_size: float = 0.01
+    """Edge length of one voxel [m]; must equal every spec's ``voxel_size``."""
+    youngs_modulus: float = 3.0e4
+    """Young's modulus of soft tissue and of soft-bone links [Pa]. Lattice spring stiffnesses are
+    ``c * youngs_modulus * voxel_size`` (c from the cubic-lattice elasticity fit), so the bulk
+    material has this modulus whatever the voxel size."""
+    soft_density: float = SOFT_DENSITY
+    """Density of soft tissue [kg/m^3] (mass of a soft lattice node = density * voxel_size^3)."""
+    bone_density: float = BONE_DENSITY
+    """Density of bone [kg/m^3]; must match the density the compiler used for ``bone_mass``."""
+    damping_ratio: float = 0.1
+    """Damping ratio of every lattice spring: c = 2 * ratio * sqrt(k * m_soft / 2) [-]. Internal
+    (relative-velocity) damping only, so it conserves momentum."""
+    gravity: float = -9.81
+    """Gravity along z [m/s^2]."""
+    terrain: Literal["flat", "potholes", "none"] = "flat"
+    """Ground: ``flat`` plane z = 0; ``potholes`` 0.1 m checkerboard cells alternating 0 and -0.1 m
+    over a 10 m x 10 m field centred on each robot's origin (flat at 0 outside); ``none`` no contact."""
+    pothole_cell: float = 0.1
+    """Edge length of one pothole cell [m]."""
+    pothole_depth: float = 0.1
+    """Depth of a pothole cell below the ground [m]."""
+    pothole_field: float = 10.0
+    """Edge length of the square pothole field [m]."""
+    static_friction: float = 1.0
+    """Coulomb static friction coefficient between a node and the terrain [-]."""
+    dynamic_friction: float = 0.8
+    """Coulomb dynamic (sliding) friction coefficient [-]."""
+    contact_stiffness_factor: float = 2.0
+    """Contact penalty stiffness per node, as a multiple of ``youngs_modulus * voxel_size`` [-]
+    (k_n = factor * E * a [N/m]), so penetration in voxels is independent of the voxel size."""
+    contact_damping_ratio: float = 0.5
+    """Damping ratio of the node-terrain normal contact, relative to a soft node's mass [-]."""
+    torque_limit: float | None = None
+    """Motor torque limit [N m]; None: 6 N m on flat ground, 10 N m on potholes (the reference)."""
+    joint_target_ke: float = 10.0
+    """PD proportional gain toward the target angle [N m / rad]."""
+    joint_target_kd: float = 0.1
+    """PD derivative gain on the joint velocity [N m s / rad]."""
+    joint_limit_ke: float = 500.0
+    """Penalty stiffness of the hinge limits [N m / rad] (Featherstone limit spring)."""
+    joint_limit_kd: float = 0.05
+    """Penalty damping of the hinge limits [N m s / rad]."""
+    joint_armature: float = 0.0
+    """Artificial rotor inertia added on each hinge [kg m^2]."""
+    control_hz: float = 10.0
+    """Control frequency [Hz]: actions are read once per control period."""
+    dt: float | None = None
+    """Substep [s]; None derives it from the stiffest node: dt = safety * 2 / omega_max."""
+    dt_safety: float = 0.35
+    """Safety factor on the explicit stability limit 2 / omega_max when ``dt`` is None [-]."""
+    start_gap: float = 0.001
+    """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
+    low_height: float = 0.05
+    """Height under which a voxel counts as "low" for the low-voxel fraction [m]."""
+    fault_max_speed: float = 50.0
+    """A robot whose node or bone moves faster than this [m/s] is flagged as exploded."""
+    fault_max_distance: float = 50.0
+    """A robot whose node or bone is further than this from its origin [m] is flagged."""
+
+    def effective_torque_limit(self) -> float:
+        """Motor torque limit [N m] after applying the terrain default."""
+        if self.torque_limit is not None:
+            return float(self.torque_limit)
+        return 10.0 if self.terrain == "potholes" else 6.0
+
+    def lattice_constants(self) -> dict[str, tuple[float, float, float]]:
+        """Rest length [m], stiffness [N/m] and damping [N s/m] of face, edge and corner links.
+
+        For a simple cubic lattice of central springs (face k1, edge k2, corner k3, cell a) the
+        elastic constants are C11 = (k1 + 2 k2 + 4/3 k3) / a and C12 = C44 = (k2 + 4/3 k3) / a.
+        Isotropy (C44 = (C11 - C12) / 2) needs k1 = k2 + 8/3 k3; central springs force the Cauchy
+        relation C12 = C44, i.e. Poisson ratio 0.25 (the reference's 0.35 is not reachable without
+        non-central terms). With k2 = k3 = k this gives mu = 7/3 k / a = 2 E / 5, so
+        k = 6/35 E a and k1 = 22/35 E a.
+        """
+        a = self.voxel_size
+        k = 6.0 / 35.0 * self.youngs_modulus * a
+        stiffness = (22.0 / 35.0 * self.youngs_modulus * a, k, k)
+        rest = (a, a * math.sqrt(2.0), a * math.sqrt(3.0))
+        soft_mass = self.soft_density * a**3
+        damping = tuple(2.0 * self.damping_ratio * math.sqrt(ki * soft_mass / 2.0) for ki in stiffness)
+        return {"rest": rest, "stiffness": stiffness, "damping": damping}
+
+    def contact_constants(self) -> tuple[float, float]:
+        """Normal contact stiffness [N/m] and damping [N s/m] per node."""
+        a = self.voxel_size
+        ke = self.contact_stiffness_factor * self.youngs_modulus * a
+        soft_mass = self.soft_density * a**3
+        kd = 2.0 * self.contact_damping_ratio * math.sqrt(ke * soft_mass)
+        return ke, kd
+
+    def stable_dt(self) -> float:
+        """Explicit stability bound times the safety factor [s].
+
+        The stiffest soft node has all 26 links plus contact: omega_max ~ 2 sqrt(sum k / m) (the
+        highest lattice mode, neighbours moving in antiphase); symplectic Euler is stable for
+        omega dt < 2.
+        """
+        lat = self.lattice_constants()
+        k1, k2, k3 = lat["stiffness"]
+        sum_k = 6 * k1 + 12 * k2 + 8 * k3 + self.contact_constants()[0]
+        m = min(self.soft_density, self.bone_density) * self.voxel_size**3
+        omega_max = 2.0 * math.sqrt(sum_k / m)
+        return self.dt_safety * 2.0 / omega_max
+
+    def substeps_per_period(self) -> int:
+        """Substeps per control period, rounded up to an even number (double buffers return home)."""
+        period = 1.0 / self.control_hz
+        dt = self.dt if self.dt is not None else self.stable_dt()
+        n = max(2, math.ceil(period / dt - 1e-9))
+        return n + (n % 2)
+
+    def substep_dt(self) -> float:
+        """The substep actually used [s]: control period / substeps_per_period()."""
+        return 1.0 / self.control_hz / self.substeps_per_period()

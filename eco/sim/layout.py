@@ -1,0 +1,210 @@
+"""Host-side assembly of the population: flat node, link, bone and hinge arrays (numpy only).
+
+Everything is flat over the population with per-robot offsets (no padding): robot r owns voxels
+``voxel_offset[r]:voxel_offset[r+1]`` (in its spec's voxel order), bones
+``bone_offset[r]:bone_offset[r+1]`` (spec bone order) and hinges ``joint_offset[r]:joint_offset[r+1]``
+(spec joint order).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+
+from eco.morph.spec import RobotSpec
+
+from .config import SimConfig
+
+#: The 26 neighbour offsets, each spring stored once per endpoint; kind = (nonzero count) - 1.
+NEIGHBOUR_OFFSETS = np.array(
+    [o for o in itertools.product((-1, 0, 1), repeat=3) if o != (0, 0, 0)], dtype=np.int64
+)
+NEIGHBOUR_KIND = (np.abs(NEIGHBOUR_OFFSETS).sum(axis=1) - 1).astype(np.int32)
+
+#: Bone nodes per chunk of the deterministic wrench reduction.
+WRENCH_CHUNK = 64
+
+
+@dataclasses.dataclass
+class RobotPlacement:
+    """Where a spec's grid frame lands in its world: world = grid + shift [m]."""
+
+    shift: np.ndarray
+
+
+@dataclasses.dataclass
+class PopulationLayout:
+    """Flat arrays of the whole population (numpy). V voxels, L links, B bones, J hinges, R robots."""
+
+    robot_count: int
+    voxel_offset: np.ndarray  # (R+1,)
+    bone_offset: np.ndarray  # (R+1,)
+    joint_offset: np.ndarray  # (R+1,)
+    voxel_robot: np.ndarray  # (V,) int32
+    voxel_bone: np.ndarray  # (V,) int32 global bone index, -1 soft
+    voxel_coords: np.ndarray  # (V, 3) int32 grid index within its robot
+    voxel_position: np.ndarray  # (V, 3) initial world position [m]
+    voxel_mass: np.ndarray  # (V,) [kg]
+    link_start: np.ndarray  # (V+1,) int32
+    link_packed: np.ndarray  # (L,) int32 neighbour * 4 + kind
+    bone_robot: np.ndarray  # (B,) int32
+    bone_mass: np.ndarray  # (B,) [kg]
+    bone_com: np.ndarray  # (B, 3) initial world COM [m]
+    bone_inertia: np.ndarray  # (B, 3, 3) [kg m^2]
+    bone_node: np.ndarray  # (bone voxels,) int32, voxel indices sorted by bone
+    node_local: np.ndarray  # (V, 3) bone voxel position in its bone frame [m] (0 for soft)
+    chunk_body: np.ndarray  # (C,) int32
+    chunk_start: np.ndarray  # (C+1,) int32 into bone_node
+    body_chunk_start: np.ndarray  # (B+1,) int32 into chunks
+    joint_robot: np.ndarray  # (J,) int32
+    joint_parent: np.ndarray  # (J,) int32 global bone
+    joint_child: np.ndarray  # (J,) int32 global bone
+    joint_anchor: np.ndarray  # (J, 3) initial world anchor [m]
+    joint_axis: np.ndarray  # (J, 3) unit axis
+    joint_lower: np.ndarray  # (J,) [rad]
+    joint_upper: np.ndarray  # (J,) [rad]
+    joint_inertia: np.ndarray  # (J,) lower bound of the hinge's effective inertia [kg m^2]
+    root_bone: np.ndarray  # (R,) int32 global bone
+    placements: list[RobotPlacement]
+
+
+def _links(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
+    """CSR links of one robot (local indices): every 26-neighbour pair except bone-bone pairs."""
+    coords = spec.voxel_coords.astype(np.int64)
+    n = coords.shape[0]
+    lookup = np.full(tuple(coords.max(axis=0) + 3), -1, dtype=np.int64)
+    lookup[tuple((coords + 1).T)] = np.arange(n)
+    neighbour = np.stack([lookup[tuple((coords + 1 + o).T)] for o in NEIGHBOUR_OFFSETS], axis=1)  # (n, 26)
+    is_bone = spec.voxel_bone >= 0
+    valid = neighbour >= 0
+    both_bone = is_bone[:, None] & np.where(valid, is_bone[np.maximum(neighbour, 0)], False)
+    keep = valid & ~both_bone
+    counts = keep.sum(axis=1)
+    start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    kind = np.broadcast_to(NEIGHBOUR_KIND[None, :], neighbour.shape)
+    return start, neighbour[keep], kind[keep]
+
+
+def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
+    """Place every robot at its world origin (COM over (0, 0), lowest voxel resting just above
+    z = 0) and flatten the population."""
+    a = config.voxel_size
+    voxel_offset = [0]
+    bone_offset = [0]
+    joint_offset = [0]
+    parts: dict[str, list[np.ndarray]] = {k: [] for k in (
+        "voxel_robot", "voxel_bone", "voxel_coords", "voxel_position", "voxel_mass", "link_start",
+        "link_packed", "bone_robot", "bone_mass", "bone_com", "bone_inertia", "joint_robot",
+        "joint_parent", "joint_child", "joint_anchor", "joint_axis", "joint_lower", "joint_upper")}
+    roots = []
+    placements = []
+    link_total = 0
+    for r, spec in enumerate(specs):
+        if not np.isclose(spec.voxel_size, a, rtol=1e-6):
+            raise ValueError(f"robot {r} has voxel_size {spec.voxel_size} m but the SimConfig says {a} m")
+        if spec.joint_count < 1:
+            raise ValueError(f"robot {r} has no joints; eco.sim needs at least one hinge")
+        v0, b0 = voxel_offset[-1], bone_offset[-1]
+        is_bone = spec.voxel_bone >= 0
+        mass = np.where(is_bone, config.bone_density, config.soft_density) * a**3
+        pos = spec.voxel_positions
+        com = (mass[:, None] * pos).sum(axis=0) / mass.sum()
+        # lowest voxel bottom face start_gap above z = 0; centre = a/2 + gap
+        shift = np.array([-com[0], -com[1], a / 2 + config.start_gap - pos[:, 2].min()])
+        placements.append(RobotPlacement(shift=shift))
+        start, neighbour, kind = _links(spec)
+        parts["voxel_robot"].append(np.full(spec.voxel_count, r, np.int32))
+        parts["voxel_bone"].append(np.where(is_bone, spec.voxel_bone + b0, -1).astype(np.int32))
+        parts["voxel_coords"].append(spec.voxel_coords.astype(np.int32))
+        parts["voxel_position"].append(pos + shift)
+        parts["voxel_mass"].append(mass)
+        parts["link_start"].append((start[:-1] + link_total).astype(np.int64))
+        parts["link_packed"].append(((neighbour + v0) * 4 + kind).astype(np.int64))
+        link_total += int(start[-1])
+        scale = config.bone_density / spec.bone_density
+        parts["bone_robot"].append(np.full(spec.bone_count, r, np.int32))
+        parts["bone_mass"].append(spec.bone_mass * scale)
+        parts["bone_com"].append(spec.bone_com + shift)
+        parts["bone_inertia"].append(spec.bone_inertia * scale)
+        parts["joint_robot"].append(np.full(spec.joint_count, r, np.int32))
+        parts["joint_parent"].append(spec.joint_parent.astype(np.int32) + b0)
+        parts["joint_child"].append(spec.joint_child.astype(np.int32) + b0)
+        parts["joint_anchor"].append(spec.joint_anchor + shift)
+        axis = spec.joint_axis / np.linalg.norm(spec.joint_axis, axis=1, keepdims=True)
+        parts["joint_axis"].append(axis)
+        parts["joint_lower"].append(spec.joint_lower)
+        parts["joint_upper"].append(spec.joint_upper)
+        roots.append(spec.root_bone + b0)
+        voxel_offset.append(v0 + spec.voxel_count)
+        bone_offset.append(b0 + spec.bone_count)
+        joint_offset.append(joint_offset[-1] + spec.joint_count)
+    cat = {k: np.concatenate(v) for k, v in parts.items()}
+    link_start = np.concatenate([cat["link_start"], [link_total]])
+    if link_total * 4 >= 2**31 or voxel_offset[-1] * 4 >= 2**31:
+        raise ValueError("population too large for int32 packed links")
+
+    # bone nodes sorted by bone (stable: voxel order inside a bone), cut into chunks
+    bone_of = cat["voxel_bone"]
+    bone_nodes = np.flatnonzero(bone_of >= 0)
+    bone_nodes = bone_nodes[np.argsort(bone_of[bone_nodes], kind="stable")]
+    bone_count = bone_offset[-1]
+    per_bone = np.bincount(bone_of[bone_nodes], minlength=bone_count)
+    chunk_body, chunk_start, body_chunk_start = [], [], [0]
+    cursor = 0
+    for b in range(bone_count):
+        for s in range(0, int(per_bone[b]), WRENCH_CHUNK):
+            chunk_body.append(b)
+            chunk_start.append(cursor + s)
+        cursor += int(per_bone[b])
+        body_chunk_start.append(len(chunk_body))
+    chunk_start.append(cursor)
+    node_local = np.zeros_like(cat["voxel_position"])
+    node_local[bone_nodes] = cat["voxel_position"][bone_nodes] - cat["bone_com"][bone_of[bone_nodes]]
+
+    # effective inertia of each hinge, bounded below by half the smaller of the two bones'
+    # inertias about the hinge line (parallel axis: u^T I u + m |r_perp|^2)
+    joint_inertia = np.zeros(len(cat["joint_robot"]))
+    for j in range(joint_inertia.shape[0]):
+        u = cat["joint_axis"][j]
+        about = []
+        for b in (cat["joint_parent"][j], cat["joint_child"][j]):
+            r = cat["bone_com"][b] - cat["joint_anchor"][j]
+            r_perp = r - np.dot(r, u) * u
+            about.append(u @ cat["bone_inertia"][b] @ u + cat["bone_mass"][b] * np.dot(r_perp, r_perp))
+        joint_inertia[j] = 0.5 * min(about)
+
+    i32 = lambda x: np.asarray(x, dtype=np.int32)  # noqa: E731
+    return PopulationLayout(
+        robot_count=len(specs),
+        voxel_offset=i32(voxel_offset),
+        bone_offset=i32(bone_offset),
+        joint_offset=i32(joint_offset),
+        voxel_robot=cat["voxel_robot"],
+        voxel_bone=cat["voxel_bone"],
+        voxel_coords=cat["voxel_coords"],
+        voxel_position=cat["voxel_position"],
+        voxel_mass=cat["voxel_mass"],
+        link_start=i32(link_start),
+        link_packed=i32(cat["link_packed"]),
+        bone_robot=cat["bone_robot"],
+        bone_mass=cat["bone_mass"],
+        bone_com=cat["bone_com"],
+        bone_inertia=cat["bone_inertia"],
+        bone_node=i32(bone_nodes),
+        node_local=node_local,
+        chunk_body=i32(chunk_body),
+        chunk_start=i32(chunk_start),
+        body_chunk_start=i32(body_chunk_start),
+        joint_robot=cat["joint_robot"],
+        joint_parent=cat["joint_parent"],
+        joint_child=cat["joint_child"],
+        joint_anchor=cat["joint_anchor"],
+        joint_axis=cat["joint_axis"],
+        joint_lower=cat["joint_lower"].astype(np.float64),
+        joint_upper=cat["joint_upper"].astype(np.float64),
+        joint_inertia=joint_inertia,
+        root_bone=i32(roots),
+        placements=placements,
+    )

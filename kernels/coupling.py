@@ -1,0 +1,69 @@
+"""Two-way coupling between bones (Newton rigid bodies) and their lattice nodes (``@wp.kernel`` only).
+
+Each bone's body frame has its origin at the bone's centre of mass, so ``body_q`` translation is
+the COM and ``body_qd`` = (COM linear velocity, angular velocity), both in world frame.
+"""
+
+import warp as wp
+
+
+@wp.kernel
+def bone_node_kinematics(
+    bone_node: wp.array(dtype=wp.int32),
+    node_body: wp.array(dtype=wp.int32),
+    node_local: wp.array(dtype=wp.vec3),
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+):
+    """Place bone node ``bone_node[t]`` on its bone: x = X_b p_local, v = v_com + w x (x - com)."""
+    i = bone_node[wp.tid()]
+    b = node_body[i]
+    X = body_q[b]
+    p = wp.transform_point(X, node_local[i])
+    com = wp.transform_get_translation(X)
+    twist = body_qd[b]
+    x[i] = p
+    v[i] = wp.spatial_top(twist) + wp.cross(wp.spatial_bottom(twist), p - com)
+
+
+@wp.kernel
+def bone_wrench_partial(
+    chunk_body: wp.array(dtype=wp.int32),
+    chunk_start: wp.array(dtype=wp.int32),
+    bone_node: wp.array(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    f: wp.array(dtype=wp.vec3),
+    body_q: wp.array(dtype=wp.transform),
+    partial: wp.array(dtype=wp.spatial_vector),
+):
+    """Wrench (sum f, sum (x - com) x f) of the nodes ``bone_node[chunk_start[c]:chunk_start[c+1]]``.
+
+    Nodes are sorted by bone and chunks never straddle two bones; summing in a fixed order makes
+    the reduction deterministic (no float atomics).
+    """
+    c = wp.tid()
+    com = wp.transform_get_translation(body_q[chunk_body[c]])
+    force = wp.vec3(0.0)
+    torque = wp.vec3(0.0)
+    for t in range(chunk_start[c], chunk_start[c + 1]):
+        i = bone_node[t]
+        fi = f[i]
+        force += fi
+        torque += wp.cross(x[i] - com, fi)
+    partial[c] = wp.spatial_vector(force, torque)
+
+
+@wp.kernel
+def bone_wrench_sum(
+    body_chunk_start: wp.array(dtype=wp.int32),
+    partial: wp.array(dtype=wp.spatial_vector),
+    body_f: wp.array(dtype=wp.spatial_vector),
+):
+    """body_f[b] = sum of the partial wrenches of bone b's chunks (fixed order) [N, N m]."""
+    b = wp.tid()
+    total = wp.spatial_vector()
+    for c in range(body_chunk_start[b], body_chunk_start[b + 1]):
+        total += partial[c]
+    body_f[b] = total

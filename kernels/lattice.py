@@ -1,0 +1,127 @@
+"""Soft lattice: spring forces gathered per node, terrain contact, symplectic Euler (``@wp.kernel`` only).
+
+Every occupied voxel is a node. A node's links are stored in CSR form: links of node i are
+``link_packed[link_start[i] : link_start[i + 1]]``, each ``neighbour * 4 + kind`` with kind
+0 face, 1 edge, 2 corner (rest length, stiffness and damping per kind). Each spring is evaluated
+from both ends (gather, no atomics): the two evaluations are exact negatives of each other, so
+momentum is conserved and the update is deterministic.
+"""
+
+import warp as wp
+
+from .terrain import TERRAIN_NONE, terrain_sdf
+
+
+@wp.func
+def link_constant(v: wp.vec3, kind: int):
+    return v[kind]
+
+
+@wp.kernel
+def lattice_step(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    node_mass: wp.array(dtype=float),
+    node_is_soft: wp.array(dtype=wp.int32),
+    node_robot: wp.array(dtype=wp.int32),
+    robot_frozen: wp.array(dtype=wp.int32),
+    link_start: wp.array(dtype=wp.int32),
+    link_packed: wp.array(dtype=wp.int32),
+    link_rest: wp.vec3,
+    link_stiffness: wp.vec3,
+    link_damping: wp.vec3,
+    gravity: wp.vec3,
+    dt: float,
+    terrain_kind: int,
+    terrain_cell: float,
+    terrain_depth: float,
+    terrain_half_cells: int,
+    contact_radius: float,
+    contact_ke: float,
+    contact_kd: float,
+    static_friction: float,
+    dynamic_friction: float,
+    x_out: wp.array(dtype=wp.vec3),
+    v_out: wp.array(dtype=wp.vec3),
+    f_out: wp.array(dtype=wp.vec3),
+):
+    """One substep for node i: f = springs + gravity + contact; soft nodes integrate
+    (v' = v + dt f / m, x' = x + dt v'), bone nodes only report f (their motion comes from the bone).
+
+    Shapes: nodes (V,), links (L,). f_out [N] excludes gravity on bone nodes (Newton applies it
+    to the bone's mass).
+    """
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    if robot_frozen[node_robot[i]] != 0:
+        x_out[i] = xi
+        v_out[i] = wp.vec3(0.0)
+        f_out[i] = wp.vec3(0.0)
+        return
+    soft = node_is_soft[i]
+    m = node_mass[i]
+    f = wp.vec3(0.0)
+    for l in range(link_start[i], link_start[i + 1]):
+        packed = link_packed[l]
+        j = packed >> 2
+        kind = packed & 3
+        d = xi - x[j]
+        length = wp.length(d)
+        n = d / wp.max(length, 1.0e-9)
+        # f_i = -(k (|d| - L) + c (v_i - v_j) . n) n
+        stretch = length - link_constant(link_rest, kind)
+        rate = wp.dot(vi - v[j], n)
+        f = f - (link_constant(link_stiffness, kind) * stretch + link_constant(link_damping, kind) * rate) * n
+    if soft != 0:
+        f = f + m * gravity
+    if terrain_kind != TERRAIN_NONE:
+        # the node is a sphere of radius a/2 (the voxel's half edge) against the terrain
+        if xi[2] < contact_radius:
+            dist, normal = terrain_sdf(xi, terrain_kind, terrain_cell, terrain_depth, terrain_half_cells)
+            depth = contact_radius - dist
+            if depth > 0.0:
+                vn = wp.dot(vi, normal)
+                # penalty normal force, never pulling: fn = max(ke depth - kd vn, 0)
+                fn = wp.max(contact_ke * depth - contact_kd * vn, 0.0)
+                # tangential force that would stop the node this substep: -(m v_t / dt + f_t)
+                vt = vi - vn * normal
+                ft_other = f - wp.dot(f, normal) * normal
+                stick = -(m / dt * vt + ft_other)
+                stick_len = wp.length(stick)
+                ft = stick
+                if stick_len > static_friction * fn:
+                    # sliding: Coulomb force of magnitude mu_d fn, in the direction that opposes motion
+                    ft = stick * (dynamic_friction * fn / stick_len)
+                f = f + fn * normal + ft
+    f_out[i] = f
+    if soft != 0:
+        v_new = vi + dt / m * f
+        v_out[i] = v_new
+        x_out[i] = xi + dt * v_new
+    else:
+        v_out[i] = vi
+        x_out[i] = xi
+
+
+@wp.kernel
+def lattice_strain(
+    x: wp.array(dtype=wp.vec3),
+    link_start: wp.array(dtype=wp.int32),
+    link_packed: wp.array(dtype=wp.int32),
+    link_rest: wp.vec3,
+    strain_out: wp.array(dtype=float),
+):
+    """Mean engineering strain |(|d| - L) / L| over a node's links [-], shape (V,); 0 without links."""
+    i = wp.tid()
+    xi = x[i]
+    start = link_start[i]
+    end = link_start[i + 1]
+    total = float(0.0)
+    for l in range(start, end):
+        packed = link_packed[l]
+        rest = link_constant(link_rest, packed & 3)
+        total += wp.abs(wp.length(xi - x[packed >> 2]) - rest) / rest
+    if end > start:
+        total = total / float(end - start)
+    strain_out[i] = total

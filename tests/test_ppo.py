@@ -92,9 +92,11 @@ def test_diversity_loss_enters_the_actor_update():
         learner = _learner(diversity_weight=weight, **kwargs)
         samples = _rollout(learner, zero_advantages=True)
         gate_before = learner.policy.gate.weight.detach().clone()
-        before = float(learner.policy.diversity_loss(samples.latent))
+        with torch.no_grad():
+            before = float(learner.policy.diversity_loss(samples.latent))
         logs = learner.update(samples)
-        after = float(learner.policy.diversity_loss(samples.latent))
+        with torch.no_grad():
+            after = float(learner.policy.diversity_loss(samples.latent))
         if weight == 0.0:
             assert torch.equal(learner.policy.gate.weight, gate_before)
         else:
@@ -110,6 +112,16 @@ def test_update_logs_every_diagnostic():
         assert math.isfinite(logs[key]), key
     assert len(logs["expert_usage"]) == 3 and sum(logs["expert_usage"]) == pytest.approx(1.0)
     assert 0.0 <= logs["gate_entropy"] <= math.log(3) + 1e-6
+
+
+def test_micro_batches_give_the_same_update():
+    samples = _rollout(_learner())  # (acting advances a learner's generator: keep both fresh)
+    whole, split = _learner(), _learner(micro_batch_size=3)
+    logs_whole, logs_split = whole.update(samples), split.update(samples)
+    for a, b in zip(_parameters(whole), _parameters(split)):
+        assert torch.allclose(a, b, atol=1e-6)
+    for key in ("policy_loss", "value_loss", "entropy", "approx_kl"):
+        assert logs_split[key] == pytest.approx(logs_whole[key], rel=1e-5, abs=1e-7), key
 
 
 def test_frozen_expert_does_not_change_but_the_rest_learns():

@@ -38,6 +38,10 @@ class PPOConfig:
     """Robot-steps (one robot at one control step, all its joints) per PPO minibatch."""
     steps_per_epoch: int = 40
     """Gradient steps per update (minibatches drawn without replacement, reshuffled when used up)."""
+    micro_batch_size: int | None = None
+    """Robot-steps per forward/backward pass; gradients are accumulated over the minibatch (the
+    same update up to rounding, with less memory: the dense 64^3 U-Net needs it). None = whole
+    minibatch at once."""
     seed: int = 0
     """Seed of the learner's generator (action sampling and minibatch order)."""
 
@@ -48,6 +52,8 @@ class PPOConfig:
             raise ValueError(f"gamma must be in [0, 1], got {self.gamma}")
         if self.gae_lambda is not None and not 0.0 <= self.gae_lambda <= 1.0:
             raise ValueError(f"gae_lambda must be in [0, 1] or None, got {self.gae_lambda}")
+        if self.micro_batch_size is not None and self.micro_batch_size < 1:
+            raise ValueError(f"micro_batch_size must be >= 1 or None, got {self.micro_batch_size}")
         for name in ("learning_epochs", "batch_size", "steps_per_epoch"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")

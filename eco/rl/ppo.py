@@ -95,41 +95,43 @@ class PPO:
         samples = dataclasses.replace(samples, advantages=advantages)
         sums: dict[str, float] = {}
 
-        def log(name: str, value: torch.Tensor | float) -> None:
+        def log(name: str, value: torch.Tensor | float) -> None:  # summed here, averaged over steps below
             sums[name] = sums.get(name, 0.0) + float(value)
 
         self.policy.train()
         self.critic.train()
         for index in self._minibatches(samples.sample_count):
-            batch = samples.select(index)
-            distribution = self.policy(batch.observations)
-            log_prob = distribution.log_prob(batch.actions)
-            entropy = distribution.entropy()
-            policy_loss = clipped_surrogate_loss(log_prob, batch.log_probs, batch.advantages, config.clip_ratio)
-            diversity = self.policy.diversity_loss(samples.latent)
-            # The entropy bonus is subtracted: minimising the loss raises the entropy.
-            actor_loss = policy_loss - config.entropy_weight * entropy.mean() + config.diversity_weight * diversity
             self.actor_optimizer.zero_grad(set_to_none=True)
-            actor_loss.backward()
-            actor_norm = nn.utils.clip_grad_norm_(self.policy.trainable_parameters(), config.max_grad_norm)
-            self.actor_optimizer.step()
-
-            value = self.critic(batch.observations)
-            value_loss = config.value_weight * (value - batch.returns).pow(2).mean()
             self.critic_optimizer.zero_grad(set_to_none=True)
-            value_loss.backward()
-            critic_norm = nn.utils.clip_grad_norm_(self.critic.parameters(), config.max_grad_norm)
+            # Eq. 5 over the whole generation's latents (not the minibatch's): the gate alone.
+            diversity = self.policy.diversity_loss(samples.latent)
+            (config.diversity_weight * diversity).backward()
+            log("diversity_loss", diversity.detach())
+            micro = config.micro_batch_size or len(index)
+            for chunk in index.split(micro):
+                # Each chunk's mean loss weighted by its share: the accumulated gradient is the
+                # minibatch-mean gradient, whatever the micro-batch size.
+                share = len(chunk) / len(index)
+                batch = samples.select(chunk)
+                distribution = self.policy(batch.observations)
+                log_prob = distribution.log_prob(batch.actions)
+                entropy = distribution.entropy()
+                policy_loss = clipped_surrogate_loss(log_prob, batch.log_probs, batch.advantages, config.clip_ratio)
+                # The entropy bonus is subtracted: minimising the loss raises the entropy.
+                (share * (policy_loss - config.entropy_weight * entropy.mean())).backward()
+                value = self.critic(batch.observations)
+                value_loss = config.value_weight * (value - batch.returns).pow(2).mean()
+                (share * value_loss).backward()
+                with torch.no_grad():
+                    log("policy_loss", share * policy_loss)
+                    log("value_loss", share * value_loss)
+                    log("entropy", share * entropy.mean())
+                    log("approx_kl", share * approx_kl(log_prob, batch.log_probs))
+                    log("clip_fraction", share * clip_fraction(log_prob, batch.log_probs, config.clip_ratio))
+            log("actor_grad_norm", nn.utils.clip_grad_norm_(self.policy.trainable_parameters(), config.max_grad_norm))
+            log("critic_grad_norm", nn.utils.clip_grad_norm_(self.critic.parameters(), config.max_grad_norm))
+            self.actor_optimizer.step()
             self.critic_optimizer.step()
-
-            with torch.no_grad():
-                log("policy_loss", policy_loss)
-                log("value_loss", value_loss)
-                log("entropy", entropy.mean())
-                log("diversity_loss", diversity)
-                log("approx_kl", approx_kl(log_prob, batch.log_probs))
-                log("clip_fraction", clip_fraction(log_prob, batch.log_probs, config.clip_ratio))
-                log("actor_grad_norm", actor_norm)
-                log("critic_grad_norm", critic_norm)
         self.update_count += 1
         logs: dict[str, Any] = {name: total / config.steps_per_epoch for name, total in sums.items()}
         logs["explained_variance"] = explained_variance(samples.values, samples.returns)

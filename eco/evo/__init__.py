@@ -1,0 +1,18 @@
+"""Evolution over latent genotypes: CMA-ES with elite re-evaluation, fitness, evo-by-demo scores."""
+
+from eco.evo.cmaes import LatentSearch, LatentSearchConfig
+from eco.evo.fitness import (
+    FitnessConfig,
+    augmented_fitness,
+    episode_fitness,
+    step_rewards,
+)
+
+__all__ = [
+    "FitnessConfig",
+    "LatentSearch",
+    "LatentSearchConfig",
+    "augmented_fitness",
+    "episode_fitness",
+    "step_rewards",
+]

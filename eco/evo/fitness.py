@@ -1,0 +1,87 @@
+"""Per-step rewards (learning) and episode fitness (evolution) of the three tasks.
+
+Inputs are trajectories of one robot or a population, sampled at the control rate:
+``com`` the whole-body voxel COM, shape (..., T + 1, 3) [m], index 0 at the start;
+``low_fraction`` the fraction of voxels below the height threshold, shape (..., T).
+
+- reward_t = max(-0.1, (d_{t+1} - d_t) / voxel_size), where d_t is the horizontal distance of the
+  COM from its start (progress along the direction away from the start); -10 instead when the
+  COM moved less than 1 mm in that step (a robot that stands still is punished). Upright
+  Locomotion subtracts the step's low-voxel fraction.
+- fitness = d_T, the horizontal distance from the start at the end of the episode.
+  Upright, ``continuous`` (default): F = d_T * c / (f + c), f the mean low-voxel fraction and
+  c = ``upright_scale`` (0.25): continuous in f, bounded by d_T, and rewarding lower fractions
+  everywhere. Upright, ``reference``: F = d_T / f when f < 0.25 else d_T (discontinuous at 0.25
+  and unbounded as f -> 0; kept for comparison with the reference only).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Literal
+
+import numpy as np
+
+TASKS = ("flat", "upright", "potholes")
+
+
+@dataclasses.dataclass(frozen=True)
+class FitnessConfig:
+    """Reward and fitness of a task."""
+
+    task: Literal["flat", "upright", "potholes"] = "flat"
+    """Flat Ground, Upright Locomotion (flat ground, posture term) or Potholes."""
+    voxel_size: float = 0.01
+    """Progress is counted in voxels [m per voxel]."""
+    reward_floor: float = -0.1
+    """Lower bound of the per-step progress reward."""
+    still_threshold: float = 1e-3
+    """A step in which the COM moves less than this [m] is punished."""
+    still_penalty: float = -10.0
+    """The reward of such a step."""
+    low_height: float = 0.05
+    """Voxels below this height [m] count as low (Upright)."""
+    upright_fitness: Literal["continuous", "reference"] = "continuous"
+    """Upright fitness form (see module docstring)."""
+    upright_scale: float = 0.25
+    """c of the continuous Upright fitness d * c / (f + c)."""
+
+
+def horizontal_distance(com: np.ndarray) -> np.ndarray:
+    """Horizontal distance of the COM from its start, shape (..., T + 1) [m]."""
+    com = np.asarray(com, dtype=np.float64)
+    return np.linalg.norm(com[..., :, :2] - com[..., :1, :2], axis=-1)
+
+
+def step_rewards(com: np.ndarray, config: FitnessConfig, low_fraction: np.ndarray | None = None) -> np.ndarray:
+    """Per-step rewards, shape (..., T)."""
+    com = np.asarray(com, dtype=np.float64)
+    distance = horizontal_distance(com)
+    progress = np.maximum(config.reward_floor, np.diff(distance, axis=-1) / config.voxel_size)
+    moved = np.linalg.norm(np.diff(com, axis=-2), axis=-1)
+    reward = np.where(moved < config.still_threshold, config.still_penalty, progress)
+    if config.task == "upright":
+        if low_fraction is None:
+            raise ValueError("the upright task needs the per-step low-voxel fraction")
+        reward = reward - np.asarray(low_fraction, dtype=np.float64)
+    return reward
+
+
+def episode_fitness(com: np.ndarray, config: FitnessConfig, low_fraction: np.ndarray | None = None) -> np.ndarray:
+    """Episode fitness, shape (...) (higher is better)."""
+    distance = horizontal_distance(com)[..., -1]
+    if config.task != "upright":
+        return distance
+    if low_fraction is None:
+        raise ValueError("the upright task needs the per-step low-voxel fraction")
+    mean_low = np.asarray(low_fraction, dtype=np.float64).mean(axis=-1)
+    if config.upright_fitness == "reference":
+        with np.errstate(divide="ignore"):
+            return np.where(mean_low < 0.25, distance / mean_low, distance)
+    c = config.upright_scale
+    return distance * c / (mean_low + c)
+
+
+def augmented_fitness(fitness: np.ndarray, compatibility: np.ndarray, alpha: float = 2.0) -> np.ndarray:
+    """Evo-by-demo fitness F * c^alpha (Eq. 9), c the pretrained expert's gate weight in [0, 1]."""
+    return np.asarray(fitness, dtype=np.float64) * np.asarray(compatibility, dtype=np.float64) ** alpha

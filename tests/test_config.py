@@ -25,6 +25,8 @@ class Outer:
     """sizes"""
     lam: float | None = None
     """optional"""
+    pair: tuple[int, float] = (1, 2.0)
+    """a fixed-length tuple"""
 
 
 def test_round_trip_and_coercion():
@@ -55,3 +57,11 @@ def test_overrides_and_merge():
     assert cfg.inner.steps == 7 and cfg.inner.rate == 0.1 and cfg.lam is None
     with pytest.raises(ConfigError, match="key=value"):
         parse_overrides(["oops"])
+
+
+def test_fixed_length_tuples_are_checked_per_position():
+    assert from_dict(Outer, {"pair": [3, 4]}).pair == (3, 4.0)
+    with pytest.raises(ConfigError, match=r"pair\[0\]"):
+        from_dict(Outer, {"pair": [1.5, 4]})
+    with pytest.raises(ConfigError, match="expected 2 values"):
+        from_dict(Outer, {"pair": [1]})

@@ -61,6 +61,18 @@ def test_from_robots_builds_global_indices_and_select_inverts_concat():
     assert torch.equal(repeated.robot(2).joint_parent, batch.robot(2).joint_parent)
 
 
+def test_from_robots_accepts_numpy_arrays():
+    g = torch.Generator().manual_seed(5)
+    robot = random_robot(g, 4, 9, 3)
+    as_numpy = type(robot)(**{k: v.numpy() for k, v in robot.__dict__.items()})
+    a, b = GraphBatch.from_robots([robot]), GraphBatch.from_robots([as_numpy])
+    for name in a.__dataclass_fields__:
+        assert torch.equal(getattr(a, name), getattr(b, name)), name
+        assert getattr(b, name).dtype in (torch.float32, torch.int64)
+    with pytest.raises(ValueError, match="edge_features must be"):
+        GraphBatch.from_robots([type(robot)(**{**robot.__dict__, "edge_features": robot.edge_features[:3]})])
+
+
 def test_validate_catches_a_joint_into_another_robot():
     g = torch.Generator().manual_seed(2)
     batch = random_batch(g, 2, 4)

@@ -1,0 +1,89 @@
+"""``python -m eco.policy.bench``: forward / forward+backward time of the paper controllers.
+
+Times one PPO-sized pass (policy + critic) over a batch of synthetic robots for 1, 2, 4 and 8
+experts, with the sparse voxel branch and the dense U-Net (``--grid`` cells per side; the paper
+uses 64, which needs a GPU). The last printed line is one JSON object with the figures [ms].
+Options: ``--robots N`` (16), ``--voxels N`` (5000 per robot), ``--grid N`` (16), ``--device``,
+``--repeats N`` (3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import torch
+
+from eco.config import replace
+from eco.policy.batch import GraphBatch
+from eco.policy.config import PAPER_EXPERTS, paper_policy_config
+from eco.policy.critic import Critic
+from eco.policy.mixture import MixturePolicy
+from eco.policy.synthetic import random_robot
+
+
+def _variant(expert_count: int, pooling: str, grid: int):
+    config = paper_policy_config(expert_count)
+    def encoder(e):
+        return replace(e, voxel_pooling=pooling, grid_cells=grid)
+    return replace(
+        config,
+        expert=replace(config.expert, encoder=encoder(config.expert.encoder)),
+        critic=replace(config.critic, encoder=encoder(config.critic.encoder)),
+    )
+
+
+def _time(fn, device: torch.device, repeats: int) -> float:
+    fn()  # warm-up
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    start = time.perf_counter()
+    for _ in range(repeats):
+        fn()
+    if device.type == "cuda":
+        torch.cuda.synchronize()
+    return 1000.0 * (time.perf_counter() - start) / repeats
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eco.policy.bench", description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", type=int, default=16)
+    parser.add_argument("--voxels", type=int, default=5000)
+    parser.add_argument("--grid", type=int, default=16)
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    device = torch.device(args.device)
+    g = torch.Generator().manual_seed(0)
+    robots = [random_robot(g, 3 + r % 6, args.voxels, 512) for r in range(args.robots)]
+    batch = GraphBatch.from_robots(robots).to(device)
+    figures = {}
+    print(f"{args.robots} robots, {args.voxels} voxels each, device {device}; times per pass [ms]")
+    for pooling, grid in (("sparse", args.grid), ("unet", args.grid)):
+        for expert_count in PAPER_EXPERTS:
+            torch.manual_seed(0)
+            config = _variant(expert_count, pooling, grid)
+            policy, critic = MixturePolicy(config).to(device), Critic(config.critic).to(device)
+
+            def forward():
+                with torch.no_grad():
+                    policy(batch)
+                    critic(batch)
+
+            def backward():
+                distribution = policy(batch)
+                loss = distribution.log_prob(distribution.mode()).sum() + distribution.entropy().sum() + critic(batch).sum()
+                loss.backward()
+
+            name = f"{pooling}{'' if pooling == 'sparse' else grid}_k{expert_count}"
+            figures[name] = {"forward_ms": round(_time(forward, device, args.repeats), 2),
+                             "forward_backward_ms": round(_time(backward, device, args.repeats), 2)}
+            print(f"  {name:12s} forward {figures[name]['forward_ms']:9.2f}   forward+backward {figures[name]['forward_backward_ms']:9.2f}")
+    print(json.dumps(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -139,3 +139,16 @@ def test_loading_a_mismatched_expert_names_the_parameter():
     with pytest.raises(ValueError, match=r"setting 'encoder\.grid_half_width'"):
         policy.load_expert(0, GraphTransformerExpert(other_grid))
     assert not policy.frozen.any()  # a failed load leaves the mixture untouched
+
+
+def test_policy_configs_round_trip_strictly():
+    from eco.config import ConfigError, from_dict, to_dict
+    from eco.policy import PolicyConfig, paper_policy_config
+
+    for expert_count in (1, 2, 4, 8):
+        config = paper_policy_config(expert_count)
+        assert from_dict(PolicyConfig, to_dict(config)) == config
+    with pytest.raises(ConfigError, match="unknown config key expert.encoder.graph_width;"):
+        from_dict(PolicyConfig, {"expert": {"encoder": {"graph_width": [8]}}})
+    with pytest.raises(ValueError, match="unet_channels needs 2"):
+        from_dict(PolicyConfig, {"expert": {"encoder": {"unet_channels": [8, 16, 32]}}})

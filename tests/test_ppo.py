@@ -128,7 +128,8 @@ def test_frozen_expert_does_not_change_but_the_rest_learns():
     learner = _learner(weight_decay=0.1, actor_lr=1e-2)
     torch.manual_seed(5)
     learner.policy.load_expert(0, GraphTransformerExpert(learner.policy.config.expert))
-    learner._build_optimizers()  # an expert frozen after the learner was built
+    # Frozen after the learner (and its optimiser) was built: the optimiser still lists these
+    # parameters, so this checks that no gradient and no weight decay reaches them.
     frozen = [p.detach().clone() for p in learner.policy.experts[0].parameters()]
     trainable = [p.detach().clone() for p in learner.policy.experts[1].parameters()]
     for seed in range(3):

@@ -18,10 +18,11 @@ from eco.policy.config import (
 from eco.policy.critic import Critic
 from eco.policy.expert import GraphTransformerExpert
 from eco.policy.mixture import MixtureDistribution, MixturePolicy, action_angles, routing_diversity_loss
+from eco.policy.observe import graph_batch_from_population, nearest_bones, sample_voxels
 
 __all__ = [
     "ACTION_ANGLES", "BONE_FEATURE_DIM", "EDGE_FEATURE_DIM", "PAPER_CRITIC", "PAPER_EXPERTS", "Critic",
     "CriticConfig", "ExpertConfig", "GraphBatch", "GraphEncoderConfig", "GraphTransformerExpert",
     "MixtureDistribution", "MixturePolicy", "PolicyConfig", "RobotObservation", "action_angles",
-    "joint_edge_features", "paper_policy_config", "routing_diversity_loss", "tiny_policy_config",
+    "graph_batch_from_population", "joint_edge_features", "nearest_bones", "paper_policy_config", "sample_voxels", "routing_diversity_loss", "tiny_policy_config",
 ]

@@ -150,5 +150,5 @@ def test_policy_configs_round_trip_strictly():
         assert from_dict(PolicyConfig, to_dict(config)) == config
     with pytest.raises(ConfigError, match="unknown config key expert.encoder.graph_width;"):
         from_dict(PolicyConfig, {"expert": {"encoder": {"graph_width": [8]}}})
-    with pytest.raises(ValueError, match="unet_channels needs 2"):
+    with pytest.raises(ValueError, match="unet_channels"):
         from_dict(PolicyConfig, {"expert": {"encoder": {"unet_channels": [8, 16, 32]}}})

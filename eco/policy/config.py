@@ -24,9 +24,7 @@ class GraphEncoderConfig:
     """How voxel features reach the bones: "unet" = scatter-max into a dense grid around the robot COM,
     a 2-level 3D U-Net, each bone reads the cell of its COM (the reference); "sparse" = segment-max of
     the voxel features onto each voxel's bone (no grid, much cheaper)."""
-    # Annotated tuple[int, ...] (length checked below): eco.config's fixed-length tuple coercion
-    # swaps value and type (reported), which would corrupt a loaded (int, int) field.
-    unet_channels: tuple[int, ...] = (64, 128)
+    unet_channels: tuple[int, int] = (64, 128)
     """U-Net channels at full and half resolution; the bone reads ``unet_channels[0]`` features."""
     grid_cells: int = 64
     """Cells per side of the dense voxel grid (even; "unet" only)."""

@@ -1,0 +1,20 @@
+# 32^3 VAE trained on one GPU in one call of under 10 minutes (docs/benchmarks.md, "VAE").
+# Width 12 keeps the fp16 export near 10 MB so that it can travel back from the GPU machine.
+model:
+  grid: 32
+  latent_size: 512
+  width: 12
+  levels: 3
+  blocks: 1
+train:
+  steps: 24000
+  batch_size: 64
+  lr: 1.0e-3
+  warmup_steps: 200
+  beta: 1.0
+  beta_warmup_steps: 1000
+  eval_every: 2000
+  eval_count: 256
+  checkpoint_every: 2000
+  stats_count: 2000
+  data_workers: 14

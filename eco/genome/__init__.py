@@ -1,0 +1,41 @@
+"""The latent genome: a 3D VAE between latent genotypes z (R^d) and voxel label grids (G³).
+
+Labels follow eco.morph: 0 empty, 1 soft, 2..9 bone id. ``load_vae(path)`` returns a ``VAE``
+whose ``encode(labels) -> (mean, logvar)`` and ``decode(z) -> labels`` work on numpy arrays;
+``vae.latent_mean`` / ``vae.latent_std`` scale CMA-ES; ``demo_prior`` is the predesigned prior
+(paper Eq. 8). ``shipped_checkpoint()`` is the path of the trained 16³ model shipped in
+``eco/assets/vae/``. Imports torch, numpy, eco.config and eco.morph only.
+"""
+
+from pathlib import Path
+
+from eco.genome.checkpoint import CheckpointError, load_vae, save_checkpoint
+from eco.genome.config import LABEL_COUNT, GenomeConfig, TrainConfig, VAEConfig, load_genome_config
+from eco.genome.model import VAE
+from eco.genome.prior import demo_prior
+
+SHIPPED_GRID = 16
+
+
+def shipped_checkpoint(grid: int = SHIPPED_GRID) -> Path:
+    """Path of the VAE checkpoint shipped with the package for ``grid`` (only 16 ships today)."""
+    path = Path(__file__).resolve().parent.parent / "assets" / "vae" / f"grid{grid}.pt"
+    if not path.is_file():
+        raise CheckpointError(f"no shipped VAE checkpoint for grid {grid} ({path} is missing); train one with eco.genome.train")
+    return path
+
+
+__all__ = [
+    "CheckpointError",
+    "GenomeConfig",
+    "LABEL_COUNT",
+    "SHIPPED_GRID",
+    "TrainConfig",
+    "VAE",
+    "VAEConfig",
+    "demo_prior",
+    "load_genome_config",
+    "load_vae",
+    "save_checkpoint",
+    "shipped_checkpoint",
+]

@@ -1,0 +1,90 @@
+"""Throughput of VAE training, split into its two costs: making designs and the model step.
+
+    python -m eco.genome.bench --config configs/vae/grid32.yaml --device cuda [--seconds 20]
+
+Prints JSON: ``generate_designs_per_s_per_core`` (the synthetic generator on one core),
+``model_designs_per_s`` (forward + backward + AdamW on a fixed batch, no data cost) and the
+implied ``cores_to_feed_model``. Timing only: nothing here is asserted in tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import torch
+
+from eco.genome.config import load_genome_config
+from eco.genome.data import SyntheticBatches
+from eco.genome.loss import vae_loss
+from eco.genome.model import VAE
+
+
+def bench(config, device: str = "cpu", seconds: float = 20.0) -> dict:
+    """Measure generator and model throughput for ``config`` (GenomeConfig) on ``device``."""
+    t, m = config.train, config.model
+    data = SyntheticBatches(m.grid, t.batch_size, t.seed)
+    start, batches = time.perf_counter(), []
+    while time.perf_counter() - start < seconds / 4 or not batches:
+        batches.append(data[len(batches)])
+    gen_rate = len(batches) * t.batch_size / (time.perf_counter() - start)
+    dev = torch.device(device)
+    torch.backends.cudnn.benchmark = True
+    torch.manual_seed(0)
+    vae = VAE(m).to(dev)
+    opt = torch.optim.AdamW(vae.parameters(), lr=t.lr)
+    labels = batches[0].to(dev)
+
+    def step():
+        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=dev.type == "cuda"):
+            logits, mean, logvar = vae(labels)
+        loss = vae_loss(logits.float(), labels, mean.float(), logvar.float(), t.beta)["loss"]
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+
+    for _ in range(3):  # warm-up (cudnn autotune, allocator)
+        step()
+    if dev.type == "cuda":
+        torch.cuda.synchronize()
+    start, steps = time.perf_counter(), 0
+    while time.perf_counter() - start < 3 * seconds / 4 or steps < 3:
+        step()
+        steps += 1
+        if dev.type == "cuda" and steps % 10 == 0:
+            torch.cuda.synchronize()
+    if dev.type == "cuda":
+        torch.cuda.synchronize()
+    model_rate = steps * t.batch_size / (time.perf_counter() - start)
+    return {
+        "grid": m.grid,
+        "width": m.width,
+        "batch_size": t.batch_size,
+        "device": torch.cuda.get_device_name(dev) if dev.type == "cuda" else f"cpu ({torch.get_num_threads()} threads)",
+        "parameters": sum(p.numel() for p in vae.parameters()),
+        "generate_designs_per_s_per_core": gen_rate,
+        "model_designs_per_s": model_rate,
+        "cores_to_feed_model": model_rate / gen_rate,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eco.genome.bench", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--config")
+    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    from eco.config import parse_overrides
+
+    print(json.dumps(bench(load_genome_config(args.config, parse_overrides(args.set)), args.device, args.seconds), indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

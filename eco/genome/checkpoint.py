@@ -1,0 +1,129 @@
+"""VAE checkpoints: one file, written atomically, checked by a SHA-256 before it is unpickled.
+
+Layout: ``MAGIC`` (8 bytes) + SHA-256 of the payload (32 bytes) + payload, where the payload is a
+``torch.save`` of a dict of plain values and tensors (loaded with ``weights_only=True``):
+``format``, ``config`` (the full GenomeConfig as a dict: grid, latent size, label count, ...),
+``step``, ``metrics``, ``state_dict`` (weights, latent_mean and latent_std buffers) and, in
+training checkpoints, ``optimizer``. A truncated or corrupted file fails the hash check with a
+message saying so, instead of an obscure unpickling error.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from eco.config import from_dict, to_dict
+from eco.genome.config import GenomeConfig
+from eco.genome.model import VAE
+
+MAGIC = b"ECOVAE1\n"
+FORMAT = "eco.genome.vae/1"
+
+
+class CheckpointError(ValueError):
+    """A VAE checkpoint is missing, damaged, or does not match the expected configuration."""
+
+
+def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
+    """Write ``payload`` to ``path`` atomically (temporary file in the same folder, then os.replace)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    torch.save({"format": FORMAT, **payload}, buffer)
+    data = buffer.getvalue()
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    with open(tmp, "wb") as f:
+        f.write(MAGIC)
+        f.write(hashlib.sha256(data).digest())
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def read_checkpoint(path: str | Path) -> dict[str, Any]:
+    """The payload dict of a checkpoint; raises CheckpointError when it is missing or damaged."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"VAE checkpoint {path} does not exist")
+    raw = path.read_bytes()
+    if len(raw) < len(MAGIC) + 32 or raw[: len(MAGIC)] != MAGIC:
+        raise CheckpointError(
+            f"{path} is not an eco VAE checkpoint (it does not start with {MAGIC!r}; {len(raw)} bytes); "
+            "it may be truncated, corrupted or another kind of file"
+        )
+    digest, data = raw[len(MAGIC) : len(MAGIC) + 32], raw[len(MAGIC) + 32 :]
+    if hashlib.sha256(data).digest() != digest:
+        raise CheckpointError(
+            f"VAE checkpoint {path} is corrupted or truncated: its SHA-256 does not match the stored one "
+            f"({len(data)} payload bytes); retrain or restore the file"
+        )
+    payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path} holds format {payload.get('format') if isinstance(payload, dict) else '?'!r}, expected {FORMAT!r}")
+    return payload
+
+
+def checkpoint_config(payload: dict[str, Any]) -> GenomeConfig:
+    """The GenomeConfig stored in a checkpoint payload."""
+    return from_dict(GenomeConfig, payload["config"])
+
+
+def _check_expected(path: Path, config: GenomeConfig, expect: dict[str, int | None]) -> None:
+    for name, wanted in expect.items():
+        if wanted is None:
+            continue
+        have = getattr(config.model, name)
+        if have != wanted:
+            label = name.replace("_", " ")
+            raise CheckpointError(
+                f"VAE checkpoint {path} has {label} {have}, but the run's config expects {label} {wanted}; "
+                f"use a checkpoint trained for {label} {wanted} or change the config"
+            )
+
+
+def load_vae(
+    path: str | Path,
+    expect_grid: int | None = None,
+    expect_label_count: int | None = None,
+    expect_latent_size: int | None = None,
+    device: str | torch.device = "cpu",
+) -> VAE:
+    """Load a VAE (eval mode, float32) from ``path``.
+
+    ``expect_*``: values the caller's config requires; a checkpoint that differs is refused with a
+    CheckpointError naming both values. The returned module carries ``step``, ``metrics`` and
+    ``genome_config`` attributes; ``vae.latent_mean`` / ``vae.latent_std`` (d,) are its buffers.
+    """
+    path = Path(path)
+    payload = read_checkpoint(path)
+    config = checkpoint_config(payload)
+    _check_expected(
+        path, config, {"grid": expect_grid, "label_count": expect_label_count, "latent_size": expect_latent_size}
+    )
+    vae = VAE(config.model)
+    state = {k: v.float() if v.is_floating_point() else v for k, v in payload["state_dict"].items()}
+    vae.load_state_dict(state)
+    vae.to(device).eval()
+    vae.step = int(payload.get("step", 0))
+    vae.metrics = dict(payload.get("metrics", {}))
+    vae.genome_config = config
+    return vae
+
+
+def training_payload(vae: VAE, config: GenomeConfig, step: int, metrics: dict, optimizer=None, half: bool = False) -> dict[str, Any]:
+    """The payload of a checkpoint: weights (fp16 when ``half``; latent stats stay fp32), config, step."""
+    state = {}
+    for k, v in vae.state_dict().items():
+        v = v.detach().cpu()
+        state[k] = v.half() if half and v.is_floating_point() and not k.startswith("latent_") else v
+    payload = {"config": to_dict(config), "step": int(step), "metrics": dict(metrics), "state_dict": state}
+    if optimizer is not None:
+        payload["optimizer"] = optimizer.state_dict()
+    return payload

@@ -1,0 +1,114 @@
+"""Config schema of the latent genome: the VAE's shape and its training run.
+
+Frozen dataclasses are the schema; a YAML file under ``configs/vae/`` only overrides fields
+(``{model: {...}, train: {...}}``); unknown keys are errors that name the key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Mapping
+
+from eco.config import ConfigError, from_dict, load_yaml
+
+#: Labels per voxel: 0 empty, 1 soft, 2..9 bone id (K = 8 bones, K + 2 = 10 classes).
+LABEL_COUNT = 10
+
+
+@dataclasses.dataclass(frozen=True)
+class VAEConfig:
+    """Shape of the VAE (the reference: grid 64, latent 512, width 32, 3 levels, bottleneck 8³)."""
+
+    grid: int = 16
+    """Voxels per side of the label grid G; must be divisible by 2**levels."""
+    latent_size: int = 512
+    """Dimension d of the latent genotype z."""
+    width: int = 16
+    """Channels after the encoder stem; level l has width * 2**l channels (reference: 32)."""
+    levels: int = 2
+    """Stride-2 down/up-sampling levels; the bottleneck grid is G / 2**levels (reference: 3)."""
+    blocks: int = 1
+    """Residual blocks per level in the encoder and the decoder."""
+    label_count: int = LABEL_COUNT
+    """Classes per voxel (K + 2); the morphology pipeline's convention is 10."""
+    groups: int = 8
+    """GroupNorm groups (capped at the channel count); GroupNorm keeps outputs batch-independent."""
+
+    def __post_init__(self) -> None:
+        if self.grid < 8 or self.levels < 1 or self.grid % (2**self.levels):
+            raise ConfigError(
+                f"model.grid = {self.grid} must be >= 8 and divisible by 2**levels = {2**self.levels}"
+            )
+        for name in ("latent_size", "width", "blocks", "groups"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"model.{name} must be >= 1, got {getattr(self, name)}")
+        if self.label_count < 3:
+            raise ConfigError(f"model.label_count must be >= 3 (empty, soft, one bone), got {self.label_count}")
+
+    @property
+    def bottleneck(self) -> int:
+        """Voxels per side of the deepest feature grid."""
+        return self.grid // 2**self.levels
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """One training run: fresh synthetic body plans every step, AdamW, periodic held-out evaluation."""
+
+    steps: int = 20000
+    """Optimizer steps in the whole run (a resumed run continues up to this count)."""
+    batch_size: int = 32
+    """Designs per step."""
+    lr: float = 1e-3
+    """AdamW learning rate (reference 3e-5 at batch 32 over 12.8M designs; we see far fewer designs)."""
+    lr_final_fraction: float = 0.1
+    """Cosine decay of the learning rate to this fraction of ``lr`` at ``steps``."""
+    warmup_steps: int = 200
+    """Linear learning-rate warm-up [steps]."""
+    weight_decay: float = 1e-4
+    """AdamW weight decay."""
+    beta: float = 1.0
+    """Weight of the KL term (KL averaged over latent dimensions, as in the reference)."""
+    beta_warmup_steps: int = 1000
+    """The KL weight ramps linearly from 0 to ``beta`` over these steps (0: no ramp)."""
+    class_weight_floor: float = 1e-4
+    """Class frequencies below this are clamped before inversion (absent classes get a finite weight)."""
+    grad_clip: float = 1.0
+    """Gradient-norm clip (0: none)."""
+    seed: int = 0
+    """Seeds the weights and the training stream: step t draws designs with seed (seed, t)."""
+    heldout_seed: int = 987654321
+    """Seed of the held-out synthetic designs (never drawn by training seeds)."""
+    eval_every: int = 500
+    """Held-out loss and metrics every this many steps."""
+    eval_count: int = 256
+    """Held-out designs in the periodic evaluation (the final report uses 1000)."""
+    checkpoint_every: int = 500
+    """Atomic checkpoint every this many steps (and at the end or the wall-time limit)."""
+    stats_count: int = 2000
+    """Synthetic designs encoded to measure the per-dimension latent mean and std."""
+    data_workers: int = 0
+    """Background processes generating body plans (0: generate in the training process)."""
+    permute_bones: bool = False
+    """Randomly re-index bone ids of each training design (the generator's ids are tree order)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class GenomeConfig:
+    """A VAE training config file: ``model`` and ``train`` sections."""
+
+    model: VAEConfig = dataclasses.field(default_factory=VAEConfig)
+    """Shape of the VAE."""
+    train: TrainConfig = dataclasses.field(default_factory=TrainConfig)
+    """The training run."""
+
+
+def load_genome_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> GenomeConfig:
+    """Defaults, overridden by the YAML file at ``path`` and then by ``overrides`` (nested dict)."""
+    from eco.config import merge
+
+    data: dict[str, Any] = load_yaml(path) if path is not None else {}
+    if overrides:
+        data = merge(data, overrides)
+    return from_dict(GenomeConfig, data)

@@ -1,0 +1,65 @@
+"""Quality metrics of a VAE checkpoint on held-out synthetic designs.
+
+    python -m eco.genome.evaluate eco/assets/vae/grid16.pt [--count 1000] [--json metrics.json]
+
+Prints (and optionally writes) voxel accuracy, occupied and bone IoU, the valid fraction of
+reconstructions, of the held-out designs themselves (base rate) and of designs decoded from
+``--random-count`` latents drawn from N(latent_mean, latent_std).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import torch
+
+from eco.genome.checkpoint import load_vae
+from eco.genome.config import TrainConfig
+from eco.genome.data import heldout_designs
+from eco.genome.metrics import evaluate_vae
+
+#: Targets of the shipped checkpoint (issue 4).
+QUALITY_BAR = {"occupied_iou": 0.90, "bone_iou": 0.75, "valid_fraction_random": 0.5}
+
+
+def evaluate_checkpoint(path: str, count: int = 1000, random_count: int = 1000, seed: int = 0, device: str = "cpu") -> dict:
+    """Metrics of the checkpoint at ``path`` on ``count`` held-out designs (the training held-out seed)."""
+    vae = load_vae(path, device=device)
+    heldout_seed = vae.genome_config.train.heldout_seed if hasattr(vae, "genome_config") else TrainConfig().heldout_seed
+    start = time.monotonic()
+    designs = heldout_designs(vae.config.grid, count, heldout_seed)
+    metrics = evaluate_vae(vae, designs, random_count=random_count, seed=seed, beta=vae.genome_config.train.beta)
+    metrics["step"] = vae.step
+    metrics["grid"] = vae.config.grid
+    metrics["parameters"] = sum(p.numel() for p in vae.parameters())
+    metrics["evaluate_seconds"] = time.monotonic() - start
+    metrics["meets_quality_bar"] = all(metrics[k] >= v for k, v in QUALITY_BAR.items())
+    return metrics
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eco.genome.evaluate", description=__doc__.split("\n\n")[0])
+    parser.add_argument("checkpoint")
+    parser.add_argument("--count", type=int, default=1000, help="held-out designs")
+    parser.add_argument("--random-count", type=int, default=1000, help="latents drawn from N(latent mean, latent std)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the random latents")
+    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--json", help="also write the metrics to this file")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    metrics = evaluate_checkpoint(args.checkpoint, args.count, args.random_count, args.seed, args.device)
+    text = json.dumps(metrics, indent=1)
+    print(text)
+    if args.json:
+        with open(args.json, "w") as f:
+            f.write(text + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,63 @@
+"""Export a training checkpoint for shipping: weights only (fp16 by default), plus a JSON sidecar.
+
+    python -m eco.genome.export runs/vae16/checkpoint.pt eco/assets/vae/grid16.pt \
+        --train-command "python -m eco.genome.train ..."
+
+The sidecar ``DEST`` with suffix ``.json`` holds the metrics of the *exported* weights on 1000
+held-out designs, the training command, this export command and the file's size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+from pathlib import Path
+
+import torch
+
+from eco.genome.checkpoint import checkpoint_config, load_vae, read_checkpoint, save_checkpoint, training_payload
+from eco.genome.evaluate import QUALITY_BAR, evaluate_checkpoint
+
+
+def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True) -> None:
+    """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer)."""
+    payload = read_checkpoint(source)
+    vae = load_vae(source)
+    save_checkpoint(dest, training_payload(vae, checkpoint_config(payload), payload["step"], payload.get("metrics", {}), half=half))
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eco.genome.export", description=__doc__.split("\n\n")[0])
+    parser.add_argument("source")
+    parser.add_argument("dest")
+    parser.add_argument("--fp32", action="store_true", help="keep fp32 weights (default: fp16)")
+    parser.add_argument("--train-command", default="", help="the exact command that trained SOURCE, for the sidecar")
+    parser.add_argument("--note", default="", help="free text for the sidecar (machine, wall time)")
+    parser.add_argument("--count", type=int, default=1000)
+    parser.add_argument("--threads", type=int, default=None)
+    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="device of the evaluation")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    export_checkpoint(args.source, args.dest, half=not args.fp32)
+    metrics = evaluate_checkpoint(args.dest, count=args.count, random_count=args.count, device=args.device)
+    dest = Path(args.dest)
+    sidecar = {
+        "checkpoint": dest.name,
+        "bytes": dest.stat().st_size,
+        "weights_dtype": "float32" if args.fp32 else "float16",
+        "quality_bar": QUALITY_BAR,
+        "metrics": metrics,
+        "train_command": args.train_command,
+        "export_command": "python -m eco.genome.export " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
+        "note": args.note,
+    }
+    dest.with_suffix(".json").write_text(json.dumps(sidecar, indent=1) + "\n")
+    print(json.dumps(sidecar, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

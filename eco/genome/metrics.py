@@ -1,0 +1,100 @@
+"""Quality of a VAE on held-out synthetic designs: reconstruction, validity, random-latent validity."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from eco.genome.loss import vae_loss
+from eco.genome.model import VAE
+from eco.morph import FIRST_BONE, compile_robot
+
+
+def valid_fraction(designs: np.ndarray) -> float:
+    """Fraction of label grids (N, G, G, G) that ``compile_robot`` accepts."""
+    if len(designs) == 0:
+        return float("nan")
+    return float(np.mean([bool(compile_robot(d)) for d in designs]))
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
+    """Pooled IoU over all designs and mean per-design IoU of boolean sets (N, G, G, G)."""
+    inter = np.logical_and(a, b).reshape(len(a), -1).sum(1).astype(np.float64)
+    union = np.logical_or(a, b).reshape(len(a), -1).sum(1).astype(np.float64)
+    pooled = inter.sum() / max(union.sum(), 1.0)
+    per = np.where(union > 0, inter / np.maximum(union, 1.0), 1.0)
+    return float(pooled), float(per.mean())
+
+
+def reconstruction_metrics(originals: np.ndarray, decoded: np.ndarray) -> dict[str, float]:
+    """Voxel accuracy, occupied-set IoU, bone-set IoU (pooled and per-design mean), bone-id accuracy."""
+    occ_pooled, occ_mean = _iou(originals > 0, decoded > 0)
+    bone_pooled, bone_mean = _iou(originals >= FIRST_BONE, decoded >= FIRST_BONE)
+    bone = originals >= FIRST_BONE
+    return {
+        "voxel_accuracy": float((originals == decoded).mean()),
+        "occupied_iou": occ_pooled,
+        "occupied_iou_per_design": occ_mean,
+        "bone_iou": bone_pooled,
+        "bone_iou_per_design": bone_mean,
+        "bone_id_accuracy": float((originals[bone] == decoded[bone]).mean()) if bone.any() else float("nan"),
+    }
+
+
+@torch.no_grad()
+def heldout_loss(vae: VAE, designs: np.ndarray, beta: float, batch_size: int = 64) -> dict[str, float]:
+    """Loss terms on ``designs`` with z = mean (no sampling noise), averaged over batches."""
+    was = vae.training
+    vae.eval()
+    sums: dict[str, float] = {}
+    n = 0
+    for start in range(0, len(designs), batch_size):
+        labels = torch.from_numpy(designs[start : start + batch_size]).to(vae.device)
+        logits, mean, logvar = vae(labels, sample=False)
+        terms = vae_loss(logits.float(), labels, mean.float(), logvar.float(), beta)
+        for k, v in terms.items():
+            sums[k] = sums.get(k, 0.0) + float(v) * len(labels)
+        n += len(labels)
+    vae.train(was)
+    return {f"heldout_{k}": v / max(n, 1) for k, v in sums.items()}
+
+
+@torch.no_grad()
+def latent_stats(vae: VAE, designs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-dimension mean and std (d,) of the posterior means of ``designs``."""
+    mean, _ = vae.encode(designs)
+    return mean.mean(0), mean.std(0)
+
+
+@torch.no_grad()
+def evaluate_vae(
+    vae: VAE,
+    designs: np.ndarray,
+    random_count: int = 1000,
+    seed: int = 0,
+    beta: float = 1.0,
+    compile_designs: bool = True,
+) -> dict[str, float]:
+    """All quality metrics of ``vae`` on held-out ``designs`` (N, G, G, G).
+
+    Reconstructions decode the posterior mean. Random latents are drawn from
+    N(vae.latent_mean, vae.latent_std**2) per dimension with ``seed``. ``valid_fraction_data`` is the
+    base rate: the fraction of the held-out designs themselves that compile.
+    """
+    mean, _ = vae.encode(designs)
+    decoded = vae.decode(mean)
+    out: dict[str, float] = {"heldout_count": float(len(designs))}
+    out.update(reconstruction_metrics(designs, decoded))
+    out.update(heldout_loss(vae, designs, beta))
+    if compile_designs:
+        rng = np.random.default_rng(seed)
+        mu, std = vae.latent_mean.cpu().numpy(), vae.latent_std.cpu().numpy()
+        z = (mu + std * rng.standard_normal((random_count, mu.shape[0]))).astype(np.float32)
+        random_designs = vae.decode(z)
+        out["valid_fraction_data"] = valid_fraction(designs)
+        out["valid_fraction_reconstructed"] = valid_fraction(decoded)
+        out["valid_fraction_random"] = valid_fraction(random_designs)
+        out["random_count"] = float(random_count)
+        out["random_occupied_fraction"] = float((random_designs > 0).mean())
+        out["random_bone_fraction"] = float((random_designs >= FIRST_BONE).mean())
+    return out

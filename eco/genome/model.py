@@ -1,0 +1,156 @@
+"""The VAE over voxel label grids (the reference architecture, parameterised by grid and width).
+
+Encoder: one-hot labels (B, K+2, G, G, G) -> stem conv -> ``levels`` x [residual blocks, stride-2
+conv doubling the channels] -> global max-pool -> MLP -> mean and log-variance (B, d).
+Decoder: z (B, d) -> linear to (B, C, b, b, b), b = G / 2**levels -> ``levels`` x [residual
+blocks, stride-2 transposed conv halving the channels] -> residual block -> 1x1 conv to K+2
+logits (B, K+2, G, G, G). A design is the per-voxel argmax.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from eco.genome.config import VAEConfig
+
+
+def _norm(channels: int, groups: int) -> nn.GroupNorm:
+    g = min(groups, channels)
+    while channels % g:
+        g -= 1
+    return nn.GroupNorm(g, channels)
+
+
+class ResBlock3d(nn.Module):
+    """x + conv(act(norm(conv(act(norm(x)))))), 3x3x3 convolutions, channels kept."""
+
+    def __init__(self, channels: int, groups: int):
+        super().__init__()
+        self.norm1 = _norm(channels, groups)
+        self.conv1 = nn.Conv3d(channels, channels, 3, padding=1)
+        self.norm2 = _norm(channels, groups)
+        self.conv2 = nn.Conv3d(channels, channels, 3, padding=1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = self.conv1(F.silu(self.norm1(x)))
+        return x + self.conv2(F.silu(self.norm2(h)))
+
+
+class VAE(nn.Module):
+    """Variational autoencoder between latent genotypes z (d,) and label grids (G, G, G).
+
+    ``encode`` / ``decode`` take and return numpy or torch; ``forward`` is the training path on
+    one-hot tensors.
+    """
+
+    def __init__(self, config: VAEConfig):
+        super().__init__()
+        self.config = config
+        c, k, g = config.width, config.label_count, config.groups
+        widths = [c * 2**level for level in range(config.levels + 1)]
+        self.stem = nn.Conv3d(k, c, 3, padding=1)
+        down = []
+        for level in range(config.levels):
+            down += [ResBlock3d(widths[level], g) for _ in range(config.blocks)]
+            down += [_norm(widths[level], g), nn.SiLU(), nn.Conv3d(widths[level], widths[level + 1], 4, stride=2, padding=1)]
+        down += [ResBlock3d(widths[-1], g) for _ in range(config.blocks)]
+        down += [_norm(widths[-1], g), nn.SiLU()]
+        self.down = nn.Sequential(*down)
+        top = widths[-1]
+        self.head = nn.Sequential(nn.Linear(top, 2 * top), nn.SiLU(), nn.Linear(2 * top, 2 * config.latent_size))
+        b = config.bottleneck
+        self.expand = nn.Linear(config.latent_size, top * b**3)
+        up = []
+        for level in reversed(range(config.levels)):
+            up += [ResBlock3d(widths[level + 1], g) for _ in range(config.blocks)]
+            up += [
+                _norm(widths[level + 1], g),
+                nn.SiLU(),
+                nn.ConvTranspose3d(widths[level + 1], widths[level], 4, stride=2, padding=1),
+            ]
+        up += [ResBlock3d(widths[0], g) for _ in range(config.blocks)]
+        up += [_norm(widths[0], g), nn.SiLU(), nn.Conv3d(widths[0], k, 1)]
+        self.up = nn.Sequential(*up)
+        # per-dimension mean and std of encoded synthetic designs (posterior means), measured after
+        # training and saved with the weights: CMA-ES samples z = latent_mean + latent_std * x
+        self.register_buffer("latent_mean", torch.zeros(config.latent_size))
+        self.register_buffer("latent_std", torch.ones(config.latent_size))
+
+    # ------------------------------------------------------------------ training path (torch)
+    def one_hot(self, labels: torch.Tensor) -> torch.Tensor:
+        """(B, G, G, G) integer labels -> (B, K+2, G, G, G) float one-hot."""
+        return F.one_hot(labels.long(), self.config.label_count).permute(0, 4, 1, 2, 3).float()
+
+    def encode_tensor(self, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(B, G, G, G) labels on the model's device -> mean, log-variance, each (B, d)."""
+        h = self.down(self.stem(self.one_hot(labels)))
+        h = torch.amax(h, dim=(2, 3, 4))  # global max-pool, as in the reference
+        mean, logvar = self.head(h).chunk(2, dim=1)
+        return mean, logvar.clamp(-30.0, 20.0)
+
+    def decode_logits(self, z: torch.Tensor) -> torch.Tensor:
+        """(B, d) latents -> (B, K+2, G, G, G) logits."""
+        b, top = self.config.bottleneck, self.expand.out_features // self.config.bottleneck**3
+        return self.up(self.expand(z).view(z.shape[0], top, b, b, b))
+
+    def forward(self, labels: torch.Tensor, sample: bool = True) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Logits (B, K+2, G, G, G), mean and log-variance (B, d); z = mean + exp(logvar/2)·eps when sampling."""
+        mean, logvar = self.encode_tensor(labels)
+        z = mean + torch.exp(0.5 * logvar) * torch.randn_like(mean) if sample else mean
+        return self.decode_logits(z), mean, logvar
+
+    # ------------------------------------------------------------------ genome API (numpy in/out)
+    @property
+    def device(self) -> torch.device:
+        return self.stem.weight.device
+
+    def _check_labels(self, labels) -> torch.Tensor:
+        t = torch.as_tensor(np.asarray(labels) if not isinstance(labels, torch.Tensor) else labels)
+        g = self.config.grid
+        if t.ndim == 3:
+            t = t[None]
+        if t.ndim != 4 or tuple(t.shape[1:]) != (g, g, g):
+            raise ValueError(f"labels must have shape (B, {g}, {g}, {g}) or ({g}, {g}, {g}) for this VAE (grid {g}), got {tuple(t.shape)}")
+        if t.dtype.is_floating_point or t.dtype == torch.bool:
+            raise ValueError(f"labels must be integers 0..{self.config.label_count - 1}, got dtype {t.dtype}")
+        if t.numel() and (int(t.min()) < 0 or int(t.max()) >= self.config.label_count):
+            raise ValueError(f"labels must lie in 0..{self.config.label_count - 1}, found {int(t.min())}..{int(t.max())}")
+        return t
+
+    @torch.no_grad()
+    def encode(self, labels, batch_size: int = 64) -> tuple[np.ndarray, np.ndarray]:
+        """Label grids (B, G, G, G) or (G, G, G) -> (mean, logvar), float32 numpy, shape (B, d)."""
+        t = self._check_labels(labels)
+        was_training = self.training
+        self.eval()
+        means, logvars = [], []
+        for start in range(0, t.shape[0], batch_size):
+            m, lv = self.encode_tensor(t[start : start + batch_size].to(self.device))
+            means.append(m.float().cpu())
+            logvars.append(lv.float().cpu())
+        self.train(was_training)
+        d = self.config.latent_size
+        if not means:
+            return np.zeros((0, d), np.float32), np.zeros((0, d), np.float32)
+        return torch.cat(means).numpy(), torch.cat(logvars).numpy()
+
+    @torch.no_grad()
+    def decode(self, z, batch_size: int = 64) -> np.ndarray:
+        """Latents (B, d) or (d,) -> label grids (B, G, G, G), uint8 (argmax of the logits)."""
+        t = torch.as_tensor(np.asarray(z, dtype=np.float32) if not isinstance(z, torch.Tensor) else z).float()
+        if t.ndim == 1:
+            t = t[None]
+        if t.ndim != 2 or t.shape[1] != self.config.latent_size:
+            raise ValueError(f"z must have shape (B, {self.config.latent_size}) or ({self.config.latent_size},), got {tuple(t.shape)}")
+        was_training = self.training
+        self.eval()
+        out = []
+        for start in range(0, t.shape[0], batch_size):
+            logits = self.decode_logits(t[start : start + batch_size].to(self.device))
+            out.append(logits.argmax(dim=1).to(torch.uint8).cpu())
+        self.train(was_training)
+        g = self.config.grid
+        return torch.cat(out).numpy() if out else np.zeros((0, g, g, g), np.uint8)

@@ -1,0 +1,232 @@
+"""Train the VAE on fresh synthetic body plans.
+
+    python -m eco.genome.train --config configs/vae/grid16.yaml --device cpu --out runs/vae16
+    python -m eco.genome.train --config configs/vae/grid16.yaml --out runs/vae16 --resume --max-minutes 9
+
+The run folder ``--out`` receives ``config.yaml`` (resolved), ``metrics.jsonl`` (one JSON line
+per log or evaluation), ``tb/`` (TensorBoard) and ``checkpoint.pt`` (atomic; with the optimizer,
+so ``--resume`` continues bit-identically on the same device). ``--max-minutes`` stops cleanly,
+with a checkpoint, before a wall-time limit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from eco.config import ConfigError, parse_overrides, to_dict
+from eco.genome.checkpoint import checkpoint_config, read_checkpoint, save_checkpoint, training_payload
+from eco.genome.config import GenomeConfig, load_genome_config
+from eco.genome.data import batch_stream, heldout_designs
+from eco.genome.loss import vae_loss
+from eco.genome.metrics import evaluate_vae, latent_stats
+from eco.genome.model import VAE
+
+CHECKPOINT_NAME = "checkpoint.pt"
+
+
+def learning_rate(config: GenomeConfig, step: int) -> float:
+    """Linear warm-up, then cosine decay to lr * lr_final_fraction at ``steps``."""
+    t = config.train
+    if step < t.warmup_steps:
+        return t.lr * (step + 1) / t.warmup_steps
+    progress = min(1.0, (step - t.warmup_steps) / max(1, t.steps - t.warmup_steps))
+    floor = t.lr * t.lr_final_fraction
+    return floor + (t.lr - floor) * 0.5 * (1.0 + math.cos(math.pi * progress))
+
+
+def kl_weight(config: GenomeConfig, step: int) -> float:
+    """beta, ramped linearly from 0 over beta_warmup_steps."""
+    t = config.train
+    return t.beta if t.beta_warmup_steps <= 0 else t.beta * min(1.0, step / t.beta_warmup_steps)
+
+
+class Trainer:
+    """The training state of one run folder; ``run`` trains until ``steps`` or the wall-time limit."""
+
+    def __init__(self, config: GenomeConfig, out: str | Path, device: str = "cpu", resume: bool = False, log=print):
+        self.config, self.out, self.device, self.log = config, Path(out), torch.device(device), log
+        self.out.mkdir(parents=True, exist_ok=True)
+        torch.manual_seed(config.train.seed)
+        if self.device.type == "cuda":
+            torch.backends.cudnn.benchmark = True
+        self.vae = VAE(config.model).to(self.device)
+        self.optimizer = torch.optim.AdamW(self.vae.parameters(), lr=config.train.lr, weight_decay=config.train.weight_decay)
+        self.step = 0
+        self.metrics: dict = {}
+        path = self.out / CHECKPOINT_NAME
+        if resume and path.is_file():
+            payload = read_checkpoint(path)
+            stored = checkpoint_config(payload)
+            if stored.model != config.model:
+                raise ConfigError(
+                    f"cannot resume {path}: its model config {to_dict(stored.model)} differs from the run's {to_dict(config.model)}"
+                )
+            self.vae.load_state_dict(payload["state_dict"])
+            if "optimizer" in payload:
+                self.optimizer.load_state_dict(payload["optimizer"])
+            self.step, self.metrics = int(payload["step"]), dict(payload.get("metrics", {}))
+            self.log(f"resumed {path} at step {self.step}")
+        elif resume:
+            self.log(f"--resume: no checkpoint in {self.out}, starting fresh")
+        t = config.train
+        self.heldout = heldout_designs(config.model.grid, t.eval_count, t.heldout_seed)
+        self.stats_designs = heldout_designs(config.model.grid, t.stats_count, t.heldout_seed + 1)
+        (self.out / "config.yaml").write_text(_yaml(to_dict(config)))
+        self.metrics_file = open(self.out / "metrics.jsonl", "a")
+        self.writer = _tensorboard(self.out / "tb")
+
+    def record(self, row: dict) -> None:
+        self.metrics_file.write(json.dumps(row) + "\n")
+        self.metrics_file.flush()
+        if self.writer is not None:
+            for k, v in row.items():
+                if k != "step" and isinstance(v, (int, float)) and math.isfinite(v):
+                    self.writer.add_scalar(k, v, row["step"])
+
+    def evaluate(self) -> dict:
+        t = self.config.train
+        metrics = evaluate_vae(self.vae, self.heldout, random_count=t.eval_count, seed=t.seed, beta=t.beta)
+        self.vae.train()
+        return metrics
+
+    def save(self) -> None:
+        mean, std = latent_stats(self.vae, self.stats_designs)
+        self.vae.latent_mean.copy_(torch.from_numpy(mean))
+        self.vae.latent_std.copy_(torch.from_numpy(std))
+        self.vae.train()
+        save_checkpoint(self.out / CHECKPOINT_NAME, training_payload(self.vae, self.config, self.step, self.metrics, self.optimizer))
+
+    def run(self, max_minutes: float | None = None, log_every: int = 50) -> dict:
+        """Train to ``train.steps`` (or until ``max_minutes`` of wall time); returns the last metrics."""
+        t, start_time = self.config.train, time.monotonic()
+        deadline = None if max_minutes is None else start_time + 60.0 * max_minutes
+        use_amp = self.device.type == "cuda"
+        stream = batch_stream(self.config.model.grid, t.batch_size, t.seed, self.step, t.steps, t.data_workers, t.permute_bones)
+        bar = _progress(self.step, t.steps)
+        window_start, window_designs, last_save = time.monotonic(), 0, self.step
+        self.vae.train()
+        stopped_early = False
+        for labels in stream:
+            lr, beta = learning_rate(self.config, self.step), kl_weight(self.config, self.step)
+            for group in self.optimizer.param_groups:
+                group["lr"] = lr
+            labels = labels.to(self.device, non_blocking=True)
+            with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_amp):
+                logits, mean, logvar = self.vae(labels)
+            terms = vae_loss(logits.float(), labels, mean.float(), logvar.float(), beta, t.class_weight_floor)
+            self.optimizer.zero_grad(set_to_none=True)
+            terms["loss"].backward()
+            if t.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(self.vae.parameters(), t.grad_clip)
+            self.optimizer.step()
+            self.step += 1
+            window_designs += len(labels)
+            bar.update(1)
+            if self.step % log_every == 0 or self.step == t.steps:
+                now = time.monotonic()
+                row = {"step": self.step, "lr": lr, "beta": beta, **{k: float(v.detach()) for k, v in terms.items()}}
+                row["designs_per_s"] = window_designs / max(now - window_start, 1e-9)
+                window_start, window_designs = now, 0
+                self.record(row)
+                bar.status(f"loss {row['loss']:.4f} ce {row['ce']:.4f} wce {row['wce']:.4f} kl {row['kl']:.4f} {row['designs_per_s']:.0f} designs/s")
+            if self.step % t.eval_every == 0 or self.step == t.steps:
+                self.metrics = {"step": self.step, **self.evaluate()}
+                self.record(self.metrics)
+                m = self.metrics
+                self.log(
+                    f"step {self.step}: held-out loss {m['heldout_loss']:.4f}, occupied IoU {m['occupied_iou']:.3f}, "
+                    f"bone IoU {m['bone_iou']:.3f}, valid recon {m['valid_fraction_reconstructed']:.2f} "
+                    f"random {m['valid_fraction_random']:.2f} (data {m['valid_fraction_data']:.2f})"
+                )
+            if self.step - last_save >= t.checkpoint_every or self.step == t.steps:
+                self.save()
+                last_save = self.step
+            if deadline is not None and time.monotonic() > deadline:
+                stopped_early = self.step < t.steps
+                break
+        if self.step != last_save:
+            self.save()
+        bar.close()
+        self.log(f"{'stopped at the wall-time limit' if stopped_early else 'finished'} at step {self.step}; checkpoint {self.out / CHECKPOINT_NAME}")
+        self.metrics_file.close()
+        if self.writer is not None:
+            self.writer.close()
+        return self.metrics
+
+
+class _progress:
+    """tqdm on a terminal; plain status lines (every 30 s) otherwise, e.g. in logs and CI."""
+
+    def __init__(self, initial: int, total: int):
+        self.tty = sys.stderr.isatty()
+        self.step, self.total, self.last = initial, total, 0.0
+        if self.tty:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, initial=initial, unit="step", dynamic_ncols=True)
+
+    def update(self, n: int) -> None:
+        self.step += n
+        if self.tty:
+            self.bar.update(n)
+
+    def status(self, text: str) -> None:
+        if self.tty:
+            self.bar.set_postfix_str(text)
+        elif time.monotonic() - self.last > 30.0:
+            self.last = time.monotonic()
+            print(f"step {self.step}/{self.total} {text}", flush=True)
+
+    def close(self) -> None:
+        if self.tty:
+            self.bar.close()
+
+
+def _tensorboard(path: Path):
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except Exception:  # tensorboard is optional for training
+        return None
+    return SummaryWriter(str(path))
+
+
+def _yaml(data: dict) -> str:
+    import yaml
+
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eco.genome.train", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--config", help="YAML overrides of GenomeConfig (configs/vae/*.yaml)")
+    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    parser.add_argument("--out", required=True, help="run folder (checkpoint.pt, metrics.jsonl, config.yaml, tb/)")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt if it exists")
+    parser.add_argument("--max-minutes", type=float, default=None, help="stop cleanly (with a checkpoint) after this wall time")
+    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
+    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, e.g. train.steps=100")
+    args = parser.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    if args.device == "cuda" and not torch.cuda.is_available():
+        parser.error("--device cuda: CUDA is not available on this machine")
+    try:
+        config = load_genome_config(args.config, parse_overrides(args.set))
+    except ConfigError as err:
+        parser.error(str(err))
+    trainer = Trainer(config, args.out, args.device, args.resume)
+    metrics = trainer.run(args.max_minutes)
+    print(json.dumps({k: v for k, v in metrics.items() if isinstance(v, (int, float))}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""``python -m eco.run``: the co-optimisation loop, its run directories, checkpoints and resume."""

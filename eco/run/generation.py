@@ -1,0 +1,231 @@
+"""One generation: latents in, fitness and records out (the function a cluster would shard).
+
+ask -> decode (VAE) -> compile (invalid designs get no fitness, their reason is recorded) ->
+build the population's simulation -> ``learning_epochs`` x (roll out every valid design, PPO
+update) -> an evaluation rollout with the updated controller (Eq. 2: fitness under theta_{e+n})
+-> fitness, routing weights, morphological metrics, and the best design's replay for the viewer.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from typing import Any
+
+import numpy as np
+import torch
+
+from eco.evo import augmented_fitness, episode_fitness, step_rewards
+from eco.morph import compile_robot, effective_limb_count, mass_bias_magnitude
+from eco.policy import action_angles
+from eco.rl import PPO, RolloutStorage, gate_statistics
+from eco.run.config import RunConfig
+from eco.run.observe import VoxelSample, fixed_voxel_sample, observation_batch
+from eco.sim import build_simulation
+
+DIVERGED = "diverged"
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """What an evaluation rollout leaves behind (host arrays): ``com`` (R, T+1, 3) [m],
+    ``low_fraction`` (R, T), ``actions`` (T, J) target angles [rad], ``frozen`` (R,) bool."""
+
+    com: np.ndarray
+    low_fraction: np.ndarray
+    actions: np.ndarray
+    frozen: np.ndarray
+
+
+@dataclasses.dataclass
+class GenerationResult:
+    """Per-design records of one generation (n designs = samples + elites)."""
+
+    labels: np.ndarray
+    """(n, G, G, G) uint8 decoded label grids."""
+    valid: np.ndarray
+    """(n,) bool: compiled to a robot and did not diverge."""
+    reason: list[str]
+    """Per design: "" when valid, else the compiler's rule or "diverged"."""
+    fitness: np.ndarray
+    """(n,) fitness told to evolution (NaN where invalid); the augmented one under evo by demo."""
+    raw_fitness: np.ndarray
+    """(n,) task fitness before any augmentation (NaN where invalid)."""
+    routing: np.ndarray
+    """(n, K) gate weights w(z) after the generation's learning."""
+    effective_limb_count: np.ndarray
+    """(n,) N_eff (NaN where the design did not compile)."""
+    mass_bias: np.ndarray
+    """(n,) mass-bias magnitude [voxels] (NaN where the design did not compile)."""
+    joint_count: np.ndarray
+    """(n,) joints (0 where invalid)."""
+    ppo: list[dict[str, Any]]
+    """PPO logs of each learning epoch (plus its mean episode reward)."""
+    seconds: dict[str, float]
+    """Wall time per phase [s]."""
+    best: int
+    """Index of the best valid design, -1 if none."""
+    rollout: dict[str, np.ndarray] | None
+    """Replay of the best design (see ``record_replay``), None if not recorded."""
+
+
+def decode_and_compile(latents: np.ndarray, vae, config: RunConfig):
+    labels = vae.decode(latents)
+    specs = [compile_robot(l, voxel_size=config.resolved_voxel_size) for l in labels]
+    return labels, specs
+
+
+def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, steps: int, config: RunConfig,
+                deterministic: bool, storage: RolloutStorage | None = None) -> Trajectory:
+    """Reset and roll out ``steps`` control steps; fill ``storage`` with PPO samples if given."""
+    sim.reset()
+    obs = sim.obs
+    com, low, actions = [obs.robot_com.clone()], [], []
+    steps_data = []
+    batch = observation_batch(sim, sample, latent)
+    for _ in range(steps):
+        act = learner.act(batch, deterministic=deterministic)
+        angles = action_angles(act.actions).to(sim.actions.device, torch.float32)
+        sim.step(angles)
+        com.append(obs.robot_com.clone())
+        low.append(obs.robot_low_fraction.clone())
+        actions.append(angles)
+        steps_data.append((batch, act))
+        batch = observation_batch(sim, sample, latent)
+    trajectory = Trajectory(
+        com=torch.stack(com, dim=1).double().cpu().numpy(),
+        low_fraction=torch.stack(low, dim=1).double().cpu().numpy(),
+        actions=torch.stack(actions).cpu().numpy(),
+        frozen=obs.robot_frozen.cpu().numpy().astype(bool),
+    )
+    if storage is not None:
+        rewards = step_rewards(trajectory.com, config.fitness, trajectory.low_fraction)  # (R, T)
+        # a frozen (diverged) robot earns nothing: its samples must not teach the controller
+        rewards[trajectory.frozen] = 0.0
+        rewards = torch.as_tensor(rewards.T.copy(), dtype=torch.float32, device=latent.device)
+        for t, (step_batch, act) in enumerate(steps_data):
+            done = torch.full((latent.shape[0],), 1.0 if t == steps - 1 else 0.0, device=latent.device)
+            storage.add(step_batch, act.actions, act.log_probs, act.values, rewards[t], done)
+    return trajectory
+
+
+def record_replay(spec, actions: np.ndarray, config: RunConfig, device: str) -> dict[str, np.ndarray]:
+    """Replay one design alone with recorded target angles and keep its voxel frames.
+
+    Returns ``com`` (F, 3) float32 [m], ``offset`` (F, N, 3) float16 voxel position minus the
+    frame's COM [m], ``labels`` (N,) uint8, ``voxel_coords`` (N, 3) int32, ``frame_dt`` [s].
+    """
+    sim = build_simulation([spec], config.sim, device=device)
+    sim.reset()
+    every = max(1, config.record.frame_every)
+    frames, coms = [], []
+
+    def keep():
+        x = sim.obs.voxel_position.double().cpu().numpy()
+        c = x.mean(axis=0)
+        coms.append(c)
+        frames.append((x - c).astype(np.float16))
+
+    keep()
+    for t in range(actions.shape[0]):
+        sim.step(torch.as_tensor(actions[t], dtype=torch.float32, device=sim.actions.device))
+        if (t + 1) % every == 0:
+            keep()
+    return {
+        "com": np.asarray(coms, dtype=np.float32),
+        "offset": np.stack(frames),
+        "labels": spec.voxel_labels,
+        "voxel_coords": spec.voxel_coords,
+        "frame_dt": np.float64(every / config.sim.control_hz),
+    }
+
+
+def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfig, rng: np.random.Generator,
+                        progress=None) -> GenerationResult:
+    """Evaluate (and learn on) one generation of designs; ``latents`` (n, d)."""
+    seconds: dict[str, float] = {}
+    device = torch.device(config.device)
+
+    def phase(name):
+        if progress is not None:
+            progress.phase(name)
+        return time.perf_counter()
+
+    t = phase("decode")
+    labels, specs = decode_and_compile(latents, vae, config)
+    seconds["decode_compile"] = time.perf_counter() - t
+    n = len(specs)
+    valid_index = [i for i, s in enumerate(specs) if s]
+    reason = ["" if s else s.reason.value for s in specs]
+    fitness = np.full(n, np.nan)
+    limbs = np.array([effective_limb_count(s) if s else np.nan for s in specs])
+    bias = np.array([mass_bias_magnitude(s) if s else np.nan for s in specs])
+    joints = np.array([s.joint_count if s else 0 for s in specs])
+    ppo_logs: list[dict[str, Any]] = []
+    best, rollout = -1, None
+
+    if valid_index:
+        t = phase("build")
+        valid_specs = [specs[i] for i in valid_index]
+        sim = build_simulation(valid_specs, config.sim, device=config.device)
+        lay = sim.layout
+        sim.reset()
+        generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
+        sample = fixed_voxel_sample(sim, config.voxel_samples, generator)
+        latent = torch.as_tensor(latents[valid_index], dtype=torch.float32, device=device)
+        seconds["build"] = time.perf_counter() - t
+
+        t = phase("learn")
+        steps = config.control_steps
+        for epoch in range(config.ppo.learning_epochs):
+            storage = RolloutStorage()
+            trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=False, storage=storage)
+            samples = storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda)
+            logs = learner.update(samples)
+            logs["episode_reward"] = float(
+                step_rewards(trajectory.com, config.fitness, trajectory.low_fraction)[~trajectory.frozen].sum(axis=1).mean()
+            ) if np.any(~trajectory.frozen) else float("nan")
+            ppo_logs.append(logs)
+            if progress is not None:
+                progress.phase(f"learn {epoch + 1}/{config.ppo.learning_epochs}")
+        seconds["learn"] = time.perf_counter() - t
+
+        t = phase("evaluate")
+        trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=True)
+        scores = episode_fitness(trajectory.com, config.fitness, trajectory.low_fraction)
+        for k, i in enumerate(valid_index):
+            if trajectory.frozen[k] or not np.isfinite(scores[k]):
+                reason[i] = DIVERGED
+            else:
+                fitness[i] = scores[k]
+        seconds["evaluate"] = time.perf_counter() - t
+
+        finite = np.isfinite(fitness)
+        if np.any(finite):
+            best = int(np.nanargmax(fitness))
+            if config.record.best_rollout:
+                t = phase("record")
+                k = valid_index.index(best)
+                joint_rows = slice(int(lay.joint_offset[k]), int(lay.joint_offset[k + 1]))
+                rollout = record_replay(specs[best], trajectory.actions[:, joint_rows], config, config.device)
+                seconds["record"] = time.perf_counter() - t
+
+    with torch.no_grad():
+        routing = learner.policy.gate_weights(torch.as_tensor(latents, dtype=torch.float32, device=device)).cpu().numpy()
+    raw = fitness.copy()
+    told = fitness
+    if config.demo.pretrained_expert is not None:
+        # Eq. 9: F * c^alpha with c the frozen expert's (index 0) gate weight after learning
+        told = augmented_fitness(fitness, routing[:, 0], config.demo.alpha)
+    valid = np.isfinite(raw)
+    return GenerationResult(
+        labels=labels, valid=valid, reason=reason, fitness=told, raw_fitness=raw, routing=routing,
+        effective_limb_count=limbs, mass_bias=bias, joint_count=joints, ppo=ppo_logs, seconds=seconds,
+        best=best, rollout=rollout,
+    )
+
+
+def routing_summary(routing: np.ndarray) -> dict[str, Any]:
+    """Gate entropy and per-expert usage over a generation, (n, K) input."""
+    entropy, usage = gate_statistics(torch.as_tensor(routing))
+    return {"gate_entropy": entropy, "expert_usage": usage}

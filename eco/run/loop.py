@@ -1,0 +1,260 @@
+"""The co-optimisation loop (Sect. 2.1): CMA-ES on the slow timescale, PPO on the fast one.
+
+``Run`` owns the VAE, the controller and its learner, the latent search and the run directory.
+Each generation: ask -> ``evaluate_generation`` -> tell -> write arrays, rollout, history line,
+TensorBoard scalars, then the checkpoint (atomically, last: a generation counts once its
+checkpoint exists). ``Run.resume`` reloads everything, RNG states included, so that on CPU a
+resumed run writes the same history as one that was never interrupted.
+"""
+
+from __future__ import annotations
+
+import io
+import random
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from eco.config import ConfigError, to_dict
+from eco.evo import LatentSearch
+from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
+from eco.morph import demo_design
+from eco.policy import Critic, MixturePolicy
+from eco.rl import PPO
+from eco.run.config import RunConfig, config_from_dict, policy_config
+from eco.run.files import atomic_write, atomic_write_text
+from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
+from eco.run.progress import Progress
+from eco.run.rundir import RunDirectory
+
+CHECKPOINT_VERSION = 1
+
+
+def check_device(device: str) -> None:
+    """Refuse a CUDA device that is not there, before any work."""
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(
+            f"--device {device} was asked for but no CUDA GPU is visible to torch "
+            f"(torch {torch.__version__}, built {'with' if torch.backends.cuda.is_built() else 'without'} CUDA); "
+            "use --device cpu or install a CUDA build of torch"
+        )
+
+
+def vae_path(config: RunConfig) -> Path:
+    return shipped_checkpoint(config.grid) if config.vae_checkpoint == "shipped" else Path(config.vae_checkpoint)
+
+
+def load_run_vae(config: RunConfig):
+    """The run's VAE, refusing one whose grid differs from the config's."""
+    path = vae_path(config)
+    try:
+        return load_vae(path, device=config.device, expect_grid=config.grid)
+    except CheckpointError as err:
+        raise ConfigError(f"VAE checkpoint {path}: {err}") from err
+
+
+def _rng_states() -> dict[str, Any]:
+    states = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+    if torch.cuda.is_available():
+        states["cuda"] = torch.cuda.get_rng_state_all()
+    return states
+
+
+def _set_rng_states(states: dict[str, Any]) -> None:
+    random.setstate(states["python"])
+    np.random.set_state(states["numpy"])
+    torch.set_rng_state(states["torch"])
+    if "cuda" in states and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(states["cuda"])
+
+
+class Run:
+    """A run in a run directory; build with ``Run.start`` or ``Run.resume``."""
+
+    def __init__(self, config: RunConfig, run_dir: RunDirectory):
+        self.config = config
+        self.dir = run_dir
+        check_device(config.device)
+        torch.manual_seed(config.seed)
+        random.seed(config.seed)
+        self.vae = load_run_vae(config)
+        self.latent_dim = int(self.vae.latent_mean.shape[0])
+        self.policy_config = policy_config(config, self.latent_dim)
+        device = torch.device(config.device)
+        self.policy = MixturePolicy(self.policy_config).to(device)
+        self.critic = Critic(self.policy_config.critic).to(device)
+        if config.demo.pretrained_expert is not None:
+            self.policy.load_expert(0, config.demo.pretrained_expert, freeze=True)
+        self.learner = PPO(self.policy, self.critic, config.ppo)
+        mean, std = np.asarray(self.vae.latent_mean, np.float64), np.asarray(self.vae.latent_std, np.float64)
+        if config.demo.predesign:
+            labels = demo_design(config.demo.name, config.grid)
+            mean, std = demo_prior(self.vae, labels, count=config.demo.prior_count, seed=config.seed)
+            std = np.maximum(std, 1e-6)
+        self.search = LatentSearch(mean, std, config.evo, seed=config.seed)
+        self.rng = np.random.default_rng(config.seed)
+        self.generation = 0
+        self._writer = None
+
+    # ---- construction ------------------------------------------------------------------------
+    @classmethod
+    def start(cls, config: RunConfig, out: str | Path) -> "Run":
+        """A new run in ``out`` (refused if it exists and is not empty)."""
+        check_device(config.device)
+        load_run_vae(config)  # refuse a mismatched VAE before creating anything
+        run_dir = RunDirectory.create(out)
+        run = cls(config, run_dir)
+        atomic_write_text(run_dir.config_path, yaml.safe_dump(to_dict(config), sort_keys=False))
+        run_dir.write_status(status="running", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                             latent_dim=run.latent_dim, expert_count=run.policy_config.expert_count,
+                             grid=config.grid, voxel_size=config.resolved_voxel_size, task=config.task)
+        return run
+
+    @classmethod
+    def resume(cls, path: str | Path, device: str | None = None) -> "Run":
+        """Continue the run in ``path`` from its last checkpoint (or from the start if it has none)."""
+        run_dir = RunDirectory.open(path)
+        data = yaml.safe_load(run_dir.config_path.read_text())
+        if device is not None:
+            data["device"] = device
+        run = cls(config_from_dict(data), run_dir)
+        if run_dir.checkpoint_path.is_file():
+            run._load_checkpoint()
+        run_dir.truncate_history(run.generation)
+        run_dir.write_status(status="running")
+        return run
+
+    # ---- checkpoints -----------------------------------------------------------------------------
+    def _save_checkpoint(self) -> None:
+        state = {
+            "version": CHECKPOINT_VERSION,
+            "generation": self.generation,
+            "learner": self.learner.state_dict(),
+            "search": self.search.state_dict(),
+            "loop_rng": self.rng.bit_generator.state,
+            "rng": _rng_states(),
+        }
+        buffer = io.BytesIO()
+        torch.save(state, buffer)
+        atomic_write(self.dir.checkpoint_path, lambda f: f.write(buffer.getvalue()))
+
+    def _load_checkpoint(self) -> None:
+        path = self.dir.checkpoint_path
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as err:
+            raise ConfigError(f"checkpoint {path} cannot be read ({err}); it is corrupt or truncated") from err
+        if state.get("version") != CHECKPOINT_VERSION:
+            raise ConfigError(f"checkpoint {path} has version {state.get('version')}, this eco reads {CHECKPOINT_VERSION}")
+        self.learner.load_state_dict(state["learner"])
+        self.search = LatentSearch.from_state_dict(state["search"])
+        self.rng.bit_generator.state = state["loop_rng"]
+        _set_rng_states(state["rng"])
+        self.generation = int(state["generation"])
+
+    # ---- one generation ---------------------------------------------------------------------------
+    def _writer_(self):
+        if self._writer is None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:  # tensorboard is optional at run time
+                self._writer = False
+            else:
+                self._writer = SummaryWriter(str(self.dir.tensorboard_path), purge_step=self.generation)
+        return self._writer or None
+
+    def step(self, progress: Progress | None = None) -> dict[str, Any]:
+        """Run one generation; returns its history record."""
+        g = self.generation
+        start = time.perf_counter()
+        samples, elites = self.search.ask()
+        latents = np.concatenate([samples, elites]) if len(elites) else samples
+        result = evaluate_generation(latents, self.vae, self.learner, self.config, self.rng, progress)
+        population = samples.shape[0]
+        self.search.tell(result.fitness[:population], result.fitness[population:])
+        self.generation += 1
+        record = self._record(g, latents, population, result, time.perf_counter() - start)
+        self._write(g, latents, population, result, record)
+        return record
+
+    def _record(self, g: int, latents, population: int, result: GenerationResult, wall: float) -> dict[str, Any]:
+        fitness = result.raw_fitness
+        finite = fitness[np.isfinite(fitness)]
+        record = {
+            "generation": g,
+            "fitness": fitness,
+            "told_fitness": result.fitness,
+            "valid": result.valid,
+            "reason": result.reason,
+            "is_elite": [i >= population for i in range(len(fitness))],
+            "routing": result.routing,
+            "best_fitness": float(finite.max()) if finite.size else None,
+            "mean_fitness": float(finite.mean()) if finite.size else None,
+            "best_index": result.best,
+            "valid_fraction": float(np.mean(result.valid)),
+            "degenerate": bool(np.mean(result.valid) < self.config.min_valid_fraction),
+            "diverged": int(sum(r == "diverged" for r in result.reason)),
+            "sigma": self.search.sigma,
+            "effective_limb_count": float(np.nanmean(result.effective_limb_count)) if np.any(np.isfinite(result.effective_limb_count)) else None,
+            "mass_bias": float(np.nanmean(result.mass_bias)) if np.any(np.isfinite(result.mass_bias)) else None,
+            "ppo": result.ppo,
+            "seconds": dict(result.seconds, total=wall),
+        }
+        record.update(routing_summary(result.routing))
+        return record
+
+    def _write(self, g: int, latents, population: int, result: GenerationResult, record: dict[str, Any]) -> None:
+        self.dir.save_generation(
+            g,
+            latents=latents.astype(np.float32),
+            labels=result.labels,
+            fitness=result.raw_fitness,
+            told_fitness=result.fitness,
+            valid=result.valid,
+            reason=np.asarray(result.reason, dtype="U32"),
+            is_elite=np.arange(len(latents)) >= population,
+            routing=result.routing.astype(np.float32),
+            effective_limb_count=result.effective_limb_count,
+            mass_bias=result.mass_bias,
+            joint_count=result.joint_count,
+        )
+        if result.rollout is not None:
+            self.dir.save_rollout(g, index=np.int64(result.best), **result.rollout)
+        self.dir.append_history(record)
+        writer = self._writer_()
+        if writer is not None:
+            for key in ("best_fitness", "mean_fitness", "valid_fraction", "sigma", "gate_entropy", "effective_limb_count", "mass_bias"):
+                if record.get(key) is not None:
+                    writer.add_scalar(f"evo/{key}", record[key], g)
+            for k, usage in enumerate(record["expert_usage"]):
+                writer.add_scalar(f"routing/expert_{k}", usage, g)
+            if record["ppo"]:
+                for key, value in record["ppo"][-1].items():
+                    if isinstance(value, (int, float)) and np.isfinite(value):
+                        writer.add_scalar(f"ppo/{key}", value, g)
+            for key, value in record["seconds"].items():
+                writer.add_scalar(f"seconds/{key}", value, g)
+            writer.flush()
+        self._save_checkpoint()
+
+    def run(self, progress: Progress | None = None) -> list[dict[str, Any]]:
+        """Generations up to ``config.generations``; returns the whole history."""
+        own = progress is None
+        progress = progress or Progress(self.config.generations, start=self.generation)
+        try:
+            while self.generation < self.config.generations:
+                record = self.step(progress)
+                best = record["best_fitness"]
+                head = f"best {best:.4f} m" if best is not None else "no valid design"
+                progress.generation_done(f"{head}, valid {record['valid_fraction']:.2f}")
+        finally:
+            if own:
+                progress.close()
+            if self._writer:
+                self._writer.close()
+        self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+        return self.dir.read_history()

@@ -1,0 +1,65 @@
+"""Glue between the physics and the controller: simulator views -> a flat ``GraphBatch``.
+
+The simulator (``eco.sim``) and the controller (``eco.policy``) do not know each other; the loop
+owns the translation, built on ``eco.policy.observe``. The voxel sample and the bone each soft
+voxel pools onto (the nearest bone at the start pose) are fixed once per generation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import torch
+
+from eco.policy.observe import graph_batch_from_population, nearest_bones, sample_voxels
+
+
+@dataclasses.dataclass(frozen=True)
+class VoxelSample:
+    """``index`` (V_s,) sampled voxel rows of the simulation; ``bone`` (V,) the global bone every
+    voxel pools onto (its own, or the nearest at the start pose for soft tissue)."""
+
+    index: torch.Tensor
+    bone: torch.Tensor
+
+
+def fixed_voxel_sample(sim, max_per_robot: int, generator: torch.Generator) -> VoxelSample:
+    """Draw the generation's voxel sample (call right after ``sim.reset()``)."""
+    obs, lay = sim.obs, sim.layout
+    counts = (lay.voxel_offset[1:] - lay.voxel_offset[:-1]).cpu()
+    index = sample_voxels(counts, max_per_robot, generator).to(lay.voxel_robot.device)
+    bone = nearest_bones(lay.voxel_robot, obs.voxel_position, lay.voxel_bone, lay.bone_robot, obs.bone_com)
+    return VoxelSample(index=index, bone=bone)
+
+
+def observation_batch(sim, sample: VoxelSample, latent: torch.Tensor):
+    """The controller's view of the population now (a copy: the simulator's views change in place).
+
+    Quaternions go from Newton's xyzw to the batch's wxyz.
+    """
+    obs, lay = sim.obs, sim.layout
+    q = obs.bone_orientation
+    return graph_batch_from_population(
+        latent=latent,
+        robot_com=obs.robot_com,
+        bone_robot=lay.bone_robot,
+        bone_com=obs.bone_com,
+        bone_orientation=torch.cat([q[:, 3:4], q[:, 0:3]], dim=1),
+        bone_linear_velocity=obs.bone_linear_velocity,
+        bone_angular_velocity=obs.bone_angular_velocity,
+        bone_mass=obs.bone_mass,
+        joint_robot=lay.joint_robot,
+        joint_parent=lay.joint_parent,
+        joint_child=lay.joint_child,
+        joint_anchor=obs.joint_anchor,
+        joint_axis=obs.joint_axis,
+        joint_lower=obs.joint_lower,
+        joint_upper=obs.joint_upper,
+        joint_angle=obs.joint_angle,
+        voxel_robot=lay.voxel_robot,
+        voxel_bone=sample.bone,
+        voxel_position=obs.voxel_position,
+        voxel_velocity=obs.voxel_velocity,
+        voxel_strain=obs.voxel_strain,
+        voxel_sample=sample.index,
+    )

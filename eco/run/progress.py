@@ -1,0 +1,49 @@
+"""Progress display: a tqdm bar on a terminal, plain log lines otherwise (CI, files, pipes)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+
+class Progress:
+    """Shows the generation, its phase and an ETA."""
+
+    def __init__(self, total: int, start: int = 0, stream=None):
+        self.stream = stream or sys.stderr
+        self.total = total
+        self.generation = start
+        self.started = time.perf_counter()
+        self.done_at_start = start
+        self.interactive = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._bar = None
+        if self.interactive:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, initial=start, unit="gen", file=self.stream, dynamic_ncols=True)
+
+    def _eta(self) -> str:
+        done = self.generation - self.done_at_start
+        if done <= 0:
+            return "?"
+        per = (time.perf_counter() - self.started) / done
+        left = per * (self.total - self.generation)
+        return f"{left / 60:.1f} min" if left >= 60 else f"{left:.0f} s"
+
+    def phase(self, name: str) -> None:
+        if self._bar is not None:
+            self._bar.set_description(f"gen {self.generation} {name}")
+        else:
+            print(f"[eco] generation {self.generation}/{self.total}: {name} (eta {self._eta()})", file=self.stream, flush=True)
+
+    def generation_done(self, summary: str) -> None:
+        self.generation += 1
+        if self._bar is not None:
+            self._bar.update(1)
+            self._bar.set_postfix_str(summary)
+        else:
+            print(f"[eco] generation {self.generation - 1} done: {summary} (eta {self._eta()})", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()

@@ -1,0 +1,9 @@
+# Ablation: 2 experts at the matched parameter budget (Table 3).
+task: upright
+grid: 64
+voxel_size: 0.01
+generations: 120
+vae_checkpoint: vae/grid64.pt
+policy_preset: paper-2
+evo: {population_size: 64, elite_count: 4}
+ppo: {learning_epochs: 5, batch_size: 128, steps_per_epoch: 40, micro_batch_size: 16}

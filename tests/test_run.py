@@ -1,0 +1,120 @@
+"""The co-optimisation loop end to end on CPU: smoke run, kill-and-resume equality, bad inputs."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "configs" / "smoke.yaml"
+
+
+def eco_run(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "eco.run", *args], capture_output=True, text=True, cwd=ROOT, timeout=timeout)
+
+
+def scientific(history):
+    """History records without their wall times (the only part that may differ between runs)."""
+    return [{k: v for k, v in record.items() if k != "seconds"} for record in history]
+
+
+def read_history(run_dir):
+    return [json.loads(line) for line in (Path(run_dir) / "history.jsonl").read_text().splitlines()]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("runs") / "smoke"
+    result = eco_run("--config", str(SMOKE), "--out", str(out), "--seed", "3")
+    assert result.returncode == 0, result.stderr[-3000:]
+    return out, result
+
+
+def test_smoke_run_writes_a_complete_run_directory(smoke_run):
+    out, result = smoke_run
+    history = read_history(out)
+    assert [r["generation"] for r in history] == [0, 1]
+    for record in history:
+        assert len(record["fitness"]) == len(record["valid"]) == len(record["reason"]) == len(record["routing"])
+        assert all(abs(sum(w) - 1.0) < 1e-5 for w in record["routing"])
+        for key in ("best_fitness", "mean_fitness", "sigma", "ppo", "seconds", "expert_usage", "valid_fraction"):
+            assert key in record
+        assert {"decode_compile", "total"} <= set(record["seconds"])
+    # generation 1 evaluates the new samples plus the elite of generation 0
+    assert sum(history[1]["is_elite"]) == min(1, sum(history[0]["valid"]))
+    arrays = np.load(out / "generations" / "gen_00001.npz")
+    n = len(history[1]["fitness"])
+    assert arrays["latents"].shape[0] == n and arrays["labels"].shape == (n, 16, 16, 16)
+    assert arrays["routing"].shape == (n, 4)
+    assert (out / "checkpoints" / "last.pt").is_file() and (out / "config.yaml").is_file()
+    assert json.loads((out / "run.json").read_text())["status"] == "finished"
+    assert "run directory" in result.stdout and "python -m eco.view" in result.stdout
+
+
+def test_best_rollout_is_recorded(smoke_run):
+    out, _ = smoke_run
+    history = read_history(out)
+    for record in history:
+        path = out / "rollouts" / f"gen_{record['generation']:05d}.npz"
+        if record["best_fitness"] is None:
+            continue
+        rollout = np.load(path)
+        frames, voxels = rollout["offset"].shape[:2]
+        assert frames == 11 and rollout["com"].shape == (frames, 3)  # 1 s at 10 Hz, plus the start
+        assert rollout["labels"].shape == (voxels,) and int(rollout["index"]) == record["best_index"]
+
+
+def test_killed_run_resumes_to_the_same_history(tmp_path, smoke_run):
+    reference, _ = smoke_run
+    out = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "eco.run", "--config", str(SMOKE), "--out", str(out), "--seed", "3", "generations=2"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.time() + 300
+    history = out / "history.jsonl"
+    # kill it as soon as generation 0 is on disk: somewhere inside generation 1
+    while time.time() < deadline and proc.poll() is None:
+        if history.is_file() and history.read_text().count("\n") >= 1:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    resumed = eco_run("--resume", str(out))
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    assert scientific(read_history(out)) == scientific(read_history(reference))
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["evo.populaton_size=4"], "unknown config key evo.populaton_size"),
+        (["generations=two"], "generations: expected an integer"),
+        (["--device", "cuda"], "no CUDA GPU"),
+        (["grid=32"], "grid 32"),
+    ],
+)
+def test_bad_input_is_refused_before_any_work(tmp_path, args, message):
+    out = tmp_path / "never"
+    result = eco_run("--config", str(SMOKE), "--out", str(out), *args)
+    assert result.returncode == 2
+    assert message in result.stderr
+    assert not out.exists(), "nothing may be written for a refused run"
+
+
+def test_vae_with_another_grid_is_refused(tmp_path):
+    from eco.genome import shipped_checkpoint
+
+    result = eco_run("--config", str(SMOKE), "--out", str(tmp_path / "x"), "grid=32", f"vae_checkpoint={shipped_checkpoint()}")
+    assert result.returncode == 2
+    assert "grid 16" in result.stderr and "grid 32" in result.stderr
+
+
+def test_existing_run_directory_needs_resume(smoke_run):
+    out, _ = smoke_run
+    result = eco_run("--config", str(SMOKE), "--out", str(out))
+    assert result.returncode == 2 and "--resume" in result.stderr

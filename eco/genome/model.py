@@ -96,10 +96,19 @@ class VAE(nn.Module):
         b, top = self.config.bottleneck, self.expand.out_features // self.config.bottleneck**3
         return self.up(self.expand(z).view(z.shape[0], top, b, b, b))
 
-    def forward(self, labels: torch.Tensor, sample: bool = True) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Logits (B, K+2, G, G, G), mean and log-variance (B, d); z = mean + exp(logvar/2)·eps when sampling."""
+    def forward(
+        self, labels: torch.Tensor, sample: bool = True, generator: torch.Generator | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Logits (B, K+2, G, G, G), mean and log-variance (B, d); z = mean + exp(logvar/2)·eps when sampling.
+
+        ``generator`` draws eps (the trainer reseeds it every step so that a resumed run is identical).
+        """
         mean, logvar = self.encode_tensor(labels)
-        z = mean + torch.exp(0.5 * logvar) * torch.randn_like(mean) if sample else mean
+        if sample:
+            eps = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+            z = mean + torch.exp(0.5 * logvar) * eps
+        else:
+            z = mean
         return self.decode_logits(z), mean, logvar
 
     # ------------------------------------------------------------------ genome API (numpy in/out)

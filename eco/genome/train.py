@@ -24,7 +24,7 @@ import torch
 from eco.config import ConfigError, parse_overrides, to_dict
 from eco.genome.checkpoint import checkpoint_config, read_checkpoint, save_checkpoint, training_payload
 from eco.genome.config import GenomeConfig, load_genome_config
-from eco.genome.data import batch_stream, heldout_designs
+from eco.genome.data import batch_stream, heldout_designs, step_seed
 from eco.genome.loss import vae_loss
 from eco.genome.metrics import evaluate_vae, latent_stats
 from eco.genome.model import VAE
@@ -113,14 +113,16 @@ class Trainer:
         bar = _progress(self.step, t.steps)
         window_start, window_designs, last_save = time.monotonic(), 0, self.step
         self.vae.train()
+        noise = torch.Generator(device=self.device)
         stopped_early = False
         for labels in stream:
             lr, beta = learning_rate(self.config, self.step), kl_weight(self.config, self.step)
             for group in self.optimizer.param_groups:
                 group["lr"] = lr
             labels = labels.to(self.device, non_blocking=True)
+            noise.manual_seed(step_seed(t.seed + 1, self.step))  # eps of step t depends on (seed, t) only
             with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_amp):
-                logits, mean, logvar = self.vae(labels)
+                logits, mean, logvar = self.vae(labels, generator=noise)
             terms = vae_loss(logits.float(), labels, mean.float(), logvar.float(), beta, t.class_weight_floor)
             self.optimizer.zero_grad(set_to_none=True)
             terms["loss"].backward()

@@ -1,0 +1,240 @@
+"""eco.genome: shapes, training lowers the loss, checkpoints round-trip and refuse bad files, priors."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from eco.config import ConfigError
+from eco.genome import CheckpointError, VAE, VAEConfig, demo_prior, load_genome_config, load_vae
+from eco.genome.checkpoint import MAGIC, save_checkpoint, training_payload
+from eco.genome.config import GenomeConfig, TrainConfig
+from eco.genome.data import SyntheticBatches, heldout_designs, step_seed
+from eco.genome.loss import class_weights, kl_per_dim, vae_loss
+from eco.genome.metrics import reconstruction_metrics
+from eco.genome.train import Trainer
+from eco.morph import demo_design, generate_body_plans
+
+torch.set_num_threads(1)
+
+TINY = VAEConfig(grid=8, latent_size=8, width=4, levels=1, groups=2)
+
+
+def tiny_vae(grid: int = 8, levels: int = 1, seed: int = 0) -> VAE:
+    torch.manual_seed(seed)
+    return VAE(VAEConfig(grid=grid, latent_size=8, width=4, levels=levels, groups=2))
+
+
+@pytest.mark.parametrize("grid,levels", [(8, 1), (16, 2), (32, 3), (64, 3)])
+def test_encode_decode_shapes_and_label_range(grid, levels):
+    vae = tiny_vae(grid, levels)
+    labels = np.random.default_rng(0).integers(0, 10, size=(2, grid, grid, grid)).astype(np.uint8)
+    mean, logvar = vae.encode(labels)
+    assert mean.shape == (2, 8) and logvar.shape == (2, 8) and mean.dtype == np.float32
+    assert np.isfinite(mean).all() and np.isfinite(logvar).all()
+    decoded = vae.decode(np.random.default_rng(1).standard_normal((3, 8)))
+    assert decoded.shape == (3, grid, grid, grid) and decoded.dtype == np.uint8
+    assert decoded.max() <= 9
+    single = vae.decode(np.zeros(8, np.float32))
+    assert single.shape == (1, grid, grid, grid)
+
+
+def test_encode_refuses_wrong_shapes_and_labels():
+    vae = tiny_vae()
+    with pytest.raises(ValueError, match=r"\(B, 8, 8, 8\)"):
+        vae.encode(np.zeros((2, 16, 16, 16), np.uint8))
+    with pytest.raises(ValueError, match="0..9"):
+        vae.encode(np.full((8, 8, 8), 10, np.uint8))
+    with pytest.raises(ValueError, match="integers"):
+        vae.encode(np.zeros((8, 8, 8), np.float32))
+    with pytest.raises(ValueError, match=r"\(B, 8\)"):
+        vae.decode(np.zeros((2, 5), np.float32))
+
+
+def test_config_unknown_key_and_bad_grid_are_errors(tmp_path):
+    path = tmp_path / "vae.yaml"
+    path.write_text("model:\n  grid: 16\n  widht: 8\n")
+    with pytest.raises(ConfigError, match="widht"):
+        load_genome_config(path)
+    with pytest.raises(ConfigError, match="divisible"):
+        VAEConfig(grid=20, levels=3)
+    assert load_genome_config("configs/vae/grid16.yaml").model.grid == 16
+    assert load_genome_config("configs/vae/grid32.yaml").model.grid == 32
+    assert load_genome_config("configs/vae/grid64.yaml").model.width == 32
+
+
+def test_loss_terms_closed_forms():
+    # KL of N(0, 1) against N(0, 1) is zero; of N(1, 1) is 0.5 per dim
+    zeros = torch.zeros(4, 3)
+    assert float(kl_per_dim(zeros, zeros)) == pytest.approx(0.0)
+    assert float(kl_per_dim(torch.ones(4, 3), zeros)) == pytest.approx(0.5)
+    # inverse-frequency weights: a class at 3/4 gets 1/3 of the weight of a class at 1/4
+    labels = torch.tensor([0, 0, 0, 1])
+    w = class_weights(labels, 3)
+    assert float(w[1] / w[0]) == pytest.approx(3.0)
+    assert float((torch.tensor([0.75, 0.25, 0.0]) * w).sum()) == pytest.approx(1.0)
+    # with uniform logits, CE is log(K) whatever the targets
+    logits = torch.zeros(2, 10, 4, 4, 4)
+    target = torch.randint(0, 10, (2, 4, 4, 4))
+    terms = vae_loss(logits, target, zeros[:2], zeros[:2], beta=1.0)
+    assert float(terms["ce"]) == pytest.approx(np.log(10), rel=1e-5)
+    assert float(terms["wce"]) == pytest.approx(np.log(10), rel=1e-5)
+
+
+def test_training_stream_is_deterministic_and_fresh():
+    data = SyntheticBatches(grid=8, batch_size=2, seed=3)
+    assert torch.equal(data[5], data[5])
+    assert not torch.equal(data[5], data[6])
+    assert step_seed(3, 5) != step_seed(4, 5)
+    held = heldout_designs(8, 4, TrainConfig().heldout_seed)
+    assert not any(torch.equal(torch.from_numpy(held[:2]), data[t]) for t in range(5))
+
+
+def test_reconstruction_metrics_hand_computed():
+    a = np.zeros((1, 4, 4, 4), np.uint8)
+    a[0, 0, 0, :4] = [1, 1, 2, 2]
+    b = a.copy()
+    b[0, 0, 0, 3] = 1  # one bone voxel decoded as soft
+    b[0, 1, 0, 0] = 1  # one extra soft voxel
+    m = reconstruction_metrics(a, b)
+    assert m["occupied_iou"] == pytest.approx(4 / 5)
+    assert m["bone_iou"] == pytest.approx(1 / 2)
+    assert m["voxel_accuracy"] == pytest.approx(62 / 64)
+
+
+def _tiny_genome_config(steps: int) -> GenomeConfig:
+    return GenomeConfig(
+        model=VAEConfig(grid=8, latent_size=16, width=8, levels=1, groups=4),
+        train=TrainConfig(
+            steps=steps, batch_size=8, lr=3e-3, warmup_steps=10, beta_warmup_steps=0, beta=0.1,
+            eval_every=10**9, checkpoint_every=10**9, eval_count=32, stats_count=32,
+        ),
+    )
+
+
+def test_training_lowers_heldout_loss(tmp_path):
+    from eco.genome.metrics import heldout_loss
+
+    config = _tiny_genome_config(steps=200)
+    trainer = Trainer(config, tmp_path / "run", log=lambda *_: None)
+    before = heldout_loss(trainer.vae, trainer.heldout, beta=0.1)["heldout_loss"]
+    trainer.run()
+    after = heldout_loss(trainer.vae, trainer.heldout, beta=0.1)["heldout_loss"]
+    assert after < 0.6 * before, (before, after)
+    vae = load_vae(tmp_path / "run" / "checkpoint.pt")
+    assert vae.step == 200
+    # the latent stats were measured: not the initial zeros / ones
+    assert vae.latent_std.min() > 0 and not torch.allclose(vae.latent_std, torch.ones(16))
+
+
+def test_resume_continues_identically(tmp_path):
+    config = _tiny_genome_config(steps=12)
+    Trainer(config, tmp_path / "straight", log=lambda *_: None).run()
+    short = GenomeConfig(model=config.model, train=config.train)
+    first = Trainer(short, tmp_path / "resumed", log=lambda *_: None)
+    first.run(max_minutes=0.0)  # stops after one step, with a checkpoint
+    assert first.step == 1
+    second = Trainer(config, tmp_path / "resumed", resume=True, log=lambda *_: None)
+    assert second.step == 1
+    second.run()
+    a = load_vae(tmp_path / "straight" / "checkpoint.pt")
+    b = load_vae(tmp_path / "resumed" / "checkpoint.pt")
+    for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items()):
+        assert torch.equal(x, y), name
+
+
+def test_save_load_round_trip_identical_outputs(tmp_path):
+    vae = tiny_vae(16, 2, seed=1)
+    vae.latent_mean.copy_(torch.arange(8.0))
+    config = GenomeConfig(model=vae.config)
+    path = tmp_path / "vae.pt"
+    save_checkpoint(path, training_payload(vae, config, step=7, metrics={"x": 1.0}))
+    loaded = load_vae(path, expect_grid=16, expect_label_count=10, expect_latent_size=8)
+    labels = generate_body_plans(3, 16, seed=0)
+    for got, want in zip(loaded.encode(labels), vae.encode(labels)):
+        np.testing.assert_array_equal(got, want)
+    z = np.random.default_rng(0).standard_normal((3, 8)).astype(np.float32)
+    np.testing.assert_array_equal(loaded.decode(z), vae.decode(z))
+    assert loaded.step == 7 and loaded.metrics == {"x": 1.0}
+    assert torch.equal(loaded.latent_mean, torch.arange(8.0))
+
+
+def test_mismatched_checkpoint_is_refused_naming_both_values(tmp_path):
+    vae = tiny_vae(16, 2)
+    path = tmp_path / "vae.pt"
+    save_checkpoint(path, training_payload(vae, GenomeConfig(model=vae.config), 0, {}))
+    with pytest.raises(CheckpointError, match=r"grid 16.*expects grid 32"):
+        load_vae(path, expect_grid=32)
+    with pytest.raises(CheckpointError, match=r"label count 10.*expects label count 12"):
+        load_vae(path, expect_label_count=12)
+    with pytest.raises(CheckpointError, match=r"latent size 8.*expects latent size 512"):
+        load_vae(path, expect_latent_size=512)
+
+
+def test_truncated_or_corrupted_checkpoint_is_refused(tmp_path):
+    vae = tiny_vae()
+    path = tmp_path / "vae.pt"
+    save_checkpoint(path, training_payload(vae, GenomeConfig(model=vae.config), 0, {}))
+    raw = path.read_bytes()
+    assert raw.startswith(MAGIC)
+    truncated = tmp_path / "truncated.pt"
+    truncated.write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(CheckpointError, match="corrupted or truncated"):
+        load_vae(truncated)
+    flipped = bytearray(raw)
+    flipped[len(raw) // 2] ^= 0xFF
+    corrupted = tmp_path / "corrupted.pt"
+    corrupted.write_bytes(bytes(flipped))
+    with pytest.raises(CheckpointError, match="corrupted or truncated"):
+        load_vae(corrupted)
+    stub = tmp_path / "stub.pt"
+    stub.write_bytes(raw[:10])
+    with pytest.raises(CheckpointError, match="not an eco VAE checkpoint"):
+        load_vae(stub)
+    with pytest.raises(CheckpointError, match="does not exist"):
+        load_vae(tmp_path / "missing.pt")
+    # no temporary file is left behind by the atomic write
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["corrupted.pt", "stub.pt", "truncated.pt", "vae.pt"]
+
+
+def test_demo_prior_is_finite_of_latent_size():
+    vae = tiny_vae(16, 2)
+    demo = demo_design("quadruped-radial-8dof", 16)
+    mean, std = demo_prior(vae, demo, count=16, seed=0)
+    assert mean.shape == (8,) and std.shape == (8,)
+    assert np.isfinite(mean).all() and np.isfinite(std).all()
+    # bone re-indexing changes the encodings, so the spread is not zero
+    assert std.max() > 0
+    again = demo_prior(vae, demo, count=16, seed=0)
+    np.testing.assert_array_equal(again[0], mean)
+    with pytest.raises(ValueError, match=r"\(16, 16, 16\)"):
+        demo_prior(vae, demo_design("biped", 32))
+
+
+def test_genome_imports_no_higher_layer():
+    code = (
+        "import sys, eco.genome, eco.genome.train, eco.genome.evaluate, eco.genome.export;"
+        "bad = [m for m in sys.modules if m.startswith(('eco.sim', 'eco.policy', 'eco.rl', 'eco.evo', 'eco.run', 'eco.kernels', 'warp', 'newton'))];"
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_train_cli_smoke(tmp_path):
+    out = tmp_path / "cli"
+    cmd = [
+        sys.executable, "-m", "eco.genome.train", "--out", str(out), "--threads", "1", "--set",
+        "model.grid=8", "model.levels=1", "model.width=4", "model.latent_size=8", "model.groups=2",
+        "train.steps=3", "train.batch_size=2", "train.eval_count=4", "train.stats_count=4", "train.eval_every=3",
+    ]
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert (out / "checkpoint.pt").is_file() and (out / "config.yaml").is_file()
+    assert '"occupied_iou"' in result.stdout
+    bad = subprocess.run(cmd[:5] + ["--set", "model.gird=8"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode != 0 and "gird" in bad.stderr

@@ -53,6 +53,9 @@ def main(argv: list[str] | None = None) -> int:
     from eco.config import ConfigError, parse_overrides
     from eco.run.rundir import RunDirectoryError
 
+    from eco.run.progress import quiet_warp
+
+    quiet_warp()
     try:
         from eco.run.config import load_run_config
         from eco.run.loop import Run

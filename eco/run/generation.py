@@ -28,13 +28,20 @@ DIVERGED = "diverged"
 
 @dataclasses.dataclass
 class Trajectory:
-    """What an evaluation rollout leaves behind (host arrays): ``com`` (R, T+1, 3) [m],
-    ``low_fraction`` (R, T), ``actions`` (T, J) target angles [rad], ``frozen`` (R,) bool."""
+    """What a rollout leaves behind (host arrays): ``com`` (R, T+1, 3) [m] whole-body COM,
+    ``root_pose`` (R, T+1, 7) the root bone's COM [m] and xyzw quaternion, ``low_fraction``
+    (R, T), ``actions`` (T, J) target angles [rad], ``frozen`` (R,) bool."""
 
     com: np.ndarray
+    root_pose: np.ndarray
     low_fraction: np.ndarray
     actions: np.ndarray
     frozen: np.ndarray
+
+
+def task_rewards(trajectory: Trajectory, config: RunConfig) -> np.ndarray:
+    """The task's per-step rewards (R, T) (``eco.evo.step_rewards``)."""
+    return step_rewards(trajectory.com, config.fitness, trajectory.low_fraction)
 
 
 @dataclasses.dataclass
@@ -76,11 +83,14 @@ def decode_and_compile(latents: np.ndarray, vae, config: RunConfig):
 
 
 def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, steps: int, config: RunConfig,
-                deterministic: bool, storage: RolloutStorage | None = None) -> Trajectory:
-    """Reset and roll out ``steps`` control steps; fill ``storage`` with PPO samples if given."""
+                deterministic: bool, storage: RolloutStorage | None = None, reward_fn=task_rewards) -> Trajectory:
+    """Reset and roll out ``steps`` control steps; fill ``storage`` with PPO samples if given.
+
+    ``reward_fn(trajectory, config) -> (R, T)`` rewards; the task's by default.
+    """
     sim.reset()
-    obs = sim.obs
-    com, low, actions = [obs.robot_com.clone()], [], []
+    obs, root = sim.obs, sim.layout.root_bone
+    com, pose, low, actions = [obs.robot_com.clone()], [obs.bone_pose[root].clone()], [], []
     steps_data = []
     batch = observation_batch(sim, sample, latent)
     for _ in range(steps):
@@ -88,18 +98,20 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
         angles = action_angles(act.actions).to(sim.actions.device, torch.float32)
         sim.step(angles)
         com.append(obs.robot_com.clone())
+        pose.append(obs.bone_pose[root].clone())
         low.append(obs.robot_low_fraction.clone())
         actions.append(angles)
         steps_data.append((batch, act))
         batch = observation_batch(sim, sample, latent)
     trajectory = Trajectory(
         com=torch.stack(com, dim=1).double().cpu().numpy(),
+        root_pose=torch.stack(pose, dim=1).double().cpu().numpy(),
         low_fraction=torch.stack(low, dim=1).double().cpu().numpy(),
         actions=torch.stack(actions).cpu().numpy(),
         frozen=obs.robot_frozen.cpu().numpy().astype(bool),
     )
     if storage is not None:
-        rewards = step_rewards(trajectory.com, config.fitness, trajectory.low_fraction)  # (R, T)
+        rewards = reward_fn(trajectory, config)  # (R, T)
         # a frozen (diverged) robot earns nothing: its samples must not teach the controller
         rewards[trajectory.frozen] = 0.0
         rewards = torch.as_tensor(rewards.T.copy(), dtype=torch.float32, device=latent.device)
@@ -182,9 +194,8 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
             trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=False, storage=storage)
             samples = storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda)
             logs = learner.update(samples)
-            logs["episode_reward"] = float(
-                step_rewards(trajectory.com, config.fitness, trajectory.low_fraction)[~trajectory.frozen].sum(axis=1).mean()
-            ) if np.any(~trajectory.frozen) else float("nan")
+            alive = ~trajectory.frozen
+            logs["episode_reward"] = float(task_rewards(trajectory, config)[alive].sum(axis=1).mean()) if np.any(alive) else float("nan")
             ppo_logs.append(logs)
             if progress is not None:
                 progress.phase(f"learn {epoch + 1}/{config.ppo.learning_epochs}")

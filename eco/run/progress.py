@@ -47,3 +47,11 @@ class Progress:
     def close(self) -> None:
         if self._bar is not None:
             self._bar.close()
+
+
+def quiet_warp() -> None:
+    """Keep Warp to warnings: it logs a line per kernel module it loads, which drowns the progress."""
+    import warp
+
+    warp.config.quiet = True
+    warp.config.log_level = warp.LOG_WARNING

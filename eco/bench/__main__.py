@@ -1,6 +1,6 @@
 """``python -m eco.bench <name> [options]``: run one benchmark and print its figures.
 
-Each benchmark lives in ``eco.bench.<name>`` and exposes ``main(argv) -> int``; its last printed
+Each benchmark module (listed in ``BENCHMARKS``) exposes ``main(argv) -> int``; its last printed
 line is one JSON object with the measured figures.
 """
 
@@ -10,8 +10,10 @@ import importlib
 import sys
 
 BENCHMARKS = {
-    "morph": "body-plan generator and compiler throughput, validity rate per grid size",
-    "sim": "batched soft-robot physics: ours vs Newton's SolverVBD",
+    "morph": ("eco.bench.morph", "body-plan generator and compiler throughput, validity rate per grid size"),
+    "sim": ("eco.bench.sim", "batched soft-robot physics: ours vs Newton's SolverVBD"),
+    "policy": ("eco.policy.bench", "forward / forward+backward time of the paper controllers"),
+    "vae": ("eco.genome.bench", "VAE training throughput (designs/s)"),
 }
 
 
@@ -21,10 +23,10 @@ def main(argv: list[str] | None = None) -> int:
         if argv and argv[0] not in ("-h", "--help"):
             print(f"unknown benchmark {argv[0]!r}", file=sys.stderr)
         print("usage: python -m eco.bench <name> [options]\n\nbenchmarks:")
-        for name, what in BENCHMARKS.items():
+        for name, (_, what) in BENCHMARKS.items():
             print(f"  {name:8s} {what}")
         return 0 if argv and argv[0] in ("-h", "--help") else 2
-    module = importlib.import_module(f"eco.bench.{argv[0]}")
+    module = importlib.import_module(BENCHMARKS[argv[0]][0])
     return int(module.main(argv[1:]) or 0)
 
 

@@ -6,6 +6,7 @@ model:
   width: 16
   levels: 2
   blocks: 1
+  pool_channels: 256
 train:
   steps: 4000
   batch_size: 16

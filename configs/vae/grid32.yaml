@@ -6,6 +6,7 @@ model:
   width: 12
   levels: 3
   blocks: 1
+  pool_channels: 256
 train:
   steps: 24000
   batch_size: 64

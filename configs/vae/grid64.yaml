@@ -7,6 +7,7 @@ model:
   width: 32
   levels: 3
   blocks: 1
+  pool_channels: 256
 train:
   steps: 400000
   batch_size: 32

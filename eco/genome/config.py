@@ -30,6 +30,9 @@ class VAEConfig:
     """Stride-2 down/up-sampling levels; the bottleneck grid is G / 2**levels (reference: 3)."""
     blocks: int = 1
     """Residual blocks per level in the encoder and the decoder."""
+    pool_channels: int = 256
+    """Channels of a 1x1 conv before the global max-pool (reference: 256, the deepest width); it
+    widens the pooled code when width * 2**levels is small (0: pool the deepest features as they are)."""
     label_count: int = LABEL_COUNT
     """Classes per voxel (K + 2); the morphology pipeline's convention is 10."""
     groups: int = 8
@@ -40,6 +43,8 @@ class VAEConfig:
             raise ConfigError(
                 f"model.grid = {self.grid} must be >= 8 and divisible by 2**levels = {2**self.levels}"
             )
+        if self.pool_channels < 0:
+            raise ConfigError(f"model.pool_channels must be >= 0, got {self.pool_channels}")
         for name in ("latent_size", "width", "blocks", "groups"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.{name} must be >= 1, got {getattr(self, name)}")

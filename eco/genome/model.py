@@ -1,7 +1,8 @@
 """The VAE over voxel label grids (the reference architecture, parameterised by grid and width).
 
 Encoder: one-hot labels (B, K+2, G, G, G) -> stem conv -> ``levels`` x [residual blocks, stride-2
-conv doubling the channels] -> global max-pool -> MLP -> mean and log-variance (B, d).
+conv doubling the channels] -> 1x1 conv to ``pool_channels`` -> global max-pool -> MLP -> mean
+and log-variance (B, d).
 Decoder: z (B, d) -> linear to (B, C, b, b, b), b = G / 2**levels -> ``levels`` x [residual
 blocks, stride-2 transposed conv halving the channels] -> residual block -> 1x1 conv to K+2
 logits (B, K+2, G, G, G). A design is the per-voxel argmax.
@@ -60,7 +61,9 @@ class VAE(nn.Module):
         down += [_norm(widths[-1], g), nn.SiLU()]
         self.down = nn.Sequential(*down)
         top = widths[-1]
-        self.head = nn.Sequential(nn.Linear(top, 2 * top), nn.SiLU(), nn.Linear(2 * top, 2 * config.latent_size))
+        pooled = config.pool_channels or top
+        self.pool_proj = nn.Conv3d(top, pooled, 1) if config.pool_channels else nn.Identity()
+        self.head = nn.Sequential(nn.Linear(pooled, 2 * pooled), nn.SiLU(), nn.Linear(2 * pooled, 2 * config.latent_size))
         b = config.bottleneck
         self.expand = nn.Linear(config.latent_size, top * b**3)
         up = []
@@ -86,14 +89,15 @@ class VAE(nn.Module):
 
     def encode_tensor(self, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, G, G, G) labels on the model's device -> mean, log-variance, each (B, d)."""
-        h = self.down(self.stem(self.one_hot(labels)))
+        h = self.pool_proj(self.down(self.stem(self.one_hot(labels))))
         h = torch.amax(h, dim=(2, 3, 4))  # global max-pool, as in the reference
         mean, logvar = self.head(h).chunk(2, dim=1)
         return mean, logvar.clamp(-30.0, 20.0)
 
     def decode_logits(self, z: torch.Tensor) -> torch.Tensor:
         """(B, d) latents -> (B, K+2, G, G, G) logits."""
-        b, top = self.config.bottleneck, self.expand.out_features // self.config.bottleneck**3
+        b = self.config.bottleneck
+        top = self.expand.out_features // b**3
         return self.up(self.expand(z).view(z.shape[0], top, b, b, b))
 
     def forward(

@@ -11,6 +11,9 @@ import warp as wp
 
 from .terrain import TERRAIN_NONE, terrain_sdf
 
+# the lattice update is the hot loop: fast math and no adjoint code
+wp.set_module_options({"fast_math": True, "optimization_level": 3, "enable_backward": False})
+
 
 @wp.func
 def link_constant(v: wp.vec3, kind: int):
@@ -66,13 +69,16 @@ def lattice_step(
         packed = link_packed[l]
         j = packed >> 2
         kind = packed & 3
+        rest = link_rest[kind]
+        k = link_stiffness[kind]
+        c = link_damping[kind]
         d = xi - x[j]
-        length = wp.length(d)
-        n = d / wp.max(length, 1.0e-9)
+        inv_length = 1.0 / wp.sqrt(wp.max(wp.dot(d, d), 1.0e-18))
+        n = d * inv_length
         # f_i = -(k (|d| - L) + c (v_i - v_j) . n) n
-        stretch = length - link_constant(link_rest, kind)
+        stretch = wp.dot(d, n) - rest
         rate = wp.dot(vi - v[j], n)
-        f = f - (link_constant(link_stiffness, kind) * stretch + link_constant(link_damping, kind) * rate) * n
+        f = f - (k * stretch + c * rate) * n
     if soft != 0:
         f = f + m * gravity
     if terrain_kind != TERRAIN_NONE:

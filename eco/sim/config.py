@@ -53,21 +53,29 @@ class SimConfig:
     torque_limit: float | None = None
     """Motor torque limit [N m]; None: 6 N m on flat ground, 10 N m on potholes (the reference)."""
     joint_target_ke: float = 10.0
-    """PD proportional gain toward the target angle [N m / rad]."""
+    """PD proportional gain toward the target angle [N m / rad]; capped per hinge at
+    0.09 I / dt^2 (omega dt <= 0.3) with I the hinge's effective inertia (armature included)."""
     joint_target_kd: float = 0.1
-    """PD derivative gain on the joint velocity [N m s / rad]."""
-    joint_limit_ke: float = 500.0
-    """Penalty stiffness of the hinge limits [N m / rad] (Featherstone limit spring)."""
+    """PD derivative gain on the joint velocity [N m s / rad]; capped at 0.25 I / dt."""
+    joint_limit_ke: float = 400.0
+    """Penalty stiffness of the hinge limits [N m / rad] (Featherstone limit spring); capped at
+    I / dt^2 (omega dt <= 1)."""
     joint_limit_kd: float = 0.05
-    """Penalty damping of the hinge limits [N m s / rad]."""
-    joint_armature: float = 0.0
-    """Artificial rotor inertia added on each hinge [kg m^2]."""
+    """Penalty damping of the hinge limits [N m s / rad]; capped at 0.25 I / dt."""
+    joint_armature: float = 1.0e-4
+    """Rotor inertia of each hinge motor [kg m^2] (Featherstone armature). It bounds the hinge's
+    effective inertia from below, so that the PD and limit gains stay explicitly stable at the
+    substep even for bones of a few voxels; it is negligible for bones of 100+ voxels."""
     control_hz: float = 10.0
     """Control frequency [Hz]: actions are read once per control period."""
     dt: float | None = None
     """Substep [s]; None derives it from the stiffest node: dt = safety * 2 / omega_max."""
-    dt_safety: float = 0.35
+    dt_safety: float = 0.5
     """Safety factor on the explicit stability limit 2 / omega_max when ``dt`` is None [-]."""
+    mass_matrix_interval: int = 8
+    """Featherstone rebuilds the articulations' joint-space mass matrix (and its Cholesky factor)
+    every this many substeps [-]; in between the last one is reused. 1 is exact; the bones move
+    little in a few substeps of ~0.4 ms, and the rebuild is most of the rigid-body cost."""
     start_gap: float = 0.001
     """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
     low_height: float = 0.05
@@ -112,23 +120,29 @@ class SimConfig:
     def stable_dt(self) -> float:
         """Explicit stability bound times the safety factor [s].
 
-        The stiffest soft node has all 26 links plus contact: omega_max ~ 2 sqrt(sum k / m) (the
-        highest lattice mode, neighbours moving in antiphase); symplectic Euler is stable for
-        omega dt < 2.
+        Gershgorin bound on the lattice stiffness matrix of the stiffest soft node (all 26 links
+        plus contact): each link adds k n n^T to the 3x3 diagonal block and a block of norm k off
+        the diagonal, so lambda_max <= |sum k n n^T| + sum k + k_contact, with
+        sum k n n^T = (2 k1 + 4 k2 + 8/3 k3) I on the full lattice. omega_max = sqrt(lambda / m)
+        and symplectic Euler is stable for omega dt < 2.
         """
         lat = self.lattice_constants()
         k1, k2, k3 = lat["stiffness"]
-        sum_k = 6 * k1 + 12 * k2 + 8 * k3 + self.contact_constants()[0]
+        diagonal = 2 * k1 + 4 * k2 + 8.0 / 3.0 * k3
+        off_diagonal = 6 * k1 + 12 * k2 + 8 * k3
+        lam = diagonal + off_diagonal + self.contact_constants()[0]
         m = min(self.soft_density, self.bone_density) * self.voxel_size**3
-        omega_max = 2.0 * math.sqrt(sum_k / m)
-        return self.dt_safety * 2.0 / omega_max
+        return self.dt_safety * 2.0 / math.sqrt(lam / m)
 
     def substeps_per_period(self) -> int:
-        """Substeps per control period, rounded up to an even number (double buffers return home)."""
+        """Substeps per control period: at least period / dt, rounded up to a multiple of
+        2 (the double buffers return home) and of ``mass_matrix_interval`` (every captured period
+        replays the same rebuild pattern)."""
         period = 1.0 / self.control_hz
         dt = self.dt if self.dt is not None else self.stable_dt()
-        n = max(2, math.ceil(period / dt - 1e-9))
-        return n + (n % 2)
+        multiple = math.lcm(2, max(1, self.mass_matrix_interval))
+        n = max(1, math.ceil(period / dt - 1e-9))
+        return multiple * math.ceil(n / multiple)
 
     def substep_dt(self) -> float:
         """The substep actually used [s]: control period / substeps_per_period()."""

@@ -66,3 +66,33 @@ def chain_robot(
         joint_contact=np.full(J, bone_width * bone_width, np.int32),
         root_bone=root,
     )
+
+
+def synthetic_robots(count: int, grid: int, seed: int, voxel_size: float = 0.01, max_tries: int = 50) -> list[RobotSpec]:
+    """The first ``count`` valid robots compiled from ``eco.morph`` synthetic body plans.
+
+    Plans are drawn in batches (seeds ``seed``, ``seed + 1``, ...) until ``count`` compile.
+    """
+    from eco.morph.bodyplans import generate_body_plans
+    from eco.morph.compiler import compile_robot
+
+    specs: list[RobotSpec] = []
+    for attempt in range(max_tries):
+        for labels in generate_body_plans(max(2 * count, 8), grid, seed + attempt):
+            spec = compile_robot(labels, voxel_size=voxel_size)
+            if spec:
+                specs.append(spec)
+                if len(specs) == count:
+                    return specs
+    raise RuntimeError(f"only {len(specs)} of {count} synthetic {grid}^3 designs compiled in {max_tries} batches")
+
+
+def demo_robot(name: str = "quadruped-radial-8dof", grid: int = 32, voxel_size: float = 0.01) -> RobotSpec:
+    """A compiled ``eco.morph`` demo design."""
+    from eco.morph.compiler import compile_robot
+    from eco.morph.demos import demo_design
+
+    spec = compile_robot(demo_design(name, grid), voxel_size=voxel_size)
+    if not spec:
+        raise RuntimeError(f"demo design {name} at {grid}^3 does not compile: {spec}")
+    return spec

@@ -2,7 +2,8 @@
 
 Everything is flat over the population with per-robot offsets (no padding): robot r owns voxels
 ``voxel_offset[r]:voxel_offset[r+1]`` (in its spec's voxel order), bones
-``bone_offset[r]:bone_offset[r+1]`` (spec bone order) and hinges ``joint_offset[r]:joint_offset[r+1]``
+``bone_offset[r]:bone_offset[r+1]`` (root first, then the child of each joint in spec joint order;
+``bone_spec_index`` maps back to the spec's bone index) and hinges ``joint_offset[r]:joint_offset[r+1]``
 (spec joint order).
 """
 
@@ -50,6 +51,7 @@ class PopulationLayout:
     link_start: np.ndarray  # (V+1,) int32
     link_packed: np.ndarray  # (L,) int32 neighbour * 4 + kind
     bone_robot: np.ndarray  # (B,) int32
+    bone_spec_index: np.ndarray  # (B,) int32 the bone's index in its RobotSpec
     bone_mass: np.ndarray  # (B,) [kg]
     bone_com: np.ndarray  # (B, 3) initial world COM [m]
     bone_inertia: np.ndarray  # (B, 3, 3) [kg m^2]
@@ -96,7 +98,7 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     joint_offset = [0]
     parts: dict[str, list[np.ndarray]] = {k: [] for k in (
         "voxel_robot", "voxel_bone", "voxel_coords", "voxel_position", "voxel_mass", "link_start",
-        "link_packed", "bone_robot", "bone_mass", "bone_com", "bone_inertia", "joint_robot",
+        "link_packed", "bone_robot", "bone_spec_index", "bone_mass", "bone_com", "bone_inertia", "joint_robot",
         "joint_parent", "joint_child", "joint_anchor", "joint_axis", "joint_lower", "joint_upper")}
     roots = []
     placements = []
@@ -107,6 +109,13 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         if spec.joint_count < 1:
             raise ValueError(f"robot {r} has no joints; eco.sim needs at least one hinge")
         v0, b0 = voxel_offset[-1], bone_offset[-1]
+        # Featherstone wants body k to be the child of the articulation's k-th joint: root first,
+        # then the children in the (breadth-first) joint order. new_index[spec bone] = layout bone.
+        order = np.concatenate([[spec.root_bone], spec.joint_child]).astype(np.int64)
+        if sorted(order.tolist()) != list(range(spec.bone_count)):
+            raise ValueError(f"robot {r}: the joints do not form a tree over all {spec.bone_count} bones from the root")
+        new_index = np.empty(spec.bone_count, np.int64)
+        new_index[order] = np.arange(spec.bone_count)
         is_bone = spec.voxel_bone >= 0
         mass = np.where(is_bone, config.bone_density, config.soft_density) * a**3
         pos = spec.voxel_positions
@@ -116,7 +125,7 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         placements.append(RobotPlacement(shift=shift))
         start, neighbour, kind = _links(spec)
         parts["voxel_robot"].append(np.full(spec.voxel_count, r, np.int32))
-        parts["voxel_bone"].append(np.where(is_bone, spec.voxel_bone + b0, -1).astype(np.int32))
+        parts["voxel_bone"].append(np.where(is_bone, new_index[np.maximum(spec.voxel_bone, 0)] + b0, -1).astype(np.int32))
         parts["voxel_coords"].append(spec.voxel_coords.astype(np.int32))
         parts["voxel_position"].append(pos + shift)
         parts["voxel_mass"].append(mass)
@@ -125,18 +134,19 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         link_total += int(start[-1])
         scale = config.bone_density / spec.bone_density
         parts["bone_robot"].append(np.full(spec.bone_count, r, np.int32))
-        parts["bone_mass"].append(spec.bone_mass * scale)
-        parts["bone_com"].append(spec.bone_com + shift)
-        parts["bone_inertia"].append(spec.bone_inertia * scale)
+        parts["bone_spec_index"].append(order.astype(np.int32))
+        parts["bone_mass"].append(spec.bone_mass[order] * scale)
+        parts["bone_com"].append(spec.bone_com[order] + shift)
+        parts["bone_inertia"].append(spec.bone_inertia[order] * scale)
         parts["joint_robot"].append(np.full(spec.joint_count, r, np.int32))
-        parts["joint_parent"].append(spec.joint_parent.astype(np.int32) + b0)
-        parts["joint_child"].append(spec.joint_child.astype(np.int32) + b0)
+        parts["joint_parent"].append((new_index[spec.joint_parent] + b0).astype(np.int32))
+        parts["joint_child"].append((new_index[spec.joint_child] + b0).astype(np.int32))
         parts["joint_anchor"].append(spec.joint_anchor + shift)
         axis = spec.joint_axis / np.linalg.norm(spec.joint_axis, axis=1, keepdims=True)
         parts["joint_axis"].append(axis)
         parts["joint_lower"].append(spec.joint_lower)
         parts["joint_upper"].append(spec.joint_upper)
-        roots.append(spec.root_bone + b0)
+        roots.append(b0)
         voxel_offset.append(v0 + spec.voxel_count)
         bone_offset.append(b0 + spec.bone_count)
         joint_offset.append(joint_offset[-1] + spec.joint_count)
@@ -189,6 +199,7 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         link_start=i32(link_start),
         link_packed=i32(cat["link_packed"]),
         bone_robot=cat["bone_robot"],
+        bone_spec_index=cat["bone_spec_index"],
         bone_mass=cat["bone_mass"],
         bone_com=cat["bone_com"],
         bone_inertia=cat["bone_inertia"],

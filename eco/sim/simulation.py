@@ -56,6 +56,9 @@ class Layout:
     """(V, 3) integer grid index of each voxel in its robot's grid."""
     bone_robot: torch.Tensor
     """(B,) robot of each bone."""
+    bone_spec_index: torch.Tensor
+    """(B,) index of each bone in its robot's ``RobotSpec`` (the layout puts the root first, then
+    the child of each joint in joint order: Featherstone's body order)."""
     joint_robot: torch.Tensor
     """(J,) robot of each hinge."""
     joint_parent: torch.Tensor
@@ -152,18 +155,17 @@ class Simulation:
     def _stable_gains(self) -> None:
         """Per-hinge PD and limit gains, capped so that the explicit substep stays stable.
 
-        With I the hinge's effective inertia (lower bound), semi-implicit Euler needs
-        kd dt / I < 2 and sqrt(ke / I) dt < 2; we cap at kd dt / I <= 0.5 and ke dt^2 / I <= 0.5.
-        The caps only bite for bones much lighter than the compiler's minimum (100 voxels).
+        With I the hinge's effective inertia (a lower bound from the two bones, plus the motor
+        armature), semi-implicit Euler needs kd dt / I < 2 and sqrt(ke / I) dt < 2. We keep the
+        PD well inside (omega dt <= 0.3, kd dt / I <= 0.25) and the limit spring at omega dt <= 1.
+        With the default armature the caps do not bite at 1 cm voxels.
         """
         cfg, dt = self.config, self.dt
-        inertia = self.layout_np.joint_inertia
-        kd_cap = 0.5 * inertia / dt
-        ke_cap = 0.5 * inertia / dt**2
-        self.joint_ke_np = np.minimum(cfg.joint_target_ke, ke_cap)
-        self.joint_kd_np = np.minimum(cfg.joint_target_kd, kd_cap)
-        self.limit_ke = np.minimum(cfg.joint_limit_ke, ke_cap)
-        self.limit_kd = np.minimum(cfg.joint_limit_kd, kd_cap)
+        inertia = self.layout_np.joint_inertia + cfg.joint_armature
+        self.joint_ke_np = np.minimum(cfg.joint_target_ke, 0.09 * inertia / dt**2)
+        self.joint_kd_np = np.minimum(cfg.joint_target_kd, 0.25 * inertia / dt)
+        self.limit_ke = np.minimum(cfg.joint_limit_ke, inertia / dt**2)
+        self.limit_kd = np.minimum(cfg.joint_limit_kd, 0.25 * inertia / dt)
 
     def _build_newton(self) -> None:
         lay, cfg = self.layout_np, self.config
@@ -180,11 +182,12 @@ class Simulation:
                         com=wp.vec3(0.0, 0.0, 0.0),
                         inertia=wp.mat33(*lay.bone_inertia[b].reshape(-1)),
                         mass=float(lay.bone_mass[b]),
-                        label=f"robot_{r}/bone_{b - b0}",
+                        label=f"robot_{r}/bone_{int(lay.bone_spec_index[b])}",
                     )
                 )
             if body_ids != list(range(b0, b1)):
                 raise RuntimeError("Newton body indices do not follow the layout's bone order")
+            # body k of the robot is the child of its k-th joint (free root joint first)
             joint_ids = [builder.add_joint_free(int(lay.root_bone[r]), label=f"robot_{r}/root")]
             for j in range(int(lay.joint_offset[r]), int(lay.joint_offset[r + 1])):
                 p, c = int(lay.joint_parent[j]), int(lay.joint_child[j])
@@ -210,7 +213,9 @@ class Simulation:
             builder.end_world()
         self.model = builder.finalize(device=self.device)
         self.model.particle_grid = None  # no particle-particle contact across worlds
-        self.solver = newton.solvers.SolverFeatherstone(self.model, angular_damping=0.0)
+        self.solver = newton.solvers.SolverFeatherstone(
+            self.model, angular_damping=0.0, update_mass_matrix_interval=max(1, cfg.mass_matrix_interval)
+        )
         self.states = [self.model.state(), self.model.state()]
         self.control = self.model.control()
         newton.eval_fk(self.model, self.model.joint_q, self.model.joint_qd, self.states[0])
@@ -324,6 +329,7 @@ class Simulation:
             voxel_bone=i64(lay.voxel_bone),
             voxel_coords=i64(lay.voxel_coords),
             bone_robot=i64(lay.bone_robot),
+            bone_spec_index=i64(lay.bone_spec_index),
             joint_robot=i64(lay.joint_robot),
             joint_parent=i64(lay.joint_parent),
             joint_child=i64(lay.joint_child),

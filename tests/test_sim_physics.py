@@ -1,0 +1,141 @@
+"""Physics of eco.sim against closed forms and invariants (CPU)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from eco.sim import SimConfig, build_simulation
+from eco.sim.examples import chain_robot, demo_robot, synthetic_robots
+
+GRAVITY = 9.81
+ACTION_CHOICES = torch.tensor([-1.4, -0.7, 0.0, 0.7, 1.4])
+
+
+def test_free_fall_follows_g_t2_over_2_before_contact():
+    # robots start 1 m up: g t^2 / 2 = 0.785 m at t = 0.4 s, still 0.2 m above the ground
+    specs = [chain_robot(), chain_robot(bone_count=2, axes=("z",))]
+    sim = build_simulation(specs, SimConfig(start_gap=1.0), device="cpu")
+    assert sim.graph is not None, "Warp's CPU graph capture should be available"
+    start = sim.obs.robot_com[:, 2].clone()
+    for period in range(1, 5):
+        sim.step()
+        t = period * sim.period
+        drop = (start - sim.obs.robot_com[:, 2]).double()
+        expected = 0.5 * GRAVITY * t * t
+        assert torch.all((drop - expected).abs() < 0.01 * expected), (t, drop, expected)
+    assert torch.all(sim.obs.voxel_position[:, 2] > 0.1), "contact happened before the check ended"
+
+
+def test_demo_quadruped_comes_to_rest_on_flat_ground():
+    spec = demo_robot("quadruped-radial-8dof", grid=32)
+    config = SimConfig()
+    sim = build_simulation([spec], config, device="cpu")
+    for _ in range(20):  # 2 s to settle, zero targets
+        sim.step()
+    settled = sim.obs.robot_com[0].clone()
+    lowest = []
+    for _ in range(20):  # 2 s more
+        sim.step()
+        lowest.append(sim.obs.voxel_position[:, 2].min().item())
+    # a voxel's bottom face sits a/2 under its centre: penetration = a/2 - z_centre
+    penetration = config.voxel_size / 2 - min(lowest)
+    assert penetration < config.voxel_size / 2, penetration
+    assert penetration > 0.0, "the robot should touch the ground, not hover"
+    drift = (sim.obs.robot_com[0] - settled).norm().item()
+    assert drift < 1e-3, drift
+    assert sim.obs.voxel_velocity.norm(dim=1).max().item() < 0.02
+    assert not sim.obs.robot_frozen.any()
+
+
+def test_actuation_without_gravity_contact_or_world_damping_conserves_linear_momentum():
+    """Springs, the node-to-bone coupling and hinge torques are all internal forces.
+
+    The lattice and the coupling conserve momentum exactly (pairwise equal and opposite forces);
+    Featherstone's semi-implicit step in generalized coordinates does so only up to an O(dt)
+    error that grows with the joint speeds (about 1% at the default dt under +-0.3 rad steps),
+    so this test runs at dt = 2.5e-5 s. Relative error: |P| over the peak sum of m |v|.
+    """
+    specs = [chain_robot(), chain_robot(bone_count=3, axes=("z", "y")), chain_robot(bone_count=2, bone_width=3)]
+    sim = build_simulation(specs, SimConfig(gravity=0.0, terrain="none", dt=2.5e-5), device="cpu")
+    lay = sim.layout_np
+    targets = 0.3 * torch.tensor([1.0, -1.0, 1.0, 1.0, -1.0])
+    peak = np.zeros(sim.robot_count)
+    for _ in range(2):
+        sim.step(targets)
+        mass_speed = np.zeros(sim.robot_count)
+        np.add.at(mass_speed, lay.voxel_robot, lay.voxel_mass * np.linalg.norm(sim.obs.voxel_velocity.numpy(), axis=1))
+        peak = np.maximum(peak, mass_speed)
+        relative = np.linalg.norm(sim.total_linear_momentum(), axis=1) / peak
+        assert np.all(relative < 1e-3), relative
+    assert peak.min() > 1e-3, "the joints did not move the bodies: the test would be vacuous"
+    assert sim.obs.joint_angle.abs().max() > 0.2
+
+
+@pytest.fixture(scope="module")
+def random_rollout():
+    """16 valid synthetic 16^3 robots under random target angles for 5 simulated seconds."""
+    specs = synthetic_robots(16, 16, seed=11)
+    sim = build_simulation(specs, SimConfig(), device="cpu")
+    generator = torch.Generator().manual_seed(1)
+    angles, finite, frozen = [], [], []
+    for _ in range(50):
+        sim.step(ACTION_CHOICES[torch.randint(0, 5, (sim.joint_count,), generator=generator)])
+        obs = sim.obs
+        finite.append(bool(torch.isfinite(obs.voxel_position).all() and torch.isfinite(obs.voxel_velocity).all()
+                           and torch.isfinite(obs.bone_pose).all() and torch.isfinite(obs.bone_twist).all()))
+        angles.append(obs.joint_angle.clone())
+        frozen.append(obs.robot_frozen.clone())
+    return sim, torch.stack(angles), finite, torch.stack(frozen)
+
+
+def test_random_synthetic_robots_stay_finite_for_5_seconds(random_rollout):
+    sim, angles, finite, frozen = random_rollout
+    assert all(finite)
+    assert not frozen.any(), f"robots flagged as exploded: {frozen[-1].nonzero().flatten().tolist()}"
+    assert sim.sim_time == pytest.approx(5.0)
+    # they did move: random targets swing the hinges by a good fraction of a radian
+    assert (angles.max(dim=0).values - angles.min(dim=0).values).max() > 0.5
+
+
+def test_joint_angles_stay_within_limits(random_rollout):
+    sim, angles, _, _ = random_rollout
+    lower, upper = sim.obs.joint_lower, sim.obs.joint_upper
+    tolerance = 0.05  # the limit is a stiff penalty spring, not a hard constraint
+    assert torch.all(angles >= lower - tolerance), (angles.min(dim=0).values - lower).min()
+    assert torch.all(angles <= upper + tolerance), (angles.max(dim=0).values - upper).max()
+
+
+def test_targets_beyond_the_limits_are_held_at_the_limits():
+    sim = build_simulation([chain_robot(bone_width=3)], SimConfig(terrain="none", gravity=0.0), device="cpu")
+    for sign in (1.0, -1.0):
+        for _ in range(5):
+            sim.step(torch.full((sim.joint_count,), 10.0 * sign))
+            assert torch.all(sim.obs.joint_angle.abs() <= 1.5 + 0.05), sim.obs.joint_angle
+        assert torch.all(sim.obs.joint_angle * sign > 1.2), "the hinges should be pushed to their limits"
+
+
+def test_potholes_terrain_keeps_the_robot_out_of_the_ground():
+    spec = demo_robot("quadruped-bilateral-4dof", grid=16)
+    config = SimConfig(terrain="potholes")
+    assert config.effective_torque_limit() == 10.0
+    sim = build_simulation([spec], config, device="cpu")
+    generator = torch.Generator().manual_seed(2)
+    for _ in range(10):
+        sim.step(ACTION_CHOICES[torch.randint(0, 5, (sim.joint_count,), generator=generator)])
+        z = sim.obs.voxel_position[:, 2]
+        assert torch.isfinite(sim.obs.voxel_position).all()
+        # pit floors are at -0.1 m: nothing sinks through them
+        assert z.min().item() > -config.pothole_depth
+    assert not sim.obs.robot_frozen.any()
+
+
+def test_material_constants_scale_with_voxel_size():
+    coarse, fine = SimConfig(voxel_size=0.02), SimConfig(voxel_size=0.01)
+    # k = c E a and m = rho a^3: the wave speed a sqrt(k / m) is independent of a
+    for kc, kf in zip(coarse.lattice_constants()["stiffness"], fine.lattice_constants()["stiffness"]):
+        assert kc / kf == pytest.approx(2.0)
+    assert coarse.stable_dt() / fine.stable_dt() == pytest.approx(2.0)
+    # a 1 cm lattice needs substeps of a few 1e-4 s
+    assert 1e-4 < fine.substep_dt() < 1e-3

@@ -1,0 +1,178 @@
+"""Runtime properties of eco.sim: determinism, fault isolation, zero-copy views, graph replay (CPU)."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import warp as wp
+
+from eco.sim import SimConfig, build_simulation
+from eco.sim.examples import chain_robot, synthetic_robots
+
+ACTION_CHOICES = torch.tensor([-1.4, -0.7, 0.0, 0.7, 1.4])
+
+
+def _specs():
+    return [chain_robot(), chain_robot(bone_count=3, axes=("z", "y"))] + synthetic_robots(3, 16, seed=5)
+
+
+def _state(sim) -> dict[str, torch.Tensor]:
+    obs = sim.obs
+    return {name: getattr(obs, name).clone() for name in (
+        "voxel_position", "voxel_velocity", "voxel_strain", "bone_pose", "bone_twist", "joint_angle",
+        "robot_com", "robot_low_fraction", "robot_frozen")}
+
+
+def _rollout(sim, actions: list[torch.Tensor]) -> list[dict[str, torch.Tensor]]:
+    states = []
+    for a in actions:
+        sim.step(a)
+        states.append(_state(sim))
+    return states
+
+
+def _actions(joint_count: int, periods: int, seed: int) -> list[torch.Tensor]:
+    generator = torch.Generator().manual_seed(seed)
+    return [ACTION_CHOICES[torch.randint(0, 5, (joint_count,), generator=generator)] for _ in range(periods)]
+
+
+def test_two_runs_with_the_same_inputs_are_bit_identical():
+    specs = _specs()
+    first = build_simulation(specs, SimConfig(), device="cpu")
+    second = build_simulation(specs, SimConfig(), device="cpu")
+    actions = _actions(first.joint_count, 4, seed=7)
+    run_a, run_b = _rollout(first, actions), _rollout(second, actions)
+    for period, (a, b) in enumerate(zip(run_a, run_b)):
+        for name in a:
+            assert torch.equal(a[name], b[name]), (period, name)
+    # and a reset replays the same trajectory
+    first.reset()
+    run_c = _rollout(first, actions)
+    for a, c in zip(run_a, run_c):
+        for name in a:
+            assert torch.equal(a[name], c[name]), name
+    assert not torch.equal(run_a[0]["voxel_position"], run_a[-1]["voxel_position"]), "nothing moved"
+
+
+def test_graph_replay_matches_direct_launches():
+    specs = _specs()[:2]
+    captured = build_simulation(specs, SimConfig(), device="cpu", capture=True)
+    direct = build_simulation(specs, SimConfig(), device="cpu", capture=False)
+    assert captured.graph is not None and direct.graph is None
+    actions = _actions(captured.joint_count, 2, seed=3)
+    for a, b in zip(_rollout(captured, actions), _rollout(direct, actions)):
+        for name in a:
+            assert torch.equal(a[name], b[name]), name
+
+
+def test_non_finite_input_freezes_only_that_robot():
+    specs = _specs()
+    reference = build_simulation(specs, SimConfig(), device="cpu")
+    faulty = build_simulation(specs, SimConfig(), device="cpu")
+    actions = _actions(reference.joint_count, 4, seed=9)
+    poisoned = [a.clone() for a in actions]
+    bad_robot = 2
+    j0, j1 = (int(x) for x in faulty.layout.joint_offset[bad_robot : bad_robot + 2])
+    poisoned[1][j0] = math.nan
+    expected = _rollout(reference, actions)
+    got = _rollout(faulty, poisoned)
+    lay = faulty.layout
+    healthy = torch.ones(faulty.robot_count, dtype=torch.bool)
+    healthy[bad_robot] = False
+    voxel_healthy = healthy[lay.voxel_robot]
+    bone_healthy = healthy[lay.bone_robot]
+    for period, (e, g) in enumerate(zip(expected, got)):
+        assert torch.equal(g["voxel_position"][voxel_healthy], e["voxel_position"][voxel_healthy]), period
+        assert torch.equal(g["bone_pose"][bone_healthy], e["bone_pose"][bone_healthy]), period
+        assert torch.equal(g["robot_com"][healthy], e["robot_com"][healthy]), period
+        # the faulty robot is flagged within the period that received the NaN, and stays flagged
+        assert g["robot_frozen"].tolist() == [int(period >= 1 and r == bad_robot) for r in range(faulty.robot_count)]
+        for name, value in g.items():
+            assert torch.isfinite(value.float()).all(), (period, name)
+    # frozen: the bad robot no longer moves, and its state is the last healthy one (end of period 0)
+    bad_voxels = ~voxel_healthy
+    assert torch.equal(got[3]["voxel_position"][bad_voxels], got[1]["voxel_position"][bad_voxels])
+    assert torch.equal(got[1]["voxel_position"][bad_voxels], expected[0]["voxel_position"][bad_voxels])
+    assert torch.all(got[3]["voxel_velocity"][bad_voxels] == 0)
+
+
+def test_corrupted_state_is_detected_and_frozen():
+    sim = build_simulation(_specs()[:3], SimConfig(), device="cpu")
+    sim.step()
+    v0, v1 = (int(x) for x in sim.layout.voxel_offset[1:3])
+    sim.obs.voxel_velocity[v0 + 3] = torch.tensor([1.0e4, 0.0, 0.0])  # exploded node, through the view
+    sim.step()
+    assert sim.obs.robot_frozen.tolist() == [0, 1, 0]
+    assert torch.isfinite(sim.obs.voxel_position).all()
+    assert sim.obs.voxel_velocity[v0:v1].abs().max() == 0
+    sim.reset()
+    assert sim.obs.robot_frozen.tolist() == [0, 0, 0]
+
+
+def test_torch_views_alias_the_warp_arrays():
+    sim = build_simulation(_specs()[:2], SimConfig(), device="cpu")
+    s0 = sim.states[0]
+    pairs = {
+        "voxel_position": sim.x[0],
+        "voxel_velocity": sim.v[0],
+        "voxel_strain": sim.voxel_strain,
+        "bone_pose": s0.body_q,
+        "bone_twist": s0.body_qd,
+        "bone_mass": sim.model.body_mass,
+        "joint_angle": sim.joint_angle,
+        "joint_anchor": sim.joint_anchor,
+        "joint_axis": sim.joint_axis,
+        "robot_com": sim.robot_com,
+        "robot_low_fraction": sim.robot_low_fraction,
+        "robot_frozen": sim.robot_frozen,
+    }
+    for name, array in pairs.items():
+        view = getattr(sim.obs, name)
+        assert view.data_ptr() == array.ptr, name
+        assert view.shape[0] == array.shape[0], name
+    assert sim.obs.bone_com.data_ptr() == s0.body_q.ptr
+    assert sim.actions.data_ptr() == sim.target.ptr
+    # writes through the torch view are what the kernels read
+    sim.actions.fill_(0.7)
+    assert (sim.target.numpy() == 0.7).all()
+    before = sim.obs.voxel_position.clone()
+    sim.step()
+    assert not torch.equal(before, sim.obs.voxel_position)
+    assert sim.obs.voxel_position.data_ptr() == sim.x[0].ptr, "buffers must not be reallocated by stepping"
+    assert wp.to_torch(sim.x[0]).data_ptr() == sim.obs.voxel_position.data_ptr()
+
+
+def test_layout_index_vectors_are_consistent():
+    specs = _specs()
+    sim = build_simulation(specs, SimConfig(), device="cpu")
+    lay = sim.layout
+    assert lay.voxel_offset.tolist() == [0] + torch.tensor([s.voxel_count for s in specs]).cumsum(0).tolist()
+    assert lay.joint_offset[-1] == sim.joint_count == sim.actions.shape[0]
+    for r, spec in enumerate(specs):
+        v0, v1 = lay.voxel_offset[r], lay.voxel_offset[r + 1]
+        assert torch.all(lay.voxel_robot[v0:v1] == r)
+        assert torch.equal(lay.voxel_coords[v0:v1], torch.as_tensor(spec.voxel_coords, dtype=torch.int64))
+        b0, b1 = lay.bone_offset[r], lay.bone_offset[r + 1]
+        j0, j1 = lay.joint_offset[r], lay.joint_offset[r + 1]
+        spec_index = lay.bone_spec_index  # layout bone -> the spec's bone index
+        assert sorted(spec_index[b0:b1].tolist()) == list(range(spec.bone_count))
+        assert spec_index[lay.root_bone[r]] == spec.root_bone
+        assert torch.equal(spec_index[lay.joint_parent[j0:j1]], torch.as_tensor(spec.joint_parent, dtype=torch.int64))
+        assert torch.equal(spec_index[lay.joint_child[j0:j1]], torch.as_tensor(spec.joint_child, dtype=torch.int64))
+        # Featherstone's order: the root first, then the child of each joint
+        assert torch.equal(lay.joint_child[j0:j1], torch.arange(b0 + 1, b1))
+        bone_of_voxel = lay.voxel_bone[v0:v1]
+        expected = torch.as_tensor(spec.voxel_bone, dtype=torch.int64)
+        is_bone = expected >= 0
+        assert torch.equal(bone_of_voxel < 0, ~is_bone)
+        assert torch.equal(spec_index[bone_of_voxel[is_bone]], expected[is_bone])
+        assert torch.allclose(sim.obs.bone_mass[b0:b1].double(),
+                              torch.as_tensor(spec.bone_mass[spec_index[b0:b1].numpy()]), rtol=1e-6)
+    # start pose: every robot's COM over its world origin, resting just above z = 0
+    assert sim.obs.robot_com[:, :2].abs().max() < 1e-5
+    z_min = torch.stack([sim.obs.voxel_position[lay.voxel_offset[r]:lay.voxel_offset[r + 1], 2].min()
+                         for r in range(sim.robot_count)])
+    assert torch.allclose(z_min, torch.full_like(z_min, 0.005 + SimConfig().start_gap), atol=1e-6)
+    # initial anchors sit where the compiler put them (shifted into the world)
+    assert torch.all(sim.obs.joint_axis.norm(dim=1).sub(1).abs() < 1e-5)

@@ -1,10 +1,15 @@
-"""Soft lattice: spring forces gathered per node, terrain contact, symplectic Euler (``@wp.kernel`` only).
+"""Soft lattice: spring forces, gathered per node, terrain contact, symplectic Euler (``@wp.kernel`` only).
 
-Every occupied voxel is a node. A node's links are stored in CSR form: links of node i are
-``link_packed[link_start[i] : link_start[i + 1]]``, each ``neighbour * 4 + kind`` with kind
-0 face, 1 edge, 2 corner (rest length, stiffness and damping per kind). Each spring is evaluated
-from both ends (gather, no atomics): the two evaluations are exact negatives of each other, so
-momentum is conserved and the update is deterministic.
+Every occupied voxel is a node; every 26-neighbour pair (except bone-bone pairs) is a spring.
+Each spring is evaluated once per substep (``lattice_link_forces``, one thread per spring, writing
+its own slot), then every node sums the forces of its incident springs in a fixed order
+(``lattice_step``: gather, no atomics, deterministic). The two ends get exactly opposite forces,
+so the lattice conserves momentum to the last bit.
+
+Spring kinds: 0 face, 1 edge, 2 corner (rest length, stiffness and damping per kind).
+Node i's incident springs are ``node_link[node_link_start[i] : node_link_start[i + 1]]``, each
+``spring * 2 + side`` (side 0: i is the spring's first node and receives +f, side 1: -f).
+The neighbour CSR ``link_start`` / ``link_packed`` (``neighbour * 4 + kind``) serves the strain.
 """
 
 import warp as wp
@@ -15,9 +20,29 @@ from .terrain import TERRAIN_NONE, terrain_sdf
 wp.set_module_options({"fast_math": True, "optimization_level": 3, "enable_backward": False})
 
 
-@wp.func
-def link_constant(v: wp.vec3, kind: int):
-    return v[kind]
+@wp.kernel
+def lattice_link_forces(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    spring_a: wp.array(dtype=wp.int32),
+    spring_b: wp.array(dtype=wp.int32),
+    spring_kind: wp.array(dtype=wp.int32),
+    link_rest: wp.vec3,
+    link_stiffness: wp.vec3,
+    link_damping: wp.vec3,
+    spring_force: wp.array(dtype=wp.vec3),
+):
+    """Force [N] of spring s on its first node a: f = -(k (|d| - L) + c (v_a - v_b) . n) n, d = x_a - x_b."""
+    s = wp.tid()
+    a = spring_a[s]
+    b = spring_b[s]
+    kind = spring_kind[s]
+    d = x[a] - x[b]
+    inv_length = 1.0 / wp.sqrt(wp.max(wp.dot(d, d), 1.0e-18))
+    n = d * inv_length
+    stretch = wp.dot(d, n) - link_rest[kind]
+    rate = wp.dot(v[a] - v[b], n)
+    spring_force[s] = -(link_stiffness[kind] * stretch + link_damping[kind] * rate) * n
 
 
 @wp.kernel
@@ -28,11 +53,9 @@ def lattice_step(
     node_is_soft: wp.array(dtype=wp.int32),
     node_robot: wp.array(dtype=wp.int32),
     robot_frozen: wp.array(dtype=wp.int32),
-    link_start: wp.array(dtype=wp.int32),
-    link_packed: wp.array(dtype=wp.int32),
-    link_rest: wp.vec3,
-    link_stiffness: wp.vec3,
-    link_damping: wp.vec3,
+    node_link_start: wp.array(dtype=wp.int32),
+    node_link: wp.array(dtype=wp.int32),
+    spring_force: wp.array(dtype=wp.vec3),
     gravity: wp.vec3,
     dt: float,
     terrain_kind: int,
@@ -51,7 +74,7 @@ def lattice_step(
     """One substep for node i: f = springs + gravity + contact; soft nodes integrate
     (v' = v + dt f / m, x' = x + dt v'), bone nodes only report f (their motion comes from the bone).
 
-    Shapes: nodes (V,), links (L,). f_out [N] excludes gravity on bone nodes (Newton applies it
+    Shapes: nodes (V,), springs (S,). f_out [N] excludes gravity on bone nodes (Newton applies it
     to the bone's mass).
     """
     i = wp.tid()
@@ -65,20 +88,13 @@ def lattice_step(
     soft = node_is_soft[i]
     m = node_mass[i]
     f = wp.vec3(0.0)
-    for l in range(link_start[i], link_start[i + 1]):
-        packed = link_packed[l]
-        j = packed >> 2
-        kind = packed & 3
-        rest = link_rest[kind]
-        k = link_stiffness[kind]
-        c = link_damping[kind]
-        d = xi - x[j]
-        inv_length = 1.0 / wp.sqrt(wp.max(wp.dot(d, d), 1.0e-18))
-        n = d * inv_length
-        # f_i = -(k (|d| - L) + c (v_i - v_j) . n) n
-        stretch = wp.dot(d, n) - rest
-        rate = wp.dot(vi - v[j], n)
-        f = f - (k * stretch + c * rate) * n
+    for l in range(node_link_start[i], node_link_start[i + 1]):
+        packed = node_link[l]
+        fs = spring_force[packed >> 1]
+        if (packed & 1) == 0:
+            f = f + fs
+        else:
+            f = f - fs
     if soft != 0:
         f = f + m * gravity
     if terrain_kind != TERRAIN_NONE:
@@ -126,7 +142,7 @@ def lattice_strain(
     total = float(0.0)
     for l in range(start, end):
         packed = link_packed[l]
-        rest = link_constant(link_rest, packed & 3)
+        rest = link_rest[packed & 3]
         total += wp.abs(wp.length(xi - x[packed >> 2]) - rest) / rest
     if end > start:
         total = total / float(end - start)

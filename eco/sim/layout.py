@@ -50,6 +50,10 @@ class PopulationLayout:
     voxel_mass: np.ndarray  # (V,) [kg]
     link_start: np.ndarray  # (V+1,) int32
     link_packed: np.ndarray  # (L,) int32 neighbour * 4 + kind
+    spring_a: np.ndarray  # (S,) int32 first node of each spring (S = L / 2, a < b)
+    spring_b: np.ndarray  # (S,) int32 second node
+    spring_kind: np.ndarray  # (S,) int32 0 face, 1 edge, 2 corner
+    node_link: np.ndarray  # (L,) int32 incident springs in link_start CSR order: spring * 2 + side
     bone_robot: np.ndarray  # (B,) int32
     bone_spec_index: np.ndarray  # (B,) int32 the bone's index in its RobotSpec
     bone_mass: np.ndarray  # (B,) [kg]
@@ -155,6 +159,18 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     if link_total * 4 >= 2**31 or voxel_offset[-1] * 4 >= 2**31:
         raise ValueError("population too large for int32 packed links")
 
+    # every link (i, j) of the CSR once as a spring (a, b) = (min, max); node i's incident springs
+    # follow its CSR row, side 0 when i is the spring's first node
+    row = np.repeat(np.arange(voxel_offset[-1], dtype=np.int64), np.diff(link_start))
+    neighbour = cat["link_packed"] >> 2
+    kind = cat["link_packed"] & 3
+    low, high = np.minimum(row, neighbour), np.maximum(row, neighbour)
+    keys, first, spring_of_link = np.unique(low * voxel_offset[-1] + high, return_index=True, return_inverse=True)
+    spring_a, spring_b, spring_kind = low[first], high[first], kind[first]
+    node_link = spring_of_link.reshape(-1) * 2 + (row != low)
+    if node_link.size and node_link.max() >= 2**31:
+        raise ValueError("population too large for int32 spring incidences")
+
     # bone nodes sorted by bone (stable: voxel order inside a bone), cut into chunks
     bone_of = cat["voxel_bone"]
     bone_nodes = np.flatnonzero(bone_of >= 0)
@@ -198,6 +214,10 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         voxel_mass=cat["voxel_mass"],
         link_start=i32(link_start),
         link_packed=i32(cat["link_packed"]),
+        spring_a=i32(spring_a),
+        spring_b=i32(spring_b),
+        spring_kind=i32(spring_kind),
+        node_link=i32(node_link),
         bone_robot=cat["bone_robot"],
         bone_spec_index=cat["bone_spec_index"],
         bone_mass=cat["bone_mass"],

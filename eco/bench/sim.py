@@ -1,0 +1,317 @@
+"""``python -m eco.bench sim``: our batched soft-robot physics vs Newton's SolverVBD, same robots.
+
+Each stack runs in its own subprocess (clean peak-memory figures, no shared caches beyond Warp's
+kernel cache) on the same synthetic robots (``generate_body_plans`` + ``compile_robot``, the first
+N valid designs). Printed per stack: build time, simulated seconds per wall second for the whole
+population, node-substeps per second (lattice nodes x substeps / wall second), peak memory (RSS
+on CPU, Warp's device memory high-water mark on CUDA) and whether any robot diverged. The last
+line is one JSON object with every figure.
+
+The VBD stack: every voxel is a Newton particle (bone voxels attached to their bone with
+``add_attachment_particle_body``), the same 26-neighbour pairs are Newton springs with the same
+stiffness and damping, bones and hinges are the same Newton bodies and joints (PD through
+``joint_target_ke/kd``; VBD has no torque limit), ground contact through Newton's collision
+pipeline with friction 0.8. It steps at ``--vbd-dt`` with ``--vbd-iterations``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m eco.bench sim", description=__doc__.split("\n\n")[0])
+    p.add_argument("--device", default="cpu", help="warp device: cpu or cuda (default cpu)")
+    p.add_argument("--robots", type=int, default=8, help="robots in the population (default 8)")
+    p.add_argument("--grid", type=int, default=16, help="design grid G, designs are G^3 (default 16)")
+    p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds timed per stack (default 1)")
+    p.add_argument("--seed", type=int, default=0, help="body-plan seed (default 0)")
+    p.add_argument("--stacks", default="ours,vbd", help="comma-separated stacks to run: ours, vbd")
+    p.add_argument("--vbd-dt", type=float, default=5e-3, help="VBD substep [s] (default 5e-3)")
+    p.add_argument("--vbd-iterations", type=int, default=10, help="VBD iterations per substep (default 10)")
+    p.add_argument("--vbd-seconds", type=float, default=None, help="simulated seconds for VBD (default --seconds)")
+    p.add_argument("--no-capture", action="store_true", help="launch kernels directly instead of graph replay")
+    p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
+    return p
+
+
+def _peak_memory_bytes(device) -> tuple[str, int]:
+    import warp as wp
+
+    if device.is_cuda:
+        return "device", int(wp.get_mempool_used_mem_high(device))
+    return "rss", int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
+
+
+def _robots(args):
+    from eco.sim.examples import synthetic_robots
+
+    return synthetic_robots(args.robots, args.grid, seed=args.seed)
+
+
+def _run_ours(args) -> dict:
+    import torch
+    import warp as wp
+
+    from eco.sim import SimConfig, build_simulation
+
+    wp.config.quiet = True
+    torch.set_num_threads(1)
+    specs = _robots(args)
+    device = wp.get_device(args.device)
+    t0 = time.perf_counter()
+    sim = build_simulation(specs, SimConfig(), device=str(device), capture=not args.no_capture)
+    wp.synchronize_device(device)
+    build_s = time.perf_counter() - t0
+    periods = max(1, round(args.seconds * sim.config.control_hz))
+    generator = torch.Generator().manual_seed(args.seed)
+    choices = torch.tensor([-1.4, -0.7, 0.0, 0.7, 1.4])
+    actions = [choices[torch.randint(0, 5, (sim.joint_count,), generator=generator)].to(sim.actions.device)
+               for _ in range(periods + 1)]
+    sim.step(actions[-1])  # warm-up period, not timed
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    for a in actions[:periods]:
+        sim.actions.copy_(a)
+        sim.step()
+    wp.synchronize_device(device)
+    wall = time.perf_counter() - t0
+    frozen = sim.obs.robot_frozen.cpu()
+    finite = bool(torch.isfinite(sim.obs.voxel_position).all())
+    kind, peak = _peak_memory_bytes(device)
+    simulated = periods / sim.config.control_hz
+    return {
+        "stack": "ours",
+        "robots": sim.robot_count,
+        "nodes": sim.node_count,
+        "bones": sim.model.body_count,
+        "hinges": sim.joint_count,
+        "dt": sim.dt,
+        "substeps_per_period": sim.substeps,
+        "graph": sim.graph is not None,
+        "build_s": build_s,
+        "simulated_s": simulated,
+        "wall_s": wall,
+        "sim_s_per_s": simulated / wall,
+        "node_substeps_per_s": sim.node_count * sim.substeps * periods / wall,
+        "peak_memory_kind": kind,
+        "peak_memory_mb": peak / 2**20,
+        "diverged": bool(frozen.any()) or not finite,
+        "diverged_robots": int(frozen.sum()),
+    }
+
+
+def _build_vbd(specs, device):
+    import newton
+    import warp as wp
+
+    from eco.sim import SimConfig
+    from eco.sim.layout import build_layout
+
+    cfg = SimConfig()
+    lay = build_layout(specs, cfg)
+    lat = cfg.lattice_constants()
+    builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, cfg.gravity))
+    builder.default_shape_cfg.mu = cfg.dynamic_friction
+    radius = 0.5 * cfg.voxel_size
+    for r in range(len(specs)):
+        builder.begin_world(label=f"robot_{r}")
+        b0, b1 = int(lay.bone_offset[r]), int(lay.bone_offset[r + 1])
+        body_base = builder.body_count
+        for b in range(b0, b1):
+            builder.add_link(
+                xform=wp.transform(wp.vec3(*lay.bone_com[b]), wp.quat_identity()),
+                inertia=wp.mat33(*lay.bone_inertia[b].reshape(-1)),
+                mass=float(lay.bone_mass[b]),
+            )
+        joints = [builder.add_joint_free(body_base + int(lay.root_bone[r]) - b0)]
+        for j in range(int(lay.joint_offset[r]), int(lay.joint_offset[r + 1])):
+            p, c = int(lay.joint_parent[j]), int(lay.joint_child[j])
+            anchor = lay.joint_anchor[j]
+            joints.append(builder.add_joint_revolute(
+                body_base + p - b0, body_base + c - b0,
+                parent_xform=wp.transform(wp.vec3(*(anchor - lay.bone_com[p])), wp.quat_identity()),
+                child_xform=wp.transform(wp.vec3(*(anchor - lay.bone_com[c])), wp.quat_identity()),
+                axis=wp.vec3(*lay.joint_axis[j]),
+                limit_lower=float(lay.joint_lower[j]), limit_upper=float(lay.joint_upper[j]),
+                target_ke=cfg.joint_target_ke, target_kd=cfg.joint_target_kd,
+            ))
+        builder.add_articulation(joints)
+        v0, v1 = int(lay.voxel_offset[r]), int(lay.voxel_offset[r + 1])
+        particle_base = builder.particle_count
+        for i in range(v0, v1):
+            builder.add_particle(pos=wp.vec3(*lay.voxel_position[i]), vel=wp.vec3(0.0), mass=float(lay.voxel_mass[i]),
+                                 radius=radius)
+        for i in range(v0, v1):
+            for packed in lay.link_packed[lay.link_start[i] : lay.link_start[i + 1]]:
+                j, kind = int(packed) >> 2, int(packed) & 3
+                if j > i:  # each pair once
+                    builder.add_spring(particle_base + i - v0, particle_base + j - v0,
+                                       lat["stiffness"][kind], lat["damping"][kind], 0.0)
+        for i in range(v0, v1):
+            b = int(lay.voxel_bone[i])
+            if b >= 0:
+                builder.add_attachment_particle_body(
+                    particle_base + i - v0, body_base + b - b0,
+                    body_point=wp.vec3(*(lay.voxel_position[i] - lay.bone_com[b])), stiffness=float("inf"))
+        builder.end_world()
+    builder.add_ground_plane()
+    builder.color()
+    model = builder.finalize(device=device)
+    model.particle_grid = None
+    return model, lay
+
+
+def _run_vbd(args) -> dict:
+    import newton
+    import torch
+    import warp as wp
+
+    wp.config.quiet = True
+    torch.set_num_threads(1)
+    specs = _robots(args)
+    device = wp.get_device(args.device)
+    t0 = time.perf_counter()
+    model, lay = _build_vbd(specs, str(device))
+    solver = newton.solvers.SolverVBD(model, iterations=args.vbd_iterations)
+    pipeline = newton.CollisionPipeline(model)
+    contacts = pipeline.contacts()
+    states = [model.state(), model.state()]
+    control = model.control()
+    newton.eval_fk(model, model.joint_q, model.joint_qd, states[0])
+    dt = args.vbd_dt
+    control_hz = 10.0
+    substeps = max(2, round(1.0 / control_hz / dt))
+    substeps += substeps % 2
+    dt = 1.0 / control_hz / substeps
+
+    def period():
+        for k in range(substeps):
+            s_in, s_out = states[k % 2], states[1 - k % 2]
+            s_in.clear_forces()
+            pipeline.collide(s_in, contacts)
+            solver.step(s_in, s_out, control, contacts, dt)
+
+    period()  # loads kernels, allocates solver buffers
+    graph = None
+    if not args.no_capture:
+        try:
+            with wp.ScopedCapture(device=device) as cap:
+                period()
+            graph = cap.graph
+        except Exception as err:  # VBD or the collision pipeline may not capture everywhere
+            print(f"vbd: graph capture failed, launching directly ({err!r})", file=sys.stderr)
+    wp.synchronize_device(device)
+    build_s = time.perf_counter() - t0
+    seconds = args.vbd_seconds if args.vbd_seconds is not None else args.seconds
+    periods = max(1, round(seconds * control_hz))
+    rng = np.random.default_rng(args.seed)
+    targets = np.array([-1.4, -0.7, 0.0, 0.7, 1.4], np.float32)
+    dof_index = model.joint_qd_start.numpy()[:-1][model.joint_type.numpy() == int(newton.JointType.REVOLUTE)]
+    target_q = np.zeros(model.joint_dof_count, np.float32)
+    t0 = time.perf_counter()
+    for _ in range(periods):
+        target_q[dof_index] = targets[rng.integers(0, 5, dof_index.shape[0])]
+        control.joint_target_q.assign(target_q)  # host -> device once per period, like ours
+        if graph is not None:
+            wp.capture_launch(graph)
+        else:
+            period()
+    wp.synchronize_device(device)
+    wall = time.perf_counter() - t0
+    x = states[0].particle_q.numpy()
+    v = states[0].particle_qd.numpy()
+    ok = np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1)
+    ok &= (np.linalg.norm(x, axis=1) < 50.0) & (np.linalg.norm(v, axis=1) < 50.0)
+    bad_robots = np.unique(lay.voxel_robot[~ok])
+    kind, peak = _peak_memory_bytes(device)
+    simulated = periods / control_hz
+    return {
+        "stack": "vbd",
+        "robots": len(specs),
+        "nodes": model.particle_count,
+        "bones": model.body_count,
+        "hinges": int(lay.joint_robot.shape[0]),
+        "dt": dt,
+        "iterations": args.vbd_iterations,
+        "substeps_per_period": substeps,
+        "graph": graph is not None,
+        "build_s": build_s,
+        "simulated_s": simulated,
+        "wall_s": wall,
+        "sim_s_per_s": simulated / wall,
+        "node_substeps_per_s": model.particle_count * substeps * periods / wall,
+        "peak_memory_kind": kind,
+        "peak_memory_mb": peak / 2**20,
+        "diverged": bool(bad_robots.size),
+        "diverged_robots": int(bad_robots.size),
+    }
+
+
+def _worker(args) -> int:
+    result = _run_ours(args) if args.worker == "ours" else _run_vbd(args)
+    print(json.dumps(result))
+    return 0
+
+
+def _spawn(stack: str, argv: list[str]) -> dict:
+    cmd = [sys.executable, "-m", "eco.bench.sim", *argv, "--worker", stack]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
+    if proc.returncode != 0 or not lines:
+        tail = (proc.stderr or proc.stdout)[-2000:]
+        return {"stack": stack, "error": f"exit {proc.returncode}: {tail.strip()}"}
+    return json.loads(lines[-1])
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = _parser().parse_args(argv)
+    if args.worker:
+        return _worker(args)
+    stacks = [s.strip() for s in args.stacks.split(",") if s.strip()]
+    print(f"eco.bench sim: {args.robots} synthetic robots at {args.grid}^3 on {args.device}, "
+          f"{args.seconds} simulated s per stack (VBD: dt {args.vbd_dt} s, {args.vbd_iterations} iterations)")
+    results = {s: _spawn(s, argv) for s in stacks}
+    rows = [
+        ("nodes (voxels)", "nodes", "{:.0f}"),
+        ("substep dt [s]", "dt", "{:.3g}"),
+        ("substeps / control period", "substeps_per_period", "{:.0f}"),
+        ("graph replay", "graph", "{}"),
+        ("build [s]", "build_s", "{:.2f}"),
+        ("simulated s / wall s", "sim_s_per_s", "{:.4g}"),
+        ("node-substeps / s", "node_substeps_per_s", "{:.3e}"),
+        ("peak memory [MiB]", "peak_memory_mb", "{:.0f}"),
+        ("diverged robots", "diverged_robots", "{}"),
+    ]
+    print(f"{'':28s}" + "".join(f"{s:>16s}" for s in stacks))
+    for label, key, fmt in rows:
+        cells = []
+        for s in stacks:
+            value = results[s].get(key)
+            cells.append(f"{fmt.format(value) if value is not None else '-':>16s}")
+        print(f"{label:28s}" + "".join(cells))
+    for s in stacks:
+        if "error" in results[s]:
+            print(f"{s}: failed: {results[s]['error']}")
+        elif results[s].get("peak_memory_kind"):
+            pass
+    summary = {"device": args.device, "robots": args.robots, "grid": args.grid, "seconds": args.seconds,
+               "stacks": results}
+    if "ours" in results and "vbd" in results and "sim_s_per_s" in results["ours"] and "sim_s_per_s" in results["vbd"]:
+        summary["speedup_sim_s_per_s"] = results["ours"]["sim_s_per_s"] / results["vbd"]["sim_s_per_s"]
+        print(f"ours / vbd simulated-seconds-per-second: {summary['speedup_sim_s_per_s']:.2f}x")
+    print(json.dumps(summary))
+    return 0 if all("error" not in r for r in results.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

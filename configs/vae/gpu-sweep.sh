@@ -1,15 +1,15 @@
 #!/usr/bin/env bash
 # The one GPU call (H100/H200, 16 cores) that trained the shipped 16^3 VAE and the 32^3 VAE:
-# a solo throughput benchmark, then four runs in parallel on the one GPU (three KL weights at
-# 16^3, one 32^3 run), each stopped by --max-minutes, exported to fp16 and evaluated on 1000
+# a solo throughput benchmark, then four runs in parallel on the one GPU (16^3: KL weight 0.1 and
+# 1.0 with coordinate channels, 0.1 without; one 32^3 run), each stopped by --max-minutes, exported to fp16 and evaluated on 1000
 # held-out designs. Usage on the GPU machine, from the repo root: bash configs/vae/gpu-sweep.sh OUT
 set -u
 out=${1:?output folder}
-min=${MINUTES:-6}
+min=${MINUTES:-4}
 export PYTHONPATH=$PWD PYTHONUNBUFFERED=1
 nvidia-smi -L
-python3 -m eco.genome.bench --config configs/vae/grid16.yaml --device cuda --seconds 12 --set train.batch_size=64 > /tmp/bench16.json 2>&1
-python3 -m eco.genome.bench --config configs/vae/grid32.yaml --device cuda --seconds 12 > /tmp/bench32.json 2>&1
+python3 -m eco.genome.bench --config configs/vae/grid16.yaml --device cuda --seconds 8 --set train.batch_size=64 > /tmp/bench16.json 2>&1
+python3 -m eco.genome.bench --config configs/vae/grid32.yaml --device cuda --seconds 8 > /tmp/bench32.json 2>&1
 cat /tmp/bench16.json /tmp/bench32.json
 mkdir -p /tmp/r /tmp/x
 train() {  # name config overrides...
@@ -21,11 +21,11 @@ train() {  # name config overrides...
   cp /tmp/r/$name/metrics.jsonl /tmp/x/$name.metrics.jsonl
   cp /tmp/x/$name.pt "$out/"
 }
-common16="train.batch_size=64 train.steps=15000 train.eval_every=2500 train.checkpoint_every=2500 train.stats_count=2000 train.data_workers=3"
-train g16b1 configs/vae/grid16.yaml $common16 train.beta=1.0 &
+common16="train.batch_size=64 train.steps=10000 train.eval_every=2500 train.checkpoint_every=2500 train.stats_count=2000 train.data_workers=3"
+train g16cb01 configs/vae/grid16.yaml $common16 train.beta=0.1 model.coordinates=true &
+train g16cb1 configs/vae/grid16.yaml $common16 train.beta=1.0 model.coordinates=true &
 train g16b01 configs/vae/grid16.yaml $common16 train.beta=0.1 &
-train g16b002 configs/vae/grid16.yaml $common16 train.beta=0.02 &
-train g32b002 configs/vae/grid32.yaml train.steps=10000 train.data_workers=5 train.beta=0.02 &
+train g32cb002 configs/vae/grid32.yaml train.steps=6000 train.data_workers=5 train.beta=0.02 model.coordinates=true &
 wait
 cp /tmp/bench16.json /tmp/bench32.json /tmp/x/
 tar czf "$out/logs.tar.gz" -C /tmp/x $(cd /tmp/x && ls | grep -v '\.pt$')

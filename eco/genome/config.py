@@ -33,6 +33,10 @@ class VAEConfig:
     pool_channels: int = 256
     """Channels of a 1x1 conv before the global max-pool (reference: 256, the deepest width); it
     widens the pooled code when width * 2**levels is small (0: pool the deepest features as they are)."""
+    coordinates: bool = False
+    """Append 3 voxel-coordinate channels in [-1, 1] to the encoder input (CoordConv): the global
+    max-pool is translation invariant, so without them the encoder sees positions only through
+    the zero padding."""
     label_count: int = LABEL_COUNT
     """Classes per voxel (K + 2); the morphology pipeline's convention is 10."""
     groups: int = 8

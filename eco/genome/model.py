@@ -52,7 +52,10 @@ class VAE(nn.Module):
         self.config = config
         c, k, g = config.width, config.label_count, config.groups
         widths = [c * 2**level for level in range(config.levels + 1)]
-        self.stem = nn.Conv3d(k, c, 3, padding=1)
+        self.stem = nn.Conv3d(k + (3 if config.coordinates else 0), c, 3, padding=1)
+        axis = torch.linspace(-1.0, 1.0, config.grid)
+        coords = torch.stack(torch.meshgrid(axis, axis, axis, indexing="ij"))[None]  # (1, 3, G, G, G)
+        self.register_buffer("coords", coords, persistent=False)
         down = []
         for level in range(config.levels):
             down += [ResBlock3d(widths[level], g) for _ in range(config.blocks)]
@@ -89,7 +92,10 @@ class VAE(nn.Module):
 
     def encode_tensor(self, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, G, G, G) labels on the model's device -> mean, log-variance, each (B, d)."""
-        h = self.pool_proj(self.down(self.stem(self.one_hot(labels))))
+        x = self.one_hot(labels)
+        if self.config.coordinates:
+            x = torch.cat([x, self.coords.expand(x.shape[0], -1, -1, -1, -1)], dim=1)
+        h = self.pool_proj(self.down(self.stem(x)))
         h = torch.amax(h, dim=(2, 3, 4))  # global max-pool, as in the reference
         mean, logvar = self.head(h).chunk(2, dim=1)
         return mean, logvar.clamp(-30.0, 20.0)

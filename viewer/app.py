@@ -231,7 +231,7 @@ class RunViewer:
         if spec and spec.joint_count:
             half = spec.joint_axis * (3 * a)
             seg = np.stack([spec.joint_anchor - half, spec.joint_anchor + half], axis=1).astype(np.float32)
-            scene.add_line_segments(f"{node}/joints", seg, colors=(20, 20, 20), line_width=3.0)
+            scene.add_line_segments(f"{node}/joints", seg, colors=(20, 20, 20), thickness=3.0, thickness_units="screen")
         # routing inset: bars on the back edge of the cell, as in the paper's Fig. 3
         w = gen.routing[i] if gen.routing is not None else None
         if w is not None:

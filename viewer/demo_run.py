@@ -26,6 +26,12 @@ def fake_rollout(spec, frames: int = 24, frame_dt: float = 0.1) -> dict[str, np.
     rest = spec.voxel_positions
     # rigid transform per bone, composed down the joint tree (joints are breadth-first)
     out = np.zeros((frames, spec.voxel_count, 3))
+    soft = spec.voxel_bone < 0
+    if soft.any():
+        from scipy.spatial import cKDTree
+
+        bones = np.flatnonzero(~soft)
+        nearest = bones[cKDTree(rest[bones]).query(rest[soft])[1]]
     for f in range(frames):
         t = f * frame_dt
         rot = {spec.root_bone: np.eye(3)}
@@ -40,11 +46,7 @@ def fake_rollout(spec, frames: int = 24, frame_dt: float = 0.1) -> dict[str, np.
         for b in range(spec.bone_count):
             mine = spec.voxel_bone == b
             x[mine] = rest[mine] @ rot[b].T + trans[b]
-        soft = spec.voxel_bone < 0
         if soft.any():  # soft tissue: follow the nearest bone voxel's displacement, damped
-            bone_pos = rest[~soft]
-            d = ((rest[soft, None, :] - bone_pos[None]) ** 2).sum(-1)
-            nearest = np.flatnonzero(~soft)[d.argmin(axis=1)]
             x[soft] = rest[soft] + 0.8 * (x[nearest] - rest[nearest])
         out[f] = x
     com = out.mean(axis=1)

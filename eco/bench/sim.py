@@ -35,7 +35,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds timed per stack (default 1)")
     p.add_argument("--seed", type=int, default=0, help="body-plan seed (default 0)")
     p.add_argument("--stacks", default="ours,vbd", help="comma-separated stacks to run: ours, vbd")
-    p.add_argument("--vbd-dt", type=float, default=5e-3, help="VBD substep [s] (default 5e-3)")
+    p.add_argument("--vbd-dt", type=float, default=1e-3,
+                   help="VBD substep [s] (default 1e-3: the largest of 5e-3, 2.5e-3, 1e-3 at which VBD "
+                        "kept 8 synthetic 16^3 robots stable under random targets)")
     p.add_argument("--vbd-iterations", type=int, default=10, help="VBD iterations per substep (default 10)")
     p.add_argument("--vbd-seconds", type=float, default=None, help="simulated seconds for VBD (default --seconds)")
     p.add_argument("--no-capture", action="store_true", help="launch kernels directly instead of graph replay")
@@ -78,12 +80,12 @@ def _run_ours(args) -> dict:
                for _ in range(periods + 1)]
     sim.step(actions[-1])  # warm-up period, not timed
     wp.synchronize_device(device)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for a in actions[:periods]:
         sim.actions.copy_(a)
         sim.step()
     wp.synchronize_device(device)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     frozen = sim.obs.robot_frozen.cpu()
     finite = bool(torch.isfinite(sim.obs.voxel_position).all())
     kind, peak = _peak_memory_bytes(device)
@@ -102,6 +104,8 @@ def _run_ours(args) -> dict:
         "wall_s": wall,
         "sim_s_per_s": simulated / wall,
         "node_substeps_per_s": sim.node_count * sim.substeps * periods / wall,
+        "process_cpu_s": cpu,
+        "node_substeps_per_cpu_s": sim.node_count * sim.substeps * periods / cpu if device.is_cpu else None,
         "peak_memory_kind": kind,
         "peak_memory_mb": peak / 2**20,
         "diverged": bool(frozen.any()) or not finite,
@@ -217,7 +221,7 @@ def _run_vbd(args) -> dict:
     targets = np.array([-1.4, -0.7, 0.0, 0.7, 1.4], np.float32)
     dof_index = model.joint_qd_start.numpy()[:-1][model.joint_type.numpy() == int(newton.JointType.REVOLUTE)]
     target_q = np.zeros(model.joint_dof_count, np.float32)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(periods):
         target_q[dof_index] = targets[rng.integers(0, 5, dof_index.shape[0])]
         control.joint_target_q.assign(target_q)  # host -> device once per period, like ours
@@ -226,7 +230,7 @@ def _run_vbd(args) -> dict:
         else:
             period()
     wp.synchronize_device(device)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     x = states[0].particle_q.numpy()
     v = states[0].particle_qd.numpy()
     ok = np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1)
@@ -249,10 +253,14 @@ def _run_vbd(args) -> dict:
         "wall_s": wall,
         "sim_s_per_s": simulated / wall,
         "node_substeps_per_s": model.particle_count * substeps * periods / wall,
+        "process_cpu_s": cpu,
+        "node_substeps_per_cpu_s": model.particle_count * substeps * periods / cpu if device.is_cpu else None,
         "peak_memory_kind": kind,
         "peak_memory_mb": peak / 2**20,
         "diverged": bool(bad_robots.size),
         "diverged_robots": int(bad_robots.size),
+        "max_speed": float(np.nanmax(np.linalg.norm(v, axis=1))) if np.isfinite(v).any() else float("nan"),
+        "non_finite_nodes": int((~np.isfinite(x).all(axis=1)).sum()),
     }
 
 
@@ -289,6 +297,7 @@ def main(argv: list[str] | None = None) -> int:
         ("build [s]", "build_s", "{:.2f}"),
         ("simulated s / wall s", "sim_s_per_s", "{:.4g}"),
         ("node-substeps / s", "node_substeps_per_s", "{:.3e}"),
+        ("node-substeps / CPU s", "node_substeps_per_cpu_s", "{:.3e}"),
         ("peak memory [MiB]", "peak_memory_mb", "{:.0f}"),
         ("diverged robots", "diverged_robots", "{}"),
     ]
@@ -302,8 +311,10 @@ def main(argv: list[str] | None = None) -> int:
     for s in stacks:
         if "error" in results[s]:
             print(f"{s}: failed: {results[s]['error']}")
-        elif results[s].get("peak_memory_kind"):
-            pass
+    kinds = {r.get("peak_memory_kind") for r in results.values() if "peak_memory_kind" in r}
+    if kinds:
+        print("peak memory: " + ", ".join(sorted(kinds)).replace("rss", "process peak RSS").replace(
+            "device", "Warp device-memory high-water mark"))
     summary = {"device": args.device, "robots": args.robots, "grid": args.grid, "seconds": args.seconds,
                "stacks": results}
     if "ours" in results and "vbd" in results and "sim_s_per_s" in results["ours"] and "sim_s_per_s" in results["vbd"]:

@@ -17,7 +17,9 @@ import warp as wp
 from .terrain import TERRAIN_NONE, terrain_sdf
 
 # the lattice update is the hot loop: fast math and no adjoint code
-wp.set_module_options({"fast_math": True, "optimization_level": 3, "enable_backward": False})
+wp.set_module_options(
+    {"fast_math": True, "optimization_level": 3, "enable_backward": False}
+)
 
 
 @wp.kernel
@@ -90,11 +92,8 @@ def lattice_step(
     f = wp.vec3(0.0)
     for l in range(node_link_start[i], node_link_start[i + 1]):
         packed = node_link[l]
-        fs = spring_force[packed >> 1]
-        if (packed & 1) == 0:
-            f = f + fs
-        else:
-            f = f - fs
+        # branch-free sign: +f on the spring's first node, -f on its second
+        f = f + (1.0 - 2.0 * float(packed & 1)) * spring_force[packed >> 1]
     if soft != 0:
         f = f + m * gravity
     if terrain_kind != TERRAIN_NONE:

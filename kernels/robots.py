@@ -13,29 +13,48 @@ def vec_ok(p: wp.vec3, limit: float):
 
 
 @wp.kernel
-def robot_summary(
-    node_start: wp.array(dtype=wp.int32),
+def robot_summary_partial(
+    chunk_start: wp.array(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
     node_mass: wp.array(dtype=float),
     low_height: float,
-    com_out: wp.array(dtype=wp.vec3),
-    low_fraction_out: wp.array(dtype=float),
+    weighted_out: wp.array(dtype=wp.vec4),
+    low_out: wp.array(dtype=wp.int32),
 ):
-    """Mass-weighted COM of all voxels [m] and fraction of voxels with centre below low_height, per robot."""
-    r = wp.tid()
-    start = node_start[r]
-    end = node_start[r + 1]
+    """Per chunk of nodes (chunks never straddle two robots): (sum m x, sum m) and the count of
+    nodes with centre below low_height. Fixed-order sums: deterministic without atomics."""
+    c = wp.tid()
     weighted = wp.vec3(0.0)
     mass = float(0.0)
     low = int(0)
-    for i in range(start, end):
+    for i in range(chunk_start[c], chunk_start[c + 1]):
         p = x[i]
         weighted += node_mass[i] * p
         mass += node_mass[i]
         if p[2] < low_height:
             low += 1
-    com_out[r] = weighted / wp.max(mass, 1.0e-12)
-    low_fraction_out[r] = float(low) / float(wp.max(end - start, 1))
+    weighted_out[c] = wp.vec4(weighted[0], weighted[1], weighted[2], mass)
+    low_out[c] = low
+
+
+@wp.kernel
+def robot_summary(
+    robot_chunk_start: wp.array(dtype=wp.int32),
+    node_start: wp.array(dtype=wp.int32),
+    weighted: wp.array(dtype=wp.vec4),
+    low: wp.array(dtype=wp.int32),
+    com_out: wp.array(dtype=wp.vec3),
+    low_fraction_out: wp.array(dtype=float),
+):
+    """Mass-weighted COM of all voxels [m] and fraction of voxels with centre below the low height, per robot."""
+    r = wp.tid()
+    total = wp.vec4(0.0)
+    count = int(0)
+    for c in range(robot_chunk_start[r], robot_chunk_start[r + 1]):
+        total += weighted[c]
+        count += low[c]
+    com_out[r] = wp.vec3(total[0], total[1], total[2]) / wp.max(total[3], 1.0e-12)
+    low_fraction_out[r] = float(count) / float(wp.max(node_start[r + 1] - node_start[r], 1))
 
 
 @wp.kernel

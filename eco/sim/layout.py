@@ -24,7 +24,7 @@ NEIGHBOUR_OFFSETS = np.array(
 )
 NEIGHBOUR_KIND = (np.abs(NEIGHBOUR_OFFSETS).sum(axis=1) - 1).astype(np.int32)
 
-#: Bone nodes per chunk of the deterministic wrench reduction.
+#: Nodes per chunk of the deterministic two-level reductions (bone wrenches, per-robot sums).
 WRENCH_CHUNK = 64
 
 
@@ -64,6 +64,8 @@ class PopulationLayout:
     chunk_body: np.ndarray  # (C,) int32
     chunk_start: np.ndarray  # (C+1,) int32 into bone_node
     body_chunk_start: np.ndarray  # (B+1,) int32 into chunks
+    node_chunk_start: np.ndarray  # (K+1,) int32 node chunks, never straddling two robots
+    robot_chunk_start: np.ndarray  # (R+1,) int32 first node chunk of each robot
     joint_robot: np.ndarray  # (J,) int32
     joint_parent: np.ndarray  # (J,) int32 global bone
     joint_child: np.ndarray  # (J,) int32 global bone
@@ -186,6 +188,12 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         cursor += int(per_bone[b])
         body_chunk_start.append(len(chunk_body))
     chunk_start.append(cursor)
+    # node chunks per robot for the per-robot reductions
+    node_chunk_start, robot_chunk_start = [], [0]
+    for r in range(len(specs)):
+        node_chunk_start.extend(range(voxel_offset[r], voxel_offset[r + 1], WRENCH_CHUNK))
+        robot_chunk_start.append(len(node_chunk_start))
+    node_chunk_start.append(voxel_offset[-1])
     node_local = np.zeros_like(cat["voxel_position"])
     node_local[bone_nodes] = cat["voxel_position"][bone_nodes] - cat["bone_com"][bone_of[bone_nodes]]
 
@@ -228,6 +236,8 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         chunk_body=i32(chunk_body),
         chunk_start=i32(chunk_start),
         body_chunk_start=i32(body_chunk_start),
+        node_chunk_start=i32(node_chunk_start),
+        robot_chunk_start=i32(robot_chunk_start),
         joint_robot=cat["joint_robot"],
         joint_parent=cat["joint_parent"],
         joint_child=cat["joint_child"],

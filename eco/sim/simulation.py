@@ -269,6 +269,11 @@ class Simulation:
         self.joint_anchor_local = arr(lay.joint_anchor - lay.bone_com[lay.joint_parent], wp.vec3)
         self.joint_axis_local = arr(lay.joint_axis, wp.vec3)
         self.voxel_start = arr(lay.voxel_offset, wp.int32)
+        self.node_chunk_start = arr(lay.node_chunk_start, wp.int32)
+        self.robot_chunk_start = arr(lay.robot_chunk_start, wp.int32)
+        chunk_count = len(lay.node_chunk_start) - 1
+        self.summary_weighted = wp.zeros(chunk_count, wp.vec4, device=dev)
+        self.summary_low = wp.zeros(chunk_count, wp.int32, device=dev)
         lat = cfg.lattice_constants()
         self.link_rest = wp.vec3(*lat["rest"])
         self.link_stiffness = wp.vec3(*lat["stiffness"])
@@ -410,8 +415,11 @@ class Simulation:
                   inputs=[self.joint_coord, self.joint_parent_body, self.joint_anchor_local, self.joint_axis_local,
                           s.joint_q, s.body_q],
                   outputs=[self.joint_angle, self.joint_anchor, self.joint_axis])
+        wp.launch(robots.robot_summary_partial, dim=self.summary_low.shape[0], device=dev,
+                  inputs=[self.node_chunk_start, x, self.node_mass, cfg.low_height],
+                  outputs=[self.summary_weighted, self.summary_low])
         wp.launch(robots.robot_summary, dim=self.robot_count, device=dev,
-                  inputs=[self.voxel_start, x, self.node_mass, cfg.low_height],
+                  inputs=[self.robot_chunk_start, self.voxel_start, self.summary_weighted, self.summary_low],
                   outputs=[self.robot_com, self.robot_low_fraction])
 
     def _record_period(self) -> None:
@@ -428,10 +436,18 @@ class Simulation:
         """
         if actions is not None:
             self.actions.copy_(actions.reshape(-1))
+        torch_stream = None
+        if self.device.is_cuda:
+            # order Warp's stream after torch's (actions written there) and torch's after Warp's
+            # (observations read there): device-side waits, no host synchronisation
+            torch_stream = wp.stream_from_torch(torch.cuda.current_stream(self.actions.device))
+            wp.get_stream(self.device).wait_stream(torch_stream)
         if self.graph is not None:
             wp.capture_launch(self.graph)
         else:
             self._record_period()
+        if torch_stream is not None:
+            torch_stream.wait_stream(wp.get_stream(self.device))
         self.sim_time += self.period
 
     def reset(self) -> None:

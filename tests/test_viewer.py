@@ -128,7 +128,7 @@ def test_page_shows_population_routing_and_curves(chromium, run_dir):
             text = browser.evaluate("document.body.innerText")
             assert "Fitness" in text and "Effective limb count" in text and "10 designs" in text
             assert browser.evaluate("document.querySelectorAll('canvas').length") >= 1
-            time.sleep(4)  # let the software renderer draw the meshes
+            time.sleep(8)  # let the software renderer draw (and fade in) the meshes
             browser.evaluate("document.querySelectorAll('.mantine-Notification-root').forEach(n => n.remove()); 1")
             shot = browser.screenshot(ARTIFACTS / "viewer.png")
         from PIL import Image

@@ -76,8 +76,8 @@ class RunViewer:
     def _build_gui(self) -> None:
         gui, scene = self.server.gui, self.server.scene
         scene.set_up_direction("+z")
-        scene.configure_environment_map("studio", environment_intensity=0.6)
-        scene.add_light_directional("/light", intensity=2.0, wxyz=(0.88, 0.28, -0.36, 0.0), cast_shadow=False)
+        scene.configure_environment_map("studio", environment_intensity=0.35)
+        scene.add_light_directional("/light", intensity=2.5, wxyz=(0.88, 0.28, -0.36, 0.0), cast_shadow=False)
         self.server.gui.configure_theme(control_width="large", show_logo=False)
         gui.add_markdown(f"**eco run** `{html.escape(self.view.path.name)}`")
         self.status_html = gui.add_html(self._status_html())
@@ -181,6 +181,13 @@ class RunViewer:
             rank = {i: r for r, i in enumerate(ranking)}
             specs = gen.specs()
             scene.add_frame("/population", show_axes=False)
+            lo = centres.min(axis=0) - np.array([2.5 * cell, 0.5 * cell, 0.0])
+            hi = centres.max(axis=0) + np.array([0.5 * cell, 0.5 * cell, 0.0])
+            scene.add_grid("/population/ground", width=float(hi[0] - lo[0]), height=float(hi[1] - lo[1]),
+                           plane="xy", position=tuple((lo + hi) / 2 - np.array([0, 0, 1e-3])),
+                           cell_size=float(cell / 4), section_size=float(cell), cell_color=(215, 215, 215),
+                           section_color=(170, 170, 170), shadow_opacity=0.0)
+            self._centres, self._cell = centres, cell
             meshes = 0
             for i in range(shown):
                 meshes += self._add_design(gen, i, specs[i], centres[i], cell, rank.get(i))
@@ -201,9 +208,9 @@ class RunViewer:
                 lo = centres.min(axis=0) - np.array([2.0 * cell, 0.0, 0.0])  # the rollout stands left
                 hi = centres.max(axis=0) + np.array([0.0, 0.0, 0.5 * cell])
                 extent = hi - lo + cell
-                middle = (hi + lo) / 2
+                middle = (hi + lo) / 2 + np.array([0.12 * extent[0], 0.0, 0.0])  # the panel covers the right
                 self.server.initial_camera.look_at = tuple(middle)
-                self.server.initial_camera.position = tuple(middle + np.array([0.0, -0.75, 0.85]) * max(extent[:2]))
+                self.server.initial_camera.position = tuple(middle + np.array([0.0, -0.55, 0.6]) * max(extent[:2]))
                 self._camera_set = True
 
     def _add_design(self, gen: Generation, i: int, spec, centre: np.ndarray, cell: float, rank: int | None) -> int:
@@ -252,6 +259,15 @@ class RunViewer:
         scene.add_label(f"{node}/label", text, position=(0.0, -g * a * 0.05, 0.0), font_screen_scale=0.8)
         return len(parts) + (w is not None)
 
+    def _outline(self, i: int) -> None:
+        """A square on the ground around the selected design."""
+        c, h = self._centres[i], self._cell * 0.48
+        corners = np.array([[-h, -h], [h, -h], [h, h], [-h, h]]) + c[:2]
+        ring = np.concatenate([corners, np.full((4, 1), 2e-3)], axis=1)
+        seg = np.stack([ring, np.roll(ring, -1, axis=0)], axis=1).astype(np.float32)
+        self.server.scene.add_line_segments("/population/selected", seg, colors=(214, 39, 40), thickness=3.0,
+                                            thickness_units="screen")
+
     def _click(self, i: int) -> None:
         self.design_slider.value = i
 
@@ -263,6 +279,7 @@ class RunViewer:
             if i == self.selected and not force:
                 pass
             self.selected = i
+            self._outline(i)
             spec = gen.specs()[i]
             f = gen.fitness[i]
             rank = gen.rank_of(i)

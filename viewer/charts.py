@@ -53,7 +53,8 @@ def genotype_chart(latent: np.ndarray | None, every: int = 16, ident: str = "eco
     z = np.asarray(latent, dtype=np.float64)[::every]
     n = len(z)
     width, height = 240, 60
-    scale = max(3.0, float(np.nanmax(np.abs(z))) if n else 1.0)
+    finite = np.abs(z[np.isfinite(z)])
+    scale = float(finite.max()) if finite.size and finite.max() > 0 else 1.0
     bar = width / max(n, 1)
     mid = height / 2
     body = [f'<line x1="0" y1="{mid}" x2="{width}" y2="{mid}" stroke="#999" stroke-width="0.5"/>']
@@ -63,7 +64,7 @@ def genotype_chart(latent: np.ndarray | None, every: int = 16, ident: str = "eco
         color = "#555" if v >= 0 else "#aaa"
         body.append(f'<rect class="eco-genotype-bar" x="{i * bar + bar * 0.1:.1f}" y="{y:.1f}" width="{bar * 0.8:.1f}" '
                     f'height="{h:.1f}" fill="{color}"/>')
-    title = f"Genotype: every {every}th of {len(latent)} latent elements"
+    title = f"Genotype: every {every}th of {len(latent)} latent elements (full height ±{scale:.3g})"
     return _svg("".join(body), width, height, ident, title, f'data-elements="{n}"')
 
 

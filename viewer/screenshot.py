@@ -1,0 +1,60 @@
+"""Screenshot of the viewer page in headless Chromium (for the README and test artifacts).
+
+    python -m eco.viewer.screenshot RUN_DIR OUT.png [--width 1400 --height 860 --settle 6]
+
+Serves RUN_DIR on a free loopback port in this process, loads the page, waits for the population
+and the routing chart, lets the software renderer settle, and writes a palette PNG.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+READY = ("(() => { const e = document.querySelector('#eco-population'); "
+         "return e && e.dataset.designs !== '0' && document.querySelectorAll('.eco-routing-bar').length > 0; })()")
+
+
+def screenshot(run_dir: str, out: str | Path, width: int = 1400, height: int = 860, settle: float = 6.0,
+               colors: int = 256) -> Path:
+    from PIL import Image
+
+    from eco.viewer.app import serve
+    from eco.viewer.browser import Chromium
+
+    server, viewer = serve(run_dir, "127.0.0.1", 0, poll_seconds=1.0)
+    try:
+        with Chromium(width, height, timeout=60) as browser:
+            browser.open(f"http://127.0.0.1:{server.get_port()}/")
+            browser.wait_for(READY, 120)
+            time.sleep(settle)
+            browser.evaluate("document.querySelectorAll('.mantine-Notification-root').forEach(n => n.remove()); 1")
+            time.sleep(0.5)
+            out = Path(out)
+            raw = browser.screenshot(out.with_suffix(".raw.png"))
+    finally:
+        viewer.close()
+        server.stop()
+    image = Image.open(raw).convert("RGB").quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
+    image.save(out, optimize=True)
+    raw.unlink()
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eco.viewer.screenshot", description=__doc__.split("\n\n")[0])
+    parser.add_argument("run_dir")
+    parser.add_argument("out")
+    parser.add_argument("--width", type=int, default=1400)
+    parser.add_argument("--height", type=int, default=860)
+    parser.add_argument("--settle", type=float, default=6.0, help="seconds to let the page render")
+    args = parser.parse_args(argv)
+    path = screenshot(args.run_dir, args.out, args.width, args.height, args.settle)
+    print(f"wrote {path} ({path.stat().st_size // 1024} KB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

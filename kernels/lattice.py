@@ -40,11 +40,12 @@ def lattice_link_forces(
     b = spring_b[s]
     kind = spring_kind[s]
     d = x[a] - x[b]
-    inv_length = 1.0 / wp.sqrt(wp.max(wp.dot(d, d), 1.0e-18))
-    n = d * inv_length
-    stretch = wp.dot(d, n) - link_rest[kind]
-    rate = wp.dot(v[a] - v[b], n)
-    spring_force[s] = -(link_stiffness[kind] * stretch + link_damping[kind] * rate) * n
+    length_sq = wp.max(wp.dot(d, d), 1.0e-18)
+    inv_length = 1.0 / wp.sqrt(length_sq)
+    stretch = length_sq * inv_length - link_rest[kind]  # |d| - L
+    rate = wp.dot(v[a] - v[b], d) * inv_length  # (v_a - v_b) . n
+    # f = -(k stretch + c rate) n with n = d / |d|
+    spring_force[s] = (-(link_stiffness[kind] * stretch + link_damping[kind] * rate) * inv_length) * d
 
 
 @wp.kernel
@@ -89,11 +90,23 @@ def lattice_step(
         return
     soft = node_is_soft[i]
     m = node_mass[i]
-    f = wp.vec3(0.0)
-    for l in range(node_link_start[i], node_link_start[i + 1]):
-        packed = node_link[l]
+    # two accumulators (even / odd incidences) break the add latency chain; fixed order, deterministic
+    f_even = wp.vec3(0.0)
+    f_odd = wp.vec3(0.0)
+    start = node_link_start[i]
+    end = node_link_start[i + 1]
+    l = start
+    while l + 1 < end:
+        p0 = node_link[l]
+        p1 = node_link[l + 1]
         # branch-free sign: +f on the spring's first node, -f on its second
-        f = f + (1.0 - 2.0 * float(packed & 1)) * spring_force[packed >> 1]
+        f_even = f_even + (1.0 - 2.0 * float(p0 & 1)) * spring_force[p0 >> 1]
+        f_odd = f_odd + (1.0 - 2.0 * float(p1 & 1)) * spring_force[p1 >> 1]
+        l += 2
+    if l < end:
+        p0 = node_link[l]
+        f_even = f_even + (1.0 - 2.0 * float(p0 & 1)) * spring_force[p0 >> 1]
+    f = f_even + f_odd
     if soft != 0:
         f = f + m * gravity
     if terrain_kind != TERRAIN_NONE:

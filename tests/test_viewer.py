@@ -124,6 +124,8 @@ def test_page_shows_population_routing_and_curves(chromium, run_dir):
             assert browser.evaluate("document.querySelectorAll('#eco-genotype .eco-genotype-bar').length") == 64 // 16
             assert browser.evaluate("document.querySelectorAll('#eco-usage .eco-usage-bar').length") == 3 * 4
             assert browser.evaluate("document.querySelector('#eco-rollout').dataset.frames") == "24"
+            assert int(browser.evaluate("document.querySelector('#eco-rollout').dataset.meshes")) >= 2
+            assert browser.evaluate("[...document.querySelectorAll('button')].some(b => b.innerText.includes('Download USD'))")
             assert browser.evaluate("document.querySelector('#eco-status').dataset.status") == "finished"
             text = browser.evaluate("document.body.innerText")
             assert "Fitness" in text and "Effective limb count" in text and "10 designs" in text

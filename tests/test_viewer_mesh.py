@@ -106,6 +106,17 @@ def test_page_in_process_for_any_grid(tmp_path, grid):
         s = viewer.summary
         assert s["generation"] == 0 and s["designs"] == (6 if grid == 16 else 3) and s["meshes"] > s["designs"]
         assert 'data-experts="4"' in viewer.design_html.content
+        assert 'data-frames="24"' in viewer.rollout_html.content and viewer._playback
+        viewer._show_frame(5)
+        assert viewer._play_frame == 5
+        gen = viewer.generation
+        best = gen.ranking()[0]
+        name, data = viewer.usd_bytes(best)
+        assert name.endswith(".usda") and data.startswith(b"#usda") and b"PhysicsRevoluteJoint" in data
+        assert b"timeSamples" in data  # the best design is the recorded rollout's: animated
+        invalid = [i for i in range(gen.size) if not gen.valid[i]]
+        if invalid:
+            assert viewer.usd_bytes(invalid[0]) is None
     finally:
         viewer.close()
         server.stop()

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from eco.viewer import charts
-from eco.viewer.mesh import SOFT_COLOR, SOFT_OPACITY, bone_color, label_meshes, spec_meshes
+from eco.viewer.mesh import SOFT_COLOR, SOFT_OPACITY, Deformer, bone_color, label_meshes, part_meshes, spec_meshes
 from eco.viewer.rundata import Generation, RunView
 
 LOOPBACK_HOSTS = ("127.0.0.1", "localhost", "::1")
@@ -63,7 +63,7 @@ class RunViewer:
         self.summary: dict[str, Any] = {"designs": 0, "valid": 0, "meshes": 0, "generation": None}
         self._play_frame = 0
         self._rollout = None
-        self._playback_points = None
+        self._playback = []
         self._build_gui()
         start = generation if generation is not None and generation in view.generations else None
         self._update_run(initial_generation=start)
@@ -88,6 +88,8 @@ class RunViewer:
             self.population_html = gui.add_html('<div id="eco-population" data-designs="0">No generation yet.</div>')
             self.design_slider = gui.add_slider("Design", min=0, max=1, step=1, initial_value=0, disabled=True)
             self.design_html = gui.add_html("")
+            self.download = gui.add_button("Download USD of this design", icon=None,
+                                           hint="UsdPhysics rigid bodies and revolute joints (python -m eco.export)")
         with gui.add_folder("Best rollout"):
             self.play = gui.add_checkbox("Play", initial_value=True)
             self.frame_slider = gui.add_slider("Frame", min=0, max=1, step=1, initial_value=0, disabled=True)
@@ -96,6 +98,7 @@ class RunViewer:
             self.fitness_plot = None
             self.morph_plot = None
             self.usage_html = gui.add_html("")
+        self.download.on_click(self._download)
         self.gen_slider.on_update(lambda _: self._show_generation(int(self.gen_slider.value)))
         self.design_slider.on_update(lambda _: self._select(int(self.design_slider.value)))
         self.frame_slider.on_update(lambda _: self._show_frame(int(self.frame_slider.value)) if not self.play.value else None)
@@ -268,6 +271,31 @@ class RunViewer:
         self.server.scene.add_line_segments("/population/selected", seg, colors=(214, 39, 40), thickness=3.0,
                                             thickness_units="screen")
 
+    def usd_bytes(self, i: int) -> tuple[str, bytes] | None:
+        """The selected design as a USD file (animated when it is the generation's recorded rollout)."""
+        import tempfile
+
+        from eco.viewer.usd import design_to_usd
+
+        gen = self.generation
+        if gen is None or not 0 <= i < gen.size or not gen.specs()[i]:
+            return None
+        rollout = self._rollout if self._rollout is not None and int(self._rollout.get("index", -1)) == i else None
+        name = f"{self.view.path.name}_gen{gen.number}_design{i}.usda"
+        with tempfile.TemporaryDirectory(prefix="eco-view-") as tmp:
+            path = design_to_usd(gen.specs()[i], f"{tmp}/{name}", rollout)
+            return name, path.read_bytes()
+
+    def _download(self, event) -> None:
+        result = self.usd_bytes(self.selected)
+        if result is None:
+            if event.client is not None:
+                event.client.add_notification("No USD", "The selected design is invalid: it has no skeleton to export.",
+                                              auto_close_seconds=4.0)
+            return
+        if event.client is not None:
+            event.client.send_file_download(*result)
+
     def _click(self, i: int) -> None:
         self.design_slider.value = i
 
@@ -281,6 +309,7 @@ class RunViewer:
             self.selected = i
             self._outline(i)
             spec = gen.specs()[i]
+            self.download.disabled = not spec
             f = gen.fitness[i]
             rank = gen.rank_of(i)
             if spec:
@@ -342,43 +371,61 @@ class RunViewer:
             scene.remove_by_name("/rollout")
         except Exception:
             pass
-        self._playback_points = None
+        self._playback = []
         rollout = self.view.rollout(number)
-        self._rollout = rollout
+        self._rollout = None
         if rollout is None:
             self.rollout_html.content = (f'<div id="eco-rollout" data-frames="0" style="font-size:12px">'
                                          f'No recorded rollout for generation {number}.</div>')
             self.frame_slider.disabled = True
             return
         frames = int(rollout["com"].shape[0])
-        labels = np.asarray(rollout["labels"])
-        colors = np.array([SOFT_COLOR if v < 2 else bone_color(int(v) - 2) for v in labels], dtype=np.uint8)
-        # place the playback to the left of the population, on the ground
-        cell = self.generation.grid * self.view.voxel_size * 1.35 if self.generation else 1.0
-        com = np.asarray(rollout["com"], dtype=np.float64)
-        self._roll_base = np.array([-2.0 * cell, 0.0, 0.0]) - np.array([com[0, 0], com[0, 1], 0.0])
-        scene.add_frame("/rollout", show_axes=False, position=tuple(self._roll_base))
-        pts = self._frame_points(0)
-        self._playback_points = scene.add_point_cloud("/rollout/voxels", pts, colors, point_size=self.view.voxel_size,
-                                                      point_shape="square")
+        coords = np.asarray(rollout["voxel_coords"], dtype=np.int64)
         index = int(rollout.get("index", -1))
+        gen = self.generation
+        grid = gen.grid if gen is not None else int(coords.max()) + 1
+        spec = gen.specs()[index] if gen is not None and 0 <= index < gen.size else None
+        if spec and spec.voxel_count == len(coords) and np.array_equal(spec.voxel_coords, coords):
+            bone = spec.voxel_bone  # the population's bone colours
+        else:  # fall back to the recorded labels (bone label - 2)
+            labels = np.asarray(rollout["labels"]).astype(np.int32)
+            bone = np.where(labels >= 2, labels - 2, -1)
+        a = self.view.voxel_size
+        cell = grid * a * 1.35
+        com = np.asarray(rollout["com"], dtype=np.float64)
+        base = np.array([-2.0 * cell, 0.0, 0.0]) - np.array([com[0, 0], com[0, 1], 0.0])
+        scene.add_frame("/rollout", show_axes=False, position=tuple(base))
+        self._rollout = rollout
+        rest = self._frame_points(0)
+        for part in part_meshes(coords, bone, grid, a):
+            mine = bone == part.bone
+            deform = Deformer(part.corner_index, coords, grid, a, only=None if part.bone < 0 else mine)
+            opacity = SOFT_OPACITY if part.bone < 0 else None
+            handle = scene.add_mesh_simple(f"/rollout/{part.name}", deform(rest), part.faces, color=part.color,
+                                           opacity=opacity, flat_shading=True, side="double" if opacity else "front",
+                                           cast_shadow=False, receive_shadow=False)
+            self._playback.append((handle, deform))
         dt = float(rollout.get("frame_dt", 0.1))
         self.frame_slider.max = max(frames - 1, 1)
         self.frame_slider.disabled = False
+        self._play_frame = 0
         self.rollout_html.content = (f'<div id="eco-rollout" data-frames="{frames}" data-index="{index}" '
-                                     f'style="font-size:12px">Best design #{index} of generation {number}: '
-                                     f'{frames} frames, {frames * dt:.1f} s (shown left of the population).</div>')
+                                     f'data-meshes="{len(self._playback)}" style="font-size:12px">'
+                                     f'Best design #{index} of generation {number}: {frames} frames, '
+                                     f'{frames * dt:.1f} s (shown left of the population).</div>')
 
     def _frame_points(self, f: int) -> np.ndarray:
         r = self._rollout
-        return (np.asarray(r["com"][f], dtype=np.float32)[None] + np.asarray(r["offset"][f], dtype=np.float32))
+        return np.asarray(r["com"][f], dtype=np.float64)[None] + np.asarray(r["offset"][f], dtype=np.float64)
 
     def _show_frame(self, f: int) -> None:
         with self.lock:
-            if self._rollout is None or self._playback_points is None:
+            if self._rollout is None or not self._playback:
                 return
             f = int(np.clip(f, 0, self._rollout["com"].shape[0] - 1))
-            self._playback_points.points = self._frame_points(f)
+            x = self._frame_points(f)
+            for handle, deform in self._playback:
+                handle.vertices = deform(x)
             self._play_frame = f
 
     def _play_loop(self) -> None:

@@ -145,6 +145,25 @@ def corner_voxels(corners: np.ndarray, voxel_coords: np.ndarray, grid_size: int)
     return index, offset
 
 
+class Deformer:
+    """Moves one part's lattice corners with its voxels; see ``deform_vertices`` (precomputed gathers)."""
+
+    def __init__(self, corners: np.ndarray, voxel_coords: np.ndarray, grid_size: int, voxel_size: float,
+                 only: np.ndarray | None = None):
+        index, offset = corner_voxels(corners, voxel_coords, grid_size)
+        if only is not None:
+            index = np.where((index >= 0) & only[np.maximum(index, 0)], index, -1)
+        self.mask = (index >= 0).astype(np.float64)
+        self.count = np.maximum(self.mask.sum(axis=1, keepdims=True), 1.0)
+        self.index = np.maximum(index, 0)
+        self.offset = offset * voxel_size
+
+    def __call__(self, positions: np.ndarray) -> np.ndarray:
+        pos = np.asarray(positions, dtype=np.float64)
+        gathered = pos[..., self.index, :] + self.offset  # (..., V, 8, 3)
+        return ((gathered * self.mask[..., None]).sum(axis=-2) / self.count).astype(np.float32)
+
+
 def deform_vertices(corners: np.ndarray, voxel_coords: np.ndarray, positions: np.ndarray, grid_size: int,
                     voxel_size: float, only: np.ndarray | None = None) -> np.ndarray:
     """Vertex positions of a deformed voxel mesh.
@@ -153,11 +172,4 @@ def deform_vertices(corners: np.ndarray, voxel_coords: np.ndarray, positions: np
     (F, N, 3) voxel centres [m]), keeping its rest offset from each. ``only``: (N,) bool, which
     voxels may drive corners (e.g. the part's own voxels). Returns (V, 3) or (F, V, 3) float32.
     """
-    index, offset = corner_voxels(corners, voxel_coords, grid_size)
-    if only is not None:
-        index = np.where((index >= 0) & only[np.maximum(index, 0)], index, -1)
-    mask = (index >= 0).astype(np.float64)
-    count = np.maximum(mask.sum(axis=1, keepdims=True), 1.0)
-    pos = np.asarray(positions, dtype=np.float64)
-    gathered = pos[..., np.maximum(index, 0), :] + offset * voxel_size  # (..., V, 8, 3)
-    return ((gathered * mask[..., None]).sum(axis=-2) / count).astype(np.float32)
+    return Deformer(corners, voxel_coords, grid_size, voxel_size, only)(positions)

@@ -147,6 +147,10 @@ class RunView:
             g = source.get("grid")
             if isinstance(g, int) and g > 0:
                 return g
+        for number in self.generations[:1]:  # neither file says: the label grids do
+            gen = self.generation(number)
+            if gen is not None:
+                return gen.grid
         return 16
 
     @property
@@ -192,7 +196,9 @@ class RunView:
             self._bad[number] = f"generation {number}: {path.name} cannot be read ({err})"
             return None
         self._bad.pop(number, None)
-        gen = Generation(number, arrays, self.voxel_size)
+        known = any(isinstance(src.get(k), (int, float)) for src in (self.status, self.config) for k in ("voxel_size", "grid"))
+        voxel_size = self.voxel_size if known else 0.64 / arrays["labels"].shape[1]  # the run's default rule
+        gen = Generation(number, arrays, voxel_size)
         self._cache[number] = (stamp, gen)
         return gen
 

@@ -104,6 +104,7 @@ def run_dir(tmp_path_factory) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_page_shows_population_routing_and_curves(chromium, run_dir):
     server = Server(run_dir)
     try:
@@ -145,6 +146,7 @@ def test_page_shows_population_routing_and_curves(chromium, run_dir):
     assert server.proc.returncode == 0, server.proc.stderr.read()
 
 
+@pytest.mark.slow
 def test_live_mode_follows_a_run_being_written(chromium, run_dir, tmp_path):
     live = tmp_path / "live"
     (live / "generations").mkdir(parents=True)
@@ -180,6 +182,7 @@ def test_live_mode_follows_a_run_being_written(chromium, run_dir, tmp_path):
     assert server.proc.returncode == 0
 
 
+@pytest.mark.slow
 def test_empty_run_directory_gets_a_note(chromium, tmp_path):
     run = tmp_path / "new"
     run.mkdir()

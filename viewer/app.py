@@ -304,8 +304,6 @@ class RunViewer:
             gen = self.generation
             if gen is None or i < 0 or i >= gen.size:
                 return
-            if i == self.selected and not force:
-                pass
             self.selected = i
             self._outline(i)
             spec = gen.specs()[i]

@@ -11,7 +11,9 @@ The VBD stack: every voxel is a Newton particle (bone voxels attached to their b
 ``add_attachment_particle_body``), the same 26-neighbour pairs are Newton springs with the same
 stiffness and damping, bones and hinges are the same Newton bodies and joints (PD through
 ``joint_target_ke/kd``; VBD has no torque limit), ground contact through Newton's collision
-pipeline with friction 0.8. It steps at ``--vbd-dt`` with ``--vbd-iterations``.
+pipeline with friction 0.8. Particles are colored by the parity of their grid index (a proper
+coloring of the 26-neighbour spring graph; ``ModelBuilder.color`` ignores springs). It steps at
+``--vbd-dt`` with ``--vbd-iterations``.
 """
 
 from __future__ import annotations
@@ -151,24 +153,31 @@ def _build_vbd(specs, device):
         builder.add_articulation(joints)
         v0, v1 = int(lay.voxel_offset[r]), int(lay.voxel_offset[r + 1])
         particle_base = builder.particle_count
+        count = v1 - v0
+        builder.add_particles(pos=[wp.vec3(*p) for p in lay.voxel_position[v0:v1]], vel=[wp.vec3(0.0)] * count,
+                              mass=lay.voxel_mass[v0:v1].tolist(), radius=[radius] * count)
+        # the same springs as ours, appended in bulk (add_spring costs ~5 us each)
+        in_robot = (lay.spring_a >= v0) & (lay.spring_a < v1)
+        a = lay.spring_a[in_robot].astype(np.int64) - v0 + particle_base
+        b = lay.spring_b[in_robot].astype(np.int64) - v0 + particle_base
+        kind = lay.spring_kind[in_robot]
+        builder.spring_indices.extend(np.stack([a, b], axis=1).reshape(-1).tolist())
+        builder.spring_stiffness.extend(np.asarray(lat["stiffness"])[kind].tolist())
+        builder.spring_damping.extend(np.asarray(lat["damping"])[kind].tolist())
+        builder.spring_control.extend([0.0] * a.shape[0])
+        builder.spring_rest_length.extend(np.asarray(lat["rest"])[kind].tolist())
         for i in range(v0, v1):
-            builder.add_particle(pos=wp.vec3(*lay.voxel_position[i]), vel=wp.vec3(0.0), mass=float(lay.voxel_mass[i]),
-                                 radius=radius)
-        for i in range(v0, v1):
-            for packed in lay.link_packed[lay.link_start[i] : lay.link_start[i + 1]]:
-                j, kind = int(packed) >> 2, int(packed) & 3
-                if j > i:  # each pair once
-                    builder.add_spring(particle_base + i - v0, particle_base + j - v0,
-                                       lat["stiffness"][kind], lat["damping"][kind], 0.0)
-        for i in range(v0, v1):
-            b = int(lay.voxel_bone[i])
-            if b >= 0:
+            b_i = int(lay.voxel_bone[i])
+            if b_i >= 0:
                 builder.add_attachment_particle_body(
-                    particle_base + i - v0, body_base + b - b0,
-                    body_point=wp.vec3(*(lay.voxel_position[i] - lay.bone_com[b])), stiffness=float("inf"))
+                    particle_base + i - v0, body_base + b_i - b0,
+                    body_point=wp.vec3(*(lay.voxel_position[i] - lay.bone_com[b_i])), stiffness=float("inf"))
         builder.end_world()
     builder.add_ground_plane()
-    builder.color()
+    builder.color()  # body colors; its particle graph ignores springs, so particles are colored below
+    # springs join 26-neighbours only, so the parity of the grid index is a proper 8-coloring
+    parity = (lay.voxel_coords % 2) @ np.array([1, 2, 4])
+    builder.set_coloring([np.flatnonzero(parity == c) for c in range(8) if np.any(parity == c)])
     model = builder.finalize(device=device)
     model.particle_grid = None
     return model, lay

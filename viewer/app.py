@@ -178,7 +178,7 @@ class RunViewer:
                 return
             self.generation = gen
             shown = min(gen.size, self.max_designs)
-            cell = gen.grid * self.view.voxel_size * 1.35
+            cell = self._cell_size(gen, shown)
             centres = population_layout(shown, cell)
             ranking = gen.ranking()
             rank = {i: r for r, i in enumerate(ranking)}
@@ -213,8 +213,19 @@ class RunViewer:
                 extent = hi - lo + cell
                 middle = (hi + lo) / 2 + np.array([0.12 * extent[0], 0.0, 0.0])  # the panel covers the right
                 self.server.initial_camera.look_at = tuple(middle)
-                self.server.initial_camera.position = tuple(middle + np.array([0.0, -0.55, 0.6]) * max(extent[:2]))
+                self.server.initial_camera.position = tuple(middle + np.array([0.0, -0.42, 0.72]) * max(extent[:2]))
                 self._camera_set = True
+
+    def _cell_size(self, gen: Generation, shown: int) -> float:
+        """Spacing of the population grid [m]: the largest body's footprint plus room for the insets."""
+        a = self.view.voxel_size
+        occupied = gen.arrays["labels"][:shown] > 0
+        extent = 0
+        for axis in ((2, 3), (1, 3)):  # x extent, y extent
+            ever = occupied.any(axis=axis)  # (n, G)
+            rows = [np.flatnonzero(e) for e in ever]
+            extent = max([extent] + [int(r[-1] - r[0] + 1) for r in rows if len(r)])
+        return max(extent, 4) * a * 1.6
 
     def _add_design(self, gen: Generation, i: int, spec, centre: np.ndarray, cell: float, rank: int | None) -> int:
         """Meshes, joint axes, routing inset and label of design ``i``; returns the number of meshes."""
@@ -223,8 +234,11 @@ class RunViewer:
         g = gen.grid
         labels = gen.arrays["labels"][i]
         occupied = np.argwhere(labels > 0)
-        zmin = occupied[:, 2].min() * a if len(occupied) else 0.0
-        origin = centre - np.array([g * a / 2, g * a / 2, zmin])
+        if len(occupied):  # the body's footprint centred in its cell, standing on the ground
+            lo, hi = occupied.min(axis=0), occupied.max(axis=0) + 1
+            origin = centre - np.array([(lo[0] + hi[0]) / 2 * a, (lo[1] + hi[1]) / 2 * a, lo[2] * a])
+        else:
+            origin = centre - np.array([g * a / 2, g * a / 2, 0.0])
         node = f"/population/design_{i}"
         scene.add_frame(node, show_axes=False, position=tuple(origin))
         parts = spec_meshes(spec) if spec else label_meshes(labels, a)
@@ -246,10 +260,11 @@ class RunViewer:
         w = gen.routing[i] if gen.routing is not None else None
         if w is not None:
             k = len(w)
-            width = g * a * 0.6 / k
+            corner = centre - origin + np.array([-0.45 * cell, 0.38 * cell, 0.0])  # back-left of the cell
+            width = cell * 0.3 / k
             x0 = np.arange(k) * width * 1.25
-            lo = np.stack([x0, np.zeros(k), np.zeros(k)], axis=1) + np.array([0, g * a * 1.05, 0])
-            hi = lo + np.stack([np.full(k, width), np.full(k, width * 0.3), np.maximum(w, 0.01) * g * a * 0.5], axis=1)
+            lo = np.stack([x0, np.zeros(k), np.zeros(k)], axis=1) + corner
+            hi = lo + np.stack([np.full(k, width), np.full(k, width * 0.3), np.maximum(w, 0.01) * cell * 0.35], axis=1)
             verts, faces = _box_mesh(lo, hi)
             scene.add_mesh_simple(f"{node}/routing", verts, faces, color=(31, 119, 180), cast_shadow=False,
                                   receive_shadow=False)
@@ -258,8 +273,9 @@ class RunViewer:
             text = f"#{i}  {f:.3f}" + (f"  (rank {rank})" if rank is not None else "")
         else:
             reason = gen.reason[i] or (spec.reason.value if not spec else "no fitness")
-            text = f"#{i} invalid: {reason}"
-        scene.add_label(f"{node}/label", text, position=(0.0, -g * a * 0.05, 0.0), font_screen_scale=0.8)
+            text = f"#{i} invalid" + ("" if len(reason) > 14 else f": {reason}")
+        scene.add_label(f"{node}/label", text, position=tuple(centre - origin + np.array([-0.45 * cell, -0.42 * cell, 0.0])),
+                        font_screen_scale=0.7)
         return len(parts) + (w is not None)
 
     def _outline(self, i: int) -> None:
@@ -389,7 +405,7 @@ class RunViewer:
             labels = np.asarray(rollout["labels"]).astype(np.int32)
             bone = np.where(labels >= 2, labels - 2, -1)
         a = self.view.voxel_size
-        cell = grid * a * 1.35
+        cell = getattr(self, "_cell", grid * a * 1.35)
         com = np.asarray(rollout["com"], dtype=np.float64)
         base = np.array([-2.0 * cell, 0.0, 0.0]) - np.array([com[0, 0], com[0, 1], 0.0])
         scene.add_frame("/rollout", show_axes=False, position=tuple(base))

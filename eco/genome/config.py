@@ -81,6 +81,9 @@ class TrainConfig:
     """Weight of the KL term (KL averaged over latent dimensions, as in the reference)."""
     beta_warmup_steps: int = 1000
     """The KL weight ramps linearly from 0 to ``beta`` over these steps (0: no ramp)."""
+    weighted_ce: float = 1.0
+    """Weight of the inverse-class-frequency weighted CE term (reference: 1). Its weights give the
+    eight rare bone-id classes most of the term, which biases the argmax towards bone."""
     class_weight_floor: float = 1e-4
     """Class frequencies below this are clamped before inversion (absent classes get a finite weight)."""
     grad_clip: float = 1.0

@@ -31,7 +31,7 @@ def evaluate_checkpoint(path: str, count: int = 1000, random_count: int = 1000, 
     heldout_seed = vae.genome_config.train.heldout_seed if hasattr(vae, "genome_config") else TrainConfig().heldout_seed
     start = time.monotonic()
     designs = heldout_designs(vae.config.grid, count, heldout_seed)
-    metrics = evaluate_vae(vae, designs, random_count=random_count, seed=seed, beta=vae.genome_config.train.beta)
+    metrics = evaluate_vae(vae, designs, random_count=random_count, seed=seed, beta=vae.genome_config.train.beta, weighted=vae.genome_config.train.weighted_ce)
     metrics["step"] = vae.step
     metrics["grid"] = vae.config.grid
     metrics["parameters"] = sum(p.numel() for p in vae.parameters())

@@ -23,9 +23,15 @@ def kl_per_dim(mean: torch.Tensor, logvar: torch.Tensor) -> torch.Tensor:
 
 
 def vae_loss(
-    logits: torch.Tensor, labels: torch.Tensor, mean: torch.Tensor, logvar: torch.Tensor, beta: float, floor: float = 1e-4
+    logits: torch.Tensor,
+    labels: torch.Tensor,
+    mean: torch.Tensor,
+    logvar: torch.Tensor,
+    beta: float,
+    floor: float = 1e-4,
+    weighted: float = 1.0,
 ) -> dict[str, torch.Tensor]:
-    """Loss terms of one batch: ``loss`` = ce + wce + beta * kl.
+    """Loss terms of one batch: ``loss`` = ce + weighted * wce + beta * kl (reference: weighted = 1).
 
     ``logits`` (B, K+2, G, G, G), ``labels`` (B, G, G, G) integer, ``mean``/``logvar`` (B, d).
     ``ce`` is the plain per-voxel cross-entropy [nats/voxel]; ``wce`` the same weighted by the
@@ -35,4 +41,4 @@ def vae_loss(
     ce = F.cross_entropy(logits, target)
     wce = F.cross_entropy(logits, target, weight=class_weights(target, logits.shape[1], floor))
     kl = kl_per_dim(mean, logvar)
-    return {"loss": ce + wce + beta * kl, "ce": ce, "wce": wce, "kl": kl}
+    return {"loss": ce + weighted * wce + beta * kl, "ce": ce, "wce": wce, "kl": kl}

@@ -42,7 +42,7 @@ def reconstruction_metrics(originals: np.ndarray, decoded: np.ndarray) -> dict[s
 
 
 @torch.no_grad()
-def heldout_loss(vae: VAE, designs: np.ndarray, beta: float, batch_size: int = 64) -> dict[str, float]:
+def heldout_loss(vae: VAE, designs: np.ndarray, beta: float, batch_size: int = 64, weighted: float = 1.0) -> dict[str, float]:
     """Loss terms on ``designs`` with z = mean (no sampling noise), averaged over batches."""
     was = vae.training
     vae.eval()
@@ -51,7 +51,7 @@ def heldout_loss(vae: VAE, designs: np.ndarray, beta: float, batch_size: int = 6
     for start in range(0, len(designs), batch_size):
         labels = torch.from_numpy(designs[start : start + batch_size]).to(vae.device)
         logits, mean, logvar = vae(labels, sample=False)
-        terms = vae_loss(logits.float(), labels, mean.float(), logvar.float(), beta)
+        terms = vae_loss(logits.float(), labels, mean.float(), logvar.float(), beta, weighted=weighted)
         for k, v in terms.items():
             sums[k] = sums.get(k, 0.0) + float(v) * len(labels)
         n += len(labels)
@@ -74,6 +74,7 @@ def evaluate_vae(
     seed: int = 0,
     beta: float = 1.0,
     compile_designs: bool = True,
+    weighted: float = 1.0,
 ) -> dict[str, float]:
     """All quality metrics of ``vae`` on held-out ``designs`` (N, G, G, G).
 
@@ -85,7 +86,7 @@ def evaluate_vae(
     decoded = vae.decode(mean)
     out: dict[str, float] = {"heldout_count": float(len(designs))}
     out.update(reconstruction_metrics(designs, decoded))
-    out.update(heldout_loss(vae, designs, beta))
+    out.update(heldout_loss(vae, designs, beta, weighted=weighted))
     if compile_designs:
         rng = np.random.default_rng(seed)
         mu, std = vae.latent_mean.cpu().numpy(), vae.latent_std.cpu().numpy()

@@ -93,7 +93,7 @@ class Trainer:
 
     def evaluate(self) -> dict:
         t = self.config.train
-        metrics = evaluate_vae(self.vae, self.heldout, random_count=t.eval_count, seed=t.seed, beta=t.beta)
+        metrics = evaluate_vae(self.vae, self.heldout, random_count=t.eval_count, seed=t.seed, beta=t.beta, weighted=t.weighted_ce)
         self.vae.train()
         return metrics
 
@@ -123,7 +123,7 @@ class Trainer:
             noise.manual_seed(step_seed(t.seed + 1, self.step))  # eps of step t depends on (seed, t) only
             with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_amp):
                 logits, mean, logvar = self.vae(labels, generator=noise)
-            terms = vae_loss(logits.float(), labels, mean.float(), logvar.float(), beta, t.class_weight_floor)
+            terms = vae_loss(logits.float(), labels, mean.float(), logvar.float(), beta, t.class_weight_floor, t.weighted_ce)
             self.optimizer.zero_grad(set_to_none=True)
             terms["loss"].backward()
             if t.grad_clip > 0:

@@ -51,7 +51,10 @@ def _peak_memory_bytes(device) -> tuple[str, int]:
     import warp as wp
 
     if device.is_cuda:
-        return "device", int(wp.get_mempool_used_mem_high(device))
+        try:
+            return "device", int(wp.get_mempool_used_mem_high(device))
+        except Exception:  # no mempool: fall back to what the driver reports in use
+            return "device (total - free)", int(device.total_memory - device.free_memory)
     return "rss", int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
 
 
@@ -76,20 +79,20 @@ def _run_ours(args) -> dict:
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0
     periods = max(1, round(args.seconds * sim.config.control_hz))
-    generator = torch.Generator().manual_seed(args.seed)
-    choices = torch.tensor([-1.4, -0.7, 0.0, 0.7, 1.4])
-    actions = [choices[torch.randint(0, 5, (sim.joint_count,), generator=generator)].to(sim.actions.device)
+    rng = np.random.default_rng(args.seed)
+    choices = np.array([-1.4, -0.7, 0.0, 0.7, 1.4], np.float32)
+    # the action sequence lives on the device up front: one device-to-device copy per period
+    actions = [wp.array(choices[rng.integers(0, 5, sim.joint_count)], dtype=wp.float32, device=device)
                for _ in range(periods + 1)]
     sim.step(actions[-1])  # warm-up period, not timed
     wp.synchronize_device(device)
     t0, c0 = time.perf_counter(), time.process_time()
     for a in actions[:periods]:
-        sim.actions.copy_(a)
-        sim.step()
+        sim.step(a)
     wp.synchronize_device(device)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    frozen = sim.obs.robot_frozen.cpu()
-    finite = bool(torch.isfinite(sim.obs.voxel_position).all())
+    frozen = sim.robot_frozen.numpy()
+    finite = bool(np.isfinite(sim.x[0].numpy()).all())
     kind, peak = _peak_memory_bytes(device)
     simulated = periods / sim.config.control_hz
     return {
@@ -110,6 +113,7 @@ def _run_ours(args) -> dict:
         "node_substeps_per_cpu_s": sim.node_count * sim.substeps * periods / cpu if device.is_cpu else None,
         "peak_memory_kind": kind,
         "peak_memory_mb": peak / 2**20,
+        "torch_views": sim.obs is not None,
         "diverged": bool(frozen.any()) or not finite,
         "diverged_robots": int(frozen.sum()),
     }

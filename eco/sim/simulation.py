@@ -305,7 +305,41 @@ class Simulation:
         self.robot_com = wp.zeros(self.robot_count, wp.vec3, device=dev)
         self.robot_low_fraction = wp.zeros(self.robot_count, wp.float32, device=dev)
 
-        # torch views (zero copy)
+        self._make_torch_views()
+
+    def _make_torch_views(self) -> None:
+        """Torch views (zero copy) of the observation buffers and the action buffer.
+
+        Without a torch build that sees the device (CPU-only torch on a GPU machine) ``obs`` and
+        ``actions`` are None and ``layout`` lives on the CPU; ``step`` then takes numpy or Warp
+        actions and the Warp buffers (``x``, ``states``, ...) are the outputs.
+        """
+        lay = self.layout_np
+        if self.device.is_cuda and not torch.cuda.is_available():
+            self.obs = None
+            self.actions = None
+            tdev = torch.device("cpu")
+        else:
+            self._make_observations()
+            tdev = self.actions.device
+        i64 = lambda x: torch.as_tensor(np.asarray(x, dtype=np.int64), device=tdev)  # noqa: E731
+        self.layout = Layout(
+            robot_count=self.robot_count,
+            voxel_offset=i64(lay.voxel_offset),
+            bone_offset=i64(lay.bone_offset),
+            joint_offset=i64(lay.joint_offset),
+            voxel_robot=i64(lay.voxel_robot),
+            voxel_bone=i64(lay.voxel_bone),
+            voxel_coords=i64(lay.voxel_coords),
+            bone_robot=i64(lay.bone_robot),
+            bone_spec_index=i64(lay.bone_spec_index),
+            joint_robot=i64(lay.joint_robot),
+            joint_parent=i64(lay.joint_parent),
+            joint_child=i64(lay.joint_child),
+            root_bone=i64(lay.root_bone),
+        )
+
+    def _make_observations(self) -> None:
         t = wp.to_torch
         s0 = self.states[0]
         pose, twist = t(s0.body_q), t(s0.body_qd)
@@ -330,23 +364,6 @@ class Simulation:
             robot_frozen=t(self.robot_frozen),
         )
         self.actions = t(self.target)
-        tdev = self.actions.device
-        i64 = lambda x: torch.as_tensor(np.asarray(x, dtype=np.int64), device=tdev)  # noqa: E731
-        self.layout = Layout(
-            robot_count=self.robot_count,
-            voxel_offset=i64(lay.voxel_offset),
-            bone_offset=i64(lay.bone_offset),
-            joint_offset=i64(lay.joint_offset),
-            voxel_robot=i64(lay.voxel_robot),
-            voxel_bone=i64(lay.voxel_bone),
-            voxel_coords=i64(lay.voxel_coords),
-            bone_robot=i64(lay.bone_robot),
-            bone_spec_index=i64(lay.bone_spec_index),
-            joint_robot=i64(lay.joint_robot),
-            joint_parent=i64(lay.joint_parent),
-            joint_child=i64(lay.joint_child),
-            root_bone=i64(lay.root_bone),
-        )
 
     # ---- stepping -----------------------------------------------------------------------
     def _substep(self, cur: int) -> None:
@@ -427,17 +444,23 @@ class Simulation:
             self._substep(k % 2)
         self._end_of_period()
 
-    def step(self, actions: torch.Tensor | None = None) -> None:
+    def step(self, actions: torch.Tensor | np.ndarray | wp.array | None = None) -> None:
         """Advance one control period (``substeps`` substeps of ``dt``) with the current actions.
 
-        ``actions``: optional (J,) hinge target angles [rad], copied into ``self.actions`` first.
+        ``actions``: optional (J,) hinge target angles [rad] (torch, numpy or Warp), copied into
+        the action buffer (``self.actions``) first.
         Targets are clamped to the hinge limits; a non-finite target freezes its robot.
         No host synchronisation happens here (the period is one graph launch).
         """
         if actions is not None:
-            self.actions.copy_(actions.reshape(-1))
+            if isinstance(actions, wp.array):
+                wp.copy(self.target, actions)
+            elif self.actions is None:
+                self.target.assign(np.asarray(actions, dtype=np.float32).reshape(-1))
+            else:
+                self.actions.copy_(torch.as_tensor(actions).reshape(-1))
         torch_stream = None
-        if self.device.is_cuda:
+        if self.device.is_cuda and self.actions is not None:
             # order Warp's stream after torch's (actions written there) and torch's after Warp's
             # (observations read there): device-side waits, no host synchronisation
             torch_stream = wp.stream_from_torch(torch.cuda.current_stream(self.actions.device))

@@ -1,0 +1,25 @@
+"""Smoke test of ``python -m eco.bench sim`` (tiny budget, CPU): both stacks run, last line is JSON."""
+
+from __future__ import annotations
+
+import json
+
+from eco.bench import sim as bench
+
+
+def test_sim_benchmark_runs_both_stacks_and_ends_with_json(capsys):
+    code = bench.main(["--device", "cpu", "--robots", "2", "--grid", "16", "--seconds", "0.1",
+                       "--vbd-seconds", "0.1", "--vbd-dt", "2.5e-3"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert code == 0, out
+    summary = json.loads(out[-1])
+    for stack in ("ours", "vbd"):
+        figures = summary["stacks"][stack]
+        assert "error" not in figures, figures
+        assert figures["nodes"] > 0 and figures["robots"] == 2
+        for key in ("build_s", "sim_s_per_s", "node_substeps_per_s", "peak_memory_mb"):
+            assert figures[key] > 0, (stack, key)
+        assert figures["diverged"] is False
+    assert summary["stacks"]["ours"]["nodes"] == summary["stacks"]["vbd"]["nodes"]
+    assert summary["stacks"]["ours"]["graph"] is True
+    assert summary["speedup_sim_s_per_s"] > 0

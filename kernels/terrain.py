@@ -66,3 +66,20 @@ def terrain_sdf(p: wp.vec3, terrain_kind: int, cell: float, depth: float, half_c
                 best = dist
                 normal = n
     return best, normal
+
+
+@wp.kernel
+def terrain_query(
+    points: wp.array(dtype=wp.vec3),
+    terrain_kind: int,
+    cell: float,
+    depth: float,
+    half_cells: int,
+    distance_out: wp.array(dtype=float),
+    normal_out: wp.array(dtype=wp.vec3),
+):
+    """Signed distance [m] and contact normal of the terrain at each point (for tests and tools)."""
+    i = wp.tid()
+    dist, normal = terrain_sdf(points[i], terrain_kind, cell, depth, half_cells)
+    distance_out[i] = dist
+    normal_out[i] = normal

@@ -139,3 +139,26 @@ def test_material_constants_scale_with_voxel_size():
     assert coarse.stable_dt() / fine.stable_dt() == pytest.approx(2.0)
     # a 1 cm lattice needs substeps of a few 1e-4 s
     assert 1e-4 < fine.substep_dt() < 1e-3
+
+
+def test_pothole_terrain_distance_matches_the_checkerboard_geometry():
+    from eco.sim.terrain import terrain_distance
+
+    config = SimConfig(terrain="potholes")
+    points = np.array([
+        [0.05, 0.05, 0.03],    # over raised cell (0, 0): 3 cm above its top
+        [0.15, 0.05, 0.03],    # over pit cell (1, 0): nearest is the top edge of the raised cell at x = 0.1
+        [0.15, 0.05, -0.05],   # inside pit (1, 0), 5 cm from both walls along x, 5 cm above the floor
+        [0.11, 0.05, -0.05],   # inside pit (1, 0), 1 cm from the wall at x = 0.1, 5 cm above the floor
+        [0.05, 0.05, -0.002],  # 2 mm inside raised cell (0, 0), near its top face
+        [0.099, 0.05, -0.05],  # inside raised cell (0, 0), 1 mm from its side wall at x = 0.1
+        [6.0, 6.0, 0.02],      # outside the 10 m field: flat at 0
+    ])
+    dist, normal = terrain_distance(points, config)
+    expected = [0.03, np.hypot(0.05, 0.03), 0.05, 0.01, -0.002, -0.001, 0.02]
+    assert np.allclose(dist, expected, atol=1e-6), dist
+    assert np.allclose(normal[0], [0, 0, 1]) and np.allclose(normal[4], [0, 0, 1])
+    assert np.allclose(normal[3], [1, 0, 0]), normal[3]  # pushed out of the wall into the pit
+    assert np.allclose(normal[5], [1, 0, 0]), normal[5]  # nearest face of the raised cell: its side
+    flat, up = terrain_distance(points, SimConfig(terrain="flat"))
+    assert np.allclose(flat, points[:, 2]) and np.allclose(up, [[0, 0, 1]] * len(points))

@@ -30,8 +30,9 @@ from eco.morph.spec import RobotSpec
 
 from .config import SimConfig
 from .layout import PopulationLayout, build_layout
+from .terrain import TERRAIN_KIND
 
-_TERRAIN_KIND = {"none": 0, "flat": 1, "potholes": 2}
+_TERRAIN_KIND = TERRAIN_KIND
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,6 +1,32 @@
-"""Physics: a population of endoskeletal soft robots in one Newton model with our Warp lattice kernels."""
+"""Physics: a population of endoskeletal soft robots in one Newton model with our Warp lattice kernels.
+
+Usage::
+
+    from eco.sim import SimConfig, build_simulation
+    sim = build_simulation(specs, SimConfig(terrain="flat"), device="cuda")
+    for _ in range(100):                 # 10 s at 10 Hz
+        sim.actions.copy_(targets)       # (J,) hinge target angles [rad], or sim.step(targets)
+        sim.step()                       # one control period, one graph launch
+        obs = sim.obs                    # torch views of the Warp buffers (zero copy)
+
+Layout (flat over the population, no padding; ``sim.layout``, int64 index vectors):
+R robots, V voxels, B bones, J hinges. Robot r owns voxels ``voxel_offset[r]:voxel_offset[r+1]``
+(in its spec's voxel order), bones ``bone_offset[r]:bone_offset[r+1]`` (root first, then the child
+of each joint in joint order; ``bone_spec_index`` maps to the spec's bone index) and hinges
+``joint_offset[r]:joint_offset[r+1]`` (spec joint order). ``voxel_robot`` (V,), ``voxel_bone``
+(V,; -1 soft), ``voxel_coords`` (V, 3), ``bone_robot`` (B,), ``joint_robot`` (J,), ``joint_parent``
+/ ``joint_child`` (J,; global bone indices: the skeleton graph's edges), ``root_bone`` (R,).
+
+Observations (``sim.obs``, float32 unless noted, world frame, SI units):
+``voxel_position`` / ``voxel_velocity`` (V, 3), ``voxel_strain`` (V,); ``bone_pose`` (B, 7) =
+``bone_com`` (B, 3) + ``bone_orientation`` (B, 4, xyzw), ``bone_twist`` (B, 6) =
+``bone_linear_velocity`` + ``bone_angular_velocity`` (B, 3 each), ``bone_mass`` (B,);
+``joint_angle`` (J,), ``joint_anchor`` / ``joint_axis`` (J, 3), ``joint_lower`` / ``joint_upper``
+(J,); ``robot_com`` (R, 3), ``robot_low_fraction`` (R,), ``robot_frozen`` (R, int32).
+"""
 
 from eco.sim.config import SimConfig
 from eco.sim.simulation import Layout, Observations, Simulation, build_simulation
+from eco.sim.terrain import terrain_distance
 
-__all__ = ["Layout", "Observations", "SimConfig", "Simulation", "build_simulation"]
+__all__ = ["Layout", "Observations", "SimConfig", "Simulation", "build_simulation", "terrain_distance"]

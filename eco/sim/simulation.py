@@ -138,6 +138,8 @@ class Simulation:
         self._allocate()
         self.sim_time = 0.0
         self.graph = None
+        self.capture_error: str | None = None
+        """Why graph capture failed (None when it worked or was not requested)."""
         # run one period uncaptured: loads every kernel and lets the solver allocate its buffers
         self._record_period()
         self.reset()

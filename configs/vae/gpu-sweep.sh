@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The one GPU call (H100/H200, 16 cores) that trained the shipped 16^3 VAE and the 32^3 VAE:
-# a solo throughput benchmark, then four runs in parallel on the one GPU (16^3: KL weight 0.1 and
-# 1.0 with coordinate channels, 0.1 without; one 32^3 run), each stopped by --max-minutes, exported to fp16 and evaluated on 1000
+# One GPU call (H100/H200, 16 cores) to train 16^3 and 32^3 VAEs (not yet run: no machine
+# started in this session's five attempts):
+# a solo throughput benchmark, then four runs in parallel on the one GPU (16^3: the shipped config,
+# the same with coordinate channels, the same with beta 1; one 32^3 run), each stopped by --max-minutes, exported to fp16 and evaluated on 1000
 # held-out designs. Usage on the GPU machine, from the repo root: bash configs/vae/gpu-sweep.sh OUT
 set -u
 out=${1:?output folder}
@@ -22,10 +23,10 @@ train() {  # name config overrides...
   cp /tmp/x/$name.pt "$out/"
 }
 common16="train.batch_size=64 train.steps=10000 train.eval_every=2500 train.checkpoint_every=2500 train.stats_count=2000 train.data_workers=3"
-train g16cb01 configs/vae/grid16.yaml $common16 train.beta=0.1 model.coordinates=true &
-train g16cb1 configs/vae/grid16.yaml $common16 train.beta=1.0 model.coordinates=true &
-train g16b01 configs/vae/grid16.yaml $common16 train.beta=0.1 &
-train g32cb002 configs/vae/grid32.yaml train.steps=6000 train.data_workers=5 train.beta=0.02 model.coordinates=true &
+train g16 configs/vae/grid16.yaml $common16 &
+train g16c configs/vae/grid16.yaml $common16 model.coordinates=true &
+train g16b1 configs/vae/grid16.yaml $common16 train.beta=1.0 &
+train g32 configs/vae/grid32.yaml train.steps=6000 train.data_workers=5 &
 wait
 cp /tmp/bench16.json /tmp/bench32.json /tmp/x/
 tar czf "$out/logs.tar.gz" -C /tmp/x $(cd /tmp/x && ls | grep -v '\.pt$')

@@ -1,4 +1,5 @@
 # 32^3 VAE trained on one GPU in one call of under 10 minutes (docs/benchmarks.md, "VAE").
+# beta 0.02 at 32^3 gives the KL the same weight per voxel as beta 0.16 at 16^3.
 # Width 12 keeps the fp16 export near 10 MB so that it can travel back from the GPU machine.
 model:
   grid: 32
@@ -7,12 +8,14 @@ model:
   levels: 3
   blocks: 1
   pool_channels: 256
+  coordinates: false
 train:
   steps: 24000
   batch_size: 64
   lr: 1.0e-3
   warmup_steps: 200
-  beta: 1.0
+  beta: 0.02
+  weighted_ce: 0.1
   beta_warmup_steps: 1000
   eval_every: 2000
   eval_count: 256

@@ -1,10 +1,17 @@
 """Soft lattice: spring forces, gathered per node, terrain contact, symplectic Euler (``@wp.kernel`` only).
 
 Every occupied voxel is a node; every 26-neighbour pair (except bone-bone pairs) is a spring.
-Each spring is evaluated once per substep (``lattice_link_forces``, one thread per spring, writing
-its own slot), then every node sums the forces of its incident springs in a fixed order
-(``lattice_step``: gather, no atomics, deterministic). The two ends get exactly opposite forces,
-so the lattice conserves momentum to the last bit.
+Two equivalent update paths, both gathers (no atomics, fixed summation order, deterministic):
+
+- ``lattice_link_forces`` + ``lattice_step``: each spring is evaluated once per substep (one
+  thread per spring, writing its own slot), then every node sums its incident springs' forces.
+  Half the arithmetic: the faster path on CPUs.
+- ``lattice_step_gather``: each node evaluates its own springs from its neighbours' states, so
+  every spring is computed at both ends. No per-spring buffer through memory: the faster path on
+  GPUs.
+
+In both, the two ends of a spring get exactly opposite forces (the formula is antisymmetric in
+floating point), so the lattice conserves momentum to the last bit.
 
 Spring kinds: 0 face, 1 edge, 2 corner (rest length, stiffness and damping per kind).
 Node i's incident springs are ``node_link[node_link_start[i] : node_link_start[i + 1]]``, each
@@ -39,26 +46,30 @@ def lattice_link_forces(
     a = spring_a[s]
     b = spring_b[s]
     kind = spring_kind[s]
-    d = x[a] - x[b]
+    spring_force[s] = spring_force_on(
+        x[a], v[a], x[b], v[b], link_rest[kind], link_stiffness[kind], link_damping[kind]
+    )
+
+
+@wp.func
+def spring_force_on(xi: wp.vec3, vi: wp.vec3, xj: wp.vec3, vj: wp.vec3, rest: float, k: float, c: float):
+    """Force [N] on node i of the spring (i, j): -(k (|d| - L) + c (v_i - v_j) . n) n, d = x_i - x_j."""
+    d = xi - xj
     length_sq = wp.max(wp.dot(d, d), 1.0e-18)
     inv_length = 1.0 / wp.sqrt(length_sq)
-    stretch = length_sq * inv_length - link_rest[kind]  # |d| - L
-    rate = wp.dot(v[a] - v[b], d) * inv_length  # (v_a - v_b) . n
-    # f = -(k stretch + c rate) n with n = d / |d|
-    spring_force[s] = (-(link_stiffness[kind] * stretch + link_damping[kind] * rate) * inv_length) * d
+    stretch = length_sq * inv_length - rest  # |d| - L
+    rate = wp.dot(vi - vj, d) * inv_length  # (v_i - v_j) . n
+    return (-(k * stretch + c * rate) * inv_length) * d
 
 
-@wp.kernel
-def lattice_step(
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-    node_mass: wp.array(dtype=float),
-    node_is_soft: wp.array(dtype=wp.int32),
-    node_robot: wp.array(dtype=wp.int32),
-    robot_frozen: wp.array(dtype=wp.int32),
-    node_link_start: wp.array(dtype=wp.int32),
-    node_link: wp.array(dtype=wp.int32),
-    spring_force: wp.array(dtype=wp.vec3),
+@wp.func
+def contact_and_integrate(
+    i: int,
+    xi: wp.vec3,
+    vi: wp.vec3,
+    f_springs: wp.vec3,
+    m: float,
+    soft: int,
     gravity: wp.vec3,
     dt: float,
     terrain_kind: int,
@@ -74,39 +85,9 @@ def lattice_step(
     v_out: wp.array(dtype=wp.vec3),
     f_out: wp.array(dtype=wp.vec3),
 ):
-    """One substep for node i: f = springs + gravity + contact; soft nodes integrate
-    (v' = v + dt f / m, x' = x + dt v'), bone nodes only report f (their motion comes from the bone).
-
-    Shapes: nodes (V,), springs (S,). f_out [N] excludes gravity on bone nodes (Newton applies it
-    to the bone's mass).
-    """
-    i = wp.tid()
-    xi = x[i]
-    vi = v[i]
-    if robot_frozen[node_robot[i]] != 0:
-        x_out[i] = xi
-        v_out[i] = wp.vec3(0.0)
-        f_out[i] = wp.vec3(0.0)
-        return
-    soft = node_is_soft[i]
-    m = node_mass[i]
-    # two accumulators (even / odd incidences) break the add latency chain; fixed order, deterministic
-    f_even = wp.vec3(0.0)
-    f_odd = wp.vec3(0.0)
-    start = node_link_start[i]
-    end = node_link_start[i + 1]
-    l = start
-    while l + 1 < end:
-        p0 = node_link[l]
-        p1 = node_link[l + 1]
-        # branch-free sign: +f on the spring's first node, -f on its second
-        f_even = f_even + (1.0 - 2.0 * float(p0 & 1)) * spring_force[p0 >> 1]
-        f_odd = f_odd + (1.0 - 2.0 * float(p1 & 1)) * spring_force[p1 >> 1]
-        l += 2
-    if l < end:
-        p0 = node_link[l]
-        f_even = f_even + (1.0 - 2.0 * float(p0 & 1)) * spring_force[p0 >> 1]
-    f = f_even + f_odd
+    """Add gravity (soft nodes) and terrain contact to the spring force, write f; integrate soft
+    nodes with symplectic Euler (v' = v + dt f / m, x' = x + dt v'); bone nodes keep x, v."""
+    f = f_springs
     if soft != 0:
         f = f + m * gravity
     if terrain_kind != TERRAIN_NONE:
@@ -136,6 +117,118 @@ def lattice_step(
     else:
         v_out[i] = vi
         x_out[i] = xi
+
+
+@wp.kernel
+def lattice_step(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    node_mass: wp.array(dtype=float),
+    node_is_soft: wp.array(dtype=wp.int32),
+    node_robot: wp.array(dtype=wp.int32),
+    robot_frozen: wp.array(dtype=wp.int32),
+    node_link_start: wp.array(dtype=wp.int32),
+    node_link: wp.array(dtype=wp.int32),
+    spring_force: wp.array(dtype=wp.vec3),
+    gravity: wp.vec3,
+    dt: float,
+    terrain_kind: int,
+    terrain_cell: float,
+    terrain_depth: float,
+    terrain_half_cells: int,
+    contact_radius: float,
+    contact_ke: float,
+    contact_kd: float,
+    static_friction: float,
+    dynamic_friction: float,
+    x_out: wp.array(dtype=wp.vec3),
+    v_out: wp.array(dtype=wp.vec3),
+    f_out: wp.array(dtype=wp.vec3),
+):
+    """One substep for node i from the per-spring forces of ``lattice_link_forces``:
+    f = sum of +-spring forces + gravity + contact; soft nodes integrate, bone nodes only report f
+    (their motion comes from the bone). Shapes: nodes (V,), springs (S,). f_out [N] excludes
+    gravity on bone nodes (Newton applies it to the bone's mass).
+    """
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    if robot_frozen[node_robot[i]] != 0:
+        x_out[i] = xi
+        v_out[i] = wp.vec3(0.0)
+        f_out[i] = wp.vec3(0.0)
+        return
+    # two accumulators (even / odd incidences) break the add latency chain; fixed order, deterministic
+    f_even = wp.vec3(0.0)
+    f_odd = wp.vec3(0.0)
+    start = node_link_start[i]
+    end = node_link_start[i + 1]
+    l = start
+    while l + 1 < end:
+        p0 = node_link[l]
+        p1 = node_link[l + 1]
+        # branch-free sign: +f on the spring's first node, -f on its second
+        f_even = f_even + (1.0 - 2.0 * float(p0 & 1)) * spring_force[p0 >> 1]
+        f_odd = f_odd + (1.0 - 2.0 * float(p1 & 1)) * spring_force[p1 >> 1]
+        l += 2
+    if l < end:
+        p0 = node_link[l]
+        f_even = f_even + (1.0 - 2.0 * float(p0 & 1)) * spring_force[p0 >> 1]
+    contact_and_integrate(i, xi, vi, f_even + f_odd, node_mass[i], node_is_soft[i], gravity, dt, terrain_kind,
+                          terrain_cell, terrain_depth, terrain_half_cells, contact_radius, contact_ke, contact_kd,
+                          static_friction, dynamic_friction, x_out, v_out, f_out)
+
+
+@wp.kernel
+def lattice_step_gather(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    node_mass: wp.array(dtype=float),
+    node_is_soft: wp.array(dtype=wp.int32),
+    node_robot: wp.array(dtype=wp.int32),
+    robot_frozen: wp.array(dtype=wp.int32),
+    link_start: wp.array(dtype=wp.int32),
+    link_packed: wp.array(dtype=wp.int32),
+    link_rest: wp.vec3,
+    link_stiffness: wp.vec3,
+    link_damping: wp.vec3,
+    gravity: wp.vec3,
+    dt: float,
+    terrain_kind: int,
+    terrain_cell: float,
+    terrain_depth: float,
+    terrain_half_cells: int,
+    contact_radius: float,
+    contact_ke: float,
+    contact_kd: float,
+    static_friction: float,
+    dynamic_friction: float,
+    x_out: wp.array(dtype=wp.vec3),
+    v_out: wp.array(dtype=wp.vec3),
+    f_out: wp.array(dtype=wp.vec3),
+):
+    """Same substep as ``lattice_step``, but node i evaluates each of its springs itself from its
+    neighbours' x, v (``link_packed`` CSR): every spring is computed at both ends, with exactly
+    opposite results, and no per-spring buffer goes through memory. Memory-bound hardware (GPUs)
+    prefers this; compute-bound CPUs prefer ``lattice_link_forces`` + ``lattice_step``.
+    """
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    if robot_frozen[node_robot[i]] != 0:
+        x_out[i] = xi
+        v_out[i] = wp.vec3(0.0)
+        f_out[i] = wp.vec3(0.0)
+        return
+    f = wp.vec3(0.0)
+    for l in range(link_start[i], link_start[i + 1]):
+        packed = link_packed[l]
+        j = packed >> 2
+        kind = packed & 3
+        f = f + spring_force_on(xi, vi, x[j], v[j], link_rest[kind], link_stiffness[kind], link_damping[kind])
+    contact_and_integrate(i, xi, vi, f, node_mass[i], node_is_soft[i], gravity, dt, terrain_kind,
+                          terrain_cell, terrain_depth, terrain_half_cells, contact_radius, contact_ke, contact_kd,
+                          static_friction, dynamic_friction, x_out, v_out, f_out)
 
 
 @wp.kernel

@@ -176,3 +176,18 @@ def test_layout_index_vectors_are_consistent():
     assert torch.allclose(z_min, torch.full_like(z_min, 0.005 + SimConfig().start_gap), atol=1e-6)
     # initial anchors sit where the compiler put them (shifted into the world)
     assert torch.all(sim.obs.joint_axis.norm(dim=1).sub(1).abs() < 1e-5)
+
+
+def test_both_spring_evaluation_paths_agree_and_are_deterministic():
+    specs = _specs()[:3]
+    once = build_simulation(specs, SimConfig(spring_evaluation="once"), device="cpu")
+    both = build_simulation(specs, SimConfig(spring_evaluation="both_ends"), device="cpu")
+    both_again = build_simulation(specs, SimConfig(spring_evaluation="both_ends"), device="cpu")
+    assert (once.spring_evaluation, both.spring_evaluation) == ("once", "both_ends")
+    actions = _actions(once.joint_count, 2, seed=4)
+    run_once, run_both, run_again = _rollout(once, actions), _rollout(both, actions), _rollout(both_again, actions)
+    for a, b, c in zip(run_once, run_both, run_again):
+        for name in a:
+            assert torch.equal(b[name], c[name]), name
+        # same physics, summation order aside
+        assert (a["voxel_position"] - b["voxel_position"]).abs().max() < 1e-4

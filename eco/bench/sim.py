@@ -42,6 +42,8 @@ def _parser() -> argparse.ArgumentParser:
                         "kept 8 synthetic 16^3 robots stable under random targets)")
     p.add_argument("--vbd-iterations", type=int, default=10, help="VBD iterations per substep (default 10)")
     p.add_argument("--vbd-seconds", type=float, default=None, help="simulated seconds for VBD (default --seconds)")
+    p.add_argument("--spring-evaluation", default="auto", choices=["auto", "once", "both_ends"],
+                   help="our lattice path (SimConfig.spring_evaluation; auto: once on CPU, both_ends on CUDA)")
     p.add_argument("--no-capture", action="store_true", help="launch kernels directly instead of graph replay")
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     return p
@@ -75,7 +77,8 @@ def _run_ours(args) -> dict:
     specs = _robots(args)
     device = wp.get_device(args.device)
     t0 = time.perf_counter()
-    sim = build_simulation(specs, SimConfig(), device=str(device), capture=not args.no_capture)
+    config = SimConfig(spring_evaluation=args.spring_evaluation)
+    sim = build_simulation(specs, config, device=str(device), capture=not args.no_capture)
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0
     periods = max(1, round(args.seconds * sim.config.control_hz))
@@ -104,6 +107,7 @@ def _run_ours(args) -> dict:
         "dt": sim.dt,
         "substeps_per_period": sim.substeps,
         "graph": sim.graph is not None,
+        "spring_evaluation": sim.spring_evaluation,
         "build_s": build_s,
         "simulated_s": simulated,
         "wall_s": wall,

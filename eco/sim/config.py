@@ -80,6 +80,11 @@ class SimConfig:
     """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
     low_height: float = 0.05
     """Height under which a voxel counts as "low" for the low-voxel fraction [m]."""
+    spring_evaluation: Literal["auto", "once", "both_ends"] = "auto"
+    """Lattice update path: ``once`` evaluates each spring once into a buffer and gathers it per
+    node (half the arithmetic: faster on CPUs); ``both_ends`` lets every node evaluate its own
+    springs (no per-spring buffer through memory: faster on GPUs); ``auto`` picks ``once`` on CPU
+    and ``both_ends`` on CUDA. Same physics; results differ only by floating-point summation order."""
     fault_max_speed: float = 50.0
     """A robot whose node or bone moves faster than this [m/s] is flagged as exploded."""
     fault_max_distance: float = 50.0

@@ -3,9 +3,10 @@
 Per substep (all launches recorded once into a graph per control period):
 
 1. bone nodes follow their bones (``bone_node_kinematics``),
-2. every spring computes its force once (``lattice_link_forces``); every node gathers its
-   springs', gravity and terrain-contact forces and soft nodes integrate (``lattice_step``,
-   double-buffered positions and velocities),
+2. every node gathers its springs', gravity and terrain-contact forces and soft nodes integrate
+   (double-buffered positions and velocities); springs are evaluated once into a buffer
+   (``lattice_link_forces`` + ``lattice_step``, CPU default) or at both ends inside the node
+   kernel (``lattice_step_gather``, CUDA default), see ``SimConfig.spring_evaluation``,
 3. forces on bone nodes are reduced into their bone's ``body_f`` (``bone_wrench_*``),
 4. PD torques toward the target angles, clamped to the torque limit, go into ``joint_f``,
 5. Newton's ``SolverFeatherstone`` advances the articulations,
@@ -252,12 +253,17 @@ class Simulation:
         self.node_local = arr(lay.node_local, wp.vec3)
         self.link_start = arr(lay.link_start, wp.int32)
         self.link_packed = arr(lay.link_packed, wp.int32)
-        self.spring_a = arr(lay.spring_a, wp.int32)
-        self.spring_b = arr(lay.spring_b, wp.int32)
-        self.spring_kind = arr(lay.spring_kind, wp.int32)
-        self.node_link = arr(lay.node_link, wp.int32)
+        mode = cfg.spring_evaluation
+        self.spring_evaluation = ("both_ends" if dev.is_cuda else "once") if mode == "auto" else mode
         self.spring_count = int(lay.spring_a.shape[0])
-        self.spring_force = wp.zeros(self.spring_count, wp.vec3, device=dev)
+        # the once-per-spring path needs the spring list, its incidences and a force buffer
+        keep = self.spring_evaluation == "once"
+        empty = np.zeros(0, np.int32)
+        self.spring_a = arr(lay.spring_a if keep else empty, wp.int32)
+        self.spring_b = arr(lay.spring_b if keep else empty, wp.int32)
+        self.spring_kind = arr(lay.spring_kind if keep else empty, wp.int32)
+        self.node_link = arr(lay.node_link if keep else empty, wp.int32)
+        self.spring_force = wp.zeros(self.spring_count if keep else 0, wp.vec3, device=dev)
         self.bone_node = arr(lay.bone_node, wp.int32)
         self.chunk_body = arr(lay.chunk_body, wp.int32)
         self.chunk_start = arr(lay.chunk_start, wp.int32)
@@ -376,17 +382,23 @@ class Simulation:
         wp.launch(coupling.bone_node_kinematics, dim=self.bone_node.shape[0], device=dev,
                   inputs=[self.bone_node, self.node_body, self.node_local, s_in.body_q, s_in.body_qd],
                   outputs=[x, v])
-        wp.launch(lattice.lattice_link_forces, dim=self.spring_count, device=dev,
-                  inputs=[x, v, self.spring_a, self.spring_b, self.spring_kind, self.link_rest,
-                          self.link_stiffness, self.link_damping],
-                  outputs=[self.spring_force])
-        wp.launch(lattice.lattice_step, dim=self.node_count, device=dev,
-                  inputs=[x, v, self.node_mass, self.node_is_soft, self.node_robot, self.robot_frozen,
-                          self.link_start, self.node_link, self.spring_force, wp.vec3(0.0, 0.0, cfg.gravity),
-                          self.dt, self.terrain_kind, cfg.pothole_cell, cfg.pothole_depth, self.terrain_half_cells,
-                          0.5 * cfg.voxel_size, self.contact_ke, self.contact_kd, cfg.static_friction,
-                          cfg.dynamic_friction],
-                  outputs=[self.x[1 - cur], self.v[1 - cur], self.node_force])
+        contact = [self.dt, self.terrain_kind, cfg.pothole_cell, cfg.pothole_depth, self.terrain_half_cells,
+                   0.5 * cfg.voxel_size, self.contact_ke, self.contact_kd, cfg.static_friction, cfg.dynamic_friction]
+        gravity = wp.vec3(0.0, 0.0, cfg.gravity)
+        node_inputs = [x, v, self.node_mass, self.node_is_soft, self.node_robot, self.robot_frozen]
+        if self.spring_evaluation == "once":
+            wp.launch(lattice.lattice_link_forces, dim=self.spring_count, device=dev,
+                      inputs=[x, v, self.spring_a, self.spring_b, self.spring_kind, self.link_rest,
+                              self.link_stiffness, self.link_damping],
+                      outputs=[self.spring_force])
+            wp.launch(lattice.lattice_step, dim=self.node_count, device=dev,
+                      inputs=[*node_inputs, self.link_start, self.node_link, self.spring_force, gravity, *contact],
+                      outputs=[self.x[1 - cur], self.v[1 - cur], self.node_force])
+        else:
+            wp.launch(lattice.lattice_step_gather, dim=self.node_count, device=dev,
+                      inputs=[*node_inputs, self.link_start, self.link_packed, self.link_rest, self.link_stiffness,
+                              self.link_damping, gravity, *contact],
+                      outputs=[self.x[1 - cur], self.v[1 - cur], self.node_force])
         wp.launch(coupling.bone_wrench_partial, dim=self.chunk_body.shape[0], device=dev,
                   inputs=[self.chunk_body, self.chunk_start, self.bone_node, x, self.node_force, s_in.body_q],
                   outputs=[self.wrench_partial])

@@ -57,7 +57,7 @@ class SimConfig:
     0.09 I / dt^2 (omega dt <= 0.3) with I the hinge's effective inertia (armature included)."""
     joint_target_kd: float = 0.1
     """PD derivative gain on the joint velocity [N m s / rad]; capped at 0.25 I / dt."""
-    joint_limit_ke: float = 400.0
+    joint_limit_ke: float = 2000.0
     """Penalty stiffness of the hinge limits [N m / rad] (Featherstone limit spring); capped at
     I / dt^2 (omega dt <= 1)."""
     joint_limit_kd: float = 0.05

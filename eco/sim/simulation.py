@@ -26,14 +26,14 @@ import numpy as np
 import torch
 import warp as wp
 
-from eco.kernels import coupling, joints, lattice, robots, terrain
+from eco.kernels import coupling, joints, lattice, robots
 from eco.morph.spec import RobotSpec
 
 from .config import SimConfig
 from .layout import PopulationLayout, build_layout
 from .terrain import TERRAIN_KIND
 
-_TERRAIN_KIND = TERRAIN_KIND
+
 
 
 @dataclasses.dataclass(frozen=True)
@@ -288,7 +288,7 @@ class Simulation:
         self.link_stiffness = wp.vec3(*lat["stiffness"])
         self.link_damping = wp.vec3(*lat["damping"])
         self.contact_ke, self.contact_kd = cfg.contact_constants()
-        self.terrain_kind = _TERRAIN_KIND[cfg.terrain]
+        self.terrain_kind = TERRAIN_KIND[cfg.terrain]
         self.terrain_half_cells = int(round(cfg.pothole_field / 2 / cfg.pothole_cell))
 
         # lattice state (double buffered) and per-period buffers

@@ -162,3 +162,15 @@ def test_pothole_terrain_distance_matches_the_checkerboard_geometry():
     assert np.allclose(normal[5], [1, 0, 0]), normal[5]  # nearest face of the raised cell: its side
     flat, up = terrain_distance(points, SimConfig(terrain="flat"))
     assert np.allclose(flat, points[:, 2]) and np.allclose(up, [[0, 0, 1]] * len(points))
+
+
+def test_sim_config_loads_strictly_from_a_mapping():
+    from eco.config import ConfigError, from_dict
+
+    config = from_dict(SimConfig, {"terrain": "potholes", "dt": 2e-4, "torque_limit": None})
+    assert config.terrain == "potholes" and config.effective_torque_limit() == 10.0
+    assert config.substeps_per_period() % config.mass_matrix_interval == 0 and config.substep_dt() <= 2e-4
+    with pytest.raises(ConfigError, match="youngs_modlus"):
+        from_dict(SimConfig, {"youngs_modlus": 1.0})
+    with pytest.raises(ConfigError):
+        from_dict(SimConfig, {"terrain": "mountain"})

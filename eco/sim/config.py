@@ -14,7 +14,9 @@ class SimConfig:
     """Material, contact, actuation and stepping parameters of ``eco.sim``.
 
     Material numbers default to the reference system (Li et al., ICLR 2025); see
-    ``shared/spec/reference-facts.md``. All units SI.
+    ``shared/spec/reference-facts.md``. All units SI. The lattice is made of central springs, so
+    its Poisson ratio is 0.25 whatever the settings (see ``lattice_constants``); the reference's
+    0.35 has no field here. Load from YAML with ``eco.config.from_dict(SimConfig, mapping)``.
     """
 
     voxel_size: float = 0.01
@@ -26,7 +28,8 @@ class SimConfig:
     soft_density: float = SOFT_DENSITY
     """Density of soft tissue [kg/m^3] (mass of a soft lattice node = density * voxel_size^3)."""
     bone_density: float = BONE_DENSITY
-    """Density of bone [kg/m^3]; must match the density the compiler used for ``bone_mass``."""
+    """Density of bone [kg/m^3]. Bone node masses use it, and each spec's bone masses and inertias
+    are rescaled by ``bone_density / spec.bone_density``."""
     damping_ratio: float = 0.1
     """Damping ratio of every lattice spring: c = 2 * ratio * sqrt(k * m_soft / 2) [-]. Internal
     (relative-velocity) damping only, so it conserves momentum."""

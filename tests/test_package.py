@@ -56,9 +56,8 @@ def test_install_from_the_repository_provides_kernels_and_viewer(tmp_path):
         assert str(venv) in line, f"{line} was not imported from the installed package"
 
 
-def test_main_job_command_runs():
-    out = subprocess.run(
-        [sys.executable, "-m", "eco.run", "--device", "cpu", "--count", "3"], capture_output=True, text=True, cwd=ROOT
-    )
+def test_main_job_command_answers_help():
+    """The main job's entry point imports and parses (tests/test_run.py runs it end to end)."""
+    out = subprocess.run([sys.executable, "-m", "eco.run", "--help"], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
-    assert "valid" in out.stdout
+    assert "--resume" in out.stdout and "key=value" in out.stdout

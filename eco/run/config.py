@@ -89,6 +89,10 @@ class RunConfig:
     """Evo by demo."""
     record: RecordConfig = RecordConfig()
     """Recording for the viewer."""
+    torch_threads: int = 1
+    """CPU threads of torch; 0 keeps torch's default. One is fastest for this controller's many
+    small segment operations (measured: 20x faster per scatter than two threads on a busy
+    2-core machine), and it leaves the other cores to the simulation."""
     min_valid_fraction: float = 0.5
     """Below this fraction of valid designs the generation is recorded as degenerate (the
     reference refused such generations); it still runs on the valid designs it has."""

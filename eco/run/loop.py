@@ -79,6 +79,8 @@ class Run:
         self.config = config
         self.dir = run_dir
         check_device(config.device)
+        if config.torch_threads > 0:
+            torch.set_num_threads(config.torch_threads)
         torch.manual_seed(config.seed)
         random.seed(config.seed)
         self.vae = load_run_vae(config)

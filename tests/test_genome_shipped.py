@@ -1,0 +1,52 @@
+"""The VAE checkpoint shipped in eco/assets/vae/: loads, is small, and decodes designs that compile."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import torch
+
+from eco.genome import SHIPPED_GRID, demo_prior, load_vae, shipped_checkpoint
+from eco.morph import compile_robot, demo_design, generate_body_plans
+
+torch.set_num_threads(1)
+
+
+def test_shipped_checkpoint_is_small_and_has_its_sidecar():
+    path = shipped_checkpoint()
+    assert path.stat().st_size < 20 * 2**20
+    sidecar = json.loads(path.with_suffix(".json").read_text())
+    assert sidecar["bytes"] == path.stat().st_size
+    assert "eco.genome.train" in sidecar["train_command"]
+    assert sidecar["metrics"]["heldout_count"] == 1000
+
+
+def test_shipped_random_latent_decodes_to_a_valid_robot():
+    vae = load_vae(shipped_checkpoint(), expect_grid=SHIPPED_GRID, expect_label_count=10, expect_latent_size=512)
+    rng = np.random.default_rng(0)
+    mean, std = vae.latent_mean.numpy(), vae.latent_std.numpy()
+    z = (mean + std * rng.standard_normal((16, mean.shape[0]))).astype(np.float32)
+    designs = vae.decode(z)
+    assert designs.shape == (16, SHIPPED_GRID, SHIPPED_GRID, SHIPPED_GRID)
+    valid = [bool(compile_robot(d)) for d in designs]
+    # the sidecar's valid fraction of random latents is >= 0.5; 16 draws hold at least one valid one
+    assert sum(valid) >= 1, valid
+
+
+def test_shipped_reconstructs_synthetic_designs():
+    vae = load_vae(shipped_checkpoint())
+    designs = generate_body_plans(16, SHIPPED_GRID, seed=123)
+    decoded = vae.decode(vae.encode(designs)[0])
+    occupied = np.logical_and(designs > 0, decoded > 0).sum() / np.logical_or(designs > 0, decoded > 0).sum()
+    assert occupied > 0.6, occupied  # the shipped model: 0.72 on 1000 held-out (sidecar)
+
+
+def test_shipped_demo_prior_decodes_to_the_demo_shape():
+    vae = load_vae(shipped_checkpoint())
+    demo = demo_design("quadruped-bilateral-4dof", SHIPPED_GRID)
+    mean, std = demo_prior(vae, demo, count=32, seed=0)
+    assert mean.shape == (512,) and np.isfinite(mean).all() and np.isfinite(std).all()
+    decoded = vae.decode(mean)[0]
+    iou = np.logical_and(demo > 0, decoded > 0).sum() / np.logical_or(demo > 0, decoded > 0).sum()
+    assert iou > 0.5, iou  # measured 0.67 (radial quadruped: 0.48, biped: 0.76)

@@ -238,3 +238,13 @@ def test_train_cli_smoke(tmp_path):
     assert '"occupied_iou"' in result.stdout
     bad = subprocess.run(cmd[:5] + ["--set", "model.gird=8"], capture_output=True, text=True, timeout=60)
     assert bad.returncode != 0 and "gird" in bad.stderr
+
+
+def test_weights_of_another_architecture_are_refused_with_a_checkpoint_error(tmp_path):
+    vae = tiny_vae()
+    payload = training_payload(vae, GenomeConfig(model=vae.config), 0, {})
+    payload["state_dict"].pop(next(iter(payload["state_dict"])))  # as if written before a layer was added
+    path = tmp_path / "old.pt"
+    save_checkpoint(path, payload)
+    with pytest.raises(CheckpointError, match="does not fit"):
+        load_vae(path)

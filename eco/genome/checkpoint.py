@@ -109,7 +109,15 @@ def load_vae(
     )
     vae = VAE(config.model)
     state = {k: v.float() if v.is_floating_point() else v for k, v in payload["state_dict"].items()}
-    vae.load_state_dict(state)
+    try:
+        vae.load_state_dict(state)
+    except RuntimeError as err:
+        # weights of an older architecture under the same config keys
+        first = str(err).strip().splitlines()[1].strip() if len(str(err).splitlines()) > 1 else str(err)
+        raise CheckpointError(
+            f"VAE checkpoint {path} does not fit this eco's VAE for its config ({first}); "
+            "it was written by another version of eco.genome: retrain or re-export it"
+        ) from err
     vae.to(device).eval()
     vae.step = int(payload.get("step", 0))
     vae.metrics = dict(payload.get("metrics", {}))

@@ -90,7 +90,7 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
     """
     sim.reset()
     obs, root = sim.obs, sim.layout.root_bone
-    com, pose, low, actions = [obs.robot_com.clone()], [obs.bone_pose[root].clone()], [], []
+    com, pose, low, actions = [obs.robot_com.clone()], [obs.bone_pose[root]], [], []
     steps_data = []
     batch = observation_batch(sim, sample, latent)
     for _ in range(steps):
@@ -98,7 +98,7 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
         angles = action_angles(act.actions).to(sim.actions.device, torch.float32)
         sim.step(angles)
         com.append(obs.robot_com.clone())
-        pose.append(obs.bone_pose[root].clone())
+        pose.append(obs.bone_pose[root])  # advanced indexing copies
         low.append(obs.robot_low_fraction.clone())
         actions.append(angles)
         steps_data.append((batch, act))

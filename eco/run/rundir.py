@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from eco.run.files import atomic_savez, atomic_write_json, to_json_line
+from eco.run.files import atomic_savez, atomic_write_json, atomic_write_text, to_json_line
 
 CONFIG_FILE = "config.yaml"
 STATUS_FILE = "run.json"
@@ -134,10 +134,7 @@ class RunDirectory:
     def truncate_history(self, generations: int) -> None:
         """Keep the records of generations < ``generations`` (after a resume)."""
         kept = [r for r in self.read_history() if int(r["generation"]) < generations]
-        text = "".join(to_json_line(r) + "\n" for r in kept)
-        from eco.run.files import atomic_write_text
-
-        atomic_write_text(self.history_path, text)
+        atomic_write_text(self.history_path, "".join(to_json_line(r) + "\n" for r in kept))
 
     # ---- per-generation arrays -----------------------------------------------------------------
     def save_generation(self, generation: int, **arrays: np.ndarray) -> None:

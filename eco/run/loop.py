@@ -106,10 +106,11 @@ class Run:
     @classmethod
     def start(cls, config: RunConfig, out: str | Path) -> "Run":
         """A new run in ``out`` (refused if it exists and is not empty)."""
-        check_device(config.device)
-        load_run_vae(config)  # refuse a mismatched VAE before creating anything
+        RunDirectory.check_new(out)
+        # everything that can refuse the config (device, VAE grid, controller) runs before the
+        # directory is created
+        run = cls(config, RunDirectory(out))
         run_dir = RunDirectory.create(out)
-        run = cls(config, run_dir)
         atomic_write_text(run_dir.config_path, yaml.safe_dump(to_dict(config), sort_keys=False))
         run_dir.write_status(status="running", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
                              latent_dim=run.latent_dim, expert_count=run.policy_config.expert_count,

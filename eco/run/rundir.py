@@ -75,14 +75,19 @@ class RunDirectory:
 
     # ---- creation / validation -------------------------------------------------------------
     @classmethod
+    def check_new(cls, path: str | Path) -> None:
+        """Refuse a path that holds something already (resume it instead)."""
+        path = Path(path)
+        if path.exists() and (not path.is_dir() or any(path.iterdir())):
+            raise RunDirectoryError(
+                f"run directory {path} already exists; pass --resume {path} to continue it, or choose another --out"
+            )
+
+    @classmethod
     def create(cls, path: str | Path) -> "RunDirectory":
         """A new run directory; refuses a non-empty existing one (resume it instead)."""
+        cls.check_new(path)
         run = cls(path)
-        if run.path.exists() and (not run.path.is_dir() or any(run.path.iterdir())):
-            raise RunDirectoryError(
-                f"run directory {run.path} already exists; pass --resume {run.path} to continue it, "
-                "or choose another --out"
-            )
         for sub in ("generations", "rollouts", "checkpoints"):
             (run.path / sub).mkdir(parents=True, exist_ok=True)
         return run

@@ -26,7 +26,7 @@ from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
 from eco.rl import PPO
 from eco.run.config import RunConfig, config_from_dict, policy_config
-from eco.run.files import atomic_write, atomic_write_text
+from eco.files import atomic_write, atomic_write_text
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.progress import Progress
 from eco.run.rundir import RunDirectory

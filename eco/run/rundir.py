@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from eco.run.files import atomic_savez, atomic_write_json, atomic_write_text, to_json_line
+from eco.files import atomic_savez, atomic_write_json, atomic_write_text, to_json_line
 
 CONFIG_FILE = "config.yaml"
 STATUS_FILE = "run.json"

@@ -1,4 +1,6 @@
-"""Atomic file writes: a reader (the viewer, a resumed run) never sees half a file.
+"""Atomic file writes: a reader (the viewer, a resumed run, a VAE load) never sees half a file.
+
+The lowest layer beside ``eco.config`` (numpy only), so that every layer writes files one way.
 
 Every write goes to a temporary file in the same directory, is flushed to disk, and then
 replaces the target with ``os.replace`` (atomic on POSIX and Windows).

@@ -134,16 +134,32 @@ def merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any
     return out
 
 
-def parse_overrides(items: list[str]) -> dict[str, Any]:
-    """Turn ``["a.b=3", "c=true"]`` into ``{"a": {"b": 3}, "c": True}`` (values parsed as YAML)."""
+def yaml_value(text: str) -> Any:
+    """``yaml.safe_load`` that also reads ``1e-3`` as a float (YAML 1.1, and so PyYAML, wants
+    ``1.0e-3``; a researcher typing ``train.lr=1e-3`` means the number)."""
+    import re
+
     import yaml
 
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+        list("-+0123456789"),
+    )
+    return yaml.load(text, Loader=Loader)  # noqa: S506 (a SafeLoader subclass)
+
+
+def parse_overrides(items: list[str]) -> dict[str, Any]:
+    """Turn ``["a.b=3", "c=true"]`` into ``{"a": {"b": 3}, "c": True}`` (values parsed as YAML)."""
     out: dict[str, Any] = {}
     for item in items:
         if "=" not in item:
             raise ConfigError(f"override {item!r} is not of the form key=value (e.g. evo.population_size=8)")
         key, text = item.split("=", 1)
-        value = yaml.safe_load(text) if text else ""
+        value = yaml_value(text) if text else ""
         node = out
         parts = key.strip().split(".")
         for part in parts[:-1]:
@@ -154,12 +170,10 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping; an empty file is an empty mapping."""
-    import yaml
-
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"config file {path} does not exist")
-    data = yaml.safe_load(path.read_text()) or {}
+    data = yaml_value(path.read_text()) or {}
     if not isinstance(data, Mapping):
         raise ConfigError(f"config file {path} must hold a mapping at the top level, not {type(data).__name__}")
     return dict(data)

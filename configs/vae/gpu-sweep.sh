@@ -1,34 +1,54 @@
 #!/usr/bin/env bash
-# One GPU call (H100/H200, 16 cores) to train 16^3 and 32^3 VAEs (not yet run: no machine
-# started in this session's five attempts):
-# a solo throughput benchmark, then four runs in parallel on the one GPU (16^3: the shipped config,
-# the same with coordinate channels, the same with beta 1; one 32^3 run), each stopped by --max-minutes, exported to fp16 and evaluated on 1000
-# held-out designs. Usage on the GPU machine, from the repo root: bash configs/vae/gpu-sweep.sh OUT
+# One GPU session's VAE work (H100/H200, 16 cores): solo throughput benchmarks at 16^3, 32^3 and
+# the reference 64^3, then four training runs sharing the one GPU, each stopped by --max-minutes,
+# exported to fp16 and evaluated on held-out designs:
+#   g16a  the shipped 16^3 config with coordinate channels (CoordConv)
+#   g16b  the same with beta 0.02 (a fifth of the KL weight)
+#   g32   the 32^3 config
+#   g64   a small 64^3 stand-in (width 16, a few minutes of training) for the paper-scale loop
+#         timing of configs/paper/*.yaml: not the reference model, see docs/benchmarks.md
+# Usage on the GPU machine, from the repo root:  bash configs/vae/gpu-sweep.sh OUT
+# It may run detached (setsid); OUT/DONE appears when every run is exported.
+# DRY=1 runs the same commands on the CPU for a few steps (checks the overrides and the paths).
 set -u
 out=${1:?output folder}
-min=${MINUTES:-4}
-export PYTHONPATH=$PWD PYTHONUNBUFFERED=1
-nvidia-smi -L
-python3 -m eco.genome.bench --config configs/vae/grid16.yaml --device cuda --seconds 8 --set train.batch_size=64 > /tmp/bench16.json 2>&1
-python3 -m eco.genome.bench --config configs/vae/grid32.yaml --device cuda --seconds 8 > /tmp/bench32.json 2>&1
-cat /tmp/bench16.json /tmp/bench32.json
-mkdir -p /tmp/r /tmp/x
-train() {  # name config overrides...
-  local name=$1 config=$2; shift 2
-  local cmd="python3 -m eco.genome.train --config $config --device cuda --out /tmp/r/$name --max-minutes $min --set $*"
-  $cmd > /tmp/x/$name.train.log 2>&1
-  python3 -m eco.genome.export /tmp/r/$name/checkpoint.pt /tmp/x/$name.pt --device cuda --train-command "$cmd" \
-    --note "$(nvidia-smi --query-gpu=name --format=csv,noheader), 4 runs sharing one GPU and 16 cores" > /tmp/x/$name.export.log 2>&1
-  cp /tmp/r/$name/metrics.jsonl /tmp/x/$name.metrics.jsonl
-  cp /tmp/x/$name.pt "$out/"
+min=${MINUTES:-8}
+dev=cuda
+scale=1
+if [ "${DRY:-0}" = 1 ]; then dev=cpu; min=${MINUTES:-1}; scale=0; fi
+export PYTHONUNBUFFERED=1
+py=${PYTHON:-python3}
+mkdir -p "$out/runs"
+rm -f "$out/DONE"
+steps() { if [ $scale = 1 ]; then echo "$1"; else echo 2; fi; }
+if [ $scale = 1 ]; then
+  nvidia-smi -L
+  for g in 16 32 64; do
+    $py -m eco.genome.bench --config configs/vae/grid$g.yaml --device $dev --seconds 8 \
+      $( [ $g = 16 ] && echo --set train.batch_size=64 ) > "$out/bench$g.json" 2> "$out/bench$g.err"
+  done
+  cat "$out"/bench*.json
+fi
+train() {  # name config count overrides...
+  local name=$1 config=$2 count=$3; shift 3
+  local cmd="$py -m eco.genome.train --config $config --device $dev --out $out/runs/$name --max-minutes $min --set $*"
+  $cmd > "$out/$name.train.log" 2>&1
+  $py -m eco.genome.export "$out/runs/$name/checkpoint.pt" "$out/$name.pt" --device $dev --count "$count" \
+    --train-command "$cmd" \
+    --note "$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null || echo cpu), $(date -u +%F), 4 runs sharing one GPU and 16 cores for $min min" \
+    > "$out/$name.export.log" 2>&1
+  cp "$out/runs/$name/metrics.jsonl" "$out/$name.metrics.jsonl"
 }
-common16="train.batch_size=64 train.steps=10000 train.eval_every=2500 train.checkpoint_every=2500 train.stats_count=2000 train.data_workers=3"
-train g16 configs/vae/grid16.yaml $common16 &
-train g16c configs/vae/grid16.yaml $common16 model.coordinates=true &
-train g16b1 configs/vae/grid16.yaml $common16 train.beta=1.0 &
-train g32 configs/vae/grid32.yaml train.steps=6000 train.data_workers=5 &
+every() { if [ $scale = 1 ]; then echo "$1"; else echo 2; fi; }
+c16="train.batch_size=64 train.steps=$(steps 5000) train.warmup_steps=200 train.eval_every=$(every 2500) train.checkpoint_every=$(every 1000) train.stats_count=2000 train.data_workers=3 model.coordinates=true"
+train g16a configs/vae/grid16.yaml 1000 $c16 &
+train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
+train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps 4000) train.eval_every=$(every 2000) train.checkpoint_every=$(every 1000) train.data_workers=3 &
+# 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144
+train g64 configs/vae/grid64.yaml 200 model.width=16 train.steps=$(steps 3000) train.batch_size=16 train.lr=1e-3 \
+  train.warmup_steps=200 train.lr_final_fraction=0.1 train.beta=0.0016 train.beta_warmup_steps=500 train.weighted_ce=0.1 \
+  train.eval_every=$(every 3000) train.eval_count=64 train.checkpoint_every=$(every 1000) train.stats_count=500 train.data_workers=4 &
 wait
-cp /tmp/bench16.json /tmp/bench32.json /tmp/x/
-tar czf "$out/logs.tar.gz" -C /tmp/x $(cd /tmp/x && ls | grep -v '\.pt$')
-tail -n 3 /tmp/x/*.train.log
-grep -h '"occupied_iou"\|"bone_iou"\|valid_fraction\|"step"' /tmp/x/*.json
+tail -n 2 "$out"/*.train.log
+grep -h '"occupied_iou"\|"bone_iou"\|valid_fraction_r\|"step"' "$out"/*.json
+touch "$out/DONE"

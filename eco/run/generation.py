@@ -189,11 +189,18 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
 
         t = phase("learn")
         steps = config.control_steps
+        # the learning phase split into its two costs (both end in a host copy, so on CUDA the
+        # clock reads after the device work is done)
+        seconds["learn_rollout"] = seconds["learn_update"] = 0.0
         for epoch in range(config.ppo.learning_epochs):
             storage = RolloutStorage()
+            t_rollout = time.perf_counter()
             trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=False, storage=storage)
             samples = storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda)
+            t_update = time.perf_counter()
+            seconds["learn_rollout"] += t_update - t_rollout
             logs = learner.update(samples)
+            seconds["learn_update"] += time.perf_counter() - t_update
             alive = ~trajectory.frozen
             logs["episode_reward"] = float(task_rewards(trajectory, config)[alive].sum(axis=1).mean()) if np.any(alive) else float("nan")
             ppo_logs.append(logs)

@@ -2,8 +2,8 @@
 # One GPU session's VAE work (H100/H200, 16 cores): solo throughput benchmarks at 16^3, 32^3 and
 # the reference 64^3, then four training runs sharing the one GPU, each stopped by --max-minutes,
 # exported to fp16 and evaluated on held-out designs:
-#   g16a  the shipped 16^3 config with coordinate channels (CoordConv)
-#   g16b  the same with beta 0.02 (a fifth of the KL weight)
+#   g16a  the shipped 16^3 config with coordinate channels (CoordConv), width 24, beta 0.05
+#   g16b  the shipped 16^3 config with coordinate channels, beta 0.02 (a fifth of the KL weight)
 #   g32   the 32^3 config
 #   g64   a small 64^3 stand-in (width 16, a few minutes of training) for the paper-scale loop
 #         timing of configs/paper/*.yaml: not the reference model, see docs/benchmarks.md
@@ -41,7 +41,7 @@ train() {  # name config count overrides...
 }
 every() { if [ $scale = 1 ]; then echo "$1"; else echo 2; fi; }
 c16="train.batch_size=64 train.steps=$(steps 5000) train.warmup_steps=200 train.eval_every=$(every 2500) train.checkpoint_every=$(every 1000) train.stats_count=2000 train.data_workers=3 model.coordinates=true"
-train g16a configs/vae/grid16.yaml 1000 $c16 &
+train g16a configs/vae/grid16.yaml 1000 $c16 model.width=24 train.beta=0.05 &
 train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
 train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps 4000) train.eval_every=$(every 2000) train.checkpoint_every=$(every 1000) train.data_workers=3 &
 # 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144

@@ -24,7 +24,7 @@ steps() { if [ $scale = 1 ]; then echo "$1"; else echo 2; fi; }
 if [ $scale = 1 ]; then
   nvidia-smi -L
   for g in 16 32 64; do
-    $py -m eco.genome.bench --config configs/vae/grid$g.yaml --device $dev --seconds 8 \
+    $py -m eco.genome.bench --config configs/vae/grid$g.yaml --device $dev --seconds ${BENCH_SECONDS:-4} \
       $( [ $g = 16 ] && echo --set train.batch_size=64 ) > "$out/bench$g.json" 2> "$out/bench$g.err"
   done
   cat "$out"/bench*.json

@@ -20,7 +20,8 @@ export PYTHONUNBUFFERED=1
 py=${PYTHON:-python3}
 mkdir -p "$out/runs"
 rm -f "$out/DONE"
-steps() { if [ $scale = 1 ]; then echo "$1"; else echo 2; fi; }
+# step counts are sized for 6-minute runs and scaled with MINUTES, so that the cosine schedule ends near the stop
+steps() { if [ $scale = 1 ]; then python3 -c "print(max(2, int($1 * $min / 6)))"; else echo 2; fi; }
 if [ $scale = 1 ]; then
   nvidia-smi -L
   for g in 16 32 64; do
@@ -39,15 +40,15 @@ train() {  # name config count overrides...
     > "$out/$name.export.log" 2>&1
   cp "$out/runs/$name/metrics.jsonl" "$out/$name.metrics.jsonl"
 }
-every() { if [ $scale = 1 ]; then echo "$1"; else echo 2; fi; }
-c16="train.batch_size=64 train.steps=$(steps 4000) train.warmup_steps=200 train.eval_every=$(every 2000) train.checkpoint_every=$(every 1000) train.stats_count=2000 train.data_workers=3 model.coordinates=true"
+every() { if [ $scale = 1 ]; then steps "$1"; else echo 2; fi; }
+c16="train.batch_size=64 train.steps=$(steps 4000) train.warmup_steps=200 train.eval_every=$(every 2000) train.checkpoint_every=$(every 1000) train.stats_count=2000 train.data_workers=2 model.coordinates=true"
 train g16a configs/vae/grid16.yaml 1000 $c16 model.width=24 train.beta=0.05 &
 train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
 train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps 3000) train.eval_every=$(every 1500) train.checkpoint_every=$(every 1000) train.data_workers=3 &
 # 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144
 train g64 configs/vae/grid64.yaml 200 model.width=16 train.steps=$(steps 2500) train.batch_size=16 train.lr=1e-3 \
   train.warmup_steps=200 train.lr_final_fraction=0.1 train.beta=0.0016 train.beta_warmup_steps=500 train.weighted_ce=0.1 \
-  train.eval_every=$(every 2500) train.eval_count=64 train.checkpoint_every=$(every 1000) train.stats_count=500 train.data_workers=4 &
+  train.eval_every=$(every 2500) train.eval_count=64 train.checkpoint_every=$(every 1000) train.stats_count=500 train.data_workers=6 &
 wait
 tail -n 2 "$out"/*.train.log
 grep -h '"occupied_iou"\|"bone_iou"\|valid_fraction_r\|"step"' "$out"/*.json

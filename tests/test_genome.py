@@ -248,3 +248,14 @@ def test_weights_of_another_architecture_are_refused_with_a_checkpoint_error(tmp
     save_checkpoint(path, payload)
     with pytest.raises(CheckpointError, match="does not fit"):
         load_vae(path)
+
+
+def test_probe_fits_a_fixed_set():
+    from eco.genome.probe import probe
+
+    config = GenomeConfig(model=VAEConfig(grid=8, latent_size=64, width=8, levels=1, groups=4),
+                          train=TrainConfig(steps=1, batch_size=8, lr=3e-3, beta=0.01, weighted_ce=0.1))
+    rows = probe(config, designs=4, steps=250, report_every=125, log=lambda *_: None)
+    assert [r["step"] for r in rows] == [0, 125, 250]
+    # an untrained decoder reconstructs almost nothing; 250 steps on 4 fixed designs fit them
+    assert rows[0]["occupied_iou"] < 0.2 and rows[-1]["occupied_iou"] > 0.9, rows

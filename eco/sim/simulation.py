@@ -474,11 +474,10 @@ class Simulation:
                 self.target.assign(np.asarray(actions, dtype=np.float32).reshape(-1))
             else:
                 self.actions.copy_(torch.as_tensor(actions).reshape(-1))
-        torch_stream = None
-        if self.device.is_cuda and self.actions is not None:
+        torch_stream = self._torch_stream()
+        if torch_stream is not None:
             # order Warp's stream after torch's (actions written there) and torch's after Warp's
             # (observations read there): device-side waits, no host synchronisation
-            torch_stream = wp.stream_from_torch(torch.cuda.current_stream(self.actions.device))
             wp.get_stream(self.device).wait_stream(torch_stream)
         if self.graph is not None:
             wp.capture_launch(self.graph)
@@ -487,6 +486,16 @@ class Simulation:
         if torch_stream is not None:
             torch_stream.wait_stream(wp.get_stream(self.device))
         self.sim_time += self.period
+
+    def _torch_stream(self):
+        """Torch's current CUDA stream as a Warp stream (None on the CPU or without torch views).
+
+        Warp's own streams are blocking, so they already order against torch's legacy default
+        stream; the explicit waits keep the order when torch runs on another stream too.
+        """
+        if self.device.is_cuda and self.actions is not None:
+            return wp.stream_from_torch(torch.cuda.current_stream(self.actions.device))
+        return None
 
     def reset(self) -> None:
         """Every robot back at its start pose, at rest, not frozen; actions zero."""
@@ -509,6 +518,9 @@ class Simulation:
         self.robot_fault.zero_()
         self.robot_frozen.zero_()
         self._end_of_period()
+        torch_stream = self._torch_stream()
+        if torch_stream is not None:  # observations are read on torch's stream right after a reset
+            torch_stream.wait_stream(wp.get_stream(self.device))
         self.sim_time = 0.0
 
     # ---- conveniences ---------------------------------------------------------------------

@@ -28,6 +28,9 @@ import time
 
 import numpy as np
 
+#: hinge target angles [rad] drawn at random every control period, for both stacks
+TARGET_ANGLES = np.array([-1.4, -0.7, 0.0, 0.7, 1.4], np.float32)
+
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m eco.bench sim", description=__doc__.split("\n\n")[0])
@@ -60,22 +63,42 @@ def _peak_memory_bytes(device) -> tuple[str, int]:
     return "rss", int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
 
 
-def _robots(args):
+def _worker_setup(args):
+    """Quiet Warp, one torch thread; the benchmark's robots and the Warp device."""
+    import torch
+    import warp as wp
+
     from eco.sim.examples import synthetic_robots
 
-    return synthetic_robots(args.robots, args.grid, seed=args.seed)
+    wp.config.quiet = True
+    torch.set_num_threads(1)
+    return synthetic_robots(args.robots, args.grid, seed=args.seed), wp.get_device(args.device)
+
+
+def _throughput(nodes: int, substeps: int, periods: int, control_hz: float, wall: float, cpu: float, device) -> dict:
+    """The timed figures both stacks report: ``periods`` control periods of ``substeps`` substeps
+    over ``nodes`` lattice nodes took ``wall`` s and ``cpu`` s of process CPU time."""
+    kind, peak = _peak_memory_bytes(device)
+    simulated = periods / control_hz
+    work = nodes * substeps * periods
+    return {
+        "simulated_s": simulated,
+        "wall_s": wall,
+        "sim_s_per_s": simulated / wall,
+        "node_substeps_per_s": work / wall,
+        "process_cpu_s": cpu,
+        "node_substeps_per_cpu_s": work / cpu if device.is_cpu else None,
+        "peak_memory_kind": kind,
+        "peak_memory_mb": peak / 2**20,
+    }
 
 
 def _run_ours(args) -> dict:
-    import torch
     import warp as wp
 
     from eco.sim import SimConfig, build_simulation
 
-    wp.config.quiet = True
-    torch.set_num_threads(1)
-    specs = _robots(args)
-    device = wp.get_device(args.device)
+    specs, device = _worker_setup(args)
     t0 = time.perf_counter()
     config = SimConfig(spring_evaluation=args.spring_evaluation)
     sim = build_simulation(specs, config, device=str(device), capture=not args.no_capture)
@@ -83,9 +106,8 @@ def _run_ours(args) -> dict:
     build_s = time.perf_counter() - t0
     periods = max(1, round(args.seconds * sim.config.control_hz))
     rng = np.random.default_rng(args.seed)
-    choices = np.array([-1.4, -0.7, 0.0, 0.7, 1.4], np.float32)
     # the action sequence lives on the device up front: one device-to-device copy per period
-    actions = [wp.array(choices[rng.integers(0, 5, sim.joint_count)], dtype=wp.float32, device=device)
+    actions = [wp.array(TARGET_ANGLES[rng.integers(0, len(TARGET_ANGLES), sim.joint_count)], dtype=wp.float32, device=device)
                for _ in range(periods + 1)]
     sim.step(actions[-1])  # warm-up period, not timed
     wp.synchronize_device(device)
@@ -96,8 +118,6 @@ def _run_ours(args) -> dict:
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     frozen = sim.robot_frozen.numpy()
     finite = bool(np.isfinite(sim.x[0].numpy()).all())
-    kind, peak = _peak_memory_bytes(device)
-    simulated = periods / sim.config.control_hz
     return {
         "stack": "ours",
         "robots": sim.robot_count,
@@ -109,14 +129,7 @@ def _run_ours(args) -> dict:
         "graph": sim.graph is not None,
         "spring_evaluation": sim.spring_evaluation,
         "build_s": build_s,
-        "simulated_s": simulated,
-        "wall_s": wall,
-        "sim_s_per_s": simulated / wall,
-        "node_substeps_per_s": sim.node_count * sim.substeps * periods / wall,
-        "process_cpu_s": cpu,
-        "node_substeps_per_cpu_s": sim.node_count * sim.substeps * periods / cpu if device.is_cpu else None,
-        "peak_memory_kind": kind,
-        "peak_memory_mb": peak / 2**20,
+        **_throughput(sim.node_count, sim.substeps, periods, sim.config.control_hz, wall, cpu, device),
         "torch_views": sim.obs is not None,
         "diverged": bool(frozen.any()) or not finite,
         "diverged_robots": int(frozen.sum()),
@@ -193,13 +206,9 @@ def _build_vbd(specs, device):
 
 def _run_vbd(args) -> dict:
     import newton
-    import torch
     import warp as wp
 
-    wp.config.quiet = True
-    torch.set_num_threads(1)
-    specs = _robots(args)
-    device = wp.get_device(args.device)
+    specs, device = _worker_setup(args)
     t0 = time.perf_counter()
     model, lay = _build_vbd(specs, str(device))
     solver = newton.solvers.SolverVBD(model, iterations=args.vbd_iterations)
@@ -235,12 +244,11 @@ def _run_vbd(args) -> dict:
     seconds = args.vbd_seconds if args.vbd_seconds is not None else args.seconds
     periods = max(1, round(seconds * control_hz))
     rng = np.random.default_rng(args.seed)
-    targets = np.array([-1.4, -0.7, 0.0, 0.7, 1.4], np.float32)
     dof_index = model.joint_qd_start.numpy()[:-1][model.joint_type.numpy() == int(newton.JointType.REVOLUTE)]
     target_q = np.zeros(model.joint_dof_count, np.float32)
     t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(periods):
-        target_q[dof_index] = targets[rng.integers(0, 5, dof_index.shape[0])]
+        target_q[dof_index] = TARGET_ANGLES[rng.integers(0, len(TARGET_ANGLES), dof_index.shape[0])]
         control.joint_target_q.assign(target_q)  # host -> device once per period, like ours
         if graph is not None:
             wp.capture_launch(graph)
@@ -253,8 +261,6 @@ def _run_vbd(args) -> dict:
     ok = np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1)
     ok &= (np.linalg.norm(x, axis=1) < 50.0) & (np.linalg.norm(v, axis=1) < 50.0)
     bad_robots = np.unique(lay.voxel_robot[~ok])
-    kind, peak = _peak_memory_bytes(device)
-    simulated = periods / control_hz
     return {
         "stack": "vbd",
         "robots": len(specs),
@@ -266,14 +272,7 @@ def _run_vbd(args) -> dict:
         "substeps_per_period": substeps,
         "graph": graph is not None,
         "build_s": build_s,
-        "simulated_s": simulated,
-        "wall_s": wall,
-        "sim_s_per_s": simulated / wall,
-        "node_substeps_per_s": model.particle_count * substeps * periods / wall,
-        "process_cpu_s": cpu,
-        "node_substeps_per_cpu_s": model.particle_count * substeps * periods / cpu if device.is_cpu else None,
-        "peak_memory_kind": kind,
-        "peak_memory_mb": peak / 2**20,
+        **_throughput(model.particle_count, substeps, periods, control_hz, wall, cpu, device),
         "diverged": bool(bad_robots.size),
         "diverged_robots": int(bad_robots.size),
         "max_speed": float(np.nanmax(np.linalg.norm(v, axis=1))) if np.isfinite(v).any() else float("nan"),

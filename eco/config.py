@@ -9,6 +9,8 @@ that a typo in a YAML file fails before any work is done.
 from __future__ import annotations
 
 import dataclasses
+import functools
+import re
 import types
 import typing
 from pathlib import Path
@@ -134,11 +136,9 @@ def merge(base: Mapping[str, Any], override: Mapping[str, Any]) -> dict[str, Any
     return out
 
 
-def yaml_value(text: str) -> Any:
-    """``yaml.safe_load`` that also reads ``1e-3`` as a float (YAML 1.1, and so PyYAML, wants
-    ``1.0e-3``; a researcher typing ``train.lr=1e-3`` means the number)."""
-    import re
-
+@functools.cache
+def _yaml_loader():
+    """PyYAML's SafeLoader, plus ``1e-3`` (no dot) read as a float."""
     import yaml
 
     class Loader(yaml.SafeLoader):
@@ -149,7 +149,15 @@ def yaml_value(text: str) -> Any:
         re.compile(r"^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
         list("-+0123456789"),
     )
-    return yaml.load(text, Loader=Loader)  # noqa: S506 (a SafeLoader subclass)
+    return Loader
+
+
+def yaml_value(text: str) -> Any:
+    """``yaml.safe_load`` that also reads ``1e-3`` as a float (YAML 1.1, and so PyYAML, wants
+    ``1.0e-3``; a researcher typing ``train.lr=1e-3`` means the number)."""
+    import yaml
+
+    return yaml.load(text, Loader=_yaml_loader())  # noqa: S506 (a SafeLoader subclass)
 
 
 def parse_overrides(items: list[str]) -> dict[str, Any]:

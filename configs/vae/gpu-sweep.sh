@@ -41,15 +41,14 @@ train() {  # name config count overrides...
   cp "$out/runs/$name/metrics.jsonl" "$out/$name.metrics.jsonl"
 }
 want() { [[ " ${RUNS:-g16a g16b g32 g64} " == *" $1 "* ]]; }  # RUNS="g16a g32" picks runs
-every() { if [ $scale = 1 ]; then steps "$1"; else echo 2; fi; }
-c16="train.batch_size=64 train.steps=$(steps 4000) train.warmup_steps=200 train.eval_every=$(every 2000) train.checkpoint_every=$(every 1000) train.stats_count=2000 train.data_workers=${W16:-2} model.coordinates=true"
+c16="train.batch_size=64 train.steps=$(steps 4000) train.warmup_steps=200 train.eval_every=$(steps 2000) train.checkpoint_every=$(steps 1000) train.stats_count=2000 train.data_workers=${W16:-2} model.coordinates=true"
 want g16a && train g16a configs/vae/grid16.yaml 1000 $c16 model.width=24 train.beta=0.05 &
 want g16b && train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
-want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps 3000) train.eval_every=$(every 1500) train.checkpoint_every=$(every 1000) train.data_workers=${W32:-3} &
+want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps 3000) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &
 # 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144
 want g64 && train g64 configs/vae/grid64.yaml 200 model.width=16 train.steps=$(steps 2500) train.batch_size=16 train.lr=1e-3 \
   train.warmup_steps=200 train.lr_final_fraction=0.1 train.beta=0.0016 train.beta_warmup_steps=500 train.weighted_ce=0.1 \
-  train.eval_every=$(every 2500) train.eval_count=64 train.checkpoint_every=$(every 1000) train.stats_count=500 train.data_workers=6 &
+  train.eval_every=$(steps 2500) train.eval_count=64 train.checkpoint_every=$(steps 1000) train.stats_count=500 train.data_workers=6 &
 wait
 tail -n 2 "$out"/*.train.log
 grep -h '"occupied_iou"\|"bone_iou"\|valid_fraction_r\|"step"' "$out"/*.json

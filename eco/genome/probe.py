@@ -16,7 +16,6 @@ import json
 import sys
 import time
 
-import numpy as np
 import torch
 
 from eco.genome.config import GenomeConfig, load_genome_config
@@ -24,16 +23,6 @@ from eco.genome.loss import vae_loss
 from eco.genome.metrics import reconstruction_metrics
 from eco.genome.model import VAE
 from eco.morph import generate_body_plans
-
-
-@torch.no_grad()
-def _fit_metrics(vae: VAE, designs: torch.Tensor) -> dict[str, float]:
-    was_training = vae.training
-    vae.eval()
-    mean, _ = vae.encode_tensor(designs)
-    decoded = vae.decode_logits(mean).argmax(dim=1).to(torch.uint8).numpy()
-    vae.train(was_training)
-    return reconstruction_metrics(designs.numpy().astype(np.uint8), decoded)
 
 
 def probe(config: GenomeConfig, designs: int = 256, steps: int = 2000, report_every: int = 250,
@@ -46,14 +35,15 @@ def probe(config: GenomeConfig, designs: int = 256, steps: int = 2000, report_ev
     """
     t = config.train
     torch.manual_seed(t.seed)
-    data = torch.as_tensor(generate_body_plans(designs, grid=config.model.grid, seed=seed)).long()
+    designs_np = generate_body_plans(designs, grid=config.model.grid, seed=seed)
+    data = torch.as_tensor(designs_np).long()
     vae = VAE(config.model)
     opt = torch.optim.AdamW(vae.parameters(), lr=t.lr, weight_decay=t.weight_decay)
     pick = torch.Generator().manual_seed(t.seed)
     rows, start, kl = [], time.perf_counter(), float("nan")
 
     def report(step: int) -> None:
-        m = _fit_metrics(vae, data)
+        m = reconstruction_metrics(designs_np, vae.decode(vae.encode(designs_np)[0]))
         row = {"step": step, "seconds": time.perf_counter() - start, "occupied_iou": m["occupied_iou"],
                "bone_iou": m["bone_iou"], "voxel_accuracy": m["voxel_accuracy"], "kl": kl}
         rows.append(row)

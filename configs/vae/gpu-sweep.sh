@@ -20,7 +20,8 @@ export PYTHONUNBUFFERED=1
 py=${PYTHON:-python3}
 mkdir -p "$out/runs"
 rm -f "$out/DONE"
-# step counts are sized for 6-minute runs and scaled with MINUTES, so that the cosine schedule ends near the stop
+# step counts are sized for 6-minute runs and scaled with MINUTES, so that the cosine schedule ends near the stop;
+# S16/S32 (6-minute step counts) and B16 (16^3 batch) size them to the data workers given (W16/W32)
 steps() { if [ $scale = 1 ]; then python3 -c "print(max(2, int($1 * $min / 6)))"; else echo 2; fi; }
 if [ $scale = 1 ]; then
   nvidia-smi -L
@@ -41,10 +42,10 @@ train() {  # name config count overrides...
   cp "$out/runs/$name/metrics.jsonl" "$out/$name.metrics.jsonl"
 }
 want() { [[ " ${RUNS:-g16a g16b g32 g64} " == *" $1 "* ]]; }  # RUNS="g16a g32" picks runs
-c16="train.batch_size=64 train.steps=$(steps 4000) train.warmup_steps=200 train.eval_every=$(steps 2000) train.checkpoint_every=$(steps 1000) train.stats_count=2000 train.data_workers=${W16:-2} model.coordinates=true"
+c16="train.batch_size=${B16:-128} train.steps=$(steps ${S16:-3500}) train.warmup_steps=200 train.eval_every=$(steps 2000) train.checkpoint_every=$(steps 1000) train.stats_count=2000 train.data_workers=${W16:-2} model.coordinates=true"
 want g16a && train g16a configs/vae/grid16.yaml 1000 $c16 model.width=24 train.beta=0.05 &
 want g16b && train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
-want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps 3000) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &
+want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps ${S32:-4000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &
 # 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144
 want g64 && train g64 configs/vae/grid64.yaml 200 model.width=16 train.steps=$(steps 2500) train.batch_size=16 train.lr=1e-3 \
   train.warmup_steps=200 train.lr_final_fraction=0.1 train.beta=0.0016 train.beta_warmup_steps=500 train.weighted_ce=0.1 \

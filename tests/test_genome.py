@@ -147,6 +147,27 @@ def test_resume_continues_identically(tmp_path):
         assert torch.equal(x, y), name
 
 
+def test_init_starts_from_an_exported_checkpoint_with_a_fresh_schedule(tmp_path):
+    config = _tiny_genome_config(steps=12)
+    Trainer(config, tmp_path / "first", log=lambda *_: None).run()
+    source = load_vae(tmp_path / "first" / "checkpoint.pt")
+    export = tmp_path / "export.pt"  # fp16 weights, no optimizer: what ships and what a GPU call brings back
+    save_checkpoint(export, training_payload(source, config, step=12, metrics={}, half=True))
+    tuned = GenomeConfig(model=config.model, train=TrainConfig(**{**vars(config.train), "seed": 1}))
+    trainer = Trainer(tuned, tmp_path / "tuned", init=export, log=lambda *_: None)
+    assert trainer.step == 0  # a new schedule
+    weights = {k: v.float() for k, v in load_vae(export).state_dict().items()}
+    for name, value in trainer.vae.state_dict().items():
+        assert torch.equal(value.cpu(), weights[name]), name
+    trainer.run(max_minutes=0.0)  # one step, then a checkpoint in the new run folder
+    # a killed fine-tune given --init and --resume again resumes its own checkpoint
+    again = Trainer(tuned, tmp_path / "tuned", resume=True, init=export, log=lambda *_: None)
+    assert again.step == 1
+    other = GenomeConfig(model=VAEConfig(grid=8, latent_size=16, width=4, levels=1, groups=4), train=config.train)
+    with pytest.raises(ConfigError, match="cannot start from .*width"):
+        Trainer(other, tmp_path / "other", init=export, log=lambda *_: None)
+
+
 def test_save_load_round_trip_identical_outputs(tmp_path):
     vae = tiny_vae(16, 2, seed=1)
     vae.latent_mean.copy_(torch.arange(8.0))

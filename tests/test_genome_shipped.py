@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
 import torch
 
 from eco.genome import SHIPPED_GRID, demo_prior, load_vae, shipped_checkpoint
+from eco.genome.config import load_genome_config
 from eco.morph import compile_robot, demo_design, generate_body_plans
 
 torch.set_num_threads(1)
@@ -20,6 +22,12 @@ def test_shipped_checkpoint_is_small_and_has_its_sidecar():
     assert sidecar["bytes"] == path.stat().st_size
     assert "eco.genome.train" in sidecar["train_command"]
     assert sidecar["metrics"]["heldout_count"] == 1000
+
+
+def test_shipped_checkpoint_config_is_configs_vae_grid16_yaml():
+    # the YAML documents how the shipped model was trained: the two must not drift apart
+    shipped = load_vae(shipped_checkpoint()).genome_config
+    assert dataclasses.asdict(shipped) == dataclasses.asdict(load_genome_config("configs/vae/grid16.yaml"))
 
 
 def test_shipped_random_latent_decodes_to_a_valid_robot():
@@ -39,7 +47,7 @@ def test_shipped_reconstructs_synthetic_designs():
     designs = generate_body_plans(16, SHIPPED_GRID, seed=123)
     decoded = vae.decode(vae.encode(designs)[0])
     occupied = np.logical_and(designs > 0, decoded > 0).sum() / np.logical_or(designs > 0, decoded > 0).sum()
-    assert occupied > 0.6, occupied  # the shipped model: 0.72 on 1000 held-out (sidecar)
+    assert occupied > 0.75, occupied  # the shipped model: 0.85 on 1000 held-out (sidecar)
 
 
 def test_shipped_demo_prior_decodes_to_the_demo_shape():

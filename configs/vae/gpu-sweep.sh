@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
 # One GPU session's VAE work (H100/H200, 16 cores): solo throughput benchmarks at 16^3, 32^3 and
-# the reference 64^3, then four training runs sharing the one GPU, each stopped by --max-minutes,
-# exported to fp16 and evaluated on held-out designs:
-#   g16a  the shipped 16^3 config with coordinate channels (CoordConv), width 24, beta 0.05
-#   g16b  the shipped 16^3 config with coordinate channels, beta 0.02 (a fifth of the KL weight)
+# the reference 64^3, then the training runs named by RUNS (default: g16a g16b g32 g64) sharing the
+# one GPU, each stopped by --max-minutes, exported to fp16 and evaluated on held-out designs:
+#   g16a  16^3 with coordinate channels (CoordConv), width 24, beta 0.05
+#   g16b  16^3 with coordinate channels, beta 0.02: the run that trained the shipped model
+#         (2026-12-12, MINUTES=14 W16=4 next to g16a and g32; docs/benchmarks.md)
 #   g32   the 32^3 config
+#   f16   continues the shipped 16^3 model (--init eco/assets/vae/grid16.pt, fresh optimizer and
+#         schedule, train.seed 1 so that it sees new designs); meant to run alone or with g64 only
 #   g64   a small 64^3 stand-in (width 16, a few minutes of training) for the paper-scale loop
 #         timing of configs/paper/*.yaml: not the reference model, see docs/benchmarks.md
 # Usage on the GPU machine, from the repo root:  bash configs/vae/gpu-sweep.sh OUT
@@ -33,7 +36,7 @@ if [ $scale = 1 ]; then
 fi
 train() {  # name config count overrides...
   local name=$1 config=$2 count=$3; shift 3
-  local cmd="$py -m eco.genome.train --config $config --device $dev --out $out/runs/$name --max-minutes $min --set $*"
+  local cmd="$py -m eco.genome.train --config $config --device $dev --out $out/runs/$name --max-minutes $min ${INIT:-} --set $*"
   $cmd > "$out/$name.train.log" 2>&1
   $py -m eco.genome.export "$out/runs/$name/checkpoint.pt" "$out/$name.pt" --device $dev --count "$count" \
     --train-command "$cmd" \
@@ -45,6 +48,8 @@ want() { [[ " ${RUNS:-g16a g16b g32 g64} " == *" $1 "* ]]; }  # RUNS="g16a g32" 
 c16="train.batch_size=${B16:-128} train.steps=$(steps ${S16:-3500}) train.warmup_steps=200 train.eval_every=$(steps 2000) train.checkpoint_every=$(steps 1000) train.stats_count=2000 train.data_workers=${W16:-2} model.coordinates=true"
 want g16a && train g16a configs/vae/grid16.yaml 1000 $c16 model.width=24 train.beta=0.05 &
 want g16b && train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
+want f16 && INIT="--init eco/assets/vae/grid16.pt --resume" train f16 configs/vae/grid16.yaml 1000 train.seed=1 \
+  train.steps=$(steps ${S16F:-6000}) train.eval_every=$(steps 3000) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
 want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps ${S32:-4000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &
 # 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144
 want g64 && train g64 configs/vae/grid64.yaml 200 model.width=16 train.steps=$(steps 2500) train.batch_size=16 train.lr=1e-3 \

@@ -6,7 +6,14 @@
 The run folder ``--out`` receives ``config.yaml`` (resolved), ``metrics.jsonl`` (one JSON line
 per log or evaluation), ``tb/`` (TensorBoard) and ``checkpoint.pt`` (atomic; with the optimizer,
 so ``--resume`` continues bit-identically on the same device). ``--max-minutes`` stops cleanly,
-with a checkpoint, before a wall-time limit.
+with a checkpoint, before a wall-time limit. ``--init CHECKPOINT`` starts from the weights of
+another checkpoint of the same model config (a training checkpoint or an fp16 export such as the
+shipped one) with a fresh optimizer and schedule: a continuation that needs no optimizer state,
+e.g. across GPU sessions. With ``--resume`` too, an existing run checkpoint wins (a killed
+fine-tune resumes instead of starting over).
+
+    python -m eco.genome.train --config configs/vae/grid16.yaml --device cuda --out runs/ft16 \
+        --init eco/assets/vae/grid16.pt --resume --set train.seed=1 train.lr=5e-4
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ import numpy as np
 import torch
 
 from eco.config import ConfigError, parse_overrides, to_dict
-from eco.genome.checkpoint import checkpoint_config, read_checkpoint, save_checkpoint, training_payload
+from eco.genome.checkpoint import CheckpointError, checkpoint_config, read_checkpoint, save_checkpoint, training_payload
 from eco.genome.config import GenomeConfig, load_genome_config
 from eco.genome.data import batch_stream, heldout_designs, step_seed
 from eco.genome.loss import vae_loss
@@ -51,7 +58,9 @@ def kl_weight(config: GenomeConfig, step: int) -> float:
 class Trainer:
     """The training state of one run folder; ``run`` trains until ``steps`` or the wall-time limit."""
 
-    def __init__(self, config: GenomeConfig, out: str | Path, device: str = "cpu", resume: bool = False, log=print):
+    def __init__(
+        self, config: GenomeConfig, out: str | Path, device: str = "cpu", resume: bool = False, init: str | Path | None = None, log=print
+    ):
         self.config, self.out, self.device, self.log = config, Path(out), torch.device(device), log
         self.out.mkdir(parents=True, exist_ok=True)
         torch.manual_seed(config.train.seed)
@@ -63,17 +72,18 @@ class Trainer:
         self.metrics: dict = {}
         path = self.out / CHECKPOINT_NAME
         if resume and path.is_file():
-            payload = read_checkpoint(path)
-            stored = checkpoint_config(payload)
-            if stored.model != config.model:
-                raise ConfigError(
-                    f"cannot resume {path}: its model config {to_dict(stored.model)} differs from the run's {to_dict(config.model)}"
-                )
-            self.vae.load_state_dict(payload["state_dict"])
+            payload = self._load_weights(path, "resume")
             if "optimizer" in payload:
                 self.optimizer.load_state_dict(payload["optimizer"])
             self.step, self.metrics = int(payload["step"]), dict(payload.get("metrics", {}))
             self.log(f"resumed {path} at step {self.step}")
+        elif init is not None:
+            payload = self._load_weights(Path(init), "start from")
+            if checkpoint_config(payload).train.seed == config.train.seed:
+                # the data stream is a function of (seed, step): the same seed replays the designs the
+                # initial run was trained on, in the same order
+                self.log(f"--init: {init} was trained with train.seed {config.train.seed} too; set another train.seed to see new designs")
+            self.log(f"initialised from {init} (its step {int(payload['step'])}); fresh optimizer and schedule")
         elif resume:
             self.log(f"--resume: no checkpoint in {self.out}, starting fresh")
         t = config.train
@@ -82,6 +92,19 @@ class Trainer:
         (self.out / "config.yaml").write_text(_yaml(to_dict(config)))
         self.metrics_file = open(self.out / "metrics.jsonl", "a")
         self.writer = _tensorboard(self.out / "tb")
+
+    def _load_weights(self, path: Path, verb: str) -> dict:
+        """Read ``path``, check that its model config is the run's, load its weights; returns its payload."""
+        payload = read_checkpoint(path)
+        stored = checkpoint_config(payload)
+        if stored.model != self.config.model:
+            raise ConfigError(
+                f"cannot {verb} {path}: its model config {to_dict(stored.model)} differs from the run's "
+                f"{to_dict(self.config.model)}; use the same model.* values as that checkpoint"
+            )
+        # an fp16 export loads into the float32 parameters (load_state_dict copies with a cast)
+        self.vae.load_state_dict(payload["state_dict"])
+        return payload
 
     def record(self, row: dict) -> None:
         self.metrics_file.write(json.dumps(row) + "\n")
@@ -212,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
     parser.add_argument("--out", required=True, help="run folder (checkpoint.pt, metrics.jsonl, config.yaml, tb/)")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt if it exists")
+    parser.add_argument("--init", default=None, metavar="CHECKPOINT", help="start from these weights (same model config), fresh optimizer")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop cleanly (with a checkpoint) after this wall time")
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, e.g. train.steps=100")
@@ -224,7 +248,10 @@ def main(argv: list[str] | None = None) -> int:
         config = load_genome_config(args.config, parse_overrides(args.set))
     except ConfigError as err:
         parser.error(str(err))
-    trainer = Trainer(config, args.out, args.device, args.resume)
+    try:
+        trainer = Trainer(config, args.out, args.device, args.resume, args.init)
+    except (ConfigError, CheckpointError) as err:
+        parser.error(str(err))
     metrics = trainer.run(args.max_minutes)
     print(json.dumps({k: v for k, v in metrics.items() if isinstance(v, (int, float))}, indent=1))
     return 0

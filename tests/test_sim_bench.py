@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from eco.bench import sim as bench
 
 
@@ -23,3 +25,20 @@ def test_sim_benchmark_runs_both_stacks_and_ends_with_json(capsys):
     assert summary["stacks"]["ours"]["nodes"] == summary["stacks"]["vbd"]["nodes"]
     assert summary["stacks"]["ours"]["graph"] is True
     assert summary["speedup_sim_s_per_s"] > 0
+
+
+def test_sim_benchmark_profile_counts_every_kernel_of_a_period(capsys):
+    code = bench.main(["--device", "cpu", "--robots", "2", "--grid", "16", "--seconds", "0.1", "--stacks", "ours", "--profile"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert code == 0, out
+    ours = json.loads(out[-1])["stacks"]["ours"]
+    rows = {r["kernel"]: r for r in ours["profile"]}
+    substeps = ours["substeps_per_period"]
+    # once per substep: the CPU lattice path and the PD torques; once per period: the observation summary
+    for kernel in ("lattice_link_forces", "lattice_step", "joint_pd_torque"):
+        assert rows[kernel]["launches_per_substep"] == 1.0, kernel
+    assert rows["robot_summary"]["launches_per_substep"] * substeps == 1.0
+    assert sum(r["share"] for r in rows.values()) == pytest.approx(1.0)
+    assert all(r["us_per_substep"] >= 0.0 for r in rows.values())
+    inside = sum(r["us_per_substep"] for r in rows.values())
+    assert 0.0 < inside <= ours["profile_wall_us_per_substep"]

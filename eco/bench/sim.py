@@ -7,6 +7,11 @@ population, node-substeps per second (lattice nodes x substeps / wall second), p
 on CPU, Warp's device memory high-water mark on CUDA) and whether any robot diverged. The last
 line is one JSON object with every figure.
 
+``--profile`` (ours): after the timed run, one more period is launched kernel by kernel and each
+kernel's time is printed per substep (``eco.bench.profile``: device-side times on CUDA; on the
+CPU host-side times that include Warp's per-launch Python overhead of about 15 us, which the
+captured graph of the timed run does not pay).
+
 The VBD stack: every voxel is a Newton particle (bone voxels attached to their bone with
 ``add_attachment_particle_body``), the same 26-neighbour pairs are Newton springs with the same
 stiffness and damping, bones and hinges are the same Newton bodies and joints (PD through
@@ -48,6 +53,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--spring-evaluation", default="auto", choices=["auto", "once", "both_ends"],
                    help="our lattice path (SimConfig.spring_evaluation; auto: once on CPU, both_ends on CUDA)")
     p.add_argument("--no-capture", action="store_true", help="launch kernels directly instead of graph replay")
+    p.add_argument("--profile", action="store_true",
+                   help="ours: after the timed run, one more period launched kernel by kernel, timed per kernel")
     p.add_argument("--worker", default=None, help=argparse.SUPPRESS)
     return p
 
@@ -116,6 +123,7 @@ def _run_ours(args) -> dict:
         sim.step(a)
     wp.synchronize_device(device)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    profile = _profile(sim, actions[0], device) if args.profile else None
     frozen = sim.robot_frozen.numpy()
     finite = bool(np.isfinite(sim.x[0].numpy()).all())
     return {
@@ -133,7 +141,23 @@ def _run_ours(args) -> dict:
         "torch_views": sim.obs is not None,
         "diverged": bool(frozen.any()) or not finite,
         "diverged_robots": int(frozen.sum()),
+        **(profile or {}),
     }
+
+
+def _profile(sim, actions, device) -> dict:
+    """One period launched kernel by kernel (no graph), with each kernel's time (eco.bench.profile)."""
+    import warp as wp
+
+    from eco.bench.profile import kernel_times, profile_rows
+
+    wp.copy(sim.target, actions)
+    wp.synchronize_device(device)
+    t0 = time.perf_counter()
+    totals = kernel_times(sim.launch_period, device)
+    wp.synchronize_device(device)
+    return {"profile": profile_rows(totals, sim.substeps),
+            "profile_wall_us_per_substep": 1e6 * (time.perf_counter() - t0) / sim.substeps}
 
 
 def _build_vbd(specs, device):
@@ -296,6 +320,16 @@ def _spawn(stack: str, argv: list[str]) -> dict:
     return json.loads(lines[-1])
 
 
+def _print_profile(stack: str, result: dict) -> None:
+    rows = result["profile"]
+    total = sum(r["us_per_substep"] for r in rows)
+    print(f"{stack}: one period launched kernel by kernel: {result['profile_wall_us_per_substep']:.1f} us wall per "
+          f"substep, of which {total:.1f} us inside kernels")
+    print(f"  {'kernel':48s}{'launches/substep':>18s}{'us/substep':>12s}{'share':>8s}")
+    for r in rows:
+        print(f"  {r['kernel'][:48]:48s}{r['launches_per_substep']:18.3f}{r['us_per_substep']:12.2f}{r['share']:8.1%}")
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
@@ -327,6 +361,9 @@ def main(argv: list[str] | None = None) -> int:
     for s in stacks:
         if "error" in results[s]:
             print(f"{s}: failed: {results[s]['error']}")
+    for s in stacks:
+        if "profile" in results[s]:
+            _print_profile(s, results[s])
     kinds = {r.get("peak_memory_kind") for r in results.values() if "peak_memory_kind" in r}
     if kinds:
         print("peak memory: " + ", ".join(sorted(kinds)).replace("rss", "process peak RSS").replace(

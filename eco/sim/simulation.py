@@ -142,12 +142,12 @@ class Simulation:
         self.capture_error: str | None = None
         """Why graph capture failed (None when it worked or was not requested)."""
         # run one period uncaptured: loads every kernel and lets the solver allocate its buffers
-        self._record_period()
+        self.launch_period()
         self.reset()
         if capture:
             try:
                 with wp.ScopedCapture(device=self.device) as cap:
-                    self._record_period()
+                    self.launch_period()
                 self.graph = cap.graph
             except Exception as err:  # pragma: no cover - depends on the Warp build
                 self.graph = None
@@ -454,7 +454,9 @@ class Simulation:
                   inputs=[self.robot_chunk_start, self.voxel_start, self.summary_weighted, self.summary_low],
                   outputs=[self.robot_com, self.robot_low_fraction])
 
-    def _record_period(self) -> None:
+    def launch_period(self) -> None:
+        """Launch one control period's kernels directly: what the captured graph replays (``step``
+        uses the graph when there is one; profiling launches the kernels one by one)."""
         for k in range(self.substeps):
             self._substep(k % 2)
         self._end_of_period()
@@ -482,7 +484,7 @@ class Simulation:
         if self.graph is not None:
             wp.capture_launch(self.graph)
         else:
-            self._record_period()
+            self.launch_period()
         if torch_stream is not None:
             torch_stream.wait_stream(wp.get_stream(self.device))
         self.sim_time += self.period

@@ -1,4 +1,7 @@
-# 32^3 VAE trained on one GPU in one call of under 10 minutes (docs/benchmarks.md, "VAE").
+# 32^3 VAE for one GPU. Measured on an H100 (2026-12-12, docs/benchmarks.md "32^3 model"): with
+# train.steps=9333 train.data_workers=5, 14 minutes next to two 16^3 runs, occupied / bone IoU
+# 0.849 / 0.637, random-latent valid fraction 0.427; the 24000 x 64 designs here would take about 13 minutes alone
+# (estimate from the 2091 designs/s model step, with 14 data workers feeding it).
 # beta 0.02 at 32^3 gives the KL the same weight per voxel as beta 0.16 at 16^3.
 # Width 12 keeps the fp16 export near 10 MB so that it can travel back from the GPU machine.
 model:

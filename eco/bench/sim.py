@@ -9,7 +9,7 @@ line is one JSON object with every figure.
 
 ``--profile`` (ours): after the timed run, one more period is launched kernel by kernel and each
 kernel's time is printed per substep (``eco.bench.profile``: device-side times on CUDA; on the
-CPU host-side times that include Warp's per-launch Python overhead of about 15 us, which the
+CPU host-side times that include Warp's per-launch Python overhead of 30-45 us, which the
 captured graph of the timed run does not pay).
 
 The VBD stack: every voxel is a Newton particle (bone voxels attached to their bone with

@@ -7,7 +7,8 @@
 #         (2026-12-12, MINUTES=14 W16=4 next to g16a and g32; docs/benchmarks.md)
 #   g32   the 32^3 config
 #   f16   continues the shipped 16^3 model (--init eco/assets/vae/grid16.pt, fresh optimizer and
-#         schedule, train.seed 1 so that it sees new designs); meant to run alone or with g64 only
+#         schedule, train.seed 1 so that it sees new designs, peak lr 5e-4, half the first run's,
+#         as it starts from a trained model; docs/benchmarks.md); meant to run alone or with g64 only
 #   g64   a small 64^3 stand-in (width 16, a few minutes of training) for the paper-scale loop
 #         timing of configs/paper/*.yaml: not the reference model, see docs/benchmarks.md
 # Usage on the GPU machine, from the repo root:  bash configs/vae/gpu-sweep.sh OUT
@@ -48,7 +49,7 @@ want() { [[ " ${RUNS:-g16a g16b g32 g64} " == *" $1 "* ]]; }  # RUNS="g16a g32" 
 c16="train.batch_size=${B16:-128} train.steps=$(steps ${S16:-3500}) train.warmup_steps=200 train.eval_every=$(steps 2000) train.checkpoint_every=$(steps 1000) train.stats_count=2000 train.data_workers=${W16:-2} model.coordinates=true"
 want g16a && train g16a configs/vae/grid16.yaml 1000 $c16 model.width=24 train.beta=0.05 &
 want g16b && train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
-want f16 && INIT="--init eco/assets/vae/grid16.pt --resume" train f16 configs/vae/grid16.yaml 1000 train.seed=1 \
+want f16 && INIT="--init eco/assets/vae/grid16.pt --resume" train f16 configs/vae/grid16.yaml 1000 train.seed=1 train.lr=5e-4 \
   train.steps=$(steps ${S16F:-6000}) train.eval_every=$(steps 3000) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
 want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps ${S32:-4000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &
 # 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144

@@ -168,6 +168,33 @@ def test_init_starts_from_an_exported_checkpoint_with_a_fresh_schedule(tmp_path)
         Trainer(other, tmp_path / "other", init=export, log=lambda *_: None)
 
 
+def test_fit_steps_ends_the_schedule_at_the_wall_time_limit_and_resume_keeps_it(tmp_path):
+    import dataclasses
+
+    from eco.genome.checkpoint import checkpoint_config, read_checkpoint
+
+    base = _tiny_genome_config(steps=10**6)
+    config = dataclasses.replace(base, train=dataclasses.replace(base.train, warmup_steps=40))
+    trainer = Trainer(config, tmp_path / "fit", log=lambda *_: None)
+    with pytest.raises(ConfigError, match="needs --max-minutes"):
+        trainer.run(fit_steps=True)
+    trainer.run(max_minutes=0.1, fit_steps=True)
+    fitted = trainer.config.train.steps
+    assert trainer.steps_fitted and 40 < fitted < 10**6
+    # the count came from the measured rate: the run reaches most of it before the 6 s limit
+    # (all of it unless the machine slowed down after the warm-up) and never runs past it
+    assert 0.25 * fitted <= trainer.step <= fitted, (trainer.step, fitted)
+    payload = read_checkpoint(tmp_path / "fit" / "checkpoint.pt")
+    assert payload["steps_fitted"] and checkpoint_config(payload).train.steps == fitted
+    assert payload["step"] == trainer.step
+    # resumed with the original config (train.steps 1e6), the run keeps the fitted schedule
+    again = Trainer(config, tmp_path / "fit", resume=True, log=lambda *_: None)
+    assert again.config.train.steps == fitted and again.step == trainer.step
+    short = dataclasses.replace(base, train=dataclasses.replace(base.train, warmup_steps=10))
+    with pytest.raises(ConfigError, match="warmup_steps >= 20"):
+        Trainer(short, tmp_path / "short", log=lambda *_: None).run(max_minutes=0.1, fit_steps=True)
+
+
 def test_save_load_round_trip_identical_outputs(tmp_path):
     vae = tiny_vae(16, 2, seed=1)
     vae.latent_mean.copy_(torch.arange(8.0))

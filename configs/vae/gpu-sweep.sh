@@ -8,12 +8,15 @@
 #   g32   the 32^3 config
 #   f16   continues the shipped 16^3 model (--init eco/assets/vae/grid16.pt, fresh optimizer and
 #         schedule, train.seed 1 so that it sees new designs, peak lr 5e-4, half the first run's,
-#         as it starts from a trained model; docs/benchmarks.md); meant to run alone or with g64 only
+#         as it starts from a trained model; docs/benchmarks.md); meant to run alone or with g64 only.
+#         Batch B16F (default 256) and --fit-steps: train.steps is fitted to MINUTES from the
+#         throughput of the second half of its 400-step warm-up, so the schedule ends at the limit
 #   g64   a small 64^3 stand-in (width 16, a few minutes of training) for the paper-scale loop
 #         timing of configs/paper/*.yaml: not the reference model, see docs/benchmarks.md
 # Usage on the GPU machine, from the repo root:  bash configs/vae/gpu-sweep.sh OUT
 # It may run detached (setsid); OUT/DONE appears when every run is exported.
 # DRY=1 runs the same commands on the CPU for a few steps (checks the overrides and the paths).
+# BENCH=0 skips the solo model-step benchmarks (measured on 2026-12-12; docs/benchmarks.md).
 set -u
 out=${1:?output folder}
 min=${MINUTES:-8}
@@ -27,7 +30,7 @@ rm -f "$out/DONE"
 # step counts are sized for 6-minute runs and scaled with MINUTES, so that the cosine schedule ends near the stop;
 # S16/S32 (6-minute step counts) and B16 (16^3 batch) size them to the data workers given (W16/W32)
 steps() { if [ $scale = 1 ]; then python3 -c "print(max(2, int($1 * $min / 6)))"; else echo 2; fi; }
-if [ $scale = 1 ]; then
+if [ $scale = 1 ] && [ "${BENCH:-1}" = 1 ]; then
   nvidia-smi -L
   for g in 16 32 64; do
     $py -m eco.genome.bench --config configs/vae/grid$g.yaml --device $dev --seconds ${BENCH_SECONDS:-4} \
@@ -49,8 +52,10 @@ want() { [[ " ${RUNS:-g16a g16b g32 g64} " == *" $1 "* ]]; }  # RUNS="g16a g32" 
 c16="train.batch_size=${B16:-128} train.steps=$(steps ${S16:-3500}) train.warmup_steps=200 train.eval_every=$(steps 2000) train.checkpoint_every=$(steps 1000) train.stats_count=2000 train.data_workers=${W16:-2} model.coordinates=true"
 want g16a && train g16a configs/vae/grid16.yaml 1000 $c16 model.width=24 train.beta=0.05 &
 want g16b && train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
-want f16 && INIT="--init eco/assets/vae/grid16.pt --resume" train f16 configs/vae/grid16.yaml 1000 train.seed=1 train.lr=5e-4 \
-  train.steps=$(steps ${S16F:-6000}) train.eval_every=$(steps 3000) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
+fit=$( [ $scale = 1 ] && echo --fit-steps )
+want f16 && INIT="--init eco/assets/vae/grid16.pt --resume $fit" train f16 configs/vae/grid16.yaml 1000 train.seed=1 train.lr=5e-4 \
+  train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) train.steps=$(steps ${S16F:-6000}) \
+  train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
 want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps ${S32:-4000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &
 # 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144
 want g64 && train g64 configs/vae/grid64.yaml 200 model.width=16 train.steps=$(steps 2500) train.batch_size=16 train.lr=1e-3 \

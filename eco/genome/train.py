@@ -10,7 +10,11 @@ with a checkpoint, before a wall-time limit. ``--init CHECKPOINT`` starts from t
 another checkpoint of the same model config (a training checkpoint or an fp16 export such as the
 shipped one) with a fresh optimizer and schedule: a continuation that needs no optimizer state,
 e.g. across GPU sessions. With ``--resume`` too, an existing run checkpoint wins (a killed
-fine-tune resumes instead of starting over).
+fine-tune resumes instead of starting over). ``--fit-steps`` (with ``--max-minutes``) sets
+``train.steps`` so that the cosine schedule ends at the wall-time limit: it times the second half
+of the warm-up (whose learning rate does not depend on ``steps``) and extrapolates; the fitted
+count is saved in the checkpoint and a resumed run keeps it (re-run with ``--set train.steps=N``
+from the checkpoint's config to repeat the run exactly on other hardware).
 
     python -m eco.genome.train --config configs/vae/grid16.yaml --device cuda --out runs/ft16 \
         --init eco/assets/vae/grid16.pt --resume --set train.seed=1 train.lr=5e-4
@@ -19,6 +23,7 @@ fine-tune resumes instead of starting over).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -70,12 +75,16 @@ class Trainer:
         self.optimizer = torch.optim.AdamW(self.vae.parameters(), lr=config.train.lr, weight_decay=config.train.weight_decay)
         self.step = 0
         self.metrics: dict = {}
+        self.steps_fitted = False  # train.steps was chosen by --fit-steps (kept on resume)
         path = self.out / CHECKPOINT_NAME
         if resume and path.is_file():
             payload = self._load_weights(path, "resume")
             if "optimizer" in payload:
                 self.optimizer.load_state_dict(payload["optimizer"])
             self.step, self.metrics = int(payload["step"]), dict(payload.get("metrics", {}))
+            self.steps_fitted = bool(payload.get("steps_fitted", False))
+            if self.steps_fitted:  # keep the schedule that --fit-steps chose for this run
+                self._set_steps(checkpoint_config(payload).train.steps)
             self.log(f"resumed {path} at step {self.step}")
         elif init is not None:
             payload = self._load_weights(Path(init), "start from")
@@ -86,10 +95,10 @@ class Trainer:
             self.log(f"initialised from {init} (its step {int(payload['step'])}); fresh optimizer and schedule")
         elif resume:
             self.log(f"--resume: no checkpoint in {self.out}, starting fresh")
-        t = config.train
+        t = self.config.train
         self.heldout = heldout_designs(config.model.grid, t.eval_count, t.heldout_seed)
         self.stats_designs = heldout_designs(config.model.grid, t.stats_count, t.heldout_seed + 1)
-        (self.out / "config.yaml").write_text(_yaml(to_dict(config)))
+        (self.out / "config.yaml").write_text(_yaml(to_dict(self.config)))
         self.metrics_file = open(self.out / "metrics.jsonl", "a")
         self.writer = _tensorboard(self.out / "tb")
 
@@ -105,6 +114,25 @@ class Trainer:
         # an fp16 export loads into the float32 parameters (load_state_dict copies with a cast)
         self.vae.load_state_dict(payload["state_dict"])
         return payload
+
+    def _set_steps(self, steps: int) -> None:
+        self.config = dataclasses.replace(self.config, train=dataclasses.replace(self.config.train, steps=int(steps)))
+
+    def _fit_steps(self, rate: float, remaining_s: float) -> None:
+        """Choose ``train.steps`` from the measured ``rate`` [steps/s] and the ``remaining_s`` [s] to the deadline.
+
+        3% of the remaining time is kept for the held-out evaluations and checkpoints inside the loop,
+        which the warm-up timing does not include.
+        """
+        t = self.config.train
+        steps = max(self.step + 1, self.step + int(rate * remaining_s * 0.97))
+        self._set_steps(steps)
+        self.steps_fitted = True
+        (self.out / "config.yaml").write_text(_yaml(to_dict(self.config)))
+        self.log(
+            f"--fit-steps: {rate:.2f} steps/s ({rate * t.batch_size:.0f} designs/s) over the second half of the warm-up, "
+            f"{remaining_s:.0f} s left: train.steps {t.steps} -> {steps}"
+        )
 
     def record(self, row: dict) -> None:
         self.metrics_file.write(json.dumps(row) + "\n")
@@ -125,15 +153,31 @@ class Trainer:
         self.vae.latent_mean.copy_(torch.from_numpy(mean))
         self.vae.latent_std.copy_(torch.from_numpy(std))
         self.vae.train()
-        save_checkpoint(self.out / CHECKPOINT_NAME, training_payload(self.vae, self.config, self.step, self.metrics, self.optimizer))
+        payload = training_payload(self.vae, self.config, self.step, self.metrics, self.optimizer)
+        payload["steps_fitted"] = self.steps_fitted
+        save_checkpoint(self.out / CHECKPOINT_NAME, payload)
 
-    def run(self, max_minutes: float | None = None, log_every: int = 50) -> dict:
-        """Train to ``train.steps`` (or until ``max_minutes`` of wall time); returns the last metrics."""
+    def run(self, max_minutes: float | None = None, log_every: int = 50, fit_steps: bool = False) -> dict:
+        """Train to ``train.steps`` (or until ``max_minutes`` of wall time); returns the last metrics.
+
+        ``fit_steps`` (needs ``max_minutes``) first re-chooses ``train.steps`` at the end of the
+        warm-up so that the schedule ends at the deadline (see the module docstring).
+        """
         t, start_time = self.config.train, time.monotonic()
         deadline = None if max_minutes is None else start_time + 60.0 * max_minutes
+        if fit_steps and deadline is None:
+            raise ConfigError("--fit-steps needs --max-minutes: it fits train.steps to that wall time")
+        if fit_steps and t.warmup_steps < 20:
+            raise ConfigError(f"--fit-steps times the second half of the warm-up: set train.warmup_steps >= 20 (it is {t.warmup_steps})")
+        fitting = fit_steps and not self.steps_fitted and self.step < t.warmup_steps // 2
+        if fit_steps and not fitting and not self.steps_fitted:
+            self.log(f"--fit-steps: resumed past the warm-up at step {self.step}; keeping train.steps {t.steps}")
         use_amp = self.device.type == "cuda"
-        stream = batch_stream(self.config.model.grid, t.batch_size, t.seed, self.step, t.steps, t.data_workers, t.permute_bones)
+        # while fitting, the stream runs past train.steps (it is not known yet); the loop stops at it
+        stop = self.step + 10**9 if fitting else t.steps
+        stream = batch_stream(self.config.model.grid, t.batch_size, t.seed, self.step, stop, t.data_workers, t.permute_bones)
         bar = _progress(self.step, t.steps)
+        fit_start = (t.warmup_steps // 2, None)  # (step, wall time) where the warm-up timing starts
         window_start, window_designs, last_save = time.monotonic(), 0, self.step
         self.vae.train()
         noise = torch.Generator(device=self.device)
@@ -155,14 +199,24 @@ class Trainer:
             self.step += 1
             window_designs += len(labels)
             bar.update(1)
-            if self.step % log_every == 0 or self.step == t.steps:
+            if fitting and self.step == fit_start[0]:
+                _sync(self.device)  # time what the device did, not how far the host queued ahead
+                fit_start = (self.step, time.monotonic())
+            elif fitting and self.step == t.warmup_steps:
+                _sync(self.device)
+                now = time.monotonic()
+                self._fit_steps((self.step - fit_start[0]) / max(now - fit_start[1], 1e-9), deadline - now)
+                t, fitting = self.config.train, False
+                bar.set_total(t.steps)
+            at_end = self.step == t.steps and not fitting
+            if self.step % log_every == 0 or at_end:
                 now = time.monotonic()
                 row = {"step": self.step, "lr": lr, "beta": beta, **{k: float(v.detach()) for k, v in terms.items()}}
                 row["designs_per_s"] = window_designs / max(now - window_start, 1e-9)
                 window_start, window_designs = now, 0
                 self.record(row)
                 bar.status(f"loss {row['loss']:.4f} ce {row['ce']:.4f} wce {row['wce']:.4f} kl {row['kl']:.4f} {row['designs_per_s']:.0f} designs/s")
-            if self.step % t.eval_every == 0 or self.step == t.steps:
+            if self.step % t.eval_every == 0 or at_end:
                 self.metrics = {"step": self.step, **self.evaluate()}
                 self.record(self.metrics)
                 m = self.metrics
@@ -171,11 +225,13 @@ class Trainer:
                     f"bone IoU {m['bone_iou']:.3f}, valid recon {m['valid_fraction_reconstructed']:.2f} "
                     f"random {m['valid_fraction_random']:.2f} (data {m['valid_fraction_data']:.2f})"
                 )
-            if self.step - last_save >= t.checkpoint_every or self.step == t.steps:
+            if self.step - last_save >= t.checkpoint_every or at_end:
                 self.save()
                 last_save = self.step
             if deadline is not None and time.monotonic() > deadline:
                 stopped_early = self.step < t.steps
+                break
+            if self.step >= t.steps and not fitting:
                 break
         if self.step != last_save:
             self.save()
@@ -185,6 +241,11 @@ class Trainer:
         if self.writer is not None:
             self.writer.close()
         return self.metrics
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
 
 
 class _progress:
@@ -202,6 +263,12 @@ class _progress:
         self.step += n
         if self.tty:
             self.bar.update(n)
+
+    def set_total(self, total: int) -> None:
+        self.total = total
+        if self.tty:
+            self.bar.total = total
+            self.bar.refresh()
 
     def status(self, text: str) -> None:
         if self.tty:
@@ -237,6 +304,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt if it exists")
     parser.add_argument("--init", default=None, metavar="CHECKPOINT", help="start from these weights (same model config), fresh optimizer")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop cleanly (with a checkpoint) after this wall time")
+    parser.add_argument(
+        "--fit-steps", action="store_true", help="set train.steps from the warm-up's throughput so the schedule ends at --max-minutes"
+    )
     parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, e.g. train.steps=100")
     args = parser.parse_args(argv)
@@ -252,7 +322,10 @@ def main(argv: list[str] | None = None) -> int:
         trainer = Trainer(config, args.out, args.device, args.resume, args.init)
     except (ConfigError, CheckpointError) as err:
         parser.error(str(err))
-    metrics = trainer.run(args.max_minutes)
+    try:
+        metrics = trainer.run(args.max_minutes, fit_steps=args.fit_steps)
+    except ConfigError as err:
+        parser.error(str(err))
     print(json.dumps({k: v for k, v in metrics.items() if isinstance(v, (int, float))}, indent=1))
     return 0
 

@@ -60,6 +60,16 @@ def kl_weight(config: GenomeConfig, step: int) -> float:
     return t.beta if t.beta_warmup_steps <= 0 else t.beta * min(1.0, step / t.beta_warmup_steps)
 
 
+def check_fit_steps(config: GenomeConfig, max_minutes: float | None) -> None:
+    """Raise ConfigError unless ``--fit-steps`` can work: it needs a wall-time limit and a warm-up to time."""
+    if max_minutes is None:
+        raise ConfigError("--fit-steps needs --max-minutes: it fits train.steps to that wall time")
+    if config.train.warmup_steps < 20:
+        raise ConfigError(
+            f"--fit-steps times the second half of the warm-up: set train.warmup_steps >= 20 (it is {config.train.warmup_steps})"
+        )
+
+
 class Trainer:
     """The training state of one run folder; ``run`` trains until ``steps`` or the wall-time limit."""
 
@@ -165,10 +175,8 @@ class Trainer:
         """
         t, start_time = self.config.train, time.monotonic()
         deadline = None if max_minutes is None else start_time + 60.0 * max_minutes
-        if fit_steps and deadline is None:
-            raise ConfigError("--fit-steps needs --max-minutes: it fits train.steps to that wall time")
-        if fit_steps and t.warmup_steps < 20:
-            raise ConfigError(f"--fit-steps times the second half of the warm-up: set train.warmup_steps >= 20 (it is {t.warmup_steps})")
+        if fit_steps:
+            check_fit_steps(self.config, max_minutes)
         fitting = fit_steps and not self.steps_fitted and self.step < t.warmup_steps // 2
         if fit_steps and not fitting and not self.steps_fitted:
             self.log(f"--fit-steps: resumed past the warm-up at step {self.step}; keeping train.steps {t.steps}")
@@ -316,16 +324,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--device cuda: CUDA is not available on this machine")
     try:
         config = load_genome_config(args.config, parse_overrides(args.set))
+        if args.fit_steps:  # before the run folder is touched
+            check_fit_steps(config, args.max_minutes)
     except ConfigError as err:
         parser.error(str(err))
     try:
         trainer = Trainer(config, args.out, args.device, args.resume, args.init)
     except (ConfigError, CheckpointError) as err:
         parser.error(str(err))
-    try:
-        metrics = trainer.run(args.max_minutes, fit_steps=args.fit_steps)
-    except ConfigError as err:
-        parser.error(str(err))
+    metrics = trainer.run(args.max_minutes, fit_steps=args.fit_steps)
     print(json.dumps({k: v for k, v in metrics.items() if isinstance(v, (int, float))}, indent=1))
     return 0
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 
@@ -307,3 +308,38 @@ def test_probe_fits_a_fixed_set():
     assert [r["step"] for r in rows] == [0, 125, 250]
     # an untrained decoder reconstructs almost nothing; 250 steps on 4 fixed designs fit them
     assert rows[0]["occupied_iou"] < 0.2 and rows[-1]["occupied_iou"] > 0.9, rows
+
+
+def test_valid_body_plans_all_compile_and_extend_deterministically():
+    from eco.genome.data import valid_body_plans
+    from eco.morph import compile_robot
+
+    a = valid_body_plans(12, 16, seed=5)
+    assert a.shape == (12, 16, 16, 16) and a.dtype == np.uint8
+    assert all(bool(compile_robot(d)) for d in a)
+    assert np.array_equal(valid_body_plans(5, 16, seed=5), a[:5])  # a larger count extends a smaller one
+    assert not np.array_equal(valid_body_plans(5, 16, seed=6), a[:5])
+    # the unfiltered stream of the first chunk holds designs that fail (the base rate is ~0.54)
+    assert not all(bool(compile_robot(d)) for d in generate_body_plans(32, 16, step_seed(5, 0)))
+    assert valid_body_plans(0, 16, seed=5).shape == (0, 16, 16, 16)
+    with pytest.raises(RuntimeError, match="designs compile; 1000 were asked for"):
+        valid_body_plans(1000, 16, seed=5, max_draws=1)
+
+
+def test_valid_only_training_filters_batches_and_latent_stats_not_the_heldout_set(tmp_path):
+    from eco.morph import compile_robot
+
+    batches = SyntheticBatches(grid=16, batch_size=3, seed=2, valid_only=True)
+    assert torch.equal(batches[4], batches[4])
+    assert all(bool(compile_robot(d)) for d in batches[4].numpy())
+    base = _tiny_genome_config(steps=2)
+    config = GenomeConfig(
+        model=VAEConfig(grid=16, latent_size=16, width=4, levels=2, groups=4),
+        train=dataclasses.replace(base.train, batch_size=2, eval_count=8, stats_count=6, valid_only=True),
+    )
+    trainer = Trainer(config, tmp_path / "run", log=lambda *_: None)
+    assert all(bool(compile_robot(d)) for d in trainer.stats_designs)
+    # held-out metrics stay on the unfiltered designs, comparable with runs without the filter
+    assert np.array_equal(trainer.heldout, heldout_designs(16, 8, config.train.heldout_seed))
+    trainer.run()
+    assert load_vae(tmp_path / "run" / "checkpoint.pt").genome_config.train.valid_only

@@ -11,6 +11,9 @@
 #         as it starts from a trained model; docs/benchmarks.md); meant to run alone or with g64 only.
 #         Batch B16F (default 256) and --fit-steps: train.steps is fitted to MINUTES from the
 #         throughput of the second half of its 400-step warm-up, so the schedule ends at the limit
+#   v16   continues the shipped 16^3 model on valid designs only (train.valid_only: batches and latent
+#         stats from designs that compile; held-out metrics still on all designs), seed 4, peak lr
+#         2e-4, beta 0.04, batch B16F, --fit-steps like f16; about 240 valid designs/s per data worker
 #   g64   a small 64^3 stand-in (width 16, a few minutes of training) for the paper-scale loop
 #         timing of configs/paper/*.yaml: not the reference model, see docs/benchmarks.md
 # Usage on the GPU machine, from the repo root:  bash configs/vae/gpu-sweep.sh OUT
@@ -56,6 +59,9 @@ fit=$( [ $scale = 1 ] && echo --fit-steps )
 want f16 && INIT="--init eco/assets/vae/grid16.pt --resume $fit" train f16 configs/vae/grid16.yaml 1000 train.seed=1 train.lr=5e-4 \
   train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) train.steps=$(steps ${S16F:-6000}) \
   train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
+want v16 && INIT="--init eco/assets/vae/grid16.pt --resume $fit" train v16 configs/vae/grid16.yaml 1000 train.seed=4 train.lr=2e-4 \
+  train.beta=0.04 train.valid_only=true train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) \
+  train.steps=$(steps ${S16F:-6000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
 want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps ${S32:-4000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &
 # 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144
 want g64 && train g64 configs/vae/grid64.yaml 200 model.width=16 train.steps=$(steps 2500) train.batch_size=16 train.lr=1e-3 \

@@ -104,6 +104,12 @@ class TrainConfig:
     """Background processes generating body plans (0: generate in the training process)."""
     permute_bones: bool = False
     """Randomly re-index bone ids of each training design (the generator's ids are tree order)."""
+    valid_only: bool = False
+    """Train on, and measure the latent mean and std over, only designs that compile to robots
+    (rejection from the generator stream; costs a compile per design and about 1.9 generated
+    designs per kept one). The periodic and final held-out metrics stay on the unfiltered
+    held-out designs, comparable with runs without it; ``eco.genome.evaluate`` also reports the
+    reconstruction metrics on valid held-out designs."""
 
 
 @dataclasses.dataclass(frozen=True)

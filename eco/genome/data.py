@@ -3,6 +3,10 @@
 No data set is stored. Batch ``t`` of a run with seed ``s`` is
 ``generate_body_plans(batch_size, grid, seed=step_seed(s, t))``, so a resumed run sees exactly the
 designs it would have seen without stopping, and worker processes may generate batches ahead.
+With ``valid_only`` a batch holds the first ``batch_size`` designs of that seed's stream that
+compile to robots (``valid_body_plans``): about 46% of the generator's designs fail the
+compiler (mostly its rigid-ratio check), and a VAE trained on them places much of its prior on
+designs that evolution can only discard.
 """
 
 from __future__ import annotations
@@ -10,13 +14,33 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from eco.morph import FIRST_BONE, MAX_BONE_LABELS, generate_body_plans
+from eco.morph import FIRST_BONE, MAX_BONE_LABELS, compile_robot, generate_body_plans
+
+#: Designs generated per draw of ``valid_body_plans`` (fixed, so that a larger count extends a smaller one).
+VALID_CHUNK = 32
 
 
 def step_seed(seed: int, step: int) -> int:
     """The generator seed of training step ``step`` (a 63-bit hash of (seed, step))."""
     state = np.random.SeedSequence([int(seed), int(step), 0x5EED]).generate_state(2, dtype=np.uint32)
     return int(state[0]) << 31 | int(state[1]) >> 1
+
+
+def valid_body_plans(count: int, grid: int, seed: int, max_draws: int = 10_000) -> np.ndarray:
+    """The first ``count`` designs (count, G, G, G), uint8, of the stream of ``seed`` that ``compile_robot`` accepts.
+
+    The stream is chunks of ``VALID_CHUNK`` designs, chunk ``r`` drawn with seed ``step_seed(seed, r)``;
+    the result depends on (count, grid, seed) only, and a larger count extends a smaller one.
+    Raises ``RuntimeError`` after ``max_draws`` chunks (a grid whose designs never compile).
+    """
+    kept: list[np.ndarray] = []
+    for draw in range(max_draws):
+        if len(kept) >= count:
+            break
+        kept.extend(d for d in generate_body_plans(VALID_CHUNK, grid, step_seed(seed, draw)) if compile_robot(d))
+    if len(kept) < count:
+        raise RuntimeError(f"only {len(kept)} of {max_draws * VALID_CHUNK} generated {grid}^3 designs compile; {count} were asked for")
+    return np.stack(kept[:count]) if count else np.zeros((0, grid, grid, grid), np.uint8)
 
 
 def permute_bone_ids(labels: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -32,23 +56,29 @@ def permute_bone_ids(labels: np.ndarray, rng: np.random.Generator) -> np.ndarray
 class SyntheticBatches(torch.utils.data.Dataset):
     """Map-style data set whose item ``t`` is the uint8 batch (batch_size, G, G, G) of step ``t``."""
 
-    def __init__(self, grid: int, batch_size: int, seed: int, permute_bones: bool = False):
+    def __init__(self, grid: int, batch_size: int, seed: int, permute_bones: bool = False, valid_only: bool = False):
         self.grid, self.batch_size, self.seed, self.permute_bones = grid, batch_size, seed, permute_bones
+        self.valid_only = valid_only
 
     def __len__(self) -> int:  # steps are unbounded; the sampler picks the range
         return 2**62
 
     def __getitem__(self, step: int) -> torch.Tensor:
         seed = step_seed(self.seed, step)
-        labels = generate_body_plans(self.batch_size, self.grid, seed)
+        if self.valid_only:
+            labels = valid_body_plans(self.batch_size, self.grid, seed)
+        else:
+            labels = generate_body_plans(self.batch_size, self.grid, seed)
         if self.permute_bones:
             labels = permute_bone_ids(labels, np.random.default_rng(seed))
         return torch.from_numpy(labels)
 
 
-def batch_stream(grid: int, batch_size: int, seed: int, start: int, stop: int, workers: int = 0, permute_bones: bool = False):
+def batch_stream(
+    grid: int, batch_size: int, seed: int, start: int, stop: int, workers: int = 0, permute_bones: bool = False, valid_only: bool = False
+):
     """Iterate the batches of steps ``start .. stop-1`` in order; ``workers`` > 0 prefetches in processes."""
-    data = SyntheticBatches(grid, batch_size, seed, permute_bones)
+    data = SyntheticBatches(grid, batch_size, seed, permute_bones, valid_only)
     if workers <= 0:
         return (data[t] for t in range(start, stop))
     return iter(
@@ -69,6 +99,9 @@ def _one_thread(_: int) -> None:
     torch.set_num_threads(1)
 
 
-def heldout_designs(grid: int, count: int, seed: int) -> np.ndarray:
-    """The held-out synthetic designs (count, G, G, G), uint8; a larger count extends a smaller one."""
-    return generate_body_plans(count, grid, seed)
+def heldout_designs(grid: int, count: int, seed: int, valid_only: bool = False) -> np.ndarray:
+    """The held-out synthetic designs (count, G, G, G), uint8; a larger count extends a smaller one.
+
+    ``valid_only``: only designs that compile (``valid_body_plans``).
+    """
+    return valid_body_plans(count, grid, seed) if valid_only else generate_body_plans(count, grid, seed)

@@ -4,7 +4,9 @@
 
 Prints (and optionally writes) voxel accuracy, occupied and bone IoU, the valid fraction of
 reconstructions, of the held-out designs themselves (base rate) and of designs decoded from
-``--random-count`` latents drawn from N(latent_mean, latent_std).
+``--random-count`` latents drawn from N(latent_mean, latent_std). The reconstruction metrics are
+also given on the first ``--count`` held-out designs that compile (keys ``valid_designs_*``): the
+designs a model trained with ``train.valid_only`` was trained on, and the ones evolution keeps.
 """
 
 from __future__ import annotations
@@ -19,7 +21,7 @@ import torch
 from eco.genome.checkpoint import load_vae
 from eco.genome.config import TrainConfig
 from eco.genome.data import heldout_designs
-from eco.genome.metrics import evaluate_vae
+from eco.genome.metrics import evaluate_vae, reconstruction_metrics
 
 #: Targets of the shipped checkpoint (issue 4).
 QUALITY_BAR = {"occupied_iou": 0.90, "bone_iou": 0.75, "valid_fraction_random": 0.5}
@@ -32,6 +34,9 @@ def evaluate_checkpoint(path: str, count: int = 1000, random_count: int = 1000, 
     start = time.monotonic()
     designs = heldout_designs(vae.config.grid, count, heldout_seed)
     metrics = evaluate_vae(vae, designs, random_count=random_count, seed=seed, beta=vae.genome_config.train.beta, weighted=vae.genome_config.train.weighted_ce)
+    valid = heldout_designs(vae.config.grid, count, heldout_seed, valid_only=True)
+    valid_metrics = reconstruction_metrics(valid, vae.decode(vae.encode(valid)[0]))
+    metrics.update({f"valid_designs_{k}": v for k, v in valid_metrics.items()})
     metrics["step"] = vae.step
     metrics["grid"] = vae.config.grid
     metrics["parameters"] = sum(p.numel() for p in vae.parameters())

@@ -107,7 +107,7 @@ class Trainer:
             self.log(f"--resume: no checkpoint in {self.out}, starting fresh")
         t = self.config.train
         self.heldout = heldout_designs(config.model.grid, t.eval_count, t.heldout_seed)
-        self.stats_designs = heldout_designs(config.model.grid, t.stats_count, t.heldout_seed + 1)
+        self.stats_designs = heldout_designs(config.model.grid, t.stats_count, t.heldout_seed + 1, valid_only=t.valid_only)
         (self.out / "config.yaml").write_text(_yaml(to_dict(self.config)))
         self.metrics_file = open(self.out / "metrics.jsonl", "a")
         self.writer = _tensorboard(self.out / "tb")
@@ -183,7 +183,7 @@ class Trainer:
         use_amp = self.device.type == "cuda"
         # while fitting, the stream runs past train.steps (it is not known yet); the loop stops at it
         stop = self.step + 10**9 if fitting else t.steps
-        stream = batch_stream(self.config.model.grid, t.batch_size, t.seed, self.step, stop, t.data_workers, t.permute_bones)
+        stream = batch_stream(self.config.model.grid, t.batch_size, t.seed, self.step, stop, t.data_workers, t.permute_bones, t.valid_only)
         bar = _progress(self.step, t.steps)
         fit_start = (t.warmup_steps // 2, None)  # (step, wall time) where the warm-up timing starts
         window_start, window_designs, last_save = time.monotonic(), 0, self.step

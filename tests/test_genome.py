@@ -343,3 +343,29 @@ def test_valid_only_training_filters_batches_and_latent_stats_not_the_heldout_se
     assert np.array_equal(trainer.heldout, heldout_designs(16, 8, config.train.heldout_seed))
     trainer.run()
     assert load_vae(tmp_path / "run" / "checkpoint.pt").genome_config.train.valid_only
+
+
+def test_export_keeps_the_lineage_of_staged_training(tmp_path):
+    import json
+
+    from eco.genome.export import main as export_main
+
+    config = _tiny_genome_config(steps=5)
+    source = tmp_path / "run.pt"
+    save_checkpoint(source, training_payload(VAE(config.model), config, step=5, metrics={}))
+
+    def export(name: str, *extra: str) -> dict:
+        export_main([str(source), str(tmp_path / f"{name}.pt"), "--count", "4", "--train-command", f"train {name}", "--note", f"stage {name}", *extra])
+        return json.loads((tmp_path / f"{name}.json").read_text())
+
+    assert "lineage" not in export("a")
+    b = export("b", "--lineage", str(tmp_path / "a.json"))
+    assert [s["run"] for s in b["lineage"]] == ["a", "b"]
+    assert b["lineage"][0]["designs"] is None and b["lineage"][1]["designs"] == 5 * config.train.batch_size
+    assert b["lineage"][1]["train_command"] == "train b" == b["train_command"]
+    assert b["lineage"][1]["metrics"]["occupied_iou"] == b["metrics"]["occupied_iou"]
+    c = export("c", "--lineage", str(tmp_path / "b.json"))
+    assert [s["run"] for s in c["lineage"]] == ["a", "b", "c"] and c["lineage"][:2] == b["lineage"]
+    with pytest.raises(SystemExit, match="cannot read it as a JSON sidecar"):
+        export("d", "--lineage", str(tmp_path / "missing.json"))
+    assert not (tmp_path / "d.pt").exists()  # refused before anything was written

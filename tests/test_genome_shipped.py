@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
+import shlex
 
 import numpy as np
 import torch
 
+from eco.config import parse_overrides
 from eco.genome import SHIPPED_GRID, demo_prior, load_vae, shipped_checkpoint
 from eco.genome.config import load_genome_config
 from eco.morph import compile_robot, demo_design, generate_body_plans
@@ -24,10 +27,30 @@ def test_shipped_checkpoint_is_small_and_has_its_sidecar():
     assert sidecar["metrics"]["heldout_count"] == 1000
 
 
-def test_shipped_checkpoint_config_is_configs_vae_grid16_yaml():
-    # the YAML documents how the shipped model was trained: the two must not drift apart
-    shipped = load_vae(shipped_checkpoint()).genome_config
-    assert dataclasses.asdict(shipped) == dataclasses.asdict(load_genome_config("configs/vae/grid16.yaml"))
+def _set_overrides(command: str) -> list[str]:
+    """The KEY=VALUE items after ``--set`` in a training command line."""
+    words = shlex.split(command)
+    items = words[words.index("--set") + 1 :] if "--set" in words else []
+    return [w for w in itertools.takewhile(lambda w: not w.startswith("--"), items)]
+
+
+def test_shipped_checkpoint_config_is_configs_vae_grid16_yaml_with_its_commands_overrides():
+    # the YAML and the sidecar's command document how the shipped model was trained: they must not
+    # drift apart. The model was trained in stages (sidecar "lineage"), each continuing the last one's
+    # export from configs/vae/grid16.yaml with --set overrides; the checkpoint holds the last stage's.
+    vae = load_vae(shipped_checkpoint())
+    sidecar = json.loads(shipped_checkpoint().with_suffix(".json").read_text())
+    lineage = sidecar["lineage"]
+    assert lineage[-1]["train_command"] == sidecar["train_command"]
+    assert all("--config configs/vae/grid16.yaml" in stage["train_command"] for stage in lineage)
+    assert all(stage["metrics"]["occupied_iou"] > 0 for stage in lineage)
+    documented = load_genome_config("configs/vae/grid16.yaml", parse_overrides(_set_overrides(sidecar["train_command"])))
+    shipped = dataclasses.asdict(vae.genome_config)
+    expected = dataclasses.asdict(documented)
+    if "--fit-steps" in sidecar["train_command"]:  # train.steps was fitted to the wall time
+        shipped["train"].pop("steps"), expected["train"].pop("steps")
+    assert shipped == expected
+    assert sidecar["metrics"]["step"] == vae.step
 
 
 def test_shipped_random_latent_decodes_to_a_valid_robot():
@@ -47,7 +70,7 @@ def test_shipped_reconstructs_synthetic_designs():
     designs = generate_body_plans(16, SHIPPED_GRID, seed=123)
     decoded = vae.decode(vae.encode(designs)[0])
     occupied = np.logical_and(designs > 0, decoded > 0).sum() / np.logical_or(designs > 0, decoded > 0).sum()
-    assert occupied > 0.75, occupied  # the shipped model: 0.85 on 1000 held-out (sidecar)
+    assert occupied > 0.8, occupied  # the shipped model: 0.90 on 1000 held-out (sidecar)
 
 
 def test_shipped_demo_prior_decodes_to_the_demo_shape():

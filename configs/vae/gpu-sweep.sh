@@ -6,14 +6,15 @@
 #   g16b  16^3 with coordinate channels, beta 0.02: the run that trained the shipped model
 #         (2026-12-12, MINUTES=14 W16=4 next to g16a and g32; docs/benchmarks.md)
 #   g32   the 32^3 config
-#   f16   continues the shipped 16^3 model (--init eco/assets/vae/grid16.pt, fresh optimizer and
+#   f16   (ran 2026-12-12 from the g16b model, now stage 2 of the shipped one) continues the shipped 16^3 model (--init eco/assets/vae/grid16.pt, fresh optimizer and
 #         schedule, train.seed 1 so that it sees new designs, peak lr 5e-4, half the first run's,
 #         as it starts from a trained model; docs/benchmarks.md); meant to run alone or with g64 only.
 #         Batch B16F (default 256) and --fit-steps: train.steps is fitted to MINUTES from the
 #         throughput of the second half of its 400-step warm-up, so the schedule ends at the limit
 #   v16   continues the shipped 16^3 model on valid designs only (train.valid_only: batches and latent
 #         stats from designs that compile; held-out metrics still on all designs), seed 4, peak lr
-#         2e-4, beta 0.04, batch B16F, --fit-steps like f16; about 240 valid designs/s per data worker
+#         2e-4, beta 0.04, batch B16F, --fit-steps like f16; about 240 valid designs/s per data worker.
+#         f16 and v16 export with --lineage eco/assets/vae/grid16.json: the sidecar is ready to ship
 #   g64   a small 64^3 stand-in (width 16, a few minutes of training) for the paper-scale loop
 #         timing of configs/paper/*.yaml: not the reference model, see docs/benchmarks.md
 # Usage on the GPU machine, from the repo root:  bash configs/vae/gpu-sweep.sh OUT
@@ -45,7 +46,7 @@ train() {  # name config count overrides...
   local name=$1 config=$2 count=$3; shift 3
   local cmd="$py -m eco.genome.train --config $config --device $dev --out $out/runs/$name --max-minutes $min ${INIT:-} --set $*"
   $cmd > "$out/$name.train.log" 2>&1
-  $py -m eco.genome.export "$out/runs/$name/checkpoint.pt" "$out/$name.pt" --device $dev --count "$count" \
+  $py -m eco.genome.export "$out/runs/$name/checkpoint.pt" "$out/$name.pt" --device $dev --count "$count" ${LINEAGE:-} \
     --train-command "$cmd" \
     --note "$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null || echo cpu), $(date -u +%F), $(echo ${RUNS:-g16a g16b g32 g64} | wc -w) runs sharing one GPU and 16 cores for $min min" \
     > "$out/$name.export.log" 2>&1
@@ -56,10 +57,10 @@ c16="train.batch_size=${B16:-128} train.steps=$(steps ${S16:-3500}) train.warmup
 want g16a && train g16a configs/vae/grid16.yaml 1000 $c16 model.width=24 train.beta=0.05 &
 want g16b && train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
 fit=$( [ $scale = 1 ] && echo --fit-steps )
-want f16 && INIT="--init eco/assets/vae/grid16.pt --resume $fit" train f16 configs/vae/grid16.yaml 1000 train.seed=1 train.lr=5e-4 \
+want f16 && LINEAGE="--lineage eco/assets/vae/grid16.json" INIT="--init eco/assets/vae/grid16.pt --resume $fit" train f16 configs/vae/grid16.yaml 1000 train.seed=1 train.lr=5e-4 \
   train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) train.steps=$(steps ${S16F:-6000}) \
   train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
-want v16 && INIT="--init eco/assets/vae/grid16.pt --resume $fit" train v16 configs/vae/grid16.yaml 1000 train.seed=4 train.lr=2e-4 \
+want v16 && LINEAGE="--lineage eco/assets/vae/grid16.json" INIT="--init eco/assets/vae/grid16.pt --resume $fit" train v16 configs/vae/grid16.yaml 1000 train.seed=4 train.lr=2e-4 \
   train.beta=0.04 train.valid_only=true train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) \
   train.steps=$(steps ${S16F:-6000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
 want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps ${S32:-4000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &

@@ -1,7 +1,11 @@
-# The shipped embedded-default VAE (eco/assets/vae/grid16.pt): 16^3, latent 512, trained on one
-# H100 in 14 minutes (run g16b of configs/vae/gpu-sweep.sh, 1.05M fresh designs; the exact command
-# is in eco/assets/vae/grid16.json). Defaults live in eco/genome/config.py; this file only overrides.
-# Deviations from the reference loss, chosen for a budget of ~1e6 designs instead of 1.28e7:
+# The 16^3 VAE recipe, from scratch, and stage 1 of the shipped embedded-default VAE
+# (eco/assets/vae/grid16.pt). The shipped model was trained in four stages, each continuing the
+# previous export (--init) with this file and --set overrides: g16b (this file as it stands, one
+# H100, 14 min, 1.05M designs), f16 and h16 (H100, 25 min, 7.2M designs), v16 (CPU, 65 min, 179k
+# designs with train.valid_only). Each stage's exact command and held-out metrics are in the
+# "lineage" of eco/assets/vae/grid16.json; a test checks that the checkpoint's config is this file
+# with the last stage's overrides. Defaults live in eco/genome/config.py; this file only overrides.
+# Deviations from the reference loss, chosen for a budget of ~1e6-1e7 designs instead of 1.28e7:
 # beta 0.02 (KL averaged over 512 dims weighs ~8x a voxel's CE at 16^3 with beta 1; 0.1 on the CPU
 # budget, 0.02 kept the random-latent valid fraction at 0.63 on the GPU) and the class-weighted CE
 # at weight 0.1 (at 1 it stalled occupied IoU near 0.43; docs/benchmarks.md). Coordinate input

@@ -26,13 +26,16 @@ def step_seed(seed: int, step: int) -> int:
     return int(state[0]) << 31 | int(state[1]) >> 1
 
 
-def valid_body_plans(count: int, grid: int, seed: int, max_draws: int = 10_000) -> np.ndarray:
+def valid_body_plans(count: int, grid: int, seed: int, max_draws: int | None = None) -> np.ndarray:
     """The first ``count`` designs (count, G, G, G), uint8, of the stream of ``seed`` that ``compile_robot`` accepts.
 
     The stream is chunks of ``VALID_CHUNK`` designs, chunk ``r`` drawn with seed ``step_seed(seed, r)``;
     the result depends on (count, grid, seed) only, and a larger count extends a smaller one.
-    Raises ``RuntimeError`` after ``max_draws`` chunks (a grid whose designs never compile).
+    Raises ``RuntimeError`` after ``max_draws`` chunks (default: enough for a valid rate down to
+    about 2.5%; the generator's is 0.54 at 16³-64³ and 0.07 at 8³).
     """
+    if max_draws is None:
+        max_draws = 100 + 40 * -(-count // VALID_CHUNK)
     kept: list[np.ndarray] = []
     for draw in range(max_draws):
         if len(kept) >= count:

@@ -4,7 +4,10 @@
         --train-command "python -m eco.genome.train ..."
 
 The sidecar ``DEST`` with suffix ``.json`` holds the metrics of the *exported* weights on 1000
-held-out designs, the training command, this export command and the file's size.
+held-out designs, the training command, this export command and the file's size. A model trained
+in stages (each ``--init`` from the last export) keeps its history: ``--lineage PREVIOUS.json``
+copies the ``lineage`` list of the previous stage's sidecar into this one and appends this stage
+(its run name, note, designs seen, commands and headline metrics).
 """
 
 from __future__ import annotations
@@ -28,6 +31,29 @@ def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True) -
     save_checkpoint(dest, training_payload(vae, checkpoint_config(payload), payload["step"], payload.get("metrics", {}), half=half))
 
 
+#: The metrics each lineage entry keeps.
+LINEAGE_METRICS = ("occupied_iou", "bone_iou", "valid_fraction_random", "valid_fraction_reconstructed", "step")
+
+
+def lineage_stage(run: str, note: str, designs: int | None, train_command: str, export_command: str, metrics: dict) -> dict:
+    """One entry of a sidecar's ``lineage``: a training stage (``designs`` seen, None if not known)
+    and the held-out metrics of its export."""
+    return {"run": run, "note": note, "designs": None if designs is None else int(designs), "train_command": train_command,
+            "export_command": export_command, "metrics": {k: metrics[k] for k in LINEAGE_METRICS if k in metrics}}
+
+
+def previous_lineage(path: str | Path) -> list[dict]:
+    """The ``lineage`` of the sidecar at ``path``; a sidecar without one is a single stage."""
+    try:
+        sidecar = json.loads(Path(path).read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise SystemExit(f"--lineage {path}: cannot read it as a JSON sidecar ({err}); pass the .json next to the --init checkpoint")
+    if "lineage" in sidecar:
+        return list(sidecar["lineage"])
+    return [lineage_stage(Path(sidecar.get("checkpoint", path)).stem, sidecar.get("note", ""), None,
+                          sidecar.get("train_command", ""), sidecar.get("export_command", ""), sidecar.get("metrics", {}))]
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eco.genome.export", description=__doc__.split("\n\n")[0])
     parser.add_argument("source")
@@ -35,12 +61,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fp32", action="store_true", help="keep fp32 weights (default: fp16)")
     parser.add_argument("--train-command", default="", help="the exact command that trained SOURCE, for the sidecar")
     parser.add_argument("--note", default="", help="free text for the sidecar (machine, wall time)")
+    parser.add_argument("--lineage", help="sidecar (.json) of the stage this one continued (--init): its lineage is kept")
     parser.add_argument("--count", type=int, default=1000)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="device of the evaluation")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
+    earlier = previous_lineage(args.lineage) if args.lineage else None  # read first: a bad path loses nothing
     export_checkpoint(args.source, args.dest, half=not args.fp32)
     metrics = evaluate_checkpoint(args.dest, count=args.count, random_count=args.count, device=args.device)
     dest = Path(args.dest)
@@ -54,6 +82,10 @@ def main(argv: list[str] | None = None) -> int:
         "export_command": "python -m eco.genome.export " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
         "note": args.note,
     }
+    if earlier is not None:
+        payload = read_checkpoint(args.source)
+        designs = int(payload["step"]) * checkpoint_config(payload).train.batch_size
+        sidecar["lineage"] = earlier + [lineage_stage(dest.stem, args.note, designs, args.train_command, sidecar["export_command"], metrics)]
     dest.with_suffix(".json").write_text(json.dumps(sidecar, indent=1) + "\n")
     print(json.dumps(sidecar, indent=1))
     return 0

@@ -11,10 +11,10 @@
 #         as it starts from a trained model; docs/benchmarks.md); meant to run alone or with g64 only.
 #         Batch B16F (default 256) and --fit-steps: train.steps is fitted to MINUTES from the
 #         throughput of the second half of its 400-step warm-up, so the schedule ends at the limit
-#   v16   continues the shipped 16^3 model on valid designs only (train.valid_only: batches and latent
+#   vg16  continues the shipped 16^3 model on valid designs only (train.valid_only: batches and latent
 #         stats from designs that compile; held-out metrics still on all designs), seed 4, peak lr
 #         2e-4, beta 0.04, batch B16F, --fit-steps like f16; about 240 valid designs/s per data worker.
-#         f16 and v16 export with --lineage eco/assets/vae/grid16.json: the sidecar is ready to ship
+#         f16 and vg16 export with --lineage eco/assets/vae/grid16.json: the sidecar is ready to ship
 #   g64   a small 64^3 stand-in (width 16, a few minutes of training) for the paper-scale loop
 #         timing of configs/paper/*.yaml: not the reference model, see docs/benchmarks.md
 # Usage on the GPU machine, from the repo root:  bash configs/vae/gpu-sweep.sh OUT
@@ -60,7 +60,7 @@ fit=$( [ $scale = 1 ] && echo --fit-steps )
 want f16 && LINEAGE="--lineage eco/assets/vae/grid16.json" INIT="--init eco/assets/vae/grid16.pt --resume $fit" train f16 configs/vae/grid16.yaml 1000 train.seed=1 train.lr=5e-4 \
   train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) train.steps=$(steps ${S16F:-6000}) \
   train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
-want v16 && LINEAGE="--lineage eco/assets/vae/grid16.json" INIT="--init eco/assets/vae/grid16.pt --resume $fit" train v16 configs/vae/grid16.yaml 1000 train.seed=4 train.lr=2e-4 \
+want vg16 && LINEAGE="--lineage eco/assets/vae/grid16.json" INIT="--init eco/assets/vae/grid16.pt --resume $fit" train vg16 configs/vae/grid16.yaml 1000 train.seed=4 train.lr=2e-4 \
   train.beta=0.04 train.valid_only=true train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) \
   train.steps=$(steps ${S16F:-6000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
 want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps ${S32:-4000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &

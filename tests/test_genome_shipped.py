@@ -31,7 +31,7 @@ def _set_overrides(command: str) -> list[str]:
     """The KEY=VALUE items after ``--set`` in a training command line."""
     words = shlex.split(command)
     items = words[words.index("--set") + 1 :] if "--set" in words else []
-    return [w for w in itertools.takewhile(lambda w: not w.startswith("--"), items)]
+    return list(itertools.takewhile(lambda w: not w.startswith("--"), items))
 
 
 def test_shipped_checkpoint_config_is_configs_vae_grid16_yaml_with_its_commands_overrides():

@@ -6,9 +6,10 @@
 #   g16b  16^3 with coordinate channels, beta 0.02: the run that trained the shipped model
 #         (2026-12-12, MINUTES=14 W16=4 next to g16a and g32; docs/benchmarks.md)
 #   g32   the 32^3 config
-#   f16   (ran 2026-12-12 from the g16b model, now stage 2 of the shipped one) continues the shipped 16^3 model (--init eco/assets/vae/grid16.pt, fresh optimizer and
-#         schedule, train.seed 1 so that it sees new designs, peak lr 5e-4, half the first run's,
-#         as it starts from a trained model; docs/benchmarks.md); meant to run alone or with g64 only.
+#   f16   continues the shipped 16^3 model (ran 2026-12-12 from g16b: stage 2 of the shipped one;
+#         --init eco/assets/vae/grid16.pt, fresh optimizer and schedule, train.seed 1 so that it
+#         sees new designs, peak lr 5e-4, half the first run's, as it starts from a trained model;
+#         docs/benchmarks.md); meant to run alone or with g64 only.
 #         Batch B16F (default 256) and --fit-steps: train.steps is fitted to MINUTES from the
 #         throughput of the second half of its 400-step warm-up, so the schedule ends at the limit
 #   vg16  continues the shipped 16^3 model on valid designs only (train.valid_only: batches and latent
@@ -57,12 +58,12 @@ c16="train.batch_size=${B16:-128} train.steps=$(steps ${S16:-3500}) train.warmup
 want g16a && train g16a configs/vae/grid16.yaml 1000 $c16 model.width=24 train.beta=0.05 &
 want g16b && train g16b configs/vae/grid16.yaml 1000 $c16 train.beta=0.02 &
 fit=$( [ $scale = 1 ] && echo --fit-steps )
-want f16 && LINEAGE="--lineage eco/assets/vae/grid16.json" INIT="--init eco/assets/vae/grid16.pt --resume $fit" train f16 configs/vae/grid16.yaml 1000 train.seed=1 train.lr=5e-4 \
-  train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) train.steps=$(steps ${S16F:-6000}) \
-  train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
-want vg16 && LINEAGE="--lineage eco/assets/vae/grid16.json" INIT="--init eco/assets/vae/grid16.pt --resume $fit" train vg16 configs/vae/grid16.yaml 1000 train.seed=4 train.lr=2e-4 \
-  train.beta=0.04 train.valid_only=true train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) \
-  train.steps=$(steps ${S16F:-6000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2} &
+# f16 and vg16 continue the shipped model: the same start, schedule fitting and batch
+shipped="--init eco/assets/vae/grid16.pt --resume $fit"
+lineage="--lineage eco/assets/vae/grid16.json"
+c16f="train.batch_size=${B16F:-256} train.warmup_steps=$( [ $scale = 1 ] && echo 400 || echo 1 ) train.steps=$(steps ${S16F:-6000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W16:-2}"
+want f16 && LINEAGE=$lineage INIT=$shipped train f16 configs/vae/grid16.yaml 1000 $c16f train.seed=1 train.lr=5e-4 &
+want vg16 && LINEAGE=$lineage INIT=$shipped train vg16 configs/vae/grid16.yaml 1000 $c16f train.seed=4 train.lr=2e-4 train.beta=0.04 train.valid_only=true &
 want g32 && train g32 configs/vae/grid32.yaml 1000 train.steps=$(steps ${S32:-4000}) train.eval_every=$(steps 1500) train.checkpoint_every=$(steps 1000) train.data_workers=${W32:-3} &
 # 64^3: KL per nat weighted like beta 0.1 at 16^3 (beta / latent vs 1 / G^3 per voxel): 0.1 * 4096 / 262144
 want g64 && train g64 configs/vae/grid64.yaml 200 model.width=16 train.steps=$(steps 2500) train.batch_size=16 train.lr=1e-3 \

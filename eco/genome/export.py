@@ -24,11 +24,13 @@ from eco.genome.checkpoint import checkpoint_config, load_vae, read_checkpoint, 
 from eco.genome.evaluate import QUALITY_BAR, evaluate_checkpoint
 
 
-def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True) -> None:
-    """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer)."""
+def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True) -> dict:
+    """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer);
+    returns the payload read from ``source``."""
     payload = read_checkpoint(source)
     vae = load_vae(source)
     save_checkpoint(dest, training_payload(vae, checkpoint_config(payload), payload["step"], payload.get("metrics", {}), half=half))
+    return payload
 
 
 #: The metrics each lineage entry keeps.
@@ -69,7 +71,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     earlier = previous_lineage(args.lineage) if args.lineage else None  # read first: a bad path loses nothing
-    export_checkpoint(args.source, args.dest, half=not args.fp32)
+    payload = export_checkpoint(args.source, args.dest, half=not args.fp32)
     metrics = evaluate_checkpoint(args.dest, count=args.count, random_count=args.count, device=args.device)
     dest = Path(args.dest)
     sidecar = {
@@ -83,7 +85,6 @@ def main(argv: list[str] | None = None) -> int:
         "note": args.note,
     }
     if earlier is not None:
-        payload = read_checkpoint(args.source)
         designs = int(payload["step"]) * checkpoint_config(payload).train.batch_size
         sidecar["lineage"] = earlier + [lineage_stage(dest.stem, args.note, designs, args.train_command, sidecar["export_command"], metrics)]
     dest.with_suffix(".json").write_text(json.dumps(sidecar, indent=1) + "\n")

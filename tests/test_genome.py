@@ -369,3 +369,95 @@ def test_export_keeps_the_lineage_of_staged_training(tmp_path):
     with pytest.raises(SystemExit, match="cannot read it as a JSON sidecar"):
         export("d", "--lineage", str(tmp_path / "missing.json"))
     assert not (tmp_path / "d.pt").exists()  # refused before anything was written
+
+
+def _random_orthonormal(d: int, seed: int) -> np.ndarray:
+    q, _ = np.linalg.qr(np.random.default_rng(seed).standard_normal((d, d)))
+    return q.astype(np.float32)
+
+
+def test_principal_latent_basis_decorrelates_the_encoded_designs_and_changes_no_decode():
+    from eco.genome.metrics import latent_stats
+
+    vae = tiny_vae(8, 1, seed=3)
+    designs = generate_body_plans(64, 8, seed=4)
+    raw_mean, raw_logvar = vae.encode(designs, raw=True)
+    raw_decoded = vae.decode(raw_mean)  # identity basis: genome and network coordinates coincide
+    mean, std, basis = latent_stats(vae, designs, "principal")
+    np.testing.assert_allclose(basis.T.astype(np.float64) @ basis, np.eye(8), atol=1e-5)
+    assert np.all(np.diff(std) <= 0), "axes are ordered by variance, largest first"
+    np.testing.assert_array_equal(latent_stats(vae, designs, "principal")[2], basis)  # deterministic
+    vae.set_latent_stats(mean, std, basis)
+    z, logvar = vae.encode(designs)
+    np.testing.assert_allclose(z, raw_mean @ basis, atol=1e-5)
+    cov = np.cov(z.T.astype(np.float64), bias=True)
+    assert np.abs(cov - np.diag(np.diag(cov))).max() < 1e-6 * np.diag(cov).max()  # uncorrelated
+    np.testing.assert_allclose(z.mean(0), mean, atol=1e-5)
+    np.testing.assert_allclose(z.std(0), std, rtol=1e-4)
+    # exact per-dimension posterior variances in the new basis: exp(logvar) @ basis**2
+    np.testing.assert_allclose(np.exp(logvar), np.exp(raw_logvar) @ basis.astype(np.float64) ** 2, rtol=1e-4)
+    np.testing.assert_array_equal(vae.decode(z), raw_decoded)  # a change of coordinates, not of model
+    identity_mean, identity_std, identity = latent_stats(vae, designs, "identity")
+    np.testing.assert_array_equal(identity, np.eye(8, dtype=np.float32))
+    np.testing.assert_allclose(identity_std, raw_mean.std(0), rtol=1e-5)
+
+
+def test_permutation_basis_permutes_encode_and_decode_exactly():
+    vae = tiny_vae(8, 1, seed=5)
+    designs = generate_body_plans(4, 8, seed=6)
+    raw_mean, raw_logvar = vae.encode(designs, raw=True)
+    order = np.array([3, 0, 7, 1, 6, 2, 5, 4])
+    basis = np.eye(8, dtype=np.float32)[:, order]  # genome axis j is network axis order[j]
+    vae.set_latent_stats(np.zeros(8), np.ones(8), basis)
+    mean, logvar = vae.encode(designs)
+    np.testing.assert_array_equal(mean, raw_mean[:, order])
+    np.testing.assert_allclose(logvar, raw_logvar[:, order], rtol=1e-6, atol=1e-6)
+    with pytest.raises(ValueError, match="orthonormal"):
+        vae.set_latent_stats(np.zeros(8), np.ones(8), 2 * basis)
+
+
+def test_non_identity_basis_round_trips_and_an_old_checkpoint_loads_with_the_identity(tmp_path):
+    vae = tiny_vae(8, 1, seed=7)
+    vae.set_latent_stats(np.arange(8.0), np.full(8, 0.5), _random_orthonormal(8, 0))
+    config = GenomeConfig(model=vae.config)
+    payload = training_payload(vae, config, step=3, metrics={})
+    save_checkpoint(tmp_path / "new.pt", payload)
+    loaded = load_vae(tmp_path / "new.pt")
+    assert torch.equal(loaded.latent_basis, vae.latent_basis) and not loaded.identity_basis
+    designs = generate_body_plans(3, 8, seed=0)
+    for got, want in zip(loaded.encode(designs), vae.encode(designs)):
+        np.testing.assert_array_equal(got, want)
+    # a checkpoint written before the basis existed: its stats are in the network's coordinates
+    del payload["state_dict"]["latent_basis"]
+    save_checkpoint(tmp_path / "old.pt", payload)
+    old = load_vae(tmp_path / "old.pt")
+    assert old.identity_basis
+    np.testing.assert_array_equal(old.encode(designs)[0], vae.encode(designs, raw=True)[0])
+
+
+def test_latent_basis_config_value_is_checked():
+    with pytest.raises(ConfigError, match="latent_basis.*not one of"):
+        load_genome_config(None, {"train": {"latent_basis": "pca"}})
+
+
+def test_export_remeasure_latent_measures_the_configs_basis_as_the_trainer_does(tmp_path):
+    from eco.genome.data import latent_stats_designs
+    from eco.genome.export import main as export_main
+    from eco.genome.metrics import latent_stats
+
+    config = _tiny_genome_config(steps=5)
+    torch.manual_seed(0)
+    vae = VAE(config.model)
+    source = tmp_path / "run.pt"
+    save_checkpoint(source, training_payload(vae, config, step=5, metrics={}))  # identity, mean 0, std 1
+    export_main([str(source), str(tmp_path / "a.pt"), "--count", "4", "--remeasure-latent"])
+    exported = load_vae(tmp_path / "a.pt")
+    assert config.train.latent_basis == "principal" and not exported.identity_basis
+    # measured with the exported (fp16-rounded) weights: equal to measuring on the export itself
+    np.testing.assert_array_equal(
+        exported.latent_basis.numpy(), latent_stats(exported, latent_stats_designs(config), "principal")[2])
+    # so measuring again from the export changes nothing: the shipped model can be re-made from itself
+    export_main([str(tmp_path / "a.pt"), str(tmp_path / "b.pt"), "--count", "4", "--remeasure-latent"])
+    again = load_vae(tmp_path / "b.pt")
+    for name in ("latent_mean", "latent_std", "latent_basis"):
+        assert torch.equal(getattr(again, name), getattr(exported, name)), name

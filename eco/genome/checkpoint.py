@@ -3,7 +3,7 @@
 Layout: ``MAGIC`` (8 bytes) + SHA-256 of the payload (32 bytes) + payload, where the payload is a
 ``torch.save`` of a dict of plain values and tensors (loaded with ``weights_only=True``):
 ``format``, ``config`` (the full GenomeConfig as a dict: grid, latent size, label count, ...),
-``step``, ``metrics``, ``state_dict`` (weights, latent_mean and latent_std buffers) and, in
+``step``, ``metrics``, ``state_dict`` (weights; latent_mean, latent_std, latent_basis buffers) and, in
 training checkpoints, ``optimizer``. A truncated or corrupted file fails the hash check with a
 message saying so, instead of an obscure unpickling error.
 """
@@ -101,7 +101,7 @@ def load_vae(
     vae = VAE(config.model)
     state = {k: v.float() if v.is_floating_point() else v for k, v in payload["state_dict"].items()}
     try:
-        vae.load_state_dict(state)
+        load_weights(vae, state)
     except RuntimeError as err:
         # weights of an older architecture under the same config keys
         first = str(err).strip().splitlines()[1].strip() if len(str(err).splitlines()) > 1 else str(err)
@@ -114,6 +114,14 @@ def load_vae(
     vae.metrics = dict(payload.get("metrics", {}))
     vae.genome_config = config
     return vae
+
+
+def load_weights(vae: VAE, state: dict[str, torch.Tensor]) -> None:
+    """``vae.load_state_dict(state)``; a checkpoint written before ``latent_basis`` existed has
+    its latent stats in the network's own coordinates, i.e. the identity basis."""
+    if "latent_basis" not in state:
+        state = {**state, "latent_basis": torch.eye(vae.config.latent_size)}
+    vae.load_state_dict(state)
 
 
 def training_payload(vae: VAE, config: GenomeConfig, step: int, metrics: dict, optimizer=None, half: bool = False) -> dict[str, Any]:

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Literal, Mapping
 
 from eco.config import ConfigError, from_dict, load_yaml
 
@@ -100,6 +100,11 @@ class TrainConfig:
     """Atomic checkpoint every this many steps (and at the end or the wall-time limit)."""
     stats_count: int = 2000
     """Synthetic designs encoded to measure the per-dimension latent mean and std."""
+    latent_basis: Literal["principal", "identity"] = "principal"
+    """Genome coordinates measured with the latent stats: ``principal``, the principal axes of the
+    encoded designs' posterior means (largest variance first), so that the per-dimension Gaussian
+    N(latent_mean, latent_std) is their full-covariance Gaussian; ``identity``, the network's own
+    coordinates (the reference's, whose diagonal Gaussian ignores the correlations)."""
     data_workers: int = 0
     """Background processes generating body plans (0: generate in the training process)."""
     permute_bones: bool = False

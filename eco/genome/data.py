@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
+from eco.genome.config import GenomeConfig
 from eco.morph import FIRST_BONE, MAX_BONE_LABELS, compile_robot, generate_body_plans
 
 #: Designs generated per draw of ``valid_body_plans`` (fixed, so that a larger count extends a smaller one).
@@ -108,3 +109,11 @@ def heldout_designs(grid: int, count: int, seed: int, valid_only: bool = False) 
     ``valid_only``: only designs that compile (``valid_body_plans``).
     """
     return valid_body_plans(count, grid, seed) if valid_only else generate_body_plans(count, grid, seed)
+
+
+def latent_stats_designs(config: GenomeConfig) -> np.ndarray:
+    """The designs the latent stats of a model trained with ``config`` are measured on (N, G, G, G):
+    ``train.stats_count`` held-out designs of seed ``train.heldout_seed + 1``, valid ones only
+    when ``train.valid_only``."""
+    t = config.train
+    return heldout_designs(config.model.grid, t.stats_count, t.heldout_seed + 1, valid_only=t.valid_only)

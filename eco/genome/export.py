@@ -21,14 +21,29 @@ from pathlib import Path
 import torch
 
 from eco.genome.checkpoint import checkpoint_config, load_vae, read_checkpoint, save_checkpoint, training_payload
+from eco.genome.data import latent_stats_designs
 from eco.genome.evaluate import QUALITY_BAR, evaluate_checkpoint
+from eco.genome.metrics import latent_stats
 
 
-def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True) -> dict:
+def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, remeasure_latent: bool = False) -> dict:
     """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer);
-    returns the payload read from ``source``."""
+    returns the payload read from ``source``.
+
+    ``remeasure_latent``: measure the latent mean, std and basis afresh, as the trainer does at each
+    save (``train.latent_basis`` of the checkpoint's config, on ``latent_stats_designs``), with the
+    weights as exported (fp16-rounded when ``half``), e.g. for a checkpoint trained before
+    ``latent_basis`` existed.
+    """
     payload = read_checkpoint(source)
     vae = load_vae(source)
+    if remeasure_latent:
+        if half:  # measure with the weights that ship, so that re-exporting an export reproduces it
+            with torch.no_grad():
+                for parameter in vae.parameters():
+                    parameter.copy_(parameter.half().float())
+        config = checkpoint_config(payload)
+        vae.set_latent_stats(*latent_stats(vae, latent_stats_designs(config), config.train.latent_basis))
     save_checkpoint(dest, training_payload(vae, checkpoint_config(payload), payload["step"], payload.get("metrics", {}), half=half))
     return payload
 
@@ -64,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--train-command", default="", help="the exact command that trained SOURCE, for the sidecar")
     parser.add_argument("--note", default="", help="free text for the sidecar (machine, wall time)")
     parser.add_argument("--lineage", help="sidecar (.json) of the stage this one continued (--init): its lineage is kept")
+    parser.add_argument("--remeasure-latent", action="store_true",
+                        help="measure the latent mean, std and basis afresh (train.latent_basis of SOURCE's config)")
     parser.add_argument("--count", type=int, default=1000)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="device of the evaluation")
@@ -71,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     earlier = previous_lineage(args.lineage) if args.lineage else None  # read first: a bad path loses nothing
-    payload = export_checkpoint(args.source, args.dest, half=not args.fp32)
+    payload = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent)
     metrics = evaluate_checkpoint(args.dest, count=args.count, random_count=args.count, device=args.device)
     dest = Path(args.dest)
     sidecar = {

@@ -59,11 +59,38 @@ def heldout_loss(vae: VAE, designs: np.ndarray, beta: float, batch_size: int = 6
     return {f"heldout_{k}": v / max(n, 1) for k, v in sums.items()}
 
 
+#: Floor of a measured latent std: CMA-ES needs every dimension's std positive, and principal axes
+#: beyond the number of designs measured have (numerically) none.
+MIN_LATENT_STD = 1e-6
+
+
 @torch.no_grad()
-def latent_stats(vae: VAE, designs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-dimension mean and std (d,) of the posterior means of ``designs``."""
-    mean, _ = vae.encode(designs)
-    return mean.mean(0), mean.std(0)
+def latent_stats(vae: VAE, designs: np.ndarray, basis: str = "identity") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Genome coordinates of ``vae`` measured on the posterior means of ``designs`` (N, G, G, G).
+
+    Returns ``(mean, std, basis)``: the per-dimension mean and std (d,) float32 of the posterior
+    means in the basis (d, d) float32 returned, an orthonormal matrix whose columns are the genome
+    axes in the network's coordinates (z = u @ basis). ``basis="identity"`` keeps the network's
+    coordinates; ``"principal"`` takes the eigenvectors of the means' covariance, largest
+    eigenvalue first, each signed so that its largest-magnitude entry is positive (deterministic),
+    which makes the means uncorrelated across genome dimensions.
+    """
+    raw, _ = vae.encode(designs, raw=True)
+    raw = raw.astype(np.float64)
+    d = raw.shape[1]
+    if basis == "identity":
+        axes = np.eye(d)
+    elif basis == "principal":
+        centred = raw - raw.mean(0)
+        eigenvalues, vectors = np.linalg.eigh(centred.T @ centred)
+        axes = vectors[:, np.argsort(eigenvalues)[::-1]]
+        biggest = np.abs(axes).argmax(0)
+        axes = axes * np.sign(axes[biggest, np.arange(d)])
+    else:
+        raise ValueError(f"latent basis must be 'principal' or 'identity', got {basis!r}")
+    z = raw @ axes
+    std = np.maximum(z.std(0), MIN_LATENT_STD)
+    return z.mean(0).astype(np.float32), std.astype(np.float32), axes.astype(np.float32)
 
 
 @torch.no_grad()

@@ -84,6 +84,12 @@ class VAE(nn.Module):
         # training and saved with the weights: CMA-ES samples z = latent_mean + latent_std * x
         self.register_buffer("latent_mean", torch.zeros(config.latent_size))
         self.register_buffer("latent_std", torch.ones(config.latent_size))
+        # orthonormal (d, d) change of basis between the network's own latent coordinates u (what
+        # its heads produce and its decoder reads) and the genome coordinates z of encode/decode:
+        # z = u @ latent_basis. The prior N(0, I) is rotation invariant, so this changes no
+        # likelihood; measured as the principal axes of the encoded designs it makes their
+        # per-dimension (diagonal) Gaussian, which CMA-ES starts from, their full-covariance one.
+        self.register_buffer("latent_basis", torch.eye(config.latent_size))
 
     # ------------------------------------------------------------------ training path (torch)
     def one_hot(self, labels: torch.Tensor) -> torch.Tensor:
@@ -126,6 +132,24 @@ class VAE(nn.Module):
     def device(self) -> torch.device:
         return self.stem.weight.device
 
+    @torch.no_grad()
+    def set_latent_stats(self, mean: np.ndarray, std: np.ndarray, basis: np.ndarray) -> None:
+        """Store genome coordinates: per-dimension ``mean``, ``std`` (d,) and the orthonormal
+        ``basis`` (d, d) they were measured in (``eco.genome.metrics.latent_stats``)."""
+        d = self.config.latent_size
+        mean, std, basis = (np.asarray(a, np.float32) for a in (mean, std, basis))
+        if mean.shape != (d,) or std.shape != (d,) or basis.shape != (d, d):
+            raise ValueError(f"latent stats must be mean ({d},), std ({d},), basis ({d}, {d}); got {mean.shape}, {std.shape}, {basis.shape}")
+        if not np.allclose(basis.T.astype(np.float64) @ basis, np.eye(d), atol=1e-4):
+            raise ValueError("the latent basis must be orthonormal (basis.T @ basis = I)")
+        for buffer, value in ((self.latent_mean, mean), (self.latent_std, std), (self.latent_basis, basis)):
+            buffer.copy_(torch.from_numpy(value))
+
+    @property
+    def identity_basis(self) -> bool:
+        """True when genome and network latent coordinates coincide (``latent_basis`` is I)."""
+        return bool(torch.equal(self.latent_basis, torch.eye(self.config.latent_size, device=self.latent_basis.device)))
+
     def _check_labels(self, labels) -> torch.Tensor:
         t = torch.as_tensor(np.asarray(labels) if not isinstance(labels, torch.Tensor) else labels)
         g = self.config.grid
@@ -140,8 +164,21 @@ class VAE(nn.Module):
         return t
 
     @torch.no_grad()
-    def encode(self, labels, batch_size: int = 64) -> tuple[np.ndarray, np.ndarray]:
-        """Label grids (B, G, G, G) or (G, G, G) -> (mean, logvar), float32 numpy, shape (B, d)."""
+    def encode(self, labels, batch_size: int = 64, raw: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """Label grids (B, G, G, G) or (G, G, G) -> (mean, logvar), float32 numpy, shape (B, d).
+
+        Genome coordinates: mean @ latent_basis, and the log of the exact per-dimension posterior
+        variances in that basis, exp(logvar) @ latent_basis**2 (the posterior is diagonal in the
+        network's coordinates). ``raw``: the network's own coordinates instead.
+        """
+        mean, logvar = self._encode_raw(labels, batch_size)
+        if raw or not len(mean) or self.identity_basis:
+            return mean, logvar
+        basis = self.latent_basis.double().cpu().numpy()
+        var = np.exp(logvar.astype(np.float64)) @ basis**2
+        return (mean.astype(np.float64) @ basis).astype(np.float32), np.log(var).astype(np.float32)
+
+    def _encode_raw(self, labels, batch_size: int) -> tuple[np.ndarray, np.ndarray]:
         t = self._check_labels(labels)
         was_training = self.training
         self.eval()
@@ -158,17 +195,21 @@ class VAE(nn.Module):
 
     @torch.no_grad()
     def decode(self, z, batch_size: int = 64) -> np.ndarray:
-        """Latents (B, d) or (d,) -> label grids (B, G, G, G), uint8 (argmax of the logits)."""
+        """Latents (B, d) or (d,) in genome coordinates -> label grids (B, G, G, G), uint8 (argmax of
+        the logits)."""
         t = torch.as_tensor(np.asarray(z, dtype=np.float32) if not isinstance(z, torch.Tensor) else z).float()
         if t.ndim == 1:
             t = t[None]
         if t.ndim != 2 or t.shape[1] != self.config.latent_size:
             raise ValueError(f"z must have shape (B, {self.config.latent_size}) or ({self.config.latent_size},), got {tuple(t.shape)}")
+        t = t.to(self.device)
+        if not self.identity_basis:  # genome coordinates -> the network's (the basis is orthonormal)
+            t = t @ self.latent_basis.T
         was_training = self.training
         self.eval()
         out = []
         for start in range(0, t.shape[0], batch_size):
-            logits = self.decode_logits(t[start : start + batch_size].to(self.device))
+            logits = self.decode_logits(t[start : start + batch_size])
             out.append(logits.argmax(dim=1).to(torch.uint8).cpu())
         self.train(was_training)
         g = self.config.grid

@@ -34,9 +34,9 @@ import numpy as np
 import torch
 
 from eco.config import ConfigError, parse_overrides, to_dict
-from eco.genome.checkpoint import CheckpointError, checkpoint_config, read_checkpoint, save_checkpoint, training_payload
+from eco.genome.checkpoint import CheckpointError, checkpoint_config, load_weights, read_checkpoint, save_checkpoint, training_payload
 from eco.genome.config import GenomeConfig, load_genome_config
-from eco.genome.data import batch_stream, heldout_designs, step_seed
+from eco.genome.data import batch_stream, heldout_designs, latent_stats_designs, step_seed
 from eco.genome.loss import vae_loss
 from eco.genome.metrics import evaluate_vae, latent_stats
 from eco.genome.model import VAE
@@ -107,7 +107,7 @@ class Trainer:
             self.log(f"--resume: no checkpoint in {self.out}, starting fresh")
         t = self.config.train
         self.heldout = heldout_designs(config.model.grid, t.eval_count, t.heldout_seed)
-        self.stats_designs = heldout_designs(config.model.grid, t.stats_count, t.heldout_seed + 1, valid_only=t.valid_only)
+        self.stats_designs = latent_stats_designs(config)
         (self.out / "config.yaml").write_text(_yaml(to_dict(self.config)))
         self.metrics_file = open(self.out / "metrics.jsonl", "a")
         self.writer = _tensorboard(self.out / "tb")
@@ -122,7 +122,7 @@ class Trainer:
                 f"{to_dict(self.config.model)}; use the same model.* values as that checkpoint"
             )
         # an fp16 export loads into the float32 parameters (load_state_dict copies with a cast)
-        self.vae.load_state_dict(payload["state_dict"])
+        load_weights(self.vae, payload["state_dict"])
         return payload
 
     def _set_steps(self, steps: int) -> None:
@@ -159,9 +159,7 @@ class Trainer:
         return metrics
 
     def save(self) -> None:
-        mean, std = latent_stats(self.vae, self.stats_designs)
-        self.vae.latent_mean.copy_(torch.from_numpy(mean))
-        self.vae.latent_std.copy_(torch.from_numpy(std))
+        self.vae.set_latent_stats(*latent_stats(self.vae, self.stats_designs, self.config.train.latent_basis))
         self.vae.train()
         payload = training_payload(self.vae, self.config, self.step, self.metrics, self.optimizer)
         payload["steps_fitted"] = self.steps_fitted

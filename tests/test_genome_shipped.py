@@ -81,3 +81,17 @@ def test_shipped_demo_prior_decodes_to_the_demo_shape():
     decoded = vae.decode(mean)[0]
     iou = np.logical_and(demo > 0, decoded > 0).sum() / np.logical_or(demo > 0, decoded > 0).sum()
     assert iou > 0.5, iou  # measured 0.67 (radial quadruped: 0.48, biped: 0.76)
+
+
+def test_shipped_checkpoint_meets_the_quality_bar_on_a_subsample():
+    # the bar, re-measured (not read from the sidecar) on the first 300 held-out designs and
+    # the first 400 of the sidecar's 1000 random latents: catches a regression in encode/decode or
+    # in the genome basis that the sidecar, written once, would not
+    from eco.genome.data import heldout_designs
+    from eco.genome.evaluate import QUALITY_BAR
+    from eco.genome.metrics import evaluate_vae
+
+    vae = load_vae(shipped_checkpoint())
+    metrics = evaluate_vae(vae, heldout_designs(SHIPPED_GRID, 300, vae.genome_config.train.heldout_seed), random_count=400, seed=0)
+    for key, bar in QUALITY_BAR.items():
+        assert metrics[key] >= bar, (key, metrics[key], bar)

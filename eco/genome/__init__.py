@@ -2,7 +2,8 @@
 
 Labels follow eco.morph: 0 empty, 1 soft, 2..9 bone id. ``load_vae(path)`` returns a ``VAE``
 whose ``encode(labels) -> (mean, logvar)`` and ``decode(z) -> labels`` work on numpy arrays;
-``vae.latent_mean`` / ``vae.latent_std`` scale CMA-ES; ``demo_prior`` is the predesigned prior
+``vae.latent_mean`` / ``vae.latent_std`` scale CMA-ES, in the genome coordinates of
+``vae.latent_basis`` (the principal axes of the encoded designs); ``demo_prior`` is the predesigned prior
 (paper Eq. 8). ``shipped_checkpoint()`` is the path of the trained 16³ model shipped in
 ``eco/assets/vae/``. Imports torch, numpy, eco.config and eco.morph only.
 """

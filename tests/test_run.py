@@ -118,3 +118,25 @@ def test_existing_run_directory_needs_resume(smoke_run):
     out, _ = smoke_run
     result = eco_run("--config", str(SMOKE), "--out", str(out))
     assert result.returncode == 2 and "--resume" in result.stderr
+
+
+def test_resume_with_another_vae_file_is_refused_and_changes_nothing(tmp_path):
+    import shutil
+
+    from eco.genome import shipped_checkpoint
+    from eco.genome.checkpoint import read_checkpoint, save_checkpoint
+
+    vae = tmp_path / "vae.pt"
+    shutil.copy(shipped_checkpoint(), vae)
+    out = tmp_path / "run"
+    started = eco_run("--config", str(SMOKE), "--out", str(out), "generations=1", f"vae_checkpoint={vae}")
+    assert started.returncode == 0, started.stderr[-3000:]
+    # the same weights under another file (a re-export): its SHA-256 differs, and resume must say so
+    payload = read_checkpoint(vae)
+    payload["metrics"] = {}
+    save_checkpoint(vae, payload)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    resumed = eco_run("--resume", str(out))
+    assert resumed.returncode == 2
+    assert "was started with a VAE checkpoint of SHA-256" in resumed.stderr and str(vae) in resumed.stderr
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before

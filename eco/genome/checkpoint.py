@@ -89,8 +89,8 @@ def load_vae(
     """Load a VAE (eval mode, float32) from ``path``.
 
     ``expect_*``: values the caller's config requires; a checkpoint that differs is refused with a
-    CheckpointError naming both values. The returned module carries ``step``, ``metrics`` and
-    ``genome_config`` attributes; ``vae.latent_mean`` / ``vae.latent_std`` (d,) are its buffers.
+    CheckpointError naming both values. The returned module carries ``step``, ``metrics``,
+    ``genome_config`` and ``digest`` (the file's stored SHA-256, hex) attributes; ``vae.latent_mean`` / ``vae.latent_std`` (d,) are its buffers.
     """
     path = Path(path)
     payload = read_checkpoint(path)
@@ -110,6 +110,8 @@ def load_vae(
             "it was written by another version of eco.genome: retrain or re-export it"
         ) from err
     vae.to(device).eval()
+    with open(path, "rb") as f:  # read_checkpoint checked it: the header's SHA-256 identifies the file
+        vae.digest = f.read(len(MAGIC) + 32)[len(MAGIC) :].hex()
     vae.step = int(payload.get("step", 0))
     vae.metrics = dict(payload.get("metrics", {}))
     vae.genome_config = config

@@ -140,6 +140,7 @@ class Run:
             "search": self.search.state_dict(),
             "loop_rng": self.rng.bit_generator.state,
             "rng": _rng_states(),
+            "vae_sha256": self.vae.digest,
         }
         buffer = io.BytesIO()
         torch.save(state, buffer)
@@ -153,6 +154,14 @@ class Run:
             raise ConfigError(f"checkpoint {path} cannot be read ({err}); it is corrupt or truncated") from err
         if state.get("version") != CHECKPOINT_VERSION:
             raise ConfigError(f"checkpoint {path} has version {state.get('version')}, this eco reads {CHECKPOINT_VERSION}")
+        started = state.get("vae_sha256")  # absent in checkpoints written before it was recorded
+        if started is not None and started != self.vae.digest:
+            raise ConfigError(
+                f"run {self.dir.path} was started with a VAE checkpoint of SHA-256 {started[:16]}..., but "
+                f"{vae_path(self.config)} now has SHA-256 {self.vae.digest[:16]}... (retrained, re-exported, or a "
+                "newer shipped model): the run's CMA-ES state lives in the other model's latent space. Restore that "
+                f"file and point vae_checkpoint in {self.dir.config_path} at it, or start a new run"
+            )
         self.learner.load_state_dict(state["learner"])
         self.search = LatentSearch.from_state_dict(state["search"])
         self.rng.bit_generator.state = state["loop_rng"]

@@ -40,6 +40,11 @@ def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
     """The payload dict of a checkpoint; raises CheckpointError when it is missing or damaged."""
+    return _read_with_digest(path)[0]
+
+
+def _read_with_digest(path: str | Path) -> tuple[dict[str, Any], str]:
+    """``read_checkpoint`` and the file's stored (and checked) SHA-256, hex."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"VAE checkpoint {path} does not exist")
@@ -58,7 +63,7 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} holds format {payload.get('format') if isinstance(payload, dict) else '?'!r}, expected {FORMAT!r}")
-    return payload
+    return payload, digest.hex()
 
 
 def checkpoint_config(payload: dict[str, Any]) -> GenomeConfig:
@@ -93,7 +98,7 @@ def load_vae(
     ``genome_config`` and ``digest`` (the file's stored SHA-256, hex) attributes; ``vae.latent_mean`` / ``vae.latent_std`` (d,) are its buffers.
     """
     path = Path(path)
-    payload = read_checkpoint(path)
+    payload, digest = _read_with_digest(path)
     config = checkpoint_config(payload)
     _check_expected(
         path, config, {"grid": expect_grid, "label_count": expect_label_count, "latent_size": expect_latent_size}
@@ -110,8 +115,7 @@ def load_vae(
             "it was written by another version of eco.genome: retrain or re-export it"
         ) from err
     vae.to(device).eval()
-    with open(path, "rb") as f:  # read_checkpoint checked it: the header's SHA-256 identifies the file
-        vae.digest = f.read(len(MAGIC) + 32)[len(MAGIC) :].hex()
+    vae.digest = digest
     vae.step = int(payload.get("step", 0))
     vae.metrics = dict(payload.get("metrics", {}))
     vae.genome_config = config

@@ -20,32 +20,32 @@ from pathlib import Path
 
 import torch
 
-from eco.genome.checkpoint import checkpoint_config, load_vae, read_checkpoint, save_checkpoint, training_payload
+from eco.genome.checkpoint import load_vae, save_checkpoint, training_payload
 from eco.genome.data import latent_stats_designs
 from eco.genome.evaluate import QUALITY_BAR, evaluate_checkpoint
 from eco.genome.metrics import latent_stats
+from eco.genome.model import VAE
 
 
-def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, remeasure_latent: bool = False) -> dict:
+def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, remeasure_latent: bool = False) -> VAE:
     """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer);
-    returns the payload read from ``source``.
+    returns the VAE as exported (``load_vae``: with its ``step`` and ``genome_config``).
 
     ``remeasure_latent``: measure the latent mean, std and basis afresh, as the trainer does at each
     save (``train.latent_basis`` of the checkpoint's config, on ``latent_stats_designs``), with the
     weights as exported (fp16-rounded when ``half``), e.g. for a checkpoint trained before
     ``latent_basis`` existed.
     """
-    payload = read_checkpoint(source)
     vae = load_vae(source)
+    config = vae.genome_config
     if remeasure_latent:
         if half:  # measure with the weights that ship, so that re-exporting an export reproduces it
             with torch.no_grad():
                 for parameter in vae.parameters():
                     parameter.copy_(parameter.half().float())
-        config = checkpoint_config(payload)
         vae.set_latent_stats(*latent_stats(vae, latent_stats_designs(config), config.train.latent_basis))
-    save_checkpoint(dest, training_payload(vae, checkpoint_config(payload), payload["step"], payload.get("metrics", {}), half=half))
-    return payload
+    save_checkpoint(dest, training_payload(vae, config, vae.step, vae.metrics, half=half))
+    return vae
 
 
 #: The metrics each lineage entry keeps.
@@ -88,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     earlier = previous_lineage(args.lineage) if args.lineage else None  # read first: a bad path loses nothing
-    payload = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent)
+    source = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent)
     metrics = evaluate_checkpoint(args.dest, count=args.count, random_count=args.count, device=args.device)
     dest = Path(args.dest)
     sidecar = {
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
         "note": args.note,
     }
     if earlier is not None:
-        designs = int(payload["step"]) * checkpoint_config(payload).train.batch_size
+        designs = source.step * source.genome_config.train.batch_size
         sidecar["lineage"] = earlier + [lineage_stage(dest.stem, args.note, designs, args.train_command, sidecar["export_command"], metrics)]
     dest.with_suffix(".json").write_text(json.dumps(sidecar, indent=1) + "\n")
     print(json.dumps(sidecar, indent=1))

@@ -4,6 +4,12 @@ squared-error value loss (critic), separate AdamW optimisers, gradient-norm clip
 Per robot-step sample n: log pi(a_n | s_n, z_n) and the entropy are summed over the robot's joints.
 Actor loss = L_clip - entropy_weight * mean(entropy) + diversity_weight * L_div(latents of the
 generation); critic loss = value_weight * mean((V - G)^2).
+
+Samples flagged invalid (``RolloutSamples.valid``: robots whose simulation diverged) take no part:
+minibatches are drawn from the valid samples only, the advantages are standardised with the mean
+and std of the valid samples, and every logged statistic (losses, entropy, approx KL, clip
+fraction, explained variance) is over valid samples. An update on a rollout with invalid samples
+is therefore the same update, bit for bit, as one on the rollout with those samples removed.
 """
 
 from __future__ import annotations
@@ -43,6 +49,15 @@ def gate_statistics(gate_weights: torch.Tensor) -> tuple[float, list[float]]:
     return float(entropy), [float(u) for u in gate_weights.mean(dim=0)]
 
 
+def learning_advantages(samples: RolloutSamples, standardize: bool) -> torch.Tensor:
+    """The advantages the update uses, (N,): those of the valid samples, standardised with the mean
+    and std of the valid samples alone when ``standardize``; 0 for invalid samples (never drawn)."""
+    pool = samples.valid_index
+    advantages = torch.zeros_like(samples.advantages)
+    advantages[pool] = normalize(samples.advantages[pool]) if standardize else samples.advantages[pool]
+    return advantages
+
+
 class PPO:
     """The learner: owns the optimisers and the generator for sampling and minibatching."""
 
@@ -78,29 +93,58 @@ class PPO:
         return self.critic(batch)
 
     # ----------------------------------------------------------------------------- learning
-    def _minibatches(self, sample_count: int):
-        """Indices of ``steps_per_epoch`` minibatches: a permutation used chunk by chunk, redrawn when spent."""
-        size = min(self.config.batch_size, sample_count)
-        order, cursor = torch.randperm(sample_count, generator=self.generator), 0
+    def _minibatches(self, pool: torch.Tensor):
+        """Sample indices of ``steps_per_epoch`` minibatches drawn from ``pool`` (P,): a permutation of
+        the pool used chunk by chunk, redrawn when spent.
+
+        The permutation is of positions in the pool, so the draws depend only on the pool's size:
+        a rollout with invalid samples, minibatched over its valid ones, sees the same minibatches
+        as the rollout with the invalid samples removed.
+        """
+        count = len(pool)
+        size = min(self.config.batch_size, count)
+        order, cursor = torch.randperm(count, generator=self.generator), 0
         for _ in range(self.config.steps_per_epoch):
-            if cursor + size > sample_count:
-                order, cursor = torch.randperm(sample_count, generator=self.generator), 0
-            yield order[cursor : cursor + size]
+            if cursor + size > count:
+                order, cursor = torch.randperm(count, generator=self.generator), 0
+            yield pool[order[cursor : cursor + size].to(pool.device)]
             cursor += size
 
     def update(self, samples: RolloutSamples) -> dict[str, Any]:
-        """``steps_per_epoch`` actor and critic steps on the rollout; returns the logs (means over steps)."""
+        """``steps_per_epoch`` actor and critic steps on the rollout's valid samples; returns the logs
+        (means over steps). With no valid sample nothing is updated and the per-sample logs are NaN.
+
+        Invalid samples are left out by drawing minibatches from the valid ones rather than by a
+        masked mean over mixed minibatches: every gradient step then holds ``batch_size`` samples
+        that count (a masked minibatch could be mostly or wholly invalid and still take an AdamW
+        step, with its weight decay and moment updates), and a diverged robot's values, which may
+        be inf or NaN, never enter a product (0 * NaN is NaN in a masked mean).
+        """
         config = self.config
-        advantages = normalize(samples.advantages) if config.normalize_advantages else samples.advantages
-        samples = dataclasses.replace(samples, advantages=advantages)
+        pool = samples.valid_index
+        valid_advantages = samples.advantages[pool]
+        samples = dataclasses.replace(samples, advantages=learning_advantages(samples, config.normalize_advantages))
         sums: dict[str, float] = {}
+        logs: dict[str, Any] = {
+            "valid_fraction": len(pool) / max(1, samples.sample_count),
+            # raw advantage statistics over the valid samples (before any standardisation)
+            "advantage_mean": float(valid_advantages.mean()) if len(pool) else float("nan"),
+            "advantage_std": float(valid_advantages.std(unbiased=False)) if len(pool) else float("nan"),
+        }
+        if len(pool) == 0:
+            for name in ("diversity_loss", "policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction",
+                         "actor_grad_norm", "critic_grad_norm", "explained_variance"):
+                logs[name] = float("nan")
+            with torch.no_grad():
+                logs["gate_entropy"], logs["expert_usage"] = gate_statistics(self.policy.gate_weights(samples.latent))
+            return logs
 
         def log(name: str, value: torch.Tensor | float) -> None:  # summed here, averaged over steps below
             sums[name] = sums.get(name, 0.0) + float(value)
 
         self.policy.train()
         self.critic.train()
-        for index in self._minibatches(samples.sample_count):
+        for index in self._minibatches(pool):
             self.actor_optimizer.zero_grad(set_to_none=True)
             self.critic_optimizer.zero_grad(set_to_none=True)
             # Eq. 5 over the whole generation's latents (not the minibatch's): the gate alone.
@@ -133,8 +177,8 @@ class PPO:
             self.actor_optimizer.step()
             self.critic_optimizer.step()
         self.update_count += 1
-        logs: dict[str, Any] = {name: total / config.steps_per_epoch for name, total in sums.items()}
-        logs["explained_variance"] = explained_variance(samples.values, samples.returns)
+        logs.update({name: total / config.steps_per_epoch for name, total in sums.items()})
+        logs["explained_variance"] = explained_variance(samples.values[pool], samples.returns[pool])
         with torch.no_grad():
             logs["gate_entropy"], logs["expert_usage"] = gate_statistics(self.policy.gate_weights(samples.latent))
         return logs

@@ -3,6 +3,11 @@
 Robots have different joint counts, so per-joint actions are stored as one flat vector per step
 (length J of that step's batch, in the batch's joint order); everything per robot is (R,) per step.
 After ``finish`` the rollout is flattened into ``RolloutSamples``: sample n = t * R + r.
+
+Every sample carries a ``valid`` flag: False marks a sample that must not teach the controller (a
+robot whose simulation diverged). PPO leaves such samples out of the policy loss, the value loss,
+the advantage normalisation and the logged diagnostics (``eco.rl.ppo``). They stay in the storage
+so that returns are still computed over a full (steps, robots) grid.
 """
 
 from __future__ import annotations
@@ -30,11 +35,17 @@ class RolloutSamples:
     values: torch.Tensor
     advantages: torch.Tensor
     returns: torch.Tensor
+    valid: torch.Tensor
     latent: torch.Tensor
 
     @property
     def sample_count(self) -> int:
         return int(self.log_probs.shape[0])
+
+    @property
+    def valid_index(self) -> torch.Tensor:
+        """Indices (N_valid,) of the valid samples, in storage order."""
+        return torch.nonzero(self.valid).flatten()
 
     def select(self, index: torch.Tensor) -> "RolloutSamples":
         """The samples ``index`` (M,), observations and per-joint actions sliced together."""
@@ -46,6 +57,7 @@ class RolloutSamples:
             values=self.values[index],
             advantages=self.advantages[index],
             returns=self.returns[index],
+            valid=self.valid[index],
             latent=self.latent,
         )
 
@@ -60,6 +72,7 @@ class RolloutStorage:
         self.values: list[torch.Tensor] = []
         self.rewards: list[torch.Tensor] = []
         self.dones: list[torch.Tensor] = []
+        self.valid: list[torch.Tensor] = []
 
     @property
     def step_count(self) -> int:
@@ -77,15 +90,19 @@ class RolloutStorage:
         values: torch.Tensor,
         rewards: torch.Tensor,
         dones: torch.Tensor,
+        valid: torch.Tensor | None = None,
     ) -> None:
         """One control step of R robots: ``actions`` (J,), ``log_probs``, ``values``, ``rewards``,
-        ``dones`` (R,) (done = the episode ended with this step)."""
+        ``dones`` (R,) (done = the episode ended with this step); ``valid`` (R,) bool, False for a
+        robot whose sample must not be learnt from (None: every robot is valid)."""
         robots = observation.robot_count
         if self.observations and robots != self.robot_count:
             raise ValueError(f"every step must hold the same {self.robot_count} robots, got {robots}")
         if actions.shape != (observation.total_joint_count,):
             raise ValueError(f"actions must be (joints,) = ({observation.total_joint_count},), got {tuple(actions.shape)}")
-        for name, value in (("log_probs", log_probs), ("values", values), ("rewards", rewards), ("dones", dones)):
+        if valid is None:
+            valid = torch.ones(robots, dtype=torch.bool, device=rewards.device)
+        for name, value in (("log_probs", log_probs), ("values", values), ("rewards", rewards), ("dones", dones), ("valid", valid)):
             if value.shape != (robots,):
                 raise ValueError(f"{name} must be (robots,) = ({robots},), got {tuple(value.shape)}")
         self.observations.append(observation)
@@ -94,6 +111,7 @@ class RolloutStorage:
         self.values.append(values.detach().float())
         self.rewards.append(rewards.detach().float())
         self.dones.append(dones.detach().float())
+        self.valid.append(valid.detach().bool())
 
     def finish(self, last_values: torch.Tensor | None, gamma: float, gae_lambda: float | None) -> RolloutSamples:
         """Advantages and value targets (see ``eco.rl.returns``), flattened into samples.
@@ -116,6 +134,7 @@ class RolloutStorage:
             values=values.reshape(-1),
             advantages=advantages.reshape(-1),
             returns=returns.reshape(-1),
+            valid=torch.stack(self.valid).reshape(-1),
             latent=self.observations[0].latent,
         )
 

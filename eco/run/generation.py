@@ -111,14 +111,30 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
         frozen=obs.robot_frozen.cpu().numpy().astype(bool),
     )
     if storage is not None:
-        rewards = reward_fn(trajectory, config)  # (R, T)
-        # a frozen (diverged) robot earns nothing: its samples must not teach the controller
-        rewards[trajectory.frozen] = 0.0
-        rewards = torch.as_tensor(rewards.T.copy(), dtype=torch.float32, device=latent.device)
-        for t, (step_batch, act) in enumerate(steps_data):
-            done = torch.full((latent.shape[0],), 1.0 if t == steps - 1 else 0.0, device=latent.device)
-            storage.add(step_batch, act.actions, act.log_probs, act.values, rewards[t], done)
+        store_rollout(storage, steps_data, reward_fn(trajectory, config), trajectory.frozen)
     return trajectory
+
+
+def store_rollout(storage: RolloutStorage, steps_data, rewards: np.ndarray, frozen: np.ndarray) -> None:
+    """Add an episode to ``storage``: ``steps_data`` T pairs (observation batch, ``ActStep``),
+    ``rewards`` (R, T), ``frozen`` (R,) bool (the robot's simulation diverged).
+
+    A frozen robot's whole episode is stored as invalid: PPO leaves it out of the policy and value
+    losses, the advantage normalisation and the logs (``eco.rl.ppo``), as evolution gives it no
+    fitness. The whole episode, not only the steps after the freeze: the rollout records only
+    that a robot froze, not when, and the returns of its earlier steps would include the rewards
+    lost to the divergence. Its rewards are also zeroed so that a non-finite reward cannot reach
+    the returns of the storage.
+    """
+    rewards = np.array(rewards, dtype=np.float64)  # a copy
+    rewards[frozen] = 0.0
+    device = steps_data[0][1].log_probs.device
+    rewards = torch.as_tensor(rewards.T.copy(), dtype=torch.float32, device=device)
+    valid = torch.as_tensor(~np.asarray(frozen, dtype=bool), device=device)
+    steps = len(steps_data)
+    for t, (step_batch, act) in enumerate(steps_data):
+        done = torch.full((rewards.shape[1],), 1.0 if t == steps - 1 else 0.0, device=device)
+        storage.add(step_batch, act.actions, act.log_probs, act.values, rewards[t], done, valid)
 
 
 def record_replay(spec, actions: np.ndarray, config: RunConfig, device: str) -> dict[str, np.ndarray]:

@@ -6,6 +6,7 @@ Imports torch, numpy and eco.config only (never the physics or the loop).
 from eco.policy.batch import BONE_FEATURE_DIM, EDGE_FEATURE_DIM, GraphBatch, RobotObservation, joint_edge_features
 from eco.policy.config import (
     ACTION_ANGLES,
+    MIXTURE_FORMS,
     PAPER_CRITIC,
     PAPER_EXPERTS,
     CriticConfig,
@@ -21,7 +22,7 @@ from eco.policy.mixture import MixtureDistribution, MixturePolicy, action_angles
 from eco.policy.observe import graph_batch_from_population, nearest_bones, sample_voxels
 
 __all__ = [
-    "ACTION_ANGLES", "BONE_FEATURE_DIM", "EDGE_FEATURE_DIM", "PAPER_CRITIC", "PAPER_EXPERTS", "Critic",
+    "ACTION_ANGLES", "BONE_FEATURE_DIM", "EDGE_FEATURE_DIM", "MIXTURE_FORMS", "PAPER_CRITIC", "PAPER_EXPERTS", "Critic",
     "CriticConfig", "ExpertConfig", "GraphBatch", "GraphEncoderConfig", "GraphTransformerExpert",
     "MixtureDistribution", "MixturePolicy", "PolicyConfig", "RobotObservation", "action_angles",
     "graph_batch_from_population", "joint_edge_features", "nearest_bones", "paper_policy_config", "sample_voxels", "routing_diversity_loss", "tiny_policy_config",

@@ -12,6 +12,8 @@ from typing import Literal
 
 #: Target joint angles [rad] of the categorical action (index 0..4).
 ACTION_ANGLES = (-1.4, -0.7, 0.0, 0.7, 1.4)
+#: The two readings of Eq. 4 (``PolicyConfig.mixture_form``).
+MIXTURE_FORMS = ("per_joint", "whole_action")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,6 +80,19 @@ class PolicyConfig:
     """Architecture of every expert (all experts share it)."""
     critic: CriticConfig = CriticConfig()
     """Architecture of the critic (the same for every expert count)."""
+    mixture_form: Literal["per_joint", "whole_action"] = "per_joint"
+    """How Eq. 4, pi(a | s, z) = sum_k w_k(z) pi^k(a | s), reads its action a (``eco.policy.mixture``).
+    "per_joint": a is one joint's target angle; each joint's categorical is the w-weighted mixture
+    of the experts' categoricals and the robot's action is the product over its joints (the
+    joints are independent given s, z). "whole_action": a is the robot's whole action (one angle per
+    joint); the policy is a mixture of the experts' whole-action policies, log pi(a) =
+    logsumexp_k(log w_k + sum_j log pi^k_j(a_j)): each step one expert, drawn from w, drives every
+    joint of the robot. Both have the same per-joint marginals; they agree when one expert has
+    all the weight."""
+
+    def __post_init__(self) -> None:
+        if self.mixture_form not in MIXTURE_FORMS:
+            raise ValueError(f"mixture_form must be one of {', '.join(MIXTURE_FORMS)}, got {self.mixture_form!r}")
 
 
 # Paper budgets (Table 3): per-expert parameters for 1, 2, 4, 8 experts and the critic. The

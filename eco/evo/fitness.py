@@ -8,6 +8,14 @@ Inputs are trajectories of one robot or a population, sampled at the control rat
   COM from its start (progress along the direction away from the start); -10 instead when the
   COM moved less than 1 mm in that step (a robot that stands still is punished). Upright
   Locomotion subtracts the step's low-voxel fraction.
+  What "moved" measures is ``still_measure``. "displacement" (default): the length of the COM's
+  3D step, |c_{t+1} - c_t|, which is what the reference's code tests (the norm of the COM's
+  step, z included): a robot bouncing in place moves, so it earns its (zero) progress rather
+  than the penalty. "progress": the step's horizontal progress |d_{t+1} - d_t|, the reward's own
+  quantity: bouncing in place, or circling at a constant distance from the start, is still. The
+  magnitude, not the signed progress: the reference's floor of -0.1 is there for steps back
+  towards the start, and under a signed test every such step would be "still" (-10) and the
+  floor would never apply.
 - fitness = d_T, the horizontal distance from the start at the end of the episode.
   Upright, ``continuous`` (default): F = d_T * c / (f + c), f the mean low-voxel fraction and
   c = ``upright_scale`` (0.25): continuous in f, bounded by d_T, and rewarding lower fractions
@@ -39,6 +47,10 @@ class FitnessConfig:
     """A step in which the COM moves less than this [m] is punished."""
     still_penalty: float = -10.0
     """The reward of such a step."""
+    still_measure: Literal["displacement", "progress"] = "displacement"
+    """What is compared with ``still_threshold``: "displacement" the length of the COM's 3D step
+    (the reference), "progress" the magnitude of the step's horizontal progress |d_{t+1} - d_t|
+    (bouncing in place counts as still); see the module docstring."""
     low_height: float = 0.05
     """Voxels below this height [m] count as low (Upright)."""
     upright_fitness: Literal["continuous", "reference"] = "continuous"
@@ -57,8 +69,14 @@ def step_rewards(com: np.ndarray, config: FitnessConfig, low_fraction: np.ndarra
     """Per-step rewards, shape (..., T)."""
     com = np.asarray(com, dtype=np.float64)
     distance = horizontal_distance(com)
-    progress = np.maximum(config.reward_floor, np.diff(distance, axis=-1) / config.voxel_size)
-    moved = np.linalg.norm(np.diff(com, axis=-2), axis=-1)
+    step_progress = np.diff(distance, axis=-1)  # d_{t+1} - d_t [m]
+    progress = np.maximum(config.reward_floor, step_progress / config.voxel_size)
+    if config.still_measure == "progress":
+        moved = np.abs(step_progress)
+    elif config.still_measure == "displacement":
+        moved = np.linalg.norm(np.diff(com, axis=-2), axis=-1)
+    else:
+        raise ValueError(f"still_measure must be displacement or progress, got {config.still_measure!r}")
     reward = np.where(moved < config.still_threshold, config.still_penalty, progress)
     if config.task == "upright":
         if low_fraction is None:

@@ -9,9 +9,9 @@ stored robot by robot (robot 0's bones, then robot 1's, ...); ``bone_count``, ``
 
 Feature layouts (all lengths in metres in the robot's frame, relative to its whole-body COM):
 
-- bone (node) features, shape (B, 14): COM (3) [m], orientation quaternion (4, in the simulator's
-  order: Newton's x y z w),
-  linear velocity (3) [m/s], angular velocity (3) [rad/s], mass (1) [kg];
+- bone (node) features, shape (B, 14): COM (3) [m], orientation quaternion (4, scalar first:
+  w x y z; Newton's ``body_q`` stores x y z w and ``eco.run.observe.observation_batch`` reorders
+  it), linear velocity (3) [m/s], angular velocity (3) [rad/s], mass (1) [kg];
 - directed edge features, shape (2J, 9): row e < J is joint e from its parent bone to its child
   bone, row J + e the same joint from child to parent. Columns: joint anchor minus the *source*
   bone's COM (3) [m], hinge axis (3, negated on the reverse edge), lower limit, upper limit and
@@ -38,6 +38,8 @@ BONE_FEATURE_DIM = 14
 EDGE_FEATURE_DIM = 9
 #: Column slice of the bone COM (relative to the robot COM) in the bone features.
 BONE_COM = slice(0, 3)
+#: Column slice of the bone orientation quaternion (w, x, y, z) in the bone features.
+BONE_ORIENTATION = slice(3, 7)
 
 
 def _tensor(value, dtype: torch.dtype) -> torch.Tensor:

@@ -93,8 +93,9 @@ def graph_batch_from_population(
 ) -> GraphBatch:
     """The policy's observation of a population from world-frame flat tensors (rows robot by robot).
 
-    Shapes: ``latent`` (R, d); ``robot_com`` (R, 3) [m]; bones (B,) / (B, 3) / (B, 4) quaternion in
-    the simulator's order / ``bone_mass`` (B,) [kg]; hinges (J,) with global bone indices, anchor and
+    Shapes: ``latent`` (R, d); ``robot_com`` (R, 3) [m]; bones (B,) / (B, 3) / (B, 4) quaternion
+    w x y z (the batch's order, scalar first: reorder Newton's x y z w before calling) /
+    ``bone_mass`` (B,) [kg]; hinges (J,) with global bone indices, anchor and
     axis (J, 3), limits and angle (J,) [rad]; voxels (V,) / (V, 3), ``voxel_strain`` (V,),
     ``voxel_bone`` (V,) global bone or -1 for soft (those are assigned their nearest bone; pass
     the result of ``nearest_bones`` computed once to skip that). ``voxel_sample`` (V',) optional

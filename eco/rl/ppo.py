@@ -9,7 +9,9 @@ Samples flagged invalid (``RolloutSamples.valid``: robots whose simulation diver
 minibatches are drawn from the valid samples only, the advantages are standardised with the mean
 and std of the valid samples, and every logged statistic (losses, entropy, approx KL, clip
 fraction, explained variance) is over valid samples. An update on a rollout with invalid samples
-is therefore the same update, bit for bit, as one on the rollout with those samples removed.
+is therefore the same update, bit for bit, as one on the rollout with those samples removed. The
+routing diversity loss (Eq. 5) reads the generation's latents, not the rollout's samples, so a
+diverged design's genotype still takes part in it.
 """
 
 from __future__ import annotations

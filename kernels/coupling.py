@@ -35,10 +35,13 @@ def bone_wrench_partial(
     bone_node: wp.array(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
     f: wp.array(dtype=wp.vec3),
+    anchor: wp.array(dtype=wp.vec4),
     body_q: wp.array(dtype=wp.transform),
     partial: wp.array(dtype=wp.spatial_vector),
+    partial_contacts: wp.array(dtype=wp.int32),
 ):
-    """Wrench (sum f, sum (x - com) x f) of the nodes ``bone_node[chunk_start[c]:chunk_start[c+1]]``.
+    """Wrench (sum f, sum (x - com) x f) of the nodes ``bone_node[chunk_start[c]:chunk_start[c+1]]``,
+    and how many of them touch the terrain (contact state ``anchor[i][3]`` > 0, ``kernels.contact``).
 
     Nodes are sorted by bone and chunks never straddle two bones; summing in a fixed order makes
     the reduction deterministic (no float atomics).
@@ -47,23 +50,35 @@ def bone_wrench_partial(
     com = wp.transform_get_translation(body_q[chunk_body[c]])
     force = wp.vec3(0.0)
     torque = wp.vec3(0.0)
+    touching = int(0)
     for t in range(chunk_start[c], chunk_start[c + 1]):
         i = bone_node[t]
         fi = f[i]
         force += fi
         torque += wp.cross(x[i] - com, fi)
+        if anchor[i][3] > 0.5:
+            touching += 1
     partial[c] = wp.spatial_vector(force, torque)
+    partial_contacts[c] = touching
 
 
 @wp.kernel
 def bone_wrench_sum(
     body_chunk_start: wp.array(dtype=wp.int32),
     partial: wp.array(dtype=wp.spatial_vector),
+    partial_contacts: wp.array(dtype=wp.int32),
+    body_mass: wp.array(dtype=float),
     body_f: wp.array(dtype=wp.spatial_vector),
+    body_contact_mass: wp.array(dtype=float),
 ):
-    """body_f[b] = sum of the partial wrenches of bone b's chunks (fixed order) [N, N m]."""
+    """body_f[b] = sum of the partial wrenches of bone b's chunks (fixed order) [N, N m], and the
+    mass each of its touching nodes carries in the next substep's contact damping:
+    M_b / (touching nodes) [kg] (the whole M_b while none touches: the first node to land)."""
     b = wp.tid()
     total = wp.spatial_vector()
+    touching = int(0)
     for c in range(body_chunk_start[b], body_chunk_start[b + 1]):
         total += partial[c]
+        touching += partial_contacts[c]
     body_f[b] = total
+    body_contact_mass[b] = body_mass[b] / float(wp.max(touching, 1))

@@ -21,7 +21,7 @@ The neighbour CSR ``link_start`` / ``link_packed`` (``neighbour * 4 + kind``) se
 
 import warp as wp
 
-from .terrain import TERRAIN_NONE, terrain_sdf
+from .contact import ContactParams, terrain_contact_force
 
 # the lattice update is the hot loop: fast math and no adjoint code
 wp.set_module_options(
@@ -69,48 +69,28 @@ def contact_and_integrate(
     vi: wp.vec3,
     f_springs: wp.vec3,
     m: float,
-    soft: int,
+    bone: int,
+    body_contact_mass: wp.array(dtype=float),
     gravity: wp.vec3,
     dt: float,
-    terrain_kind: int,
-    terrain_cell: float,
-    terrain_depth: float,
-    terrain_half_cells: int,
-    contact_radius: float,
-    contact_ke: float,
-    contact_kd: float,
-    static_friction: float,
-    dynamic_friction: float,
+    contact: ContactParams,
+    anchor: wp.array(dtype=wp.vec4),
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
     f_out: wp.array(dtype=wp.vec3),
 ):
-    """Add gravity (soft nodes) and terrain contact to the spring force, write f; integrate soft
-    nodes with symplectic Euler (v' = v + dt f / m, x' = x + dt v'); bone nodes keep x, v."""
+    """Add gravity (soft nodes) and terrain contact (``kernels.contact``) to the spring force,
+    write f; integrate soft nodes (``bone`` < 0) with symplectic Euler (v' = v + dt f / m,
+    x' = x + dt v'); bone nodes keep x, v (their motion comes from their bone)."""
     f = f_springs
-    if soft != 0:
+    carried = m
+    if bone < 0:
         f = f + m * gravity
-    if terrain_kind != TERRAIN_NONE:
-        # the node is a sphere of radius a/2 (the voxel's half edge) against the terrain
-        if xi[2] < contact_radius:
-            dist, normal = terrain_sdf(xi, terrain_kind, terrain_cell, terrain_depth, terrain_half_cells)
-            depth = contact_radius - dist
-            if depth > 0.0:
-                vn = wp.dot(vi, normal)
-                # penalty normal force, never pulling: fn = max(ke depth - kd vn, 0)
-                fn = wp.max(contact_ke * depth - contact_kd * vn, 0.0)
-                # tangential force that would stop the node this substep: -(m v_t / dt + f_t)
-                vt = vi - vn * normal
-                ft_other = f - wp.dot(f, normal) * normal
-                stick = -(m / dt * vt + ft_other)
-                stick_len = wp.length(stick)
-                ft = stick
-                if stick_len > static_friction * fn:
-                    # sliding: Coulomb force of magnitude mu_d fn, in the direction that opposes motion
-                    ft = stick * (dynamic_friction * fn / stick_len)
-                f = f + fn * normal + ft
+    else:
+        carried = body_contact_mass[bone]
+    f = f + terrain_contact_force(i, xi, vi, m, carried, dt, contact, anchor)
     f_out[i] = f
-    if soft != 0:
+    if bone < 0:
         v_new = vi + dt / m * f
         v_out[i] = v_new
         x_out[i] = xi + dt * v_new
@@ -119,28 +99,32 @@ def contact_and_integrate(
         x_out[i] = xi
 
 
+@wp.func
+def hold_frozen_node(i: int, xi: wp.vec3, anchor: wp.array(dtype=wp.vec4), x_out: wp.array(dtype=wp.vec3),
+                     v_out: wp.array(dtype=wp.vec3), f_out: wp.array(dtype=wp.vec3)):
+    """A frozen robot's node stays put, at rest, with no force and no contact."""
+    x_out[i] = xi
+    v_out[i] = wp.vec3(0.0)
+    f_out[i] = wp.vec3(0.0)
+    anchor[i] = wp.vec4(0.0)
+
+
 @wp.kernel
 def lattice_step(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     node_mass: wp.array(dtype=float),
-    node_is_soft: wp.array(dtype=wp.int32),
+    node_body: wp.array(dtype=wp.int32),
     node_robot: wp.array(dtype=wp.int32),
     robot_frozen: wp.array(dtype=wp.int32),
+    body_contact_mass: wp.array(dtype=float),
     node_link_start: wp.array(dtype=wp.int32),
     node_link: wp.array(dtype=wp.int32),
     spring_force: wp.array(dtype=wp.vec3),
     gravity: wp.vec3,
     dt: float,
-    terrain_kind: int,
-    terrain_cell: float,
-    terrain_depth: float,
-    terrain_half_cells: int,
-    contact_radius: float,
-    contact_ke: float,
-    contact_kd: float,
-    static_friction: float,
-    dynamic_friction: float,
+    contact: ContactParams,
+    anchor: wp.array(dtype=wp.vec4),
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
     f_out: wp.array(dtype=wp.vec3),
@@ -154,9 +138,7 @@ def lattice_step(
     xi = x[i]
     vi = v[i]
     if robot_frozen[node_robot[i]] != 0:
-        x_out[i] = xi
-        v_out[i] = wp.vec3(0.0)
-        f_out[i] = wp.vec3(0.0)
+        hold_frozen_node(i, xi, anchor, x_out, v_out, f_out)
         return
     # two accumulators (even / odd incidences) break the add latency chain; fixed order, deterministic
     f_even = wp.vec3(0.0)
@@ -174,9 +156,8 @@ def lattice_step(
     if l < end:
         p0 = node_link[l]
         f_even = f_even + (1.0 - 2.0 * float(p0 & 1)) * spring_force[p0 >> 1]
-    contact_and_integrate(i, xi, vi, f_even + f_odd, node_mass[i], node_is_soft[i], gravity, dt, terrain_kind,
-                          terrain_cell, terrain_depth, terrain_half_cells, contact_radius, contact_ke, contact_kd,
-                          static_friction, dynamic_friction, x_out, v_out, f_out)
+    contact_and_integrate(i, xi, vi, f_even + f_odd, node_mass[i], node_body[i], body_contact_mass, gravity, dt,
+                          contact, anchor, x_out, v_out, f_out)
 
 
 @wp.kernel
@@ -184,9 +165,10 @@ def lattice_step_gather(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
     node_mass: wp.array(dtype=float),
-    node_is_soft: wp.array(dtype=wp.int32),
+    node_body: wp.array(dtype=wp.int32),
     node_robot: wp.array(dtype=wp.int32),
     robot_frozen: wp.array(dtype=wp.int32),
+    body_contact_mass: wp.array(dtype=float),
     link_start: wp.array(dtype=wp.int32),
     link_packed: wp.array(dtype=wp.int32),
     link_rest: wp.vec3,
@@ -194,15 +176,8 @@ def lattice_step_gather(
     link_damping: wp.vec3,
     gravity: wp.vec3,
     dt: float,
-    terrain_kind: int,
-    terrain_cell: float,
-    terrain_depth: float,
-    terrain_half_cells: int,
-    contact_radius: float,
-    contact_ke: float,
-    contact_kd: float,
-    static_friction: float,
-    dynamic_friction: float,
+    contact: ContactParams,
+    anchor: wp.array(dtype=wp.vec4),
     x_out: wp.array(dtype=wp.vec3),
     v_out: wp.array(dtype=wp.vec3),
     f_out: wp.array(dtype=wp.vec3),
@@ -216,9 +191,7 @@ def lattice_step_gather(
     xi = x[i]
     vi = v[i]
     if robot_frozen[node_robot[i]] != 0:
-        x_out[i] = xi
-        v_out[i] = wp.vec3(0.0)
-        f_out[i] = wp.vec3(0.0)
+        hold_frozen_node(i, xi, anchor, x_out, v_out, f_out)
         return
     f = wp.vec3(0.0)
     for l in range(link_start[i], link_start[i + 1]):
@@ -226,9 +199,8 @@ def lattice_step_gather(
         j = packed >> 2
         kind = packed & 3
         f = f + spring_force_on(xi, vi, x[j], v[j], link_rest[kind], link_stiffness[kind], link_damping[kind])
-    contact_and_integrate(i, xi, vi, f, node_mass[i], node_is_soft[i], gravity, dt, terrain_kind,
-                          terrain_cell, terrain_depth, terrain_half_cells, contact_radius, contact_ke, contact_kd,
-                          static_friction, dynamic_friction, x_out, v_out, f_out)
+    contact_and_integrate(i, xi, vi, f, node_mass[i], node_body[i], body_contact_mass, gravity, dt,
+                          contact, anchor, x_out, v_out, f_out)
 
 
 @wp.kernel

@@ -55,10 +55,13 @@ def test_actuation_without_gravity_contact_or_world_damping_conserves_linear_mom
     The lattice and the coupling conserve momentum exactly (pairwise equal and opposite forces);
     Featherstone's semi-implicit step in generalized coordinates does so only up to an O(dt)
     error that grows with the joint speeds (about 1% at the default dt under +-0.3 rad steps),
-    so this test runs at dt = 2.5e-5 s. Relative error: |P| over the peak sum of m |v|.
+    so this test runs at dt = 2.5e-5 s and rebuilds the mass matrix every substep (a reused one
+    adds an error that grows with its age: test_sim_contact.py). Relative error: |P| over the
+    peak sum of m |v|.
     """
     specs = [chain_robot(), chain_robot(bone_count=3, axes=("z", "y")), chain_robot(bone_count=2, bone_width=3)]
-    sim = build_simulation(specs, SimConfig(gravity=0.0, terrain="none", dt=2.5e-5), device="cpu")
+    sim = build_simulation(specs, SimConfig(gravity=0.0, terrain="none", dt=2.5e-5, mass_matrix_interval=1),
+                           device="cpu")
     lay = sim.layout_np
     targets = 0.3 * torch.tensor([1.0, -1.0, 1.0, 1.0, -1.0])
     peak = np.zeros(sim.robot_count)
@@ -169,7 +172,7 @@ def test_sim_config_loads_strictly_from_a_mapping():
 
     config = from_dict(SimConfig, {"terrain": "potholes", "dt": 2e-4, "torque_limit": None})
     assert config.terrain == "potholes" and config.effective_torque_limit() == 10.0
-    assert config.substeps_per_period() % config.mass_matrix_interval == 0 and config.substep_dt() <= 2e-4
+    assert config.substeps_per_period() % config.effective_mass_matrix_interval() == 0 and config.substep_dt() <= 2e-4
     with pytest.raises(ConfigError, match="youngs_modlus"):
         from_dict(SimConfig, {"youngs_modlus": 1.0})
     with pytest.raises(ConfigError):

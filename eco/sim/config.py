@@ -45,14 +45,18 @@ class SimConfig:
     pothole_field: float = 10.0
     """Edge length of the square pothole field [m]."""
     static_friction: float = 1.0
-    """Coulomb static friction coefficient between a node and the terrain [-]."""
+    """Coulomb static friction coefficient between a node and the terrain [-]. A touching node is
+    held by an elastic tangential anchor (stiffness = the normal contact stiffness) until the
+    anchor force exceeds ``static_friction`` times the normal force; then it slides."""
     dynamic_friction: float = 0.8
     """Coulomb dynamic (sliding) friction coefficient [-]."""
     contact_stiffness_factor: float = 2.0
     """Contact penalty stiffness per node, as a multiple of ``youngs_modulus * voxel_size`` [-]
     (k_n = factor * E * a [N/m]), so penetration in voxels is independent of the voxel size."""
     contact_damping_ratio: float = 0.5
-    """Damping ratio of the node-terrain normal contact, relative to a soft node's mass [-]."""
+    """Damping ratio of the node-terrain contact (normal and tangential) relative to the mass the
+    contact carries: a soft node's own mass, a bone node's share of its bone's mass among the
+    bone's touching nodes (``kernels/contact.py``) [-]."""
     torque_limit: float | None = None
     """Motor torque limit [N m]; None: 6 N m on flat ground, 10 N m on potholes (the reference)."""
     joint_target_ke: float = 10.0
@@ -75,10 +79,16 @@ class SimConfig:
     """Substep [s]; None derives it from the stiffest node: dt = safety * 2 / omega_max."""
     dt_safety: float = 0.5
     """Safety factor on the explicit stability limit 2 / omega_max when ``dt`` is None [-]."""
-    mass_matrix_interval: int = 8
+    mass_matrix_interval: int | None = None
     """Featherstone rebuilds the articulations' joint-space mass matrix (and its Cholesky factor)
-    every this many substeps [-]; in between the last one is reused. 1 is exact; the bones move
-    little in a few substeps of ~0.4 ms, and the rebuild is most of the rigid-body cost."""
+    every this many substeps [-]; in between the last one is reused (1 is exact). None derives it
+    from ``mass_matrix_max_age``: the largest interval whose reuse spans at most that long."""
+    mass_matrix_max_age: float = 1.0e-3
+    """Longest time a mass matrix is reused when ``mass_matrix_interval`` is None [s]. The reuse
+    error grows with this age, not with the substep count (measured: free robots under random
+    actions drift the same at one age whatever the dt; docs/benchmarks.md), on top of the
+    integrator's own O(dt) momentum error. 1 ms keeps the reuse at 1 cm voxels (dt ~0.46 ms,
+    interval 2) and exact rebuilds at 2 and 4 cm voxels, where dt alone is ~0.9 and ~1.9 ms."""
     start_gap: float = 0.001
     """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
     low_height: float = 0.05
@@ -117,13 +127,10 @@ class SimConfig:
         damping = tuple(2.0 * self.damping_ratio * math.sqrt(ki * soft_mass / 2.0) for ki in stiffness)
         return {"rest": rest, "stiffness": stiffness, "damping": damping}
 
-    def contact_constants(self) -> tuple[float, float]:
-        """Normal contact stiffness [N/m] and damping [N s/m] per node."""
-        a = self.voxel_size
-        ke = self.contact_stiffness_factor * self.youngs_modulus * a
-        soft_mass = self.soft_density * a**3
-        kd = 2.0 * self.contact_damping_ratio * math.sqrt(ke * soft_mass)
-        return ke, kd
+    def contact_stiffness(self) -> float:
+        """Normal and tangential (friction anchor) contact stiffness per node [N/m]. The damping
+        follows from ``contact_damping_ratio`` and the carried mass inside the kernel."""
+        return self.contact_stiffness_factor * self.youngs_modulus * self.voxel_size
 
     def stable_dt(self) -> float:
         """Explicit stability bound times the safety factor [s].
@@ -138,18 +145,28 @@ class SimConfig:
         k1, k2, k3 = lat["stiffness"]
         diagonal = 2 * k1 + 4 * k2 + 8.0 / 3.0 * k3
         off_diagonal = 6 * k1 + 12 * k2 + 8 * k3
-        lam = diagonal + off_diagonal + self.contact_constants()[0]
+        lam = diagonal + off_diagonal + self.contact_stiffness()
         m = min(self.soft_density, self.bone_density) * self.voxel_size**3
         return self.dt_safety * 2.0 / math.sqrt(lam / m)
 
+    def _requested_dt(self) -> float:
+        return self.dt if self.dt is not None else self.stable_dt()
+
+    def effective_mass_matrix_interval(self) -> int:
+        """Substeps between mass-matrix rebuilds: ``mass_matrix_interval``, or the largest n >= 1
+        with n * dt <= ``mass_matrix_max_age`` (dt the requested substep; the substep used is
+        never longer, so the reuse never spans longer than the bound)."""
+        if self.mass_matrix_interval is not None:
+            return max(1, int(self.mass_matrix_interval))
+        return max(1, int(math.floor(self.mass_matrix_max_age / self._requested_dt() + 1e-9)))
+
     def substeps_per_period(self) -> int:
         """Substeps per control period: at least period / dt, rounded up to a multiple of
-        2 (the double buffers return home) and of ``mass_matrix_interval`` (every captured period
+        2 (the double buffers return home) and of the mass-matrix interval (every captured period
         replays the same rebuild pattern)."""
         period = 1.0 / self.control_hz
-        dt = self.dt if self.dt is not None else self.stable_dt()
-        multiple = math.lcm(2, max(1, self.mass_matrix_interval))
-        n = max(1, math.ceil(period / dt - 1e-9))
+        multiple = math.lcm(2, self.effective_mass_matrix_interval())
+        n = max(1, math.ceil(period / self._requested_dt() - 1e-9))
         return multiple * math.ceil(n / multiple)
 
     def substep_dt(self) -> float:

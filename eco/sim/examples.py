@@ -28,7 +28,9 @@ def chain_robot(
     bone = np.full((grid, grid, grid), -1, np.int32)
     for b in range(bone_count):
         bone[s + b * bone_length : s + (b + 1) * bone_length, s : s + bone_width, s : s + bone_width] = b
-    occupied = ndimage.binary_dilation(bone >= 0, structure=np.ones((3, 3, 3), bool), iterations=s)
+    occupied = bone >= 0
+    if s > 0:  # (scipy's iterations=0 would dilate until nothing changes: fill the grid)
+        occupied = ndimage.binary_dilation(occupied, structure=np.ones((3, 3, 3), bool), iterations=s)
     coords = np.argwhere(occupied).astype(np.int32)
     voxel_bone = bone[tuple(coords.T)]
     labels = np.where(voxel_bone >= 0, voxel_bone + FIRST_BONE, SOFT).astype(np.uint8)
@@ -96,3 +98,68 @@ def demo_robot(name: str = "quadruped-radial-8dof", grid: int = 32, voxel_size: 
     if not spec:
         raise RuntimeError(f"demo design {name} at {grid}^3 does not compile: {spec}")
     return spec
+
+
+def a_frame_robot(
+    leg_length: int = 12,
+    leg_width: int = 2,
+    half_angle: float = float(np.arctan(0.5)),
+    soft_feet: int = 0,
+    voxel_size: float = 0.01,
+) -> RobotSpec:
+    """Two straight bone legs joined by a hinge (about y) at their top, standing as an A.
+
+    Each leg is a bar of ``leg_width`` x ``leg_width`` voxels in cross-section and ``leg_length``
+    voxels long, tilted by ``half_angle`` [rad] from the vertical in the x-z plane. Without motor
+    gains it is a statics problem with a closed form: each foot carries half the weight and needs
+    a friction coefficient of ``tan(half_angle) / 2`` to keep from splaying (0.25 at the default
+    angle, tan = 1/2). ``soft_feet`` > 0 wraps the lowest ``soft_feet`` layers of the legs in one
+    voxel of soft tissue; 0 leaves bare bone on the ground.
+    """
+    a = voxel_size
+    c, s = np.cos(half_angle), np.sin(half_angle)
+    span = leg_length * s + leg_width * c
+    height = leg_length * c + leg_width * s
+    grid = int(np.ceil(2 * span + 4)), int(np.ceil(leg_width + 2)) + 2, int(np.ceil(height + 3))
+    apex = np.array([grid[0] / 2.0, grid[1] / 2.0, height + 1.0])  # [voxels]
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in grid], indexing="ij"), axis=-1).reshape(-1, 3)
+    centre = idx + 0.5 - apex
+    bone = np.full(len(idx), -1, np.int32)
+    for b, sign in enumerate((-1.0, 1.0)):
+        down = np.array([sign * s, 0.0, -c])  # along the leg, from the apex to the foot
+        across = np.array([c, 0.0, sign * s])
+        along = centre @ down
+        inside = (along >= 0.0) & (along < leg_length) & (np.abs(centre @ across) <= leg_width / 2)
+        inside &= np.abs(centre[:, 1]) <= leg_width / 2
+        bone[inside & (bone < 0)] = b
+    occupied = bone >= 0
+    if soft_feet > 0:
+        feet = np.zeros(grid, bool)
+        dense = np.full(grid, -1, np.int32)
+        dense[tuple(idx.T)] = bone
+        z_min = idx[occupied, 2].min()
+        feet[..., : z_min + soft_feet] = dense[..., : z_min + soft_feet] >= 0
+        shell = ndimage.binary_dilation(feet, structure=np.ones((3, 3, 3), bool)) & (dense < 0)
+        occupied = occupied | shell.reshape(-1)
+    coords = idx[occupied].astype(np.int32)
+    voxel_bone = bone[occupied]
+    labels = np.where(voxel_bone >= 0, voxel_bone + FIRST_BONE, SOFT).astype(np.uint8)
+    mass, com, inertia = compute_bone_inertials(coords, voxel_bone, 2, voxel_size, BONE_DENSITY)
+    return RobotSpec(
+        grid_size=int(max(grid)),
+        voxel_size=voxel_size,
+        voxel_coords=coords,
+        voxel_labels=labels,
+        voxel_bone=voxel_bone.astype(np.int32),
+        bone_mass=mass,
+        bone_com=com,
+        bone_inertia=inertia,
+        joint_parent=np.array([0], np.int32),
+        joint_child=np.array([1], np.int32),
+        joint_anchor=(apex * a).reshape(1, 3),
+        joint_axis=np.array([[0.0, 1.0, 0.0]]),
+        joint_lower=np.full(1, -JOINT_LIMIT),
+        joint_upper=np.full(1, JOINT_LIMIT),
+        joint_contact=np.full(1, leg_width * leg_width, np.int32),
+        root_bone=0,
+    )

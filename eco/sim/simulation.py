@@ -26,6 +26,7 @@ import numpy as np
 import torch
 import warp as wp
 
+from eco.kernels import contact as contact_kernels
 from eco.kernels import coupling, joints, lattice, robots
 from eco.morph.spec import RobotSpec
 
@@ -219,7 +220,7 @@ class Simulation:
         self.model = builder.finalize(device=self.device)
         self.model.particle_grid = None  # no particle-particle contact across worlds
         self.solver = newton.solvers.SolverFeatherstone(
-            self.model, angular_damping=0.0, update_mass_matrix_interval=max(1, cfg.mass_matrix_interval)
+            self.model, angular_damping=0.0, update_mass_matrix_interval=cfg.effective_mass_matrix_interval()
         )
         self.states = [self.model.state(), self.model.state()]
         self.control = self.model.control()
@@ -247,7 +248,6 @@ class Simulation:
         # static lattice model
         self.node_count = int(lay.voxel_robot.shape[0])
         self.node_mass = arr(lay.voxel_mass, wp.float32)
-        self.node_is_soft = arr((lay.voxel_bone < 0).astype(np.int32), wp.int32)
         self.node_robot = arr(lay.voxel_robot, wp.int32)
         self.node_body = arr(lay.voxel_bone, wp.int32)
         self.node_local = arr(lay.node_local, wp.vec3)
@@ -287,9 +287,21 @@ class Simulation:
         self.link_rest = wp.vec3(*lat["rest"])
         self.link_stiffness = wp.vec3(*lat["stiffness"])
         self.link_damping = wp.vec3(*lat["damping"])
-        self.contact_ke, self.contact_kd = cfg.contact_constants()
-        self.terrain_kind = TERRAIN_KIND[cfg.terrain]
-        self.terrain_half_cells = int(round(cfg.pothole_field / 2 / cfg.pothole_cell))
+        params = contact_kernels.ContactParams()
+        params.terrain_kind = TERRAIN_KIND[cfg.terrain]
+        params.terrain_cell = cfg.pothole_cell
+        params.terrain_depth = cfg.pothole_depth
+        params.terrain_half_cells = int(round(cfg.pothole_field / 2 / cfg.pothole_cell))
+        params.radius = 0.5 * cfg.voxel_size
+        params.stiffness = cfg.contact_stiffness()
+        params.damping_ratio = cfg.contact_damping_ratio
+        params.static_friction = cfg.static_friction
+        params.dynamic_friction = cfg.dynamic_friction
+        self.contact_params = params
+        # per-node contact state (anchor xyz, mode) and the mass each bone's touching nodes carry
+        self.contact_anchor = wp.zeros(self.node_count, wp.vec4, device=dev)
+        self.partial_contacts = wp.zeros(len(lay.chunk_body), wp.int32, device=dev)
+        self.body_contact_mass = wp.clone(self.model.body_mass)
 
         # lattice state (double buffered) and per-period buffers
         self.x = [arr(lay.voxel_position, wp.vec3), arr(lay.voxel_position, wp.vec3)]
@@ -382,10 +394,9 @@ class Simulation:
         wp.launch(coupling.bone_node_kinematics, dim=self.bone_node.shape[0], device=dev,
                   inputs=[self.bone_node, self.node_body, self.node_local, s_in.body_q, s_in.body_qd],
                   outputs=[x, v])
-        contact = [self.dt, self.terrain_kind, cfg.pothole_cell, cfg.pothole_depth, self.terrain_half_cells,
-                   0.5 * cfg.voxel_size, self.contact_ke, self.contact_kd, cfg.static_friction, cfg.dynamic_friction]
+        contact = [self.dt, self.contact_params, self.contact_anchor]
         gravity = wp.vec3(0.0, 0.0, cfg.gravity)
-        node_inputs = [x, v, self.node_mass, self.node_is_soft, self.node_robot, self.robot_frozen]
+        node_inputs = [x, v, self.node_mass, self.node_body, self.node_robot, self.robot_frozen, self.body_contact_mass]
         if self.spring_evaluation == "once":
             wp.launch(lattice.lattice_link_forces, dim=self.spring_count, device=dev,
                       inputs=[x, v, self.spring_a, self.spring_b, self.spring_kind, self.link_rest,
@@ -400,10 +411,12 @@ class Simulation:
                               self.link_damping, gravity, *contact],
                       outputs=[self.x[1 - cur], self.v[1 - cur], self.node_force])
         wp.launch(coupling.bone_wrench_partial, dim=self.chunk_body.shape[0], device=dev,
-                  inputs=[self.chunk_body, self.chunk_start, self.bone_node, x, self.node_force, s_in.body_q],
-                  outputs=[self.wrench_partial])
+                  inputs=[self.chunk_body, self.chunk_start, self.bone_node, x, self.node_force, self.contact_anchor,
+                          s_in.body_q],
+                  outputs=[self.wrench_partial, self.partial_contacts])
         wp.launch(coupling.bone_wrench_sum, dim=self.model.body_count, device=dev,
-                  inputs=[self.body_chunk_start, self.wrench_partial], outputs=[s_in.body_f])
+                  inputs=[self.body_chunk_start, self.wrench_partial, self.partial_contacts, self.model.body_mass],
+                  outputs=[s_in.body_f, self.body_contact_mass])
         wp.launch(joints.joint_pd_torque, dim=self.joint_count, device=dev,
                   inputs=[self.target, self.joint_coord, self.joint_dof, self.joint_lower, self.joint_upper,
                           self.joint_robot, self.robot_frozen, s_in.joint_q, s_in.joint_qd,
@@ -512,6 +525,8 @@ class Simulation:
             wp.copy(buf, self.x_initial)
         for buf in self.v:
             buf.zero_()
+        self.contact_anchor.zero_()
+        wp.copy(self.body_contact_mass, self.model.body_mass)
         wp.copy(self.x_saved, self.x_initial)
         wp.copy(self.joint_q_saved, self.joint_q_initial)
         wp.copy(self.body_q_saved, self.body_q_initial)

@@ -32,7 +32,8 @@ def bone_node_kinematics(
 def bone_wrench_partial(
     chunk_body: wp.array(dtype=wp.int32),
     chunk_start: wp.array(dtype=wp.int32),
-    bone_node: wp.array(dtype=wp.int32),
+    wrench_node: wp.array(dtype=wp.int32),
+    node_body: wp.array(dtype=wp.int32),
     x: wp.array(dtype=wp.vec3),
     f: wp.array(dtype=wp.vec3),
     anchor: wp.array(dtype=wp.vec4),
@@ -40,8 +41,9 @@ def bone_wrench_partial(
     partial: wp.array(dtype=wp.spatial_vector),
     partial_contacts: wp.array(dtype=wp.int32),
 ):
-    """Wrench (sum f, sum (x - com) x f) of the nodes ``bone_node[chunk_start[c]:chunk_start[c+1]]``,
-    and how many of them touch the terrain (contact state ``anchor[i][3]`` > 0, ``kernels.contact``).
+    """Wrench (sum f, sum (x - com) x f) of the nodes ``wrench_node[chunk_start[c]:chunk_start[c+1]]``
+    (a bone's own nodes, and the soft nodes attached to it when tissue damping is on), and how
+    many of its own nodes touch the terrain (contact state ``anchor[i][3]`` > 0, ``kernels.contact``).
 
     Nodes are sorted by bone and chunks never straddle two bones; summing in a fixed order makes
     the reduction deterministic (no float atomics).
@@ -52,11 +54,11 @@ def bone_wrench_partial(
     torque = wp.vec3(0.0)
     touching = int(0)
     for t in range(chunk_start[c], chunk_start[c + 1]):
-        i = bone_node[t]
+        i = wrench_node[t]
         fi = f[i]
         force += fi
         torque += wp.cross(x[i] - com, fi)
-        if anchor[i][3] > 0.5:
+        if node_body[i] >= 0 and anchor[i][3] > 0.5:
             touching += 1
     partial[c] = wp.spatial_vector(force, torque)
     partial_contacts[c] = touching

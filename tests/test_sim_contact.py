@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from eco.sim import SimConfig, build_simulation
-from eco.sim.examples import a_frame_robot, chain_robot, synthetic_robots
+from eco.sim.examples import a_frame_robot, chain_robot, column_robot, synthetic_robots
 
 GRAVITY = 9.81
 
@@ -140,3 +140,52 @@ def test_mass_matrix_interval_follows_from_its_age_bound(voxel_size, interval):
     assert (interval + 1) * config.stable_dt() > config.mass_matrix_max_age
     assert config.substeps_per_period() % math.lcm(2, interval) == 0
     assert SimConfig(voxel_size=voxel_size, mass_matrix_interval=8).effective_mass_matrix_interval() == 8
+
+
+def column_ringing_rate(tissue_damping: float) -> float:
+    """Decay rate [1/s] of the tip oscillation of a soft column (20 layers, 8 x 8) released
+    unstrained on its bone base: log of the half-amplitude ratio of two windows 0.4 s apart."""
+    config = SimConfig(tissue_damping=tissue_damping, control_hz=200.0)
+    sim = build_simulation([column_robot(height=20, width=8)], config, device="cpu")
+    tip = sim.obs.voxel_position[:, 2] > sim.obs.voxel_position[:, 2].max() - 1e-6
+    z = []
+    for _ in range(180):  # 0.9 s
+        sim.step()
+        z.append(float(sim.obs.voxel_position[tip, 2].mean()))
+    z = np.array(z)
+    half_amplitude = lambda a, b: (z[a:b].max() - z[a:b].min()) / 2  # noqa: E731
+    return float(np.log(half_amplitude(40, 100) / half_amplitude(120, 180)) / 0.4)
+
+
+def test_tissue_damping_damps_the_slow_modes_at_half_its_rate():
+    """Mass-proportional damping c relative to the skeleton takes every mode's amplitude down
+    as exp(-c t / 2) (on top of what the link dampers do, which is little for the slow modes)."""
+    links_only = column_ringing_rate(0.0)
+    assert links_only < 1.0, "the link dampers alone should leave the axial mode ringing"
+    for c in (SimConfig().tissue_damping, 20.0):
+        extra = column_ringing_rate(c) - links_only
+        assert extra == pytest.approx(c / 2, rel=0.15), (c, extra)
+
+
+def test_tissue_damping_conserves_momentum_in_free_space():
+    """Its forces come in pairs (soft node, attached bone, same point): no gravity or terrain,
+    random targets, and the total momentum stays at the integrator's level with or without it."""
+    specs = [column_robot(height=6, width=4), chain_robot(bone_count=3, axes=("z", "y"))]
+    targets = np.random.default_rng(0).choice([-0.7, 0.7], size=(3, sum(s.joint_count for s in specs)))
+    momentum, scale = [], []
+    for c in (0.0, 200.0):
+        config = SimConfig(gravity=0.0, terrain="none", dt=2.5e-5, mass_matrix_interval=1, tissue_damping=c)
+        sim = build_simulation(specs, config, device="cpu")
+        lay = sim.layout_np
+        peak = 0.0
+        for t in range(3):
+            sim.step(targets[t].astype(np.float32))
+            speed = np.linalg.norm(sim.obs.voxel_velocity.numpy(), axis=1)
+            peak = max(peak, float((lay.voxel_mass * speed).sum()))
+        momentum.append(np.linalg.norm(sim.total_linear_momentum(), axis=1).max())
+        scale.append(peak)
+    assert scale[0] > 1e-2, "nothing moved: the test would be vacuous"
+    # both at the integrator's O(dt) level (relative to the undamped run's sum of m |v|), and the
+    # damping adds nothing to it (a missing reaction on the bones would leak ~c m dv dt per step)
+    assert momentum[0] < 5e-3 * scale[0], (momentum, scale)
+    assert abs(momentum[1] - momentum[0]) < 0.1 * momentum[0], (momentum, scale)

@@ -33,6 +33,15 @@ class SimConfig:
     damping_ratio: float = 0.1
     """Damping ratio of every lattice spring: c = 2 * ratio * sqrt(k * m_soft / 2) [-]. Internal
     (relative-velocity) damping only, so it conserves momentum."""
+    tissue_damping: float = 10.0
+    """Mass-proportional damping of soft tissue relative to its bone [1/s]: each soft node feels
+    ``-tissue_damping * m (v - v_b(x))``, v_b the velocity of the rigid motion of the bone nearest
+    to it, and that bone the opposite force at the node (momentum is conserved). It damps every
+    deformation mode at the rate tissue_damping / 2, the slow body-scale modes that the link
+    dampers (stiffness-proportional, ``damping_ratio``) leave ringing for seconds: a 20-layer
+    column's axial mode (~7 Hz) decays at 0.4 /s with the links alone. 10 /s gives that mode a
+    damping ratio of about 0.1 (loss factor 0.2, the order of soft silicone elastomers) and takes
+    its amplitude down by e every 0.2 s; 0 turns it off (and drops soft nodes from the reduction)."""
     gravity: float = -9.81
     """Gravity along z [m/s^2]."""
     terrain: Literal["flat", "potholes", "none"] = "flat"

@@ -163,3 +163,44 @@ def a_frame_robot(
         joint_contact=np.full(1, leg_width * leg_width, np.int32),
         root_bone=0,
     )
+
+
+def column_robot(height: int = 20, width: int = 4, voxel_size: float = 0.01) -> RobotSpec:
+    """A soft column of ``width`` x ``width`` x ``height`` voxels standing on a bone base.
+
+    The base is a 2 x width-wide slab, two voxels thick, of two bones joined by a hinge about y
+    (``eco.sim`` needs one), so that the column is held at its foot as a cantilever: released
+    unstrained under gravity it sags and rings in its slow axial mode (period 4 L / sqrt(E / rho)
+    for a bar with one free end).
+    """
+    base = np.array([2 * width, 2 * width, 2])
+    bone = np.full((2 * width, 2 * width, height + 2), -1, np.int32)
+    bone[:width, :, :2] = 0
+    bone[width:, :, :2] = 1
+    soft = np.zeros(bone.shape, bool)
+    lo = width // 2
+    soft[lo : lo + width, lo : lo + width, 2:] = True
+    occupied = (bone >= 0) | soft
+    coords = np.argwhere(occupied).astype(np.int32)
+    voxel_bone = bone[tuple(coords.T)]
+    labels = np.where(voxel_bone >= 0, voxel_bone + FIRST_BONE, SOFT).astype(np.uint8)
+    mass, com, inertia = compute_bone_inertials(coords, voxel_bone, 2, voxel_size, BONE_DENSITY)
+    anchor = np.array([width, width, 1.0]) * voxel_size
+    return RobotSpec(
+        grid_size=int(max(bone.shape)),
+        voxel_size=voxel_size,
+        voxel_coords=coords,
+        voxel_labels=labels,
+        voxel_bone=voxel_bone.astype(np.int32),
+        bone_mass=mass,
+        bone_com=com,
+        bone_inertia=inertia,
+        joint_parent=np.array([0], np.int32),
+        joint_child=np.array([1], np.int32),
+        joint_anchor=anchor.reshape(1, 3),
+        joint_axis=np.array([[0.0, 1.0, 0.0]]),
+        joint_lower=np.full(1, -JOINT_LIMIT),
+        joint_upper=np.full(1, JOINT_LIMIT),
+        joint_contact=np.full(1, 2 * width, np.int32),
+        root_bone=0,
+    )

@@ -13,6 +13,7 @@ import dataclasses
 import itertools
 
 import numpy as np
+from scipy import ndimage
 
 from eco.morph.spec import RobotSpec
 
@@ -60,9 +61,11 @@ class PopulationLayout:
     bone_com: np.ndarray  # (B, 3) initial world COM [m]
     bone_inertia: np.ndarray  # (B, 3, 3) [kg m^2]
     bone_node: np.ndarray  # (bone voxels,) int32, voxel indices sorted by bone
+    voxel_attached: np.ndarray  # (V,) int32 global bone of the nearest bone voxel (own bone for bone voxels)
+    wrench_node: np.ndarray  # (W,) int32 nodes whose forces reach a bone, sorted by attached bone
     node_local: np.ndarray  # (V, 3) bone voxel position in its bone frame [m] (0 for soft)
     chunk_body: np.ndarray  # (C,) int32
-    chunk_start: np.ndarray  # (C+1,) int32 into bone_node
+    chunk_start: np.ndarray  # (C+1,) int32 into wrench_node
     body_chunk_start: np.ndarray  # (B+1,) int32 into chunks
     node_chunk_start: np.ndarray  # (K+1,) int32 node chunks, never straddling two robots
     robot_chunk_start: np.ndarray  # (R+1,) int32 first node chunk of each robot
@@ -76,6 +79,18 @@ class PopulationLayout:
     joint_inertia: np.ndarray  # (J,) lower bound of the hinge's effective inertia [kg m^2]
     root_bone: np.ndarray  # (R,) int32 global bone
     placements: list[RobotPlacement]
+
+
+def nearest_bone(spec: RobotSpec) -> np.ndarray:
+    """Spec bone index of the nearest bone voxel (Euclidean, centre to centre) of every voxel,
+    shape (N,) int64; a bone voxel's own bone. Ties go to the lowest grid index (scipy's EDT)."""
+    coords = spec.voxel_coords.astype(np.int64)
+    shape = tuple(coords.max(axis=0) + 1)
+    bone_grid = np.full(shape, -1, np.int64)
+    bone_grid[tuple(coords.T)] = spec.voxel_bone
+    _, index = ndimage.distance_transform_edt(bone_grid < 0, return_indices=True)
+    nearest = bone_grid[tuple(index[:, coords[:, 0], coords[:, 1], coords[:, 2]])]
+    return np.where(spec.voxel_bone >= 0, spec.voxel_bone, nearest)
 
 
 def _links(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -103,7 +118,7 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     bone_offset = [0]
     joint_offset = [0]
     parts: dict[str, list[np.ndarray]] = {k: [] for k in (
-        "voxel_robot", "voxel_bone", "voxel_coords", "voxel_position", "voxel_mass", "link_start",
+        "voxel_robot", "voxel_bone", "voxel_attached", "voxel_coords", "voxel_position", "voxel_mass", "link_start",
         "link_packed", "bone_robot", "bone_spec_index", "bone_mass", "bone_com", "bone_inertia", "joint_robot",
         "joint_parent", "joint_child", "joint_anchor", "joint_axis", "joint_lower", "joint_upper")}
     roots = []
@@ -132,6 +147,7 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         start, neighbour, kind = _links(spec)
         parts["voxel_robot"].append(np.full(spec.voxel_count, r, np.int32))
         parts["voxel_bone"].append(np.where(is_bone, new_index[np.maximum(spec.voxel_bone, 0)] + b0, -1).astype(np.int32))
+        parts["voxel_attached"].append((new_index[nearest_bone(spec)] + b0).astype(np.int32))
         parts["voxel_coords"].append(spec.voxel_coords.astype(np.int32))
         parts["voxel_position"].append(pos + shift)
         parts["voxel_mass"].append(mass)
@@ -173,12 +189,17 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     if node_link.size and node_link.max() >= 2**31:
         raise ValueError("population too large for int32 spring incidences")
 
-    # bone nodes sorted by bone (stable: voxel order inside a bone), cut into chunks
+    # bone nodes sorted by bone (stable: voxel order inside a bone) for the kinematics; the nodes
+    # whose forces reach a bone (its own nodes, plus the soft nodes attached to it when tissue
+    # damping is on) sorted by that bone and cut into chunks for the wrench reduction
     bone_of = cat["voxel_bone"]
     bone_nodes = np.flatnonzero(bone_of >= 0)
     bone_nodes = bone_nodes[np.argsort(bone_of[bone_nodes], kind="stable")]
+    attached = cat["voxel_attached"]
+    wrench_nodes = np.arange(voxel_offset[-1]) if config.tissue_damping > 0 else np.flatnonzero(bone_of >= 0)
+    wrench_nodes = wrench_nodes[np.argsort(attached[wrench_nodes], kind="stable")]
     bone_count = bone_offset[-1]
-    per_bone = np.bincount(bone_of[bone_nodes], minlength=bone_count)
+    per_bone = np.bincount(attached[wrench_nodes], minlength=bone_count)
     chunk_body, chunk_start, body_chunk_start = [], [], [0]
     cursor = 0
     for b in range(bone_count):
@@ -232,6 +253,8 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         bone_com=cat["bone_com"],
         bone_inertia=cat["bone_inertia"],
         bone_node=i32(bone_nodes),
+        voxel_attached=i32(attached),
+        wrench_node=i32(wrench_nodes),
         node_local=node_local,
         chunk_body=i32(chunk_body),
         chunk_start=i32(chunk_start),

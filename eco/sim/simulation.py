@@ -250,6 +250,8 @@ class Simulation:
         self.node_mass = arr(lay.voxel_mass, wp.float32)
         self.node_robot = arr(lay.voxel_robot, wp.int32)
         self.node_body = arr(lay.voxel_bone, wp.int32)
+        self.node_attached = arr(lay.voxel_attached, wp.int32)
+        self.wrench_node = arr(lay.wrench_node, wp.int32)
         self.node_local = arr(lay.node_local, wp.vec3)
         self.link_start = arr(lay.link_start, wp.int32)
         self.link_packed = arr(lay.link_packed, wp.int32)
@@ -396,7 +398,8 @@ class Simulation:
                   outputs=[x, v])
         contact = [self.dt, self.contact_params, self.contact_anchor]
         gravity = wp.vec3(0.0, 0.0, cfg.gravity)
-        node_inputs = [x, v, self.node_mass, self.node_body, self.node_robot, self.robot_frozen, self.body_contact_mass]
+        node_inputs = [x, v, self.node_mass, self.node_body, self.node_attached, self.node_robot, self.robot_frozen,
+                       s_in.body_q, s_in.body_qd, self.body_contact_mass, cfg.tissue_damping]
         if self.spring_evaluation == "once":
             wp.launch(lattice.lattice_link_forces, dim=self.spring_count, device=dev,
                       inputs=[x, v, self.spring_a, self.spring_b, self.spring_kind, self.link_rest,
@@ -411,8 +414,8 @@ class Simulation:
                               self.link_damping, gravity, *contact],
                       outputs=[self.x[1 - cur], self.v[1 - cur], self.node_force])
         wp.launch(coupling.bone_wrench_partial, dim=self.chunk_body.shape[0], device=dev,
-                  inputs=[self.chunk_body, self.chunk_start, self.bone_node, x, self.node_force, self.contact_anchor,
-                          s_in.body_q],
+                  inputs=[self.chunk_body, self.chunk_start, self.wrench_node, self.node_body, x, self.node_force,
+                          self.contact_anchor, s_in.body_q],
                   outputs=[self.wrench_partial, self.partial_contacts])
         wp.launch(coupling.bone_wrench_sum, dim=self.model.body_count, device=dev,
                   inputs=[self.body_chunk_start, self.wrench_partial, self.partial_contacts, self.model.body_mass],

@@ -81,7 +81,11 @@ class CompilerThresholds:
         s = grid / REFERENCE_GRID
         ref = cls()
         return cls(
-            # no floor: at 16^3 the 2-voxel shell is half a voxel, which no voxel centre lies within
+            # no floor: the reference's shell is 2 cm of tissue (2 voxels of 1 cm); at 16^3 (4 cm
+            # voxels) that is half a voxel, which no voxel centre lies within, so bone may touch
+            # the ground there (bone contacts hold friction like soft ones: kernels/contact.py).
+            # A one-voxel floor would be 4 cm, twice the reference, and cut the generator's valid
+            # 16^3 designs from 0.52 to 0.34 (rigid ratio; docs/benchmarks.md): decided against.
             shell_distance=ref.shell_distance * s,
             min_rigid_ratio=ref.min_rigid_ratio,
             min_bone_voxels=max(2.0, ref.min_bone_voxels * s**3),

@@ -73,3 +73,20 @@ def test_exponent_without_a_dot_reads_as_a_float(tmp_path):
     path = tmp_path / "c.yaml"
     path.write_text("inner:\n  rate: 5e-4\n")
     assert from_dict(Outer, load_yaml(path)).inner.rate == 0.0005
+
+
+def test_every_paper_config_loads_and_resolves_its_controller():
+    """The paper configs name a 64^3 VAE that may not be shipped; their run and controller
+    configs must still load (latent size 512, the reference's)."""
+    from pathlib import Path
+
+    from eco.run.config import load_run_config, policy_config
+
+    paths = sorted((Path(__file__).resolve().parents[1] / "configs" / "paper").glob("*.yaml"))
+    assert len(paths) >= 11
+    forms = {}
+    for path in paths:
+        config = load_run_config(path)
+        forms[path.stem] = policy_config(config, 512).mixture_form
+    assert forms["upright-moe-whole"] == "whole_action"
+    assert {v for k, v in forms.items() if k != "upright-moe-whole"} == {"per_joint"}

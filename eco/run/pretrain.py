@@ -5,8 +5,9 @@ reward (Eq. 10): r_t = w_move c_move + w_stand c_stand + w_height c_height + w_a
 
 - c_move = (x_{t+1} - x_t) . d / dt, the torso (root bone) COM velocity along d = +x [m/s];
 - c_stand = 1[<u_body, u_world> >= eta_cos], the torso's up axis against the world's;
-- c_height = 1[h_t >= h_min], h the torso COM height, h_min = 0.75 x its start height
-  (the paper: 0.15 m, "roughly 0.75 of the starting Z height of the torso CoM");
+- c_height = 1[h_t >= h_min], h the torso COM height, h_min = 0.15 m (the paper's default,
+  "roughly 0.75 of the starting Z height of the torso CoM": the demos start at 0.20 m), scaled
+  with the body when the voxel size is not the run config's 0.64 m / grid;
 - c_act = -||a_t - a_{t-1}||^2 over the target angles (0 at t = 0).
 
 Defaults are the paper's selected values (Table 6): gamma 0.99, GAE lambda 0.95, entropy bonus
@@ -35,8 +36,9 @@ class DemoReward:
     act: float = 1e-4
     eta_cos: float = 0.9
     """cos of the largest torso tilt still counted as standing (about 26 degrees)."""
-    height_fraction: float = 0.75
-    """h_min as a fraction of the torso COM's start height."""
+    h_min: float = 0.15
+    """Lowest torso COM height still counted as standing [m] (the paper's default, 0.75 of the
+    demos' 0.20 m start; at 16^3 the bilateral demos start at 0.22 m)."""
 
 
 def rotate_up(quat_xyzw: np.ndarray) -> np.ndarray:
@@ -51,8 +53,7 @@ def demo_rewards(trajectory, weights: DemoReward, period: float, joint_robot: np
     root = trajectory.root_pose  # (R, T+1, 7)
     move = np.diff(root[:, :, 0], axis=1) / period
     stand = (rotate_up(root[:, 1:, 3:7])[..., 2] >= weights.eta_cos).astype(np.float64)
-    h_min = weights.height_fraction * root[:, :1, 2]
-    height = (root[:, 1:, 2] >= h_min).astype(np.float64)
+    height = (root[:, 1:, 2] >= weights.h_min).astype(np.float64)
     actions = trajectory.actions  # (T, J)
     change = np.zeros_like(actions)
     change[1:] = actions[1:] - actions[:-1]
@@ -117,14 +118,18 @@ def main(argv: list[str] | None = None) -> int:
     sample = fixed_voxel_sample(sim, config.voxel_samples, torch.Generator().manual_seed(args.seed))
     latent = torch.zeros(args.robots, latent_dim, device=device)
     steps = max(1, round((args.seconds or config.episode_seconds) * config.sim.control_hz))
-    weights = DemoReward()
+    # the demos are laid out for the voxel size 0.64 m / grid (a 64^3 body of 1 cm voxels); h_min
+    # scales with the body under another voxel size
+    body_scale = config.resolved_voxel_size * config.grid / 0.64
+    weights = DemoReward(h_min=DemoReward.h_min * body_scale)
     joint_robot = sim.layout.joint_robot.cpu().numpy()
 
     def reward_fn(trajectory, _config):
         return demo_rewards(trajectory, weights, 1.0 / config.sim.control_hz, joint_robot)
 
     print(f"pretraining an expert on {args.demo} ({spec.joint_count} joints, grid {config.grid}^3): "
-          f"{args.robots} copies x {steps} steps x {args.iterations} iterations on {config.device}", flush=True)
+          f"{args.robots} copies x {steps} steps x {args.iterations} iterations on {config.device}; "
+          f"h_min {weights.h_min:.3f} m", flush=True)
     for iteration in range(args.iterations):
         storage = RolloutStorage()
         trajectory = run_episode(sim, learner, sample, latent, steps, config, False, storage, reward_fn)

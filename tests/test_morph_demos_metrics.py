@@ -143,15 +143,16 @@ def test_bilateral_demo_bone_voxels_by_hand():
     # torso = spine 7 x 1 plus two cross bars 1 x 7 (sharing 1 x 1 with the spine), 1 thick at
     # 16^3: 7 + 2 * (7 - 1) = 19 voxels; a leg = hip bar 3 + shaft 3 + foot bar 3 (sharing 1 with
     # the shaft) = 8. At 64^3 (faces snapped to 1 cm): spine 28 x 4 x 4 = 448, a cross bar
-    # 4 x 24 x 4 = 384 (64 shared), a leg = hip bar 4 x 8 x 4 + shaft 4 x 4 x 12 = 320
+    # 4 x 24 x 4 = 384 (64 shared), a leg = hip bar 4 x 8 x 4 + shaft 4 x 4 x 12 + foot bar
+    # 4 x 8 x 2 (sharing 4 x 4 x 2 with the shaft) = 128 + 192 + 32 = 352
     coarse, fine = compiled_demo("quadruped-bilateral-4dof", 16), compiled_demo("quadruped-bilateral-4dof", 64)
     counts_16 = np.bincount(coarse.voxel_bone[coarse.voxel_bone >= 0])
     counts_64 = np.bincount(fine.voxel_bone[fine.voxel_bone >= 0])
     assert counts_16[coarse.root_bone] == 19 and sorted(np.delete(counts_16, coarse.root_bone)) == [8] * 4
-    assert counts_64[fine.root_bone] == 448 + 2 * (384 - 64) and sorted(np.delete(counts_64, fine.root_bone)) == [320] * 4
+    assert counts_64[fine.root_bone] == 448 + 2 * (384 - 64) and sorted(np.delete(counts_64, fine.root_bone)) == [352] * 4
     # bone masses at 1500 kg/m^3: a voxel weighs 1500 a^3
     assert coarse.bone_mass.sum() == pytest.approx(51 * 1500 * 0.04**3)
-    assert fine.bone_mass.sum() == pytest.approx((1088 + 4 * 320) * 1500 * 0.01**3)
+    assert fine.bone_mass.sum() == pytest.approx((1088 + 4 * 352) * 1500 * 0.01**3)
 
 
 def test_radial_demo_mass_bias_is_the_papers():

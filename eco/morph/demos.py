@@ -97,29 +97,30 @@ def _radial_quadruped(coarse: bool) -> list[Primitive]:
     """Demo 1: a spherical torso at 0.20 m, four two-segment legs along +-x and +-y.
 
     Per leg (radial r, tangential t, from the centre line; layout voxels): the upper leg is a hip
-    bar (r 1.5..2, |t| <= 1, pressed into the torso) and a shaft out to r = 3.5 at z 5.5..6.5,
-    just above the torso's centre; the lower leg hangs from the shaft's end: a knee bar (z
-    4.5..5.5) and a shaft down to the foot at r 2.5..3.5. Both hinges lie along t. At 16^3 the
-    legs' faces snap down by half a voxel. The height of the upper legs sets the mass bias (the
-    root above the bone COM): 2.2 voxels at 64^3.
+    bar (r 1.5..2.5, |t| <= 1, pressed into the torso) and a shaft out to r = 3.5, at z 5..6 (just
+    above the torso's centre); the lower leg hangs from the shaft's end: a knee bar (z 4..5), a
+    shaft (r 2.5..3, 2 cm thick; 4 cm at 16^3) and a foot bar (|t| <= 1). Both hinges lie
+    along t. The torso's size and the upper legs' height set the mass bias (the root above the
+    bone COM): 2.2 voxels at 64^3, as the paper's 2.22.
     """
-    z_centre, bone_radius = 5.0, 1.7
+    z_centre, bone_radius = 5.0, 1.8
     prims: list[Primitive] = [
         Sphere((CENTRE, CENTRE, z_centre), bone_radius, bone_radius + (COARSE_SKIN if coarse else SKIN), FIRST_BONE)
     ]
     # labels: torso 2, upper legs 3..6, lower legs 7, 8, then the upper-leg labels of the +x and
     # +y legs (3, 4) for the -x and -y lower legs, which are on the far side of the torso
     lower_labels = (7, 8, 3, 4)
-    upper_z = (5.5 - NUDGE, 6.5 - NUDGE)
+    upper_z = (5.0, 6.0)
     knee_r = (2.5, 3.5)
+    shaft_r = (2.5, 3.5) if coarse else (2.5, 3.0)
+    foot_z = (FOOT, FOOT + 1.0) if coarse else (FOOT, 1.0)
     for k in range(4):
         upper, lower = FIRST_BONE + 1 + k, lower_labels[k]
-        prims.append(_bone(*_turned((1.5, -BAR_HALF, upper_z[0]), (2.0 + NUDGE, BAR_HALF, upper_z[1]), k), upper, coarse))
+        prims.append(_bone(*_turned((1.5, -BAR_HALF, upper_z[0]), (2.5 + NUDGE, BAR_HALF, upper_z[1]), k), upper, coarse))
         prims.append(_bone(*_turned((1.5, -SHAFT_HALF, upper_z[0]), (knee_r[1], SHAFT_HALF, upper_z[1]), k), upper, coarse))
         prims.append(_bone(*_turned((knee_r[0], -BAR_HALF, upper_z[0] - 1.0), (knee_r[1], BAR_HALF, upper_z[0]), k), lower, coarse))
-        prims.append(_bone(*_turned((knee_r[0], -SHAFT_HALF, FOOT), (knee_r[1], SHAFT_HALF, upper_z[0]), k), lower, coarse))
-        if coarse:  # a foot bar
-            prims.append(_bone(*_turned((knee_r[0], -BAR_HALF, FOOT), (knee_r[1], BAR_HALF, FOOT + 1.0), k), lower, coarse))
+        prims.append(_bone(*_turned((shaft_r[0], -SHAFT_HALF, FOOT), (shaft_r[1], SHAFT_HALF, upper_z[0]), k), lower, coarse))
+        prims.append(_bone(*_turned((knee_r[0], -BAR_HALF, foot_z[0]), (knee_r[1], BAR_HALF, foot_z[1]), k), lower, coarse))
     return prims
 
 
@@ -138,10 +139,11 @@ def _frame_walker(leg_x, leg_y, segments: int, coarse: bool, foot_half_x: float 
 
     ``leg_x``, ``leg_y``: the legs' centre lines [layout voxels], voxel centres at 16^3. Each leg
     has a hip bar (along y) under its cross bar and a shaft; with two segments the lower leg has
-    a knee bar under the upper shaft. ``foot_half_x`` widens the feet along x; ``spine_half``
-    (when larger than the legs' reach) sets the spine's half length.
-    Layout voxels in z: torso 4.5..5.5 (0.18..0.22 m), hip bar 3.5..4.5, knee bar 1.5..2.5,
-    foot at ``FOOT``; at 16^3 every face snaps up by half a voxel (the torso at 0.20..0.24 m).
+    a knee bar under the upper shaft; every leg ends in a foot bar (along y). ``foot_half_x``
+    widens the feet along x; ``spine_half`` (when larger than the legs' reach) sets the spine's
+    half length. Layout voxels in z: torso 4.5..5.5 (0.18..0.22 m), hip bar 3.5..4.5, knee bar
+    1.5..2.5, foot bar 0.5..1 (2 cm); at 16^3 every face snaps up by half a voxel (the torso at
+    0.20..0.24 m, the foot bar one voxel).
     """
     torso = (4.5 + NUDGE, 5.5 + NUDGE)
     hip = (3.5 + NUDGE, 4.5 + NUDGE)
@@ -164,11 +166,9 @@ def _frame_walker(leg_x, leg_y, segments: int, coarse: bool, foot_half_x: float 
                 prims.append(_bone((x - 0.5, y - SHAFT_HALF, knee[1]), (x + 0.5, y + SHAFT_HALF, hip[0]), upper, coarse))
                 prims.append(_bone((x - 0.5, y - BAR_HALF, knee[0]), (x + 0.5, y + BAR_HALF, knee[1]), lower, coarse))
                 prims.append(_bone((x - 0.5, y - SHAFT_HALF, FOOT), (x + 0.5, y + SHAFT_HALF, knee[0]), lower, coarse))
-            foot_half_y = BAR_HALF if coarse else SHAFT_HALF  # a foot bar at 16^3
-            if coarse or foot_half_x > 0.5:
-                lo = (x - max(0.5, foot_half_x), y - foot_half_y, FOOT)
-                hi = (x + max(0.5, foot_half_x), y + foot_half_y, FOOT + 1.0)
-                prims.append(_bone(lo, hi, lower, coarse))
+            foot_x = max(0.5, foot_half_x)
+            top = FOOT + 1.0 if coarse else 1.0
+            prims.append(_bone((x - foot_x, y - BAR_HALF, FOOT), (x + foot_x, y + BAR_HALF, top), lower, coarse))
     return prims
 
 

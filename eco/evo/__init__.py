@@ -5,6 +5,7 @@ from eco.evo.fitness import (
     FitnessConfig,
     augmented_fitness,
     episode_fitness,
+    peak_fitness,
     step_rewards,
 )
 
@@ -14,5 +15,6 @@ __all__ = [
     "LatentSearchConfig",
     "augmented_fitness",
     "episode_fitness",
+    "peak_fitness",
     "step_rewards",
 ]

@@ -7,6 +7,13 @@ bounds mean +- 6 std. Each generation evaluates the ``population_size`` new samp
 only its own samples: the elites are there so that good designs stay in the population the
 controller trains on, not to bias the distribution update.
 
+What each design's fitness is (``fitness_signal``): ``peak``, the best task fitness the design
+reached in any rollout of its generation (the ``learning_epochs`` learning rollouts and the
+evaluation rollout), which is what the paper's fitness curves average ("the peak fitness achieved
+by each design"); or ``evaluation``, the fitness of the one deterministic rollout after learning
+(Eq. 2's F under theta_{e+n}). The loop (``eco.run.generation``) computes both and tells the chosen
+one; this class only ranks what it is told.
+
 pycma minimises, eco maximises fitness: ``tell`` negates. Invalid designs (fitness NaN) are told
 as the worst value of their generation minus 1, which keeps CMA-ES's rank-based update correct.
 """
@@ -16,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import pickle
 import warnings
+from typing import Literal
 
 import numpy as np
 
@@ -37,12 +45,22 @@ class LatentSearchConfig:
     """Initial step size, in units of the per-dimension latent std."""
     bound_stds: float = 6.0
     """Box bounds at mean +- bound_stds * std per dimension."""
+    fitness_signal: Literal["peak", "evaluation"] = "peak"
+    """What CMA-ES (and the elite choice) is told per design: ``peak`` (the paper's) the maximum of
+    its task fitness over the generation's rollouts (learning rollouts and evaluation rollout),
+    ``evaluation`` the task fitness of the deterministic evaluation rollout alone. A design that
+    diverged in the evaluation rollout is invalid under both; one that diverged only in learning
+    rollouts has as peak the maximum over the rollouts it survived. Under evo by demo the chosen
+    signal is the F of F * c^alpha (Eq. 9)."""
 
 
 class LatentSearch:
     """Ask/tell CMA-ES over z in R^d, shape conventions (n, d)."""
 
     def __init__(self, mean: np.ndarray, std: np.ndarray, config: LatentSearchConfig, seed: int):
+        """``seed`` a non-negative integer; pycma is given ``seed % (2**32 - 1) + 1`` (in pycma's
+        range, and never 0, which pycma reads as "seed from the clock"; for seeds below 2^32 - 1 that is
+        ``seed + 1``)."""
         mean = np.asarray(mean, dtype=np.float64).ravel()
         std = np.asarray(std, dtype=np.float64).ravel()
         if mean.shape != std.shape:
@@ -60,7 +78,7 @@ class LatentSearch:
             "popsize": config.population_size,
             # pycma seeds numpy's global generator with this; the run saves and restores that
             # state around every ask so that resume reproduces the same samples
-            "seed": int(seed) + 1,
+            "seed": int(seed) % (2**32 - 1) + 1,
             "verbose": -9,
         }
         saved = np.random.get_state()

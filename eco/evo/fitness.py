@@ -21,6 +21,8 @@ Inputs are trajectories of one robot or a population, sampled at the control rat
   c = ``upright_scale`` (0.25): continuous in f, bounded by d_T, and rewarding lower fractions
   everywhere. Upright, ``reference``: F = d_T / f when f < 0.25 else d_T (discontinuous at 0.25
   and unbounded as f -> 0; kept for comparison with the reference only).
+- peak fitness: a design's best fitness over the rollouts of its generation (``peak_fitness``), the
+  quantity the paper's fitness curves average over the population.
 """
 
 from __future__ import annotations
@@ -98,6 +100,24 @@ def episode_fitness(com: np.ndarray, config: FitnessConfig, low_fraction: np.nda
             return np.where(mean_low < 0.25, distance / mean_low, distance)
     c = config.upright_scale
     return distance * c / (mean_low + c)
+
+
+def peak_fitness(rollout_fitness: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """Each design's peak fitness: the maximum over its finite rollout fitnesses.
+
+    ``rollout_fitness`` shape (n, rollouts), NaN (or inf) where the design was not simulated or
+    diverged in that rollout; ``valid`` (n,) bool, optional: designs that are not valid get NaN
+    whatever their rollouts. Returns (n,) float64, NaN for a design with no finite rollout.
+    """
+    values = np.asarray(rollout_fitness, dtype=np.float64)
+    if values.ndim != 2:
+        raise ValueError(f"rollout_fitness must have shape (n, rollouts), got {values.shape}")
+    finite = np.isfinite(values)
+    peak = np.where(finite, values, -np.inf).max(axis=1, initial=-np.inf)
+    keep = finite.any(axis=1)
+    if valid is not None:
+        keep &= np.asarray(valid, dtype=bool)
+    return np.where(keep, peak, np.nan)
 
 
 def augmented_fitness(fitness: np.ndarray, compatibility: np.ndarray, alpha: float = 2.0) -> np.ndarray:

@@ -29,11 +29,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def summary(history: list[dict], run_dir: Path) -> str:
-    lines = [f"{'gen':>4} {'best [m]':>9} {'mean [m]':>9} {'valid':>6} {'sigma':>6}"]
+    # best and mean of the evaluation rollout's fitness; peak: the population mean of each design's
+    # peak fitness over the generation's rollouts (the paper's curves)
+    lines = [f"{'gen':>4} {'best [m]':>9} {'mean [m]':>9} {'peak [m]':>9} {'valid':>6} {'sigma':>6}"]
     for r in history:
         best = "-" if r["best_fitness"] is None else f"{r['best_fitness']:.4f}"
         mean = "-" if r["mean_fitness"] is None else f"{r['mean_fitness']:.4f}"
-        lines.append(f"{r['generation']:4d} {best:>9} {mean:>9} {r['valid_fraction']:6.2f} {r['sigma']:6.3f}")
+        peak = "-" if r.get("mean_peak_fitness") is None else f"{r['mean_peak_fitness']:.4f}"
+        lines.append(f"{r['generation']:4d} {best:>9} {mean:>9} {peak:>9} {r['valid_fraction']:6.2f} {r['sigma']:6.3f}")
     if len(history) >= 2 and history[0]["best_fitness"] is not None and history[-1]["best_fitness"] is not None:
         b0, b1 = history[0]["best_fitness"], max(r["best_fitness"] or float("-inf") for r in history)
         m0, m1 = history[0]["mean_fitness"], history[-1]["mean_fitness"]

@@ -4,13 +4,20 @@ Resolution order: the dataclass defaults <- the YAML file (``--config``, else th
 ``configs/default.yaml``) <- command-line ``key=value`` overrides <- ``--seed``/``--device``.
 Unknown keys and wrong types fail before any work, naming the key. The resolved config is
 written to the run directory and is all a resume needs.
+
+One number, ``seed``, decides every random stream of a run; ``run_seeds`` derives them all (the
+mapping is documented there). The one stream with a seed of its own in a sub-config, ``ppo.seed``,
+is filled in from ``seed`` by ``finalize`` (so the resolved config shows it); a config that sets it
+to anything else is refused, naming ``seed`` as the key that decides it.
 """
 
 from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, Mapping
+
+import numpy as np
 
 from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from eco.evo import FitnessConfig, LatentSearchConfig
@@ -22,6 +29,50 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = REPO_ROOT / "configs" / "default.yaml"
 
 POLICY_PRESETS = ("paper-1", "paper-2", "paper-4", "paper-8", "small-1", "small-4", "custom")
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSeeds:
+    """The seed of each random stream of a run, all derived from the run's ``seed`` (``run_seeds``)."""
+
+    cmaes: int
+    """CMA-ES (``LatentSearch``): pycma's ``seed`` option, which seeds the numpy legacy generator
+    pycma samples from; ``LatentSearch`` keeps that generator's state apart from numpy's global one."""
+    ppo: int
+    """PPO's ``torch.Generator`` (``PPOConfig.seed``): action sampling in the learning rollouts and
+    the minibatch order of the updates."""
+    voxel_samples: int
+    """The loop's ``numpy.random.Generator`` (``Run.rng``): each generation draws from it the seed
+    of the fixed voxel sample its controller sees (``generation.voxel_sample_generator``)."""
+    torch: int
+    """``torch.manual_seed`` (CPU and every CUDA device): the initial weights of the policy and
+    the critic, and anything else that draws from torch's default generator."""
+    python: int
+    """``random.seed``: Python's global generator."""
+    numpy: int
+    """``numpy.random.seed``: numpy's legacy global generator, for library code that draws from it."""
+    demo_prior: int
+    """The bone-id permutations of the demo that the evo-by-demo prior encodes (``demo_prior``, Eq. 8)."""
+
+
+def run_seeds(seed: int) -> RunSeeds:
+    """Every stream's seed from the one run seed (a non-negative integer).
+
+    ``numpy.random.SeedSequence(seed).spawn(7)`` gives one independent child per stream, in the
+    order of ``RunSeeds``'s fields (cmaes, ppo, voxel_samples, torch, python, numpy, demo_prior);
+    each child's first 64 bits (63 for the torch generators, 32 for numpy's legacy ones and
+    pycma) are that stream's seed. A new stream must be appended at the end, so that the seeds of
+    the existing ones (and so the runs already made) stay the same. Two run seeds give unrelated
+    streams (``SeedSequence`` hashes its entropy), not shifted copies of one another.
+    """
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed must be a non-negative integer, got {seed!r}")
+    names = [f.name for f in dataclasses.fields(RunSeeds)]
+    children = np.random.SeedSequence(int(seed)).spawn(len(names))
+    words = [child.generate_state(2, np.uint32) for child in children]
+    bits64 = [(int(w[0]) << 32) | int(w[1]) for w in words]
+    width = {"cmaes": 32, "numpy": 32, "ppo": 63, "torch": 63}
+    return RunSeeds(**{name: value & ((1 << width.get(name, 64)) - 1) for name, value in zip(names, bits64)})
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,7 +106,9 @@ class RunConfig:
     """One co-optimisation run (Eqs. 1-2): CMA-ES over latents, PPO on the mixture."""
 
     seed: int = 0
-    """Seed of everything (CMA-ES, voxel samples, PPO, torch)."""
+    """Seed of everything: every random stream of the run is derived from it (``run_seeds``:
+    CMA-ES, PPO's generator, the voxel samples, torch's, Python's and numpy's global generators,
+    the demo prior). ``ppo.seed`` follows it and may not be set otherwise."""
     device: str = "cpu"
     """cpu or cuda (or cuda:N)."""
     task: Literal["flat", "upright", "potholes"] = "flat"
@@ -140,14 +193,39 @@ def finalize(config: RunConfig) -> RunConfig:
         raise ConfigError(f"device must be cpu or cuda, got {config.device!r}")
     if config.demo.predesign and config.demo.name is None:
         raise ConfigError("demo.predesign is true but demo.name is not set; name a demo (eco.morph.demo_names())")
+    ppo_seed = run_seeds(config.seed).ppo
+    if config.ppo.seed not in (PPOConfig().seed, ppo_seed):
+        raise _ppo_seed_error(config.ppo.seed, config.seed, ppo_seed)
     a = config.resolved_voxel_size
     terrain = "potholes" if config.task == "potholes" else "flat"
     return dataclasses.replace(
         config,
         voxel_size=a,
+        ppo=dataclasses.replace(config.ppo, seed=ppo_seed),
         sim=dataclasses.replace(config.sim, terrain=terrain, voxel_size=a),
         fitness=dataclasses.replace(config.fitness, task=config.task, voxel_size=a),
     )
+
+
+def _ppo_seed_error(given: int, seed: int, derived: int) -> ConfigError:
+    return ConfigError(
+        f"ppo.seed = {given} is set, but the key that decides it is seed (seed = {seed} gives ppo.seed = "
+        f"{derived}: every random stream of a run is derived from seed, eco.run.config.run_seeds); drop "
+        "ppo.seed and choose the trial with seed (--seed N). A run directory written by an eco from before "
+        "this rule has ppo.seed: 0 in its config.yaml and cannot be resumed by this one: start it again"
+    )
+
+
+def _from_data(data: Mapping[str, Any]) -> RunConfig:
+    """``from_dict`` then ``finalize``, refusing a ``ppo.seed`` in ``data`` that ``seed`` does not give
+    (also ``ppo.seed: 0``, which ``finalize`` alone cannot tell from the default)."""
+    config = from_dict(RunConfig, data)
+    ppo = data.get("ppo")
+    if isinstance(ppo, Mapping) and "seed" in ppo:
+        derived = run_seeds(config.seed).ppo
+        if config.ppo.seed != derived:
+            raise _ppo_seed_error(config.ppo.seed, config.seed, derived)
+    return finalize(config)
 
 
 def load_run_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> RunConfig:
@@ -155,9 +233,9 @@ def load_run_config(path: str | Path | None = None, overrides: dict[str, Any] | 
     data = load_yaml(path if path is not None else DEFAULT_CONFIG)
     if overrides:
         data = merge(data, overrides)
-    return finalize(from_dict(RunConfig, data))
+    return _from_data(data)
 
 
 def config_from_dict(data: dict[str, Any]) -> RunConfig:
     """A RunConfig from a resolved dict (as written to a run directory)."""
-    return finalize(from_dict(RunConfig, data))
+    return _from_data(data)

@@ -4,6 +4,15 @@ ask -> decode (VAE) -> compile (invalid designs get no fitness, their reason is 
 build the population's simulation -> ``learning_epochs`` x (roll out every valid design, PPO
 update) -> an evaluation rollout with the updated controller (Eq. 2: fitness under theta_{e+n})
 -> fitness, routing weights, morphological metrics, and the best design's replay for the viewer.
+
+Every rollout's task fitness is kept per design (``rollout_fitness``, the evaluation rollout
+last), and with it each design's peak over the generation (``peak_fitness``, the paper's
+metric). Divergence: a design that diverges (freezes) in the evaluation rollout is invalid
+(reason "diverged"), as before, whatever its learning rollouts did; one that diverges only in
+some learning rollouts stays valid, those rollouts' entries are NaN and its peak is the maximum
+over the rollouts it survived. So the valid designs are the same under either fitness signal,
+and every valid design has a finite evaluation fitness and a finite peak. CMA-ES is told the
+signal ``evo.fitness_signal`` chooses (``told_fitness``).
 """
 
 from __future__ import annotations
@@ -15,7 +24,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from eco.evo import augmented_fitness, episode_fitness, step_rewards
+from eco.evo import augmented_fitness, episode_fitness, peak_fitness, step_rewards
 from eco.morph import compile_robot, effective_limb_count, mass_bias_magnitude
 from eco.policy import action_angles
 from eco.rl import PPO, RolloutStorage, gate_statistics
@@ -44,6 +53,35 @@ def task_rewards(trajectory: Trajectory, config: RunConfig) -> np.ndarray:
     return step_rewards(trajectory.com, config.fitness, trajectory.low_fraction)
 
 
+def rollout_fitness(trajectory: Trajectory, config: RunConfig) -> np.ndarray:
+    """Task fitness (``eco.evo.episode_fitness``) of each robot of one rollout, shape (R,);
+    NaN where the robot froze (its simulation diverged) or the fitness is not finite."""
+    with np.errstate(all="ignore"):
+        scores = np.asarray(episode_fitness(trajectory.com, config.fitness, trajectory.low_fraction), dtype=np.float64)
+    return np.where(np.asarray(trajectory.frozen, dtype=bool) | ~np.isfinite(scores), np.nan, scores)
+
+
+def told_fitness(evaluation: np.ndarray, peak: np.ndarray, routing: np.ndarray, config: RunConfig) -> np.ndarray:
+    """What CMA-ES is told, (n,): the signal ``config.evo.fitness_signal`` picks (``peak`` or the
+    ``evaluation`` rollout's fitness, both (n,), NaN where invalid), times c^alpha under evo by
+    demo (Eq. 9, c = the frozen expert's gate weight ``routing[:, 0]`` after learning)."""
+    signal = config.evo.fitness_signal
+    if signal == "peak":
+        told = np.asarray(peak, dtype=np.float64).copy()
+    elif signal == "evaluation":
+        told = np.asarray(evaluation, dtype=np.float64).copy()
+    else:
+        raise ValueError(f"evo.fitness_signal must be peak or evaluation, got {signal!r}")
+    if config.demo.pretrained_expert is not None:
+        told = augmented_fitness(told, routing[:, 0], config.demo.alpha)
+    return told
+
+
+def voxel_sample_generator(rng: np.random.Generator) -> torch.Generator:
+    """The torch generator of a generation's voxel sample, seeded from the loop's ``rng`` (one draw)."""
+    return torch.Generator().manual_seed(int(rng.integers(2**62)))
+
+
 @dataclasses.dataclass
 class GenerationResult:
     """Per-design records of one generation (n designs = samples + elites)."""
@@ -55,9 +93,15 @@ class GenerationResult:
     reason: list[str]
     """Per design: "" when valid, else the compiler's rule or "diverged"."""
     fitness: np.ndarray
-    """(n,) fitness told to evolution (NaN where invalid); the augmented one under evo by demo."""
+    """(n,) fitness told to evolution (NaN where invalid): the ``evo.fitness_signal`` (peak or
+    evaluation), augmented under evo by demo (``told_fitness``)."""
     raw_fitness: np.ndarray
-    """(n,) task fitness before any augmentation (NaN where invalid)."""
+    """(n,) task fitness of the evaluation rollout, before any augmentation (NaN where invalid)."""
+    rollout_fitness: np.ndarray
+    """(n, learning_epochs + 1) task fitness of every rollout, the evaluation rollout last; NaN
+    where the design did not compile or froze in that rollout."""
+    peak_fitness: np.ndarray
+    """(n,) max over the design's finite rollout fitnesses (NaN where invalid)."""
     routing: np.ndarray
     """(n, K) gate weights w(z) after the generation's learning."""
     effective_limb_count: np.ndarray
@@ -186,6 +230,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
     valid_index = [i for i, s in enumerate(specs) if s]
     reason = ["" if s else s.reason.value for s in specs]
     fitness = np.full(n, np.nan)
+    per_rollout = np.full((n, config.ppo.learning_epochs + 1), np.nan)
     limbs = np.array([effective_limb_count(s) if s else np.nan for s in specs])
     bias = np.array([mass_bias_magnitude(s) if s else np.nan for s in specs])
     joints = np.array([s.joint_count if s else 0 for s in specs])
@@ -198,8 +243,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
         sim = build_simulation(valid_specs, config.sim, device=config.device)
         lay = sim.layout
         sim.reset()
-        generator = torch.Generator().manual_seed(int(rng.integers(2**62)))
-        sample = fixed_voxel_sample(sim, config.voxel_samples, generator)
+        sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(rng))
         latent = torch.as_tensor(latents[valid_index], dtype=torch.float32, device=device)
         seconds["build"] = time.perf_counter() - t
 
@@ -212,6 +256,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
             storage = RolloutStorage()
             t_rollout = time.perf_counter()
             trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=False, storage=storage)
+            per_rollout[valid_index, epoch] = rollout_fitness(trajectory, config)
             samples = storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda)
             t_update = time.perf_counter()
             seconds["learn_rollout"] += t_update - t_rollout
@@ -226,12 +271,13 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
 
         t = phase("evaluate")
         trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=True)
-        scores = episode_fitness(trajectory.com, config.fitness, trajectory.low_fraction)
+        scores = rollout_fitness(trajectory, config)
+        per_rollout[valid_index, -1] = scores
         for k, i in enumerate(valid_index):
-            if trajectory.frozen[k] or not np.isfinite(scores[k]):
-                reason[i] = DIVERGED
-            else:
+            if np.isfinite(scores[k]):
                 fitness[i] = scores[k]
+            else:  # diverged in the evaluation rollout: invalid, whatever the learning rollouts did
+                reason[i] = DIVERGED
         seconds["evaluate"] = time.perf_counter() - t
 
         finite = np.isfinite(fitness)
@@ -246,14 +292,11 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
 
     with torch.no_grad():
         routing = learner.policy.gate_weights(torch.as_tensor(latents, dtype=torch.float32, device=device)).cpu().numpy()
-    raw = fitness.copy()
-    told = fitness
-    if config.demo.pretrained_expert is not None:
-        # Eq. 9: F * c^alpha with c the frozen expert's (index 0) gate weight after learning
-        told = augmented_fitness(fitness, routing[:, 0], config.demo.alpha)
-    valid = np.isfinite(raw)
+    valid = np.isfinite(fitness)
+    peak = peak_fitness(per_rollout, valid)
     return GenerationResult(
-        labels=labels, valid=valid, reason=reason, fitness=told, raw_fitness=raw, routing=routing,
+        labels=labels, valid=valid, reason=reason, fitness=told_fitness(fitness, peak, routing, config),
+        raw_fitness=fitness, rollout_fitness=per_rollout, peak_fitness=peak, routing=routing,
         effective_limb_count=limbs, mass_bias=bias, joint_count=joints, ppo=ppo_logs, seconds=seconds,
         best=best, rollout=rollout,
     )

@@ -5,6 +5,10 @@ Each generation: ask -> ``evaluate_generation`` -> tell -> write arrays, rollout
 TensorBoard scalars, then the checkpoint (atomically, last: a generation counts once its
 checkpoint exists). ``Run.resume`` reloads everything, RNG states included, so that on CPU a
 resumed run writes the same history as one that was never interrupted.
+
+Every random stream is seeded from ``config.seed`` through ``eco.run.config.run_seeds`` (the
+mapping is documented there), so that trials with different seeds are independent and the same
+seed gives the same run, bit for bit on CPU.
 """
 
 from __future__ import annotations
@@ -25,7 +29,7 @@ from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
 from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
 from eco.rl import PPO
-from eco.run.config import RunConfig, config_from_dict, policy_config
+from eco.run.config import RunConfig, RunSeeds, config_from_dict, policy_config, run_seeds
 from eco.files import atomic_write, atomic_write_text
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.progress import Progress
@@ -64,6 +68,13 @@ def _rng_states() -> dict[str, Any]:
     return states
 
 
+def seed_global_streams(seeds: RunSeeds) -> None:
+    """Seed torch's (CPU and CUDA), Python's and numpy's global generators from ``seeds``."""
+    torch.manual_seed(seeds.torch)
+    random.seed(seeds.python)
+    np.random.seed(seeds.numpy)
+
+
 def _set_rng_states(states: dict[str, Any]) -> None:
     random.setstate(states["python"])
     np.random.set_state(states["numpy"])
@@ -81,8 +92,11 @@ class Run:
         check_device(config.device)
         if config.torch_threads > 0:
             torch.set_num_threads(config.torch_threads)
-        torch.manual_seed(config.seed)
-        random.seed(config.seed)
+        self.seeds = run_seeds(config.seed)
+        if config.ppo.seed != self.seeds.ppo:
+            raise ConfigError(f"ppo.seed = {config.ppo.seed} but seed = {config.seed} gives {self.seeds.ppo}; "
+                              "build the config with eco.run.config.load_run_config or finalize")
+        seed_global_streams(self.seeds)
         self.vae = load_run_vae(config)
         self.latent_dim = int(self.vae.latent_mean.shape[0])
         self.policy_config = policy_config(config, self.latent_dim)
@@ -91,14 +105,14 @@ class Run:
         self.critic = Critic(self.policy_config.critic).to(device)
         if config.demo.pretrained_expert is not None:
             self.policy.load_expert(0, config.demo.pretrained_expert, freeze=True)
-        self.learner = PPO(self.policy, self.critic, config.ppo)
+        self.learner = PPO(self.policy, self.critic, config.ppo)  # its generator: seeds.ppo
         mean, std = np.asarray(self.vae.latent_mean, np.float64), np.asarray(self.vae.latent_std, np.float64)
         if config.demo.predesign:
             labels = demo_design(config.demo.name, config.grid)
-            mean, std = demo_prior(self.vae, labels, count=config.demo.prior_count, seed=config.seed)
+            mean, std = demo_prior(self.vae, labels, count=config.demo.prior_count, seed=self.seeds.demo_prior)
             std = np.maximum(std, 1e-6)
-        self.search = LatentSearch(mean, std, config.evo, seed=config.seed)
-        self.rng = np.random.default_rng(config.seed)
+        self.search = LatentSearch(mean, std, config.evo, seed=self.seeds.cmaes)
+        self.rng = np.random.default_rng(self.seeds.voxel_samples)
         self.generation = 0
         self._writer = None
 
@@ -196,16 +210,20 @@ class Run:
     def _record(self, g: int, latents, population: int, result: GenerationResult, wall: float) -> dict[str, Any]:
         fitness = result.raw_fitness
         finite = fitness[np.isfinite(fitness)]
+        peak = result.peak_fitness[result.valid]
         record = {
             "generation": g,
             "fitness": fitness,
             "told_fitness": result.fitness,
+            "peak_fitness": result.peak_fitness,
+            "rollout_fitness": result.rollout_fitness,
             "valid": result.valid,
             "reason": result.reason,
             "is_elite": [i >= population for i in range(len(fitness))],
             "routing": result.routing,
             "best_fitness": float(finite.max()) if finite.size else None,
             "mean_fitness": float(finite.mean()) if finite.size else None,
+            "mean_peak_fitness": float(peak.mean()) if peak.size else None,
             "best_index": result.best,
             "valid_fraction": float(np.mean(result.valid)),
             "degenerate": bool(np.mean(result.valid) < self.config.min_valid_fraction),
@@ -226,6 +244,8 @@ class Run:
             labels=result.labels,
             fitness=result.raw_fitness,
             told_fitness=result.fitness,
+            rollout_fitness=result.rollout_fitness.astype(np.float64),
+            peak_fitness=result.peak_fitness.astype(np.float64),
             valid=result.valid,
             reason=np.asarray(result.reason, dtype="U32"),
             is_elite=np.arange(len(latents)) >= population,
@@ -239,7 +259,7 @@ class Run:
         self.dir.append_history(record)
         writer = self._writer_()
         if writer is not None:
-            for key in ("best_fitness", "mean_fitness", "valid_fraction", "sigma", "gate_entropy", "effective_limb_count", "mass_bias"):
+            for key in ("best_fitness", "mean_fitness", "mean_peak_fitness", "valid_fraction", "sigma", "gate_entropy", "effective_limb_count", "mass_bias"):
                 if record.get(key) is not None:
                     writer.add_scalar(f"evo/{key}", record[key], g)
             for k, usage in enumerate(record["expert_usage"]):

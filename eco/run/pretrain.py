@@ -72,7 +72,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--iterations", type=int, default=50, help="rollout + PPO update rounds")
     parser.add_argument("--seconds", type=float, default=None, help="episode length [s] (default: the config's)")
     parser.add_argument("--lr", type=float, default=6e-5, help="actor and critic learning rate (the paper: 6e-5)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=None,
+                        help="seed of every random stream, derived as a run's are (eco.run.config.run_seeds); default: the config's seed")
     parser.add_argument("overrides", nargs="*", metavar="key=value", help="run config overrides")
     args = parser.parse_args(argv)
 
@@ -85,9 +86,9 @@ def main(argv: list[str] | None = None) -> int:
     from eco.morph import compile_robot, demo_design, demo_names
     from eco.policy import Critic, MixturePolicy
     from eco.rl import PPO, RolloutStorage
-    from eco.run.config import load_run_config, policy_config
-    from eco.run.generation import run_episode
-    from eco.run.loop import check_device, load_run_vae
+    from eco.run.config import load_run_config, policy_config, run_seeds
+    from eco.run.generation import run_episode, voxel_sample_generator
+    from eco.run.loop import check_device, load_run_vae, seed_global_streams
     from eco.run.observe import fixed_voxel_sample
     from eco.sim import build_simulation
 
@@ -100,10 +101,11 @@ def main(argv: list[str] | None = None) -> int:
         if args.demo not in demo_names():
             raise ConfigError(f"unknown demo {args.demo!r}; choose one of {', '.join(demo_names())}")
         latent_dim = int(load_run_vae(config).latent_mean.shape[0])
+        seeds = run_seeds(config.seed if args.seed is None else args.seed)
     except (ConfigError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    torch.manual_seed(args.seed)
+    seed_global_streams(seeds)
     spec = compile_robot(demo_design(args.demo, config.grid), voxel_size=config.resolved_voxel_size)
     assert spec, f"demo {args.demo} does not compile at grid {config.grid}: {spec}"
     run_policy = policy_config(config, latent_dim)
@@ -111,11 +113,11 @@ def main(argv: list[str] | None = None) -> int:
     device = torch.device(config.device)
     policy, critic = MixturePolicy(single).to(device), Critic(single.critic).to(device)
     ppo_config = dataclasses.replace(config.ppo, gamma=0.99, gae_lambda=0.95, entropy_weight=0.01, diversity_weight=0.0,
-                                     actor_lr=args.lr, critic_lr=args.lr, seed=args.seed)
+                                     actor_lr=args.lr, critic_lr=args.lr, seed=seeds.ppo)
     learner = PPO(policy, critic, ppo_config)
     sim = build_simulation([spec] * args.robots, config.sim, device=config.device)
     sim.reset()
-    sample = fixed_voxel_sample(sim, config.voxel_samples, torch.Generator().manual_seed(args.seed))
+    sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(np.random.default_rng(seeds.voxel_samples)))
     latent = torch.zeros(args.robots, latent_dim, device=device)
     steps = max(1, round((args.seconds or config.episode_seconds) * config.sim.control_hz))
     # the demos are laid out for the voxel size 0.64 m / grid (a 64^3 body of 1 cm voxels); h_min

@@ -11,6 +11,27 @@ Layout (``G`` generation number, five digits)::
       checkpoints/last.pt    policy, optimisers, CMA-ES state, RNG states, generation (atomic)
       tensorboard/           TensorBoard scalars
 
+Fitness fields, per design (n = samples + elites, E = ``ppo.learning_epochs``), in
+``generations/gen_G.npz`` (float64 arrays, NaN where missing) and in the ``history.jsonl`` record
+(lists, null where missing):
+
+- ``fitness`` (n,): task fitness (``eco.evo.episode_fitness``) of the deterministic evaluation
+  rollout after the generation's learning; NaN where invalid (did not compile, or diverged in the
+  evaluation rollout).
+- ``rollout_fitness`` (n, E + 1): task fitness of every rollout of the generation, the E learning
+  rollouts then the evaluation rollout (the last column equals ``fitness``); NaN where the design
+  did not compile or froze in that rollout.
+- ``peak_fitness`` (n,): the maximum over the design's finite rollout fitnesses, the paper's
+  "peak fitness achieved by each design"; NaN where invalid. A design that froze only in learning
+  rollouts is valid and its peak is over the rollouts it survived.
+- ``told_fitness`` (n,): what CMA-ES was told: ``peak_fitness`` or ``fitness`` as
+  ``evo.fitness_signal`` chooses (default ``peak``), times c^alpha under evo by demo (Eq. 9).
+
+The history record also holds ``best_fitness`` and ``mean_fitness`` (max and mean of ``fitness``
+over the valid designs) and ``mean_peak_fitness`` (mean of ``peak_fitness`` over the valid
+designs, the quantity of the paper's fitness curves; also in TensorBoard as
+``evo/mean_peak_fitness``); null when no design is valid.
+
 A generation is complete once its checkpoint is written; the order of writes is arrays, rollout,
 history line, checkpoint, so a run killed at any moment resumes from the last checkpoint and
 truncates any history line written after it. numpy only: the viewer imports this module.

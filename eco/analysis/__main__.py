@@ -1,0 +1,46 @@
+"""``python -m eco.analysis SWEEP_DIR... [--out REPORT_DIR]``: the paper's figures and report.md from sweep trials."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from eco.analysis.stats import BootstrapSettings
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m eco.analysis",
+        description="Turn sweep trials (DIR/<condition>/seed-<k>/ run directories) into the paper's figures "
+                    "(PNG and SVG; a GIF of the best rollout) and report.md with the statistics.",
+    )
+    parser.add_argument("sweeps", nargs="+", metavar="SWEEP_DIR", help="sweep directories (or single run directories)")
+    parser.add_argument("--out", metavar="REPORT_DIR", default=None,
+                        help="where to write the figures and report.md (default: SWEEP_DIR/report of the first sweep)")
+    parser.add_argument("--baseline", default=None,
+                        help="compare every condition against this one (default: the sweep.yaml's baseline, else every pair)")
+    parser.add_argument("--ci-method", default="BCa", choices=["BCa", "percentile", "basic"],
+                        help="scipy.stats.bootstrap method (default BCa)")
+    parser.add_argument("--resamples", type=int, default=9999, help="bootstrap and permutation resamples (default 9999)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the resampling (default 0)")
+    parser.add_argument("--no-gif", action="store_true", help="skip the rollout GIFs")
+    args = parser.parse_args(argv)
+    if args.resamples < 100:
+        parser.error("--resamples must be at least 100")
+    out = Path(args.out) if args.out else Path(args.sweeps[0]) / "report"
+    from eco.analysis.report import write_report
+
+    settings = BootstrapSettings(method=args.ci_method, n_resamples=args.resamples, seed=args.seed)
+    report = write_report(args.sweeps, out, settings=settings, baseline=args.baseline, gif=not args.no_gif)
+    print(f"wrote {report.markdown} and {sum(len(f.files) for f in report.figures)} figure files "
+          f"in {report.seconds:.1f} s")
+    for line in report.skipped:
+        print(f"skipped: {line}")
+    if report.notes:
+        print(f"{len(report.notes)} note(s) on unreadable or incomplete files: see report.md")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

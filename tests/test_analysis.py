@@ -206,6 +206,8 @@ def test_damaged_and_incomplete_trials_give_notes_not_tracebacks(sweep_dir, tmp_
 
     root = tmp_path / "sweep"
     shutil.copytree(sweep_dir, root)
+    for name in ("moe2-nodiv", "costeering"):  # fewer trials to draw: this test is about the notes
+        shutil.rmtree(root / name)
     moe = root / "moe"
     (moe / "seed-0" / "generations" / "gen_00002.npz").write_bytes(b"PK\x03\x04 truncated")
     lines = (moe / "seed-1" / "history.jsonl").read_text().splitlines()

@@ -372,6 +372,8 @@ class Condition:
 
     name: str
     trials: list[Trial]
+    sweep_description: str | None = None
+    """The condition's description in its sweep.yaml, if any."""
 
     @property
     def task(self) -> str:
@@ -498,6 +500,15 @@ def _read_sweep_yaml(root: Path, notes: list[str]) -> dict[str, Any]:
         return {}
 
 
+def _condition_descriptions(description: dict[str, Any]) -> dict[str, str]:
+    """Per condition, the ``description`` a sweep.yaml gives it (conditions as a mapping or a list of mappings)."""
+    conditions = description.get("conditions")
+    items = conditions.items() if isinstance(conditions, dict) else (
+        ((c.get("name"), c) for c in conditions if isinstance(c, dict)) if isinstance(conditions, list) else ())
+    return {str(name): str(body["description"]) for name, body in items
+            if isinstance(body, dict) and isinstance(body.get("description"), str)}
+
+
 def _condition_order(description: dict[str, Any]) -> list[str]:
     """Condition names in the order a sweep.yaml lists them (a list of names or of {name: ...}, or a mapping)."""
     conditions = description.get("conditions")
@@ -527,6 +538,7 @@ def load_sweeps(roots: Iterable[str | Path]) -> Sweep:
     baseline = None
     descriptions: dict[str, Any] = {}
     order: list[str] = []
+    texts: dict[tuple[Path, str], str] = {}
     for root in roots:
         if not root.is_dir():
             notes.append(f"{root}: not a directory; skipped")
@@ -536,6 +548,7 @@ def load_sweeps(roots: Iterable[str | Path]) -> Sweep:
         if isinstance(description.get("baseline"), str) and baseline is None:
             baseline = description["baseline"]
         order.extend(_condition_order(description))
+        texts.update({(root, name): text for name, text in _condition_descriptions(description).items()})
         if _is_run(root):
             found.append((root, root.name, "seed-0", root))
             continue
@@ -550,9 +563,12 @@ def load_sweeps(roots: Iterable[str | Path]) -> Sweep:
     for root, cond, _, _ in found:
         owners.setdefault(cond, set()).add(root)
     groups: dict[str, list[Trial]] = {}
+    described: dict[str, str] = {}
     for root, cond, seed, path in found:
         name = cond if len(owners[cond]) == 1 else f"{root.name}/{cond}"
         groups.setdefault(name, []).append(Trial(path, name, seed))
+        if (root, cond) in texts:
+            described[name] = texts[(root, cond)]
     conditions = []
     for name, trials in groups.items():
         usable = [t for t in trials if t.length > 0]
@@ -560,7 +576,7 @@ def load_sweeps(roots: Iterable[str | Path]) -> Sweep:
             if t.length == 0:
                 notes.append(f"{t.path}: no readable generation yet; trial left out")
         if usable:
-            conditions.append(Condition(name, usable))
+            conditions.append(Condition(name, usable, described.get(name)))
     rank = {name: i for i, name in enumerate(order)}
     conditions.sort(key=lambda c: (rank.get(c.name, len(rank)), c.name))
     if not found:

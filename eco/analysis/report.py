@@ -75,8 +75,10 @@ class _Builder:
 
     # ---- sections -----------------------------------------------------------------------------------
     def trials_section(self) -> str:
-        lines = ["## Trials", "", "| condition | description | task | trials | generations | fitness field | status |",
-                 "| --- | --- | --- | --- | --- | --- | --- |"]
+        described = any(c.sweep_description for c in self.sweep.conditions)
+        lines = ["## Trials", "", "| condition | description | task | trials | generations | fitness field | status |"
+                 + (" sweep.yaml says |" if described else ""),
+                 "| --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if described else "")]
         for c in self.sweep.conditions:
             lengths = sorted({t.length for t in c.trials})
             span = str(lengths[0]) if len(lengths) == 1 else f"{lengths[0]}-{lengths[-1]}"
@@ -84,7 +86,8 @@ class _Builder:
             fields = ", ".join(sorted(c.fitness_fields()))
             seeds = ", ".join(t.seed for t in c.trials)
             lines.append(f"| {c.name} | {c.describe()} | {task_title(c.task)} | {len(c.trials)} ({seeds}) | {span} | "
-                         f"{fields} | {', '.join(statuses)} |")
+                         f"{fields} | {', '.join(statuses)} |"
+                         + (f" {c.sweep_description or ''} |" if described else ""))
         return "\n".join(lines) + "\n"
 
     def fitness_section(self) -> None:
@@ -120,6 +123,10 @@ class _Builder:
                 rows.append(f"| {task_title(p.task)} | {d.a} - {d.b} | {d.n_a} vs {d.n_b} | {p.length - 1} | "
                             f"{_fmt(d.mean_a)} - {_fmt(d.mean_b)} = {_fmt(d.difference)} | [{_fmt(d.low)}, {_fmt(d.high)}] | "
                             f"{_p(d.p_value)}{' (exact)' if d.exact else ''} | {_p(holm_p)} |")
+        if any(len(c.trials) < 2 for c in self.sweep.conditions):
+            text.append("n/a: a CI needs at least two trials in the condition, a difference's CI and p-value at "
+                        "least two trials on each side.")
+            text.append("")
         if rows:
             against = f" (each against the baseline {self.baseline})" if self.baseline and any(
                 self.baseline == c.name for c in self.sweep.conditions) else " (every pair within a task)"
@@ -182,8 +189,11 @@ class _Builder:
             trials = [t for c in conditions for t in c.trials]
             length = min(t.length for t in trials)
             condition, trial = pick_trial(conditions, length)
+            mixture = " with a mixture of experts" if condition.expert_count >= 2 and any(
+                c.expert_count < 2 for c in conditions) else ""
             chosen = (f"trial {trial.name}: the trial nearest the median final fitness of {condition.name} "
-                      f"({condition.describe()}), the condition with the highest mean final fitness on {task_title(task)}")
+                      f"({condition.describe()}), the condition{mixture} with the highest mean final fitness on "
+                      f"{task_title(task)}")
             result = self.attempt(f"top designs ({task})",
                                   lambda: plot_top_designs(trial, chosen, self.out, f"top_designs_{task}"))
             if isinstance(result, str):

@@ -117,5 +117,20 @@ def band(ax, x, mean, low, high, color, label, lw=1.8):
         ax.fill_between(x, np.where(ok, low, np.nan), np.where(ok, high, np.nan), color=color, alpha=0.2, lw=0)
 
 
+def wrap(text: str, width: int) -> str:
+    """``text`` broken into lines of at most ``width`` characters (figure titles and legend entries)."""
+    import textwrap
+
+    return "\n".join(textwrap.wrap(text, width, break_on_hyphens=False)) or text
+
+
+def generation_axis(ax) -> None:
+    """Label an x axis of generations, with integer ticks only."""
+    from matplotlib.ticker import MaxNLocator
+
+    ax.set_xlabel("generation")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+
+
 def trials_phrase(conditions: list[Condition]) -> str:
     return ", ".join(f"{c.name} n={len(c.trials)}" for c in conditions)

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from eco.analysis.figures.common import (DEMO_REFERENCE_COLOR, FigureResult, band, common_length, new_figure, range_note,
-                                         save, task_title)
+from eco.analysis.figures.common import (DEMO_REFERENCE_COLOR, FigureResult, band, common_length, generation_axis, new_figure,
+                                         range_note, save, task_title, wrap)
 from eco.analysis.figures.fitness import cumulative_fitness, field_phrase
 from eco.analysis.load import Condition, Sweep
 from eco.analysis.stats import BootstrapSettings, mean_ci
@@ -62,7 +62,7 @@ def plot_demo(group: DemoGroup, settings: BootstrapSettings, colors: dict[str, s
     trials = [t for c in group.conditions for t in c.trials]
     length = common_length(trials)
     x = np.arange(length)
-    fig = new_figure(13.0, 4.0)
+    fig = new_figure(13.0, 4.3)
     axes = fig.subplots(1, 3)
     references = {}
     for t in group.variants[0].trials if group.variants else []:
@@ -77,7 +77,7 @@ def plot_demo(group: DemoGroup, settings: BootstrapSettings, colors: dict[str, s
             values = np.stack([t.series(key, length) for t in c.trials])
             mean, low, high = mean_ci(values, settings)
             tag = f"{c.name} ({c.demo_variant or c.describe()}; n={len(c.trials)})"
-            band(ax, x, mean, low, high, colors[c.name], tag)
+            band(ax, x, mean, low, high, colors[c.name], tag if key == "effective_limb_count" else None)
         for (grid, voxel), ref in references.items():
             if isinstance(ref, str):
                 if ref not in notes:
@@ -85,23 +85,29 @@ def plot_demo(group: DemoGroup, settings: BootstrapSettings, colors: dict[str, s
                 continue
             value = ref[0] if key == "effective_limb_count" else ref[1]
             ax.axhline(value, color=DEMO_REFERENCE_COLOR, ls="--", lw=1.5,
-                       label=f"demo {group.demo} ({grid}^3): {value:.2f}")
+                       label=f"the demo ({group.demo}, {grid}^3)" if key == "effective_limb_count" else None)
+            lo, hi = ax.get_ylim()
+            above = value < lo + 0.7 * (hi - lo)  # the label on the side of the line that has room
+            ax.annotate(f"demo {value:.2f}", (1.0, value), xycoords=("axes fraction", "data"), xytext=(-3, 3 if above else -3),
+                        textcoords="offset points", ha="right", va="bottom" if above else "top", fontsize=7,
+                        color=DEMO_REFERENCE_COLOR)
         ax.set_title(f"{letter}  {label.split(' [')[0]}", loc="left", fontweight="bold", fontsize=10)
         ax.set_ylabel(label)
     ax = axes[2]
     for c in group.conditions:
         mean, low, high = mean_ci(cumulative_fitness(c, length), settings)
-        band(ax, x, mean, low, high, colors[c.name], c.name)
+        band(ax, x, mean, low, high, colors[c.name], None)
     fields = set().union(*(c.fitness_fields() for c in group.conditions))
     ax.set_title("G  fitness", loc="left", fontweight="bold", fontsize=10)
     ax.set_ylabel("cumulative max of population-mean fitness")
     for ax in axes:
-        ax.set_xlabel("generation")
+        generation_axis(ax)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7, loc="best", framealpha=0.85)
-    axes[1].legend(fontsize=7, loc="best", framealpha=0.85)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncol=min(4, len(labels)), fontsize=7.5, frameon=False)
     fig.suptitle(f"Evo by demo ({group.demo}), {task_title(group.task)}: population means per generation; "
-                 f"bands: {settings.short()}\n{range_note(trials)}; fitness: {field_phrase(fields)}", fontsize=9.5)
+                 f"bands: {settings.short()}\n" + wrap(f"{range_note(trials)}; fitness: {field_phrase(fields)}", 150),
+                 fontsize=9.5)
     name = f"evo_by_demo_{group.task}_{group.demo}"
     files = save(fig, out, name)
     ref_text = "; ".join(f"at {g}^3: N_eff {r[0]:.2f}, mass bias {r[1]:.2f} voxels" for (g, _), r in references.items()

@@ -132,11 +132,15 @@ def draw_design(ax, parts: np.ndarray) -> None:
 
 
 def pick_trial(panel_conditions, length: int):
-    """The best condition by mean final cumulative-max fitness, and its representative trial."""
+    """The best condition by mean final cumulative-max fitness, and its representative trial.
+
+    Conditions with a mixture (K >= 2) are preferred, so that the routing insets have something to show.
+    """
     from eco.analysis.stats import cumulative_max
 
+    mixtures = [c for c in panel_conditions if c.expert_count >= 2]
     best, best_value = None, -np.inf
-    for c in panel_conditions:
+    for c in mixtures or panel_conditions:
         finals = [cumulative_max(t.series("mean_fitness", length))[-1] for t in c.trials]
         finals = [f for f in finals if np.isfinite(f)]
         value = float(np.mean(finals)) if finals else -np.inf
@@ -168,7 +172,7 @@ def plot_top_designs(trial: Trial, condition_text: str, out: Path, name: str, to
             w, h = cell_w / width, cell_h / height
             tag = next(letter)
             if j >= len(ranking) or labels is None:
-                fig.text(x0 + w / 2, y0 + h / 2, "no design" if labels is not None else "labels unreadable",
+                fig.text(x0 + w / 2, y0 + h / 2, "no further valid design" if labels is not None else "label grids unreadable",
                          ha="center", va="center", fontsize=8, color="0.5")
                 continue
             i = ranking[j]

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from eco.analysis.figures.common import FigureResult, band, common_length, new_figure, range_note, save, task_title
+from eco.analysis.figures.common import (FigureResult, band, common_length, generation_axis, new_figure, range_note, save,
+                                         task_title, wrap)
 from eco.analysis.load import Condition, Sweep
 from eco.analysis.stats import BootstrapSettings, Difference, compare, cumulative_max, holm, mean_ci, pairs
 
@@ -72,7 +73,7 @@ def task_panels(sweep: Sweep, settings: BootstrapSettings) -> list[TaskPanel]:
 def plot_fitness(panels: list[TaskPanel], settings: BootstrapSettings, colors: dict[str, str], out: Path,
                  name: str = "fitness") -> FigureResult:
     count = len(panels)
-    fig = new_figure(4.2 * count + 0.4, 3.9)
+    fig = new_figure(max(6.5, 4.2 * count + 0.4), 3.9)
     axes = fig.subplots(1, count, squeeze=False)[0]
     fields = set().union(*(p.fields for p in panels))
     letters = string.ascii_uppercase[3:]  # the paper's D, E, F
@@ -80,18 +81,17 @@ def plot_fitness(panels: list[TaskPanel], settings: BootstrapSettings, colors: d
         x = np.arange(panel.length)
         for c in panel.conditions:
             curve = panel.curves[c.name]
-            band(ax, x, curve.mean, curve.low, curve.high, colors[c.name], f"{c.name} ({c.describe()}; n={len(c.trials)})")
+            band(ax, x, curve.mean, curve.low, curve.high, colors[c.name],
+                 wrap(f"{c.name} ({c.describe()}; n={len(c.trials)})", 60))
         ax.set_title(f"{letters[i % len(letters)]}  {task_title(panel.task)}", loc="left", fontweight="bold")
-        ax.set_xlabel("generation")
+        generation_axis(ax)
         if i == 0:
             ax.set_ylabel(f"cumulative max of\npopulation-mean {('peak fitness' if fields == {'peak_fitness'} else 'fitness')}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
         ax.text(0.01, 0.99, panel.range_note, transform=ax.transAxes, fontsize=7, va="top", color="0.35")
-        if panel.length == 1:
-            ax.set_xticks([0])
-    fig.suptitle(f"Cumulative max of the population-mean {field_phrase(fields)}\n"
-                 f"mean over trials; bands: {settings.short()}", fontsize=10)
+    fig.suptitle(wrap(f"Cumulative max of the population-mean {field_phrase(fields)}", int(11 * fig.get_figwidth()))
+                 + "\n" + wrap(f"mean over trials; bands: {settings.short()}", int(11 * fig.get_figwidth())), fontsize=10)
     files = save(fig, out, name)
     caption = (f"Cumulative max over generations of the population-mean {field_phrase(fields)} (valid designs; "
                f"elites included), mean over each condition's trials; shaded: {settings.describe()}. "

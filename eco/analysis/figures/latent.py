@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Ellipse
 
-from eco.analysis.figures.common import START_COLOR, FigureResult, common_length, new_figure, range_note, save, task_title
+from eco.analysis.figures.common import START_COLOR, FigureResult, common_length, new_figure, range_note, save, task_title, wrap
 from eco.analysis.figures.fitness import field_phrase
 from eco.analysis.load import Condition, Sweep, Trial
 from eco.analysis.stats import ScatterAccumulator
@@ -132,7 +132,8 @@ def plot_latent(panel: LatentPanel, colors: dict[str, str], out: Path) -> Figure
     ax_a.tick_params(labelbottom=False)
     for ax in (ax_a, ax_b, ax_c):
         ax.grid(alpha=0.3)
-    handles = [Line2D([], [], color=colors[c.name], lw=2, label=f"{c.name} ({c.describe()}; n={len(panel.traces.get(c.name, []))})")
+    handles = [Line2D([], [], color=colors[c.name], lw=2,
+                      label=wrap(f"{c.name} ({c.describe()}; n={len(panel.traces.get(c.name, []))})", 44))
                for c in panel.conditions]
     handles += [Line2D([], [], marker="^", color=START_COLOR, mec="k", ls="none", label="first generation"),
                 Line2D([], [], marker="X", color="0.4", mec="k", ls="none", label="last generation"),

@@ -15,7 +15,8 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 
-from eco.analysis.figures.common import FigureResult, band, common_length, generation_points, new_figure, range_note, save, task_title
+from eco.analysis.figures.common import (FigureResult, band, common_length, generation_axis, generation_points, new_figure,
+                                         range_note, save, task_title, wrap)
 from eco.analysis.load import Condition, Trial
 from eco.analysis.stats import BootstrapSettings, cumulative_max, expert_usage, mean_ci, rank_sorted
 
@@ -132,7 +133,7 @@ def plot_expert_usage(conditions: list[Condition], settings: BootstrapSettings, 
         for e in range(k):
             ax.plot(x, usage[:, e], color=cmap(e % 10), lw=1.5, label=expert_letters(k)[e])
         ax.axhline(1.0 / k, color="0.5", lw=0.7, ls="--")
-        ax.set_title(f"{c.name} ({task_title(c.task)})\n{c.describe()}", fontsize=8.5)
+        ax.set_title(wrap(f"{c.name} ({task_title(c.task)}): {c.describe()}", 40), fontsize=8.5)
         ax.set_ylim(0, 1)
         ax.legend(fontsize=6.5, ncol=min(k, 4), loc="upper right", title=f"expert ({rep.seed})", title_fontsize=6.5)
         ax.grid(alpha=0.3)
@@ -143,13 +144,14 @@ def plot_expert_usage(conditions: list[Condition], settings: BootstrapSettings, 
             band(ax, x, mean, low, high, shades(0.75 * e / max(k - 1, 1)), f"rank {e + 1}", lw=1.5)
         ax.axhline(1.0 / k, color="0.5", lw=0.7, ls="--")
         ax.set_ylim(0, 1)
-        ax.set_xlabel("generation")
+        generation_axis(ax)
         ax.legend(fontsize=6.5, ncol=min(k, 4), loc="upper right")
         ax.grid(alpha=0.3)
         if j == 0:
             axes[0, j].set_ylabel("mean weight per expert index\n(representative trial)", fontsize=8)
             ax.set_ylabel("rank-sorted mean weight\n(mean of trials, CI)", fontsize=8)
-    fig.suptitle(f"Per-expert usage over generations; bottom bands: {settings.short()}; {range_note(trials)}", fontsize=9)
+    fig.suptitle(wrap(f"Per-expert usage over generations; bottom: bands {settings.short()}; {range_note(trials)}",
+                      int(12 * fig.get_figwidth())), fontsize=9)
     files = save(fig, out, name)
     caption = ("Top: mean routing weight of each expert index over the population per generation in the representative "
                "trial (" + ", ".join(f"{c.name} {reps[c.name].seed}" for c in conditions) + "). Bottom: rank-sorted "

@@ -181,20 +181,21 @@ def expand_overrides(data: Mapping[str, Any], where: str) -> dict[str, Any]:
             raise SweepError(f"{where}: {key!r} is not a config key (e.g. generations or ppo.batch_size)")
         if isinstance(value, Mapping):
             value = expand_overrides(value, f"{where}.{key}")
-        node = out
-        parts = key.split(".")
-        for i, part in enumerate(parts[:-1]):
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise SweepError(f"{where}: {'.'.join(parts[: i + 1])} is given both as a value and as a section")
-        last = parts[-1]
-        if last in node:
-            if isinstance(node[last], dict) and isinstance(value, dict) and not set(node[last]) & set(value):
-                node[last] = merge(node[last], value)
-                continue
-            raise SweepError(f"{where}: {key} is given twice")
-        node[last] = value
+        for part in reversed(key.split(".")[1:]):
+            value = {part: value}
+        _insert(out, key.split(".")[0], value, where, "")
     return out
+
+
+def _insert(node: dict[str, Any], key: str, value: Any, where: str, prefix: str) -> None:
+    name = f"{prefix}{key}"
+    if key not in node:
+        node[key] = value
+    elif isinstance(node[key], dict) and isinstance(value, dict) and node[key] and value:
+        for sub, sub_value in value.items():
+            _insert(node[key], sub, sub_value, where, f"{name}.")
+    else:
+        raise SweepError(f"{where}: {name} is given twice")
 
 
 # ---- loading --------------------------------------------------------------------------------------

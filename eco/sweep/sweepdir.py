@@ -114,12 +114,16 @@ class SweepDirectory:
                 )
 
     def write(self, sweep: Sweep) -> None:
-        """Create DIR and write the resolved sweep and condition configs (after ``check``)."""
+        """Create DIR and write the resolved sweep and the condition configs that are missing (after ``check``)."""
         self.path.mkdir(parents=True, exist_ok=True)
         header = (f"# The resolved sweep, written by python -m eco.sweep from {sweep.source}.\n"
                   "# Base paths are absolute; rerun it with: python -m eco.sweep THIS_FILE --out THIS_DIRECTORY\n")
-        atomic_write_text(self.sweep_path, header + yaml.safe_dump(sweep.to_dict(), sort_keys=False))
+        text = header + yaml.safe_dump(sweep.to_dict(), sort_keys=False)
+        if not self.sweep_path.is_file() or self.sweep_path.read_text() != text:
+            atomic_write_text(self.sweep_path, text)
         for condition in sweep.conditions:
+            if self.condition_config(condition.name).is_file():
+                continue  # the one its trials started with (``check``: it resolves as this sweep's does)
             text = (f"# Condition {condition.name} of the sweep in {self.path}: {condition.base} with the overrides\n"
                     f"# {json.dumps(condition.overrides)}. Its trials run python -m eco.run --config THIS_FILE --seed K.\n")
             atomic_write_text(self.condition_config(condition.name), text + yaml.safe_dump(condition.data, sort_keys=False))

@@ -117,6 +117,36 @@ def test_scatter_pca_matches_numpy():
     np.testing.assert_allclose(ratio, (s**2 / (s**2).sum())[:2])
 
 
+def test_exposed_faces_and_coarsening():
+    from eco.analysis.figures.designs import coarsen, exposed_faces
+
+    grid = np.full((3, 3, 3), -2, dtype=np.int32)
+    grid[1, 1, 1] = 0
+    assert exposed_faces(grid)[0].shape == (6, 4, 3)
+    grid[1, 1, 2] = 0  # same bone: the shared face is hidden
+    assert len(exposed_faces(grid)[1]) == 10
+    grid[1, 1, 2] = -1  # soft next to bone: both faces drawn, so the bone shows through the tissue
+    quads, owner, normals = exposed_faces(grid)
+    assert len(owner) == 12 and sorted(set(owner.tolist())) == [-1, 0]
+    assert np.all(np.abs(normals).sum(axis=1) == 1)
+    big = np.full((4, 4, 4), -2, dtype=np.int32)
+    big[0, 0, 0] = -1
+    big[3, 3, 3] = 2
+    big[2, 3, 3] = 1
+    big[2, 2, 3] = 2
+    small = coarsen(big, 2)
+    assert small.shape == (2, 2, 2) and small[0, 0, 0] == -1 and small[1, 1, 1] == 2 and small[0, 1, 0] == -2
+
+
+def test_same_condition_in_two_sweeps_is_qualified(tmp_path):
+    for sweep in ("a", "b"):
+        write_trial(tmp_path / sweep / "moe" / "seed-0", generations=2, population=3)
+    sweep = load_sweeps([tmp_path / "a", tmp_path / "b"])
+    assert sorted(c.name for c in sweep.conditions) == ["a/moe", "b/moe"]
+    single = load_sweeps([tmp_path / "a" / "moe" / "seed-0"])  # a run directory alone is a condition of one trial
+    assert [c.name for c in single.conditions] == ["seed-0"] and single.trials[0].length == 2
+
+
 # ---- loading and the report -----------------------------------------------------------------------------
 CONDITIONS = {
     "moe": dict(expert_count=4, fitness_mean=lambda g: 0.30 + 0.05 * g),

@@ -111,7 +111,8 @@ def save(fig: Figure, out: Path, name: str, svg: bool = True) -> list[str]:
 
 def band(ax, x, mean, low, high, color, label, lw=1.8):
     """A mean line with its CI as a shaded band (NaN gaps are left open)."""
-    ax.plot(x, mean, color=color, lw=lw, label=label)
+    few = len(x) <= 5  # a line of one or two points is hard to see without markers
+    ax.plot(x, mean, color=color, lw=lw, label=label, marker="o" if few else None, ms=3.5)
     ok = np.isfinite(low) & np.isfinite(high)
     if ok.any():
         ax.fill_between(x, np.where(ok, low, np.nan), np.where(ok, high, np.nan), color=color, alpha=0.2, lw=0)

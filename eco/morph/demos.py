@@ -15,9 +15,9 @@ no voxel centre lies on a face at any of the three grids. At 32^3 and 64^3 every
 in ``SKIN`` (2 cm of soft tissue, which the compiler's soft-shell rule leaves alone: at 64^3 it
 turns bone within 2 voxels of the outside soft), and the two grids hold the same body. At 16^3 a
 skin voxel is 4 cm: ``COARSE_SKIN`` puts one on the faces that lie on the 4 cm lines only (a
-full shell would fail the compiler's rigid ratio), so 16^3 bodies weigh more (15-21 kg); without
-it the shipped 16^3 VAE does not reconstruct them (IoU of the decoded demo prior 0.2 instead of
-0.55-0.67, tests/test_genome_shipped.py).
+full shell would fail the compiler's rigid ratio), so the 16^3 quadrupeds weigh more (15-18 kg);
+without it the shipped 16^3 VAE does not reconstruct them (IoU of the decoded demo prior 0.2
+instead of 0.53-0.67, tests/test_genome_shipped.py).
 
 Hinges. The compiler sets a hinge's axis along the first principal axis of the two bones'
 contact voxels. Every hinge therefore joins a bar (4 by 8 cm at 32^3 / 64^3, 4 by 12 cm at 16^3)
@@ -50,7 +50,7 @@ LAYOUT_GRID = 16.0
 #: Soft tissue around every bone [layout voxels]: 1.8 cm, two voxels at 64^3, one at 32^3.
 SKIN = 0.45
 #: Soft tissue around every bone on coarse grids (under 32) [layout voxels]: one voxel (4 cm) on
-#: faces that lie on the 4 cm lines, none on faces nudged inwards (``NUDGE``).
+#: faces that lie on the 4 cm lines, none on faces half way between them (see ``NUDGE``).
 COARSE_SKIN = 0.55
 #: Moves a face that lies half way between 4 cm lines off the 16^3 voxel centres [layout voxels].
 NUDGE = 0.05

@@ -316,3 +316,16 @@ def test_shipped_sweep_files_are_valid():
     assert [c.name for c in smoke.conditions] == ["moe", "baseline", "predesign"] and smoke.seeds == (0, 1)
     assert [c.config.policy_preset for c in smoke.conditions] == ["small-4", "small-1", "small-4"]
     assert smoke.condition("predesign").config.demo.predesign and smoke.condition("baseline").config.ppo.diversity_weight == 0.0
+
+
+def test_unreachable_ray_address_is_refused_at_once(monkeypatch):
+    """ray.init waits minutes on an address where nothing listens (and ignores SIGTERM meanwhile)."""
+    from eco.sweep.executors import _check_reachable
+
+    with pytest.raises(SweepError, match=r"--ray 127.0.0.1:1: nothing answers at 127.0.0.1:1"):
+        _check_reachable("127.0.0.1:1")
+    monkeypatch.setenv("RAY_ADDRESS", "127.0.0.1:1")
+    with pytest.raises(SweepError, match=r"--ray auto: nothing answers at 127.0.0.1:1"):
+        _check_reachable("auto")
+    with pytest.raises(SweepError, match="not an address"):
+        _check_reachable("ray://head:port")

@@ -10,6 +10,8 @@ import concurrent.futures
 import os
 import queue
 import sys
+import tempfile
+from pathlib import Path
 from typing import Any, Callable
 
 from eco.sweep.spec import Resources, SweepError
@@ -97,6 +99,32 @@ def import_ray():
     return ray
 
 
+def _check_reachable(address: str) -> None:
+    """Refuse a cluster address where nothing listens (``ray.init`` would wait on it for minutes, deaf to SIGTERM)."""
+    import socket
+
+    given = address
+    if address == "local":
+        return
+    if address == "auto":  # what ray.init(address="auto") connects to: $RAY_ADDRESS, else the latest local head's
+        recorded = Path(tempfile.gettempdir()) / "ray" / "ray_current_cluster"
+        address = os.environ.get("RAY_ADDRESS") or (recorded.read_text().split()[0] if recorded.is_file() and recorded.read_text().split() else "")
+        if not address or address == "auto":
+            return  # no cluster recorded: ray.init says so at once
+    client = address.startswith("ray://")
+    hostport = address[len("ray://"):] if client else address
+    host, _, port = hostport.rpartition(":") if ":" in hostport else (hostport, "", "")
+    try:
+        port_number = int(port) if port else (10001 if client else 6379)
+    except ValueError:
+        raise SweepError(f"--ray {given}: not an address (HOST:PORT, ray://HOST:PORT or auto)") from None
+    try:
+        socket.create_connection((host or "127.0.0.1", port_number), timeout=10).close()
+    except OSError as err:
+        raise SweepError(f"--ray {given}: nothing answers at {host}:{port_number} ({err.strerror or err}); "
+                         "start the cluster (ray start --head) or check the address") from None
+
+
 class RayExecutor:
     """Trials as Ray Core tasks (``num_cpus``/``num_gpus`` from the sweep's resources).
 
@@ -122,6 +150,7 @@ class RayExecutor:
                 options["num_cpus"] = max(1, int(round(workers * (resources.num_cpus or 1.0))))
             self.where = "a local Ray cluster"
         else:
+            _check_reachable(address)
             options["address"] = address
             self.where = f"the Ray cluster at {address}"
         # the driver's own directory on each worker's path, so that eco imports from a source checkout

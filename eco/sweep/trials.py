@@ -94,7 +94,7 @@ def plan(trial: Trial, expected: dict[str, Any]) -> None:
         return
     run = RunDirectory(trial.path)
     if not run.config_path.is_file():
-        trial.action, trial.note = "restart", "no config.yaml (killed while starting): started afresh"
+        trial.action, trial.note = "restart", "restart: no config.yaml (killed while starting)"
         return
     try:
         key = first_difference(normal(yaml.safe_load(run.config_path.read_text())), expected)
@@ -106,7 +106,7 @@ def plan(trial: Trial, expected: dict[str, Any]) -> None:
         return
     trial.generation, trial.best_fitness = read_progress(trial.path)
     if not run.checkpoint_path.is_file():
-        trial.action, trial.note = "restart", "no completed generation: started afresh"
+        trial.action, trial.note = "restart", "restart: no completed generation"
         trial.generation, trial.best_fitness = 0, None
         return
     done = [int(r["generation"]) for r in run.read_history()]

@@ -251,6 +251,7 @@ _DROP = object()
     "data, message",
     [
         (_with(seed=3), "unknown sweep key seed"),
+        (_with(baseline="base"), "baseline: 'base' is not one of the conditions (moe, baseline)"),
         (_with(**{"conditions/moe/overide": {}}), "unknown sweep key conditions.moe.overide"),
         (_with(resources={"gpus": 1}), "unknown sweep key resources.gpus"),
         (_with(seeds="two"), "seeds: 'two' matches none of"),
@@ -314,7 +315,7 @@ def test_shipped_sweep_files_are_valid():
         assert len(sweep.conditions) >= 1 and sweep.seeds
     smoke = load_sweep(ROOT / "configs" / "sweeps" / "smoke.yaml")
     assert [c.name for c in smoke.conditions] == ["moe", "baseline", "predesign"] and smoke.seeds == (0, 1)
-    assert [c.config.policy_preset for c in smoke.conditions] == ["small-4", "small-1", "small-4"]
+    assert [c.config.policy_preset for c in smoke.conditions] == ["small-4", "small-1", "small-4"] and smoke.baseline == "baseline"
     assert smoke.condition("predesign").config.demo.predesign and smoke.condition("baseline").config.ppo.diversity_weight == 0.0
 
 

@@ -6,6 +6,7 @@
 description: ECo-MoE vs 1-expert baseline vs evo by demo (predesign), smoke scale
 base: ../smoke.yaml          # relative to this file
 seeds: 2                     # seeds 0 and 1 (the paper: 5 trials per condition)
+baseline: baseline           # eco.analysis compares the other conditions with it
 overrides:                   # every condition
   generations: 4
 conditions:

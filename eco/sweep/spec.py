@@ -5,6 +5,7 @@ Schema (every key but ``conditions`` and ``seeds`` is optional; unknown keys are
     description: "what the sweep compares"
     base: ../smoke.yaml          # base config of every condition (relative to the sweep file)
     seeds: 5                     # 5 trials per condition, seeds 0..4; or a list: [0, 3, 7]
+    baseline: baseline           # optional: the condition eco.analysis compares the others with
     overrides:                   # applied to every condition (nested or dotted keys)
       generations: 4
     conditions:
@@ -78,6 +79,8 @@ class SweepEntry:
     """Base config of every condition without its own (relative to the sweep file)."""
     seeds: int | list[int] = 1
     """Trials per condition (seeds 0..n-1) or the list of seeds (required)."""
+    baseline: str | None = None
+    """The condition the others are compared with (``eco.analysis``'s default ``--baseline``); None: every pair."""
     overrides: dict = dataclasses.field(default_factory=dict)
     """Config overrides common to every condition."""
     conditions: dict = dataclasses.field(default_factory=dict)
@@ -119,6 +122,7 @@ class Sweep:
     description: str
     seeds: tuple[int, ...]
     conditions: tuple[Condition, ...]
+    baseline: str | None
     resources: Resources
     """As the sweep file gives them (None: the default, see ``trial_resources``)."""
 
@@ -131,6 +135,7 @@ class Sweep:
             "description": self.description,
             "source": str(self.source),
             "seeds": list(self.seeds),
+            "baseline": self.baseline,
             "resources": to_dict(self.resources),
             "conditions": {
                 c.name: {"description": c.description, "base": str(c.base), "overrides": c.overrides}
@@ -325,12 +330,15 @@ def _load_sweep(path: Path) -> Sweep:
             raise SweepError(f"{where}: seed may not be overridden; the sweep's seeds set each trial's seed")
         parsed.append((name, cond, base, merged))
 
+    if entry.baseline is not None and entry.baseline not in entry.conditions:
+        raise SweepError(f"baseline: {entry.baseline!r} is not one of the conditions ({', '.join(map(str, entry.conditions))})")
+
     conditions = []
     for name, cond, base, merged in parsed:
         data, config = _validate_run_config(name, base, merged, seeds)
         conditions.append(Condition(name=name, description=cond.description, base=base, overrides=merged, data=data, config=config))
     return Sweep(source=path.resolve(), description=entry.description, seeds=seeds, conditions=tuple(conditions),
-                 resources=entry.resources)
+                 baseline=entry.baseline, resources=entry.resources)
 
 
 def trial_resources(sweep: Sweep, device: str) -> Resources:

@@ -45,3 +45,34 @@ def test_size_table_command_prints_every_variant():
 def _meta(build):
     with torch.device("meta"):
         return build()
+
+
+# ---- the reduced presets (issue 17): the paper's proportions at a CPU-sized scale -----------------------
+def test_reduced_presets_keep_the_papers_proportions():
+    from eco.policy.config import PAPER_POLICY_PARAMETERS, REDUCED_CRITIC, REDUCED_EXPERTS, reduced_policy_config
+    from eco.policy.sizes import critic_parameter_count
+
+    totals = {k: k * expert_parameter_count(REDUCED_EXPERTS[k]) for k in REDUCED_EXPERTS}
+    for k, total in totals.items():
+        # total actor parameters relative to the 1-expert total, as in Table 3 (2.337/2.563, ...) within 5%
+        ratio, paper = total / totals[1], PAPER_POLICY_PARAMETERS[k] / PAPER_POLICY_PARAMETERS[1]
+        assert abs(ratio / paper - 1) <= TOLERANCE, (k, ratio, paper)
+        # and within 5% of each other, as the paper's are
+        assert abs(total / totals[1] - 1) <= 0.1, (k, total)
+        config = reduced_policy_config(k)
+        assert config.expert_count == k and config.critic == REDUCED_CRITIC
+        assert parameter_count(_meta(lambda: MixturePolicy(config))) == total + 513 * k
+    # the critic is the same for every K, in about the paper's proportion to the 1-expert policy (2.038/2.563)
+    assert abs(critic_parameter_count(REDUCED_CRITIC) / totals[1] / (PAPER_CRITIC_PARAMETERS / PAPER_EXPERT_PARAMETERS[1]) - 1) <= 0.05
+    assert totals[1] < PAPER_EXPERT_PARAMETERS[1] / 10  # a CPU-sized controller
+
+
+def test_reduced_presets_are_run_presets():
+    from eco.run.config import POLICY_PRESETS, RunConfig, policy_config
+
+    for k in (1, 2, 4, 8):
+        assert f"reduced-{k}" in POLICY_PRESETS
+        config = policy_config(RunConfig(policy_preset=f"reduced-{k}"), latent_dim=512)
+        assert config.expert_count == k and config.expert.encoder.voxel_pooling == "sparse"
+    out = subprocess.run([sys.executable, "-m", "eco.policy.sizes", "--reduced"], capture_output=True, text=True, check=True).stdout
+    assert "0.127M" in out and "0.105M" in out

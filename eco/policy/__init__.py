@@ -14,6 +14,7 @@ from eco.policy.config import (
     GraphEncoderConfig,
     PolicyConfig,
     paper_policy_config,
+    reduced_policy_config,
     tiny_policy_config,
 )
 from eco.policy.critic import Critic
@@ -25,5 +26,5 @@ __all__ = [
     "ACTION_ANGLES", "BONE_FEATURE_DIM", "EDGE_FEATURE_DIM", "MIXTURE_FORMS", "PAPER_CRITIC", "PAPER_EXPERTS", "Critic",
     "CriticConfig", "ExpertConfig", "GraphBatch", "GraphEncoderConfig", "GraphTransformerExpert",
     "MixtureDistribution", "MixturePolicy", "PolicyConfig", "RobotObservation", "action_angles",
-    "graph_batch_from_population", "joint_edge_features", "nearest_bones", "paper_policy_config", "sample_voxels", "routing_diversity_loss", "tiny_policy_config",
+    "graph_batch_from_population", "joint_edge_features", "nearest_bones", "paper_policy_config", "reduced_policy_config", "sample_voxels", "routing_diversity_loss", "tiny_policy_config",
 ]

@@ -2,7 +2,9 @@
 
 The paper's named configs (``PAPER_EXPERTS``, ``PAPER_CRITIC``) set width and depth so that each
 variant matches the parameter budget of the ECo-MoE paper's Table 3 (``python -m eco.policy.sizes``
-prints the table). ``tiny_policy_config`` is a small variant for tests and CPU smoke runs.
+prints the table). ``reduced_policy_config`` is the paper's family scaled down for CPU reproductions
+at 16^3 (``REDUCED_EXPERTS``, ``REDUCED_CRITIC``); ``tiny_policy_config`` is a small variant for
+tests and CPU smoke runs.
 """
 
 from __future__ import annotations
@@ -132,6 +134,39 @@ def paper_policy_config(expert_count: int = 4, latent_dim: int = 512) -> PolicyC
     if expert_count not in PAPER_EXPERTS:
         raise ValueError(f"the paper has configs for {sorted(PAPER_EXPERTS)} experts, not {expert_count}")
     return PolicyConfig(expert_count=expert_count, latent_dim=latent_dim, expert=PAPER_EXPERTS[expert_count], critic=PAPER_CRITIC)
+
+
+# Reduced presets (issue 17: the paper's claims at reduced scale on CPU). Every width of the paper's
+# K-expert preset (PAPER_EXPERTS[K]) and of its critic divided by 4, rounded to a multiple of 4 (the
+# direction of each rounding chosen so that the totals keep Table 3's proportions); the voxel MLP
+# 64 / 4 = 16 for every K (as the paper keeps its voxel MLP at 64 for every K); "sparse" voxel
+# pooling instead of the dense 64-cell U-Net (which the CPU cannot afford per step), so there are
+# no U-Net parameters. Totals (``python -m eco.policy.sizes --reduced``): 1 x 127.0k, 2 x 59.0k =
+# 118.0k, 4 x 30.0k = 119.8k, 8 x 15.2k = 121.2k, i.e. 0.929 / 0.943 / 0.954 of the 1-expert total
+# where Table 3 has 2.337 / 2.388 / 2.439 over 2.563 = 0.912 / 0.932 / 0.952; critic 104.9k for
+# every K (the paper's critic is 0.795 of its 1-expert policy, this one 0.826).
+def _reduced_encoder(graph_widths: tuple[int, ...]) -> GraphEncoderConfig:
+    return GraphEncoderConfig(voxel_mlp_widths=(16,), voxel_pooling="sparse", graph_widths=graph_widths)
+
+
+REDUCED_EXPERTS: dict[int, ExpertConfig] = {
+    1: ExpertConfig(encoder=_reduced_encoder((64, 128, 128)), head_widths=(64,)),  # paper 256-512-512, 256
+    2: ExpertConfig(encoder=_reduced_encoder((44, 84, 84)), head_widths=(44,)),  # paper 176-344-344, 176
+    4: ExpertConfig(encoder=_reduced_encoder((28, 60, 60)), head_widths=(28,)),  # paper 120-232-232, 120
+    8: ExpertConfig(encoder=_reduced_encoder((20, 40, 40)), head_widths=(20,)),  # paper 80-160-160, 80
+}
+"""Per-expert architectures of the reduced 1-, 2-, 4- and 8-expert controllers (the paper's / 4)."""
+
+REDUCED_CRITIC = CriticConfig(encoder=_reduced_encoder((60, 120, 120)), head_widths=(60,))
+"""The reduced critic (the paper's 240-472-472, 240 divided by 4), the same for every K."""
+
+
+def reduced_policy_config(expert_count: int = 4, latent_dim: int = 512) -> PolicyConfig:
+    """The paper's controller scaled down for 16^3 CPU runs (``REDUCED_EXPERTS``): ``expert_count`` in
+    {1, 2, 4, 8}, the same critic for all, total actor parameters in Table 3's proportions."""
+    if expert_count not in REDUCED_EXPERTS:
+        raise ValueError(f"the reduced presets have configs for {sorted(REDUCED_EXPERTS)} experts, not {expert_count}")
+    return PolicyConfig(expert_count=expert_count, latent_dim=latent_dim, expert=REDUCED_EXPERTS[expert_count], critic=REDUCED_CRITIC)
 
 
 def tiny_policy_config(expert_count: int = 2, latent_dim: int = 8, voxel_pooling: str = "sparse", width: int = 16) -> PolicyConfig:

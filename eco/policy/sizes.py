@@ -4,7 +4,8 @@ Prints, for 1, 2, 4 and 8 experts, the per-expert, total policy (experts; the ga
 apart, the paper leaves it out) and critic parameter counts next to the paper's, with the relative
 difference. ``search`` is how the widths in ``eco.policy.config`` were found: every width of the
 reference architecture is scaled by one factor (each rounded to a multiple of 8) until the count is
-closest to the budget.
+closest to the budget. ``--reduced`` prints the reduced presets (``REDUCED_EXPERTS``): each K's
+total and its ratio to the 1-expert total next to Table 3's ratio.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ from eco.policy.config import (
     PAPER_EXPERT_PARAMETERS,
     PAPER_EXPERTS,
     PAPER_POLICY_PARAMETERS,
+    REDUCED_CRITIC,
+    REDUCED_EXPERTS,
     CriticConfig,
     ExpertConfig,
     GraphEncoderConfig,
@@ -101,6 +104,19 @@ def size_rows(latent_dim: int = 512) -> list[dict]:
     return rows
 
 
+def reduced_rows() -> list[dict]:
+    """One row per reduced preset: expert_count, expert, policy (K x expert), critic, and the policy's
+    ratio to the 1-expert policy next to Table 3's ratio."""
+    critic = critic_parameter_count(REDUCED_CRITIC)
+    one = expert_parameter_count(REDUCED_EXPERTS[1])
+    rows = []
+    for k, config in REDUCED_EXPERTS.items():
+        expert = expert_parameter_count(config)
+        rows.append(dict(expert_count=k, expert=expert, policy=k * expert, critic=critic, ratio=k * expert / one,
+                         paper_ratio=PAPER_POLICY_PARAMETERS[k] / PAPER_POLICY_PARAMETERS[1]))
+    return rows
+
+
 def _m(count: int) -> str:
     return f"{count / 1e6:.3f}M"
 
@@ -117,6 +133,12 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{expert_count} experts: scale {scale:.3f} -> {count} ({_pct(count, budget)}): {config}")
         scale, count, config = search(PAPER_CRITIC_PARAMETERS, critic=True)
         print(f"critic: scale {scale:.3f} -> {count} ({_pct(count, PAPER_CRITIC_PARAMETERS)}): {config}")
+        return 0
+    if "--reduced" in argv:
+        print(f"{'experts':>7}  {'expert':>8} {'policy':>8} {'ratio':>6} {'paper':>6}   {'critic':>8}")
+        for row in reduced_rows():
+            print(f"{row['expert_count']:>7}  {_m(row['expert']):>8} {_m(row['policy']):>8} {row['ratio']:>6.3f} "
+                  f"{row['paper_ratio']:>6.3f}   {_m(row['critic']):>8}")
         return 0
     rows = size_rows()
     header = f"{'experts':>7}  {'expert':>8} {'paper':>8} {'diff':>6}   {'policy':>8} {'paper':>8} {'diff':>6}   {'gate':>6}   {'critic':>8} {'paper':>8} {'diff':>6}"

@@ -21,14 +21,16 @@ import numpy as np
 
 from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from eco.evo import FitnessConfig, LatentSearchConfig
-from eco.policy import PolicyConfig, paper_policy_config, tiny_policy_config
+from eco.policy import PolicyConfig, paper_policy_config, reduced_policy_config, tiny_policy_config
 from eco.rl import PPOConfig
 from eco.sim import SimConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 DEFAULT_CONFIG = REPO_ROOT / "configs" / "default.yaml"
 
-POLICY_PRESETS = ("paper-1", "paper-2", "paper-4", "paper-8", "small-1", "small-4", "custom")
+POLICY_PRESETS = (
+    "paper-1", "paper-2", "paper-4", "paper-8", "reduced-1", "reduced-2", "reduced-4", "reduced-8", "small-1", "small-4", "custom",
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -126,7 +128,8 @@ class RunConfig:
     voxel_samples: int = 5000
     """Voxels per robot fed to the controller (a fixed random sample, the reference: 5000)."""
     policy_preset: str = "small-4"
-    """Controller preset: paper-1/2/4/8 (the paper's sizes, Table 3), small-1/small-4 (CPU sized),
+    """Controller preset: paper-1/2/4/8 (the paper's sizes, Table 3), reduced-1/2/4/8 (the paper's
+    widths / 4 in Table 3's proportions, for 16^3 CPU reproductions), small-1/small-4 (CPU sized),
     or custom (``policy`` as given). ``policy`` keys in the YAML override the preset."""
     policy: dict = dataclasses.field(default_factory=dict)
     """Overrides of the controller config (``eco.policy.PolicyConfig`` fields)."""
@@ -162,6 +165,8 @@ class RunConfig:
 def _preset_policy(preset: str, latent_dim: int) -> PolicyConfig:
     if preset.startswith("paper-"):
         return paper_policy_config(int(preset.split("-")[1]), latent_dim)
+    if preset.startswith("reduced-"):
+        return reduced_policy_config(int(preset.split("-")[1]), latent_dim)
     if preset.startswith("small-"):
         return tiny_policy_config(expert_count=int(preset.split("-")[1]), latent_dim=latent_dim, voxel_pooling="sparse", width=32)
     return PolicyConfig(latent_dim=latent_dim)

@@ -1,0 +1,169 @@
+"""``python -m eco.analysis.compact SWEEP_DIR --out DIR``: a compact copy of a sweep to commit.
+
+The copy is a sweep directory that ``python -m eco.analysis DIR`` reads as it reads the original,
+with the same tables and fitness, routing and morphology figures, at a few hundred kB per trial
+instead of megabytes (no checkpoints, no TensorBoard, no per-design latents or label grids).
+
+Copied as they are: ``sweep.yaml``, ``status.json``, each ``<condition>/condition.yaml`` and each
+trial's ``config.yaml``, ``run.json`` and ``history.jsonl``. Each ``generations/gen_*.npz`` is
+rewritten (compressed) with every per-design array the analysis reads (fitness, peak and rollout
+fitness, told fitness, validity, elites, routing, effective limb count, mass bias, joint count) and:
+
+- ``latents``: the population mean only, shape (1, d), float32 — so the latent figure's per-trial
+  mean paths are exact, while its PCA axes are those of the means and the ellipses collapse
+  (the full run directories give the exact figure). Exception: the generations the top-designs
+  figure shows, in the trial it shows (per task, chosen as ``eco.analysis.report`` chooses it), keep
+  every design's latent (the genotype bars).
+- ``labels``: zero (empty) grids, shape (n, G, G, G) uint8, which compress to almost nothing,
+  except the top ``TOP`` designs of those figure generations and the design of the rollout the GIF
+  shows.
+
+``rollouts/gen_*.npz``: only the rollout the GIF shows (the last recorded one of the figure trial).
+Which trial is shown is decided on the full sweep; on the compact copy the analysis picks the same
+one (it depends only on fitness).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from eco.analysis.figures.common import generation_points
+from eco.analysis.figures.designs import pick_trial
+from eco.analysis.load import Trial, load_sweeps
+
+#: Designs per figure generation whose label grids and latents are kept (the figure's ``top``).
+TOP = 5
+#: Files copied as they are: per sweep, per condition, per trial.
+SWEEP_FILES = ("sweep.yaml", "status.json")
+CONDITION_FILES = ("condition.yaml",)
+TRIAL_FILES = ("config.yaml", "run.json", "history.jsonl")
+#: Generation-file arrays that are not copied as they are.
+DROPPED = ("latents", "labels", "reason")
+
+
+def _shown(sweep) -> dict[Path, dict[str, dict[int, set[int]]]]:
+    """Per trial path: ``labels`` (generation -> design indices whose label grids the figures show),
+    ``latents`` (generations whose every latent the top-designs figure shows), ``rollouts`` (generations
+    whose rollout the GIF shows)."""
+    keep: dict[Path, dict[str, dict[int, set[int]]]] = {}
+    for task in sweep.tasks():
+        conditions = sweep.conditions_of(task)
+        trials = [t for c in conditions for t in c.trials]
+        if not trials:
+            continue
+        length = min(t.length for t in trials)
+        _, trial = pick_trial(conditions, length)
+        if trial is None:
+            continue
+        shown = keep.setdefault(trial.path.resolve(), {"labels": {}, "latents": {}, "rollouts": {}})
+        for g in generation_points(trial.length):
+            gen = trial.generations.get(g)
+            if gen is not None:
+                shown["labels"].setdefault(g, set()).update(gen.ranking()[:TOP])
+                shown["latents"][g] = set()
+        gif = _gif_generation(trial)
+        if gif is not None:
+            rollout = trial.rollout(gif)
+            shown["rollouts"][gif] = set()
+            if rollout is not None and "index" in rollout:
+                shown["labels"].setdefault(gif, set()).add(int(rollout["index"]))
+    return keep
+
+
+def _gif_generation(trial: Trial) -> int | None:
+    """The generation whose rollout ``write_rollout_gif`` shows (the last readable one)."""
+    candidates = [g for g in trial.rollout_generations() if g < trial.length or not trial.generations]
+    for g in reversed(candidates):
+        if trial.rollout(g) is not None:
+            return g
+    return None
+
+
+def _slim_generation(source: Path, target: Path, shown: set[int] | None, full_latents: bool) -> None:
+    with np.load(source, allow_pickle=False) as data:
+        arrays = {k: np.asarray(data[k]) for k in data.files if k not in DROPPED}
+        labels = np.asarray(data["labels"]) if "labels" in data.files else None
+        latents = np.asarray(data["latents"]) if "latents" in data.files else None
+    if latents is not None and latents.ndim == 2:
+        if full_latents:
+            arrays["latents"] = latents
+        elif latents.shape[0]:
+            arrays["latents"] = latents.astype(np.float64).mean(axis=0, keepdims=True).astype(np.float32)
+    if labels is not None and labels.ndim == 4:
+        slim = np.zeros_like(labels)
+        for i in sorted(shown or ()):
+            if 0 <= i < labels.shape[0]:
+                slim[i] = labels[i]
+        arrays["labels"] = slim
+    target.parent.mkdir(parents=True, exist_ok=True)
+    np.savez_compressed(target, **arrays)
+
+
+def _copy(source: Path, target: Path) -> None:
+    if source.is_file():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(source, target)
+
+
+def compact_sweep(sweep_dir: str | Path, out: str | Path) -> list[Path]:
+    """Write the compact copy of ``sweep_dir`` into ``out`` (created; files in it are overwritten).
+
+    Returns the trial directories written. Trials with no readable generation are left out, as the
+    analysis leaves them out.
+    """
+    root, out = Path(sweep_dir).resolve(), Path(out)
+    if out.resolve() == root:
+        raise ValueError("--out is the sweep directory itself")
+    sweep = load_sweeps([root])
+    keep = _shown(sweep)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in SWEEP_FILES:
+        _copy(root / name, out / name)
+    written = []
+    for trial in sweep.trials:
+        rel = trial.path.resolve().relative_to(root)
+        target = out / rel
+        if rel.parts:
+            for name in CONDITION_FILES:
+                _copy(trial.path.parent / name, target.parent / name)
+        for name in TRIAL_FILES:
+            _copy(trial.path / name, target / name)
+        shown = keep.get(trial.path.resolve(), {"labels": {}, "latents": {}, "rollouts": {}})
+        for g in trial.dir.generations_on_disk():
+            source = trial.dir.generation_path(g)
+            try:
+                _slim_generation(source, target / source.relative_to(trial.path), shown["labels"].get(g), g in shown["latents"])
+            except Exception as err:  # a damaged file stays out; the analysis falls back to the history
+                print(f"eco.analysis.compact: {source}: skipped ({type(err).__name__}: {err})", file=sys.stderr)
+        for g in shown["rollouts"]:
+            source = trial.dir.rollout_path(g)
+            _copy(source, target / source.relative_to(trial.path))
+        written.append(target)
+    return written
+
+
+def _size(path: Path) -> int:
+    return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eco.analysis.compact", description=__doc__.splitlines()[0])
+    parser.add_argument("sweep", help="a sweep directory (python -m eco.sweep --out DIR)")
+    parser.add_argument("--out", required=True, help="where the compact copy goes (e.g. docs/reproduction)")
+    args = parser.parse_args(argv)
+    trials = compact_sweep(args.sweep, args.out)
+    sizes = [_size(t) for t in trials]
+    total = _size(Path(args.out))
+    mean = sum(sizes) / len(sizes) if sizes else 0
+    print(f"eco.analysis.compact: {len(trials)} trials into {args.out}: {total / 1e6:.2f} MB, "
+          f"{mean / 1e3:.0f} kB per trial on average (largest {max(sizes, default=0) / 1e3:.0f} kB)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -68,6 +68,7 @@ def local_sweep(tiny, tmp_path_factory):
     return out, result
 
 
+@pytest.mark.slow
 def test_local_pool_writes_one_run_directory_per_trial(local_sweep):
     out, result = local_sweep
     status = json.loads((out / "status.json").read_text())["trials"]
@@ -94,6 +95,7 @@ def test_local_pool_writes_one_run_directory_per_trial(local_sweep):
     SweepDirectory(out).check(resolved)
 
 
+@pytest.mark.slow
 def test_rerun_skips_finished_trials(local_sweep, tiny):
     out, _ = local_sweep
     before = snapshot(out)
@@ -105,6 +107,7 @@ def test_rerun_skips_finished_trials(local_sweep, tiny):
     assert not changed, f"a rerun touched {changed}"
 
 
+@pytest.mark.slow
 def test_rerun_into_the_directory_of_another_sweep_is_refused(local_sweep, tmp_path, capsys):
     out, _ = local_sweep
     other = write_sweep(tmp_path / "other.yaml", {**TINY, "overrides": {"episode_seconds": 0.5, "generations": 3}})
@@ -117,6 +120,7 @@ def test_rerun_into_the_directory_of_another_sweep_is_refused(local_sweep, tmp_p
     assert "seeds" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_ray_cluster_runs_the_same_trials(local_sweep, tiny, tmp_path):
     try:
         import ray  # noqa: F401
@@ -132,6 +136,7 @@ def test_ray_cluster_runs_the_same_trials(local_sweep, tiny, tmp_path):
             assert scientific(out / condition / f"seed-{seed}") == scientific(reference / condition / f"seed-{seed}")
 
 
+@pytest.mark.slow
 def test_killed_trial_is_resumed_to_the_uninterrupted_history(local_sweep, tmp_path):
     reference, _ = local_sweep
     sweep = write_sweep(tmp_path / "one.yaml", {**TINY, "seeds": [1], "conditions": {"moe": TINY["conditions"]["moe"]}})
@@ -160,6 +165,7 @@ def test_killed_trial_is_resumed_to_the_uninterrupted_history(local_sweep, tmp_p
 
 
 # ---- planning (no trial runs) ---------------------------------------------------------------------------
+@pytest.mark.slow
 def test_trial_directories_are_planned_from_what_they_hold(local_sweep, tmp_path):
     """Finished: skip; a checkpoint: resume; no config.yaml or no checkpoint: restart afresh; another config: refused."""
     import shutil

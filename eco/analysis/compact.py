@@ -6,8 +6,9 @@ instead of megabytes (no checkpoints, no TensorBoard, no per-design latents or l
 
 Copied as they are: ``sweep.yaml``, ``status.json``, each ``<condition>/condition.yaml`` and each
 trial's ``config.yaml``, ``run.json`` and ``history.jsonl``. Each ``generations/gen_*.npz`` is
-rewritten (compressed) with every per-design array the analysis reads (fitness, peak and rollout
-fitness, told fitness, validity, elites, routing, effective limb count, mass bias, joint count) and:
+rewritten (compressed) with every per-design array the analysis reads that the history record does
+not hold exactly (the loader reads fitness, validity and routing from the record when the file lacks
+them; effective limb count, mass bias and joint count stay in the file), and:
 
 - ``latents``: the population mean only, shape (1, d), float32 — so the latent figure's per-trial
   mean paths are exact, while its PCA axes are those of the means and the ellipses collapse
@@ -84,9 +85,23 @@ def _gif_generation(trial: Trial) -> int | None:
     return None
 
 
-def _slim_generation(source: Path, target: Path, shown: set[int] | None, full_latents: bool) -> None:
+def _in_record(array: np.ndarray, value) -> bool:
+    """Whether the history record's ``value`` holds exactly ``array`` (the loader then reads it from there)."""
+    if not isinstance(value, list):
+        return False
+    try:
+        recorded = np.asarray([[np.nan if v is None else v for v in row] if isinstance(row, list) else
+                               (np.nan if row is None else row) for row in value], dtype=np.float64)
+        return recorded.shape == array.shape and np.array_equal(recorded, array.astype(np.float64), equal_nan=True)
+    except (TypeError, ValueError):
+        return False
+
+
+def _slim_generation(source: Path, target: Path, shown: set[int] | None, full_latents: bool, record: dict) -> None:
     with np.load(source, allow_pickle=False) as data:
         arrays = {k: np.asarray(data[k]) for k in data.files if k not in DROPPED}
+        # arrays the history record holds exactly are not stored twice
+        arrays = {k: v for k, v in arrays.items() if not _in_record(v, record.get(k))}
         labels = np.asarray(data["labels"]) if "labels" in data.files else None
         latents = np.asarray(data["latents"]) if "latents" in data.files else None
     if latents is not None and latents.ndim == 2:
@@ -137,7 +152,8 @@ def compact_sweep(sweep_dir: str | Path, out: str | Path) -> list[Path]:
         for g in trial.dir.generations_on_disk():
             source = trial.dir.generation_path(g)
             try:
-                _slim_generation(source, target / source.relative_to(trial.path), shown["labels"].get(g), g in shown["latents"])
+                _slim_generation(source, target / source.relative_to(trial.path), shown["labels"].get(g), g in shown["latents"],
+                                 trial.history.get(g, {}))
             except Exception as err:  # a damaged file stays out; the analysis falls back to the history
                 print(f"eco.analysis.compact: {source}: skipped ({type(err).__name__}: {err})", file=sys.stderr)
         for g in shown["rollouts"]:

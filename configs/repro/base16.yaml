@@ -9,7 +9,7 @@
 task: upright
 grid: 16
 vae_checkpoint: shipped
-generations: 50
+generations: 40
 episode_seconds: 4.0
 voxel_samples: 512
 policy_preset: reduced-4

@@ -4,7 +4,7 @@
 # commit) and python -m eco.analysis docs/reproduction --out runs/report.
 #
 # Sizes (base: ../repro/base16.yaml), the paper's in brackets: 16^3 designs on the shipped VAE
-# (64^3 at 1 cm); 50 generations (120); CMA-ES population 16 + the 4 best of the previous
+# (64^3 at 1 cm); 40 generations (120); CMA-ES population 16 + the 4 best of the previous
 # generation re-evaluated (64 + 4); 4 s episodes = 40 control steps (10 s); 512 voxel samples per
 # robot (5000); 3 PPO learning epochs per generation of batch 64 x 10 steps (5 of 128 x 40); the
 # reduced-K controllers (every width of the paper's Table 3 presets / 4, totals in Table 3's
@@ -14,18 +14,20 @@
 # config (Upright's low-voxel term, upright_fitness: continuous; the paper gives no formula),
 # diversity loss 0.01 for the mixtures and 0 for the 1-expert baseline, 5 trials per condition.
 #
-# Measured cost on this 2-core CPU (one trial at a time, torch_threads 1, the other core busy
-# with other work), 3 generations of each kind: 5-7 s for generation 0 (16 designs, ~30% valid),
+# Measured cost on this 2-core CPU (torch_threads 1, one trial at a time, the other core busy
+# with other work): 3 generations of each kind: 5-7 s for generation 0 (16 designs, ~30% valid),
 # then 8-16 s per generation (20 designs, 55-90% valid: about 0.6-0.8 s per valid design; flat
 # reduced-4 8-10 s, flat reduced-1 11-12 s, upright reduced-8 9-11 s, potholes reduced-4 10-16 s,
-# upright predesign reduced-4 9 s for generation 0 at 69% valid). At ~13 s per generation once
-# most designs are valid, one trial is ~50 x 13 s = ~11 min, the sweep ~55 x 11 min = ~10
-# core-hours: ~5 h with 2 workers (~10 h with 1).
+# upright whole_action reduced-4 9-15 s); upright predesign reduced-4 22-23 s (its demo bodies are
+# larger). A first attempt at 50 generations (flat-moe4/seed-0, 18 generations, load average 3-4.6
+# on the 2 cores) took 13-34 s per generation, 19 s on average. So: ~17 s x 40 = ~11 min per
+# trial, ~20 min for a predesign trial; the sweep 50 x 11 + 5 x 20 = ~650 min = ~11 core-hours:
+# ~5.5 h with 2 workers, ~11 h with 1.
 #
 # Left out of claim (6), evo by demo: PretrainOnly and CoSteering need a pretrained expert for
 # Demo 1 (python -m eco.run.pretrain, issue 22), which does not exist yet; add them then as
 # conditions with demo.pretrained_expert (and demo.predesign: false for PretrainOnly).
-description: the paper's claims at reduced scale (16^3, reduced-K controllers, 50 generations)
+description: the paper's claims at reduced scale (16^3, reduced-K controllers, 40 generations)
 base: ../repro/base16.yaml
 seeds: 5
 conditions:

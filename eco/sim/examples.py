@@ -141,28 +141,7 @@ def a_frame_robot(
         feet[..., : z_min + soft_feet] = dense[..., : z_min + soft_feet] >= 0
         shell = ndimage.binary_dilation(feet, structure=np.ones((3, 3, 3), bool)) & (dense < 0)
         occupied = occupied | shell.reshape(-1)
-    coords = idx[occupied].astype(np.int32)
-    voxel_bone = bone[occupied]
-    labels = np.where(voxel_bone >= 0, voxel_bone + FIRST_BONE, SOFT).astype(np.uint8)
-    mass, com, inertia = compute_bone_inertials(coords, voxel_bone, 2, voxel_size, BONE_DENSITY)
-    return RobotSpec(
-        grid_size=int(max(grid)),
-        voxel_size=voxel_size,
-        voxel_coords=coords,
-        voxel_labels=labels,
-        voxel_bone=voxel_bone.astype(np.int32),
-        bone_mass=mass,
-        bone_com=com,
-        bone_inertia=inertia,
-        joint_parent=np.array([0], np.int32),
-        joint_child=np.array([1], np.int32),
-        joint_anchor=(apex * a).reshape(1, 3),
-        joint_axis=np.array([[0.0, 1.0, 0.0]]),
-        joint_lower=np.full(1, -JOINT_LIMIT),
-        joint_upper=np.full(1, JOINT_LIMIT),
-        joint_contact=np.full(1, leg_width * leg_width, np.int32),
-        root_bone=0,
-    )
+    return _one_hinge_robot(idx[occupied].astype(np.int32), bone[occupied], apex * a, leg_width * leg_width, voxel_size)
 
 
 def column_robot(height: int = 20, width: int = 4, voxel_size: float = 0.01) -> RobotSpec:
@@ -173,21 +152,25 @@ def column_robot(height: int = 20, width: int = 4, voxel_size: float = 0.01) -> 
     unstrained under gravity it sags and rings in its slow axial mode (period 4 L / sqrt(E / rho)
     for a bar with one free end).
     """
-    base = np.array([2 * width, 2 * width, 2])
     bone = np.full((2 * width, 2 * width, height + 2), -1, np.int32)
     bone[:width, :, :2] = 0
     bone[width:, :, :2] = 1
     soft = np.zeros(bone.shape, bool)
     lo = width // 2
     soft[lo : lo + width, lo : lo + width, 2:] = True
-    occupied = (bone >= 0) | soft
-    coords = np.argwhere(occupied).astype(np.int32)
-    voxel_bone = bone[tuple(coords.T)]
+    coords = np.argwhere((bone >= 0) | soft).astype(np.int32)
+    anchor = np.array([width, width, 1.0]) * voxel_size
+    return _one_hinge_robot(coords, bone[tuple(coords.T)], anchor, 2 * width, voxel_size)
+
+
+def _one_hinge_robot(coords: np.ndarray, voxel_bone: np.ndarray, anchor: np.ndarray, contact: int,
+                     voxel_size: float) -> RobotSpec:
+    """Two bones (0 the root, 1) joined by one hinge about y at ``anchor`` [m]; ``coords`` (N, 3)
+    grid indices, ``voxel_bone`` (N,) 0, 1 or -1 (soft)."""
     labels = np.where(voxel_bone >= 0, voxel_bone + FIRST_BONE, SOFT).astype(np.uint8)
     mass, com, inertia = compute_bone_inertials(coords, voxel_bone, 2, voxel_size, BONE_DENSITY)
-    anchor = np.array([width, width, 1.0]) * voxel_size
     return RobotSpec(
-        grid_size=int(max(bone.shape)),
+        grid_size=int(coords.max() + 1),
         voxel_size=voxel_size,
         voxel_coords=coords,
         voxel_labels=labels,
@@ -197,10 +180,10 @@ def column_robot(height: int = 20, width: int = 4, voxel_size: float = 0.01) -> 
         bone_inertia=inertia,
         joint_parent=np.array([0], np.int32),
         joint_child=np.array([1], np.int32),
-        joint_anchor=anchor.reshape(1, 3),
+        joint_anchor=np.asarray(anchor, np.float64).reshape(1, 3),
         joint_axis=np.array([[0.0, 1.0, 0.0]]),
         joint_lower=np.full(1, -JOINT_LIMIT),
         joint_upper=np.full(1, JOINT_LIMIT),
-        joint_contact=np.full(1, 2 * width, np.int32),
+        joint_contact=np.full(1, contact, np.int32),
         root_bone=0,
     )

@@ -3,11 +3,13 @@
 Per substep (all launches recorded once into a graph per control period):
 
 1. bone nodes follow their bones (``bone_node_kinematics``),
-2. every node gathers its springs', gravity and terrain-contact forces and soft nodes integrate
-   (double-buffered positions and velocities); springs are evaluated once into a buffer
+2. every node gathers its springs', gravity, tissue-damping and terrain-contact forces (stick-slip
+   friction anchors, ``kernels/contact.py``) and soft nodes integrate (double-buffered positions
+   and velocities); springs are evaluated once into a buffer
    (``lattice_link_forces`` + ``lattice_step``, CPU default) or at both ends inside the node
    kernel (``lattice_step_gather``, CUDA default), see ``SimConfig.spring_evaluation``,
-3. forces on bone nodes are reduced into their bone's ``body_f`` (``bone_wrench_*``),
+3. forces on bone nodes, and the reactions of the tissue damping on the soft nodes attached to a
+   bone, are reduced into that bone's ``body_f`` (``bone_wrench_*``),
 4. PD torques toward the target angles, clamped to the torque limit, go into ``joint_f``,
 5. Newton's ``SolverFeatherstone`` advances the articulations,
 6. frozen robots are held in place.

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import gzip
+import json
 import re
+import shutil
 
 import numpy as np
 import pytest
@@ -63,7 +66,8 @@ def test_compact_copy_is_small_and_keeps_what_the_loader_reads(dirs):
                 x, y = getattr(ga, key), getattr(gb, key)
                 assert (x is None) == (y is None) and (x is None or np.array_equal(x, y, equal_nan=True))
             np.testing.assert_allclose(ta.latents(g).mean(axis=0), tb.latents(g).mean(axis=0), rtol=1e-5, atol=1e-6)
-        assert (tb.path / "history.jsonl").read_bytes() == (ta.path / "history.jsonl").read_bytes()
+        assert not (tb.path / "history.jsonl").exists()
+        assert gzip.decompress((tb.path / "history.jsonl.gz").read_bytes()) == (ta.path / "history.jsonl").read_bytes()
         assert (tb.path / "config.yaml").is_file() and not (tb.path / "checkpoints").exists()
     assert (compact / "sweep.yaml").is_file()
     # synthetic trials have no checkpoints and 64-d latents; real ones shrink ~90x (the smoke sweep: 40 MB -> 0.43 MB)
@@ -76,3 +80,38 @@ def test_compact_refuses_to_overwrite_the_sweep(dirs):
     full, _ = dirs
     with pytest.raises(ValueError):
         compact_sweep(full, full)
+
+
+def test_compact_copies_of_two_parts_of_a_sweep_merge_into_one(dirs, tmp_path):
+    """A sweep run in two places (each part compacted where it ran) accumulates in one copy that
+    reads as the copy of the whole sweep, and the status rows of both parts are kept."""
+    full, whole = dirs
+    parts = [tmp_path / "part-a", tmp_path / "part-b"]
+    conditions = sorted(p.name for p in full.iterdir() if p.is_dir())
+    for i, part in enumerate(parts):
+        part.mkdir()
+        shutil.copy2(full / "sweep.yaml", part / "sweep.yaml")
+        mine = conditions[i::2]
+        for name in mine:
+            shutil.copytree(full / name, part / name)
+        rows = [{"condition": c, "seed": s, "state": "finished"} for c in mine for s in range(3)]
+        (part / "status.json").write_text(json.dumps({"trials": rows}))
+    merged = tmp_path / "merged"
+    for part in parts:
+        assert main([str(part), "--out", str(merged)]) == 0
+    a, b = load_sweeps([whole]), load_sweeps([merged])
+    assert [c.name for c in a.conditions] == [c.name for c in b.conditions]
+    assert [(t.name, t.seed, t.length) for t in a.trials] == [(t.name, t.seed, t.length) for t in b.trials]
+    rows = json.loads((merged / "status.json").read_text())["trials"]
+    assert sorted((r["condition"], r["seed"]) for r in rows) == sorted((c, s) for c in conditions for s in range(3))
+
+
+def test_compact_refuses_an_out_holding_another_sweeps_copy(dirs, tmp_path, capsys):
+    full, _ = dirs
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "sweep.yaml").write_text("description: another sweep\n")
+    assert main([str(full), "--out", str(other)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "another sweep" in err
+    assert sorted(p.name for p in other.iterdir()) == ["sweep.yaml"]

@@ -108,6 +108,30 @@ def test_rerun_skips_finished_trials(local_sweep, tiny):
 
 
 @pytest.mark.slow
+def test_trials_finished_in_a_compact_copy_are_skipped_elsewhere(local_sweep, tiny, tmp_path):
+    """A sweep continued in another session, where only the committed compact copy of its finished
+    trials survives, runs only the others; a trial whose copy has another config is not skipped."""
+    from eco.analysis.compact import compact_sweep
+
+    out, _ = local_sweep
+    copy = tmp_path / "copy"
+    compact_sweep(out, copy)
+    (copy / "moe" / "seed-1" / "history.jsonl.gz").unlink()  # this one's results did not survive
+    config = copy / "baseline" / "seed-1" / "config.yaml"
+    config.write_text(config.read_text().replace("episode_seconds: 0.5", "episode_seconds: 0.6"))
+    fresh = tmp_path / "fresh"
+    result = eco_sweep(tiny, "--out", fresh, "--skip-finished-in", copy, "--dry-run")
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "2 start, 2 skip" in result.stdout, result.stdout
+    rows = {line.split()[0]: line for line in result.stdout.splitlines() if line.split() and "/seed-" in line.split()[0]}
+    assert "finished in" in rows["moe/seed-0"] and "finished in" in rows["baseline/seed-0"]
+    assert "finished in" not in rows["moe/seed-1"] and "finished in" not in rows["baseline/seed-1"]
+    assert not fresh.exists()
+    missing = eco_sweep(tiny, "--out", fresh, "--skip-finished-in", tmp_path / "nowhere")
+    assert missing.returncode == 2 and "nowhere: not a directory" in missing.stderr and not fresh.exists()
+
+
+@pytest.mark.slow
 def test_rerun_into_the_directory_of_another_sweep_is_refused(local_sweep, tmp_path, capsys):
     out, _ = local_sweep
     other = write_sweep(tmp_path / "other.yaml", {**TINY, "overrides": {"episode_seconds": 0.5, "generations": 3}})

@@ -4,8 +4,14 @@ The copy is a sweep directory that ``python -m eco.analysis DIR`` reads as it re
 with the same tables and fitness, routing and morphology figures, at a few hundred kB per trial
 instead of megabytes (no checkpoints, no TensorBoard, no per-design latents or label grids).
 
-Copied as they are: ``sweep.yaml``, ``status.json``, each ``<condition>/condition.yaml`` and each
-trial's ``config.yaml``, ``run.json`` and ``history.jsonl``. Each ``generations/gen_*.npz`` is
+Copied as they are: ``sweep.yaml``, each ``<condition>/condition.yaml`` and each trial's
+``config.yaml`` and ``run.json``; ``history.jsonl`` goes in gzipped (``history.jsonl.gz``, which the
+analysis reads as it reads the plain file: the per-epoch PPO records make it ~7 kB a generation).
+``status.json`` rows are merged by (condition, seed) into those an earlier copy left in ``--out``, so
+that a sweep run across machines or sessions (each run directory compacted where it ran, e.g.
+``python -m eco.sweep ... --skip-finished-in docs/reproduction/repro-16`` for the rest) accumulates
+in one committed copy; an ``--out`` holding another sweep's copy (a different ``sweep.yaml``) is
+refused. Each ``generations/gen_*.npz`` is
 rewritten (compressed) with every per-design array the analysis reads that the history record does
 not hold exactly (the loader reads fitness, validity and routing from the record when the file lacks
 them; effective limb count, mass bias and joint count stay in the file), and:
@@ -27,6 +33,8 @@ one (it depends only on fitness).
 from __future__ import annotations
 
 import argparse
+import gzip
+import json
 import shutil
 import sys
 from pathlib import Path
@@ -40,9 +48,11 @@ from eco.analysis.load import Trial, load_sweeps
 #: Designs per figure generation whose label grids and latents are kept (the figure's ``top``).
 TOP = 5
 #: Files copied as they are: per sweep, per condition, per trial.
-SWEEP_FILES = ("sweep.yaml", "status.json")
+SWEEP_FILES = ("sweep.yaml",)
 CONDITION_FILES = ("condition.yaml",)
-TRIAL_FILES = ("config.yaml", "run.json", "history.jsonl")
+TRIAL_FILES = ("config.yaml", "run.json")
+#: Written gzipped (``history.jsonl.gz``).
+PACKED_FILES = ("history.jsonl",)
 #: Generation-file arrays that are not copied as they are.
 DROPPED = ("latents", "labels", "reason")
 
@@ -125,22 +135,58 @@ def _copy(source: Path, target: Path) -> None:
         shutil.copy2(source, target)
 
 
-def compact_sweep(sweep_dir: str | Path, out: str | Path) -> list[Path]:
-    """Write the compact copy of ``sweep_dir`` into ``out`` (created; files in it are overwritten).
+def _pack(source: Path, target: Path) -> None:
+    """``source`` gzipped into ``target`` + ``.gz`` (no name or time in the header: same bytes for the same file)."""
+    if source.is_file():
+        target.parent.mkdir(parents=True, exist_ok=True)
+        packed = target.with_name(target.name + ".gz")
+        with open(packed, "wb") as raw, gzip.GzipFile(filename="", mode="wb", fileobj=raw, compresslevel=9, mtime=0) as f:
+            f.write(source.read_bytes())
+        if target.is_file():  # a plain copy from before would shadow the packed one
+            target.unlink()
+
+
+def _merge_status(source: Path, target: Path, finished_only: bool = False) -> None:
+    """``target``'s status rows with ``source``'s added, a (condition, seed) in both taken from ``source``."""
+    def rows(path: Path) -> list[dict]:
+        try:
+            data = json.loads(path.read_text())
+            return [r for r in data.get("trials", []) if isinstance(r, dict)]
+        except (OSError, ValueError, AttributeError):
+            return []
+
+    merged = {(r.get("condition"), r.get("seed")): r for r in rows(target)}
+    merged.update({(r.get("condition"), r.get("seed")): r for r in rows(source)
+                   if not finished_only or r.get("state") == "finished"})
+    if merged:
+        target.write_text(json.dumps({"trials": list(merged.values())}, indent=1) + "\n")
+
+
+def compact_sweep(sweep_dir: str | Path, out: str | Path, finished_only: bool = False) -> list[Path]:
+    """Write the compact copy of ``sweep_dir`` into ``out`` (created; trials already in it are kept,
+    those of ``sweep_dir`` overwritten).
 
     Returns the trial directories written. Trials with no readable generation are left out, as the
-    analysis leaves them out.
+    analysis leaves them out; with ``finished_only`` so are trials whose run.json does not say
+    finished (a sweep still running elsewhere). Raises ValueError if ``out`` holds another sweep's copy.
     """
     root, out = Path(sweep_dir).resolve(), Path(out)
     if out.resolve() == root:
         raise ValueError("--out is the sweep directory itself")
+    for name in SWEEP_FILES:
+        mine, theirs = root / name, out / name
+        if mine.is_file() and theirs.is_file() and mine.read_bytes() != theirs.read_bytes():
+            raise ValueError(f"{theirs} is another sweep's {name}: give an empty --out or the copy of this sweep")
     sweep = load_sweeps([root])
     keep = _shown(sweep)
     out.mkdir(parents=True, exist_ok=True)
     for name in SWEEP_FILES:
         _copy(root / name, out / name)
+    _merge_status(root / "status.json", out / "status.json", finished_only)
     written = []
     for trial in sweep.trials:
+        if finished_only and trial.status.get("status") != "finished":
+            continue
         rel = trial.path.resolve().relative_to(root)
         target = out / rel
         if rel.parts:
@@ -148,6 +194,8 @@ def compact_sweep(sweep_dir: str | Path, out: str | Path) -> list[Path]:
                 _copy(trial.path.parent / name, target.parent / name)
         for name in TRIAL_FILES:
             _copy(trial.path / name, target / name)
+        for name in PACKED_FILES:
+            _pack(trial.path / name, target / name)
         shown = keep.get(trial.path.resolve(), {"labels": {}, "latents": {}, "rollouts": {}})
         for g in trial.dir.generations_on_disk():
             source = trial.dir.generation_path(g)
@@ -170,9 +218,14 @@ def _size(path: Path) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eco.analysis.compact", description=__doc__.splitlines()[0])
     parser.add_argument("sweep", help="a sweep directory (python -m eco.sweep --out DIR)")
-    parser.add_argument("--out", required=True, help="where the compact copy goes (e.g. docs/reproduction)")
+    parser.add_argument("--out", required=True, help="where the compact copy goes (e.g. docs/reproduction/repro-16)")
+    parser.add_argument("--finished-only", action="store_true", help="leave out trials that have not finished")
     args = parser.parse_args(argv)
-    trials = compact_sweep(args.sweep, args.out)
+    try:
+        trials = compact_sweep(args.sweep, args.out, finished_only=args.finished_only)
+    except ValueError as err:
+        print(f"python -m eco.analysis.compact: error: {err}", file=sys.stderr)
+        return 2
     sizes = [_size(t) for t in trials]
     total = _size(Path(args.out))
     mean = sum(sizes) / len(sizes) if sizes else 0

@@ -15,6 +15,7 @@ morphological metrics; latents, label grids and rollouts are read on demand (the
 from __future__ import annotations
 
 import dataclasses
+import gzip
 import json
 import re
 from pathlib import Path
@@ -284,12 +285,19 @@ class Trial:
 
     def _read_history(self) -> None:
         path = self.dir.history_path
+        packed = path.with_name(path.name + ".gz")  # a compact copy's (eco.analysis.compact)
+        if not path.is_file() and packed.is_file():
+            path = packed
         if not path.is_file():
             self.notes.append(f"{self._rel(path)}: missing; values come from the generation files")
             return
         try:
-            text = path.read_text(errors="replace")
-        except OSError as err:
+            if path is packed:
+                with gzip.open(path, "rt", encoding="utf-8", errors="replace") as f:
+                    text = f.read()
+            else:
+                text = path.read_text(errors="replace")
+        except (OSError, EOFError) as err:
             self.notes.append(f"{self._rel(path)}: cannot be read ({_short(err)})")
             return
         lines = text.splitlines()
@@ -474,7 +482,8 @@ def _ranges(numbers: Iterable[int]) -> str:
 
 
 def _is_run(path: Path) -> bool:
-    return (path / CONFIG_FILE).is_file() or (path / HISTORY_FILE).is_file() or (path / "generations").is_dir()
+    return ((path / CONFIG_FILE).is_file() or (path / HISTORY_FILE).is_file() or (path / f"{HISTORY_FILE}.gz").is_file()
+            or (path / "generations").is_dir())
 
 
 def _seed_key(name: str) -> tuple:

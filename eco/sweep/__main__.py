@@ -35,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run the trials as Ray tasks: a local cluster, or the cluster at ADDRESS (e.g. auto, ray://head:10001)")
     parser.add_argument("--device", help="cpu or cuda for every trial (default: each condition's config)")
     parser.add_argument("--dry-run", action="store_true", help="validate and show what each trial would do; write nothing")
+    parser.add_argument("--skip-finished-in", action="append", default=[], metavar="DIR",
+                        help="skip the trials that DIR (e.g. a committed compact copy, docs/reproduction/repro-16) holds "
+                             "finished with the same config; repeatable")
     return parser
 
 
@@ -62,7 +65,7 @@ def _main(args: argparse.Namespace) -> int:
     from eco.sweep.spec import SweepError, load_sweep, trial_resources
     from eco.sweep.sweepdir import SweepDirectory, normal
     from eco.sweep.table import StatusView
-    from eco.sweep.trials import Trial, clear_for_restart, failure_note, plan, read_progress, trial_argv
+    from eco.sweep.trials import Trial, clear_for_restart, failure_note, finished_elsewhere, plan, read_progress, trial_argv
 
     if args.workers is not None and args.workers < 1:
         raise SweepError(f"--workers must be at least 1, got {args.workers}")
@@ -79,6 +82,10 @@ def _main(args: argparse.Namespace) -> int:
             raise SweepError("the trials run on cuda but no GPU is visible (CUDA_VISIBLE_DEVICES, torch.cuda); pass --device cpu or use a GPU machine")
     out = SweepDirectory(Path(args.out).resolve())
     out.check(sweep)
+    elsewhere_roots = [Path(d) for d in args.skip_finished_in]
+    for root in elsewhere_roots:
+        if not root.is_dir():
+            raise SweepError(f"--skip-finished-in {root}: not a directory")
 
     trials: list[Trial] = []
     for seed in sweep.seeds:  # seed-major: every condition's first seed first, so partial sweeps compare
@@ -86,7 +93,11 @@ def _main(args: argparse.Namespace) -> int:
             trial = Trial(condition=condition.name, seed=seed, path=out.trial_dir(condition.name, seed),
                           log=out.log_path(condition.name, seed), attempt=out.attempt_path(condition.name, seed),
                           generations=condition.config.generations)
-            plan(trial, normal(condition.resolve(seed)))
+            expected = normal(condition.resolve(seed))
+            plan(trial, expected)
+            elsewhere = finished_elsewhere(trial, expected, elsewhere_roots) if trial.action in ("start", "restart") else None
+            if elsewhere is not None:
+                trial.action, trial.state, trial.note = "skip", "finished", f"finished in {elsewhere}: skipped"
             trials.append(trial)
     todo = [t for t in trials if t.action in ("start", "restart", "resume")]
     counts = ", ".join(f"{sum(t.action == a for t in trials)} {a}" for a in ("start", "restart", "resume", "skip", "none")

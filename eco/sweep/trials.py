@@ -116,6 +116,37 @@ def plan(trial: Trial, expected: dict[str, Any]) -> None:
     trial.action = "resume"
 
 
+def finished_elsewhere(trial: Trial, expected: dict[str, Any], roots: list[Path]) -> Path | None:
+    """The first ``ROOT/<condition>/seed-<k>`` under ``roots`` that holds this trial finished: its
+    config.yaml is the trial's config, its run.json says finished, and its history (``history.jsonl``
+    or a compact copy's ``history.jsonl.gz``) holds every generation. None if no root does.
+
+    This is how a sweep run across sessions or machines skips the trials whose results were already
+    compacted and committed (``python -m eco.analysis.compact``) where the run directories are gone.
+    """
+    import gzip
+
+    import yaml
+
+    from eco.sweep.spec import first_difference
+    from eco.sweep.sweepdir import normal
+
+    for root in roots:
+        path = root / trial.condition / f"seed-{trial.seed}"
+        try:
+            config = normal(yaml.safe_load((path / "config.yaml").read_text()))
+            status = json.loads((path / "run.json").read_text())
+            plain, packed = path / "history.jsonl", path / "history.jsonl.gz"
+            text = plain.read_text() if plain.is_file() else gzip.decompress(packed.read_bytes()).decode()
+            done = [int(json.loads(line)["generation"]) for line in text.splitlines() if line.strip()]
+        except (OSError, ValueError, KeyError, TypeError, EOFError, yaml.YAMLError):
+            continue
+        if (first_difference(config, expected) is None and status.get("status") == "finished"
+                and done == list(range(trial.generations))):
+            return path
+    return None
+
+
 def clear_for_restart(trial: Trial) -> None:
     """Remove a trial directory that holds no completed generation (so ``--out`` accepts it)."""
     if trial.path.exists():

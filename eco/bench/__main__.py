@@ -10,6 +10,7 @@ import importlib
 import sys
 
 BENCHMARKS = {
+    "generation": ("eco.bench.generation", "one generation of a run config, wall and CPU time per phase"),
     "morph": ("eco.bench.morph", "body-plan generator and compiler throughput, validity rate per grid size"),
     "sim": ("eco.bench.sim", "batched soft-robot physics: ours vs Newton's SolverVBD"),
     "policy": ("eco.policy.bench", "forward / forward+backward time of the paper controllers"),

@@ -18,7 +18,6 @@ signal ``evo.fitness_signal`` chooses (``told_fitness``).
 from __future__ import annotations
 
 import dataclasses
-import time
 from typing import Any
 
 import numpy as np
@@ -28,6 +27,7 @@ from eco.evo import augmented_fitness, episode_fitness, peak_fitness, step_rewar
 from eco.morph import compile_robot, effective_limb_count, mass_bias_magnitude
 from eco.policy import action_angles
 from eco.rl import PPO, RolloutStorage, gate_statistics
+from eco.run.clock import PhaseClock
 from eco.run.config import RunConfig
 from eco.run.observe import VoxelSample, fixed_voxel_sample, observation_batch
 from eco.sim import build_simulation
@@ -118,35 +118,54 @@ class GenerationResult:
     """Index of the best valid design, -1 if none."""
     rollout: dict[str, np.ndarray] | None
     """Replay of the best design (see ``record_replay``), None if not recorded."""
+    simulated_nodes: int = 0
+    """Lattice nodes (voxels) of the population simulation (every compiled design), 0 if none."""
+    substeps_per_period: int = 0
+    """Physics substeps per control period of that simulation (0 if none)."""
 
 
-def decode_and_compile(latents: np.ndarray, vae, config: RunConfig):
-    labels = vae.decode(latents)
-    specs = [compile_robot(l, voxel_size=config.resolved_voxel_size) for l in labels]
+def decode_and_compile(latents: np.ndarray, vae, config: RunConfig, clock: PhaseClock | None = None):
+    """Label grids (n, G, G, G) from ``vae.decode(latents)`` and their compiled specs (or
+    ``Invalid``); ``clock`` gets the two phases "decode" and "compile"."""
+    clock = clock or PhaseClock()
+    with clock("decode"):
+        labels = vae.decode(latents)
+    with clock("compile"):
+        specs = [compile_robot(l, voxel_size=config.resolved_voxel_size) for l in labels]
     return labels, specs
 
 
 def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, steps: int, config: RunConfig,
-                deterministic: bool, storage: RolloutStorage | None = None, reward_fn=task_rewards) -> Trajectory:
+                deterministic: bool, storage: RolloutStorage | None = None, reward_fn=task_rewards,
+                clock: PhaseClock | None = None, phase: str = "rollout") -> Trajectory:
     """Reset and roll out ``steps`` control steps; fill ``storage`` with PPO samples if given.
 
-    ``reward_fn(trajectory, config) -> (R, T)`` rewards; the task's by default.
+    ``reward_fn(trajectory, config) -> (R, T)`` rewards; the task's by default. ``clock`` gets
+    ``{phase}_physics`` (the simulator's steps) and ``{phase}_controller`` (observations and
+    the controller's actions).
     """
-    sim.reset()
+    clock = clock or PhaseClock()
+    physics, controller = f"{phase}_physics", f"{phase}_controller"
+    with clock(physics):
+        sim.reset()
     obs, root = sim.obs, sim.layout.root_bone
     com, pose, low, actions = [obs.robot_com.clone()], [obs.bone_pose[root]], [], []
     steps_data = []
-    batch = observation_batch(sim, sample, latent)
+    with clock(controller):
+        batch = observation_batch(sim, sample, latent)
     for _ in range(steps):
-        act = learner.act(batch, deterministic=deterministic)
-        angles = action_angles(act.actions).to(sim.actions.device, torch.float32)
-        sim.step(angles)
+        with clock(controller):
+            act = learner.act(batch, deterministic=deterministic)
+            angles = action_angles(act.actions).to(sim.actions.device, torch.float32)
+        with clock(physics):
+            sim.step(angles)
         com.append(obs.robot_com.clone())
         pose.append(obs.bone_pose[root])  # advanced indexing copies
         low.append(obs.robot_low_fraction.clone())
         actions.append(angles)
         steps_data.append((batch, act))
-        batch = observation_batch(sim, sample, latent)
+        with clock(controller):
+            batch = observation_batch(sim, sample, latent)
     trajectory = Trajectory(
         com=torch.stack(com, dim=1).double().cpu().numpy(),
         root_pose=torch.stack(pose, dim=1).double().cpu().numpy(),
@@ -213,19 +232,26 @@ def record_replay(spec, actions: np.ndarray, config: RunConfig, device: str) -> 
 
 
 def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfig, rng: np.random.Generator,
-                        progress=None) -> GenerationResult:
-    """Evaluate (and learn on) one generation of designs; ``latents`` (n, d)."""
-    seconds: dict[str, float] = {}
+                        progress=None, clock: PhaseClock | None = None) -> GenerationResult:
+    """Evaluate (and learn on) one generation of designs; ``latents`` (n, d).
+
+    ``clock`` (default: a fresh ``PhaseClock`` without synchronisation) accumulates the wall time
+    of every phase; ``GenerationResult.seconds`` is its content: ``decode``, ``compile`` (and
+    their sum ``decode_compile``), ``build``, ``learn`` = ``learn_rollout`` (its
+    ``learn_rollout_physics`` and ``learn_rollout_controller`` parts, the rest is bookkeeping and
+    returns) + ``learn_update`` (PPO), ``evaluate`` (``evaluate_physics``,
+    ``evaluate_controller``), ``record`` [s].
+    """
+    clock = clock or PhaseClock()
     device = torch.device(config.device)
 
     def phase(name):
         if progress is not None:
             progress.phase(name)
-        return time.perf_counter()
+        return clock(name)
 
-    t = phase("decode")
-    labels, specs = decode_and_compile(latents, vae, config)
-    seconds["decode_compile"] = time.perf_counter() - t
+    with phase("decode_compile"):
+        labels, specs = decode_and_compile(latents, vae, config, clock)
     n = len(specs)
     valid_index = [i for i, s in enumerate(specs) if s]
     reason = ["" if s else s.reason.value for s in specs]
@@ -236,59 +262,56 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
     joints = np.array([s.joint_count if s else 0 for s in specs])
     ppo_logs: list[dict[str, Any]] = []
     best, rollout = -1, None
+    simulated_nodes = substeps = 0
 
     if valid_index:
-        t = phase("build")
-        valid_specs = [specs[i] for i in valid_index]
-        sim = build_simulation(valid_specs, config.sim, device=config.device)
-        lay = sim.layout
-        sim.reset()
-        sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(rng))
-        latent = torch.as_tensor(latents[valid_index], dtype=torch.float32, device=device)
-        seconds["build"] = time.perf_counter() - t
+        with phase("build"):
+            valid_specs = [specs[i] for i in valid_index]
+            sim = build_simulation(valid_specs, config.sim, device=config.device)
+            lay = sim.layout
+            sim.reset()
+            sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(rng))
+            latent = torch.as_tensor(latents[valid_index], dtype=torch.float32, device=device)
+            simulated_nodes, substeps = sim.node_count, sim.substeps
 
-        t = phase("learn")
         steps = config.control_steps
         # the learning phase split into its two costs (both end in a host copy, so on CUDA the
         # clock reads after the device work is done)
-        seconds["learn_rollout"] = seconds["learn_update"] = 0.0
-        for epoch in range(config.ppo.learning_epochs):
-            storage = RolloutStorage()
-            t_rollout = time.perf_counter()
-            trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=False, storage=storage)
-            per_rollout[valid_index, epoch] = rollout_fitness(trajectory, config)
-            samples = storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda)
-            t_update = time.perf_counter()
-            seconds["learn_rollout"] += t_update - t_rollout
-            logs = learner.update(samples)
-            seconds["learn_update"] += time.perf_counter() - t_update
-            alive = ~trajectory.frozen
-            logs["episode_reward"] = float(task_rewards(trajectory, config)[alive].sum(axis=1).mean()) if np.any(alive) else float("nan")
-            ppo_logs.append(logs)
-            if progress is not None:
-                progress.phase(f"learn {epoch + 1}/{config.ppo.learning_epochs}")
-        seconds["learn"] = time.perf_counter() - t
+        with phase("learn"):
+            for epoch in range(config.ppo.learning_epochs):
+                storage = RolloutStorage()
+                with clock("learn_rollout"):
+                    trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=False,
+                                             storage=storage, clock=clock, phase="learn_rollout")
+                    per_rollout[valid_index, epoch] = rollout_fitness(trajectory, config)
+                    samples = storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda)
+                with clock("learn_update"):
+                    logs = learner.update(samples)
+                alive = ~trajectory.frozen
+                logs["episode_reward"] = float(task_rewards(trajectory, config)[alive].sum(axis=1).mean()) if np.any(alive) else float("nan")
+                ppo_logs.append(logs)
+                if progress is not None:
+                    progress.phase(f"learn {epoch + 1}/{config.ppo.learning_epochs}")
 
-        t = phase("evaluate")
-        trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=True)
-        scores = rollout_fitness(trajectory, config)
+        with phase("evaluate"):
+            trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=True,
+                                     clock=clock, phase="evaluate")
+            scores = rollout_fitness(trajectory, config)
         per_rollout[valid_index, -1] = scores
         for k, i in enumerate(valid_index):
             if np.isfinite(scores[k]):
                 fitness[i] = scores[k]
             else:  # diverged in the evaluation rollout: invalid, whatever the learning rollouts did
                 reason[i] = DIVERGED
-        seconds["evaluate"] = time.perf_counter() - t
 
         finite = np.isfinite(fitness)
         if np.any(finite):
             best = int(np.nanargmax(fitness))
             if config.record.best_rollout:
-                t = phase("record")
-                k = valid_index.index(best)
-                joint_rows = slice(int(lay.joint_offset[k]), int(lay.joint_offset[k + 1]))
-                rollout = record_replay(specs[best], trajectory.actions[:, joint_rows], config, config.device)
-                seconds["record"] = time.perf_counter() - t
+                with phase("record"):
+                    k = valid_index.index(best)
+                    joint_rows = slice(int(lay.joint_offset[k]), int(lay.joint_offset[k + 1]))
+                    rollout = record_replay(specs[best], trajectory.actions[:, joint_rows], config, config.device)
 
     with torch.no_grad():
         routing = learner.policy.gate_weights(torch.as_tensor(latents, dtype=torch.float32, device=device)).cpu().numpy()
@@ -297,8 +320,8 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
     return GenerationResult(
         labels=labels, valid=valid, reason=reason, fitness=told_fitness(fitness, peak, routing, config),
         raw_fitness=fitness, rollout_fitness=per_rollout, peak_fitness=peak, routing=routing,
-        effective_limb_count=limbs, mass_bias=bias, joint_count=joints, ppo=ppo_logs, seconds=seconds,
-        best=best, rollout=rollout,
+        effective_limb_count=limbs, mass_bias=bias, joint_count=joints, ppo=ppo_logs, seconds=clock.as_dict(),
+        best=best, rollout=rollout, simulated_nodes=int(simulated_nodes), substeps_per_period=int(substeps),
     )
 
 

@@ -88,7 +88,9 @@ class DemoConfig:
     prior_count: int = 128
     """Revoxelisations encoded for the prior (the paper: 128)."""
     pretrained_expert: str | None = None
-    """Path of a pretrained expert (``GraphTransformerExpert.save``) frozen in as expert 0."""
+    """Path of a pretrained expert (``GraphTransformerExpert.save``, e.g. a pretraining run's
+    ``expert.pt``) frozen in as expert 0; relative paths are taken from the current directory.
+    ``shipped``: the expert that ships for ``name`` at ``grid`` (``shipped_expert``)."""
     alpha: float = 2.0
     """Exponent of the compatibility score in the augmented fitness F * c^alpha (Eq. 9)."""
 
@@ -160,6 +162,32 @@ class RunConfig:
     @property
     def control_steps(self) -> int:
         return max(1, round(self.episode_seconds * self.sim.control_hz))
+
+
+EXPERTS_DIR = Path(__file__).resolve().parents[1] / "assets" / "experts"
+"""Where the shipped pretrained experts live: ``<demo>-<grid>.pt`` with a ``.json`` sidecar."""
+
+
+def shipped_expert(demo: str, grid: int) -> Path:
+    """The shipped pretrained expert of ``demo`` at ``grid`` (``EXPERTS_DIR``); ConfigError if none ships."""
+    path = EXPERTS_DIR / f"{demo}-{grid}.pt"
+    if not path.is_file():
+        shipped = sorted(p.stem for p in EXPERTS_DIR.glob("*.pt")) if EXPERTS_DIR.is_dir() else []
+        raise ConfigError(f"demo.pretrained_expert: shipped, but no expert ships for {demo} at grid {grid} ({path} is "
+                          f"missing; shipped: {', '.join(shipped) or 'none'}); train one with python -m eco.run.pretrain")
+    return path
+
+
+def pretrained_expert_path(config: "RunConfig") -> Path | None:
+    """The file ``demo.pretrained_expert`` names (``shipped`` resolved), or None when unset."""
+    value = config.demo.pretrained_expert
+    if value is None:
+        return None
+    if value == "shipped":
+        if config.demo.name is None:
+            raise ConfigError("demo.pretrained_expert is shipped but demo.name is not set; name the demo whose expert to use")
+        return shipped_expert(config.demo.name, config.grid)
+    return Path(value)
 
 
 def _preset_policy(preset: str, latent_dim: int) -> PolicyConfig:

@@ -29,7 +29,7 @@ from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
 from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
 from eco.rl import PPO
-from eco.run.config import RunConfig, RunSeeds, config_from_dict, policy_config, run_seeds
+from eco.run.config import RunConfig, RunSeeds, config_from_dict, policy_config, pretrained_expert_path, run_seeds
 from eco.files import atomic_write, atomic_write_text
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.progress import Progress
@@ -103,8 +103,9 @@ class Run:
         device = torch.device(config.device)
         self.policy = MixturePolicy(self.policy_config).to(device)
         self.critic = Critic(self.policy_config.critic).to(device)
-        if config.demo.pretrained_expert is not None:
-            self.policy.load_expert(0, config.demo.pretrained_expert, freeze=True)
+        expert = pretrained_expert_path(config)
+        if expert is not None:
+            self.policy.load_expert(0, expert, freeze=True)
         self.learner = PPO(self.policy, self.critic, config.ppo)  # its generator: seeds.ppo
         mean, std = np.asarray(self.vae.latent_mean, np.float64), np.asarray(self.vae.latent_std, np.float64)
         if config.demo.predesign:

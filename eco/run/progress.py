@@ -7,10 +7,11 @@ import time
 
 
 class Progress:
-    """Shows the generation, its phase and an ETA."""
+    """Shows the generation (or iteration: ``unit``/``label``), its phase and an ETA."""
 
-    def __init__(self, total: int, start: int = 0, stream=None):
+    def __init__(self, total: int, start: int = 0, stream=None, unit: str = "gen", label: str = "generation"):
         self.stream = stream or sys.stderr
+        self.unit, self.label = unit, label
         self.total = total
         self.generation = start
         self.started = time.perf_counter()
@@ -20,7 +21,7 @@ class Progress:
         if self.interactive:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, initial=start, unit="gen", file=self.stream, dynamic_ncols=True)
+            self._bar = tqdm(total=total, initial=start, unit=unit, file=self.stream, dynamic_ncols=True)
 
     def _eta(self) -> str:
         done = self.generation - self.done_at_start
@@ -32,9 +33,9 @@ class Progress:
 
     def phase(self, name: str) -> None:
         if self._bar is not None:
-            self._bar.set_description(f"gen {self.generation} {name}")
+            self._bar.set_description(f"{self.unit} {self.generation} {name}")
         else:
-            print(f"[eco] generation {self.generation}/{self.total}: {name} (eta {self._eta()})", file=self.stream, flush=True)
+            print(f"[eco] {self.label} {self.generation}/{self.total}: {name} (eta {self._eta()})", file=self.stream, flush=True)
 
     def generation_done(self, summary: str) -> None:
         self.generation += 1
@@ -42,7 +43,7 @@ class Progress:
             self._bar.update(1)
             self._bar.set_postfix_str(summary)
         else:
-            print(f"[eco] generation {self.generation - 1} done: {summary} (eta {self._eta()})", file=self.stream, flush=True)
+            print(f"[eco] {self.label} {self.generation - 1} done: {summary} (eta {self._eta()})", file=self.stream, flush=True)
 
     def close(self) -> None:
         if self._bar is not None:

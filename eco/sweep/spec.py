@@ -248,8 +248,15 @@ def _validate_run_config(name: str, base: Path, overrides: dict[str, Any], seeds
 
         if config.demo.name not in demo_names():
             raise SweepError(f"{where}: demo.name {config.demo.name!r} is not one of {', '.join(demo_names())}")
-    if config.demo.pretrained_expert is not None and not Path(config.demo.pretrained_expert).is_file():
-        raise SweepError(f"{where}: demo.pretrained_expert {config.demo.pretrained_expert} does not exist")
+    if config.demo.pretrained_expert is not None:
+        from eco.run.config import pretrained_expert_path
+
+        try:
+            expert = pretrained_expert_path(config)
+        except ConfigError as err:
+            raise SweepError(f"{where}: {err}") from None
+        if not expert.is_file():
+            raise SweepError(f"{where}: demo.pretrained_expert {expert} does not exist (relative paths are taken from the current directory)")
     return data, config
 
 

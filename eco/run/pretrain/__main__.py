@@ -1,0 +1,72 @@
+"""``python -m eco.run.pretrain``: pretrain an expert on a demo body (evo by demo, Appx. B) in a run directory.
+
+Examples::
+
+    python -m eco.run.pretrain --config configs/pretrain/demo1-16.yaml --out runs/pretrain-demo1
+    python -m eco.run.pretrain --resume runs/pretrain-demo1           # continue a killed run
+    python -m eco.run.pretrain --out runs/p iterations=3 robots=2      # the defaults, key=value overrides
+
+The kept expert (best validation return) is RUN/expert.pt, with RUN/expert.json beside it; use it
+in an evolution run as demo.pretrained_expert=RUN/expert.pt.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m eco.run.pretrain", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n", 2)[2])
+    parser.add_argument("--config", help="pretraining YAML config (eco.run.pretrain.config.PretrainConfig; default: its defaults)")
+    parser.add_argument("--out", help="run directory to create")
+    parser.add_argument("--resume", metavar="DIR", help="continue the pretraining run in DIR from its last checkpoint")
+    parser.add_argument("--seed", type=int, help="random seed (default: the config's, 0)")
+    parser.add_argument("--device", help="cpu or cuda (default: the config's, cpu)")
+    parser.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides, e.g. reward.stand=0.01 iterations=50")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    raw = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(raw)
+    from eco.config import ConfigError, parse_overrides
+    from eco.run.progress import quiet_warp
+    from eco.run.rundir import RunDirectoryError
+
+    quiet_warp()
+    from eco.run.pretrain.config import load_pretrain_config
+    from eco.run.pretrain.trainer import Pretraining
+
+    try:
+        if args.resume:
+            if args.out or args.config or args.overrides or args.seed is not None:
+                raise ConfigError("--resume takes the run directory's own config; drop --out, --config, --seed and overrides")
+            run = Pretraining.resume(args.resume, device=args.device)
+        else:
+            if not args.out:
+                raise ConfigError("give --out DIR (the run directory to create) or --resume DIR")
+            overrides = parse_overrides(args.overrides)
+            if args.seed is not None:
+                overrides["seed"] = args.seed
+            if args.device:
+                overrides["device"] = args.device
+            config = load_pretrain_config(args.config, overrides)
+            run = Pretraining.start(config, args.out, command=" ".join(["python -m eco.run.pretrain", *raw]))
+    except (ConfigError, RunDirectoryError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    c = run.config
+    print(f"pretraining an expert on {c.demo} ({run.spec.joint_count} joints, grid {c.grid}^3, {c.policy_preset} expert 0): "
+          f"{c.robots} copies x {c.control_steps} steps x {c.iterations} iterations on {c.device}, from iteration "
+          f"{run.iteration}; run directory {run.dir.path}", flush=True)
+    history = run.run()
+    last = history[-1] if history else {}
+    print(f"done: best validation return {last.get('best_validation_return')} at iteration {last.get('best_iteration')}; "
+          f"{last.get('cpu_seconds', 0.0) / 60:.1f} CPU-minutes. Use demo.pretrained_expert={run.dir.path / 'expert.pt'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

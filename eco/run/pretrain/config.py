@@ -1,0 +1,197 @@
+"""The pretraining config: one frozen dataclass tree, YAML files and ``key=value`` overrides on top.
+
+Resolution order, as ``eco.run``'s: the dataclass defaults <- the YAML file (``--config``) <-
+``key=value`` overrides <- ``--seed`` / ``--device``. Unknown keys and wrong types fail before any
+work, naming the key; the resolved config (every field) is written to the run directory and is
+all ``--resume`` needs. Nothing is changed behind the config's back: ``h_min`` is in metres as
+given (it is not rescaled with the body), and the PPO settings are the ``ppo`` block's.
+
+Defaults are the paper's selected values (Appx. B, Table 6): gamma 0.99, GAE lambda 0.95, entropy
+bonus 0.01, actor and critic learning rates 6e-5, w_move 1, w_stand = w_height = 0.005,
+w_act = 1e-4, h_min = 0.15 m; no routing diversity loss (one expert, no routing).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
+from eco.rl import PPOConfig
+from eco.sim import SimConfig
+
+#: The PPO settings of the paper's selected pretraining (Table 6); batch size, steps per epoch
+#: and clipping as the base tasks' (``PPOConfig`` defaults).
+PRETRAIN_PPO = PPOConfig(gamma=0.99, gae_lambda=0.95, entropy_weight=0.01, diversity_weight=0.0,
+                         actor_lr=6e-5, critic_lr=6e-5, learning_epochs=1)
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoReward:
+    """Weights and thresholds of the pretraining reward (Eq. 10; see ``eco.run.pretrain.reward``)."""
+
+    move: float = 1.0
+    """w_move: weight of the torso's forward velocity [1 / (m/s)] (the paper fixes it at 1)."""
+    stand: float = 0.005
+    """w_stand: weight of the uprightness indicator (the paper's sweep: 0.005, 0.01, 0.02)."""
+    height: float = 0.005
+    """w_height: weight of the height indicator (the paper's sweep: 0.005, 0.01, 0.02)."""
+    act: float = 1e-4
+    """w_act: weight of the action-smoothness penalty -||a_t - a_{t-1}||^2 [1/rad^2] (the paper's
+    sweep: 1e-4, 5e-4)."""
+    eta_cos: float = 0.9
+    """cos of the largest torso tilt still counted as upright (0.9: about 26 degrees). The paper
+    gives no value."""
+    h_min: float = 0.15
+    """Lowest torso COM height still counted as standing [m] (the paper's default, 0.75 of the
+    demos' 0.20 m start). Used as given, whatever the voxel size."""
+
+    def __post_init__(self) -> None:
+        if not -1.0 <= self.eta_cos <= 1.0:
+            raise ValueError(f"reward.eta_cos must be a cosine in [-1, 1], got {self.eta_cos}")
+
+
+@dataclasses.dataclass(frozen=True)
+class ValidationConfig:
+    """Validation episodes: they pick the checkpoint that is kept (the paper's selection by
+    validation return)."""
+
+    every: int = 5
+    """Validate after every this many iterations, and after the last one."""
+    robots: int = 4
+    """Copies of the demo in the validation rollout; copy i has held-out seed i (its voxel sample,
+    and its action sampling when not ``deterministic``), disjoint from the training streams."""
+    deterministic: bool = True
+    """Take each joint's most probable action (the evaluation rollout of ``eco.run``); False:
+    sample actions from the held-out seeds."""
+    seconds: float | None = None
+    """Validation episode length [s]; None: ``episode_seconds``."""
+
+    def __post_init__(self) -> None:
+        if self.every < 1 or self.robots < 1:
+            raise ValueError(f"validation.every and validation.robots must be >= 1, got {self.every} and {self.robots}")
+
+
+@dataclasses.dataclass(frozen=True)
+class PretrainConfig:
+    """Pretraining one expert on copies of a demo body (Appx. B)."""
+
+    seed: int = 0
+    """Seed of everything (``eco.run.config.run_seeds``: PPO's generator, the training voxel
+    sample, torch's global generator, ...); ``ppo.seed`` follows it. Validation seeds: see
+    ``validation_seeds``."""
+    device: str = "cpu"
+    """cpu or cuda (or cuda:N)."""
+    torch_threads: int = 1
+    """CPU threads of torch; 0 keeps torch's default."""
+    demo: str = "quadruped-radial-8dof"
+    """The demo body (``eco.morph.demo_names()``)."""
+    grid: int = 16
+    """Voxel grid the demo is drawn on (the evolution run's)."""
+    voxel_size: float | None = None
+    """Voxel edge [m]; None: 0.64 m / grid (the run config's)."""
+    vae_checkpoint: str = "shipped"
+    """The evolution run's VAE (read for its latent size only, so that the expert's mixture
+    matches the run's); ``shipped``: the one that ships for ``grid``."""
+    policy_preset: str = "reduced-4"
+    """Controller preset whose expert architecture is trained (``eco.run.config.POLICY_PRESETS``):
+    the saved expert plugs into a run with this preset as expert 0."""
+    policy: dict = dataclasses.field(default_factory=dict)
+    """Overrides of the controller config, as ``eco.run``'s ``policy``."""
+    robots: int = 8
+    """Copies of the demo rolled out in parallel per iteration."""
+    iterations: int = 200
+    """Rollout + PPO update rounds (the paper: as many as the base task's generations x learning
+    epochs, 120 x 5)."""
+    episode_seconds: float = 10.0
+    """Training episode length [s]."""
+    voxel_samples: int = 512
+    """Voxels per robot fed to the controller (fixed sample, as ``eco.run``'s)."""
+    reward: DemoReward = DemoReward()
+    """Eq. 10's weights and thresholds."""
+    ppo: PPOConfig = PRETRAIN_PPO
+    """PPO (the paper's Table 6 values); ``learning_epochs`` is not used (one update per iteration)."""
+    validation: ValidationConfig = ValidationConfig()
+    """Validation episodes and checkpoint selection."""
+    sim: SimConfig = SimConfig()
+    """Physics; ``voxel_size`` follows the config's, ``terrain`` is flat."""
+    checkpoint_every: int = 1
+    """Write ``checkpoints/last.pt`` after every this many iterations (and after the last)."""
+    time_limit_minutes: float | None = None
+    """Wall-clock budget [min]: once an iteration ends past it, the run validates, checkpoints and
+    stops (status ``finished``, ``stopped: time_limit`` in run.json) before ``iterations``; the
+    iteration reached is in the history and the expert's sidecar. None: no limit. A run stopped
+    so depends on the machine's speed; rerun it with ``iterations`` set to the iteration reached
+    (and no limit) to repeat it."""
+
+    @property
+    def resolved_voxel_size(self) -> float:
+        return self.voxel_size if self.voxel_size is not None else 0.64 / self.grid
+
+    @property
+    def control_steps(self) -> int:
+        return max(1, round(self.episode_seconds * self.sim.control_hz))
+
+    @property
+    def validation_steps(self) -> int:
+        seconds = self.validation.seconds if self.validation.seconds is not None else self.episode_seconds
+        return max(1, round(seconds * self.sim.control_hz))
+
+
+def validation_seeds(seed: int, count: int) -> list[int]:
+    """The held-out seeds of the validation copies: ``SeedSequence(seed, spawn_key=(1000 + i,))``,
+    i < count, 63 bits each. ``run_seeds`` uses spawn keys 0..6, so these never meet a training
+    stream."""
+    return [int(np.random.SeedSequence(seed, spawn_key=(1000 + i,)).generate_state(2, np.uint64)[0] >> np.uint64(1))
+            for i in range(count)]
+
+
+def finalize(config: PretrainConfig) -> PretrainConfig:
+    """Check ranges and fill the derived fields (voxel size, ``ppo.seed`` from ``seed``)."""
+    from eco.morph import demo_names
+    from eco.run.config import POLICY_PRESETS, run_seeds
+
+    if config.demo not in demo_names():
+        raise ConfigError(f"demo {config.demo!r} is not one of {', '.join(demo_names())}")
+    if config.policy_preset not in POLICY_PRESETS:
+        raise ConfigError(f"policy_preset {config.policy_preset!r} is not one of {', '.join(POLICY_PRESETS)}")
+    for name in ("robots", "iterations", "voxel_samples", "checkpoint_every"):
+        if getattr(config, name) < 1:
+            raise ConfigError(f"{name} must be at least 1, got {getattr(config, name)}")
+    if config.time_limit_minutes is not None and config.time_limit_minutes <= 0:
+        raise ConfigError(f"time_limit_minutes must be positive or null, got {config.time_limit_minutes}")
+    if config.episode_seconds <= 0:
+        raise ConfigError(f"episode_seconds must be positive, got {config.episode_seconds}")
+    if not config.device.startswith(("cpu", "cuda")):
+        raise ConfigError(f"device must be cpu or cuda, got {config.device!r}")
+    ppo_seed = run_seeds(config.seed).ppo
+    if config.ppo.seed not in (PPOConfig().seed, ppo_seed):
+        raise ConfigError(f"ppo.seed = {config.ppo.seed} is set, but seed decides it (seed = {config.seed} gives "
+                          f"{ppo_seed}); drop ppo.seed and choose the trial with seed")
+    a = config.resolved_voxel_size
+    return dataclasses.replace(config, voxel_size=a, ppo=dataclasses.replace(config.ppo, seed=ppo_seed),
+                               sim=dataclasses.replace(config.sim, terrain="flat", voxel_size=a))
+
+
+def config_from_dict(data: dict[str, Any]) -> PretrainConfig:
+    """A finalized ``PretrainConfig`` from a (resolved or partial) mapping; bad keys and values
+    raise ``ConfigError`` naming them."""
+    try:
+        # onto the full default tree: a partial ``ppo`` block keeps ``PRETRAIN_PPO``'s values, not
+        # ``PPOConfig``'s (from_dict alone would build the block from the class defaults)
+        return finalize(from_dict(PretrainConfig, merge(to_dict(PretrainConfig()), data)))
+    except ValueError as err:
+        if isinstance(err, ConfigError):
+            raise
+        raise ConfigError(str(err)) from err
+
+
+def load_pretrain_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> PretrainConfig:
+    """Defaults <- YAML ``path`` <- ``overrides``; finalized."""
+    data = load_yaml(path) if path is not None else {}
+    if overrides:
+        data = merge(data, overrides)
+    return config_from_dict(data)

@@ -1,0 +1,337 @@
+"""Pretraining one expert on copies of a demo body, in a run directory (``python -m eco.run.pretrain``).
+
+Layout of the run directory::
+
+    RUN/
+      config.yaml          the resolved ``PretrainConfig`` (every field, defaults included)
+      run.json             status, start/finish times, the command, the demo's joint count
+      history.jsonl        one JSON object per iteration (see ``Pretraining._record``)
+      checkpoints/last.pt  learner (actor, critic, both AdamW optimisers, PPO's generator), RNG
+                           states, iteration, best validation so far, CPU seconds spent (atomic)
+      expert.pt            the kept expert: best validation return so far (GraphTransformerExpert.save,
+                           the file ``demo.pretrained_expert`` takes)
+      expert.json          its sidecar: iteration, validation return and terms, cost, command
+      tensorboard/         the history's scalars
+
+Each iteration: one training rollout of ``robots`` copies (sampled actions, PPO's generator), one
+PPO update (``ppo.steps_per_epoch`` minibatches of ``ppo.batch_size``), then, every
+``validation.every`` iterations and after the last, a validation rollout on held-out seeds; a
+better validation return than any before replaces ``expert.pt``. The order of writes is expert,
+history line, TensorBoard, checkpoint: an iteration counts once its checkpoint exists, and a
+resume truncates history lines written after it. Every random stream is restored on resume, and
+the simulation is reset before each rollout, so on the CPU a resumed run writes the same history
+and the same expert as one never interrupted.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+import yaml
+
+from eco.config import ConfigError, to_dict
+from eco.files import atomic_write, atomic_write_json, atomic_write_text, to_json_line
+from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
+from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
+from eco.run.rundir import RunDirectory
+
+CHECKPOINT_VERSION = 1
+EXPERT_FILE = "expert.pt"
+SIDECAR_FILE = "expert.json"
+
+
+def _rollout_summary(trajectory, config: PretrainConfig, joint_robot: np.ndarray) -> dict[str, Any]:
+    """Per-episode means over the robots that did not freeze: return, each weighted term's episode
+    sum, each component's per-step mean, torso and whole-body forward displacement [m], upright
+    fraction (the paper's test), torso height [m]."""
+    period = 1.0 / config.sim.control_hz
+    components = reward_components(trajectory, config.reward, period, joint_robot)
+    terms = weighted_terms(components, config.reward)
+    alive = ~np.asarray(trajectory.frozen, dtype=bool)
+    out: dict[str, Any] = {"frozen": int((~alive).sum())}
+    if not np.any(alive):
+        return out | {"episode_return": None}
+    total = sum(terms[name] for name in TERMS)
+    out["episode_return"] = float(total[alive].sum(axis=1).mean())
+    out["terms"] = {name: float(terms[name][alive].sum(axis=1).mean()) for name in TERMS}
+    out["components"] = {name: float(components[name][alive].mean()) for name in TERMS}
+    root, com = trajectory.root_pose[alive], trajectory.com[alive]
+    out["torso_forward"] = float(np.mean(root[:, -1, 0] - root[:, 0, 0]))
+    out["com_forward"] = float(np.mean(com[:, -1, 0] - com[:, 0, 0]))
+    out["upright_fraction"] = float(upright(root[:, 1:], config.reward.eta_cos).mean())
+    out["torso_height"] = float(root[:, 1:, 2].mean())
+    return out
+
+
+class Pretraining:
+    """A pretraining run in a run directory; build with ``Pretraining.start`` or ``.resume``."""
+
+    def __init__(self, config: PretrainConfig, run_dir: RunDirectory):
+        from eco.morph import compile_robot, demo_design
+        from eco.policy import Critic, MixturePolicy
+        from eco.rl import PPO
+        from eco.run.config import policy_config, run_seeds
+        from eco.run.generation import voxel_sample_generator
+        from eco.run.loop import check_device, load_run_vae, seed_global_streams
+        from eco.run.observe import fixed_voxel_sample
+        from eco.sim import build_simulation
+
+        self.config = config
+        self.dir = run_dir
+        check_device(config.device)
+        if config.torch_threads > 0:
+            torch.set_num_threads(config.torch_threads)
+        self.seeds = run_seeds(config.seed)
+        seed_global_streams(self.seeds)
+        self.latent_dim = int(load_run_vae(config).latent_mean.shape[0])
+        self.spec = compile_robot(demo_design(config.demo, config.grid), voxel_size=config.resolved_voxel_size)
+        if not self.spec:
+            raise ConfigError(f"demo {config.demo} does not compile at grid {config.grid}: {self.spec.reason.value}")
+        single = dataclasses.replace(policy_config(config, self.latent_dim), expert_count=1)
+        device = torch.device(config.device)
+        self.policy = MixturePolicy(single).to(device)
+        self.critic = Critic(single.critic).to(device)
+        self.learner = PPO(self.policy, self.critic, config.ppo)
+        self.sim = build_simulation([self.spec] * config.robots, config.sim, device=config.device)
+        self.sim.reset()
+        self.sample = fixed_voxel_sample(self.sim, config.voxel_samples,
+                                         voxel_sample_generator(np.random.default_rng(self.seeds.voxel_samples)))
+        self.latent = torch.zeros(config.robots, self.latent_dim, device=device)
+        self.joint_robot = self.sim.layout.joint_robot.cpu().numpy()
+        v = config.validation
+        self.validation_sample_seed, self.validation_action_seed = validation_seeds(config.seed, 2)
+        self.val_sim = build_simulation([self.spec] * v.robots, config.sim, device=config.device)
+        self.val_sim.reset()
+        self.val_sample = fixed_voxel_sample(self.val_sim, config.voxel_samples,
+                                             torch.Generator().manual_seed(self.validation_sample_seed))
+        self.val_latent = torch.zeros(v.robots, self.latent_dim, device=device)
+        self.val_joint_robot = self.val_sim.layout.joint_robot.cpu().numpy()
+        self.iteration = 0
+        self.best_return: float | None = None
+        self.best_iteration: int | None = None
+        self.cpu_seconds = 0.0
+        self.wall_seconds = 0.0
+        self._writer = None
+        self._started = time.perf_counter()
+        self.stopping = False
+
+    # ---- construction ------------------------------------------------------------------------
+    @classmethod
+    def start(cls, config: PretrainConfig, out: str | Path, command: str = "") -> "Pretraining":
+        """A new run in ``out`` (refused if it exists and is not empty)."""
+        RunDirectory.check_new(out)
+        run = cls(config, RunDirectory(out))  # everything that can refuse the config runs first
+        run.dir.path.mkdir(parents=True, exist_ok=True)
+        (run.dir.path / "checkpoints").mkdir(exist_ok=True)
+        atomic_write_text(run.dir.config_path, yaml.safe_dump(to_dict(config), sort_keys=False))
+        run.dir.write_status(status="running", kind="pretrain", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                             command=command, demo=config.demo, joint_count=int(run.spec.joint_count),
+                             grid=config.grid, voxel_size=config.resolved_voxel_size)
+        return run
+
+    @classmethod
+    def resume(cls, path: str | Path, device: str | None = None) -> "Pretraining":
+        """Continue the run in ``path`` from its last checkpoint (or from the start if it has none)."""
+        run_dir = RunDirectory.open(path)
+        data = yaml.safe_load(run_dir.config_path.read_text())
+        if device is not None:
+            data["device"] = device
+        run = cls(config_from_dict(data), run_dir)
+        if run_dir.checkpoint_path.is_file():
+            run._load_checkpoint()
+        kept = [r for r in run_dir.read_history() if int(r["iteration"]) <= run.iteration]
+        atomic_write_text(run_dir.history_path, "".join(to_json_line(r) + "\n" for r in kept))
+        run_dir.write_status(status="running")
+        return run
+
+    # ---- checkpoints ---------------------------------------------------------------------------
+    def _save_checkpoint(self) -> None:
+        from eco.run.loop import _rng_states
+
+        state = {
+            "version": CHECKPOINT_VERSION,
+            "kind": "pretrain",
+            "iteration": self.iteration,
+            "learner": self.learner.state_dict(),
+            "rng": _rng_states(),
+            "best_return": self.best_return,
+            "best_iteration": self.best_iteration,
+            "cpu_seconds": self.cpu_seconds,
+            "wall_seconds": self.wall_seconds,
+        }
+        buffer = io.BytesIO()
+        torch.save(state, buffer)
+        atomic_write(self.dir.checkpoint_path, lambda f: f.write(buffer.getvalue()))
+
+    def _load_checkpoint(self) -> None:
+        from eco.run.loop import _set_rng_states
+
+        path = self.dir.checkpoint_path
+        try:
+            state = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception as err:
+            raise ConfigError(f"checkpoint {path} cannot be read ({err}); it is corrupt or truncated") from err
+        if state.get("version") != CHECKPOINT_VERSION or state.get("kind") != "pretrain":
+            raise ConfigError(f"checkpoint {path} is not a version-{CHECKPOINT_VERSION} pretraining checkpoint")
+        self.learner.load_state_dict(state["learner"])
+        _set_rng_states(state["rng"])
+        self.iteration = int(state["iteration"])
+        self.best_return, self.best_iteration = state["best_return"], state["best_iteration"]
+        self.cpu_seconds = float(state["cpu_seconds"])
+        self.wall_seconds = float(state["wall_seconds"])
+
+    def _writer_(self):
+        if self._writer is None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError:  # tensorboard is optional at run time
+                self._writer = False
+            else:
+                self._writer = SummaryWriter(str(self.dir.tensorboard_path), purge_step=self.iteration + 1)
+        return self._writer or None
+
+    # ---- rollouts ------------------------------------------------------------------------------
+    def _reward_fn(self, joint_robot: np.ndarray):
+        period = 1.0 / self.config.sim.control_hz
+
+        def reward_fn(trajectory, _config):
+            terms = weighted_terms(reward_components(trajectory, self.config.reward, period, joint_robot), self.config.reward)
+            return sum(terms[name] for name in TERMS)
+
+        return reward_fn
+
+    def validate(self) -> dict[str, Any]:
+        """One validation rollout of ``validation.robots`` copies on the held-out seeds (mode
+        actions, or actions sampled from the held-out action seed); its summary. Leaves every
+        training stream untouched."""
+        from eco.run.generation import run_episode
+
+        v = self.config.validation
+        saved = self.learner.generator
+        self.learner.generator = torch.Generator().manual_seed(self.validation_action_seed)
+        try:
+            trajectory = run_episode(self.val_sim, self.learner, self.val_sample, self.val_latent,
+                                     self.config.validation_steps, self.config, v.deterministic)
+        finally:
+            self.learner.generator = saved
+        return _rollout_summary(trajectory, self.config, self.val_joint_robot)
+
+    def out_of_time(self) -> bool:
+        """Whether ``time_limit_minutes`` (counted from this process's start) has run out."""
+        limit = self.config.time_limit_minutes
+        return limit is not None and time.perf_counter() - self._started >= 60.0 * limit
+
+    def last_iteration(self) -> bool:
+        """Whether the iteration about to end is the run's last (``iterations`` or the time limit)."""
+        return self.iteration == self.config.iterations or self.out_of_time()
+
+    def step(self) -> dict[str, Any]:
+        """One iteration: rollout, PPO update, validation when due; returns its history record."""
+        from eco.rl import RolloutStorage
+        from eco.run.generation import run_episode
+
+        config = self.config
+        wall, cpu = time.perf_counter(), time.process_time()
+        storage = RolloutStorage()
+        trajectory = run_episode(self.sim, self.learner, self.sample, self.latent, config.control_steps, config,
+                                 False, storage, self._reward_fn(self.joint_robot))
+        t_update = time.perf_counter()
+        logs = self.learner.update(storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda))
+        t_validation = time.perf_counter()
+        self.iteration += 1
+        validation = None
+        last = self.stopping = self.last_iteration()
+        if self.iteration % config.validation.every == 0 or last:
+            validation = self.validate()
+            value = validation.get("episode_return")
+            if value is not None and (self.best_return is None or value > self.best_return):
+                self.best_return, self.best_iteration = value, self.iteration
+                validation["kept"] = True
+        end = time.perf_counter()
+        self.cpu_seconds += time.process_time() - cpu
+        self.wall_seconds += end - wall
+        record = {
+            "iteration": self.iteration,
+            "train": _rollout_summary(trajectory, config, self.joint_robot),
+            "ppo": {k: v for k, v in logs.items() if k not in ("expert_usage", "gate_entropy")},
+            "validation": validation,
+            "best_validation_return": self.best_return,
+            "best_iteration": self.best_iteration,
+            "cpu_seconds": self.cpu_seconds,
+            "wall_seconds": self.wall_seconds,
+            "seconds": {"rollout": t_update - wall, "update": t_validation - t_update,
+                        "validation": end - t_validation, "total": end - wall},
+        }
+        self._write(record, last)
+        return record
+
+    # ---- writing -------------------------------------------------------------------------------
+    def _write_expert(self, validation: dict[str, Any]) -> None:
+        buffer = io.BytesIO()
+        torch.save(self.policy.experts[0].checkpoint(), buffer)
+        atomic_write(self.dir.path / EXPERT_FILE, lambda f: f.write(buffer.getvalue()))
+        status = self.dir.read_status()
+        atomic_write_json(self.dir.path / SIDECAR_FILE, {
+            "demo": self.config.demo, "grid": self.config.grid, "policy_preset": self.config.policy_preset,
+            "iteration": self.iteration, "validation": validation,
+            "validation_seeds": {"voxel_sample": self.validation_sample_seed, "actions": self.validation_action_seed},
+            "cpu_seconds": self.cpu_seconds, "wall_seconds": self.wall_seconds, "device": self.config.device,
+            "torch_threads": self.config.torch_threads, "command": status.get("command", ""), "config": to_dict(self.config),
+        })
+
+    def _write(self, record: dict[str, Any], last: bool) -> None:
+        if record["validation"] is not None and record["validation"].get("kept"):
+            self._write_expert(record["validation"])
+        self.dir.append_history(record)
+        writer = self._writer_()
+        if writer is not None:
+            i = self.iteration
+            for part in ("train", "validation"):
+                summary = record[part] or {}
+                for key, value in summary.items():
+                    if isinstance(value, dict):
+                        for name, x in value.items():
+                            writer.add_scalar(f"{part}/{key}/{name}", x, i)
+                    elif isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value):
+                        writer.add_scalar(f"{part}/{key}", value, i)
+            for key, value in record["ppo"].items():
+                if isinstance(value, (int, float)) and np.isfinite(value):
+                    writer.add_scalar(f"ppo/{key}", value, i)
+            for key, value in record["seconds"].items():
+                writer.add_scalar(f"seconds/{key}", value, i)
+            writer.flush()
+        if self.iteration % self.config.checkpoint_every == 0 or last:
+            self._save_checkpoint()
+
+    def run(self, progress=None) -> list[dict[str, Any]]:
+        """Iterations up to ``config.iterations``; returns the whole history."""
+        from eco.run.progress import Progress
+
+        own = progress is None
+        progress = progress or Progress(self.config.iterations, start=self.iteration, unit="it", label="iteration")
+        try:
+            stopped = None
+            while self.iteration < self.config.iterations:
+                record = self.step()
+                train = record["train"]
+                text = f"return {train['episode_return']:.3f}" if train.get("episode_return") is not None else "all frozen"
+                if record["best_validation_return"] is not None:
+                    text += f", best validation {record['best_validation_return']:.3f}"
+                progress.generation_done(text)
+                if self.stopping and self.iteration < self.config.iterations:
+                    stopped = "time_limit"
+                    break
+        finally:
+            if own:
+                progress.close()
+            if self._writer:
+                self._writer.close()
+        self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), stopped=stopped,
+                              iterations_done=self.iteration)
+        return self.dir.read_history()

@@ -1,0 +1,140 @@
+"""``python -m eco.run.pretrain`` end to end on CPU at tiny sizes: the run directory, resume bit
+identity, the kept checkpoint, the config (no silent overrides), bad input."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from eco.config import ConfigError
+from eco.run.pretrain import load_pretrain_config, validation_seeds
+from eco.run.pretrain.trainer import Pretraining
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Tiny sizes: two copies of Demo 2 (4 hinges), 0.3 s episodes, a 32-wide expert, 2 PPO steps.
+TINY = {
+    "demo": "quadruped-bilateral-4dof", "policy_preset": "small-1", "robots": 2, "episode_seconds": 0.3,
+    "voxel_samples": 24, "iterations": 4, "ppo": {"batch_size": 3, "steps_per_epoch": 2, "actor_lr": 1e-3},
+    "validation": {"every": 2, "robots": 2, "deterministic": False},
+}
+
+
+def scientific(history):
+    """History records without wall and CPU times (the only parts that may differ between runs)."""
+    return [{k: v for k, v in r.items() if k not in ("seconds", "cpu_seconds", "wall_seconds")} for r in history]
+
+
+def expert_tensors(path):
+    return torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    """A run of 4 iterations never interrupted."""
+    out = tmp_path_factory.mktemp("pretrain") / "straight"
+    run = Pretraining.start(load_pretrain_config(None, TINY), out)
+    history = run.run()
+    return out, history
+
+
+def test_run_directory_holds_config_history_checkpoint_and_expert(straight):
+    out, history = straight
+    assert [r["iteration"] for r in history] == [1, 2, 3, 4]
+    config = yaml.safe_load((out / "config.yaml").read_text())
+    # the resolved config: every field, the paper's PPO values and the reward as given
+    assert config["ppo"]["gamma"] == 0.99 and config["ppo"]["gae_lambda"] == 0.95
+    assert config["ppo"]["entropy_weight"] == 0.01 and config["ppo"]["critic_lr"] == 6e-5
+    assert config["ppo"]["actor_lr"] == 1e-3  # the override, not a CLI default
+    assert config["reward"] == {"move": 1.0, "stand": 0.005, "height": 0.005, "act": 1e-4, "eta_cos": 0.9, "h_min": 0.15}
+    for record in history:
+        train = record["train"]
+        # the return is the sum of the weighted terms' episode sums
+        assert train["episode_return"] == pytest.approx(sum(train["terms"].values()), rel=1e-9, abs=1e-12)
+        assert set(train["terms"]) == {"move", "stand", "height", "act"}
+        assert 0.0 <= train["upright_fraction"] <= 1.0
+        for key in ("policy_loss", "value_loss", "entropy", "approx_kl", "clip_fraction", "explained_variance"):
+            assert key in record["ppo"]
+    # validation after iterations 2 and 4 (every 2, and the last)
+    assert [r["validation"] is not None for r in history] == [False, True, False, True]
+    checkpoint = torch.load(out / "checkpoints" / "last.pt", map_location="cpu", weights_only=False)
+    assert checkpoint["iteration"] == 4
+    assert {"policy", "critic", "actor_optimizer", "critic_optimizer", "generator"} <= set(checkpoint["learner"])
+    assert json.loads((out / "run.json").read_text())["status"] == "finished"
+    assert any((out / "tensorboard").iterdir())
+
+
+def test_kept_expert_is_the_best_validation_checkpoint(straight):
+    out, history = straight
+    validated = [r for r in history if r["validation"] is not None]
+    returns = [r["validation"]["episode_return"] for r in validated]
+    best = validated[int(np.argmax(returns))]
+    sidecar = json.loads((out / "expert.json").read_text())
+    assert sidecar["iteration"] == best["iteration"]
+    assert sidecar["validation"]["episode_return"] == max(returns) == history[-1]["best_validation_return"]
+    # the file loads as expert 0 of a run's mixture of the same preset
+    from eco.policy import GraphTransformerExpert
+
+    expert = GraphTransformerExpert.load(out / "expert.pt")
+    assert sum(p.numel() for p in expert.parameters()) > 0
+
+
+def test_resume_continues_bit_identically(straight, tmp_path):
+    out, history = straight
+    cut = tmp_path / "cut"
+    run = Pretraining.start(load_pretrain_config(None, TINY), cut)
+    run.step()
+    run.step()
+    run.step()  # iteration 3 writes its history line and checkpoint
+    # a history line written after the last checkpoint (killed before the checkpoint) is dropped
+    with open(cut / "history.jsonl", "a") as f:
+        f.write(json.dumps({"iteration": 4, "junk": True}) + "\n")
+    del run
+    resumed = Pretraining.resume(cut)
+    assert resumed.iteration == 3
+    resumed.run()
+    assert scientific(resumed.dir.read_history()) == scientific(history)
+    for name, tensor in expert_tensors(out / "expert.pt").items():
+        assert torch.equal(tensor, expert_tensors(cut / "expert.pt")[name]), name
+    a = torch.load(out / "checkpoints" / "last.pt", map_location="cpu", weights_only=False)["learner"]
+    b = torch.load(cut / "checkpoints" / "last.pt", map_location="cpu", weights_only=False)["learner"]
+    for name, tensor in a["policy"].items():
+        assert torch.equal(tensor, b["policy"][name]), name
+    for name, tensor in a["critic"].items():
+        assert torch.equal(tensor, b["critic"][name]), name
+
+
+def test_validation_seeds_are_held_out_from_the_training_streams():
+    from eco.run.config import run_seeds
+
+    held_out = set(validation_seeds(0, 4))
+    training = set(vars(run_seeds(0)).values())
+    assert len(held_out) == 4 and not held_out & training
+    assert validation_seeds(0, 2) == validation_seeds(0, 4)[:2] and validation_seeds(1, 2) != validation_seeds(0, 2)
+
+
+def test_config_errors_name_the_key():
+    with pytest.raises(ConfigError, match="reward.w_stand"):
+        load_pretrain_config(None, {"reward": {"w_stand": 0.01}})
+    with pytest.raises(ConfigError, match="demo 'tripod'"):
+        load_pretrain_config(None, {"demo": "tripod"})
+    with pytest.raises(ConfigError, match="iterations must be at least 1"):
+        load_pretrain_config(None, {"iterations": 0})
+    with pytest.raises(ConfigError, match="eta_cos"):
+        load_pretrain_config(None, {"reward": {"eta_cos": 1.5}})
+    # h_min is used as given, at any voxel size (the old code rescaled it silently)
+    assert load_pretrain_config(None, {"voxel_size": 0.02}).reward.h_min == 0.15
+
+
+def test_cli_refuses_a_used_directory_and_mixed_resume(straight, tmp_path):
+    out, _ = straight
+    used = subprocess.run([sys.executable, "-m", "eco.run.pretrain", "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
+    assert used.returncode == 2 and "already exists" in used.stderr
+    mixed = subprocess.run([sys.executable, "-m", "eco.run.pretrain", "--resume", str(out), "iterations=9"],
+                           capture_output=True, text=True, cwd=ROOT)
+    assert mixed.returncode == 2 and "--resume takes the run directory's own config" in mixed.stderr

@@ -2,9 +2,12 @@
 
     python -m eco.genome.bench --config configs/vae/grid32.yaml --device cuda [--seconds 20]
 
-Prints JSON: ``generate_designs_per_s_per_core`` (the synthetic generator on one core),
-``model_designs_per_s`` (forward + backward + AdamW on a fixed batch, no data cost) and the
-implied ``cores_to_feed_model``. Timing only: nothing here is asserted in tests.
+Prints JSON: ``generate_designs_per_s_per_core`` (the synthetic generator on one core; valid
+designs only with ``train.valid_only``), ``model_designs_per_s`` (forward + backward + AdamW on a
+fixed batch, no data cost; bf16 autocast on CUDA, ``train.channels_last`` as configured) and the
+implied ``cores_to_feed_model``. ``--data-only --workers W`` instead times the training stream
+itself (``batch_stream`` with W worker processes, the trainer's data path):
+``stream_designs_per_s``. Timing only: nothing here is asserted in tests.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ import time
 import torch
 
 from eco.genome.config import load_genome_config
-from eco.genome.data import SyntheticBatches
+from eco.genome.data import SyntheticBatches, batch_stream
 from eco.genome.loss import vae_loss
 from eco.genome.model import VAE
 
@@ -25,7 +28,7 @@ from eco.genome.model import VAE
 def bench(config, device: str = "cpu", seconds: float = 20.0) -> dict:
     """Measure generator and model throughput for ``config`` (GenomeConfig) on ``device``."""
     t, m = config.train, config.model
-    data = SyntheticBatches(m.grid, t.batch_size, t.seed)
+    data = SyntheticBatches(m.grid, t.batch_size, t.seed, valid_only=t.valid_only)
     start, batches = time.perf_counter(), []
     while time.perf_counter() - start < seconds / 4 or not batches:
         batches.append(data[len(batches)])
@@ -34,6 +37,8 @@ def bench(config, device: str = "cpu", seconds: float = 20.0) -> dict:
     torch.backends.cudnn.benchmark = True
     torch.manual_seed(0)
     vae = VAE(m).to(dev)
+    if t.channels_last:
+        vae = vae.to(memory_format=torch.channels_last_3d)
     opt = torch.optim.AdamW(vae.parameters(), lr=t.lr)
     labels = batches[0].to(dev)
 
@@ -62,12 +67,28 @@ def bench(config, device: str = "cpu", seconds: float = 20.0) -> dict:
         "grid": m.grid,
         "width": m.width,
         "batch_size": t.batch_size,
+        "channels_last": t.channels_last,
+        "valid_only": t.valid_only,
         "device": torch.cuda.get_device_name(dev) if dev.type == "cuda" else f"cpu ({torch.get_num_threads()} threads)",
         "parameters": sum(p.numel() for p in vae.parameters()),
         "generate_designs_per_s_per_core": gen_rate,
         "model_designs_per_s": model_rate,
         "cores_to_feed_model": model_rate / gen_rate,
     }
+
+
+def stream_rate(config, workers: int, seconds: float = 20.0, batch_size: int = 16) -> dict:
+    """Designs/s of the training stream (``batch_stream``, ``workers`` processes, batches of
+    ``batch_size``), timed from the first batch's arrival (worker start-up excluded) for ``seconds``."""
+    t, m = config.train, config.model
+    stream = batch_stream(m.grid, batch_size, t.seed, 0, 10**9, workers, t.permute_bones, t.valid_only)
+    next(stream)
+    start, count = time.perf_counter(), 0
+    while time.perf_counter() - start < seconds:
+        count += len(next(stream))
+    rate = count / (time.perf_counter() - start)
+    del stream
+    return {"grid": m.grid, "workers": workers, "valid_only": t.valid_only, "stream_batch_size": batch_size, "stream_designs_per_s": rate}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -77,12 +98,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--data-only", action="store_true", help="time the training stream only (see --workers)")
+    parser.add_argument("--workers", type=int, default=None, help="with --data-only: worker processes (default train.data_workers)")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     from eco.config import parse_overrides
 
-    print(json.dumps(bench(load_genome_config(args.config, parse_overrides(args.set)), args.device, args.seconds), indent=1))
+    config = load_genome_config(args.config, parse_overrides(args.set))
+    if args.data_only:
+        workers = config.train.data_workers if args.workers is None else args.workers
+        print(json.dumps(stream_rate(config, workers, args.seconds), indent=1))
+    else:
+        print(json.dumps(bench(config, args.device, args.seconds), indent=1))
     return 0
 
 

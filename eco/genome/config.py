@@ -26,6 +26,15 @@ class VAEConfig:
     """Dimension d of the latent genotype z."""
     width: int = 16
     """Channels after the encoder stem; level l has width * 2**l channels (reference: 32)."""
+    top_width: int = 0
+    """Channels at full resolution (level 0: the stem, its residual blocks, the decoder's last
+    transposed conv and blocks) when not ``width`` (0: ``width``). Levels l >= 1 keep width * 2**l.
+    A compact large-grid model keeps few channels where the voxels are most numerous, and a
+    model grown from one of half the grid (``eco.genome.grow``) has ``width`` = half the
+    smaller model's width."""
+    top_blocks: int = -1
+    """Residual blocks at full resolution in the encoder and the decoder (-1: ``blocks``); 0 makes
+    the stem's output go straight to the first stride-2 conv (a strided early layer)."""
     levels: int = 2
     """Stride-2 down/up-sampling levels; the bottleneck grid is G / 2**levels (reference: 3)."""
     blocks: int = 1
@@ -49,11 +58,23 @@ class VAEConfig:
             )
         if self.pool_channels < 0:
             raise ConfigError(f"model.pool_channels must be >= 0, got {self.pool_channels}")
+        if self.top_width < 0 or self.top_blocks < -1:
+            raise ConfigError(f"model.top_width must be >= 0 and model.top_blocks >= -1, got {self.top_width} and {self.top_blocks}")
         for name in ("latent_size", "width", "blocks", "groups"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.{name} must be >= 1, got {getattr(self, name)}")
         if self.label_count < 3:
             raise ConfigError(f"model.label_count must be >= 3 (empty, soft, one bone), got {self.label_count}")
+
+    @property
+    def widths(self) -> list[int]:
+        """Channels per level 0..levels: ``top_width`` (or ``width``) at 0, width * 2**l beyond."""
+        return [self.top_width or self.width] + [self.width * 2**level for level in range(1, self.levels + 1)]
+
+    @property
+    def full_res_blocks(self) -> int:
+        """Residual blocks at full resolution (``top_blocks``, or ``blocks`` when it is -1)."""
+        return self.blocks if self.top_blocks < 0 else self.top_blocks
 
     @property
     def bottleneck(self) -> int:
@@ -115,6 +136,29 @@ class TrainConfig:
     designs per kept one). The periodic and final held-out metrics stay on the unfiltered
     held-out designs, comparable with runs without it; ``eco.genome.evaluate`` also reports the
     reconstruction metrics on valid held-out designs."""
+    reuse: int = 1
+    """Presentations per generated design (1: every design once, the plain stream). With R > 1 each
+    step takes batch_size / R fresh designs (stream item t, so the data workers need to deliver only
+    1/R of the model's rate) and fills the rest of the batch with designs drawn uniformly from a
+    pool of the last ``pool_size`` fresh ones (``eco.genome.pool``); a design is presented R times
+    on average. batch_size must be divisible by R."""
+    pool_size: int = 0
+    """Designs kept for reuse (``reuse`` > 1); 0: 256 fresh batches' worth. On the training device."""
+    augment: bool = False
+    """Apply an independent random symmetry of the cube (one of the 48 axis permutations and flips)
+    to every design of a batch. The generator draws isotropic directions and centres the body, and
+    the compiler's checks are geometric, so the training distribution and validity are unchanged."""
+    channels_last: bool = False
+    """Train with channels-last 3D tensors (NDHWC memory layout; a speed option on GPUs)."""
+
+    def __post_init__(self) -> None:
+        if self.reuse < 1 or self.batch_size % self.reuse:
+            raise ConfigError(
+                f"train.reuse = {self.reuse} must be >= 1 and divide train.batch_size = {self.batch_size} "
+                "(each step takes batch_size / reuse fresh designs)"
+            )
+        if self.pool_size < 0:
+            raise ConfigError(f"train.pool_size must be >= 0 designs, got {self.pool_size}")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -102,8 +102,12 @@ def main(argv: list[str] | None = None) -> int:
         "note": args.note,
     }
     if earlier is not None:
-        designs = source.step * source.genome_config.train.batch_size
-        sidecar["lineage"] = earlier + [lineage_stage(dest.stem, args.note, designs, args.train_command, sidecar["export_command"], metrics)]
+        t = source.genome_config.train
+        designs = source.step * (t.batch_size // t.reuse)  # fresh designs; with train.reuse each was presented reuse times on average
+        stage = lineage_stage(dest.stem, args.note, designs, args.train_command, sidecar["export_command"], metrics)
+        if t.reuse > 1:
+            stage["presented"] = source.step * t.batch_size
+        sidecar["lineage"] = earlier + [stage]
     dest.with_suffix(".json").write_text(json.dumps(sidecar, indent=1) + "\n")
     print(json.dumps(sidecar, indent=1))
     return 0

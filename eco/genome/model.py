@@ -1,7 +1,9 @@
 """The VAE over voxel label grids (the reference architecture, parameterised by grid and width).
 
 Encoder: one-hot labels (B, K+2, G, G, G) -> stem conv -> ``levels`` x [residual blocks, stride-2
-conv doubling the channels] -> 1x1 conv to ``pool_channels`` -> global max-pool -> MLP -> mean
+conv to the next level's channels (``VAEConfig.widths``: doubling, except a separate full-resolution
+width ``top_width``; ``top_blocks`` residual blocks at full resolution, 0 for a strided early
+layer)] -> 1x1 conv to ``pool_channels`` -> global max-pool -> MLP -> mean
 and log-variance (B, d).
 Decoder: z (B, d) -> linear to (B, C, b, b, b), b = G / 2**levels -> ``levels`` x [residual
 blocks, stride-2 transposed conv halving the channels] -> residual block -> 1x1 conv to K+2
@@ -50,15 +52,17 @@ class VAE(nn.Module):
     def __init__(self, config: VAEConfig):
         super().__init__()
         self.config = config
-        c, k, g = config.width, config.label_count, config.groups
-        widths = [c * 2**level for level in range(config.levels + 1)]
+        k, g = config.label_count, config.groups
+        widths = config.widths
+        c = widths[0]
+        per_level = [config.full_res_blocks] + [config.blocks] * config.levels  # residual blocks at each level
         self.stem = nn.Conv3d(k + (3 if config.coordinates else 0), c, 3, padding=1)
         axis = torch.linspace(-1.0, 1.0, config.grid)
         coords = torch.stack(torch.meshgrid(axis, axis, axis, indexing="ij"))[None]  # (1, 3, G, G, G)
         self.register_buffer("coords", coords, persistent=False)
         down = []
         for level in range(config.levels):
-            down += [ResBlock3d(widths[level], g) for _ in range(config.blocks)]
+            down += [ResBlock3d(widths[level], g) for _ in range(per_level[level])]
             down += [_norm(widths[level], g), nn.SiLU(), nn.Conv3d(widths[level], widths[level + 1], 4, stride=2, padding=1)]
         down += [ResBlock3d(widths[-1], g) for _ in range(config.blocks)]
         down += [_norm(widths[-1], g), nn.SiLU()]
@@ -77,7 +81,7 @@ class VAE(nn.Module):
                 nn.SiLU(),
                 nn.ConvTranspose3d(widths[level + 1], widths[level], 4, stride=2, padding=1),
             ]
-        up += [ResBlock3d(widths[0], g) for _ in range(config.blocks)]
+        up += [ResBlock3d(widths[0], g) for _ in range(per_level[0])]
         up += [_norm(widths[0], g), nn.SiLU(), nn.Conv3d(widths[0], k, 1)]
         self.up = nn.Sequential(*up)
         # per-dimension mean and std of encoded synthetic designs (posterior means), measured after

@@ -39,7 +39,9 @@ from eco.genome.config import GenomeConfig, load_genome_config
 from eco.genome.data import batch_stream, heldout_designs, latent_stats_designs, step_seed
 from eco.genome.loss import vae_loss
 from eco.genome.metrics import evaluate_vae, latent_stats
+from eco.genome.grow import grow_into
 from eco.genome.model import VAE
+from eco.genome.pool import ReusePool, fresh_per_step, pool_capacity
 
 CHECKPOINT_NAME = "checkpoint.pt"
 
@@ -74,7 +76,15 @@ class Trainer:
     """The training state of one run folder; ``run`` trains until ``steps`` or the wall-time limit."""
 
     def __init__(
-        self, config: GenomeConfig, out: str | Path, device: str = "cpu", resume: bool = False, init: str | Path | None = None, log=print
+        self,
+        config: GenomeConfig,
+        out: str | Path,
+        device: str = "cpu",
+        resume: bool = False,
+        init: str | Path | None = None,
+        log=print,
+        grow: str | Path | None = None,
+        export: str | Path | None = None,
     ):
         self.config, self.out, self.device, self.log = config, Path(out), torch.device(device), log
         self.out.mkdir(parents=True, exist_ok=True)
@@ -82,6 +92,9 @@ class Trainer:
         if self.device.type == "cuda":
             torch.backends.cudnn.benchmark = True
         self.vae = VAE(config.model).to(self.device)
+        if config.train.channels_last:
+            self.vae = self.vae.to(memory_format=torch.channels_last_3d)
+        self.export_path = None if export is None else Path(export)
         self.optimizer = torch.optim.AdamW(self.vae.parameters(), lr=config.train.lr, weight_decay=config.train.weight_decay)
         self.step = 0
         self.metrics: dict = {}
@@ -96,6 +109,15 @@ class Trainer:
             if self.steps_fitted:  # keep the schedule that --fit-steps chose for this run
                 self._set_steps(checkpoint_config(payload).train.steps)
             self.log(f"resumed {path} at step {self.step}")
+        elif grow is not None:
+            payload = read_checkpoint(grow)
+            small = checkpoint_config(payload)
+            copied = grow_into(self.vae, payload["state_dict"], small.model)
+            total = sum(v.numel() for v in self.vae.state_dict().values())
+            self.log(
+                f"grown from {grow} (grid {small.model.grid}, its step {int(payload['step'])}): {copied} of {total} values copied, "
+                "the new full-resolution layers random; fresh optimizer and schedule"
+            )
         elif init is not None:
             payload = self._load_weights(Path(init), "start from")
             if checkpoint_config(payload).train.seed == config.train.seed:
@@ -164,6 +186,25 @@ class Trainer:
         payload = training_payload(self.vae, self.config, self.step, self.metrics, self.optimizer)
         payload["steps_fitted"] = self.steps_fitted
         save_checkpoint(self.out / CHECKPOINT_NAME, payload)
+        if self.export_path is not None:  # the weights as they ship (fp16, no optimizer), e.g. for a cut-off GPU call
+            save_checkpoint(self.export_path, training_payload(self.vae, self.config, self.step, self.metrics, half=True))
+
+    def _pool(self) -> ReusePool | None:
+        """The reuse pool of ``train.reuse`` / ``train.augment`` (None without either), rebuilt to the
+        state it had after step ``self.step - 1`` by regenerating the fresh batches it holds."""
+        t = self.config.train
+        if t.reuse == 1 and not t.augment:
+            return None
+        n = fresh_per_step(t.batch_size, t.reuse)
+        pool = ReusePool(self.config.model.grid, t.batch_size, pool_capacity(t.pool_size, t.batch_size, t.reuse), t.seed, t.augment, self.device)
+        if self.step > 0 and t.reuse > 1:
+            first = max(0, self.step - -(-pool.capacity // n))
+            pool.added = first * n
+            start = time.monotonic()
+            for fresh in batch_stream(self.config.model.grid, n, t.seed, first, self.step, t.data_workers, t.permute_bones, t.valid_only):
+                pool.add(fresh)
+            self.log(f"reuse pool rebuilt from steps {first}..{self.step - 1} ({pool.filled} designs, {time.monotonic() - start:.0f} s)")
+        return pool
 
     def run(self, max_minutes: float | None = None, log_every: int = 50, fit_steps: bool = False) -> dict:
         """Train to ``train.steps`` (or until ``max_minutes`` of wall time); returns the last metrics.
@@ -181,7 +222,9 @@ class Trainer:
         use_amp = self.device.type == "cuda"
         # while fitting, the stream runs past train.steps (it is not known yet); the loop stops at it
         stop = self.step + 10**9 if fitting else t.steps
-        stream = batch_stream(self.config.model.grid, t.batch_size, t.seed, self.step, stop, t.data_workers, t.permute_bones, t.valid_only)
+        pool = self._pool()
+        fresh_n = fresh_per_step(t.batch_size, t.reuse)
+        stream = batch_stream(self.config.model.grid, fresh_n, t.seed, self.step, stop, t.data_workers, t.permute_bones, t.valid_only)
         bar = _progress(self.step, t.steps)
         fit_start = (t.warmup_steps // 2, None)  # (step, wall time) where the warm-up timing starts
         window_start, window_designs, last_save = time.monotonic(), 0, self.step
@@ -193,6 +236,8 @@ class Trainer:
             for group in self.optimizer.param_groups:
                 group["lr"] = lr
             labels = labels.to(self.device, non_blocking=True)
+            if pool is not None:
+                labels = pool.batch(labels, self.step)
             noise.manual_seed(step_seed(t.seed + 1, self.step))  # eps of step t depends on (seed, t) only
             with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_amp):
                 logits, mean, logvar = self.vae(labels, generator=noise)
@@ -219,6 +264,7 @@ class Trainer:
                 now = time.monotonic()
                 row = {"step": self.step, "lr": lr, "beta": beta, **{k: float(v.detach()) for k, v in terms.items()}}
                 row["designs_per_s"] = window_designs / max(now - window_start, 1e-9)
+                row["fresh_designs_per_s"] = row["designs_per_s"] / t.reuse
                 window_start, window_designs = now, 0
                 self.record(row)
                 bar.status(f"loss {row['loss']:.4f} ce {row['ce']:.4f} wce {row['wce']:.4f} kl {row['kl']:.4f} {row['designs_per_s']:.0f} designs/s")
@@ -309,6 +355,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", required=True, help="run folder (checkpoint.pt, metrics.jsonl, config.yaml, tb/)")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt if it exists")
     parser.add_argument("--init", default=None, metavar="CHECKPOINT", help="start from these weights (same model config), fresh optimizer")
+    parser.add_argument(
+        "--grow", default=None, metavar="CHECKPOINT",
+        help="start from a VAE of half the grid (progressive growing, eco.genome.grow), fresh optimizer",
+    )
+    parser.add_argument("--export", default=None, metavar="PATH", help="also write the fp16 weights (an export, no sidecar) at every checkpoint")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop cleanly (with a checkpoint) after this wall time")
     parser.add_argument(
         "--fit-steps", action="store_true", help="set train.steps from the warm-up's throughput so the schedule ends at --max-minutes"
@@ -327,7 +378,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as err:
         parser.error(str(err))
     try:
-        trainer = Trainer(config, args.out, args.device, args.resume, args.init)
+        if args.init and args.grow:
+            raise ConfigError("--init and --grow both choose the starting weights: pass one of them")
+        trainer = Trainer(config, args.out, args.device, args.resume, args.init, grow=args.grow, export=args.export)
     except (ConfigError, CheckpointError) as err:
         parser.error(str(err))
     metrics = trainer.run(args.max_minutes, fit_steps=args.fit_steps)

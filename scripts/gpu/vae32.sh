@@ -1,0 +1,128 @@
+#!/usr/bin/env bash
+# Train the 32^3 VAE on one H100 and export it, ready to ship as eco/assets/vae/grid32.pt.
+#
+# Expected run time: MINUTES of training (default 18) + about 2.5 minutes (35 s of throughput
+# benchmarks, ~30 s of start-up: held-out and latent-stats designs, ~60 s of final export and
+# evaluation on 1000 held-out designs). The default does NOT fit one 10-minute device call: run it
+# detached and poll (below), or in the foreground with MINUTES=6.
+#
+# Recipe (configs/vae/grid32-grow.yaml says why): the shipped 16^3 model grown by one level
+# (--grow eco/assets/vae/grid16.pt), valid designs only, bf16 autocast, batch ~256, every fresh
+# design reused R times on average in random cube symmetries. R is fitted from two measurements
+# taken at the start, on this machine, in parallel: the model step (eco.genome.bench, contiguous
+# and channels-last 3D; the faster layout is used) and the valid-design stream of W data workers
+# (eco.genome.bench --data-only); R = round(0.9 * model rate / data rate), 1..16. Both go to
+# bench.json. The learning-rate schedule is fitted to MINUTES (--fit-steps).
+#
+# Files, all in DIR (default $OUT), at most 6, each <= 16 MiB, written as they appear so that a
+# cut-off call still returns the latest model:
+#   vae32.log       everything printed (benchmarks, training, export)
+#   bench.json      model-step designs/s per layout, data-stream designs/s, chosen R and layout
+#   metrics.jsonl   the training log rows and held-out (256) evaluations, copied every 20 s
+#   vae32.pt        fp16 weights (an export, ~8.5 MB), rewritten at every checkpoint (500 steps);
+#                   at the end the final export (latent stats re-measured, as the 16^3 model's)
+#   vae32.json      the sidecar: metrics on COUNT (1000) held-out designs, commands, lineage
+#                   (the 16^3 model's five stages, then this one): ready to ship
+#   DONE            written last
+# The full training checkpoint (with the optimizer, ~45 MB) stays in RUN (default /tmp/vae32run).
+#
+# Usage, from the repo root on the GPU machine (torch with CUDA; no bundle needed):
+#   one call, foreground:  MINUTES=6 bash scripts/gpu/vae32.sh
+#   20 minutes, detached:  call 1: setsid nohup bash scripts/gpu/vae32.sh /tmp/v32 > /tmp/v32.out 2>&1 < /dev/null &
+#                                  sleep 540; cp /tmp/v32/* $OUT/
+#                          call 2: sleep 540; cp /tmp/v32/* $OUT/      call 3: until [ -e /tmp/v32/DONE ]; do sleep 10; done; cp /tmp/v32/* $OUT/
+#   same machine, continue a stopped run:   RUN=/tmp/vae32run bash scripts/gpu/vae32.sh   (--resume wins)
+#   later window, continue an export:       INIT=path/vae32.pt LINEAGE=path/vae32.json SEED=11 LR=2e-4 bash scripts/gpu/vae32.sh
+#     (fresh optimizer and schedule from the exported weights, new seed so that it sees new designs;
+#      carry the two files in the job's tree)
+# Environment: MINUTES (18), W data workers (4), BATCH (256), R and CL (fitted when unset; CL is
+# true/false for channels-last), SEED (7), LR (5e-4), COUNT (1000), RUN (/tmp/vae32run),
+# PYTHON (python3). DRY=1 runs it all on the CPU in about 10 minutes with tiny sizes (checks paths,
+# overrides, export and evaluation; its numbers mean nothing).
+set -u
+dir=${1:-${OUT:?give an output folder or set OUT}}
+mkdir -p "$dir"
+rm -f "$dir/DONE"
+py=${PYTHON:-python3}
+config=configs/vae/grid32-grow.yaml
+run=${RUN:-/tmp/vae32run}
+minutes=${MINUTES:-18}
+workers=${W:-4}
+batch=${BATCH:-256}
+seed=${SEED:-7}
+lr=${LR:-5e-4}
+count=${COUNT:-1000}
+dev=cuda
+export PYTHONUNBUFFERED=1
+log="$dir/vae32.log"
+say() { echo "$(date -u +%T) $*" | tee -a "$log"; }
+tiny=""
+if [ "${DRY:-0}" = 1 ]; then
+  # an untrained model decodes noise, which takes the compiler ~1 min a design on a CPU: evaluate on 1-2
+  dev=cpu; minutes=${MINUTES:-2}; batch=${BATCH:-8}; workers=${W:-1}; count=${COUNT:-2}
+  tiny="train.eval_count=1 train.stats_count=16 train.pool_size=64 train.eval_every=1000 train.checkpoint_every=2 train.warmup_steps=1 train.steps=6"
+fi
+say "vae32.sh: dir=$dir run=$run minutes=$minutes workers=$workers batch=$batch seed=$seed lr=$lr dev=$dev"
+{ nvidia-smi -L 2>/dev/null || echo "no nvidia-smi"; $py -c "import torch, sys; print(sys.version.split()[0], 'torch', torch.__version__, 'cuda', torch.cuda.is_available())"; nproc; } 2>&1 | tee -a "$log"
+
+# 1. throughput: the model step per memory layout (sequential, on the GPU) while the data stream
+# is timed (W worker processes); both ~30 s
+if [ -z "${R:-}" ] || [ -z "${CL:-}" ]; then
+  secs=20; msecs=6; mbatch=$batch
+  if [ "$dev" = cpu ]; then secs=3; msecs=1; mbatch=2; fi
+  $py -m eco.genome.bench --config $config --data-only --workers "$workers" --seconds $secs > /tmp/vae32-bench-data.json 2>>"$log" &
+  data_pid=$!
+  for cl in false true; do
+    $py -m eco.genome.bench --config $config --device $dev --seconds $msecs --set train.batch_size=$mbatch train.reuse=1 train.channels_last=$cl \
+      > /tmp/vae32-bench-cl-$cl.json 2>>"$log" || echo '{"model_designs_per_s": 0}' > /tmp/vae32-bench-cl-$cl.json
+  done
+  wait $data_pid || echo '{"stream_designs_per_s": 0}' > /tmp/vae32-bench-data.json
+  choice=$($py - "$batch" "${R:-}" "${CL:-}" <<'EOF'
+import json, sys
+batch, r_set, cl_set = int(sys.argv[1]), sys.argv[2], sys.argv[3]
+data = json.load(open("/tmp/vae32-bench-data.json"))
+model = {cl: json.load(open(f"/tmp/vae32-bench-cl-{cl}.json")) for cl in ("false", "true")}
+cl = cl_set or max(model, key=lambda k: model[k].get("model_designs_per_s", 0))
+m, d = model[cl].get("model_designs_per_s", 0), data.get("stream_designs_per_s", 0)
+r = int(r_set) if r_set else (max(1, min(16, round(0.9 * m / d))) if d > 0 and m > 0 else 4)
+b = r * max(1, round(batch / r))
+json.dump({"model": model, "data": data, "channels_last": cl, "reuse": r, "batch_size": b,
+           "model_over_data": m / d if d else None}, open("/tmp/vae32-bench.json", "w"), indent=1)
+print(cl, r, b)
+EOF
+)
+  cp /tmp/vae32-bench.json "$dir/bench.json"
+  read -r CL R batch <<< "$choice"
+  say "bench: $(tr -d '\n' < "$dir/bench.json" | tr -s ' ')"
+else
+  batch=$(( R * ((batch + R / 2) / R) ))
+fi
+say "chosen: channels_last=$CL reuse=$R batch=$batch (fresh designs per step $((batch / R)))"
+
+# 2. train: grow the shipped 16^3 model (or continue INIT), to MINUTES, exporting at every checkpoint
+if [ -n "${INIT:-}" ]; then start="--init $INIT"; lineage=${LINEAGE:-}; else start="--grow eco/assets/vae/grid16.pt"; lineage=${LINEAGE:-eco/assets/vae/grid16.json}; fi
+fit="--fit-steps"; [ "$dev" = cpu ] && fit=""
+cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/vae32.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.data_workers=$workers train.seed=$seed train.lr=$lr $tiny"
+say "train: $cmd"
+( while sleep 20; do cp "$run/metrics.jsonl" "$dir/metrics.jsonl" 2>/dev/null; done ) &
+copier=$!
+$cmd 2>&1 | tee -a "$log"
+kill $copier 2>/dev/null
+cp "$run/metrics.jsonl" "$dir/metrics.jsonl"
+
+# 3. export (latent stats re-measured with the fp16 weights) and evaluate on COUNT held-out designs
+note="$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || true), $(date -u +%F), scripts/gpu/vae32.sh: $minutes min, $workers data workers, reuse $R, channels_last $CL"
+[ "$dev" = cpu ] && note="CPU dry run of scripts/gpu/vae32.sh, $(date -u +%F)"
+say "export: $run/checkpoint.pt -> $dir/vae32.pt"
+$py -m eco.genome.export "$run/checkpoint.pt" "$dir/vae32.pt" --device $dev --count "$count" --remeasure-latent \
+  ${lineage:+--lineage "$lineage"} --train-command "$cmd" --note "$note" > /tmp/vae32-export.out 2>&1
+status=$?
+cat /tmp/vae32-export.out >> "$log"
+$py - "$dir/vae32.json" <<'EOF' 2>&1 | tee -a "$log"
+import json, sys
+m = json.load(open(sys.argv[1]))["metrics"]
+print("final:", {k: round(m[k], 4) if isinstance(m[k], float) else m[k] for k in
+      ("occupied_iou", "bone_iou", "valid_fraction_random", "valid_fraction_reconstructed", "step", "meets_quality_bar")})
+EOF
+say "export status $status; done"
+touch "$dir/DONE"

@@ -1,0 +1,265 @@
+"""``python -m eco.analysis.claims SWEEP_DIR... [--out FILE]``: the paper's claims, one planned test each.
+
+The report (``python -m eco.analysis``) compares every pair of conditions of a task; a claim of the
+paper is one planned comparison, so it is tested alone here, at the 5% level, without a correction
+over unrelated claims (each claim's comparison is stated in its row). The conditions are those of
+``configs/sweeps/repro-16.yaml`` (``CLAIMS`` names them); a claim whose conditions are not in the
+given sweeps is listed as not run.
+
+Per-trial quantities (the unit of every statistic is the trial):
+
+- **fitness**: the cumulative max of the population-mean fitness at the last generation the compared
+  conditions share, as in the report's fitness table (peak fitness where the run wrote it).
+- **top-1 share**: the mean over designs of the routing weight of each design's most-weighted expert
+  (the first of the paper's reddish rank-sorted bars): 1 when every design follows one expert, 1/K for
+  an even gate.
+- **experts in use**: exp(H(u)), H the entropy [nats] of the population's expert usage u (the mean
+  routing weight of each expert index, the paper's bluish bars): K when the population spreads evenly
+  over K experts, 1 when it has collapsed onto one expert index.
+- **effective limb count** and **mass bias** [voxels of the run's grid]: population means, as the
+  evo-by-demo figure.
+
+The routing and morphology quantities are averaged over the last ``LATE`` generations the compared
+conditions share (the paper reads its routing figures late in evolution; one generation is noisy).
+
+Verdicts: *supported* (a difference in the paper's direction with p < 0.05), *not supported* (p >=
+0.05, or the opposite direction), *consistent* (claim 1, a claim of no difference: p >= 0.05; with 5
+trials a side this is weak evidence, the CI says how large a difference the data cannot exclude),
+*not run* (a condition is missing). Differences: bootstrap CI of the difference of means and the
+two-sided permutation test of ``eco.analysis.stats.compare``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from eco.analysis.load import Condition, Sweep, load_sweeps
+from eco.analysis.stats import BootstrapSettings, Difference, compare, cumulative_max, expert_usage, rank_sorted
+
+LATE = 10
+"""Generations at the end of the shared range over which routing and morphology are averaged."""
+ALPHA = 0.05
+
+BEGIN, END = "<!-- claims:begin (python -m eco.analysis.claims) -->", "<!-- claims:end -->"
+"""Markers of the generated block in docs/reproduction.md (the regeneration test compares it)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Claim:
+    number: int
+    text: str
+    kind: str
+    """``more`` (a > b), ``same`` (no difference), ``collapse`` (routing of b concentrates, a spreads),
+    ``spread`` (routing vs K, descriptive), ``demo`` (a has the highest fitness of the task)."""
+    conditions: tuple[str, ...]
+
+
+CLAIMS = (
+    Claim(1, "Flat Ground: ECo-MoE and the 1-expert baseline reach about the same fitness", "same",
+          ("flat-moe4", "flat-baseline")),
+    Claim(2, "Upright Locomotion: ECo-MoE reaches higher fitness than the baseline", "more",
+          ("upright-moe4", "upright-baseline")),
+    Claim(3, "Potholes: ECo-MoE reaches higher fitness than the baseline", "more",
+          ("potholes-moe4", "potholes-baseline")),
+    Claim(4, "Without the diversity loss the gate collapses onto fewer experts", "collapse",
+          ("upright-moe4", "upright-moe4-nodiv")),
+    Claim(5, "With 2, 4 and 8 experts at a matched budget, a smaller share of the experts is used as K grows", "spread",
+          ("upright-moe2", "upright-moe4", "upright-moe8")),
+    Claim(6, "Evo by demo (Demo 1): PredesignOnly reaches the highest Upright fitness", "demo",
+          ("upright-predesign",)),
+    Claim(7, "(not the paper's) Eq. 4 as a mixture of whole-action policies: fitness against the per-joint form", "more",
+          ("upright-moe4-whole", "upright-moe4")),
+)
+
+
+# ---- per-trial quantities ----------------------------------------------------------------------------
+def final_fitness(condition: Condition, length: int) -> np.ndarray:
+    """Each trial's cumulative max of the population-mean fitness at generation ``length - 1``, shape (trials,)."""
+    return np.array([cumulative_max(t.series("mean_fitness", length))[length - 1] for t in condition.trials])
+
+
+def _late_mean(values_of, condition: Condition, length: int) -> np.ndarray:
+    """Per trial, the mean of ``values_of(generation_data)`` over the last ``LATE`` generations < ``length``."""
+    out = []
+    for t in condition.trials:
+        values = [values_of(t.generations[g]) for g in range(max(0, length - LATE), length) if g in t.generations]
+        values = [v for v in values if v is not None and np.isfinite(v)]
+        out.append(float(np.mean(values)) if values else np.nan)
+    return np.array(out)
+
+
+def _routing(gen) -> np.ndarray | None:
+    if gen.routing is None:
+        return None
+    r = np.asarray(gen.routing, dtype=np.float64)
+    r = r[np.all(np.isfinite(r), axis=1)] if r.ndim == 2 else r[:0]
+    return r if r.shape[0] else None
+
+
+def top1_share(gen) -> float | None:
+    r = _routing(gen)
+    return None if r is None else float(rank_sorted(r)[0])
+
+
+def experts_in_use(gen) -> float | None:
+    r = _routing(gen)
+    if r is None:
+        return None
+    u = expert_usage(r)
+    u = u[u > 0] / u.sum()
+    return float(np.exp(-(u * np.log(u)).sum()))
+
+
+def _population_mean(name: str):
+    def value(gen) -> float | None:
+        v = getattr(gen, name)
+        return float(np.nanmean(v)) if v is not None and np.any(np.isfinite(v)) else None
+    return value
+
+
+# ---- formatting -----------------------------------------------------------------------------------------
+def _f(x: float, digits: int = 3) -> str:
+    return "n/a" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def _p(p: float) -> str:
+    return "n/a" if not np.isfinite(p) else ("< 0.001" if p < 0.001 else f"{p:.3f}")
+
+
+def _mean_ci(values: np.ndarray, settings: BootstrapSettings) -> str:
+    from eco.analysis.stats import mean_ci
+
+    values = values[np.isfinite(values)]
+    if values.size < 2:
+        return f"{_f(values.mean() if values.size else np.nan)} (n={values.size})"
+    mean, low, high = mean_ci(values[:, None], settings)
+    return f"{_f(mean[0])} [{_f(low[0])}, {_f(high[0])}] (n={values.size})"
+
+
+def _diff(d: Difference) -> str:
+    return f"{_f(d.difference)} [{_f(d.low)}, {_f(d.high)}], p {_p(d.p_value)}{' (exact)' if d.exact else ''}"
+
+
+# ---- the claims ------------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class ClaimResult:
+    claim: Claim
+    evidence: str
+    verdict: str
+
+
+def evaluate(sweep: Sweep, settings: BootstrapSettings) -> list[ClaimResult]:
+    by_name = {c.name: c for c in sweep.conditions}
+    results = []
+    for claim in CLAIMS:
+        missing = [n for n in claim.conditions if n not in by_name]
+        if missing:
+            results.append(ClaimResult(claim, f"condition(s) {', '.join(missing)} not in the sweep", "not run"))
+            continue
+        conditions = [by_name[n] for n in claim.conditions]
+        if claim.kind == "demo":
+            conditions = sweep.conditions_of(conditions[0].task)
+        length = min(t.length for c in conditions for t in c.trials)
+        results.append(_evaluate_one(claim, [by_name[n] for n in claim.conditions], conditions, length, settings))
+    return results
+
+
+def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Condition], length: int,
+                  settings: BootstrapSettings) -> ClaimResult:
+    at = f"generation {length - 1}"
+    if claim.kind in ("more", "same"):
+        a, b = named
+        fa, fb = final_fitness(a, length), final_fitness(b, length)
+        d = compare(fa, fb, settings, (a.name, b.name))
+        evidence = (f"fitness at {at}: {a.name} {_mean_ci(fa, settings)}, {b.name} {_mean_ci(fb, settings)}; "
+                    f"difference {_diff(d)}")
+        if not np.isfinite(d.p_value):
+            verdict = "too few trials"
+        elif claim.kind == "same":
+            verdict = "consistent (no significant difference)" if d.p_value >= ALPHA else "not supported (significant difference)"
+        else:
+            verdict = "supported" if d.difference > 0 and d.p_value < ALPHA else (
+                "not supported (opposite direction, significant)" if d.p_value < ALPHA else "not supported (not significant)")
+        return ClaimResult(claim, evidence, verdict)
+    if claim.kind == "collapse":
+        a, b = named
+        parts, significant = [], []
+        for label, fn, collapsed_when in (("top-1 share", top1_share, "higher"), ("experts in use", experts_in_use, "lower")):
+            va, vb = _late_mean(fn, a, length), _late_mean(fn, b, length)
+            d = compare(vb, va, settings, (b.name, a.name))
+            parts.append(f"{label} (last {LATE} generations to {at}): {a.name} {_mean_ci(va, settings)}, "
+                         f"{b.name} {_mean_ci(vb, settings)}; {b.name} - {a.name} {_diff(d)}")
+            toward = d.difference > 0 if collapsed_when == "higher" else d.difference < 0
+            significant.append(bool(toward and np.isfinite(d.p_value) and d.p_value < ALPHA))
+        verdict = ("supported" if all(significant) else "partly supported (one measure)" if any(significant)
+                   else "not supported (not significant)")
+        return ClaimResult(claim, "; ".join(parts), verdict)
+    if claim.kind == "spread":
+        parts, fractions = [], []
+        for c in named:
+            k = c.expert_count
+            v = _late_mean(experts_in_use, c, length)
+            t1 = _late_mean(top1_share, c, length)
+            fractions.append(float(np.nanmean(v)) / k if np.any(np.isfinite(v)) else np.nan)
+            parts.append(f"K={k}: experts in use {_mean_ci(v, settings)} = {_f(fractions[-1], 2)} of K, "
+                         f"top-1 share {_mean_ci(t1, settings)}")
+        decreasing = all(np.isfinite(fractions)) and all(x > y for x, y in zip(fractions, fractions[1:]))
+        verdict = ("consistent (the share of experts in use falls as K grows)" if decreasing
+                   else "not consistent (the share of experts in use does not fall with K)")
+        return ClaimResult(claim, f"last {LATE} generations to {at}: " + "; ".join(parts), verdict)
+    if claim.kind == "demo":
+        (demo,) = named
+        others = [c for c in task_conditions if c.name != demo.name]
+        fd = final_fitness(demo, length)
+        best_other = max(others, key=lambda c: float(np.nanmean(final_fitness(c, length))))
+        fo = final_fitness(best_other, length)
+        d = compare(fd, fo, settings, (demo.name, best_other.name))
+        limbs = _late_mean(_population_mean("effective_limb_count"), demo, length)
+        bias = _late_mean(_population_mean("mass_bias"), demo, length)
+        evidence = (f"fitness at {at}: {demo.name} {_mean_ci(fd, settings)}; the best other Upright condition "
+                    f"{best_other.name} {_mean_ci(fo, settings)}; difference {_diff(d)}. Form of {demo.name} (last "
+                    f"{LATE} generations): effective limb count {_mean_ci(limbs, settings)}, mass bias "
+                    f"{_mean_ci(bias, settings)} voxels. PretrainOnly and CoSteering: not in this sweep")
+        verdict = ("supported for PredesignOnly (CoSteering and PretrainOnly not run)" if d.difference > 0 and d.p_value < ALPHA
+                   else "not supported (not significant)" if d.p_value >= ALPHA else "not supported (opposite direction)")
+        return ClaimResult(claim, evidence, verdict)
+    raise ValueError(f"unknown claim kind {claim.kind!r}")
+
+
+def claims_markdown(roots: list[str | Path], settings: BootstrapSettings | None = None) -> str:
+    """The generated block of docs/reproduction.md, markers included."""
+    settings = settings or BootstrapSettings()
+    sweep = load_sweeps(roots)
+    rows = [f"| {r.claim.number} | {r.claim.text} | {r.evidence} | **{r.verdict}** |" for r in evaluate(sweep, settings)]
+    trials = sum(len(c.trials) for c in sweep.conditions)
+    head = [BEGIN, "",
+            f"{trials} trials in {len(sweep.conditions)} conditions; values: mean over trials with the "
+            f"{settings.short()}; p: two-sided permutation test; level {ALPHA}.", "",
+            "| claim | the paper says | evidence | verdict |", "| --- | --- | --- | --- |"]
+    return "\n".join(head + rows + ["", END])
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m eco.analysis.claims", description=__doc__.splitlines()[0])
+    parser.add_argument("sweeps", nargs="+", help="sweep directories (full or compact copies)")
+    parser.add_argument("--out", help="write the block here (default: print it)")
+    args = parser.parse_args(argv)
+    for root in args.sweeps:
+        if not Path(root).is_dir():
+            print(f"python -m eco.analysis.claims: error: {root} is not a directory", file=sys.stderr)
+            return 2
+    text = claims_markdown(args.sweeps)
+    if args.out:
+        Path(args.out).write_text(text + "\n")
+    else:
+        print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

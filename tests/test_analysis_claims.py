@@ -1,0 +1,109 @@
+"""eco.analysis.claims: each claim's planned test on synthetic sweeps whose truth is known, the routing
+measures against closed forms, and the block in docs/reproduction.md against its regeneration."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from eco.analysis import claims
+from eco.analysis.load import load_sweeps
+from eco.analysis.stats import BootstrapSettings
+from eco.analysis.synthetic import write_sweep
+
+FAST = BootstrapSettings(n_resamples=999, seed=0)
+ROOT = Path(__file__).resolve().parents[1]
+GENERATIONS = 6
+
+
+def _conditions():
+    flat = lambda g: 0.3 + 0.02 * g  # noqa: E731
+    high = lambda g: 0.6 + 0.05 * g  # noqa: E731
+    low = lambda g: 0.2 + 0.01 * g  # noqa: E731
+    up = dict(task="upright")
+    return {
+        # claim 1: the same distribution -> consistent
+        "flat-moe4": dict(fitness_mean=flat), "flat-baseline": dict(expert_count=1, fitness_mean=flat, diversity_weight=0.0),
+        # claim 2: ECo-MoE far above -> supported
+        "upright-moe4": dict(up, fitness_mean=high), "upright-baseline": dict(up, expert_count=1, fitness_mean=low),
+        # claim 3: the baseline far above -> not supported, opposite direction
+        "potholes-moe4": dict(task="potholes", fitness_mean=low),
+        "potholes-baseline": dict(task="potholes", expert_count=1, fitness_mean=high),
+        # claim 4: each design's gate concentrated without the diversity loss (top-1 share up), usage still even
+        "upright-moe4-nodiv": dict(up, fitness_mean=low, routing_concentration=0.05, diversity_weight=0.0),
+        # claim 5: an even gate at K=2, near one-hot gates at K=8 (6 designs then cover few of the 8 experts)
+        "upright-moe2": dict(up, expert_count=2, fitness_mean=low, routing_concentration=1000.0),
+        "upright-moe8": dict(up, expert_count=8, fitness_mean=low, routing_concentration=0.05),
+        # claim 6: the predesign condition is not above the best other (upright-moe4)
+        "upright-predesign": dict(up, fitness_mean=low, demo=dict(name="quadruped-radial-8dof", predesign=True)),
+        # claim 7: the same distribution as upright-moe4 -> not significant
+        "upright-moe4-whole": dict(up, fitness_mean=high),
+    }
+
+
+@pytest.fixture(scope="module")
+def sweep_dir(tmp_path_factory):
+    return write_sweep(tmp_path_factory.mktemp("claims"),
+                       {k: dict(v, generations=GENERATIONS, population=6) for k, v in _conditions().items()}, seeds=5)
+
+
+@pytest.fixture(scope="module")
+def results(sweep_dir):
+    return {r.claim.number: r for r in claims.evaluate(load_sweeps([sweep_dir]), FAST)}
+
+
+def test_verdicts_follow_the_constructed_truth(results):
+    assert results[1].verdict.startswith("consistent")
+    assert results[2].verdict == "supported"
+    assert results[3].verdict == "not supported (opposite direction, significant)"
+    # near one-hot gates per design: top-1 share ~1, and 6 designs a generation leave the usage lumpy (fewer in use)
+    assert results[4].verdict == "supported"
+    assert results[5].verdict.startswith("consistent")
+    assert results[6].verdict.startswith("not supported")
+    assert results[7].verdict == "not supported (not significant)"
+
+
+def test_final_fitness_is_the_cumulative_max_of_the_recorded_population_means(sweep_dir):
+    """Against the history records directly: mean of each generation's finite peak fitness, running max."""
+    condition = next(c for c in load_sweeps([sweep_dir]).conditions if c.name == "upright-moe4")
+    expected = []
+    for trial in condition.trials:
+        records = [json.loads(line) for line in (trial.path / "history.jsonl").read_text().splitlines()]
+        means = [np.mean([v for v in r["peak_fitness"] if v is not None]) for r in records]
+        expected.append(max(means[:GENERATIONS]))
+    np.testing.assert_allclose(claims.final_fitness(condition, GENERATIONS), expected, rtol=1e-12)
+
+
+@pytest.mark.parametrize("routing, in_use, top1", [
+    (np.tile([1.0, 0.0, 0.0, 0.0], (5, 1)), 1.0, 1.0),  # collapsed onto expert 0
+    (np.full((5, 4), 0.25), 4.0, 0.25),  # an even gate
+    (np.array([[1.0, 0.0], [0.0, 1.0]]), 2.0, 1.0),  # each design one expert, the population both
+    (np.array([[0.75, 0.25], [0.75, 0.25]]), float(np.exp(-(0.75 * np.log(0.75) + 0.25 * np.log(0.25)))), 0.75),
+])
+def test_routing_measures_closed_forms(routing, in_use, top1):
+    gen = SimpleNamespace(routing=routing)
+    assert claims.experts_in_use(gen) == pytest.approx(in_use, rel=1e-12)
+    assert claims.top1_share(gen) == pytest.approx(top1, rel=1e-12)
+    assert claims.experts_in_use(SimpleNamespace(routing=None)) is None
+
+
+def test_missing_conditions_are_not_run(tmp_path):
+    root = write_sweep(tmp_path, {"flat-moe4": dict(generations=3, population=4)}, seeds=2)
+    verdicts = {r.claim.number: r.verdict for r in claims.evaluate(load_sweeps([root]), FAST)}
+    assert set(verdicts.values()) == {"not run"}
+
+
+def test_the_committed_claims_block_is_what_the_committed_results_give():
+    """docs/reproduction.md's generated block must be regenerated from docs/reproduction/repro-16
+    (``python -m eco.analysis.claims docs/reproduction/repro-16``) whenever results land."""
+    doc, results = ROOT / "docs" / "reproduction.md", ROOT / "docs" / "reproduction" / "repro-16"
+    if not results.is_dir() or not any(results.glob("*/seed-*/run.json")):
+        pytest.skip("no committed repro-16 results yet (docs/reproduction/repro-16)")
+    text = doc.read_text()
+    assert claims.BEGIN in text and claims.END in text, "docs/reproduction.md has no generated claims block"
+    committed = text[text.index(claims.BEGIN):text.index(claims.END) + len(claims.END)]
+    assert committed == claims.claims_markdown([results])

@@ -19,6 +19,8 @@ TINY = ["episode_seconds=0.3", "evo.population_size=2", "evo.elite_count=1", "vo
 def test_phase_clock_accumulates_nested_sections_and_syncs_at_every_boundary(monkeypatch):
     ticks = iter(range(100))
     monkeypatch.setattr(clock_module.time, "perf_counter", lambda: float(next(ticks)))
+    cpu_ticks = iter(range(0, 200, 2))
+    monkeypatch.setattr(clock_module.time, "process_time", lambda: float(next(cpu_ticks)))
     syncs = []
     clock = PhaseClock(sync=lambda: syncs.append(1))
     with clock("outer"):  # reads 0 ... 5
@@ -27,6 +29,7 @@ def test_phase_clock_accumulates_nested_sections_and_syncs_at_every_boundary(mon
         with clock("inner"):  # reads 3, 4
             pass
     assert clock.as_dict() == {"outer": 5.0, "inner": 2.0}
+    assert dict(clock.cpu_seconds) == {"outer": 10.0, "inner": 4.0}
     assert len(syncs) == 6  # two per section
 
 

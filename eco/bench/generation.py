@@ -20,7 +20,7 @@ reference VAE's).
 
 Printed: one line per phase, then one JSON record as the last line: ``phases`` (wall seconds
 per phase, see ``evaluate_generation``; the rollouts split into ``*_physics`` and
-``*_controller``), ``wall_s`` and ``cpu_s`` (process CPU seconds, all threads: the figure a
+``*_controller``), ``phases_cpu`` (process CPU seconds per phase), ``wall_s`` and ``cpu_s`` (process CPU seconds, all threads: the figure a
 shared machine can compare) of the generation, ``designs_per_s``, ``node_substeps_per_s``
 (lattice nodes x substeps of the learning and evaluation rollouts over their physics seconds),
 peak memory (process RSS on the CPU; torch's and Warp's device high-water marks on CUDA).
@@ -200,6 +200,7 @@ class GenerationBench:
             "nodes": int(result.simulated_nodes),
             "substeps_per_period": int(result.substeps_per_period),
             "phases": {k: round(v, 4) for k, v in sorted(phases.items())},
+            "phases_cpu": {k: round(v, 4) for k, v in sorted(clock.cpu_seconds.items())},
             "wall_s": wall,
             "cpu_s": cpu,
             "designs_per_s": len(latents) / wall,
@@ -247,7 +248,7 @@ def main(argv: list[str] | None = None) -> int:
     figures = bench.generation(sync=not args.no_sync)
     for name in PHASE_ORDER:
         if name in figures["phases"]:
-            print(f"  {name:28s}{figures['phases'][name]:10.3f} s")
+            print(f"  {name:28s}{figures['phases'][name]:10.3f} s wall {figures['phases_cpu'][name]:10.3f} s CPU")
     print(f"  {'generation (wall)':28s}{figures['wall_s']:10.3f} s   CPU {figures['cpu_s']:.3f} s   "
           f"{figures['designs_per_s']:.3g} designs/s   "
           f"{figures['node_substeps_per_s'] or 0:.3e} node-substeps/s   peak {figures['peak_memory_mb']:.0f} MiB "

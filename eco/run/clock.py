@@ -1,6 +1,8 @@
 """Wall time per phase of a generation: ``PhaseClock`` accumulates seconds under names.
 
-``with clock("physics"): ...`` adds the block's wall time to ``clock.seconds["physics"]``.
+``with clock("physics"): ...`` adds the block's wall time to ``clock.seconds["physics"]`` and
+the process's CPU time (all threads, ``time.process_time``) to ``clock.cpu_seconds["physics"]``
+(on a shared machine CPU seconds compare better than wall seconds).
 Nested sections are counted in both (a rollout's "physics" inside "learn_rollout"), so parents
 hold the sum of their children plus whatever ran between them.
 
@@ -25,18 +27,20 @@ class PhaseClock:
     def __init__(self, sync: Callable[[], None] | None = None):
         self.sync = sync
         self.seconds: dict[str, float] = defaultdict(float)
+        self.cpu_seconds: dict[str, float] = defaultdict(float)
 
     @contextlib.contextmanager
     def __call__(self, name: str) -> Iterator[None]:
         if self.sync is not None:
             self.sync()
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         try:
             yield
         finally:
             if self.sync is not None:
                 self.sync()
             self.seconds[name] += time.perf_counter() - start
+            self.cpu_seconds[name] += time.process_time() - cpu
 
     def as_dict(self) -> dict[str, float]:
         """A plain copy of the accumulated seconds."""

@@ -46,6 +46,10 @@ class Trajectory:
     low_fraction: np.ndarray
     actions: np.ndarray
     frozen: np.ndarray
+    voxel_frames: list | None = None
+    """Only when asked (``run_episode(keep_frames=k)``): the voxel positions (V, 3) [m] of every
+    robot (torch tensors on the simulation's device) at steps 0, k, 2k, ..., in ``record_replay``'s
+    frame order."""
 
 
 def task_rewards(trajectory: Trajectory, config: RunConfig) -> np.ndarray:
@@ -137,12 +141,13 @@ def decode_and_compile(latents: np.ndarray, vae, config: RunConfig, clock: Phase
 
 def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, steps: int, config: RunConfig,
                 deterministic: bool, storage: RolloutStorage | None = None, reward_fn=task_rewards,
-                clock: PhaseClock | None = None, phase: str = "rollout") -> Trajectory:
+                clock: PhaseClock | None = None, phase: str = "rollout", keep_frames: int = 0) -> Trajectory:
     """Reset and roll out ``steps`` control steps; fill ``storage`` with PPO samples if given.
 
     ``reward_fn(trajectory, config) -> (R, T)`` rewards; the task's by default. ``clock`` gets
     ``{phase}_physics`` (the simulator's steps) and ``{phase}_controller`` (observations and
-    the controller's actions).
+    the controller's actions). ``keep_frames`` k > 0 keeps every robot's voxel positions at
+    steps 0, k, 2k, ... (``Trajectory.voxel_frames``, on the device).
     """
     clock = clock or PhaseClock()
     physics, controller = f"{phase}_physics", f"{phase}_controller"
@@ -151,9 +156,10 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
     obs, root = sim.obs, sim.layout.root_bone
     com, pose, low, actions = [obs.robot_com.clone()], [obs.bone_pose[root]], [], []
     steps_data = []
+    frames = [obs.voxel_position.clone()] if keep_frames > 0 else None
     with clock(controller):
         batch = observation_batch(sim, sample, latent)
-    for _ in range(steps):
+    for t in range(steps):
         with clock(controller):
             act = learner.act(batch, deterministic=deterministic)
             angles = action_angles(act.actions).to(sim.actions.device, torch.float32)
@@ -164,6 +170,8 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
         low.append(obs.robot_low_fraction.clone())
         actions.append(angles)
         steps_data.append((batch, act))
+        if frames is not None and (t + 1) % keep_frames == 0:
+            frames.append(obs.voxel_position.clone())
         with clock(controller):
             batch = observation_batch(sim, sample, latent)
     trajectory = Trajectory(
@@ -172,6 +180,7 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
         low_fraction=torch.stack(low, dim=1).double().cpu().numpy(),
         actions=torch.stack(actions).cpu().numpy(),
         frozen=obs.robot_frozen.cpu().numpy().astype(bool),
+        voxel_frames=frames,
     )
     if storage is not None:
         store_rollout(storage, steps_data, reward_fn(trajectory, config), trajectory.frozen)
@@ -200,6 +209,34 @@ def store_rollout(storage: RolloutStorage, steps_data, rewards: np.ndarray, froz
         storage.add(step_batch, act.actions, act.log_probs, act.values, rewards[t], done, valid)
 
 
+#: the evaluation rollout keeps every robot's voxel frames for the best design's record when they
+#: take at most this many bytes (float32 positions); above it the best design is replayed alone
+EVALUATION_FRAMES_MAX_BYTES = 2 * 2**30
+
+
+def replay_frames(spec, positions: np.ndarray, every: int, control_hz: float) -> dict[str, np.ndarray]:
+    """The record of one design from its voxel positions ``positions`` (F, N, 3) [m] at every
+    ``every``-th control step: the fields ``record_replay`` returns."""
+    x = np.asarray(positions, dtype=np.float64)
+    com = np.stack([frame.mean(axis=0) for frame in x])  # frame by frame, as the replay always did
+    return {
+        "com": com.astype(np.float32),
+        "offset": (x - com[:, None, :]).astype(np.float16),
+        "labels": spec.voxel_labels,
+        "voxel_coords": spec.voxel_coords,
+        "frame_dt": np.float64(every / control_hz),
+    }
+
+
+def record_from_frames(spec, frames: list, voxel_rows: slice, config: RunConfig) -> dict[str, np.ndarray]:
+    """The best design's record cut from the evaluation rollout's ``frames`` (each (V, 3), every
+    robot; ``Trajectory.voxel_frames``): its ``voxel_rows``. The population's robots are
+    independent worlds, so this is what ``record_replay`` computes by replaying the design alone
+    (bit for bit on the CPU: ``tests/test_run_record.py``), without building a second simulation."""
+    positions = torch.stack([f[voxel_rows] for f in frames]).cpu().numpy()
+    return replay_frames(spec, positions, max(1, config.record.frame_every), config.sim.control_hz)
+
+
 def record_replay(spec, actions: np.ndarray, config: RunConfig, device: str) -> dict[str, np.ndarray]:
     """Replay one design alone with recorded target angles and keep its voxel frames.
 
@@ -209,26 +246,12 @@ def record_replay(spec, actions: np.ndarray, config: RunConfig, device: str) -> 
     sim = build_simulation([spec], config.sim, device=device)
     sim.reset()
     every = max(1, config.record.frame_every)
-    frames, coms = [], []
-
-    def keep():
-        x = sim.obs.voxel_position.double().cpu().numpy()
-        c = x.mean(axis=0)
-        coms.append(c)
-        frames.append((x - c).astype(np.float16))
-
-    keep()
+    frames = [sim.obs.voxel_position.cpu().numpy().copy()]
     for t in range(actions.shape[0]):
         sim.step(torch.as_tensor(actions[t], dtype=torch.float32, device=sim.actions.device))
         if (t + 1) % every == 0:
-            keep()
-    return {
-        "com": np.asarray(coms, dtype=np.float32),
-        "offset": np.stack(frames),
-        "labels": spec.voxel_labels,
-        "voxel_coords": spec.voxel_coords,
-        "frame_dt": np.float64(every / config.sim.control_hz),
-    }
+            frames.append(sim.obs.voxel_position.cpu().numpy().copy())
+    return replay_frames(spec, np.stack(frames), every, config.sim.control_hz)
 
 
 def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfig, rng: np.random.Generator,
@@ -293,9 +316,12 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
                 if progress is not None:
                     progress.phase(f"learn {epoch + 1}/{config.ppo.learning_epochs}")
 
+        every = max(1, config.record.frame_every)
+        frame_bytes = 12 * sim.node_count * (steps // every + 1)
+        keep = every if config.record.best_rollout and frame_bytes <= EVALUATION_FRAMES_MAX_BYTES else 0
         with phase("evaluate"):
             trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=True,
-                                     clock=clock, phase="evaluate")
+                                     clock=clock, phase="evaluate", keep_frames=keep)
             scores = rollout_fitness(trajectory, config)
         per_rollout[valid_index, -1] = scores
         for k, i in enumerate(valid_index):
@@ -310,8 +336,12 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
             if config.record.best_rollout:
                 with phase("record"):
                     k = valid_index.index(best)
-                    joint_rows = slice(int(lay.joint_offset[k]), int(lay.joint_offset[k + 1]))
-                    rollout = record_replay(specs[best], trajectory.actions[:, joint_rows], config, config.device)
+                    if trajectory.voxel_frames is not None:
+                        voxel_rows = slice(int(lay.voxel_offset[k]), int(lay.voxel_offset[k + 1]))
+                        rollout = record_from_frames(specs[best], trajectory.voxel_frames, voxel_rows, config)
+                    else:
+                        joint_rows = slice(int(lay.joint_offset[k]), int(lay.joint_offset[k + 1]))
+                        rollout = record_replay(specs[best], trajectory.actions[:, joint_rows], config, config.device)
 
     with torch.no_grad():
         routing = learner.policy.gate_weights(torch.as_tensor(latents, dtype=torch.float32, device=device)).cpu().numpy()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import pytest
 import torch
 import warp as wp
 
@@ -55,11 +56,17 @@ def test_two_runs_with_the_same_inputs_are_bit_identical():
     assert not torch.equal(run_a[0]["voxel_position"], run_a[-1]["voxel_position"]), "nothing moved"
 
 
-def test_graph_replay_matches_direct_launches():
+@pytest.mark.parametrize("interval", [None, 3])
+def test_graph_replay_matches_direct_launches(interval):
+    """The captured block of lcm(2, mass-matrix interval) substeps, replayed substeps / block
+    times, then the captured end of the period: the direct launches, bit for bit."""
     specs = _specs()[:2]
-    captured = build_simulation(specs, SimConfig(), device="cpu", capture=True)
-    direct = build_simulation(specs, SimConfig(), device="cpu", capture=False)
+    config = SimConfig(mass_matrix_interval=interval)
+    captured = build_simulation(specs, config, device="cpu", capture=True)
+    direct = build_simulation(specs, config, device="cpu", capture=False)
     assert captured.graph is not None and direct.graph is None
+    assert captured.capture_substeps == (2 if interval is None else 6)
+    assert captured.substeps % captured.capture_substeps == 0
     actions = _actions(captured.joint_count, 2, seed=3)
     for a, b in zip(_rollout(captured, actions), _rollout(direct, actions)):
         for name in a:

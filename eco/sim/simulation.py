@@ -21,6 +21,7 @@ states are flagged and frozen (restored to the last healthy state of the previou
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import newton
@@ -141,19 +142,35 @@ class Simulation:
         self._build_newton()
         self._allocate()
         self.sim_time = 0.0
+        # A period is ``substeps / capture_substeps`` repeats of the same block of substeps (the
+        # double buffers and Featherstone's mass-matrix rebuilds both return to their phase after
+        # lcm(2, interval) substeps; ``substeps_per_period`` is a multiple of it), then the
+        # end-of-period kernels. Capturing one block and the end once, instead of the whole
+        # period, records the same launches in the same order (bit-identical replay) at a
+        # fraction of the capture cost, which is paid at every build (once per generation).
+        self.capture_substeps = math.lcm(2, config.effective_mass_matrix_interval())
+        if self.substeps % self.capture_substeps:
+            raise RuntimeError(f"{self.substeps} substeps per period is not a multiple of {self.capture_substeps}")
         self.graph = None
+        """The captured block of ``capture_substeps`` substeps (None: launched directly)."""
+        self.end_graph = None
+        """The captured end-of-period kernels (fault checks, observations)."""
         self.capture_error: str | None = None
         """Why graph capture failed (None when it worked or was not requested)."""
-        # run one period uncaptured: loads every kernel and lets the solver allocate its buffers
-        self.launch_period()
+        # one block and the end of a period uncaptured: loads every kernel and lets the solver
+        # allocate its buffers
+        self._launch_block()
+        self._end_of_period()
         self.reset()
         if capture:
             try:
                 with wp.ScopedCapture(device=self.device) as cap:
-                    self.launch_period()
-                self.graph = cap.graph
+                    self._launch_block()
+                with wp.ScopedCapture(device=self.device) as end:
+                    self._end_of_period()
+                self.graph, self.end_graph = cap.graph, end.graph
             except Exception as err:  # pragma: no cover - depends on the Warp build
-                self.graph = None
+                self.graph = self.end_graph = None
                 self.capture_error = repr(err)
             self.reset()
         wp.synchronize_device(self.device)
@@ -472,12 +489,23 @@ class Simulation:
                   inputs=[self.robot_chunk_start, self.voxel_start, self.summary_weighted, self.summary_low],
                   outputs=[self.robot_com, self.robot_low_fraction])
 
+    def _launch_block(self) -> None:
+        """Launch ``capture_substeps`` substeps directly (the block the graph holds)."""
+        for k in range(self.capture_substeps):
+            self._substep(k % 2)
+
     def launch_period(self) -> None:
-        """Launch one control period's kernels directly: what the captured graph replays (``step``
-        uses the graph when there is one; profiling launches the kernels one by one)."""
+        """Launch one control period's kernels directly: what the captured graphs replay (``step``
+        uses the graphs when there are some; profiling launches the kernels one by one)."""
         for k in range(self.substeps):
             self._substep(k % 2)
         self._end_of_period()
+
+    def _replay_period(self) -> None:
+        """One control period from the captured graphs: the substep block, then the end."""
+        for _ in range(self.substeps // self.capture_substeps):
+            wp.capture_launch(self.graph)
+        wp.capture_launch(self.end_graph)
 
     def step(self, actions: torch.Tensor | np.ndarray | wp.array | None = None) -> None:
         """Advance one control period (``substeps`` substeps of ``dt``) with the current actions.
@@ -500,7 +528,7 @@ class Simulation:
             # (observations read there): device-side waits, no host synchronisation
             wp.get_stream(self.device).wait_stream(torch_stream)
         if self.graph is not None:
-            wp.capture_launch(self.graph)
+            self._replay_period()
         else:
             self.launch_period()
         if torch_stream is not None:

@@ -11,6 +11,8 @@ physics.
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
 from eco.policy.batch import GraphBatch, joint_edge_features
@@ -110,29 +112,85 @@ def graph_batch_from_population(
     voxel_bone = voxel_bone.to(i64)
     if (voxel_bone < 0).any():
         voxel_bone = nearest_bones(voxel_robot, voxel_position, voxel_bone, bone_robot, bone_com)
-    relative_com = bone_com - robot_com[bone_robot]  # COM relative to the whole-body COM
-    bone_features = torch.cat(
-        [relative_com, bone_orientation, bone_linear_velocity, bone_angular_velocity, bone_mass.reshape(-1, 1)], dim=1
-    ).float()
-    joint_parent, joint_child = joint_parent.to(i64), joint_child.to(i64)
-    edges = joint_edge_features(
-        joint_anchor - robot_com[joint_robot], joint_axis, joint_lower, joint_upper, joint_angle,
-        relative_com, joint_parent, joint_child,
-    ).float()
-    return GraphBatch(
-        latent=latent.float(),
-        bone_robot=bone_robot,
-        bone_features=bone_features,
-        joint_parent=joint_parent,
-        joint_child=joint_child,
-        joint_robot=joint_robot,
-        edge_features=edges,
-        voxel_robot=voxel_robot,
-        voxel_bone=voxel_bone,
-        voxel_position=(voxel_position - robot_com[voxel_robot]).float(),
-        voxel_velocity=voxel_velocity.float(),
-        voxel_strain=voxel_strain.reshape(-1, 1).float(),
+    structure = PopulationGraph(
+        robot_count=robot_count, bone_robot=bone_robot, joint_robot=joint_robot,
+        joint_parent=joint_parent.to(i64), joint_child=joint_child.to(i64),
+        voxel_robot=voxel_robot, voxel_bone=voxel_bone,
         bone_count=torch.bincount(bone_robot, minlength=robot_count),
         joint_count=torch.bincount(joint_robot, minlength=robot_count),
         voxel_count=torch.bincount(voxel_robot, minlength=robot_count),
+    )
+    return population_features(
+        structure, latent=latent, robot_com=robot_com, bone_com=bone_com, bone_orientation=bone_orientation,
+        bone_linear_velocity=bone_linear_velocity, bone_angular_velocity=bone_angular_velocity, bone_mass=bone_mass,
+        joint_anchor=joint_anchor, joint_axis=joint_axis, joint_lower=joint_lower, joint_upper=joint_upper,
+        joint_angle=joint_angle, voxel_position=voxel_position, voxel_velocity=voxel_velocity, voxel_strain=voxel_strain,
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class PopulationGraph:
+    """The fixed part of a population's ``GraphBatch``: index vectors (int64, global bone
+    indices; voxels already sampled and every voxel assigned a bone) and rows per robot (R,).
+    Built once per generation; ``population_features`` adds the per-step features."""
+
+    robot_count: int
+    bone_robot: torch.Tensor
+    joint_robot: torch.Tensor
+    joint_parent: torch.Tensor
+    joint_child: torch.Tensor
+    voxel_robot: torch.Tensor
+    voxel_bone: torch.Tensor
+    bone_count: torch.Tensor
+    joint_count: torch.Tensor
+    voxel_count: torch.Tensor
+
+
+def population_features(
+    structure: PopulationGraph,
+    *,
+    latent: torch.Tensor,
+    robot_com: torch.Tensor,
+    bone_com: torch.Tensor,
+    bone_orientation: torch.Tensor,
+    bone_linear_velocity: torch.Tensor,
+    bone_angular_velocity: torch.Tensor,
+    bone_mass: torch.Tensor,
+    joint_anchor: torch.Tensor,
+    joint_axis: torch.Tensor,
+    joint_lower: torch.Tensor,
+    joint_upper: torch.Tensor,
+    joint_angle: torch.Tensor,
+    voxel_position: torch.Tensor,
+    voxel_velocity: torch.Tensor,
+    voxel_strain: torch.Tensor,
+) -> GraphBatch:
+    """The ``GraphBatch`` of ``structure`` with the given world-frame features (shapes as in
+    ``graph_batch_from_population``; voxel rows already those of the sample). Gathers and
+    arithmetic only: no host synchronisation on CUDA."""
+    s = structure
+    relative_com = bone_com - robot_com[s.bone_robot]  # COM relative to the whole-body COM
+    bone_features = torch.cat(
+        [relative_com, bone_orientation, bone_linear_velocity, bone_angular_velocity, bone_mass.reshape(-1, 1)], dim=1
+    ).float()
+    edges = joint_edge_features(
+        joint_anchor - robot_com[s.joint_robot], joint_axis, joint_lower, joint_upper, joint_angle,
+        relative_com, s.joint_parent, s.joint_child,
+    ).float()
+    return GraphBatch(
+        latent=latent.float(),
+        bone_robot=s.bone_robot,
+        bone_features=bone_features,
+        joint_parent=s.joint_parent,
+        joint_child=s.joint_child,
+        joint_robot=s.joint_robot,
+        edge_features=edges,
+        voxel_robot=s.voxel_robot,
+        voxel_bone=s.voxel_bone,
+        voxel_position=(voxel_position - robot_com[s.voxel_robot]).float(),
+        voxel_velocity=voxel_velocity.float(),
+        voxel_strain=voxel_strain.reshape(-1, 1).float(),
+        bone_count=s.bone_count,
+        joint_count=s.joint_count,
+        voxel_count=s.voxel_count,
     )

@@ -29,7 +29,7 @@ from eco.policy import action_angles
 from eco.rl import PPO, RolloutStorage, gate_statistics
 from eco.run.clock import PhaseClock
 from eco.run.config import RunConfig
-from eco.run.observe import VoxelSample, fixed_voxel_sample, observation_batch
+from eco.run.observe import ObservationBuilder, VoxelSample, fixed_voxel_sample
 from eco.sim import build_simulation
 
 DIVERGED = "diverged"
@@ -158,7 +158,8 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
     steps_data = []
     frames = [obs.voxel_position.clone()] if keep_frames > 0 else None
     with clock(controller):
-        batch = observation_batch(sim, sample, latent)
+        observe = ObservationBuilder(sim, sample, latent)  # the graph structure, once per rollout
+        batch = observe()
     for t in range(steps):
         with clock(controller):
             act = learner.act(batch, deterministic=deterministic)
@@ -173,7 +174,7 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
         if frames is not None and (t + 1) % keep_frames == 0:
             frames.append(obs.voxel_position.clone())
         with clock(controller):
-            batch = observation_batch(sim, sample, latent)
+            batch = observe()
     trajectory = Trajectory(
         com=torch.stack(com, dim=1).double().cpu().numpy(),
         root_pose=torch.stack(pose, dim=1).double().cpu().numpy(),

@@ -8,10 +8,12 @@
 # Steps, in order; each one's output goes to "$OUT/<step>.txt" as it runs, its JSON record (the
 # last line) is appended to "$OUT/records.jsonl", and a failing step is logged in
 # "$OUT/bench18.log" and the next step still runs:
-#   1. env         nvidia-smi, Python, torch, warp, newton versions
+#   1. env         nvidia-smi, Python, torch, warp, newton versions (into bench18.log)
 #   2. smoke       python -m eco.run --device cuda generations=2 (the embedded default) into a
 #                  temp dir: the CUDA path of eco.run, never run before; the history's per-phase
 #                  seconds are printed after it (its first generation compiles the CUDA kernels)
+#   2b. sync       scripts/gpu/sync18.py: the synchronising torch calls of a learning and an
+#                  evaluation rollout (torch.cuda.set_sync_debug_mode("warn")), by source line
 #   3. generation  python -m eco.bench generation --config configs/paper/upright-moe.yaml
 #                  --device cuda --synthetic-designs episode_seconds=$EPISODE (default 2 s: 20
 #                  control steps; rollout physics and controller scale with the episode length,
@@ -23,7 +25,7 @@
 #                  64^3: the generic stack's Python-side build of a 64-robot model takes minutes)
 #   6. full        the same generation as 3 at the paper's 10 s episodes, only if the time left
 #                  in BUDGET allows it (its timeout is the remaining budget)
-# At most 8 files come back: bench18.log, records.jsonl, env.txt, smoke.txt, generation.txt,
+# At most 8 files come back: bench18.log, records.jsonl, smoke.txt, sync.txt, generation.txt,
 # sim.txt, generic.txt, full.txt.
 set -u
 OUT=${OUT:?set OUT to the results folder}
@@ -44,6 +46,7 @@ if [ "${SMOKE:-0}" = "1" ]; then
   FULL_ARGS=("${GEN_ARGS[@]}" episode_seconds=0.5)
   SIM_ARGS=(--robots 2 --grid 16 --seconds 0.1)
   GENERIC_ARGS=(--robots 2 --grid 16 --seconds 0.1)
+  SYNC_ARGS=(--robots 2 --steps 3)
 else
   DEVICE=cuda
   RUN_ARGS=()
@@ -51,6 +54,7 @@ else
   FULL_ARGS=(--config configs/paper/upright-moe.yaml --synthetic-designs)
   SIM_ARGS=(--robots 64 --grid 64 --seconds 1)
   GENERIC_ARGS=(--robots 16 --grid 64 --seconds 0.2)
+  SYNC_ARGS=()
 fi
 
 log() { echo "[$(date -u +%H:%M:%S) +$(( $(date +%s) - START ))s] $*" | tee -a "$LOG"; }
@@ -79,8 +83,8 @@ log "bench18: device $DEVICE, budget ${BUDGET}s, episode ${EPISODE}s, python $PY
   nvidia-smi --query-gpu=name,driver_version,memory.used,memory.total,utilization.gpu --format=csv 2>&1 || true
   timeout 60 "$PY" -c "import sys, torch, warp, newton; print('python', sys.version.split()[0], 'torch', torch.__version__, 'cuda', torch.cuda.is_available(), 'warp', warp.__version__, 'newton', newton.__version__)" 2>&1
   echo "cpus $(nproc)"; git log --oneline -1 2>/dev/null || true
-} >"$OUT/env.txt" 2>&1
-log "env: $(tr '\n' ' ' <"$OUT/env.txt" | cut -c1-400)"
+} >"$TMP/env.txt" 2>&1
+log "env:"; sed 's/^/    /' "$TMP/env.txt" >>"$LOG"
 
 step smoke 180 "$PY" -m eco.run ${RUN_ARGS[@]+"${RUN_ARGS[@]}"} --device "$DEVICE" --out "$TMP/smoke" generations=2
 if [ -f "$TMP/smoke/history.jsonl" ]; then  # the generations' per-phase seconds, after the run's output
@@ -92,6 +96,8 @@ for line in open('$TMP/smoke/history.jsonl'):
 " >>"$OUT/smoke.txt" 2>&1
   grep '^history' "$OUT/smoke.txt" | sed 's/^/    /' | cut -c1-600 | tee -a "$LOG"
 fi
+
+step sync 90 "$PY" scripts/gpu/sync18.py --device "$DEVICE" ${SYNC_ARGS[@]+"${SYNC_ARGS[@]}"}
 
 step generation 200 "$PY" -m eco.bench generation "${GEN_ARGS[@]}" --device "$DEVICE"
 

@@ -1,0 +1,34 @@
+"""``ObservationBuilder`` (graph structure once, features per step) against ``observation_batch``
+(everything per step): the same ``GraphBatch``, field by field, bit for bit, as the robots move."""
+
+import dataclasses
+
+import numpy as np
+import torch
+
+from eco.run.observe import ObservationBuilder, fixed_voxel_sample, observation_batch
+from eco.sim import SimConfig, build_simulation
+from eco.sim.examples import synthetic_robots
+
+
+def test_builder_batches_equal_observation_batch_at_every_step():
+    specs = synthetic_robots(3, 16, seed=1, voxel_size=0.04)
+    sim = build_simulation(specs, SimConfig(voxel_size=0.04), device="cpu")
+    sim.reset()
+    sample = fixed_voxel_sample(sim, 40, torch.Generator().manual_seed(0))
+    latent = torch.randn(3, 5, generator=torch.Generator().manual_seed(1))
+    builder = ObservationBuilder(sim, sample, latent)
+    rng = np.random.default_rng(2)
+    moved = False
+    for step in range(3):
+        built, reference = builder(), observation_batch(sim, sample, latent)
+        for field in dataclasses.fields(reference):
+            a, b = getattr(built, field.name), getattr(reference, field.name)
+            assert a.dtype == b.dtype and torch.equal(a, b), (step, field.name)
+        if step:
+            moved = moved or not torch.equal(built.voxel_velocity, first.voxel_velocity)
+        else:
+            first = built
+        sim.step(torch.as_tensor(rng.uniform(-1, 1, sim.joint_count), dtype=torch.float32))
+    assert moved, "the features did not change: the test would not see stale ones"
+    assert built.voxel_count.tolist() == [min(40, int(n)) for n in (sim.layout.voxel_offset[1:] - sim.layout.voxel_offset[:-1])]

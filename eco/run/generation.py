@@ -212,7 +212,7 @@ def store_rollout(storage: RolloutStorage, steps_data, rewards: np.ndarray, froz
 
 #: the evaluation rollout keeps every robot's voxel frames for the best design's record when they
 #: take at most this many bytes (float32 positions); above it the best design is replayed alone
-EVALUATION_FRAMES_MAX_BYTES = 2 * 2**30
+EVALUATION_FRAMES_MAX_BYTES = 4 * 2**30
 
 
 def replay_frames(spec, positions: np.ndarray, every: int, control_hz: float) -> dict[str, np.ndarray]:

@@ -98,6 +98,10 @@ class SimConfig:
     actions drift the same at one age whatever the dt; docs/benchmarks.md), on top of the
     integrator's own O(dt) momentum error. 1 ms keeps the reuse at 1 cm voxels (dt ~0.46 ms,
     interval 2) and exact rebuilds at 2 and 4 cm voxels, where dt alone is ~0.9 and ~1.9 ms."""
+    block_mass_product: bool = True
+    """Form Featherstone's P = M J from the block-diagonal spatial mass matrix's 6x6 blocks
+    instead of Newton's dense product (``kernels/articulation.py``): the same P, bit for bit,
+    for B times fewer multiply-adds (B bodies of the articulation). False: Newton's own launch."""
     start_gap: float = 0.001
     """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
     low_height: float = 0.05

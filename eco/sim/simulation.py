@@ -30,12 +30,17 @@ import torch
 import warp as wp
 
 from eco.kernels import contact as contact_kernels
-from eco.kernels import coupling, joints, lattice, robots
+from eco.kernels import articulation, coupling, joints, lattice, robots
 from eco.morph.spec import RobotSpec
 
 from .config import SimConfig
 from .layout import PopulationLayout, build_layout
 from .terrain import TERRAIN_KIND
+
+try:  # Newton's dense batched GEMM of the Featherstone mass matrix (see Simulation._solver_step)
+    from newton._src.solvers.featherstone.kernels import eval_dense_gemm_batched as _DENSE_GEMM
+except ImportError:  # pragma: no cover - another Newton layout: its launches run unchanged
+    _DENSE_GEMM = None
 
 
 
@@ -444,7 +449,7 @@ class Simulation:
                           self.joint_robot, self.robot_frozen, s_in.joint_q, s_in.joint_qd,
                           self.joint_ke, self.joint_kd, self.torque_limit],
                   outputs=[self.robot_fault, self.control.joint_f])
-        self.solver.step(s_in, s_out, self.control, None, self.dt)
+        self._solver_step(s_in, s_out)
         # frozen robots stay where they were
         wp.launch(robots.hold_frozen_coords, dim=self.model.joint_coord_count, device=dev,
                   inputs=[self.coord_robot, self.robot_frozen, self.joint_q_saved], outputs=[s_out.joint_q])
@@ -452,6 +457,34 @@ class Simulation:
                   inputs=[self.dof_robot, self.robot_frozen], outputs=[s_out.joint_qd])
         wp.launch(robots.snapshot_or_restore_bodies, dim=self.model.body_count, device=dev,
                   inputs=[self.body_robot, self.robot_frozen, s_out.body_q, s_out.body_qd, self.body_q_saved, 1])
+
+    def _solver_step(self, s_in, s_out) -> None:
+        """Newton's Featherstone step, with its dense P = M J launch replaced by the
+        block-diagonal product (``kernels/articulation.py``: same P, 36 B n instead of 36 B^2 n
+        multiply-adds per articulation). Only that launch, recognised by its kernel, flags and
+        the solver's own M, is redirected; any other (or a Newton that forms H differently) runs
+        as Newton launches it. ``SimConfig.block_mass_product`` False leaves the solver alone."""
+        solver = self.solver
+        if not self.config.block_mass_product or not hasattr(solver, "M"):
+            solver.step(s_in, s_out, self.control, None, self.dt)
+            return
+        launch = wp.launch
+
+        def redirected(kernel, dim=None, inputs=(), *args, **kwargs):
+            if (kernel is _DENSE_GEMM and len(inputs) == 10 and inputs[3] is False and inputs[4] is False
+                    and inputs[8] is solver.M and inputs[9] is solver.J):
+                m_rows, j_cols, _, _, _, m_start, j_start, p_start = inputs[:8]
+                if p_start is j_start:
+                    return launch(articulation.block_diagonal_mass_product, dim=dim,
+                                  inputs=[m_rows, j_cols, m_start, j_start, solver.M, solver.J],
+                                  outputs=[kwargs.get("outputs", [None])[0]], device=kwargs.get("device"))
+            return launch(kernel, dim, inputs, *args, **kwargs)
+
+        wp.launch = redirected
+        try:
+            solver.step(s_in, s_out, self.control, None, self.dt)
+        finally:
+            wp.launch = launch
 
     def _end_of_period(self) -> None:
         dev, cfg = self.device, self.config

@@ -21,6 +21,7 @@ states are flagged and frozen (restored to the last healthy state of the previou
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 
 import newton
@@ -29,12 +30,17 @@ import torch
 import warp as wp
 
 from eco.kernels import contact as contact_kernels
-from eco.kernels import coupling, joints, lattice, robots
+from eco.kernels import articulation, coupling, joints, lattice, robots
 from eco.morph.spec import RobotSpec
 
 from .config import SimConfig
 from .layout import PopulationLayout, build_layout
 from .terrain import TERRAIN_KIND
+
+try:  # Newton's dense batched GEMM of the Featherstone mass matrix (see Simulation._solver_step)
+    from newton._src.solvers.featherstone.kernels import eval_dense_gemm_batched as _DENSE_GEMM
+except ImportError:  # pragma: no cover - another Newton layout: its launches run unchanged
+    _DENSE_GEMM = None
 
 
 
@@ -141,19 +147,35 @@ class Simulation:
         self._build_newton()
         self._allocate()
         self.sim_time = 0.0
+        # A period is ``substeps / capture_substeps`` repeats of the same block of substeps (the
+        # double buffers and Featherstone's mass-matrix rebuilds both return to their phase after
+        # lcm(2, interval) substeps; ``substeps_per_period`` is a multiple of it), then the
+        # end-of-period kernels. Capturing one block and the end once, instead of the whole
+        # period, records the same launches in the same order (bit-identical replay) at a
+        # fraction of the capture cost, which is paid at every build (once per generation).
+        self.capture_substeps = math.lcm(2, config.effective_mass_matrix_interval())
+        if self.substeps % self.capture_substeps:
+            raise RuntimeError(f"{self.substeps} substeps per period is not a multiple of {self.capture_substeps}")
         self.graph = None
+        """The captured block of ``capture_substeps`` substeps (None: launched directly)."""
+        self.end_graph = None
+        """The captured end-of-period kernels (fault checks, observations)."""
         self.capture_error: str | None = None
         """Why graph capture failed (None when it worked or was not requested)."""
-        # run one period uncaptured: loads every kernel and lets the solver allocate its buffers
-        self.launch_period()
+        # one block and the end of a period uncaptured: loads every kernel and lets the solver
+        # allocate its buffers
+        self._launch_block()
+        self._end_of_period()
         self.reset()
         if capture:
             try:
                 with wp.ScopedCapture(device=self.device) as cap:
-                    self.launch_period()
-                self.graph = cap.graph
+                    self._launch_block()
+                with wp.ScopedCapture(device=self.device) as end:
+                    self._end_of_period()
+                self.graph, self.end_graph = cap.graph, end.graph
             except Exception as err:  # pragma: no cover - depends on the Warp build
-                self.graph = None
+                self.graph = self.end_graph = None
                 self.capture_error = repr(err)
             self.reset()
         wp.synchronize_device(self.device)
@@ -427,7 +449,7 @@ class Simulation:
                           self.joint_robot, self.robot_frozen, s_in.joint_q, s_in.joint_qd,
                           self.joint_ke, self.joint_kd, self.torque_limit],
                   outputs=[self.robot_fault, self.control.joint_f])
-        self.solver.step(s_in, s_out, self.control, None, self.dt)
+        self._solver_step(s_in, s_out)
         # frozen robots stay where they were
         wp.launch(robots.hold_frozen_coords, dim=self.model.joint_coord_count, device=dev,
                   inputs=[self.coord_robot, self.robot_frozen, self.joint_q_saved], outputs=[s_out.joint_q])
@@ -435,6 +457,34 @@ class Simulation:
                   inputs=[self.dof_robot, self.robot_frozen], outputs=[s_out.joint_qd])
         wp.launch(robots.snapshot_or_restore_bodies, dim=self.model.body_count, device=dev,
                   inputs=[self.body_robot, self.robot_frozen, s_out.body_q, s_out.body_qd, self.body_q_saved, 1])
+
+    def _solver_step(self, s_in, s_out) -> None:
+        """Newton's Featherstone step, with its dense P = M J launch replaced by the
+        block-diagonal product (``kernels/articulation.py``: same P, 36 B n instead of 36 B^2 n
+        multiply-adds per articulation). Only that launch, recognised by its kernel, flags and
+        the solver's own M, is redirected; any other (or a Newton that forms H differently) runs
+        as Newton launches it. ``SimConfig.block_mass_product`` False leaves the solver alone."""
+        solver = self.solver
+        if not self.config.block_mass_product or not hasattr(solver, "M"):
+            solver.step(s_in, s_out, self.control, None, self.dt)
+            return
+        launch = wp.launch
+
+        def redirected(kernel, dim=None, inputs=(), *args, **kwargs):
+            if (kernel is _DENSE_GEMM and len(inputs) == 10 and inputs[3] is False and inputs[4] is False
+                    and inputs[8] is solver.M and inputs[9] is solver.J):
+                m_rows, j_cols, _, _, _, m_start, j_start, p_start = inputs[:8]
+                if p_start is j_start:
+                    return launch(articulation.block_diagonal_mass_product, dim=dim,
+                                  inputs=[m_rows, j_cols, m_start, j_start, solver.M, solver.J],
+                                  outputs=[kwargs.get("outputs", [None])[0]], device=kwargs.get("device"))
+            return launch(kernel, dim, inputs, *args, **kwargs)
+
+        wp.launch = redirected
+        try:
+            solver.step(s_in, s_out, self.control, None, self.dt)
+        finally:
+            wp.launch = launch
 
     def _end_of_period(self) -> None:
         dev, cfg = self.device, self.config
@@ -472,12 +522,23 @@ class Simulation:
                   inputs=[self.robot_chunk_start, self.voxel_start, self.summary_weighted, self.summary_low],
                   outputs=[self.robot_com, self.robot_low_fraction])
 
+    def _launch_block(self) -> None:
+        """Launch ``capture_substeps`` substeps directly (the block the graph holds)."""
+        for k in range(self.capture_substeps):
+            self._substep(k % 2)
+
     def launch_period(self) -> None:
-        """Launch one control period's kernels directly: what the captured graph replays (``step``
-        uses the graph when there is one; profiling launches the kernels one by one)."""
+        """Launch one control period's kernels directly: what the captured graphs replay (``step``
+        uses the graphs when there are some; profiling launches the kernels one by one)."""
         for k in range(self.substeps):
             self._substep(k % 2)
         self._end_of_period()
+
+    def _replay_period(self) -> None:
+        """One control period from the captured graphs: the substep block, then the end."""
+        for _ in range(self.substeps // self.capture_substeps):
+            wp.capture_launch(self.graph)
+        wp.capture_launch(self.end_graph)
 
     def step(self, actions: torch.Tensor | np.ndarray | wp.array | None = None) -> None:
         """Advance one control period (``substeps`` substeps of ``dt``) with the current actions.
@@ -500,7 +561,7 @@ class Simulation:
             # (observations read there): device-side waits, no host synchronisation
             wp.get_stream(self.device).wait_stream(torch_stream)
         if self.graph is not None:
-            wp.capture_launch(self.graph)
+            self._replay_period()
         else:
             self.launch_period()
         if torch_stream is not None:

@@ -138,3 +138,41 @@ def test_cli_refuses_a_used_directory_and_mixed_resume(straight, tmp_path):
     mixed = subprocess.run([sys.executable, "-m", "eco.run.pretrain", "--resume", str(out), "iterations=9"],
                            capture_output=True, text=True, cwd=ROOT)
     assert mixed.returncode == 2 and "--resume takes the run directory's own config" in mixed.stderr
+
+
+def test_a_pretraining_sweep_runs_through_eco_sweep(tmp_path):
+    base = tmp_path / "tiny.yaml"
+    base.write_text(yaml.safe_dump(dict(TINY, iterations=2, validation={"every": 1, "robots": 1})))
+    sweep = tmp_path / "sweep.yaml"
+    sweep.write_text(yaml.safe_dump({
+        "program": "pretrain", "base": str(base), "seeds": 1,
+        "conditions": {"stand0.02": {"overrides": {"reward.stand": 0.02}}},
+    }))
+    out = tmp_path / "out"
+    result = subprocess.run([sys.executable, "-m", "eco.sweep", str(sweep), "--out", str(out), "--workers", "1"],
+                            capture_output=True, text=True, cwd=ROOT, timeout=900)
+    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    trial = out / "stand0.02" / "seed-0"
+    config = yaml.safe_load((trial / "config.yaml").read_text())
+    assert config["reward"]["stand"] == 0.02 and config["seed"] == 0
+    history = [json.loads(line) for line in (trial / "history.jsonl").read_text().splitlines()]
+    assert [r["iteration"] for r in history] == [1, 2] and (trial / "expert.pt").is_file()
+    status = json.loads((out / "status.json").read_text())["trials"]
+    assert status[0]["state"] == "finished" and status[0]["best_fitness"] == history[-1]["best_validation_return"]
+    # a rerun skips the finished trial
+    again = subprocess.run([sys.executable, "-m", "eco.sweep", str(sweep), "--out", str(out)], capture_output=True,
+                           text=True, cwd=ROOT, timeout=600)
+    assert again.returncode == 0 and "1 skip" in again.stdout, again.stdout[-2000:]
+
+
+def test_shipped_pretraining_sweeps_are_the_papers_grids():
+    from eco.sweep.spec import load_sweep
+
+    rewards = load_sweep(ROOT / "configs" / "sweeps" / "pretrain-rewards.yaml")
+    grid = {(c.config.reward.stand, c.config.reward.height, c.config.reward.act) for c in rewards.conditions}
+    assert rewards.program == "pretrain" and len(grid) == 18
+    assert {g[0] for g in grid} == {g[1] for g in grid} == {0.005, 0.01, 0.02} and {g[2] for g in grid} == {1e-4, 5e-4}
+    ppo = load_sweep(ROOT / "configs" / "sweeps" / "pretrain-ppo.yaml")
+    grid = {(c.config.ppo.actor_lr, c.config.ppo.critic_lr, c.config.ppo.gae_lambda) for c in ppo.conditions}
+    assert len(grid) == 36 and {g[2] for g in grid} == {0.8, 0.9, 0.95, None}
+    assert all(c.config.ppo.gamma == 0.99 and c.config.ppo.entropy_weight == 0.01 for c in ppo.conditions)

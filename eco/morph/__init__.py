@@ -6,7 +6,15 @@ Numpy and scipy only: this layer imports neither warp nor torch.
 from eco.morph.bodyplans import generate_body_plans
 from eco.morph.compiler import CompilerThresholds, compile_robot
 from eco.morph.demos import DEMO_JOINTS, QUADRUPED_DEMOS, demo_design, demo_names, revoxelize
-from eco.morph.metrics import effective_limb_count, mass_bias_magnitude, mass_bias_vector, root_bone
+from eco.morph.metrics import (
+    body_size,
+    effective_limb_count,
+    mass_bias_fraction,
+    mass_bias_magnitude,
+    mass_bias_metres,
+    mass_bias_vector,
+    root_bone,
+)
 from eco.morph.spec import (
     BONE_DENSITY,
     EMPTY,
@@ -29,7 +37,10 @@ __all__ = [
     "demo_names",
     "effective_limb_count",
     "generate_body_plans",
+    "body_size",
+    "mass_bias_fraction",
     "mass_bias_magnitude",
+    "mass_bias_metres",
     "mass_bias_vector",
     "revoxelize",
     "root_bone",

@@ -6,7 +6,13 @@ Both use the bones only: ``x_i`` the COM of bone i, ``m_i`` its mass.
 - effective limb count: each neighbour of the root in the (cycle-free) skeleton spans a branch
   of total mass ``M_j``; ``q_j = M_j / (M_nr + eps)`` with ``M_nr = sum_j M_j``;
   ``N_eff = 1 / (sum_j q_j^2 + eps)``;
-- mass-bias-vector magnitude: ``v = (1/M) sum_i m_i (x_i - x_root)``, in voxel units.
+- mass-bias-vector magnitude: ``v = (1/M) sum_i m_i (x_i - x_root)``, in voxel units (the
+  paper's form: its 2.22 for Demo 1 is in voxels of its 64^3 grid of 1 cm voxels, i.e. 2.22 cm).
+
+Voxel units do not compare across grids (a voxel is 1 cm at 64^3 and 4 cm at 16^3 when the body
+keeps its size), so the bias is also given in metres (``mass_bias_metres``) and as a fraction of
+the body's size, its largest bounding-box edge (``mass_bias_fraction``), which also compares
+bodies of different sizes.
 """
 
 from __future__ import annotations
@@ -64,3 +70,19 @@ def mass_bias_vector(spec: RobotSpec) -> np.ndarray:
 def mass_bias_magnitude(spec: RobotSpec) -> float:
     """||v||_2 of the mass-bias vector, in voxel units."""
     return float(np.linalg.norm(mass_bias_vector(spec)))
+
+
+def body_size(spec: RobotSpec) -> float:
+    """The body's largest bounding-box edge over its voxels (bone and soft) [m]."""
+    coords = spec.voxel_coords
+    return float((coords.max(axis=0) - coords.min(axis=0) + 1).max() * spec.voxel_size)
+
+
+def mass_bias_metres(spec: RobotSpec) -> float:
+    """||v||_2 in metres (comparable across grids): the voxel form times the voxel size."""
+    return mass_bias_magnitude(spec) * float(spec.voxel_size)
+
+
+def mass_bias_fraction(spec: RobotSpec) -> float:
+    """||v||_2 as a fraction of ``body_size`` [-] (comparable across grids and body sizes)."""
+    return mass_bias_metres(spec) / body_size(spec)

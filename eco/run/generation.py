@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from eco.evo import augmented_fitness, episode_fitness, peak_fitness, step_rewards
-from eco.morph import compile_robot, effective_limb_count, mass_bias_magnitude
+from eco.morph import compile_robot, effective_limb_count, mass_bias_fraction, mass_bias_magnitude, mass_bias_metres
 from eco.policy import action_angles
 from eco.rl import PPO, RolloutStorage, gate_statistics
 from eco.run.config import RunConfig
@@ -118,6 +118,10 @@ class GenerationResult:
     """Index of the best valid design, -1 if none."""
     rollout: dict[str, np.ndarray] | None
     """Replay of the best design (see ``record_replay``), None if not recorded."""
+    mass_bias_m: np.ndarray | None = None
+    """(n,) mass-bias magnitude [m] (comparable across grids; NaN where the design did not compile)."""
+    mass_bias_fraction: np.ndarray | None = None
+    """(n,) mass-bias magnitude / the body's largest bounding-box edge [-] (NaN where it did not compile)."""
 
 
 def decode_and_compile(latents: np.ndarray, vae, config: RunConfig):
@@ -233,6 +237,8 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
     per_rollout = np.full((n, config.ppo.learning_epochs + 1), np.nan)
     limbs = np.array([effective_limb_count(s) if s else np.nan for s in specs])
     bias = np.array([mass_bias_magnitude(s) if s else np.nan for s in specs])
+    bias_m = np.array([mass_bias_metres(s) if s else np.nan for s in specs])
+    bias_fraction = np.array([mass_bias_fraction(s) if s else np.nan for s in specs])
     joints = np.array([s.joint_count if s else 0 for s in specs])
     ppo_logs: list[dict[str, Any]] = []
     best, rollout = -1, None
@@ -298,7 +304,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
         labels=labels, valid=valid, reason=reason, fitness=told_fitness(fitness, peak, routing, config),
         raw_fitness=fitness, rollout_fitness=per_rollout, peak_fitness=peak, routing=routing,
         effective_limb_count=limbs, mass_bias=bias, joint_count=joints, ppo=ppo_logs, seconds=seconds,
-        best=best, rollout=rollout,
+        best=best, rollout=rollout, mass_bias_m=bias_m, mass_bias_fraction=bias_fraction,
     )
 
 

@@ -83,6 +83,13 @@ def _set_rng_states(states: dict[str, Any]) -> None:
         torch.cuda.set_rng_state_all(states["cuda"])
 
 
+def _nanmean(values: np.ndarray | None) -> float | None:
+    """Mean over the finite entries; None when there are none (or no array)."""
+    if values is None or not np.any(np.isfinite(values)):
+        return None
+    return float(np.nanmean(values))
+
+
 class Run:
     """A run in a run directory; build with ``Run.start`` or ``Run.resume``."""
 
@@ -231,7 +238,9 @@ class Run:
             "diverged": int(sum(r == "diverged" for r in result.reason)),
             "sigma": self.search.sigma,
             "effective_limb_count": float(np.nanmean(result.effective_limb_count)) if np.any(np.isfinite(result.effective_limb_count)) else None,
-            "mass_bias": float(np.nanmean(result.mass_bias)) if np.any(np.isfinite(result.mass_bias)) else None,
+            "mass_bias": _nanmean(result.mass_bias),
+            "mass_bias_m": _nanmean(result.mass_bias_m),
+            "mass_bias_fraction": _nanmean(result.mass_bias_fraction),
             "ppo": result.ppo,
             "seconds": dict(result.seconds, total=wall),
         }
@@ -253,6 +262,7 @@ class Run:
             routing=result.routing.astype(np.float32),
             effective_limb_count=result.effective_limb_count,
             mass_bias=result.mass_bias,
+            **{k: getattr(result, k) for k in ("mass_bias_m", "mass_bias_fraction") if getattr(result, k) is not None},
             joint_count=result.joint_count,
         )
         if result.rollout is not None:
@@ -260,7 +270,7 @@ class Run:
         self.dir.append_history(record)
         writer = self._writer_()
         if writer is not None:
-            for key in ("best_fitness", "mean_fitness", "mean_peak_fitness", "valid_fraction", "sigma", "gate_entropy", "effective_limb_count", "mass_bias"):
+            for key in ("best_fitness", "mean_fitness", "mean_peak_fitness", "valid_fraction", "sigma", "gate_entropy", "effective_limb_count", "mass_bias", "mass_bias_m", "mass_bias_fraction"):
                 if record.get(key) is not None:
                     writer.add_scalar(f"evo/{key}", record[key], g)
             for k, usage in enumerate(record["expert_usage"]):

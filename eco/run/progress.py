@@ -9,9 +9,11 @@ import time
 class Progress:
     """Shows the generation (or iteration: ``unit``/``label``), its phase and an ETA."""
 
-    def __init__(self, total: int, start: int = 0, stream=None, unit: str = "gen", label: str = "generation"):
+    def __init__(self, total: int, start: int = 0, stream=None, unit: str = "gen", label: str = "generation",
+                 first: int = 0):
         self.stream = stream or sys.stderr
-        self.unit, self.label = unit, label
+        # ``first``: the number the first item is shown with (generations from 0, iterations from 1)
+        self.unit, self.label, self.first = unit, label, first
         self.total = total
         self.generation = start
         self.started = time.perf_counter()
@@ -43,7 +45,7 @@ class Progress:
             self._bar.update(1)
             self._bar.set_postfix_str(summary)
         else:
-            print(f"[eco] {self.label} {self.generation - 1} done: {summary} (eta {self._eta()})", file=self.stream, flush=True)
+            print(f"[eco] {self.label} {self.generation - 1 + self.first} done: {summary} (eta {self._eta()})", file=self.stream, flush=True)
 
     def close(self) -> None:
         if self._bar is not None:

@@ -27,6 +27,10 @@ Fitness fields, per design (n = samples + elites, E = ``ppo.learning_epochs``), 
 - ``told_fitness`` (n,): what CMA-ES was told: ``peak_fitness`` or ``fitness`` as
   ``evo.fitness_signal`` chooses (default ``peak``), times c^alpha under evo by demo (Eq. 9).
 
+Morphological metrics per design: ``effective_limb_count``, ``mass_bias`` (the paper's voxel
+units), ``mass_bias_m`` [m] and ``mass_bias_fraction`` (of the body's largest bounding-box edge),
+the last two comparable across grids; population means of each in the history record.
+
 The history record also holds ``best_fitness`` and ``mean_fitness`` (max and mean of ``fitness``
 over the valid designs) and ``mean_peak_fitness`` (mean of ``peak_fitness`` over the valid
 designs, the quantity of the paper's fitness curves; also in TensorBoard as

@@ -85,8 +85,8 @@ def _main(args: argparse.Namespace) -> int:
         for condition in sweep.conditions:
             trial = Trial(condition=condition.name, seed=seed, path=out.trial_dir(condition.name, seed),
                           log=out.log_path(condition.name, seed), attempt=out.attempt_path(condition.name, seed),
-                          generations=condition.config.generations)
-            plan(trial, normal(condition.resolve(seed)))
+                          generations=condition.config.generations, program=sweep.program)
+            plan(trial, normal(condition.resolve(seed), sweep.program))
             trials.append(trial)
     todo = [t for t in trials if t.action in ("start", "restart", "resume")]
     counts = ", ".join(f"{sum(t.action == a for t in trials)} {a}" for a in ("start", "restart", "resume", "skip", "none")

@@ -1,4 +1,4 @@
-"""``python -m eco.sweep.child ARGS``: ``python -m eco.run ARGS`` that dies with the process that started it.
+"""``python -m eco.sweep.child [--module M] ARGS``: ``python -m eco.run ARGS`` (or ``-m M``) that dies with the process that started it.
 
 On Linux the trial asks the kernel for SIGTERM when its parent (a thread of the sweep's pool, or
 a Ray worker) goes away (``prctl(PR_SET_PDEATHSIG)``, kept across ``exec``), so that a sweep
@@ -26,7 +26,11 @@ def main() -> None:
             pass
         if parent and os.getppid() != parent:  # the parent died before the request took effect
             sys.exit("eco.sweep.child: the sweep that started this trial is gone")
-    os.execv(sys.executable, [sys.executable, "-m", "eco.run", *sys.argv[1:]])
+    args = sys.argv[1:]
+    module = "eco.run"
+    if args[:1] == ["--module"]:  # a pretraining sweep: python -m eco.run.pretrain
+        module, args = args[1], args[2:]
+    os.execv(sys.executable, [sys.executable, "-m", module, *args])
 
 
 if __name__ == "__main__":

@@ -3,6 +3,7 @@
 Schema (every key but ``conditions`` and ``seeds`` is optional; unknown keys are errors)::
 
     description: "what the sweep compares"
+    program: run                 # run (python -m eco.run, the default) or pretrain (python -m eco.run.pretrain)
     base: ../smoke.yaml          # base config of every condition (relative to the sweep file)
     seeds: 5                     # 5 trials per condition, seeds 0..4; or a list: [0, 3, 7]
     baseline: baseline           # optional: the condition eco.analysis compares the others with
@@ -20,7 +21,8 @@ Schema (every key but ``conditions`` and ``seeds`` is optional; unknown keys are
       num_gpus: 0                # default: 1 when the trials run on cuda, else 0
 
 A condition's trials run with the base config's YAML with the common and the condition's
-overrides merged in, exactly as ``python -m eco.run --config BASE key=value ... --seed K`` would;
+overrides merged in, exactly as ``python -m eco.run --config BASE key=value ... --seed K`` would
+(``python -m eco.run.pretrain`` under ``program: pretrain``, with pretraining configs);
 each condition is resolved for every seed before any trial runs, so a typo in the last condition
 fails first. ``seed`` may not be overridden: the sweep's seeds set it.
 """
@@ -75,6 +77,9 @@ class SweepEntry:
     """Free text, kept in the resolved sweep file."""
     source: str = ""
     """Informational: the file a resolved sweep (``DIR/sweep.yaml``) was written from."""
+    program: str = "run"
+    """What each trial runs: ``run`` (``python -m eco.run``, RunConfig bases) or ``pretrain``
+    (``python -m eco.run.pretrain``, PretrainConfig bases: the paper's pretraining sweeps)."""
     base: str | None = None
     """Base config of every condition without its own (relative to the sweep file)."""
     seeds: int | list[int] = 1
@@ -104,13 +109,28 @@ class Condition:
     with (``--config``), each with its own ``--seed``. Not resolved: ``eco.run`` derives the
     fields that follow the seed."""
     config: Any
-    """The ``RunConfig`` of its first seed (for what all trials share: generations, device, threads)."""
+    """The ``RunConfig`` (``PretrainConfig``) of its first seed (for what all trials share:
+    generations, device, threads)."""
+    program: str = "run"
+    """``run`` or ``pretrain`` (``SweepEntry.program``)."""
 
     def resolve(self, seed: int):
-        """The ``RunConfig`` of the trial with ``seed``, as ``python -m eco.run --seed`` resolves it."""
-        from eco.run.config import config_from_dict
+        """The config of the trial with ``seed``, as ``python -m eco.run --seed`` (or
+        ``eco.run.pretrain``) resolves it."""
+        return config_loader(self.program)(merge(self.data, {"seed": seed}))
 
-        return config_from_dict(merge(self.data, {"seed": seed}))
+
+PROGRAMS = {"run": "eco.run", "pretrain": "eco.run.pretrain"}
+"""Sweep ``program`` -> the module each trial runs."""
+
+
+def config_loader(program: str):
+    """``config_from_dict`` of the program's config (RunConfig or PretrainConfig)."""
+    if program == "pretrain":
+        from eco.run.pretrain.config import config_from_dict
+    else:
+        from eco.run.config import config_from_dict
+    return config_from_dict
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,6 +145,8 @@ class Sweep:
     baseline: str | None
     resources: Resources
     """As the sweep file gives them (None: the default, see ``trial_resources``)."""
+    program: str = "run"
+    """``run`` or ``pretrain`` (``SweepEntry.program``)."""
 
     def condition(self, name: str) -> Condition:
         return next(c for c in self.conditions if c.name == name)
@@ -134,6 +156,7 @@ class Sweep:
         return {
             "description": self.description,
             "source": str(self.source),
+            "program": self.program,
             "seeds": list(self.seeds),
             "baseline": self.baseline,
             "resources": to_dict(self.resources),
@@ -212,11 +235,13 @@ def _base_path(text: str, sweep_dir: Path, where: str) -> Path:
     return path.resolve()
 
 
-def _validate_run_config(name: str, base: Path, overrides: dict[str, Any], seeds: tuple[int, ...]):
+def _validate_run_config(name: str, base: Path, overrides: dict[str, Any], seeds: tuple[int, ...], program: str = "run"):
     """The condition's merged data and first seed's config, after the checks ``python -m eco.run``
-    makes before any work (config of every seed, controller, VAE file, demo)."""
+    (or ``eco.run.pretrain``) makes before any work (config of every seed, controller, VAE file, demo)."""
     from eco.config import load_yaml
-    from eco.run.config import config_from_dict, policy_config
+    from eco.run.config import policy_config
+
+    config_from_dict = config_loader(program)
 
     where = f"conditions.{name}"
     try:
@@ -243,6 +268,8 @@ def _validate_run_config(name: str, base: Path, overrides: dict[str, Any], seeds
             raise SweepError(f"{where}: {err}") from None
     elif not Path(config.vae_checkpoint).is_file():
         raise SweepError(f"{where}: vae_checkpoint {config.vae_checkpoint} does not exist (relative paths are taken from the current directory)")
+    if program == "pretrain":  # the demo was checked by the config itself
+        return data, config
     if config.demo.name is not None:
         from eco.morph import demo_names
 
@@ -279,6 +306,8 @@ def _load_sweep(path: Path) -> Sweep:
         entry = from_dict(SweepEntry, data)
     except ConfigError as err:
         raise SweepError(str(err).replace("config key", "sweep key")) from None
+    if entry.program not in PROGRAMS:
+        raise SweepError(f"program: {entry.program!r} is not one of {', '.join(PROGRAMS)}")
     if "conditions" not in data:
         raise SweepError("missing key conditions (a mapping: condition name -> {base, overrides, description})")
     if not entry.conditions:
@@ -342,10 +371,11 @@ def _load_sweep(path: Path) -> Sweep:
 
     conditions = []
     for name, cond, base, merged in parsed:
-        data, config = _validate_run_config(name, base, merged, seeds)
-        conditions.append(Condition(name=name, description=cond.description, base=base, overrides=merged, data=data, config=config))
+        data, config = _validate_run_config(name, base, merged, seeds, entry.program)
+        conditions.append(Condition(name=name, description=cond.description, base=base, overrides=merged, data=data,
+                                    config=config, program=entry.program))
     return Sweep(source=path.resolve(), description=entry.description, seeds=seeds, conditions=tuple(conditions),
-                 baseline=entry.baseline, resources=entry.resources)
+                 baseline=entry.baseline, resources=entry.resources, program=entry.program)
 
 
 def trial_resources(sweep: Sweep, device: str) -> Resources:

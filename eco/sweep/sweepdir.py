@@ -29,7 +29,7 @@ import yaml
 
 from eco.config import merge, to_dict
 from eco.files import atomic_write_json, atomic_write_text
-from eco.sweep.spec import Sweep, SweepError, first_difference
+from eco.sweep.spec import PROGRAMS, Sweep, SweepError, first_difference
 
 SWEEP_FILE = "sweep.yaml"
 STATUS_FILE = "status.json"
@@ -37,13 +37,14 @@ LOCK_FILE = ".lock"
 CONDITION_FILE = "condition.yaml"
 
 
-def normal(config: Any) -> dict[str, Any]:
-    """A resolved config (``RunConfig``, or a dict as a run directory keeps it, read the way
-    ``eco.run`` reads it back: missing fields get their defaults) as a dict without ``device``,
-    which a trial may change (``--device``) without being another trial."""
-    from eco.run.config import config_from_dict
+def normal(config: Any, program: str = "run") -> dict[str, Any]:
+    """A resolved config (``RunConfig`` / ``PretrainConfig``, or a dict as a run directory keeps it,
+    read the way ``eco.run`` / ``eco.run.pretrain`` reads it back: missing fields get their
+    defaults) as a dict without ``device``, which a trial may change (``--device``) without being
+    another trial."""
+    from eco.sweep.spec import config_loader
 
-    data = to_dict(config if not isinstance(config, dict) else config_from_dict(config))
+    data = to_dict(config if not isinstance(config, dict) else config_loader(program)(config))
     data.pop("device", None)
     return data
 
@@ -101,9 +102,9 @@ class SweepDirectory:
             path = self.condition_config(condition.name)
             if not path.is_file():
                 continue  # killed while the sweep directory was being written: it is rewritten
-            now = normal(condition.resolve(seed))
+            now = normal(condition.resolve(seed), sweep.program)
             try:
-                before = normal(merge(yaml.safe_load(path.read_text()) or {}, {"seed": seed}))
+                before = normal(merge(yaml.safe_load(path.read_text()) or {}, {"seed": seed}), sweep.program)
             except Exception as err:  # noqa: BLE001 (an unreadable or outdated file, any reason)
                 raise SweepError(f"{path} cannot be read as a run config ({str(err).splitlines()[0]}); {fix}") from None
             key = first_difference(before, now)
@@ -125,7 +126,7 @@ class SweepDirectory:
             if self.condition_config(condition.name).is_file():
                 continue  # the one its trials started with (``check``: it resolves as this sweep's does)
             text = (f"# Condition {condition.name} of the sweep in {self.path}: {condition.base} with the overrides\n"
-                    f"# {json.dumps(condition.overrides)}. Its trials run python -m eco.run --config THIS_FILE --seed K.\n")
+                    f"# {json.dumps(condition.overrides)}. Its trials run python -m {PROGRAMS[sweep.program]} --config THIS_FILE --seed K.\n")
             atomic_write_text(self.condition_config(condition.name), text + yaml.safe_dump(condition.data, sort_keys=False))
 
     # ---- one sweep at a time -----------------------------------------------------------------------

@@ -35,7 +35,9 @@ class Trial:
     attempt: Path
     """JSON file of the latest attempt (pid, host, times, exit status), written by ``run_trial_process``."""
     generations: int
-    """Generations the trial runs (its config's ``generations``)."""
+    """Generations the trial runs (its config's ``generations``; a pretraining trial's ``iterations``)."""
+    program: str = "run"
+    """``run`` or ``pretrain`` (the sweep's ``program``)."""
     state: str = "pending"
     action: str = "start"
     """start (fresh ``--out``), restart (a directory without a checkpoint: removed, then start),
@@ -97,7 +99,7 @@ def plan(trial: Trial, expected: dict[str, Any]) -> None:
         trial.action, trial.note = "restart", "restart: no config.yaml (killed while starting)"
         return
     try:
-        key = first_difference(normal(yaml.safe_load(run.config_path.read_text())), expected)
+        key = first_difference(normal(yaml.safe_load(run.config_path.read_text()), trial.program), expected)
     except Exception as err:  # noqa: BLE001 (any unreadable config)
         key = f"(unreadable: {str(err).splitlines()[0]})"
     if key is not None:
@@ -125,6 +127,10 @@ def clear_for_restart(trial: Trial) -> None:
 def trial_argv(trial: Trial, condition_config: Path, device: str | None) -> list[str]:
     """Arguments after ``python``: ``-m eco.sweep.child`` (which execs ``-m eco.run``) and the run's options."""
     args = ["-m", "eco.sweep.child"]
+    if trial.program != "run":
+        from eco.sweep.spec import PROGRAMS
+
+        args += ["--module", PROGRAMS[trial.program]]
     if trial.action == "resume":
         args += ["--resume", str(trial.path)]
     else:

@@ -132,6 +132,11 @@ class PretrainConfig:
         return self.voxel_size if self.voxel_size is not None else 0.64 / self.grid
 
     @property
+    def generations(self) -> int:
+        """``iterations``, under the name ``eco.sweep`` reads a trial's length by."""
+        return self.iterations
+
+    @property
     def control_steps(self) -> int:
         return max(1, round(self.episode_seconds * self.sim.control_hz))
 

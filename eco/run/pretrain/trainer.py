@@ -5,7 +5,12 @@ Layout of the run directory::
     RUN/
       config.yaml          the resolved ``PretrainConfig`` (every field, defaults included)
       run.json             status, start/finish times, the command, the demo's joint count
-      history.jsonl        one JSON object per iteration (see ``Pretraining._record``)
+      history.jsonl        one JSON object per iteration (``Pretraining.step``): ``iteration`` (from 1),
+                           ``train`` and ``validation`` summaries (return, each weighted term's
+                           episode sum, each component's mean, forward displacement, upright
+                           fraction), ``ppo`` diagnostics, best validation so far, CPU and wall
+                           seconds; ``generation`` (= iteration - 1) and ``best_fitness`` (= best
+                           validation return) are what ``eco.sweep`` reads
       checkpoints/last.pt  learner (actor, critic, both AdamW optimisers, PPO's generator), RNG
                            states, iteration, best validation so far, CPU seconds spent (atomic)
       expert.pt            the kept expert: best validation return so far (GraphTransformerExpert.save,
@@ -258,6 +263,9 @@ class Pretraining:
         self.wall_seconds += end - wall
         record = {
             "iteration": self.iteration,
+            # the keys eco.sweep reads a trial's progress by: 0-based index, best score so far
+            "generation": self.iteration - 1,
+            "best_fitness": self.best_return,
             "train": _rollout_summary(trajectory, config, self.joint_robot),
             "ppo": {k: v for k, v in logs.items() if k not in ("expert_usage", "gate_entropy")},
             "validation": validation,
@@ -314,7 +322,7 @@ class Pretraining:
         from eco.run.progress import Progress
 
         own = progress is None
-        progress = progress or Progress(self.config.iterations, start=self.iteration, unit="it", label="iteration")
+        progress = progress or Progress(self.config.iterations, start=self.iteration, unit="it", label="iteration", first=1)
         try:
             stopped = None
             while self.iteration < self.config.iterations:

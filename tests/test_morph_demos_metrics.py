@@ -202,3 +202,16 @@ def test_revoxelize_permutes_bone_ids_only():
         assert isinstance(spec, RobotSpec) and spec.joint_count == 8
     assert len(seen) > 1
     assert np.array_equal(revoxelize(labels, 3), revoxelize(labels, 3))
+
+
+def test_mass_bias_in_metres_and_body_fractions_compares_across_grids():
+    from eco.morph import body_size, mass_bias_fraction, mass_bias_metres
+
+    # the same body at 32^3 (2 cm voxels) and 64^3 (1 cm): the voxel form doubles, metres agree
+    coarse, fine = compiled_demo("quadruped-radial-8dof", 32), compiled_demo("quadruped-radial-8dof", 64)
+    assert mass_bias_magnitude(fine) == pytest.approx(2 * mass_bias_magnitude(coarse), rel=0.01)
+    assert mass_bias_metres(fine) == pytest.approx(mass_bias_metres(coarse), rel=0.01)
+    assert mass_bias_metres(fine) == pytest.approx(mass_bias_magnitude(fine) * 0.01)
+    # the legs (with their skin) reach 4 layout voxels (16 cm) either side of the centre line
+    assert body_size(coarse) == pytest.approx(0.32) and body_size(fine) == pytest.approx(0.32)
+    assert mass_bias_fraction(fine) == pytest.approx(mass_bias_metres(fine) / 0.32)

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Issue 22: pretrain the three demo experts at 16^3 on one GPU, then test that each walks.
-# Expected run time: about 7.5 minutes (under 8) on one H100 with ~3 free CPU cores:
-#   ~0.5 min start-up and Warp's CUDA kernel builds, 5 min training (three processes side by side,
-#   one torch thread each, each stops itself at time_limit_minutes=5), ~1.5 min walk reports.
+# Expected run time: about 7 minutes (under 8) on one H100 with ~3 free CPU cores:
+#   ~0.5 min start-up and Warp's CUDA kernel builds, 4.5 min training (three processes side by side,
+#   one torch thread each, each stops itself at time_limit_minutes=4.5), 1-2.5 min walk reports
+#   (worst case, every timeout reached: 320 s + 150 s = 7.8 min).
 # Run from the repository root:  OUT=/some/dir bash scripts/gpu/pretrain22.sh
 # Results under $OUT (at most 8 files, one folder deep):
 #   pretrain22.log            this script's log (timings, each run's last lines)
@@ -23,9 +24,9 @@ START=$(date +%s)
 
 # GPU sizes: 64 copies of the demo, 10 s episodes (6400 robot-steps per iteration), PPO minibatch
 # 512 x 40 steps; everything else (reward, gamma, lambda, entropy, learning rates) from the config.
-GPU_SIZES="robots=64 episode_seconds=10.0 ppo.batch_size=512 iterations=1000 validation.every=5 validation.robots=4 time_limit_minutes=5.0"
+GPU_SIZES="robots=64 episode_seconds=10.0 ppo.batch_size=512 iterations=1000 validation.every=5 validation.robots=4 time_limit_minutes=4.5"
 for N in 1 2 3; do
-  timeout 390 $PY -m eco.run.pretrain --config configs/pretrain/demo$N-16.yaml --device cuda \
+  timeout 320 $PY -m eco.run.pretrain --config configs/pretrain/demo$N-16.yaml --device cuda \
       --out "$WORK/demo$N" $GPU_SIZES > "$OUT/demo$N.log" 2>&1 &
   sleep 2
 done
@@ -37,7 +38,8 @@ for N in 1 2 3; do log "demo$N: $(tail -n 2 "$OUT/demo$N.log" | tr '\n' ' ')"; d
 for N in 1 2 3; do
   DEMO=$(sed -n 's/^demo: //p' configs/pretrain/demo$N-16.yaml)
   ( for DEV in cuda cpu; do
-      timeout 150 $PY -m eco.run.pretrain.walk "$WORK/demo$N/expert.pt" --demo "$DEMO" --device $DEV \
+      LIMIT=60; [ $DEV = cpu ] && LIMIT=90   # the CPU report may build Warp's CPU kernels first
+      timeout $LIMIT $PY -m eco.run.pretrain.walk "$WORK/demo$N/expert.pt" --demo "$DEMO" --device $DEV --robots 4 \
           > "$WORK/walk-demo$N-$DEV.json" 2>>"$WORK/walk-demo$N.err"
     done ) &
 done

@@ -1,9 +1,12 @@
 # Pretraining the Demo 3 expert (quadruped-bilateral-8dof) at 16^3 for the reduced evo-by-demo matrix
 # (configs/repro/*-demo3.yaml): expert 0 of reduced-4, so it plugs into those runs' mixture.
 #   python -m eco.run.pretrain --config configs/pretrain/demo3-16.yaml --out runs/pretrain-demo3
-# Reward weights and thresholds, gamma, lambda and the entropy bonus are the paper's selected
-# values (Appx. B, Table 6). Unlike Table 6: learning rates from Table 5's grid (actor 3e-4,
-# critic 1e-3) instead of 6e-5, for a budget of minutes rather than 600 updates.
+# gamma, lambda, the entropy bonus, w_act, eta_cos and h_min are the paper's selected values
+# (Appx. B, Table 6). Unlike Table 6, within the grids of its sweeps (Tables 4 and 5):
+# w_stand = w_height = 0.02 instead of 0.005 (the shipped expert must stay upright: a random policy
+# tips this body over, upright 10-40% of the time, and at 0.005 a step the upright terms are ~5%
+# of a 0.1 m/s gait's reward), and learning rates actor 3e-4, critic 1e-3 instead of 6e-5, for a
+# budget of minutes rather than the paper's 600 updates.
 demo: quadruped-bilateral-8dof
 grid: 16
 policy_preset: reduced-4
@@ -11,6 +14,6 @@ robots: 8
 episode_seconds: 4.0
 voxel_samples: 512
 iterations: 70
-reward: {move: 1.0, stand: 0.005, height: 0.005, act: 1.0e-4, eta_cos: 0.9, h_min: 0.15}
+reward: {move: 1.0, stand: 0.02, height: 0.02, act: 1.0e-4, eta_cos: 0.9, h_min: 0.15}
 ppo: {gamma: 0.99, gae_lambda: 0.95, entropy_weight: 0.01, actor_lr: 3.0e-4, critic_lr: 1.0e-3, batch_size: 128, steps_per_epoch: 40}
 validation: {every: 5, robots: 2, deterministic: true, seconds: 10.0}

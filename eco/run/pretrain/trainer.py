@@ -43,7 +43,7 @@ import yaml
 from eco.config import ConfigError, to_dict
 from eco.files import atomic_write, atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
-from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
+from eco.run.pretrain.reward import TERMS, demo_rewards, reward_components, upright, weighted_terms
 from eco.run.rundir import RunDirectory
 
 CHECKPOINT_VERSION = 1
@@ -206,8 +206,7 @@ class Pretraining:
         period = 1.0 / self.config.sim.control_hz
 
         def reward_fn(trajectory, _config):
-            terms = weighted_terms(reward_components(trajectory, self.config.reward, period, joint_robot), self.config.reward)
-            return sum(terms[name] for name in TERMS)
+            return demo_rewards(trajectory, self.config.reward, period, joint_robot)
 
         return reward_fn
 

@@ -6,6 +6,8 @@
 # training stability (consistent return improvement without collapse across seeds): compare
 # best_validation_return and the train.episode_return curve of each trial's history.jsonl.
 # Other demos: change base to ../pretrain/demo2-16.yaml or demo3-16.yaml (paper scale: demo*-64.yaml).
+# Cost: a trial is 70 iterations of ~11-12 CPU-s (measured 2026-12-17, 2-core CPU, torch_threads 1),
+# ~14 CPU-min; the sweep 72 trials, ~17 core-hours.
 description: pretraining PPO settings (Table 5), Demo 1 at 16^3
 program: pretrain
 base: ../pretrain/demo1-16.yaml

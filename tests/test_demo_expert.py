@@ -23,12 +23,18 @@ DEMO = "quadruped-radial-8dof"
 EXPERT = EXPERTS_DIR / f"{DEMO}-16.pt"
 
 
+MISSING = (f"{EXPERT} is missing: train it (scripts/gpu/pretrain22.sh, then scripts/gpu/unpack22.sh) or with "
+           "python -m eco.run.pretrain --config configs/pretrain/demo1-16.yaml, and copy RUN/expert.pt and RUN/expert.json there")
+
+
 @pytest.fixture(scope="module")
 def report():
+    assert EXPERT.is_file(), MISSING
     return walk_report(EXPERT, DEMO, grid=16, robots=4, seconds=10.0)
 
 
 def test_the_demo1_expert_ships_with_its_sidecar():
+    assert EXPERT.is_file(), MISSING
     sidecar = json.loads(EXPERT.with_suffix(".json").read_text())
     assert sidecar["demo"] == DEMO and sidecar["grid"] == 16 and sidecar["policy_preset"] == "reduced-4"
     assert sidecar["command"].startswith("python -m eco.run.pretrain")

@@ -24,7 +24,7 @@ EXPERT = EXPERTS_DIR / f"{DEMO}-16.pt"
 
 
 MISSING = (f"{EXPERT} is missing: train it (scripts/gpu/pretrain22.sh, then scripts/gpu/unpack22.sh) or with "
-           "python -m eco.run.pretrain --config configs/pretrain/demo1-16.yaml, and copy RUN/expert.pt and RUN/expert.json there")
+           "python -m eco.run.pretrain --config configs/pretrain/demo1-16.yaml, and copy RUN/expert.pt and RUN/expert.json to that name and its .json")
 
 
 @pytest.fixture(scope="module")

@@ -176,3 +176,29 @@ def test_shipped_pretraining_sweeps_are_the_papers_grids():
     grid = {(c.config.ppo.actor_lr, c.config.ppo.critic_lr, c.config.ppo.gae_lambda) for c in ppo.conditions}
     assert len(grid) == 36 and {g[2] for g in grid} == {0.8, 0.9, 0.95, None}
     assert all(c.config.ppo.gamma == 0.99 and c.config.ppo.entropy_weight == 0.01 for c in ppo.conditions)
+
+
+def test_time_limit_bootstrap_ends_the_returns_with_the_value_of_the_last_state(tmp_path):
+    from eco.rl import RolloutStorage
+    from eco.run.generation import run_episode
+    from eco.run.observe import observation_batch
+
+    config = load_pretrain_config(None, dict(TINY, bootstrap_time_limit=True, ppo={"gae_lambda": None}))
+    run = Pretraining.start(config, tmp_path / "run")
+    storage = RolloutStorage()
+    trajectory = run_episode(run.sim, run.learner, run.sample, run.latent, config.control_steps, config, False, storage,
+                             run._reward_fn(run.joint_robot))
+    value_after = run.learner.values(observation_batch(run.sim, run.sample, run.latent))
+    last = run._bootstrap(storage, trajectory)
+    samples = storage.finish(last, 0.99, None)
+    robots = config.robots
+    rewards = torch.stack(storage.rewards)  # (T, R)
+    # G_{T-1} = r_{T-1} + gamma V(s_T): the time limit is not a terminal state
+    assert torch.allclose(samples.returns[-robots:], rewards[-1] + 0.99 * value_after)
+    assert torch.all(storage.dones[-1] == 0) and not torch.allclose(value_after, torch.zeros_like(value_after))
+    # without it, the last step's return is its reward alone
+    terminal = RolloutStorage()
+    run_episode(run.sim, run.learner, run.sample, run.latent, config.control_steps, config, False, terminal,
+                run._reward_fn(run.joint_robot))
+    ended = terminal.finish(None, 0.99, None)
+    assert torch.allclose(ended.returns[-robots:], torch.stack(terminal.rewards)[-1])

@@ -6,7 +6,8 @@
 # w_stand = w_height = 0.02 instead of 0.005 (the shipped expert must stay upright: a random policy
 # tips this body over, upright 10-40% of the time, and at 0.005 a step the upright terms are ~5%
 # of a 0.1 m/s gait's reward), and learning rates actor 3e-4, critic 1e-3 instead of 6e-5, for a
-# budget of minutes rather than the paper's 600 updates.
+# budget of minutes rather than the paper's 600 updates. Not in the paper: bootstrap_time_limit
+# (the episode end is a time limit, so the returns end with gamma V(s_T): eco/run/pretrain/config.py).
 demo: quadruped-radial-8dof
 grid: 16
 policy_preset: reduced-4
@@ -17,3 +18,4 @@ iterations: 70
 reward: {move: 1.0, stand: 0.02, height: 0.02, act: 1.0e-4, eta_cos: 0.9, h_min: 0.15}
 ppo: {gamma: 0.99, gae_lambda: 0.95, entropy_weight: 0.01, actor_lr: 3.0e-4, critic_lr: 1.0e-3, batch_size: 128, steps_per_epoch: 40}
 validation: {every: 5, robots: 2, deterministic: true, seconds: 10.0}
+bootstrap_time_limit: true

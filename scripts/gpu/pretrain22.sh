@@ -24,9 +24,13 @@ START=$(date +%s)
 
 # GPU sizes: 64 copies of the demo, 10 s episodes (6400 robot-steps per iteration), PPO minibatch
 # 512 x 40 steps; everything else (reward, gamma, lambda, entropy, learning rates) from the config.
-GPU_SIZES="robots=64 episode_seconds=10.0 ppo.batch_size=512 iterations=1000 validation.every=5 validation.robots=4 time_limit_minutes=4.5"
+GPU_SIZES=${SIZES:-"robots=64 episode_seconds=10.0 ppo.batch_size=512 iterations=1000 validation.every=5 validation.robots=4 time_limit_minutes=4.5"}
+DEVICE=${DEVICE:-cuda}          # SIZES, DEVICE, WALK_*, TRAIN_TIMEOUT: only for a dry run on a CPU
+WALK_DEVICES=${WALK_DEVICES:-"cuda cpu"}
+WALK_SECONDS=${WALK_SECONDS:-10.0}
+TRAIN_TIMEOUT=${TRAIN_TIMEOUT:-320}
 for N in 1 2 3; do
-  timeout 320 $PY -m eco.run.pretrain --config configs/pretrain/demo$N-16.yaml --device cuda \
+  timeout $TRAIN_TIMEOUT $PY -m eco.run.pretrain --config configs/pretrain/demo$N-16.yaml --device $DEVICE \
       --out "$WORK/demo$N" $GPU_SIZES > "$OUT/demo$N.log" 2>&1 &
   sleep 2
 done
@@ -37,9 +41,10 @@ for N in 1 2 3; do log "demo$N: $(tail -n 2 "$OUT/demo$N.log" | tr '\n' ' ')"; d
 # walk reports, the three demos side by side: on CUDA, then on the CPU (the shipped test's device)
 for N in 1 2 3; do
   DEMO=$(sed -n 's/^demo: //p' configs/pretrain/demo$N-16.yaml)
-  ( for DEV in cuda cpu; do
+  ( for DEV in $WALK_DEVICES; do
       LIMIT=60; [ $DEV = cpu ] && LIMIT=90   # the CPU report may build Warp's CPU kernels first
-      timeout $LIMIT $PY -m eco.run.pretrain.walk "$WORK/demo$N/expert.pt" --demo "$DEMO" --device $DEV --robots 4 \
+      LIMIT=${WALK_TIMEOUT:-$LIMIT}
+      timeout $LIMIT $PY -m eco.run.pretrain.walk "$WORK/demo$N/expert.pt" --demo "$DEMO" --device $DEV --robots 4 --seconds $WALK_SECONDS \
           > "$WORK/walk-demo$N-$DEV.json" 2>>"$WORK/walk-demo$N.err"
     done ) &
 done

@@ -118,6 +118,12 @@ class PretrainConfig:
     """Validation episodes and checkpoint selection."""
     sim: SimConfig = SimConfig()
     """Physics; ``voxel_size`` follows the config's, ``terrain`` is flat."""
+    bootstrap_time_limit: bool = False
+    """The episode's end is a time limit, not a terminal state: end the returns and advantages
+    with gamma V(s_T) of the state after the last step instead of 0 (Pardo et al. 2018). False:
+    every episode ends in a terminal state, as ``eco.run``'s PPO treats them (the paper's
+    implementation). The critic does not see the time left, so without it V must guess a return
+    that shrinks towards the episode's end."""
     checkpoint_every: int = 1
     """Write ``checkpoints/last.pt`` after every this many iterations (and after the last)."""
     time_limit_minutes: float | None = None

@@ -210,6 +210,17 @@ class Pretraining:
 
         return reward_fn
 
+    def _bootstrap(self, storage, trajectory) -> torch.Tensor:
+        """V(s_T) (R,) of the state the rollout ended in, with the last step's ``done`` cleared so
+        that the returns use it (``bootstrap_time_limit``); 0 for robots that froze (their samples
+        are invalid, and a diverged state's value may not be finite)."""
+        from eco.run.observe import observation_batch
+
+        values = self.learner.values(observation_batch(self.sim, self.sample, self.latent))
+        frozen = torch.as_tensor(np.asarray(trajectory.frozen, dtype=bool), device=values.device)
+        storage.dones[-1] = torch.zeros_like(storage.dones[-1])
+        return torch.where(frozen, torch.zeros_like(values), values)
+
     def validate(self) -> dict[str, Any]:
         """One validation rollout of ``validation.robots`` copies on the held-out seeds (mode
         actions, or actions sampled from the held-out action seed); its summary. Leaves every
@@ -245,8 +256,9 @@ class Pretraining:
         storage = RolloutStorage()
         trajectory = run_episode(self.sim, self.learner, self.sample, self.latent, config.control_steps, config,
                                  False, storage, self._reward_fn(self.joint_robot))
+        last_values = self._bootstrap(storage, trajectory) if config.bootstrap_time_limit else None
         t_update = time.perf_counter()
-        logs = self.learner.update(storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda))
+        logs = self.learner.update(storage.finish(last_values, config.ppo.gamma, config.ppo.gae_lambda))
         t_validation = time.perf_counter()
         self.iteration += 1
         validation = None

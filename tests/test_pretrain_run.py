@@ -202,3 +202,21 @@ def test_time_limit_bootstrap_ends_the_returns_with_the_value_of_the_last_state(
                 run._reward_fn(run.joint_robot))
     ended = terminal.finish(None, 0.99, None)
     assert torch.allclose(ended.returns[-robots:], torch.stack(terminal.rewards)[-1])
+
+
+def test_validation_selection_prefers_upright_then_return():
+    from eco.run.pretrain.trainer import better_validation
+
+    tumbling = {"episode_return": 4.5, "upright_fraction": 0.2}
+    standing = {"episode_return": 4.0, "upright_fraction": 1.0}
+    walking = {"episode_return": 6.0, "upright_fraction": 0.9}
+    assert better_validation(tumbling, None, 0.8)
+    assert better_validation(standing, tumbling, 0.8) and not better_validation(tumbling, standing, 0.8)
+    assert better_validation(walking, standing, 0.8)
+    # by return alone (the default 0): the tumbling body's higher return wins
+    assert better_validation(tumbling, standing, 0.0)
+    # a tie keeps what is kept; an all-frozen validation never wins
+    assert not better_validation(dict(standing), standing, 0.8)
+    assert not better_validation({"episode_return": None, "frozen": 2}, None, 0.8)
+    with pytest.raises(ConfigError, match="min_upright_fraction"):
+        load_pretrain_config(None, {"validation": {"min_upright_fraction": 1.5}})

@@ -8,6 +8,8 @@
 # of a 0.1 m/s gait's reward), and learning rates actor 3e-4, critic 1e-3 instead of 6e-5, for a
 # budget of minutes rather than the paper's 600 updates. Not in the paper: bootstrap_time_limit
 # (the episode end is a time limit, so the returns end with gamma V(s_T): eco/run/pretrain/config.py).
+# The kept expert: the best validation return among those upright 80% of the time (the paper:
+# "without frequent falls"; the walking test's uprightness), if any is.
 demo: quadruped-bilateral-8dof
 grid: 16
 policy_preset: reduced-4
@@ -17,5 +19,5 @@ voxel_samples: 512
 iterations: 70
 reward: {move: 1.0, stand: 0.02, height: 0.02, act: 1.0e-4, eta_cos: 0.9, h_min: 0.15}
 ppo: {gamma: 0.99, gae_lambda: 0.95, entropy_weight: 0.01, actor_lr: 3.0e-4, critic_lr: 1.0e-3, batch_size: 128, steps_per_epoch: 40}
-validation: {every: 5, robots: 2, deterministic: true, seconds: 10.0}
+validation: {every: 5, robots: 2, deterministic: true, seconds: 10.0, min_upright_fraction: 0.8}
 bootstrap_time_limit: true

@@ -69,8 +69,16 @@ class ValidationConfig:
     sample actions from the held-out seeds."""
     seconds: float | None = None
     """Validation episode length [s]; None: ``episode_seconds``."""
+    min_upright_fraction: float = 0.0
+    """The paper selects by validation return "and qualitative stability, i.e. sustained forward
+    motion without frequent falls": a validation whose torso is upright (``reward.eta_cos``) for
+    less than this fraction of its steps only counts if no validation so far reached it; among
+    validations of the same standing the higher return wins (``better_validation``). 0: by return
+    alone."""
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.min_upright_fraction <= 1.0:
+            raise ValueError(f"validation.min_upright_fraction must be in [0, 1], got {self.min_upright_fraction}")
         if self.every < 1 or self.robots < 1:
             raise ValueError(f"validation.every and validation.robots must be >= 1, got {self.every} and {self.robots}")
 

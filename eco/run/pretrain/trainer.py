@@ -51,6 +51,22 @@ EXPERT_FILE = "expert.pt"
 SIDECAR_FILE = "expert.json"
 
 
+def better_validation(candidate: dict[str, Any], best: dict[str, Any] | None, min_upright_fraction: float) -> bool:
+    """Whether validation summary ``candidate`` beats ``best`` (None: nothing kept yet): one that
+    stays upright for ``min_upright_fraction`` of its steps beats one that does not; otherwise
+    the higher ``episode_return`` wins (a tie keeps ``best``). A summary without a return (every
+    copy froze) never wins."""
+    if candidate.get("episode_return") is None:
+        return False
+    if best is None:
+        return True
+
+    def rank(summary):
+        return (summary.get("upright_fraction", 0.0) >= min_upright_fraction, summary["episode_return"])
+
+    return rank(candidate) > rank(best)
+
+
 def _rollout_summary(trajectory, config: PretrainConfig, joint_robot: np.ndarray) -> dict[str, Any]:
     """Per-episode means over the robots that did not freeze: return, each weighted term's episode
     sum, each component's per-step mean, torso and whole-body forward displacement [m], upright
@@ -120,6 +136,7 @@ class Pretraining:
         self.iteration = 0
         self.best_return: float | None = None
         self.best_iteration: int | None = None
+        self.best_validation: dict[str, Any] | None = None
         self.cpu_seconds = 0.0
         self.wall_seconds = 0.0
         self._writer = None
@@ -167,6 +184,7 @@ class Pretraining:
             "rng": _rng_states(),
             "best_return": self.best_return,
             "best_iteration": self.best_iteration,
+            "best_validation": self.best_validation,
             "cpu_seconds": self.cpu_seconds,
             "wall_seconds": self.wall_seconds,
         }
@@ -188,6 +206,7 @@ class Pretraining:
         _set_rng_states(state["rng"])
         self.iteration = int(state["iteration"])
         self.best_return, self.best_iteration = state["best_return"], state["best_iteration"]
+        self.best_validation = state["best_validation"]
         self.cpu_seconds = float(state["cpu_seconds"])
         self.wall_seconds = float(state["wall_seconds"])
 
@@ -265,9 +284,9 @@ class Pretraining:
         last = self.stopping = self.last_iteration()
         if self.iteration % config.validation.every == 0 or last:
             validation = self.validate()
-            value = validation.get("episode_return")
-            if value is not None and (self.best_return is None or value > self.best_return):
-                self.best_return, self.best_iteration = value, self.iteration
+            if better_validation(validation, self.best_validation, config.validation.min_upright_fraction):
+                self.best_return, self.best_iteration = validation["episode_return"], self.iteration
+                self.best_validation = dict(validation)
                 validation["kept"] = True
         end = time.perf_counter()
         self.cpu_seconds += time.process_time() - cpu

@@ -92,8 +92,8 @@ def _main(args: argparse.Namespace) -> int:
         for condition in sweep.conditions:
             trial = Trial(condition=condition.name, seed=seed, path=out.trial_dir(condition.name, seed),
                           log=out.log_path(condition.name, seed), attempt=out.attempt_path(condition.name, seed),
-                          generations=condition.config.generations)
-            expected = normal(condition.resolve(seed))
+                          generations=condition.config.generations, program=sweep.program)
+            expected = normal(condition.resolve(seed), sweep.program)
             plan(trial, expected)
             elsewhere = finished_elsewhere(trial, expected, elsewhere_roots) if trial.action in ("start", "restart") else None
             if elsewhere is not None:

@@ -69,8 +69,16 @@ class ValidationConfig:
     sample actions from the held-out seeds."""
     seconds: float | None = None
     """Validation episode length [s]; None: ``episode_seconds``."""
+    min_upright_fraction: float = 0.0
+    """The paper selects by validation return "and qualitative stability, i.e. sustained forward
+    motion without frequent falls": a validation whose torso is upright (``reward.eta_cos``) for
+    less than this fraction of its steps only counts if no validation so far reached it; among
+    validations of the same standing the higher return wins (``better_validation``). 0: by return
+    alone."""
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.min_upright_fraction <= 1.0:
+            raise ValueError(f"validation.min_upright_fraction must be in [0, 1], got {self.min_upright_fraction}")
         if self.every < 1 or self.robots < 1:
             raise ValueError(f"validation.every and validation.robots must be >= 1, got {self.every} and {self.robots}")
 
@@ -118,6 +126,12 @@ class PretrainConfig:
     """Validation episodes and checkpoint selection."""
     sim: SimConfig = SimConfig()
     """Physics; ``voxel_size`` follows the config's, ``terrain`` is flat."""
+    bootstrap_time_limit: bool = False
+    """The episode's end is a time limit, not a terminal state: end the returns and advantages
+    with gamma V(s_T) of the state after the last step instead of 0 (Pardo et al. 2018). False:
+    every episode ends in a terminal state, as ``eco.run``'s PPO treats them (the paper's
+    implementation). The critic does not see the time left, so without it V must guess a return
+    that shrinks towards the episode's end."""
     checkpoint_every: int = 1
     """Write ``checkpoints/last.pt`` after every this many iterations (and after the last)."""
     time_limit_minutes: float | None = None
@@ -130,6 +144,11 @@ class PretrainConfig:
     @property
     def resolved_voxel_size(self) -> float:
         return self.voxel_size if self.voxel_size is not None else 0.64 / self.grid
+
+    @property
+    def generations(self) -> int:
+        """``iterations``, under the name ``eco.sweep`` reads a trial's length by."""
+        return self.iterations
 
     @property
     def control_steps(self) -> int:

@@ -5,7 +5,12 @@ Layout of the run directory::
     RUN/
       config.yaml          the resolved ``PretrainConfig`` (every field, defaults included)
       run.json             status, start/finish times, the command, the demo's joint count
-      history.jsonl        one JSON object per iteration (see ``Pretraining._record``)
+      history.jsonl        one JSON object per iteration (``Pretraining.step``): ``iteration`` (from 1),
+                           ``train`` and ``validation`` summaries (return, each weighted term's
+                           episode sum, each component's mean, forward displacement, upright
+                           fraction), ``ppo`` diagnostics, best validation so far, CPU and wall
+                           seconds; ``generation`` (= iteration - 1) and ``best_fitness`` (= best
+                           validation return) are what ``eco.sweep`` reads
       checkpoints/last.pt  learner (actor, critic, both AdamW optimisers, PPO's generator), RNG
                            states, iteration, best validation so far, CPU seconds spent (atomic)
       expert.pt            the kept expert: best validation return so far (GraphTransformerExpert.save,
@@ -38,12 +43,28 @@ import yaml
 from eco.config import ConfigError, to_dict
 from eco.files import atomic_write, atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
-from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
+from eco.run.pretrain.reward import TERMS, demo_rewards, reward_components, upright, weighted_terms
 from eco.run.rundir import RunDirectory
 
 CHECKPOINT_VERSION = 1
 EXPERT_FILE = "expert.pt"
 SIDECAR_FILE = "expert.json"
+
+
+def better_validation(candidate: dict[str, Any], best: dict[str, Any] | None, min_upright_fraction: float) -> bool:
+    """Whether validation summary ``candidate`` beats ``best`` (None: nothing kept yet): one that
+    stays upright for ``min_upright_fraction`` of its steps beats one that does not; otherwise
+    the higher ``episode_return`` wins (a tie keeps ``best``). A summary without a return (every
+    copy froze) never wins."""
+    if candidate.get("episode_return") is None:
+        return False
+    if best is None:
+        return True
+
+    def rank(summary):
+        return (summary.get("upright_fraction", 0.0) >= min_upright_fraction, summary["episode_return"])
+
+    return rank(candidate) > rank(best)
 
 
 def _rollout_summary(trajectory, config: PretrainConfig, joint_robot: np.ndarray) -> dict[str, Any]:
@@ -115,6 +136,7 @@ class Pretraining:
         self.iteration = 0
         self.best_return: float | None = None
         self.best_iteration: int | None = None
+        self.best_validation: dict[str, Any] | None = None
         self.cpu_seconds = 0.0
         self.wall_seconds = 0.0
         self._writer = None
@@ -162,6 +184,7 @@ class Pretraining:
             "rng": _rng_states(),
             "best_return": self.best_return,
             "best_iteration": self.best_iteration,
+            "best_validation": self.best_validation,
             "cpu_seconds": self.cpu_seconds,
             "wall_seconds": self.wall_seconds,
         }
@@ -183,6 +206,7 @@ class Pretraining:
         _set_rng_states(state["rng"])
         self.iteration = int(state["iteration"])
         self.best_return, self.best_iteration = state["best_return"], state["best_iteration"]
+        self.best_validation = state["best_validation"]
         self.cpu_seconds = float(state["cpu_seconds"])
         self.wall_seconds = float(state["wall_seconds"])
 
@@ -201,10 +225,20 @@ class Pretraining:
         period = 1.0 / self.config.sim.control_hz
 
         def reward_fn(trajectory, _config):
-            terms = weighted_terms(reward_components(trajectory, self.config.reward, period, joint_robot), self.config.reward)
-            return sum(terms[name] for name in TERMS)
+            return demo_rewards(trajectory, self.config.reward, period, joint_robot)
 
         return reward_fn
+
+    def _bootstrap(self, storage, trajectory) -> torch.Tensor:
+        """V(s_T) (R,) of the state the rollout ended in, with the last step's ``done`` cleared so
+        that the returns use it (``bootstrap_time_limit``); 0 for robots that froze (their samples
+        are invalid, and a diverged state's value may not be finite)."""
+        from eco.run.observe import observation_batch
+
+        values = self.learner.values(observation_batch(self.sim, self.sample, self.latent))
+        frozen = torch.as_tensor(np.asarray(trajectory.frozen, dtype=bool), device=values.device)
+        storage.dones[-1] = torch.zeros_like(storage.dones[-1])
+        return torch.where(frozen, torch.zeros_like(values), values)
 
     def validate(self) -> dict[str, Any]:
         """One validation rollout of ``validation.robots`` copies on the held-out seeds (mode
@@ -241,23 +275,27 @@ class Pretraining:
         storage = RolloutStorage()
         trajectory = run_episode(self.sim, self.learner, self.sample, self.latent, config.control_steps, config,
                                  False, storage, self._reward_fn(self.joint_robot))
+        last_values = self._bootstrap(storage, trajectory) if config.bootstrap_time_limit else None
         t_update = time.perf_counter()
-        logs = self.learner.update(storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda))
+        logs = self.learner.update(storage.finish(last_values, config.ppo.gamma, config.ppo.gae_lambda))
         t_validation = time.perf_counter()
         self.iteration += 1
         validation = None
         last = self.stopping = self.last_iteration()
         if self.iteration % config.validation.every == 0 or last:
             validation = self.validate()
-            value = validation.get("episode_return")
-            if value is not None and (self.best_return is None or value > self.best_return):
-                self.best_return, self.best_iteration = value, self.iteration
+            if better_validation(validation, self.best_validation, config.validation.min_upright_fraction):
+                self.best_return, self.best_iteration = validation["episode_return"], self.iteration
+                self.best_validation = dict(validation)
                 validation["kept"] = True
         end = time.perf_counter()
         self.cpu_seconds += time.process_time() - cpu
         self.wall_seconds += end - wall
         record = {
             "iteration": self.iteration,
+            # the keys eco.sweep reads a trial's progress by: 0-based index, best score so far
+            "generation": self.iteration - 1,
+            "best_fitness": self.best_return,
             "train": _rollout_summary(trajectory, config, self.joint_robot),
             "ppo": {k: v for k, v in logs.items() if k not in ("expert_usage", "gate_entropy")},
             "validation": validation,
@@ -314,7 +352,7 @@ class Pretraining:
         from eco.run.progress import Progress
 
         own = progress is None
-        progress = progress or Progress(self.config.iterations, start=self.iteration, unit="it", label="iteration")
+        progress = progress or Progress(self.config.iterations, start=self.iteration, unit="it", label="iteration", first=1)
         try:
             stopped = None
             while self.iteration < self.config.iterations:

@@ -21,11 +21,12 @@ as the worst value of their generation minus 1, which keeps CMA-ES's rank-based 
 from __future__ import annotations
 
 import dataclasses
-import pickle
 import warnings
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
+
+from eco.evo import cma_state
 
 with warnings.catch_warnings():
     # pycma warns when matplotlib is missing; plotting is not used here
@@ -72,6 +73,7 @@ class LatentSearch:
         self.config = config
         self.mean0 = mean
         self.std0 = std
+        self.seed = int(seed)
         options = {
             "CMA_stds": std,
             "bounds": [mean - config.bound_stds * std, mean + config.bound_stds * std],
@@ -84,13 +86,17 @@ class LatentSearch:
         saved = np.random.get_state()
         try:
             self._es = cma.CMAEvolutionStrategy(mean, config.sigma0, options)
-            self._es = pickle.loads(pickle.dumps(self._es))
+            # the sampler draws from its own generator (started at the seeded state), so that no
+            # other draw from numpy's global generator changes the samples
+            cma_state.own_generator(self._es)
             self._rng_state = np.random.get_state()
         finally:
             np.random.set_state(saved)
         self._pending: np.ndarray | None = None
         self.elite_latents = np.zeros((0, mean.size))
         self.elite_fitness = np.zeros(0)
+        self._snapshot = cma_state.capture(self._es)  # the state before the pending ask
+        self._snapshot_rng = self._rng_state
 
     @property
     def dimension(self) -> int:
@@ -149,10 +155,9 @@ class LatentSearch:
         finally:
             self._rng_state = np.random.get_state()
             np.random.set_state(saved)
-        # pycma does not survive pickling bit for bit (an unpickled copy samples differently from
-        # the live object), so the live object goes through the same round trip as a resumed one
-        self._es = pickle.loads(pickle.dumps(self._es))
         self._pending = None
+        self._snapshot = cma_state.capture(self._es)
+        self._snapshot_rng = self._rng_state
         pool = np.concatenate([samples, self.elite_latents])
         pool_fitness = np.concatenate([sample_fitness, elite_fitness])
         valid = np.flatnonzero(np.isfinite(pool_fitness))
@@ -161,29 +166,43 @@ class LatentSearch:
         self.elite_latents = pool[best].copy()
         self.elite_fitness = pool_fitness[best].copy()
 
-    def state_dict(self) -> dict:
-        """Everything needed to continue the search bit for bit."""
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue the search bit for bit, as plain numbers and arrays
+        (``eco.statefile`` stores it; no pickle). A pending ask is stored as the state before it
+        (replayed by ``from_state_dict``) and its samples (checked against the replay)."""
         return {
             "config": dataclasses.asdict(self.config),
-            "es": pickle.dumps(self._es),
-            "rng_state": self._rng_state,
-            "pending": self._pending,
-            "elite_latents": self.elite_latents,
-            "elite_fitness": self.elite_fitness,
-            "mean0": self.mean0,
-            "std0": self.std0,
+            "seed": self.seed,
+            "es": self._snapshot,
+            "rng_state": self._snapshot_rng,
+            "pending": None if self._pending is None else self._pending.copy(),
+            "elite_latents": self.elite_latents.copy(),
+            "elite_fitness": self.elite_fitness.copy(),
+            "mean0": self.mean0.copy(),
+            "std0": self.std0.copy(),
         }
 
     @classmethod
-    def from_state_dict(cls, state: dict) -> "LatentSearch":
-        config = LatentSearchConfig(**state["config"])
-        search = cls.__new__(cls)
-        search.config = config
-        search.mean0 = np.asarray(state["mean0"])
-        search.std0 = np.asarray(state["std0"])
-        search._es = pickle.loads(state["es"])
-        search._rng_state = state["rng_state"]
-        search._pending = state["pending"]
-        search.elite_latents = np.asarray(state["elite_latents"])
-        search.elite_fitness = np.asarray(state["elite_fitness"])
+    def from_state_dict(cls, state: dict[str, Any]) -> "LatentSearch":
+        """The search ``state_dict`` describes: pycma rebuilt from options and plain state
+        (``eco.evo.cma_state``); ``ValueError`` when the state is malformed or inconsistent."""
+        try:
+            config = LatentSearchConfig(**state["config"])
+            search = cls(state["mean0"], state["std0"], config, seed=int(state["seed"]))
+            cma_state.rebuild(search._es, state["es"])
+            search._snapshot = cma_state.capture(search._es)
+            rng = state["rng_state"]
+            np.random.RandomState().set_state(rng)  # refuses a malformed generator state
+            search._rng_state = search._snapshot_rng = rng
+            elites = np.asarray(state["elite_latents"], dtype=np.float64).reshape(-1, search.dimension)
+            fitness = np.asarray(state["elite_fitness"], dtype=np.float64).ravel()
+        except (KeyError, TypeError, AttributeError) as err:
+            raise ValueError(f"CMA-ES state is malformed ({type(err).__name__}: {err})") from None
+        if len(elites) != len(fitness) or len(elites) > config.elite_count:
+            raise ValueError(f"CMA-ES state has {len(elites)} elites and {len(fitness)} elite fitness values (elite_count {config.elite_count})")
+        search.elite_latents, search.elite_fitness = elites, fitness
+        if state.get("pending") is not None:
+            samples, _ = search.ask()
+            if not np.array_equal(samples, np.asarray(state["pending"])):
+                raise ValueError("CMA-ES state's pending samples differ from a replay of its ask(): the state is inconsistent")
         return search

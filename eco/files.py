@@ -2,37 +2,144 @@
 
 The lowest layer beside ``eco.config`` (numpy only), so that every layer writes files one way.
 
-Every write goes to a temporary file in the same directory, is flushed to disk, and then
-replaces the target with ``os.replace`` (atomic on POSIX and Windows).
+Every write goes to a temporary file ``.NAME.<random>.tmp`` in the same directory, is flushed and
+fsynced, gets the mode of any new file under the user's umask (0666 & ~umask, the mode ``open``
+gives ``history.jsonl``), replaces the target with ``os.replace`` (atomic on POSIX and Windows),
+and the directory is fsynced so that the rename survives a power cut. A write that fails removes
+its temporary file; one killed leaves it behind, and ``sweep_temporaries`` removes such fragments.
+A full disk (ENOSPC, EDQUOT) raises ``DiskFullError`` naming the file being written.
 """
 
 from __future__ import annotations
 
+import errno
 import io
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
+FULL = (errno.ENOSPC, getattr(errno, "EDQUOT", errno.ENOSPC))
+TEMPORARY = re.compile(r"^\..+\.[a-z0-9_]{8}\.tmp$")
+"""Names of ``atomic_write``'s temporary files (``tempfile.mkstemp``'s 8 random characters)."""
+
+
+class DiskFullError(OSError):
+    """No space left (or quota exceeded) while writing ``path``; ``str`` is "disk full at <path> ..."."""
+
+    def __init__(self, path: str | Path, detail: str = ""):
+        super().__init__(errno.ENOSPC, f"disk full at {path}{detail}")
+        self.path = Path(path)
+
+    def __str__(self) -> str:
+        return self.strerror
+
+
+def is_disk_full(err: BaseException) -> bool:
+    return isinstance(err, OSError) and err.errno in FULL
+
+
+def umask() -> int:
+    """This process's umask (read from /proc on Linux, else by setting it briefly)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def file_mode() -> int:
+    """The mode of a new file under this process's umask: 0o666 & ~umask."""
+    return 0o666 & ~umask()
+
+
+def fsync_directory(path: str | Path) -> None:
+    """Flush a directory's entries (a rename, a new file) to disk; a no-op where directories cannot be opened."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
 
 def atomic_write(path: str | Path, write: Callable[[io.BufferedWriter], None]) -> None:
-    """Call ``write(file)`` on a temporary file, then move it to ``path``."""
+    """Call ``write(file)`` on a temporary file, then move it to ``path``; ``DiskFullError`` on a full disk."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as err:
+        if is_disk_full(err):
+            raise DiskFullError(path) from err
+        raise
+    try:
+        if hasattr(os, "fchmod"):
+            os.fchmod(fd, file_mode())  # mkstemp makes 0600
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as err:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if is_disk_full(err):
+            raise DiskFullError(path) from err
         raise
+    fsync_directory(path.parent)
+
+
+def append_line(path: str | Path, line: str) -> None:
+    """Append ``line`` (and a newline) to a text file and fsync it; ``DiskFullError`` on a full disk,
+    after cutting the file back to its length before (no partial line is left)."""
+    path = Path(path)
+    data = (line + "\n").encode("utf-8")
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o666)  # the umask applies
+    except OSError as err:
+        if is_disk_full(err):
+            raise DiskFullError(path) from err
+        raise
+    try:
+        start = os.lseek(fd, 0, os.SEEK_END)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+            os.fsync(fd)
+        except OSError as err:
+            os.ftruncate(fd, start)
+            if is_disk_full(err):
+                raise DiskFullError(path) from err
+            raise
+    finally:
+        os.close(fd)
+    if start == 0:
+        fsync_directory(path.parent)
+
+
+def sweep_temporaries(folder: str | Path) -> list[Path]:
+    """Remove the temporary files of killed ``atomic_write`` calls under ``folder`` (recursively);
+    returns what was removed. Only call it while no writer is active there (hold the run lock)."""
+    removed = []
+    for p in Path(folder).rglob(".*.tmp"):
+        if p.is_file() and not p.is_symlink() and TEMPORARY.match(p.name):
+            p.unlink()
+            removed.append(p)
+    return removed
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:

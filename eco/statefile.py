@@ -11,10 +11,12 @@ Layout::
     | header: n bytes of UTF-8 JSON {"format", "tree", "arrays"} | blob: the arrays' raw bytes
 
 ``tree`` is the value with every array replaced by ``{"__array__": i}`` (``arrays[i]`` gives its
-library ``numpy`` | ``torch`` | ``numpy-scalar``, dtype name, shape and byte range in the blob).
+library ``numpy`` | ``torch`` | ``numpy-scalar``, dtype name, shape, byte range in the blob and,
+for a Fortran-ordered numpy array, ``"order": "F"``: memory order is kept).
 Tags keep what JSON cannot say: ``{"__tuple__": [...]}``, ``{"__dict__": [[key, value], ...]}``
 (a dict with a non-string key, or a key starting with ``__``), ``{"__float__": "nan" | "inf" |
-"-inf"}``. Supported values: None, bool, int, float, str, list, tuple, dict (str/int/float/bool/
+"-inf"}``, ``{"__range__": [start, stop, step]}``. Supported values: None, bool, int, float, str,
+list, tuple, range, dict (str/int/float/bool/
 None/tuple keys), numpy arrays and scalars of numeric or bool dtype, torch tensors (any device;
 read back on the CPU). Anything else is refused when writing, so a state that cannot be stored
 fails at the first save, not at a resume.
@@ -35,7 +37,7 @@ import numpy as np
 from eco.files import atomic_write_bytes
 
 MAGIC = b"ECOSTAT\n"
-_TAGS = ("__array__", "__tuple__", "__dict__", "__float__")
+_TAGS = ("__array__", "__tuple__", "__dict__", "__float__", "__range__")
 NUMPY_DTYPES = frozenset(
     ["bool", "int8", "int16", "int32", "int64", "uint8", "uint16", "uint32", "uint64", "float16", "float32", "float64"]
 )
@@ -69,7 +71,13 @@ def dumps(value: Any, format: str) -> bytes:
             if a.dtype.name not in NUMPY_DTYPES:
                 raise StateFileError(f"numpy dtype {a.dtype} cannot be stored (allowed: {', '.join(sorted(NUMPY_DTYPES))})")
             library = "numpy-scalar" if isinstance(v, np.generic) else "numpy"
-            return add(library, a.dtype.name, a.shape, np.ascontiguousarray(a).tobytes())
+            # memory order is kept: BLAS may round a product of a Fortran-ordered matrix
+            # differently from its C-ordered copy, and resume must be bit for bit
+            fortran = a.ndim > 1 and a.flags.f_contiguous and not a.flags.c_contiguous
+            ref = add(library, a.dtype.name, a.shape, a.tobytes(order="F" if fortran else "C"))
+            if fortran:
+                arrays[-1]["order"] = "F"
+            return ref
         if v is None or isinstance(v, (bool, str)):
             return v
         if isinstance(v, int):
@@ -80,6 +88,8 @@ def dumps(value: Any, format: str) -> bytes:
             return add("torch", *_tensor_bytes(v))
         if isinstance(v, tuple):
             return {"__tuple__": [encode(x, depth + 1) for x in v]}
+        if isinstance(v, range):
+            return {"__range__": [v.start, v.stop, v.step]}
         if isinstance(v, list):
             return [encode(x, depth + 1) for x in v]
         if isinstance(v, dict):
@@ -164,6 +174,10 @@ def loads(raw: bytes, format: str, name: str = "state file") -> Any:
                 return float(inner)
             if not isinstance(inner, list):
                 raise StateFileError(f"{name}: {tag} holds {type(inner).__name__}, expected a list")
+            if tag == "__range__":
+                if len(inner) != 3 or not all(isinstance(x, int) and not isinstance(x, bool) for x in inner) or inner[2] == 0:
+                    raise StateFileError(f"{name}: {inner!r} is not a range's start, stop, step")
+                return range(*inner)
             if tag == "__tuple__":
                 return tuple(decode(x, depth + 1) for x in inner)
             out = {}
@@ -211,7 +225,10 @@ def _array(entry: Any, blob: memoryview, name: str) -> Any:
             return torch.zeros(shape, dtype=torch_dtype)
         raw = torch.frombuffer(bytearray(data), dtype=torch.uint8)
         return raw.view(torch_dtype).reshape(shape).clone()
-    a = np.frombuffer(data, dtype=np.dtype(dtype)).reshape(shape).copy()
+    order = entry.get("order", "C") if isinstance(entry, dict) else "C"
+    if order not in ("C", "F"):
+        raise StateFileError(f"{name}: array order {order!r} is not C or F")
+    a = np.frombuffer(data, dtype=np.dtype(dtype)).reshape(shape, order=order).copy(order=order)
     if library == "numpy-scalar":
         if a.shape != ():
             raise StateFileError(f"{name}: a numpy scalar of shape {a.shape}")

@@ -11,7 +11,7 @@ does not act on the search (timers, the logger, the last tell's arguments).
 
 ``tests/test_evo.py`` checks the round trip: every attribute of a rebuilt object equals the live
 one's, and both go on to sample the same numbers bit for bit. ``FIELDS`` is written against
-pycma 4.x; ``capture`` refuses a state it cannot represent (a pending ask, queued injections).
+pycma 4.x; ``capture`` refuses a state it cannot represent (solutions of a pending ask).
 """
 
 from __future__ import annotations
@@ -32,22 +32,28 @@ FIELDS = (
     "countiter", "countevals", "evaluations_per_f_value", "_flgtelldone", "_is_independent_sample",
     "number_of_solutions_asked", "number_of_injections", "number_of_injections_delivered",
     "ary", "pop", "pop_sorted", "pop_injection_directions", "pop_injection_solutions", "noiseS",
-    "c1_dynamic", "cc_dynamic", "cmu_dynamic", "all_best",
+    "c1_dynamic", "cc_dynamic", "cmu_dynamic", "all_best", "_indices_of_selective_mirrors",
     # the sampler (full covariance, lazily decomposed)
     "sm.C", "sm.B", "sm.D", "sm.count_eigen", "sm.count_tell", "sm.last_update", "sm._inverse_root_C",
     "sm._corr_condition", "sm._corr_condition_count_eigen", "sm.lazy_update_gap", "sm.condition_limit",
     "sm.constant_trace", "sm._beta_diagonal_acceleration", "sm._parameters",
     # per-coordinate scaling, stagnation and solution bookkeeping
-    "sigma_vec.scaling", "sigma_vec.is_identity",
+    "sigma_vec.scaling", "sigma_vec.is_identity", "sigma_vec._parameters",
     "_stoptolxstagnation.count", "_stoptolxstagnation.count_x", "_stoptolxstagnation.x",
     "sent_solutions.last_iteration", "sent_solutions.last_solution_index",
     "archive.last_iteration", "archive.last_solution_index",
     "more_to_write._lenhist", "_stopdict.lastiter",
     "best.x", "best.f", "best.evals", "best.evalsall", "best.compared", "best.x_geno", "best.last.x", "best.last.f",
 )
-WHOLE = ("fit", "adapt_sigma")
-"""Objects all of whose attributes are state (``adapt_sigma._es_opts``, the options, excepted)."""
-SKIPPED = {"adapt_sigma": ("_es_opts",)}
+WHOLE = ("fit", "adapt_sigma", "sp", "sp.weights")
+"""Objects all of whose attributes are state (fitness history, CSA's or TPA's step-size adaptation,
+the strategy parameters), but ``SKIPPED``."""
+SKIPPED = {"adapt_sigma": ("_es_opts", "sp"), "sp": ("weights",)}
+"""Fixed by the options: the options themselves and TPA's constants (``_TPAParameters``); the
+recombination weights object is ``sp.weights`` (its attributes) and ``LISTS`` (its values)."""
+LISTS = ("sp.weights",)
+"""List objects whose items are state: the recombination weights, whose negative part pycma
+finalises from the learning rates (stored as "sp.weights[:]")."""
 EMPTY = ("sent_solutions", "archive", "_injected_solutions_archive", "gp.repaired_solutions")
 """Solution dictionaries that are empty between a ``tell`` and the next ``ask``."""
 _MISSING = {"__missing__": True}
@@ -76,8 +82,6 @@ def capture(es) -> dict[str, Any]:
     for path in EMPTY:
         if len(getattr(_get(es, path), "data", ())):
             raise ValueError(f"CMA-ES state has pending solutions in {path}; capture it after tell(), before ask()")
-    if getattr(es, "pop_injection_directions", None) or getattr(es, "pop_injection_solutions", None):
-        raise ValueError("CMA-ES state has queued injected solutions; they cannot be stored")
     fields: dict[str, Any] = {}
     absent: list[str] = []
     paths = list(FIELDS)
@@ -88,6 +92,8 @@ def capture(es) -> dict[str, Any]:
             fields[path] = _get(es, path)
         except AttributeError:
             absent.append(path)
+    for path in LISTS:
+        fields[path + "[:]"] = list(_get(es, path))
     aliases, views = [], []
     arrays = [(p, v) for p, v in fields.items() if isinstance(v, np.ndarray)]
     for i, (p, a) in enumerate(arrays):
@@ -132,9 +138,9 @@ def rebuild(es, state: dict[str, Any]):
     """Write ``state`` (from ``capture``) into ``es``, a fresh object made with the same options; returns ``es``."""
     if not isinstance(state, dict) or state.get("version") != FORMAT_VERSION:
         raise ValueError(f"CMA-ES state of version {state.get('version') if isinstance(state, dict) else '?'}, expected {FORMAT_VERSION}")
-    fields, allowed = state["fields"], set(FIELDS)
+    fields, allowed = state["fields"], set(FIELDS) | {p + "[:]" for p in LISTS}
     for path in list(fields) + list(state["absent"]):
-        head, _, rest = path.partition(".")
+        head, _, rest = path.rpartition(".")
         if path not in allowed and not (head in WHOLE and rest.isidentifier() and not rest.startswith("__")
                                         and rest not in SKIPPED.get(head, ())):
             raise ValueError(f"CMA-ES state names {path!r}, which is not a CMA-ES state field")
@@ -143,7 +149,13 @@ def rebuild(es, state: dict[str, Any]):
         if path in fields and np.shape(fields[path]) != shape:
             raise ValueError(f"CMA-ES state field {path} has shape {np.shape(fields[path])}, expected {shape}")
     for path, value in fields.items():
-        _set(es, path, copy.deepcopy(value))
+        if path.endswith("[:]"):
+            target = _get(es, path[:-3])
+            if not isinstance(value, list) or len(value) != len(target):
+                raise ValueError(f"CMA-ES state field {path} holds {len(value) if isinstance(value, list) else '?'} values, expected {len(target)}")
+            target[:] = value
+        else:
+            _set(es, path, copy.deepcopy(value))
     for path in state["absent"]:
         *parents, name = path.split(".")
         owner = _get(es, ".".join(parents)) if parents else es

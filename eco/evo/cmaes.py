@@ -20,6 +20,7 @@ as the worst value of their generation minus 1, which keeps CMA-ES's rank-based 
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import warnings
 from typing import Any, Literal
@@ -173,7 +174,7 @@ class LatentSearch:
         return {
             "config": dataclasses.asdict(self.config),
             "seed": self.seed,
-            "es": self._snapshot,
+            "es": copy.deepcopy(self._snapshot),
             "rng_state": self._snapshot_rng,
             "pending": None if self._pending is None else self._pending.copy(),
             "elite_latents": self.elite_latents.copy(),

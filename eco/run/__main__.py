@@ -82,7 +82,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"eco: {run.config.task} task, grid {run.config.grid}^3, population {run.config.evo.population_size} "
           f"+ {run.config.evo.elite_count} elites, {run.policy_config.expert_count} expert(s), "
           f"{run.config.generations} generations on {run.config.device}; run directory {run.dir.path}", flush=True)
-    history = run.run()
+    from eco.files import DiskFullError
+
+    try:
+        history = run.run()
+    except DiskFullError as err:  # run.json says "stopped"; what was written stays
+        print(f"error: {err}; the run is stopped: free some space, then python -m eco.run --resume {run.dir.path}",
+              file=sys.stderr)
+        return 3
     print(summary(history, run.dir.path))
     return 0
 

@@ -13,8 +13,8 @@ seed gives the same run, bit for bit on CPU.
 
 from __future__ import annotations
 
-import io
 import random
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -23,6 +23,7 @@ import numpy as np
 import torch
 import yaml
 
+from eco import statefile
 from eco.config import ConfigError, to_dict
 from eco.evo import LatentSearch
 from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
@@ -30,12 +31,14 @@ from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
 from eco.rl import PPO
 from eco.run.config import RunConfig, RunSeeds, config_from_dict, policy_config, run_seeds
-from eco.files import atomic_write, atomic_write_text
+from eco.files import DiskFullError, atomic_write_text, is_disk_full, sweep_temporaries
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.progress import Progress
 from eco.run.rundir import RunDirectory
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+CHECKPOINT_FORMAT = "eco.run.checkpoint/2"
+"""``checkpoints/last.pt`` is an ``eco.statefile`` of this format (version 1 was a torch pickle)."""
 
 
 def check_device(device: str) -> None:
@@ -76,7 +79,8 @@ def seed_global_streams(seeds: RunSeeds) -> None:
 
 
 def _set_rng_states(states: dict[str, Any]) -> None:
-    random.setstate(states["python"])
+    python = states["python"]  # (version, 625 ints, gauss_next): random.setstate wants the inner tuple
+    random.setstate((python[0], tuple(python[1]), python[2]))
     np.random.set_state(states["numpy"])
     torch.set_rng_state(states["torch"])
     if "cuda" in states and torch.cuda.is_available():
@@ -115,34 +119,55 @@ class Run:
         self.rng = np.random.default_rng(self.seeds.voxel_samples)
         self.generation = 0
         self._writer = None
+        self.notes: list[str] = []
 
     # ---- construction ------------------------------------------------------------------------
     @classmethod
     def start(cls, config: RunConfig, out: str | Path) -> "Run":
-        """A new run in ``out`` (refused if it exists and is not empty)."""
+        """A new run in ``out`` (refused if it exists and is not empty), created atomically and locked."""
         RunDirectory.check_new(out)
         # everything that can refuse the config (device, VAE grid, controller) runs before the
         # directory is created
         run = cls(config, RunDirectory(out))
-        run_dir = RunDirectory.create(out)
-        atomic_write_text(run_dir.config_path, yaml.safe_dump(to_dict(config), sort_keys=False))
-        run_dir.write_status(status="running", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                             latent_dim=run.latent_dim, expert_count=run.policy_config.expert_count,
-                             grid=config.grid, voxel_size=config.resolved_voxel_size, task=config.task)
+
+        def populate(run_dir: RunDirectory) -> None:
+            atomic_write_text(run_dir.config_path, yaml.safe_dump(to_dict(config), sort_keys=False))
+            run_dir.write_status(status="running", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                                 latent_dim=run.latent_dim, expert_count=run.policy_config.expert_count,
+                                 grid=config.grid, voxel_size=config.resolved_voxel_size, task=config.task)
+
+        run.dir = RunDirectory.create(out, populate, keep_lock=True)
         return run
 
     @classmethod
     def resume(cls, path: str | Path, device: str | None = None) -> "Run":
-        """Continue the run in ``path`` from its last checkpoint (or from the start if it has none)."""
+        """Continue the run in ``path`` from its last checkpoint (or from the start if it has none).
+
+        Takes the run's writer lock first (a second writer is refused), then removes temporary
+        files of killed writes, loads and checks the checkpoint (digest, generation), and keeps
+        every intact history line of the generations it counts; what it repaired is printed."""
         run_dir = RunDirectory.open(path)
-        data = yaml.safe_load(run_dir.config_path.read_text())
-        if device is not None:
-            data["device"] = device
-        run = cls(config_from_dict(data), run_dir)
-        if run_dir.checkpoint_path.is_file():
-            run._load_checkpoint()
-        run_dir.truncate_history(run.generation)
-        run_dir.write_status(status="running")
+        run_dir.lock()
+        try:
+            data = yaml.safe_load(run_dir.config_path.read_text())
+            if device is not None:
+                data["device"] = device
+            run = cls(config_from_dict(data), run_dir)
+            if run_dir.checkpoint_path.is_file():
+                run._load_checkpoint()
+        except BaseException:
+            run_dir.release()
+            raise
+        notes = []
+        swept = sweep_temporaries(run_dir.path)
+        if swept:
+            notes.append(f"removed {len(swept)} temporary file(s) of interrupted writes: {', '.join(str(p.relative_to(run_dir.path)) for p in swept[:4])}"
+                         + (" ..." if len(swept) > 4 else ""))
+        notes += run_dir.truncate_history(run.generation)
+        for note in notes:
+            print(f"eco: {note}", file=sys.stderr, flush=True)
+        run.notes = notes
+        run_dir.write_status(status="running", drop=("stopped", "reason", "resume"))
         return run
 
     # ---- checkpoints -----------------------------------------------------------------------------
@@ -156,18 +181,23 @@ class Run:
             "rng": _rng_states(),
             "vae_sha256": self.vae.digest,
         }
-        buffer = io.BytesIO()
-        torch.save(state, buffer)
-        atomic_write(self.dir.checkpoint_path, lambda f: f.write(buffer.getvalue()))
+        # plain values and tensors only, digest-checked (eco.statefile): a checkpoint cannot carry code
+        statefile.write(self.dir.checkpoint_path, state, CHECKPOINT_FORMAT)
 
     def _load_checkpoint(self) -> None:
         path = self.dir.checkpoint_path
         try:
-            state = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as err:
-            raise ConfigError(f"checkpoint {path} cannot be read ({err}); it is corrupt or truncated") from err
-        if state.get("version") != CHECKPOINT_VERSION:
-            raise ConfigError(f"checkpoint {path} has version {state.get('version')}, this eco reads {CHECKPOINT_VERSION}")
+            state = statefile.read(path, CHECKPOINT_FORMAT)
+        except statefile.StateFileError as err:
+            raise ConfigError(f"checkpoint: {err}; nothing was loaded or changed. Restore the file from a copy, "
+                              f"or start the run again (python -m eco.run --config {self.dir.config_path} --out NEW_DIR)") from None
+        if not isinstance(state, dict) or state.get("version") != CHECKPOINT_VERSION:
+            raise ConfigError(f"checkpoint {path} has version {state.get('version') if isinstance(state, dict) else '?'}, "
+                              f"this eco reads {CHECKPOINT_VERSION}")
+        generation = state.get("generation")
+        if not isinstance(generation, int) or isinstance(generation, bool) or not 0 <= generation <= self.config.generations:
+            raise ConfigError(f"checkpoint {path} counts generation {generation!r}, outside 0..{self.config.generations} "
+                              f"(generations in {self.dir.config_path}); the file is not this run's")
         started = state.get("vae_sha256")  # absent in checkpoints written before it was recorded
         if started is not None and started != self.vae.digest:
             raise ConfigError(
@@ -176,11 +206,18 @@ class Run:
                 "newer shipped model): the run's CMA-ES state lives in the other model's latent space. Restore that "
                 f"file and point vae_checkpoint in {self.dir.config_path} at it, or start a new run"
             )
-        self.learner.load_state_dict(state["learner"])
-        self.search = LatentSearch.from_state_dict(state["search"])
-        self.rng.bit_generator.state = state["loop_rng"]
-        _set_rng_states(state["rng"])
-        self.generation = int(state["generation"])
+        try:
+            self.learner.load_state_dict(state["learner"])
+            search = LatentSearch.from_state_dict(state["search"])
+            self.rng.bit_generator.state = state["loop_rng"]
+            _set_rng_states(state["rng"])
+        except (KeyError, TypeError, ValueError, RuntimeError, IndexError) as err:
+            raise ConfigError(f"checkpoint {path} does not fit this run ({type(err).__name__}: {str(err)[:300]})") from None
+        if search.generation != generation or search.dimension != self.latent_dim:
+            raise ConfigError(f"checkpoint {path} counts generation {generation} but holds a CMA-ES state of "
+                              f"{search.generation} generations in {search.dimension} dimensions (this run: {self.latent_dim})")
+        self.search = search
+        self.generation = generation
 
     # ---- one generation ---------------------------------------------------------------------------
     def _writer_(self):
@@ -274,7 +311,11 @@ class Run:
         self._save_checkpoint()
 
     def run(self, progress: Progress | None = None) -> list[dict[str, Any]]:
-        """Generations up to ``config.generations``; returns the whole history."""
+        """Generations up to ``config.generations``; returns the whole history.
+
+        A full disk raises ``DiskFullError`` ("disk full at <path>") after marking the run
+        ``stopped`` in run.json (what was written stays; resume once space is freed); an
+        interruption (Ctrl-C) marks it ``stopped`` too."""
         own = progress is None
         progress = progress or Progress(self.config.generations, start=self.generation)
         try:
@@ -283,10 +324,32 @@ class Run:
                 best = record["best_fitness"]
                 head = f"best {best:.4f} m" if best is not None else "no valid design"
                 progress.generation_done(f"{head}, valid {record['valid_fraction']:.2f}")
+        except BaseException as err:
+            full = err if isinstance(err, DiskFullError) else (
+                DiskFullError(err.filename or self.dir.path) if is_disk_full(err) else None)
+            reason = str(full) if full is not None else ("interrupted" if isinstance(err, KeyboardInterrupt) else None)
+            if reason is not None:
+                self._mark_stopped(reason)
+                if full is not None:
+                    raise full from err
+            raise
+        else:
+            self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
         finally:
             if own:
                 progress.close()
             if self._writer:
-                self._writer.close()
-        self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+                try:
+                    self._writer.close()
+                except OSError:
+                    pass
+            self.dir.release()
         return self.dir.read_history()
+
+    def _mark_stopped(self, reason: str) -> None:
+        """run.json: status "stopped" and why; on a disk too full even for that, it stays as it was."""
+        try:
+            self.dir.write_status(status="stopped", stopped=time.strftime("%Y-%m-%dT%H:%M:%S%z"), reason=reason,
+                                  resume=f"python -m eco.run --resume {self.dir.path}")
+        except OSError:
+            pass

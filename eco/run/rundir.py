@@ -8,8 +8,11 @@ Layout (``G`` generation number, five digits)::
       history.jsonl          one JSON object per completed generation
       generations/gen_G.npz  latents, label grids, fitness, validity, reasons, routing, metrics
       rollouts/gen_G.npz     recorded rollout of the generation's best design (viewer playback)
-      checkpoints/last.pt    policy, optimisers, CMA-ES state, RNG states, generation (atomic)
+      checkpoints/last.pt    policy, optimisers, CMA-ES state, RNG states, generation (atomic;
+                             an ``eco.statefile``: plain values and tensors, SHA-256 checked)
       tensorboard/           TensorBoard scalars
+      .lock                  held (``flock``) by the one process writing the run: its pid and host
+      history.removed.jsonl  lines a resume took out of history.jsonl (damaged, duplicated), verbatim
 
 Fitness fields, per design (n = samples + elites, E = ``ppo.learning_epochs``), in
 ``generations/gen_G.npz`` (float64 arrays, NaN where missing) and in the ``history.jsonl`` record
@@ -33,24 +36,40 @@ designs, the quantity of the paper's fitness curves; also in TensorBoard as
 ``evo/mean_peak_fitness``); null when no design is valid.
 
 A generation is complete once its checkpoint is written; the order of writes is arrays, rollout,
-history line, checkpoint, so a run killed at any moment resumes from the last checkpoint and
-truncates any history line written after it. numpy only: the viewer imports this module.
+history line (appended and fsynced), checkpoint (atomic, fsynced), so a run killed at any moment,
+or cut off by a power failure, resumes from the last checkpoint and drops any history line
+written after it; a history line is on disk before the checkpoint that counts it.
+
+One writer per run: ``Run.start`` and ``Run.resume`` hold an OS lock on ``.lock`` (released
+when the process ends, however it ends); a second writer is refused with the holder's pid and
+host. A new run directory is built as a hidden sibling ``.NAME.creating-XXXX`` and renamed into
+place once its config and status are written, so a kill never leaves a half-made directory.
+numpy only: the viewer imports this module.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import socket
+import tempfile
+import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
-from eco.files import atomic_savez, atomic_write_json, atomic_write_text, to_json_line
+from eco.files import (append_line, atomic_savez, atomic_write_json, atomic_write_text, fsync_directory, to_json_line,
+                       umask)
 
 CONFIG_FILE = "config.yaml"
 STATUS_FILE = "run.json"
 HISTORY_FILE = "history.jsonl"
 CHECKPOINT_FILE = "checkpoints/last.pt"
+LOCK_FILE = ".lock"
+REMOVED_FILE = "history.removed.jsonl"
+SUBDIRS = ("generations", "rollouts", "checkpoints")
 
 
 class RunDirectoryError(ValueError):
@@ -61,11 +80,88 @@ def generation_name(generation: int) -> str:
     return f"gen_{generation:05d}.npz"
 
 
+class RunLock:
+    """An exclusive OS lock (``fcntl.flock``) on ``RUN/.lock``, held until ``release`` or the
+    process ends (a kill -9 included). Local file systems only: flock over NFS may not exclude."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+        self._fd: int | None = None
+
+    @staticmethod
+    def holder(path: Path) -> str:
+        """Who the lock file says holds it ("pid N on host H since T"), as far as it tells."""
+        try:
+            info = json.loads(Path(path).read_text() or "{}")
+            return f"pid {info['pid']} on host {info['host']} (since {info['since']})"
+        except (OSError, ValueError, KeyError, TypeError):
+            return "another process (its lock file names no holder)"
+
+    def acquire(self) -> "RunLock":
+        """Take the lock or raise ``RunDirectoryError`` naming the holder."""
+        try:
+            import fcntl
+        except ImportError:  # not POSIX: no lock (one writer is then up to the user)
+            return self
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise RunDirectoryError(
+                f"run directory {self.path.parent} is being written by {self.holder(self.path)}; one run "
+                "directory takes one writer: wait for that process to end (or stop it), then resume"
+            ) from None
+        os.ftruncate(fd, 0)
+        info = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        os.write(fd, (json.dumps(info) + "\n").encode())
+        self._fd = fd
+        return self
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the descriptor releases the flock
+            self._fd = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
+
+
+def _is_interrupted_creation(path: Path) -> bool:
+    """A directory an older eco left when killed while creating it: no config, no files at all."""
+    return path.is_dir() and not (path / CONFIG_FILE).exists() and not any(p.is_file() for p in path.rglob("*"))
+
+
+def _clear(path: Path) -> None:
+    """Remove the empty folders (and a lock file) of an interrupted creation, deepest first."""
+    for p in sorted(path.rglob("*"), key=lambda q: len(q.parts), reverse=True):
+        if p.name == LOCK_FILE and p.is_file():
+            p.unlink()
+        elif p.is_dir():
+            p.rmdir()
+
+
+def _sweep_creations(path: Path) -> None:
+    """Remove ``.NAME.creating-*`` siblings whose creator has died (their lock is free)."""
+    for tmp in path.parent.glob(f".{path.name}.creating-*"):
+        if not tmp.is_dir() or tmp.is_symlink():
+            continue
+        lock = RunLock(tmp / LOCK_FILE)
+        try:
+            lock.acquire()
+        except RunDirectoryError:
+            continue  # still being created by a live process
+        lock.release()
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
 class RunDirectory:
     """Paths and readers/writers of one run directory."""
 
     def __init__(self, path: str | Path):
         self.path = Path(path)
+        self._lock: RunLock | None = None
 
     # ---- paths ---------------------------------------------------------------------------
     @property
@@ -97,20 +193,51 @@ class RunDirectory:
     # ---- creation / validation -------------------------------------------------------------
     @classmethod
     def check_new(cls, path: str | Path) -> None:
-        """Refuse a path that holds something already (resume it instead)."""
+        """Refuse a path that holds something already (resume it instead). A directory an
+        interrupted creation left (no config, no files) counts as empty."""
         path = Path(path)
-        if path.exists() and (not path.is_dir() or any(path.iterdir())):
+        if path.exists() and (not path.is_dir() or any(path.iterdir())) and not _is_interrupted_creation(path):
             raise RunDirectoryError(
                 f"run directory {path} already exists; pass --resume {path} to continue it, or choose another --out"
             )
 
     @classmethod
-    def create(cls, path: str | Path) -> "RunDirectory":
-        """A new run directory; refuses a non-empty existing one (resume it instead)."""
+    def create(cls, path: str | Path, populate: Callable[["RunDirectory"], None] | None = None,
+               keep_lock: bool = False) -> "RunDirectory":
+        """A new run directory at ``path``, made atomically: built as a hidden sibling (subfolders,
+        then ``populate(run)``, which writes config and status), then renamed into place. Refuses a
+        non-empty existing one (resume it instead). With ``keep_lock`` the returned directory holds
+        its writer lock (``Run.start``)."""
+        path = Path(path)
         cls.check_new(path)
-        run = cls(path)
-        for sub in ("generations", "rollouts", "checkpoints"):
-            (run.path / sub).mkdir(parents=True, exist_ok=True)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _sweep_creations(path)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.creating-", dir=path.parent))
+        os.chmod(tmp, 0o777 & ~umask())  # mkdtemp makes 0700; a run directory gets mkdir's mode
+        run = cls(tmp)
+        try:
+            run._lock = RunLock(tmp / LOCK_FILE).acquire()
+            for sub in SUBDIRS:
+                (tmp / sub).mkdir()
+            if populate is not None:
+                populate(run)
+            if _is_interrupted_creation(path):
+                _clear(path)
+            try:
+                os.rename(tmp, path)  # replaces an empty directory; fails on a non-empty one
+            except OSError as err:
+                raise RunDirectoryError(
+                    f"run directory {path} was created by another process while this one was being made "
+                    f"({err.strerror}); choose another --out, or --resume {path}"
+                ) from None
+        except BaseException:
+            run.release()
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        fsync_directory(path.parent)
+        run.path = path
+        if not keep_lock:
+            run.release()
         return run
 
     @classmethod
@@ -120,15 +247,33 @@ class RunDirectory:
         if not run.path.is_dir():
             raise RunDirectoryError(f"{run.path} is not a directory; expected a run directory written by python -m eco.run")
         if not run.config_path.is_file():
+            if _is_interrupted_creation(run.path):
+                raise RunDirectoryError(
+                    f"{run.path} has no {CONFIG_FILE}: its creation was interrupted before any file was written, so "
+                    f"there is nothing to resume; start the run again with --out {run.path} (it accepts this directory)"
+                )
             raise RunDirectoryError(
                 f"{run.path} is not a run directory: it has no {CONFIG_FILE} (written by python -m eco.run)"
             )
         return run
 
+    # ---- the writer lock ----------------------------------------------------------------------
+    def lock(self) -> None:
+        """Become the run's one writer (``RunLock``); ``RunDirectoryError`` names the current one."""
+        if self._lock is None or not self._lock.held:
+            self._lock = RunLock(self.path / LOCK_FILE).acquire()
+
+    def release(self) -> None:
+        if self._lock is not None:
+            self._lock.release()
+
     # ---- status ------------------------------------------------------------------------------
-    def write_status(self, **fields: Any) -> None:
+    def write_status(self, drop: tuple[str, ...] = (), **fields: Any) -> None:
+        """Update run.json with ``fields``, removing the keys in ``drop``."""
         status = self.read_status()
         status.update(fields)
+        for key in drop:
+            status.pop(key, None)
         atomic_write_json(self.status_path, status)
 
     def read_status(self) -> dict[str, Any]:
@@ -138,29 +283,70 @@ class RunDirectory:
             return {}
 
     # ---- history -----------------------------------------------------------------------------
-    def read_history(self) -> list[dict[str, Any]]:
-        """Complete history records; a partially written last line (a run being written) is skipped."""
+    def scan_history(self) -> tuple[list[tuple[int, str, dict[str, Any]]], list[tuple[int, str]]]:
+        """Every line of ``history.jsonl``: ``(intact, damaged)``, intact ``(line number, text, record)``
+        (a JSON object with an integer ``generation``), damaged ``(line number, text)``; lines from 1."""
         if not self.history_path.is_file():
-            return []
-        records = []
-        for line in self.history_path.read_text().splitlines():
+            return [], []
+        intact, damaged = [], []
+        text = self.history_path.read_bytes().decode("utf-8", errors="replace")
+        for number, line in enumerate(text.split("\n"), start=1):
             if not line.strip():
                 continue
             try:
-                records.append(json.loads(line))
-            except json.JSONDecodeError:
-                break
-        return records
+                record = json.loads(line)
+            except (json.JSONDecodeError, RecursionError):
+                record = None
+            generation = record.get("generation") if isinstance(record, dict) else None
+            if isinstance(generation, int) and not isinstance(generation, bool) and generation >= 0:
+                intact.append((number, line, record))
+            else:
+                damaged.append((number, line))
+        return intact, damaged
+
+    def read_history(self) -> list[dict[str, Any]]:
+        """Every intact history record, in file order; a damaged line (a run being written has a
+        partial last one) is skipped without losing the records after it."""
+        return [record for _, _, record in self.scan_history()[0]]
 
     def append_history(self, record: dict[str, Any]) -> None:
-        with open(self.history_path, "a", encoding="utf-8") as f:
-            f.write(to_json_line(record) + "\n")
-            f.flush()
+        """Append one record and fsync it (before the checkpoint that counts it is written)."""
+        append_line(self.history_path, to_json_line(record))
 
-    def truncate_history(self, generations: int) -> None:
-        """Keep the records of generations < ``generations`` (after a resume)."""
-        kept = [r for r in self.read_history() if int(r["generation"]) < generations]
-        atomic_write_text(self.history_path, "".join(to_json_line(r) + "\n" for r in kept))
+    def truncate_history(self, generations: int) -> list[str]:
+        """Keep the records of generations < ``generations`` (after a resume); returns notes for the user.
+
+        Every intact line of those generations is kept verbatim, in order. Damaged lines and
+        repeated records of one generation are moved, verbatim, to ``history.removed.jsonl``;
+        lines of generations >= ``generations`` (not counted by the checkpoint; the resumed run
+        writes them again) are dropped. The notes say what was moved and which generations have
+        no record."""
+        intact, damaged = self.scan_history()
+        kept, seen, repeated = [], set(), []
+        for number, line, record in intact:
+            g = record["generation"]
+            if g >= generations:
+                continue
+            if g in seen:
+                repeated.append((number, line))
+                continue
+            seen.add(g)
+            kept.append(line)
+        notes = []
+        removed = sorted(damaged + repeated)
+        if removed:
+            for _, line in removed:
+                append_line(self.path / REMOVED_FILE, line)
+            lines = ", ".join(str(n) for n, _ in removed)
+            what = ([f"{len(damaged)} damaged"] if damaged else []) + ([f"{len(repeated)} repeated"] if repeated else [])
+            notes.append(f"{self.history_path}: moved {' and '.join(what)} line(s) (line {lines}) to {REMOVED_FILE}; "
+                         "every intact record is kept")
+        missing = sorted(set(range(generations)) - seen)
+        if missing:
+            notes.append(f"{self.history_path} has no record of generation(s) {_ranges(missing)} although the checkpoint "
+                         f"counts {generations}; their arrays are in {self.path / 'generations'}")
+        atomic_write_text(self.history_path, "".join(line + "\n" for line in kept))
+        return notes
 
     # ---- per-generation arrays -----------------------------------------------------------------
     def save_generation(self, generation: int, **arrays: np.ndarray) -> None:
@@ -189,3 +375,15 @@ class RunDirectory:
             except (IndexError, ValueError):
                 continue
         return sorted(out)
+
+
+def _ranges(numbers: list[int]) -> str:
+    """[1, 2, 3, 7] -> "1-3, 7"."""
+    out, start = [], None
+    for i, n in enumerate(numbers):
+        if start is None:
+            start = n
+        if i + 1 == len(numbers) or numbers[i + 1] != n + 1:
+            out.append(str(start) if start == n else f"{start}-{n}")
+            start = None
+    return ", ".join(out)

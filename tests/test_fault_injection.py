@@ -1,0 +1,520 @@
+"""Fault injection on a run directory: kills at file events, bit flips, truncations, crafted
+checkpoints, damaged history lines, concurrent writers, interrupted creation, a full disk.
+
+The loop runs in process with a fast stand-in for ``evaluate_generation`` (deterministic, and it
+draws from every random stream a real generation draws from: the loop's generator, numpy's,
+Python's and torch's global generators, PPO's generator, and it steps the AdamW optimiser), so
+that "resumed == uninterrupted" checks the whole checkpoint. A kill is simulated at a file
+primitive of ``eco.files`` (the process dies there: no later write, no clean-up of temporary
+files, no truncation of a partial line); the disk-full test runs on a real 5 MB tmpfs in a user
+namespace where the machine allows it (``unshare -r -m``), else ENOSPC is injected at ``os.write``.
+Figures of what was tried: docs/reliability.md.
+"""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import random
+import shutil
+import subprocess
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import eco.files
+from eco.config import ConfigError
+from eco.files import DiskFullError
+from eco.run import loop
+from eco.run.generation import GenerationResult
+from eco.run.rundir import RunDirectory, RunDirectoryError
+
+ROOT = Path(__file__).resolve().parents[1]
+GENERATIONS = 3
+
+
+# ---- a fast, deterministic run ---------------------------------------------------------------------
+def fake_evaluate(latents, vae, learner, config, rng, progress=None) -> GenerationResult:
+    """Fitness from the latents, the controller's weights and every random stream; one AdamW step."""
+    n = len(latents)
+    params = [p for p in learner.policy.parameters() if p.requires_grad]
+    loss = sum((p.float() ** 2).sum() for p in params) * 1e-3
+    learner.actor_optimizer.zero_grad()
+    loss.backward()
+    learner.actor_optimizer.step()
+    with torch.no_grad():
+        drift = float(torch.randn(1)) + float(torch.rand(1, generator=learner.generator))
+        weight = float(sum(p.double().sum() for p in params))
+    noise = rng.normal(size=n) + np.random.rand(n) + random.random()
+    fitness = -np.sum(latents[:, :8] ** 2, axis=1) + 1e-3 * noise + 1e-6 * weight + 1e-4 * drift
+    valid = np.arange(n) % 3 != 1
+    fitness = np.where(valid, fitness, np.nan)
+    k = learner.policy.expert_count
+    grid = config.grid
+    return GenerationResult(
+        labels=np.zeros((n, grid, grid, grid), np.uint8), valid=valid,
+        reason=["" if v else "disconnected" for v in valid], fitness=fitness, raw_fitness=fitness,
+        rollout_fitness=np.stack([fitness, fitness], axis=1), peak_fitness=fitness,
+        routing=np.full((n, k), 1.0 / k), effective_limb_count=np.where(valid, 2.0, np.nan),
+        mass_bias=np.where(valid, 0.5, np.nan), joint_count=np.where(valid, 2, 0), ppo=[{"loss": float(loss.detach())}],
+        seconds={"decode_compile": 0.0}, best=int(np.nanargmax(fitness)),
+        rollout={"com": np.zeros((3, 3)), "labels": np.zeros(5, np.uint8)},
+    )
+
+
+@pytest.fixture(scope="module")
+def config():
+    from eco.run.config import load_run_config
+
+    return load_run_config(ROOT / "configs" / "smoke.yaml", {"generations": GENERATIONS, "seed": 5})
+
+
+_VAE_LOADER = loop.load_run_vae
+_VAES: dict = {}
+
+
+def _load_vae_once(config):
+    """The run's VAE, loaded once per path and device for the whole module."""
+    key = (str(loop.vae_path(config)), config.device)
+    if key not in _VAES:
+        # building the model draws its initial weights: keep the seeded streams untouched, so
+        # that the first run of the module draws what every later one draws
+        states = random.getstate(), np.random.get_state()
+        with torch.random.fork_rng(devices=[]):
+            _VAES[key] = _VAE_LOADER(config)
+        random.setstate(states[0])
+        np.random.set_state(states[1])
+    return _VAES[key]
+
+
+def _patch(mp) -> None:
+    mp.setattr(loop, "load_run_vae", _load_vae_once)
+    mp.setattr(loop, "evaluate_generation", fake_evaluate)
+    mp.setattr(loop.Run, "_writer_", lambda self: None)  # TensorBoard is not under test
+
+
+@pytest.fixture(autouse=True)
+def fast(monkeypatch):
+    _patch(monkeypatch)
+
+
+def scientific(history):
+    return [{k: v for k, v in r.items() if k != "seconds"} for r in history]
+
+
+def files(path: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file() and p.name != ".lock"}
+
+
+def temporaries(path: Path) -> list[Path]:
+    return [p for p in path.rglob("*.tmp")] + [p for p in path.parent.glob(f".{path.name}.creating-*")]
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory, config):
+    """The uninterrupted run: its history (without wall times)."""
+    mp = pytest.MonkeyPatch()
+    _patch(mp)
+    try:
+        out = tmp_path_factory.mktemp("reference") / "run"
+        with FileEvents() as events:
+            history = loop.Run.start(config, out).run()
+    finally:
+        mp.undo()
+    assert [r["generation"] for r in history] == list(range(GENERATIONS))
+    return scientific(history), events.log
+
+
+# ---- file events and kills -------------------------------------------------------------------------------
+class SimulatedKill(BaseException):
+    """The process died here (BaseException: no ``except Exception`` clean-up may catch it)."""
+
+
+class FileEvents:
+    """Replace ``eco.files.os`` with a proxy that logs the primitives a write is made of (fsync of
+    a temporary file or of an appended one, os.replace, os.write of an append) and can kill the
+    process at the ``kill_at``-th event, or fail the write/fsync of a path containing
+    ``fail[0]`` with errno ``fail[1]`` (how ENOSPC is injected without a full filesystem)."""
+
+    EVENTS = ("fsync", "replace", "write")
+
+    def __init__(self, kill_at: int | None = None, fail: tuple[str, int] | None = None):
+        self.kill_at, self.fail = kill_at, fail
+        self.log: list[tuple[str, str]] = []
+        self.dead = False
+        self._paths: dict[int, str] = {}
+
+    def __enter__(self):
+        real, me = os, self
+
+        class Proxy(types.ModuleType):
+            def __getattr__(self, name):
+                return getattr(real, name)
+
+        proxy = Proxy("os")
+
+        def event(kind, path):
+            if me.dead:
+                raise SimulatedKill(f"already dead at {kind} {path}")
+            me.log.append((kind, path))
+            if me.fail and kind in ("write", "fsync") and me.fail[0] in path:
+                raise OSError(me.fail[1], os.strerror(me.fail[1]))
+            if me.kill_at is not None and len(me.log) - 1 == me.kill_at:
+                me.dead = True
+                raise SimulatedKill(f"killed at {kind} {path}")
+
+        def open_(path, flags, mode=0o777):
+            fd = real.open(path, flags, mode)
+            me._paths[fd] = str(path)
+            return fd
+
+        def close(fd):
+            me._paths.pop(fd, None)
+            return real.close(fd)
+
+        def fsync(fd):
+            event("fsync", me._paths.get(fd, _fd_path(fd)))
+            return real.fsync(fd)
+
+        def write(fd, data):
+            path = me._paths.get(fd, _fd_path(fd))
+            event("write", path)
+            return real.write(fd, data)
+
+        def replace(src, dst):
+            event("replace", str(dst))
+            return real.replace(src, dst)
+
+        def unlink(path):  # a dead process removes nothing
+            if me.dead:
+                raise SimulatedKill("dead")
+            return real.unlink(path)
+
+        def ftruncate(fd, size):
+            if me.dead:
+                raise SimulatedKill("dead")
+            return real.ftruncate(fd, size)
+
+        proxy.open, proxy.fsync, proxy.write, proxy.replace = open_, fsync, write, replace
+        proxy.unlink, proxy.ftruncate, proxy.close = unlink, ftruncate, close
+        self._saved = eco.files.os
+        eco.files.os = proxy
+        return self
+
+    def __exit__(self, *exc):
+        eco.files.os = self._saved
+        return False
+
+
+def _fd_path(fd: int) -> str:
+    try:
+        return os.readlink(f"/proc/self/fd/{fd}")
+    except OSError:
+        return f"fd {fd}"
+
+
+def _short(path: str, out: Path) -> str:
+    name = Path(path).name
+    return name.split(".")[1] if name.startswith(".") and name.endswith(".tmp") else name
+
+
+def kill_points(log, out) -> list[int]:
+    """Every event of generation 1 and of creation, plus the last events (finish)."""
+    picked = []
+    for i, (kind, path) in enumerate(log):
+        if "gen_00001" in path or "creating" in path or i >= len(log) - 2:
+            picked.append(i)
+    # the history append and checkpoint of generation 1: the ones after its rollout
+    seen_rollout = [i for i, (_, p) in enumerate(log) if "rollouts" in p and "gen_00001" in p]
+    after = seen_rollout[-1] + 1 if seen_rollout else 0
+    picked += list(range(after, min(after + 5, len(log))))
+    return sorted(set(picked))
+
+
+def test_kill_at_every_file_event_then_resume_equals_the_uninterrupted_run(tmp_path, config, reference):
+    history, log = reference
+    points = kill_points(log, tmp_path)
+    assert len(points) >= 12
+    outcomes = []
+    for k in points:
+        out = tmp_path / f"kill-{k}"
+        with FileEvents(kill_at=k) as events, pytest.raises(SimulatedKill):
+            loop.Run.start(config, out).run()
+        kind, path = events.log[-1]
+        if not (out / "config.yaml").is_file():
+            # killed while the directory was being made: nothing at --out, and --out starts it again
+            assert not out.exists() or not any(out.iterdir())
+            run = loop.Run.start(config, out)
+        else:
+            run = loop.Run.resume(out)
+        resumed = scientific(run.run())
+        assert resumed == history, f"kill at event {k} ({kind} {path})"
+        assert temporaries(out) == [], f"kill at event {k}: temporary files left"
+        assert json.loads((out / "run.json").read_text())["status"] == "finished"
+        outcomes.append((kind, _short(path, out)))
+    REPORT["kills"] = (len(points), outcomes)
+
+
+REPORT: dict = {}
+
+
+# ---- the checkpoint: bit flips, truncations, crafted files ------------------------------------------------
+@pytest.fixture
+def finished(tmp_path, config, reference):
+    out = tmp_path / "run"
+    loop.Run.start(config, out).run()
+    return out
+
+
+def test_every_bit_flip_and_truncation_of_the_checkpoint_is_refused_and_changes_nothing(finished):
+    checkpoint = finished / "checkpoints" / "last.pt"
+    good = checkpoint.read_bytes()
+    before = files(finished)
+    rng = np.random.default_rng(0)
+    flips = sorted(rng.choice(len(good) * 8, size=10, replace=False).tolist()) + [0, 8 * 40 + 3, len(good) * 8 - 1]
+    cuts = [0, 10, 40, 100, len(good) // 2, len(good) - 1]
+    for bit in flips:
+        damaged = bytearray(good)
+        damaged[bit // 8] ^= 1 << (bit % 8)
+        checkpoint.write_bytes(bytes(damaged))
+        with pytest.raises(ConfigError, match="damaged|not an eco state file"):
+            loop.Run.resume(finished)
+    for size in cuts:
+        checkpoint.write_bytes(good[:size])
+        with pytest.raises(ConfigError, match="damaged|not an eco state file"):
+            loop.Run.resume(finished)
+    checkpoint.write_bytes(good)
+    assert files(finished) == before
+    REPORT["flips"] = (len(flips), len(cuts))
+
+
+class _Payload:
+    def __reduce__(self):
+        return (os.system, (f"touch {MARKER}",))
+
+
+MARKER = Path("/tmp/eco-fault-injection-marker")
+
+
+def _rewrite(checkpoint: Path, change) -> None:
+    from eco import statefile
+
+    state = statefile.read(checkpoint, loop.CHECKPOINT_FORMAT)
+    change(state)
+    statefile.write(checkpoint, state, loop.CHECKPOINT_FORMAT)
+
+
+@pytest.mark.parametrize("craft", ["pickle-file", "pickle-in-key", "forged-cma-fields", "generation--3",
+                                   "generation-10**6", "generation-true", "cma-generation-mismatch"])
+def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft):
+    import pickle
+
+    checkpoint = finished / "checkpoints" / "last.pt"
+    MARKER.unlink(missing_ok=True)
+    if craft == "pickle-file":  # the version-1 format, a torch pickle, with code in it
+        torch.save({"version": 2, "generation": 1, "x": _Payload()}, checkpoint)
+        message = "pickle"
+    elif craft == "pickle-in-key":  # a state file cannot hold bytes at all: forge them as an array of uint8
+        _rewrite(checkpoint, lambda s: s["search"].__setitem__("es", np.frombuffer(pickle.dumps(_Payload()), np.uint8)))
+        message = "does not fit|malformed"
+    elif craft == "forged-cma-fields":
+        _rewrite(checkpoint, lambda s: s["search"]["es"]["fields"].__setitem__("opts", {"randn": "os.system"}))
+        message = "not a CMA-ES state field"
+    elif craft.startswith("generation-") and craft != "generation-true":
+        value = -3 if craft == "generation--3" else 10**6
+        _rewrite(checkpoint, lambda s: s.__setitem__("generation", value))
+        message = "outside 0..3"
+    elif craft == "generation-true":
+        _rewrite(checkpoint, lambda s: s.__setitem__("generation", True))
+        message = "outside 0..3"
+    else:
+        _rewrite(checkpoint, lambda s: s.__setitem__("generation", 2))
+        message = "holds a CMA-ES state of 3 generations"
+    before = files(finished)
+    with pytest.raises(ConfigError, match=message):
+        loop.Run.resume(finished)
+    assert not MARKER.exists(), "the crafted checkpoint ran code"
+    assert files(finished) == before
+
+
+# ---- history damage and power cuts ----------------------------------------------------------------------------
+def test_a_damaged_history_line_loses_no_intact_record(tmp_path, config, reference, capsys):
+    from eco.run.config import load_run_config
+
+    config6 = load_run_config(ROOT / "configs" / "smoke.yaml", {"generations": 6, "seed": 5})
+    out = tmp_path / "six"
+    full = loop.Run.start(config6, out).run()
+    lines = (out / "history.jsonl").read_text().splitlines()
+    cut = lines[1][: len(lines[1]) // 2]
+    (out / "history.jsonl").write_text("\n".join([lines[0], cut] + lines[2:]) + "\n")
+    run = loop.Run.resume(out)
+    kept = [json.loads(x) for x in (out / "history.jsonl").read_text().splitlines()]
+    assert [r["generation"] for r in kept] == [0, 2, 3, 4, 5]
+    assert (out / "history.jsonl").read_text().splitlines() == [lines[0]] + lines[2:]  # verbatim
+    assert (out / "history.removed.jsonl").read_text() == cut + "\n"
+    err = capsys.readouterr().err
+    assert "line 2" in err and "no record of generation(s) 1" in err
+    assert run.run()[-1]["generation"] == 5 and len(full) == 6
+
+
+def test_a_history_line_is_synced_before_the_checkpoint_that_counts_it(tmp_path, config, reference):
+    _, log = reference
+    order = [(kind, Path(path).name) for kind, path in log if kind == "fsync" and ("history" in path or "last.pt" in path)]
+    # per generation: the history line's fsync, then the checkpoint's
+    names = ["history" if "history" in name else "checkpoint" for _, name in order]
+    assert names == ["history", "checkpoint"] * GENERATIONS
+
+
+def test_a_checkpoint_without_its_history_line_is_reported(finished, capsys):
+    lines = (finished / "history.jsonl").read_text().splitlines()
+    (finished / "history.jsonl").write_text("\n".join(lines[:-1]) + "\n")  # a power cut lost the last line
+    loop.Run.resume(finished)
+    assert f"no record of generation(s) {GENERATIONS - 1}" in capsys.readouterr().err
+
+
+# ---- one writer -----------------------------------------------------------------------------------------------
+def test_a_second_writer_is_refused_naming_the_holder(finished):
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time; from eco.run.rundir import RunDirectory as R; "
+         "d = R.open(sys.argv[1]); d.lock(); print('locked', flush=True); time.sleep(120)", str(finished)],
+        cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        before = files(finished)
+        with pytest.raises(RunDirectoryError, match=f"pid {holder.pid} on host"):
+            loop.Run.resume(finished)
+        assert files(finished) == before
+    finally:
+        holder.kill()
+        holder.wait()
+    loop.Run.resume(finished).dir.release()  # the dead holder's lock is gone
+
+
+def test_two_writers_in_one_process_are_refused_too(finished):
+    first = loop.Run.resume(finished)
+    with pytest.raises(RunDirectoryError, match=f"pid {os.getpid()}"):
+        loop.Run.resume(finished)
+    first.dir.release()
+
+
+def test_concurrent_starts_on_one_directory_make_one_run(tmp_path, config):
+    out = tmp_path / "race"
+    a = loop.Run.start(config, out)
+    with pytest.raises(RunDirectoryError, match="already exists|being written"):
+        loop.Run.start(config, out)
+    a.dir.release()
+
+
+# ---- creation, fragments -----------------------------------------------------------------------------------------
+def test_an_interrupted_creation_of_an_older_eco_is_accepted_by_out(tmp_path, config):
+    out = tmp_path / "half"
+    for sub in ("generations", "rollouts", "checkpoints"):
+        (out / sub).mkdir(parents=True)
+    with pytest.raises(RunDirectoryError, match=f"start the run again with --out {out}"):
+        loop.Run.resume(out)
+    loop.Run.start(config, out).dir.release()
+    assert (out / "config.yaml").is_file()
+
+
+def test_fragments_of_killed_writes_are_swept_on_resume(finished, capsys):
+    fragment = finished / "checkpoints" / ".last.pt.abcd1234.tmp"
+    fragment.write_bytes(b"\0" * 2_000_000)
+    keep = finished / "checkpoints" / "notes.tmp"  # not an atomic_write fragment: left alone
+    keep.write_text("mine")
+    loop.Run.resume(finished).dir.release()
+    assert not fragment.exists() and keep.exists()
+    assert "removed 1 temporary file" in capsys.readouterr().err
+
+
+# ---- file modes ----------------------------------------------------------------------------------------------
+def test_every_file_gets_the_umask_mode(tmp_path, config):
+    old = os.umask(0o027)
+    try:
+        out = tmp_path / "modes"
+        loop.Run.start(config, out).run()
+    finally:
+        os.umask(old)
+    modes = {str(p.relative_to(out)): p.stat().st_mode & 0o777 for p in out.rglob("*") if p.is_file() and p.name != ".lock"}
+    assert set(modes.values()) == {0o640}, modes
+    assert (out.stat().st_mode & 0o777) == 0o750
+
+
+# ---- a full disk --------------------------------------------------------------------------------------------
+def test_disk_full_stops_the_run_with_one_line_and_resume_works_once_space_is_freed(tmp_path, config, reference):
+    history, _ = reference
+    out = tmp_path / "full"
+    with FileEvents(fail=("gen_00001", errno.ENOSPC)):
+        run = loop.Run.start(config, out)
+        with pytest.raises(DiskFullError) as caught:
+            run.run()
+    assert str(caught.value).startswith("disk full at ") and "gen_00001.npz" in str(caught.value)
+    assert "\n" not in str(caught.value)
+    status = json.loads((out / "run.json").read_text())
+    assert status["status"] == "stopped" and status["reason"].startswith("disk full at ")
+    assert [r["generation"] for r in RunDirectory(out).read_history()] == [0]  # what was written stays
+    assert temporaries(out) == []
+    assert scientific(loop.Run.resume(out).run()) == history
+
+
+def test_disk_full_while_appending_history_leaves_no_partial_line(tmp_path, config):
+    out = tmp_path / "full-history"
+    with FileEvents(fail=("history.jsonl", errno.ENOSPC)):
+        run = loop.Run.start(config, out)
+        with pytest.raises(DiskFullError, match="disk full at .*history.jsonl"):
+            run.run()
+    assert (out / "history.jsonl").read_text() == ""
+
+
+UNSHARE = shutil.which("unshare")
+
+
+def _can_mount_tmpfs() -> bool:
+    if UNSHARE is None:
+        return False
+    probe = subprocess.run([UNSHARE, "-r", "-m", "sh", "-c", "mount -t tmpfs -o size=64k tmpfs /mnt 2>/dev/null || "
+                            "mount -t tmpfs -o size=64k tmpfs /tmp"], capture_output=True)
+    return probe.returncode == 0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not _can_mount_tmpfs(), reason="no unprivileged user+mount namespace for a small tmpfs")
+def test_a_real_full_filesystem(tmp_path):
+    """A 5 MB tmpfs (user namespace, no root): the run stops with "disk full at", resume works after
+    the filesystem is grown."""
+    mount = tmp_path / "small"
+    mount.mkdir()
+    script = f"""
+set -e
+mount -t tmpfs -o size=5m tmpfs {mount}
+cd {ROOT}
+{sys.executable} - <<'EOF'
+import json, subprocess, sys
+sys.path.insert(0, "tests")
+import test_fault_injection as h
+from eco.run import loop
+from eco.run.config import load_run_config
+loop.load_run_vae, loop.evaluate_generation = h._load_vae_once, h.fake_evaluate
+loop.Run._writer_ = lambda self: None
+config = load_run_config("configs/smoke.yaml", {{"generations": 3, "seed": 5}})
+ref = h.scientific(loop.Run.start(config, "{tmp_path}/ref").run())
+out = "{mount}/run"
+try:
+    loop.Run.start(config, out).run()
+    print("NOT FULL")
+except h.DiskFullError as err:
+    print("ERROR", err)
+print("STATUS", json.loads(open(out + "/run.json").read())["status"])
+subprocess.run(["mount", "-o", "remount,size=64m", "{mount}"], check=True)
+print("EQUAL", h.scientific(loop.Run.resume(out).run()) == ref)
+EOF
+"""
+    result = subprocess.run([UNSHARE, "-r", "-m", "sh", "-c", script], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    lines = result.stdout.splitlines()
+    assert any(x.startswith(f"ERROR disk full at {mount}/run/") for x in lines), result.stdout
+    assert "STATUS stopped" in lines and "EQUAL True" in lines

@@ -518,3 +518,28 @@ EOF
     lines = result.stdout.splitlines()
     assert any(x.startswith(f"ERROR disk full at {mount}/run/") for x in lines), result.stdout
     assert "STATUS stopped" in lines and "EQUAL True" in lines
+
+
+# ---- eco.export -------------------------------------------------------------------------------------------
+def test_a_failed_export_leaves_the_existing_file_as_it_was(tmp_path, monkeypatch):
+    pytest.importorskip("pxr")
+    from eco.morph import compile_robot, demo_design
+    from eco.viewer import usd
+
+    spec = compile_robot(demo_design("quadruped-radial-8dof", 16), 0.04)
+    out = tmp_path / "best.usda"
+    usd.design_to_usd(spec, out)
+    good = out.read_bytes()
+    real = usd._write_stage
+
+    def fails_halfway(*args, **kwargs):
+        real(*args, **kwargs)  # the stage is on disk (at the temporary path) ...
+        raise OSError(errno.ENOSPC, "No space left on device")  # ... when the disk fills
+
+    monkeypatch.setattr(usd, "_write_stage", fails_halfway)
+    with pytest.raises(OSError):
+        usd.design_to_usd(spec, out)
+    assert out.read_bytes() == good and sorted(p.name for p in tmp_path.iterdir()) == ["best.usda"]
+    monkeypatch.setattr(usd, "_write_stage", real)
+    usd.design_to_usd(spec, out, name="Other")
+    assert b"Other" in out.read_bytes() and sorted(p.name for p in tmp_path.iterdir()) == ["best.usda"]

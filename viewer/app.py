@@ -460,10 +460,14 @@ class RunViewer:
 
 def serve(run_dir: str, host: str = "127.0.0.1", port: int = 8080, *, poll_seconds: float = 1.0,
           generation: int | None = None, max_designs: int = 256):
-    """Start a viser server for a run directory; returns (server, viewer). Raises RunDirectoryError."""
-    view = RunView(run_dir)  # refuse a non-run directory before opening a port
-    import viser
+    """Start a viser server for a run directory; returns (server, viewer). Raises RunDirectoryError.
 
-    server = viser.ViserServer(host=host, port=port, label=f"eco {view.path.name}", verbose=False)
+    Bound beyond loopback, ``viewer.token`` is the token the page URL must carry (``?token=``)."""
+    view = RunView(run_dir)  # refuse a non-run directory before opening a port
+    from eco.viewer.guard import guarded_server
+
+    # same-origin websockets only, a token beyond loopback, value-only GUI updates (eco.viewer.guard)
+    server, token = guarded_server(host, port, label=f"eco {view.path.name}", verbose=False)
     viewer = RunViewer(view, server, poll_seconds=poll_seconds, generation=generation, max_designs=max_designs)
+    viewer.token = token
     return server, viewer

@@ -1,12 +1,22 @@
 """Reading a run directory for the viewer and the exporter, tolerating a run that is still being written.
 
+Bounded: generations are cached least-recently-used up to ``CACHE_BYTES`` of arrays, a design is
+compiled only when it is asked for (``Generation.specs()`` is a lazy sequence), and a generation
+file whose arrays would exceed ``MAX_GENERATION_BYTES`` decompressed or ``MAX_DESIGNS`` designs
+is not loaded (a note says so): such a file is not one ``python -m eco.run`` writes.
+
 numpy, eco.morph and eco.run.rundir only (never eco.rl / eco.evo).
 """
 
 from __future__ import annotations
 
+import collections
 import dataclasses
+import math
+import operator
 import time
+import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +29,55 @@ __all__ = ["Generation", "RunView", "RunDirectoryError"]
 
 #: A run whose status says "running" but that has written nothing for this long is probably stopped.
 STALE_SECONDS = 600.0
+#: Bytes of generation arrays kept in memory (least recently viewed dropped first; the newest always kept).
+CACHE_BYTES = 512 * 2**20
+#: Largest generation file loaded: decompressed bytes of all its arrays, and designs in it.
+MAX_GENERATION_BYTES = 1024 * 2**20
+MAX_DESIGNS = 20_000
+
+
+class LazySpecs(Sequence):
+    """``compile_robot`` of each design's label grid, compiled when first indexed, then kept."""
+
+    def __init__(self, labels: np.ndarray, voxel_size: float):
+        self._labels, self._voxel_size = labels, voxel_size
+        self._specs: dict[int, Any] = {}
+
+    def __len__(self) -> int:
+        return int(self._labels.shape[0])
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return [self[i] for i in range(*index.indices(len(self)))]
+        i = operator.index(index)
+        if i < 0:
+            i += len(self)
+        if not 0 <= i < len(self):
+            raise IndexError(f"design {index} out of range 0..{len(self) - 1}")
+        if i not in self._specs:
+            self._specs[i] = compile_robot(self._labels[i], self._voxel_size)
+        return self._specs[i]
+
+    @property
+    def compiled(self) -> int:
+        """How many designs have been compiled so far."""
+        return len(self._specs)
+
+
+def generation_file_size(path: Path) -> tuple[int, int]:
+    """(decompressed bytes of every array, designs) declared by a generation ``.npz``, read from the
+    array headers only (nothing is decompressed beyond them); ValueError when it is not an npz of arrays."""
+    total, designs = 0, 0
+    with zipfile.ZipFile(path) as archive:
+        for info in archive.infolist():
+            with archive.open(info) as f:
+                version = np.lib.format.read_magic(f)
+                read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+                shape, _, dtype = read(f, max_header_size=10_000)
+            total += math.prod(shape) * dtype.itemsize
+            if info.filename == "labels.npy" and shape:
+                designs = int(shape[0])
+    return total, designs
 
 
 @dataclasses.dataclass
@@ -28,7 +87,11 @@ class Generation:
     number: int
     arrays: dict[str, np.ndarray]
     voxel_size: float
-    _specs: list | None = None
+    _specs: LazySpecs | None = None
+
+    @property
+    def nbytes(self) -> int:
+        return int(sum(np.asarray(a).nbytes for a in self.arrays.values()))
 
     @property
     def size(self) -> int:
@@ -69,10 +132,11 @@ class Generation:
         z = self.arrays.get("latents")
         return None if z is None else np.asarray(z, dtype=np.float64)
 
-    def specs(self) -> list:
-        """RobotSpec or InvalidDesign per design (compiled once, then cached)."""
+    def specs(self) -> LazySpecs:
+        """RobotSpec or InvalidDesign per design, a sequence that compiles a design when it is first
+        indexed (the viewer shows at most ``max_designs`` of a generation)."""
         if self._specs is None:
-            self._specs = [compile_robot(self.arrays["labels"][i], self.voxel_size) for i in range(self.size)]
+            self._specs = LazySpecs(self.arrays["labels"], self.voxel_size)
         return self._specs
 
     def ranking(self) -> list[int]:
@@ -92,10 +156,11 @@ class RunView:
     ``RunView(path)`` raises ``RunDirectoryError`` when ``path`` is not a run directory.
     """
 
-    def __init__(self, path: str | Path):
+    def __init__(self, path: str | Path, cache_bytes: int = CACHE_BYTES):
         self.dir = RunDirectory.open(path)
         self.path = self.dir.path
-        self._cache: dict[int, tuple[float, Generation]] = {}
+        self.cache_bytes = cache_bytes
+        self._cache: collections.OrderedDict[int, tuple[float, Generation]] = collections.OrderedDict()
         self._bad: dict[int, str] = {}
         self.status: dict[str, Any] = {}
         self.history: list[dict[str, Any]] = []
@@ -187,8 +252,15 @@ class RunView:
             return None
         cached = self._cache.get(number)
         if cached is not None and cached[0] == stamp:
+            self._cache.move_to_end(number)
             return cached[1]
         try:
+            size, designs = generation_file_size(path)
+            if size > MAX_GENERATION_BYTES or designs > MAX_DESIGNS:
+                self._bad[number] = (f"generation {number}: {path.name} holds {designs} designs in {size / 2**20:.0f} MB of "
+                                     f"arrays (the viewer loads at most {MAX_DESIGNS} designs and "
+                                     f"{MAX_GENERATION_BYTES // 2**20} MB): not loaded; python -m eco.run does not write such files")
+                return None
             arrays = self.dir.load_generation(number)
             if "labels" not in arrays or arrays["labels"].ndim != 4:
                 raise ValueError("it has no (n, G, G, G) label grids")
@@ -200,7 +272,20 @@ class RunView:
         voxel_size = self.voxel_size if known else 0.64 / arrays["labels"].shape[1]  # the run's default rule
         gen = Generation(number, arrays, voxel_size)
         self._cache[number] = (stamp, gen)
+        self._cache.move_to_end(number)
+        self._evict()
         return gen
+
+    def _evict(self) -> None:
+        """Drop the least recently viewed generations beyond ``cache_bytes`` (the newest stays)."""
+        total = sum(g.nbytes for _, g in self._cache.values())
+        while total > self.cache_bytes and len(self._cache) > 1:
+            _, (_, gen) = self._cache.popitem(last=False)
+            total -= gen.nbytes
+
+    @property
+    def cached_bytes(self) -> int:
+        return sum(g.nbytes for _, g in self._cache.values())
 
     def rollout(self, number: int) -> dict[str, np.ndarray] | None:
         """The recorded best-design rollout of a generation; None when missing or unreadable."""
@@ -240,6 +325,10 @@ class RunView:
                              "stopped. Continue it with python -m eco.run --resume.")
             else:
                 notes.append(f"Run in progress: {done}{of} generations written so far; live mode follows new generations.")
+        elif status == "stopped":
+            why = self.status.get("reason") or "no reason recorded"
+            notes.append(f"Run stopped ({why}) after {done}{of} generations; continue it with "
+                         f"python -m eco.run --resume {self.path}.")
         elif status == "finished":
             if planned and done < planned:
                 notes.append(f"Run marked finished but only {done}{of} generations are on disk.")

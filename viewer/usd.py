@@ -17,10 +17,13 @@ Stage layout (metersPerUnit 1, upAxis Z, default prim ``/Robot``)::
 
 from __future__ import annotations
 
+import os
+import secrets
 from pathlib import Path
 
 import numpy as np
 
+from eco.files import fsync_directory
 from eco.viewer.mesh import SOFT_OPACITY, PartMesh, deform_vertices, spec_meshes
 
 
@@ -152,8 +155,23 @@ def design_to_usd(spec, path: str | Path, rollout: dict[str, np.ndarray] | None 
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    if path.exists():
-        path.unlink()
+    # written to a hidden sibling with the same suffix (USD picks the format from it) and moved
+    # over ``path`` only once complete: a failed export leaves an existing file as it was
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.{secrets.token_hex(4)}{path.suffix}")
+    try:
+        _write_stage(Usd, Gf, Sdf, UsdGeom, UsdPhysics, spec, tmp, rollout, collision=collision, name=name)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    fsync_directory(path.parent)
+    return path
+
+
+def _write_stage(Usd, Gf, Sdf, UsdGeom, UsdPhysics, spec, path: Path, rollout, *, collision: bool, name: str) -> None:
+    """The body of ``design_to_usd``: build and save the stage at ``path`` (a new file)."""
     stage = Usd.Stage.CreateNew(str(path))
     UsdGeom.SetStageMetersPerUnit(stage, 1.0)
     UsdGeom.SetStageUpAxis(stage, UsdGeom.Tokens.z)
@@ -236,8 +254,8 @@ def design_to_usd(spec, path: str | Path, rollout: dict[str, np.ndarray] | None 
 
     root.GetPrim().SetCustomDataByKey("eco:grid_size", int(spec.grid_size))
     root.GetPrim().SetCustomDataByKey("eco:voxel_size", float(spec.voxel_size))
-    stage.GetRootLayer().Save()
-    return path
+    if not stage.GetRootLayer().Save():
+        raise OSError(f"USD could not save the stage to {path}")
 
 
 def _rollout_frames(spec, rollout: dict[str, np.ndarray]) -> np.ndarray:

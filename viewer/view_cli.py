@@ -26,9 +26,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--exit-after", type=float, default=None, help=argparse.SUPPRESS)  # tests: stop by itself
     args = parser.parse_args(argv)
     if args.host not in LOOPBACK:
-        print(f"eco.view: WARNING: binding to {args.host}: the page has no authentication; anyone who can reach "
-              "this address can see the run. Use the default --host 127.0.0.1 (and an SSH tunnel) unless that is "
-              "what you want.", file=sys.stderr, flush=True)
+        print(f"eco.view: note: binding to {args.host}: the page needs the token in the URL printed below; anyone "
+              "with that URL who can reach this address can see the run (the connection is not encrypted). The "
+              "default --host 127.0.0.1 (and an SSH tunnel) is safer.", file=sys.stderr, flush=True)
     try:
         from eco.viewer.app import serve
 
@@ -39,7 +39,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     host = server.get_host()
     shown = f"[{host}]" if ":" in host else host
-    print(f"eco.view: serving {viewer.view.path} at http://{shown}:{server.get_port()}/ (Ctrl-C to stop)", flush=True)
+    query = f"?token={viewer.token}" if getattr(viewer, "token", None) else ""
+    print(f"eco.view: serving {viewer.view.path} at http://{shown}:{server.get_port()}/{query} (Ctrl-C to stop)", flush=True)
     for note in viewer.view.notes():
         print(f"eco.view: note: {note}", flush=True)
     done = threading.Event()

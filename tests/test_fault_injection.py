@@ -543,3 +543,33 @@ def test_a_failed_export_leaves_the_existing_file_as_it_was(tmp_path, monkeypatc
     monkeypatch.setattr(usd, "_write_stage", real)
     usd.design_to_usd(spec, out, name="Other")
     assert b"Other" in out.read_bytes() and sorted(p.name for p in tmp_path.iterdir()) == ["best.usda"]
+
+
+# ---- version-1 checkpoints ---------------------------------------------------------------------------------
+def test_a_trusted_version_1_checkpoint_is_upgraded_and_continues_exactly(tmp_path, config, reference):
+    import pickle
+
+    from eco import statefile
+    from eco.evo import LatentSearch
+    from eco.run.upgrade import main as upgrade_main
+
+    history, _ = reference
+    out = tmp_path / "v1"
+    run = loop.Run.start(config, out)
+    for _ in range(2):
+        run.step()
+    run.dir.release()
+    # what eco wrote before: a torch pickle with the pycma object pickled inside
+    state = statefile.read(out / "checkpoints" / "last.pt", loop.CHECKPOINT_FORMAT)
+    search = state["search"]
+    es = LatentSearch.from_state_dict(search)._es
+    state["version"] = 1
+    state["search"] = {k: search[k] for k in ("config", "rng_state", "pending", "elite_latents", "elite_fitness", "mean0", "std0")}
+    state["search"]["es"] = pickle.dumps(es)
+    torch.save(state, out / "checkpoints" / "last.pt")
+    with pytest.raises(ConfigError, match="eco.run.upgrade"):
+        loop.Run.resume(out)
+    assert upgrade_main([str(out)]) == 2  # without --trust nothing is loaded
+    assert upgrade_main([str(out), "--trust"]) == 0
+    assert (out / "checkpoints" / "last.v1.pt").is_file()
+    assert scientific(loop.Run.resume(out).run()) == history

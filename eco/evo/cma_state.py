@@ -106,6 +106,10 @@ def capture(es) -> dict[str, Any]:
                         offset = view.__array_interface__["data"][0] - base.__array_interface__["data"][0]
                         views.append([vp, vq, offset, list(view.shape), list(view.strides), bool(view.flags.writeable)])
             # other shared memory (two slices of a population array pycma has let go of) is copied
+    for _, q in aliases:  # stored once, under the first path: rebuild() makes the others point there
+        fields.pop(q, None)
+    for _, q, *_ in views:
+        fields.pop(q, None)
     return {
         "version": FORMAT_VERSION,
         "fields": copy.deepcopy(fields),

@@ -147,7 +147,7 @@ class Run:
         files of killed writes, loads and checks the checkpoint (digest, generation), and keeps
         every intact history line of the generations it counts; what it repaired is printed."""
         run_dir = RunDirectory.open(path)
-        run_dir.lock()
+        run_dir.lock(announce=False)  # the holder's name is written once the checkpoint is accepted
         try:
             data = yaml.safe_load(run_dir.config_path.read_text())
             if device is not None:
@@ -158,6 +158,7 @@ class Run:
         except BaseException:
             run_dir.release()
             raise
+        run_dir.announce()
         notes = []
         swept = sweep_temporaries(run_dir.path)
         if swept:
@@ -189,6 +190,9 @@ class Run:
         try:
             state = statefile.read(path, CHECKPOINT_FORMAT)
         except statefile.StateFileError as err:
+            if "pickle" in str(err):
+                raise ConfigError(f"checkpoint: {err}. If this run directory is yours, convert it once: "
+                                  f"python -m eco.run.upgrade {self.dir.path} --trust") from None
             raise ConfigError(f"checkpoint: {err}; nothing was loaded or changed. Restore the file from a copy, "
                               f"or start the run again (python -m eco.run --config {self.dir.config_path} --out NEW_DIR)") from None
         if not isinstance(state, dict) or state.get("version") != CHECKPOINT_VERSION:

@@ -93,12 +93,16 @@ class RunLock:
         """Who the lock file says holds it ("pid N on host H since T"), as far as it tells."""
         try:
             info = json.loads(Path(path).read_text() or "{}")
-            return f"pid {info['pid']} on host {info['host']} (since {info['since']})"
+            who = f"pid {info['pid']} on host {info['host']} (since {info['since']})"
         except (OSError, ValueError, KeyError, TypeError):
-            return "another process (its lock file names no holder)"
+            return "another process (its lock file names no holder yet: it is starting)"
+        if info["host"] == socket.gethostname() and isinstance(info["pid"], int) and not _alive(info["pid"]):
+            return f"a process that is starting (the last holder the lock file names, {who}, has ended)"
+        return who
 
-    def acquire(self) -> "RunLock":
-        """Take the lock or raise ``RunDirectoryError`` naming the holder."""
+    def acquire(self, announce: bool = True) -> "RunLock":
+        """Take the lock or raise ``RunDirectoryError`` naming the holder; with ``announce`` write
+        this process's pid and host into the lock file (else call ``announce`` once committed)."""
         try:
             import fcntl
         except ImportError:  # not POSIX: no lock (one writer is then up to the user)
@@ -112,11 +116,18 @@ class RunLock:
                 f"run directory {self.path.parent} is being written by {self.holder(self.path)}; one run "
                 "directory takes one writer: wait for that process to end (or stop it), then resume"
             ) from None
-        os.ftruncate(fd, 0)
-        info = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
-        os.write(fd, (json.dumps(info) + "\n").encode())
         self._fd = fd
+        if announce:
+            self.announce()
         return self
+
+    def announce(self) -> None:
+        """Write this process's pid, host and the time into the held lock file."""
+        if self._fd is None:
+            return
+        info = {"pid": os.getpid(), "host": socket.gethostname(), "since": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+        os.ftruncate(self._fd, 0)
+        os.pwrite(self._fd, (json.dumps(info) + "\n").encode(), 0)
 
     def release(self) -> None:
         if self._fd is not None:
@@ -126,6 +137,16 @@ class RunLock:
     @property
     def held(self) -> bool:
         return self._fd is not None
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # exists, owned by someone else
+        return True
+    return True
 
 
 def _is_interrupted_creation(path: Path) -> bool:
@@ -258,10 +279,16 @@ class RunDirectory:
         return run
 
     # ---- the writer lock ----------------------------------------------------------------------
-    def lock(self) -> None:
-        """Become the run's one writer (``RunLock``); ``RunDirectoryError`` names the current one."""
+    def lock(self, announce: bool = True) -> None:
+        """Become the run's one writer (``RunLock``); ``RunDirectoryError`` names the current one.
+        ``announce=False`` leaves the lock file's contents as they are until ``announce()`` (a
+        resume refused for another reason then changes no file)."""
         if self._lock is None or not self._lock.held:
-            self._lock = RunLock(self.path / LOCK_FILE).acquire()
+            self._lock = RunLock(self.path / LOCK_FILE).acquire(announce=announce)
+
+    def announce(self) -> None:
+        if self._lock is not None:
+            self._lock.announce()
 
     def release(self) -> None:
         if self._lock is not None:

@@ -54,6 +54,7 @@ def summary(history: list[dict], run_dir: Path) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     from eco.config import ConfigError, parse_overrides
+    from eco.files import DiskFullError
     from eco.run.rundir import RunDirectoryError
 
     from eco.run.progress import quiet_warp
@@ -79,11 +80,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, RunDirectoryError, ValueError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    except DiskFullError as err:  # "disk full at <path>" while creating or resuming
+        print(f"error: {err}; free some space and run the same command again", file=sys.stderr)
+        return 3
     print(f"eco: {run.config.task} task, grid {run.config.grid}^3, population {run.config.evo.population_size} "
           f"+ {run.config.evo.elite_count} elites, {run.policy_config.expert_count} expert(s), "
           f"{run.config.generations} generations on {run.config.device}; run directory {run.dir.path}", flush=True)
-    from eco.files import DiskFullError
-
     try:
         history = run.run()
     except DiskFullError as err:  # run.json says "stopped"; what was written stays

@@ -212,7 +212,7 @@ def test_other_host_warns_about_authentication(tmp_path):
     # the warning comes before anything else; a non-run directory then ends the command at once
     proc = subprocess.run([sys.executable, "-m", "eco.view", str(tmp_path), "--host", "0.0.0.0", "--port", "0"],
                           capture_output=True, text=True, timeout=60)
-    assert "no authentication" in proc.stderr and proc.returncode == 2
+    assert "needs the token" in proc.stderr and proc.returncode == 2
 
 
 def test_browser_helper_reports_timeouts(chromium):

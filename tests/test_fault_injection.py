@@ -236,6 +236,7 @@ def kill_points(log, out) -> list[int]:
     return sorted(set(picked))
 
 
+@pytest.mark.slow  # about 30 s on a loaded 2-core machine: 17 killed runs and their resumes
 def test_kill_at_every_file_event_then_resume_equals_the_uninterrupted_run(tmp_path, config, reference):
     history, log = reference
     points = kill_points(log, tmp_path)

@@ -218,12 +218,7 @@ def _fd_path(fd: int) -> str:
         return f"fd {fd}"
 
 
-def _short(path: str, out: Path) -> str:
-    name = Path(path).name
-    return name.split(".")[1] if name.startswith(".") and name.endswith(".tmp") else name
-
-
-def kill_points(log, out) -> list[int]:
+def kill_points(log) -> list[int]:
     """Every event of generation 1 and of creation, plus the last events (finish)."""
     picked = []
     for i, (kind, path) in enumerate(log):
@@ -239,9 +234,8 @@ def kill_points(log, out) -> list[int]:
 @pytest.mark.slow  # about 30 s on a loaded 2-core machine: 17 killed runs and their resumes
 def test_kill_at_every_file_event_then_resume_equals_the_uninterrupted_run(tmp_path, config, reference):
     history, log = reference
-    points = kill_points(log, tmp_path)
+    points = kill_points(log)
     assert len(points) >= 12
-    outcomes = []
     for k in points:
         out = tmp_path / f"kill-{k}"
         with FileEvents(kill_at=k) as events, pytest.raises(SimulatedKill):
@@ -257,11 +251,6 @@ def test_kill_at_every_file_event_then_resume_equals_the_uninterrupted_run(tmp_p
         assert resumed == history, f"kill at event {k} ({kind} {path})"
         assert temporaries(out) == [], f"kill at event {k}: temporary files left"
         assert json.loads((out / "run.json").read_text())["status"] == "finished"
-        outcomes.append((kind, _short(path, out)))
-    REPORT["kills"] = (len(points), outcomes)
-
-
-REPORT: dict = {}
 
 
 # ---- the checkpoint: bit flips, truncations, crafted files ------------------------------------------------
@@ -291,7 +280,6 @@ def test_every_bit_flip_and_truncation_of_the_checkpoint_is_refused_and_changes_
             loop.Run.resume(finished)
     checkpoint.write_bytes(good)
     assert files(finished) == before
-    REPORT["flips"] = (len(flips), len(cuts))
 
 
 class _Payload:

@@ -150,8 +150,9 @@ def _alive(pid: int) -> bool:
 
 
 def _is_interrupted_creation(path: Path) -> bool:
-    """A directory an older eco left when killed while creating it: no config, no files at all."""
-    return path.is_dir() and not (path / CONFIG_FILE).exists() and not any(p.is_file() for p in path.rglob("*"))
+    """A directory an older eco left when killed while creating it: its subfolders, no config, no files at all."""
+    return (path.is_dir() and not (path / CONFIG_FILE).exists() and any((path / sub).is_dir() for sub in SUBDIRS)
+            and not any(p.is_file() for p in path.rglob("*")))
 
 
 def _clear(path: Path) -> None:
@@ -270,8 +271,9 @@ class RunDirectory:
         if not run.config_path.is_file():
             if _is_interrupted_creation(run.path):
                 raise RunDirectoryError(
-                    f"{run.path} has no {CONFIG_FILE}: its creation was interrupted before any file was written, so "
-                    f"there is nothing to resume; start the run again with --out {run.path} (it accepts this directory)"
+                    f"{run.path} is not a run directory yet: it has no {CONFIG_FILE}, its creation was interrupted before "
+                    f"any file was written, so there is nothing to resume; start the run again with --out {run.path} "
+                    "(it accepts this directory)"
                 )
             raise RunDirectoryError(
                 f"{run.path} is not a run directory: it has no {CONFIG_FILE} (written by python -m eco.run)"

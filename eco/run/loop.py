@@ -162,8 +162,8 @@ class Run:
         notes = []
         swept = sweep_temporaries(run_dir.path)
         if swept:
-            notes.append(f"removed {len(swept)} temporary file(s) of interrupted writes: {', '.join(str(p.relative_to(run_dir.path)) for p in swept[:4])}"
-                         + (" ..." if len(swept) > 4 else ""))
+            names = ", ".join(str(p.relative_to(run_dir.path)) for p in swept[:4]) + (" ..." if len(swept) > 4 else "")
+            notes.append(f"removed {len(swept)} temporary file(s) of interrupted writes: {names}")
         notes += run_dir.truncate_history(run.generation)
         for note in notes:
             print(f"eco: {note}", file=sys.stderr, flush=True)

@@ -298,7 +298,23 @@ def _rewrite(checkpoint: Path, change) -> None:
     statefile.write(checkpoint, state, loop.CHECKPOINT_FORMAT)
 
 
-@pytest.mark.parametrize("craft", ["pickle-file", "pickle-in-key", "forged-cma-fields", "generation--3",
+def _add_raw_key(checkpoint: Path, key: str, value) -> None:
+    """Add ``key: value`` (raw JSON) to the header's tree and re-seal the digest, as a forger would."""
+    import hashlib
+
+    from eco import statefile
+
+    raw = checkpoint.read_bytes()
+    body = raw[len(statefile.MAGIC) + 32:]
+    n = int.from_bytes(body[:8], "little")
+    header = json.loads(body[8:8 + n])
+    header["tree"][key] = value
+    text = json.dumps(header).encode()
+    body = len(text).to_bytes(8, "little") + text + body[8 + n:]
+    checkpoint.write_bytes(statefile.MAGIC + hashlib.sha256(body).digest() + body)
+
+
+@pytest.mark.parametrize("craft", ["pickle-file", "pickle-in-key", "reduce-key", "forged-cma-fields", "generation--3",
                                    "generation-10**6", "generation-true", "cma-generation-mismatch"])
 def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft):
     import pickle
@@ -311,6 +327,9 @@ def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft):
     elif craft == "pickle-in-key":  # a state file cannot hold bytes at all: forge them as an array of uint8
         _rewrite(checkpoint, lambda s: s["search"].__setitem__("es", np.frombuffer(pickle.dumps(_Payload()), np.uint8)))
         message = "does not fit|malformed"
+    elif craft == "reduce-key":  # one key added to a sealed file, naming a callable the way pickle does
+        _add_raw_key(checkpoint, "x", {"__reduce__": ["os.system", [f"touch {MARKER}"]]})
+        message = "unknown tag"
     elif craft == "forged-cma-fields":
         _rewrite(checkpoint, lambda s: s["search"]["es"]["fields"].__setitem__("opts", {"randn": "os.system"}))
         message = "not a CMA-ES state field"

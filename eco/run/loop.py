@@ -31,7 +31,7 @@ from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
 from eco.rl import PPO
 from eco.run.config import RunConfig, RunSeeds, config_from_dict, policy_config, pretrained_expert_path, run_seeds
-from eco.files import DiskFullError, atomic_write, atomic_write_text, is_disk_full, sweep_temporaries
+from eco.files import DiskFullError, atomic_write_text, is_disk_full, sweep_temporaries
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.progress import Progress
 from eco.run.rundir import RunDirectory

@@ -27,6 +27,20 @@ def _type_name(tp: Any) -> str:
     return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
 
 
+def _annotation_text(tp: Any) -> str:
+    """A field annotation as a user reads it: ``int``, ``float | None``, ``flat | upright``, ``list[int]``."""
+    origin, args = typing.get_origin(tp), typing.get_args(tp)
+    if origin is typing.Literal:
+        return " | ".join(str(a) for a in args)
+    if origin in (typing.Union, types.UnionType):
+        return " | ".join("None" if a is type(None) else _annotation_text(a) for a in args)
+    if origin in (tuple, list):
+        if origin is tuple and len(args) == 2 and args[1] is Ellipsis:
+            return f"list[{_annotation_text(args[0])}]"
+        return f"list[{', '.join(_annotation_text(a) for a in args)}]" if args else "list"
+    return _type_name(tp)
+
+
 def _coerce(value: Any, tp: Any, where: str) -> Any:
     """Check ``value`` against the annotation ``tp`` and convert it (ints to floats, lists to tuples)."""
     origin = typing.get_origin(tp)
@@ -109,7 +123,13 @@ def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
     for name, value in data.items():
         key = f"{where}.{name}" if where else name
         kwargs[name] = _coerce(value, hints[name], key)
-    return cls(**kwargs)
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as err:
+        # a dataclass's own __post_init__ check: say which config it was
+        raise ConfigError(f"{where or cls.__name__}: {err}") from err
 
 
 def to_dict(config: Any) -> dict[str, Any]:
@@ -142,7 +162,24 @@ def _yaml_loader():
     import yaml
 
     class Loader(yaml.SafeLoader):
-        pass
+        def construct_mapping(self, node, deep=False):
+            # a key given twice is a mistake (PyYAML keeps the last one silently): refuse it
+            if isinstance(node, yaml.MappingNode):
+                self.flatten_mapping(node)
+                seen = {}
+                for key_node, _ in node.value:
+                    if isinstance(key_node, yaml.ScalarNode):
+                        key = self.construct_object(key_node)
+                        try:
+                            hash(key)
+                        except TypeError:
+                            continue
+                        if key in seen:
+                            raise yaml.constructor.ConstructorError(
+                                "while constructing a mapping", node.start_mark,
+                                f"found duplicate key {key!r} (first at line {seen[key] + 1})", key_node.start_mark)
+                        seen[key] = key_node.start_mark.line
+            return super().construct_mapping(node, deep=deep)
 
     Loader.add_implicit_resolver(
         "tag:yaml.org,2002:float",
@@ -160,6 +197,53 @@ def yaml_value(text: str) -> Any:
     return yaml.load(text, Loader=_yaml_loader())  # noqa: S506 (a SafeLoader subclass)
 
 
+#: Deepest nesting of mappings and lists a config may have (the deepest real config has 5 levels);
+#: deeper text is refused before the parser recurses into it (20,000 levels overflow the stack).
+MAX_YAML_DEPTH = 64
+
+
+def _yaml_problem(err: Exception) -> str:
+    """One line from a PyYAML error: its problem and where (line, column; 1-based)."""
+    problem = getattr(err, "problem", None) or str(err).strip().splitlines()[-1]
+    mark = getattr(err, "problem_mark", None) or getattr(err, "context_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    context = getattr(err, "context", None)
+    text = f"{where}{problem}" + (f" ({context})" if context and "duplicate" in str(problem) else "")
+    return " ".join(text.split())
+
+
+def _nesting_depth(text: str) -> int:
+    """An upper bound of the flow/block nesting of YAML ``text``: the deepest run of ``[``/``{``
+    and the deepest indentation (in steps of one space), whichever is larger; cheap, no parser."""
+    depth = deepest = 0
+    for char in text:
+        if char in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif char in "]}":
+            depth = max(0, depth - 1)
+    indents = [len(line) - len(line.lstrip(" ")) for line in text.splitlines() if line.strip()]
+    return max(deepest, max(indents, default=0) // 2)
+
+
+def parse_yaml_text(text: str, what: str) -> Any:
+    """``yaml_value`` of ``text`` with every failure as one ``ConfigError`` naming ``what`` (a
+    file or an override) and the problem: syntax errors, tabs, control characters (NUL), unknown
+    tags (``!!python/object``), duplicate keys, nesting deeper than ``MAX_YAML_DEPTH``."""
+    import yaml
+
+    if "\x00" in text:
+        raise ConfigError(f"{what}: holds a NUL byte (binary data, not YAML text)")
+    if _nesting_depth(text) > MAX_YAML_DEPTH:
+        raise ConfigError(f"{what}: nested more than {MAX_YAML_DEPTH} levels deep; a config is a few levels of mappings")
+    try:
+        return yaml_value(text)
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{what}: not valid YAML: {_yaml_problem(err)}") from None
+    except RecursionError:
+        raise ConfigError(f"{what}: nested too deeply to parse; a config is a few levels of mappings") from None
+
+
 def parse_overrides(items: list[str]) -> dict[str, Any]:
     """Turn ``["a.b=3", "c=true"]`` into ``{"a": {"b": 3}, "c": True}`` (values parsed as YAML)."""
     out: dict[str, Any] = {}
@@ -167,26 +251,102 @@ def parse_overrides(items: list[str]) -> dict[str, Any]:
         if "=" not in item:
             raise ConfigError(f"override {item!r} is not of the form key=value (e.g. evo.population_size=8)")
         key, text = item.split("=", 1)
-        value = yaml_value(text) if text else ""
-        node = out
         parts = key.strip().split(".")
-        for part in parts[:-1]:
+        if not all(part.strip() for part in parts):
+            raise ConfigError(f"override {item!r}: the key {key!r} has an empty part; write e.g. evo.population_size=8")
+        value = parse_yaml_text(text, f"override {item!r}") if text else ""
+        node = out
+        for depth, part in enumerate(parts[:-1]):
             node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"override {item!r}: {'.'.join(parts[:depth + 1])} was set to a value by an earlier "
+                                  "override, so it has no keys; drop one of the two")
+        if isinstance(node.get(parts[-1]), dict):
+            raise ConfigError(f"override {item!r}: {key} already has keys set by an earlier override; drop one of the two")
         node[parts[-1]] = value
     return out
 
 
 def load_yaml(path: str | Path) -> dict[str, Any]:
     """Read a YAML mapping; an empty file is an empty mapping."""
+    return dict(read_yaml_mapping(path, "config file"))
+
+
+def read_yaml_mapping(path: str | Path, what: str = "file") -> Mapping[str, Any]:
+    """The YAML mapping in ``path``, every failure one ``ConfigError`` naming the file: missing,
+    a directory, unreadable, binary or not UTF-8 (UTF-16 included), malformed YAML
+    (``parse_yaml_text``), or not a mapping at the top level. An empty file is an empty mapping."""
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{what} {path} is a directory; give the path of a YAML file")
     if not path.is_file():
-        raise ConfigError(f"config file {path} does not exist")
-    data = yaml_value(path.read_text()) or {}
+        raise ConfigError(f"{what} {path} does not exist")
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise ConfigError(f"{what} {path} cannot be read: {err.strerror or err}") from None
+    if raw[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise ConfigError(f"{what} {path} is UTF-16 text; save it as UTF-8")
+    nul = raw.find(b"\x00")
+    if nul >= 0:
+        raise ConfigError(f"{what} {path} holds a NUL byte (at byte {nul}): it is binary data (or UTF-16 "
+                          "without a byte-order mark), not YAML text; save it as UTF-8 YAML")
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise ConfigError(f"{what} {path} is not UTF-8 text (byte {err.start} is {raw[err.start]:#04x}); "
+                          "it is binary or in another encoding: save it as UTF-8 YAML") from None
+    data = parse_yaml_text(text, f"{what} {path}")
+    if data is None:
+        return {}
     if not isinstance(data, Mapping):
-        raise ConfigError(f"config file {path} must hold a mapping at the top level, not {type(data).__name__}")
-    return dict(data)
+        raise ConfigError(f"{what} {path} must hold a mapping at the top level, not {type(data).__name__}")
+    return data
 
 
 def replace(config: T, **changes: Any) -> T:
     """``dataclasses.replace`` for frozen configs."""
     return dataclasses.replace(config, **changes)
+
+
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring of each field of dataclass ``cls`` (the string literal right after it), one
+    line each (whitespace collapsed); a field without one maps to ""."""
+    import ast
+    import inspect
+    import textwrap
+
+    try:
+        tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    except (OSError, TypeError, SyntaxError):
+        return {f.name: "" for f in dataclasses.fields(cls)}
+    body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+    docs: dict[str, str] = {}
+    for node, after in zip(body, body[1:] + [None]):
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            text = ""
+            if isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str):
+                text = " ".join(after.value.value.split())
+            docs[node.target.id] = text
+    return {f.name: docs.get(f.name, "") for f in dataclasses.fields(cls)}
+
+
+def describe(cls: type, prefix: str = "", instance: Any = None) -> list[tuple[str, str, str, str]]:
+    """(key path, type, default, docstring) of every leaf field of dataclass ``cls``, depth first;
+    defaults are those of ``instance`` when given (e.g. a preset), else the class's."""
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    rows = []
+    for f in dataclasses.fields(cls):
+        value = getattr(instance, f.name) if instance is not None else (
+            f.default if f.default is not dataclasses.MISSING else
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)  # type: ignore[misc]
+        tp = hints[f.name]
+        if dataclasses.is_dataclass(tp):
+            rows.extend(describe(tp, f"{prefix}{f.name}.", value))
+            continue
+        shown = to_dict(value) if dataclasses.is_dataclass(value) else value
+        if isinstance(shown, tuple):
+            shown = list(shown)
+        rows.append((f"{prefix}{f.name}", _annotation_text(tp), "null" if shown is None else str(shown), docs[f.name]))
+    return rows

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -46,9 +47,14 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
 def _read_with_digest(path: str | Path) -> tuple[dict[str, Any], str]:
     """``read_checkpoint`` and the file's stored (and checked) SHA-256, hex."""
     path = Path(path)
+    if path.is_dir():
+        raise CheckpointError(f"VAE checkpoint {path} is a directory; give the path of a .pt file")
     if not path.is_file():
         raise CheckpointError(f"VAE checkpoint {path} does not exist")
-    raw = path.read_bytes()
+    try:
+        raw = path.read_bytes()
+    except OSError as err:
+        raise CheckpointError(f"VAE checkpoint {path} cannot be read: {err.strerror or err}") from None
     if len(raw) < len(MAGIC) + 32 or raw[: len(MAGIC)] != MAGIC:
         raise CheckpointError(
             f"{path} is not an eco VAE checkpoint (it does not start with {MAGIC!r}; {len(raw)} bytes); "
@@ -60,7 +66,13 @@ def _read_with_digest(path: str | Path) -> tuple[dict[str, Any], str]:
             f"VAE checkpoint {path} is corrupted or truncated: its SHA-256 does not match the stored one "
             f"({len(data)} payload bytes); retrain or restore the file"
         )
-    payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # torch's note on the pickle protocol of a foreign file
+            payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 (a foreign pickle: any unpickling failure)
+        raise CheckpointError(f"VAE checkpoint {path} holds no readable eco payload ({type(err).__name__}: a pickle of "
+                              "objects other than tensors and plain values); retrain or restore the file") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} holds format {payload.get('format') if isinstance(payload, dict) else '?'!r}, expected {FORMAT!r}")
     return payload, digest.hex()
@@ -99,7 +111,13 @@ def load_vae(
     """
     path = Path(path)
     payload, digest = _read_with_digest(path)
-    config = checkpoint_config(payload)
+    missing = [key for key in ("config", "state_dict") if not isinstance(payload.get(key), dict)]
+    if missing:
+        raise CheckpointError(f"VAE checkpoint {path} lacks {' and '.join(missing)} (a damaged or foreign payload); retrain or restore it")
+    try:
+        config = checkpoint_config(payload)
+    except ValueError as err:
+        raise CheckpointError(f"VAE checkpoint {path} has an unreadable config: {err}") from None
     _check_expected(
         path, config, {"grid": expect_grid, "label_count": expect_label_count, "latent_size": expect_latent_size}
     )

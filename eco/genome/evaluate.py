@@ -46,23 +46,33 @@ def evaluate_checkpoint(path: str, count: int = 1000, random_count: int = 1000, 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.genome.evaluate", description=__doc__.split("\n\n")[0])
-    parser.add_argument("checkpoint")
+    from eco import cli
+
+    parser = cli.parser("genome evaluate", (__doc__ or "").split("\n\n")[0])
+    parser.add_argument("checkpoint", help="VAE checkpoint (.pt)")
     parser.add_argument("--count", type=int, default=1000, help="held-out designs")
     parser.add_argument("--random-count", type=int, default=1000, help="latents drawn from N(latent mean, latent std)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random latents")
-    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
-    parser.add_argument("--threads", type=int, default=None)
+    cli.add_device(parser)
+    cli.add_threads(parser)
     parser.add_argument("--json", help="also write the metrics to this file")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
-    metrics = evaluate_checkpoint(args.checkpoint, args.count, args.random_count, args.seed, args.device)
-    text = json.dumps(metrics, indent=1)
-    print(text)
-    if args.json:
-        with open(args.json, "w") as f:
-            f.write(text + "\n")
+
+    def body() -> int:
+        from eco.genome.checkpoint import read_checkpoint
+
+        read_checkpoint(args.checkpoint)  # a damaged file: one line before any work
+        metrics = evaluate_checkpoint(args.checkpoint, args.count, args.random_count, args.seed, args.device)
+        text = json.dumps(metrics, indent=1)
+        print(text)
+        if args.json:
+            with open(args.json, "w") as f:
+                f.write(text + "\n")
+        return 0
+
+    return cli.guarded("genome evaluate", body)
     return 0
 
 

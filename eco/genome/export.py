@@ -71,23 +71,34 @@ def previous_lineage(path: str | Path) -> list[dict]:
                           sidecar.get("train_command", ""), sidecar.get("export_command", ""), sidecar.get("metrics", {}))]
 
 
+def _checked(path: str) -> int:
+    """Load ``path`` as a VAE (``load_vae``) so a damaged file is refused before anything is written."""
+    load_vae(path)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.genome.export", description=__doc__.split("\n\n")[0])
-    parser.add_argument("source")
-    parser.add_argument("dest")
+    from eco import cli
+
+    parser = cli.parser("genome export", (__doc__ or "").split("\n\n")[0])
+    parser.add_argument("source", help="training checkpoint (.pt)")
+    parser.add_argument("dest", help="checkpoint to write (.pt; its sidecar gets .json)")
     parser.add_argument("--fp32", action="store_true", help="keep fp32 weights (default: fp16)")
     parser.add_argument("--train-command", default="", help="the exact command that trained SOURCE, for the sidecar")
     parser.add_argument("--note", default="", help="free text for the sidecar (machine, wall time)")
     parser.add_argument("--lineage", help="sidecar (.json) of the stage this one continued (--init): its lineage is kept")
     parser.add_argument("--remeasure-latent", action="store_true",
                         help="measure the latent mean, std and basis afresh (train.latent_basis of SOURCE's config)")
-    parser.add_argument("--count", type=int, default=1000)
-    parser.add_argument("--threads", type=int, default=None)
-    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"], help="device of the evaluation")
+    parser.add_argument("--count", type=int, default=1000, help="held-out designs of the evaluation")
+    cli.add_threads(parser)
+    cli.add_device(parser, what="device of the evaluation")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     earlier = previous_lineage(args.lineage) if args.lineage else None  # read first: a bad path loses nothing
+    status = cli.guarded("genome export", lambda: _checked(args.source))
+    if status:
+        return status
     source = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent)
     metrics = evaluate_checkpoint(args.dest, count=args.count, random_count=args.count, device=args.device)
     dest = Path(args.dest)
@@ -98,7 +109,7 @@ def main(argv: list[str] | None = None) -> int:
         "quality_bar": QUALITY_BAR,
         "metrics": metrics,
         "train_command": args.train_command,
-        "export_command": "python -m eco.genome.export " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
+        "export_command": "eco genome export " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
         "note": args.note,
     }
     if earlier is not None:

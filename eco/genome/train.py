@@ -303,31 +303,40 @@ def _yaml(data: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.genome.train", description=__doc__.split("\n\n")[0])
+    from eco import cli
+
+    parser = cli.parser("genome train", (__doc__ or "").split("\n\n")[0])
     parser.add_argument("--config", help="YAML overrides of GenomeConfig (configs/vae/*.yaml)")
-    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
-    parser.add_argument("--out", required=True, help="run folder (checkpoint.pt, metrics.jsonl, config.yaml, tb/)")
-    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt if it exists")
+    cli.add_device(parser)
+    parser.add_argument("--out", default=None, help="run folder (checkpoint.pt, metrics.jsonl, config.yaml, tb/)")
+    parser.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
+                        help="continue from DIR/checkpoint.pt if it exists (DIR: the run folder, else --out)")
     parser.add_argument("--init", default=None, metavar="CHECKPOINT", help="start from these weights (same model config), fresh optimizer")
     parser.add_argument("--max-minutes", type=float, default=None, help="stop cleanly (with a checkpoint) after this wall time")
     parser.add_argument(
         "--fit-steps", action="store_true", help="set train.steps from the warm-up's throughput so the schedule ends at --max-minutes"
     )
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads (default: torch's choice)")
-    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, e.g. train.steps=100")
+    cli.add_threads(parser)
+    cli.add_overrides(parser, "train.steps=100")
     args = parser.parse_args(argv)
+    if isinstance(args.resume, str):
+        if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
+            parser.error(f"--resume {args.resume} and --out {args.out} name different folders; give one")
+        args.out = args.resume
+    if args.out is None:
+        parser.error("--out DIR (or --resume DIR) is required")
     if args.threads:
         torch.set_num_threads(args.threads)
-    if args.device == "cuda" and not torch.cuda.is_available():
-        parser.error("--device cuda: CUDA is not available on this machine")
+    if args.device.startswith("cuda") and not torch.cuda.is_available():
+        parser.error(f"--device {args.device}: CUDA is not available on this machine")
     try:
-        config = load_genome_config(args.config, parse_overrides(args.set))
+        config = load_genome_config(args.config, parse_overrides(cli.overrides(args)))
         if args.fit_steps:  # before the run folder is touched
             check_fit_steps(config, args.max_minutes)
     except ConfigError as err:
         parser.error(str(err))
     try:
-        trainer = Trainer(config, args.out, args.device, args.resume, args.init)
+        trainer = Trainer(config, args.out, args.device, bool(args.resume), args.init)
     except (ConfigError, CheckpointError) as err:
         parser.error(str(err))
     metrics = trainer.run(args.max_minutes, fit_steps=args.fit_steps)

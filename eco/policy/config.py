@@ -45,6 +45,21 @@ class GraphEncoderConfig:
             raise ValueError(f"unet_channels needs 2 entries (full, half resolution), got {self.unet_channels}")
         if not self.graph_widths:
             raise ValueError("graph_widths needs at least one layer")
+        if not self.voxel_mlp_widths:
+            raise ValueError("voxel_mlp_widths needs at least one layer (its last width is the voxel feature width)")
+        for name in ("voxel_mlp_widths", "unet_channels", "graph_widths"):
+            _check_widths(name, getattr(self, name))
+        if self.grid_cells < 2 or self.grid_cells % 2:
+            raise ValueError(f"grid_cells must be even and at least 2, got {self.grid_cells}")
+        if not self.grid_half_width > 0:
+            raise ValueError(f"grid_half_width must be positive [m], got {self.grid_half_width}")
+
+
+def _check_widths(name: str, widths: tuple[int, ...]) -> None:
+    """Refuse a layer width below 1 (torch would fail deep inside a layer constructor)."""
+    for i, width in enumerate(widths):
+        if width < 1:
+            raise ValueError(f"{name}[{i}] = {width}: every layer width must be at least 1")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +73,11 @@ class ExpertConfig:
     action_count: int = len(ACTION_ANGLES)
     """Number of categorical target angles per joint."""
 
+    def __post_init__(self) -> None:
+        _check_widths("head_widths", self.head_widths)
+        if self.action_count != len(ACTION_ANGLES):
+            raise ValueError(f"action_count must be {len(ACTION_ANGLES)}, the number of target angles {ACTION_ANGLES}, got {self.action_count}")
+
 
 @dataclasses.dataclass(frozen=True)
 class CriticConfig:
@@ -68,6 +88,9 @@ class CriticConfig:
     widths times 0.925, which matches the paper's 2.038M critic."""
     head_widths: tuple[int, ...] = (240,)
     """Hidden widths of the value MLP on the pooled feature."""
+
+    def __post_init__(self) -> None:
+        _check_widths("head_widths", self.head_widths)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,6 +116,10 @@ class PolicyConfig:
     all the weight."""
 
     def __post_init__(self) -> None:
+        if self.expert_count < 1:
+            raise ValueError(f"expert_count must be at least 1, got {self.expert_count}")
+        if self.latent_dim < 1:
+            raise ValueError(f"latent_dim must be at least 1, got {self.latent_dim}")
         if self.mixture_form not in MIXTURE_FORMS:
             raise ValueError(f"mixture_form must be one of {', '.join(MIXTURE_FORMS)}, got {self.mixture_form!r}")
 

@@ -6,6 +6,7 @@ the child bone, the robot's pooled graph feature] -> MLP -> ``action_count`` log
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -49,7 +50,9 @@ class GraphTransformerExpert(nn.Module):
     @staticmethod
     def load(path: str | Path) -> "GraphTransformerExpert":
         """Build the expert a checkpoint describes and load its parameters."""
-        checkpoint = torch.load(Path(path), map_location="cpu", weights_only=True)
+        checkpoint = read_expert_file(path)
+        if not isinstance(checkpoint, Mapping) or not isinstance(checkpoint.get("config"), Mapping) or "state_dict" not in checkpoint:
+            raise ValueError(f"expert file {path} is not an expert checkpoint (GraphTransformerExpert.save): no config and state_dict")
         expert = GraphTransformerExpert(from_dict(ExpertConfig, checkpoint["config"]))
         expert.load_state_dict(checkpoint["state_dict"])
         return expert
@@ -82,6 +85,24 @@ def check_fits(target: nn.Module, state_dict: Mapping[str, torch.Tensor], what: 
             raise ValueError(f"{what}: the checkpoint has parameter {name!r}, which the mixture's expert architecture lacks")
 
 
+def read_expert_file(path: str | Path) -> Any:
+    """``torch.load`` (weights only) of an expert file, every failure one ValueError naming the file:
+    missing, a directory, truncated, a foreign pickle."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"expert file {path} is a directory; give the .pt file that GraphTransformerExpert.save wrote")
+    if not path.is_file():
+        raise ValueError(f"expert file {path} does not exist")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # torch's note on the pickle protocol of a foreign file
+            return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 (truncated file or foreign pickle: any unpickling failure)
+        raise ValueError(f"expert file {path} cannot be read as an expert checkpoint ({type(err).__name__}: truncated, "
+                         "damaged, or a pickle of objects other than tensors); save the expert again with "
+                         "GraphTransformerExpert.save") from None
+
+
 def expert_state(source: "GraphTransformerExpert | Mapping[str, Any] | str | Path", target: GraphTransformerExpert, what: str) -> dict[str, torch.Tensor]:
     """Parameters from ``source`` (an expert, a checkpoint dict or path, or a bare state dict),
     checked against ``target``'s architecture; mismatches raise ValueError naming the parameter
@@ -89,13 +110,17 @@ def expert_state(source: "GraphTransformerExpert | Mapping[str, Any] | str | Pat
     """
     config = None
     if isinstance(source, (str, Path)):
-        source = torch.load(Path(source), map_location="cpu", weights_only=True)
+        source = read_expert_file(source)
     if isinstance(source, GraphTransformerExpert):
         config, state = to_dict(source.config), source.state_dict()
     elif isinstance(source, Mapping) and source.get("kind") == EXPERT_CHECKPOINT_KIND:
-        config, state = source["config"], source["state_dict"]
-    else:
+        config, state = source.get("config"), source.get("state_dict")
+        if not isinstance(config, Mapping) or not isinstance(state, Mapping):
+            raise ValueError(f"{what}: the expert checkpoint lacks its config or state_dict (damaged); save it again")
+    elif isinstance(source, Mapping) and all(isinstance(v, torch.Tensor) for v in source.values()):
         state = dict(source)
+    else:
+        raise ValueError(f"{what}: not an expert checkpoint (GraphTransformerExpert.save) nor a state dict of tensors")
     check_fits(target, state, what)
     if config is not None:
         mine, theirs = _flatten(to_dict(target.config)), _flatten(config)

@@ -1,30 +1,36 @@
-"""``python -m eco.run``: evolve robots (CMA-ES over VAE latents) while PPO trains the ECo-MoE controller.
+"""``eco run`` (``python -m eco.run``): evolve robots (CMA-ES over VAE latents) while PPO trains the ECo-MoE controller.
 
 Examples::
 
-    python -m eco.run --device cpu                         # the embedded default (configs/default.yaml)
-    python -m eco.run --config configs/paper/upright-moe.yaml --device cuda --out runs/upright
-    python -m eco.run --resume runs/upright                 # continue a killed run
-    python -m eco.run evo.population_size=8 generations=3   # key=value overrides
+    eco run --device cpu                                   # the embedded default (configs/default.yaml)
+    eco run --config configs/paper/upright-moe.yaml --device cuda --out runs/upright
+    eco run --resume runs/upright                          # continue a killed run
+    eco run evo.population_size=8 generations=3            # key=value overrides (or --set key=value)
+    eco run --show-config                                  # every config key: type, default, docstring
 """
 
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from pathlib import Path
 
+from eco import cli
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m eco.run", description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n", 2)[2])
-    parser.add_argument("--config", help="YAML config file (default: the embedded configs/default.yaml)")
-    parser.add_argument("--device", help="cpu or cuda (default: the config's, cpu)")
-    parser.add_argument("--out", help="run directory to create (default: runs/<time>)")
+
+def build_parser():
+    doc = __doc__ or ""
+    parser = cli.parser("run", doc.splitlines()[0], doc.split("\n", 2)[2])
+    parser.add_argument("--config", help="YAML config file (None: the embedded configs/default.yaml)")
+    cli.add_device(parser, default=None, what="cpu, cuda or cuda:N")
+    parser.add_argument("--out", help="run directory to create (None: runs/<time>)")
     parser.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its last completed generation")
-    parser.add_argument("--seed", type=int, help="random seed (default: the config's, 0)")
-    parser.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides, e.g. evo.population_size=8")
+    parser.add_argument("--seed", type=int, help="random seed (None: the config's, 0)")
+    cli.add_threads(parser)
+    parser.add_argument("--show-config", action="store_true",
+                        help="print every config key with its type, default and docstring (with --config and overrides: "
+                             "their values too) and exit")
+    cli.add_overrides(parser)
     return parser
 
 
@@ -45,45 +51,89 @@ def summary(history: list[dict], run_dir: Path) -> str:
             f"mean fitness {'improved' if m1 > m0 else 'did not improve'} ({m0:.4f} -> {m1:.4f} m)"
         )
     lines.append(f"run directory: {run_dir}")
-    lines.append(f"view it:       python -m eco.view {run_dir}")
+    lines.append(f"view it:       eco view {run_dir}")
     last = history[-1]["generation"] if history else 0
-    lines.append(f"export a design: python -m eco.export {run_dir} --generation {last} --rank 0 --out best.usd")
+    lines.append(f"export a design: eco export {run_dir} --generation {last} --rank 0 --out best.usd")
     return "\n".join(lines)
+
+
+def show_config(config) -> str:
+    """Every key of ``RunConfig`` (and of the controller config under ``policy.``): type, the
+    dataclass default, the value in ``config`` where it differs, and the docstring."""
+    from eco.config import describe, to_dict
+    from eco.policy import PolicyConfig
+    from eco.run.config import RunConfig
+
+    values = dict(_flat(to_dict(config)))
+    lines = []
+    rows = [r for r in describe(RunConfig) if r[0] != "policy"]
+    rows += [(f"policy.{k}", t, d, doc) for k, t, d, doc in describe(PolicyConfig)]
+    for key, kind, default, doc in rows:
+        value = values.get(key)
+        shown = f"  (this config: {value})" if value is not None and str(value) != default and key in values else ""
+        lines.append(f"{key}: {kind} = {default}{shown}")
+        if doc:
+            lines.append(f"    {doc}")
+    return "\n".join(lines)
+
+
+def _flat(data, prefix=""):
+    for key, value in data.items():
+        if isinstance(value, dict):
+            yield from _flat(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", "null" if value is None else str(value)
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    from eco.config import ConfigError, parse_overrides
-    from eco.run.rundir import RunDirectoryError
-
-    from eco.run.progress import quiet_warp
-
-    quiet_warp()
-    try:
-        from eco.run.config import load_run_config
-        from eco.run.loop import Run
-
-        if args.resume:
-            if args.config or args.overrides or args.seed is not None:
-                raise ConfigError("--resume continues a run with its own saved config; drop --config, --seed and overrides")
-            run = Run.resume(args.resume, device=args.device)
-        else:
-            overrides = parse_overrides(args.overrides)
-            if args.seed is not None:
-                overrides["seed"] = args.seed
-            if args.device is not None:
-                overrides["device"] = args.device
-            config = load_run_config(args.config, overrides)
-            out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
-            run = Run.start(config, out)
-    except (ConfigError, RunDirectoryError, ValueError, FileNotFoundError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    started: list = []
+    # refused input (config, run directory, VAE or expert file) is one line and exit 2; once the
+    # run is built, a failure of the run itself keeps its traceback
+    status = cli.guarded("run", lambda: _build(args, started))
+    if status != 0 or not started:
+        return status
+    run = started[0]
     print(f"eco: {run.config.task} task, grid {run.config.grid}^3, population {run.config.evo.population_size} "
           f"+ {run.config.evo.elite_count} elites, {run.policy_config.expert_count} expert(s), "
           f"{run.config.generations} generations on {run.config.device}; run directory {run.dir.path}", flush=True)
     history = run.run()
     print(summary(history, run.dir.path))
+    return 0
+
+
+def _build(args, started: list) -> int:
+    """Resolve the config and start (or resume) the run into ``started``; 0, or raises a refusal."""
+    from eco.config import ConfigError, parse_overrides
+    from eco.run.progress import quiet_warp
+
+    items = cli.overrides(args)
+    if args.resume:
+        if args.config or items or args.seed is not None or args.show_config or args.threads is not None:
+            raise ConfigError("--resume continues a run with its own saved config; drop --config, --seed, --threads, "
+                              "--show-config and overrides")
+    else:
+        overrides = parse_overrides(items)
+        if args.seed is not None:
+            overrides["seed"] = args.seed
+        if args.device is not None:
+            overrides["device"] = args.device
+        if args.threads is not None:
+            overrides["torch_threads"] = args.threads
+        from eco.run.config import load_run_config
+
+        config = load_run_config(args.config, overrides)
+        if args.show_config:
+            print(show_config(config))
+            return 0
+    quiet_warp()
+    from eco.run.loop import Run
+
+    if args.resume:
+        started.append(Run.resume(args.resume, device=args.device))
+    else:
+        out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+        started.append(Run.start(config, out))
     return 0
 
 

@@ -20,6 +20,7 @@ from typing import Any, Literal, Mapping
 import numpy as np
 
 from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
+from eco.run.checks import check_memory, check_ranges
 from eco.evo import FitnessConfig, LatentSearchConfig
 from eco.policy import PolicyConfig, paper_policy_config, reduced_policy_config, tiny_policy_config
 from eco.rl import PPOConfig
@@ -112,7 +113,7 @@ class RunConfig:
     CMA-ES, PPO's generator, the voxel samples, torch's, Python's and numpy's global generators,
     the demo prior). ``ppo.seed`` follows it and may not be set otherwise."""
     device: str = "cpu"
-    """cpu or cuda (or cuda:N)."""
+    """cpu, cuda or cuda:N (N a GPU index)."""
     task: Literal["flat", "upright", "potholes"] = "flat"
     """Flat Ground, Upright Locomotion or Potholes; ``sim.terrain`` and ``fitness.task`` follow it."""
     generations: int = 10
@@ -132,7 +133,9 @@ class RunConfig:
     widths / 4 in Table 3's proportions, for 16^3 CPU reproductions), small-1/small-4 (CPU sized),
     or custom (``policy`` as given). ``policy`` keys in the YAML override the preset."""
     policy: dict = dataclasses.field(default_factory=dict)
-    """Overrides of the controller config (``eco.policy.PolicyConfig`` fields)."""
+    """Overrides of the controller config (``eco.policy.PolicyConfig`` fields). The resolved
+    config holds the whole controller config here (the preset with these overrides applied; the
+    VAE's ``latent_dim`` is left out unless set), so a run directory's config.yaml says what ran."""
     ppo: PPOConfig = PPOConfig()
     """PPO (the paper: 5 learning epochs, batch 128, 40 steps per epoch)."""
     evo: LatentSearchConfig = LatentSearchConfig()
@@ -184,30 +187,86 @@ def policy_config(config: RunConfig, latent_dim: int) -> PolicyConfig:
     return from_dict(PolicyConfig, merged, "policy")
 
 
+#: Keys that ``finalize`` derives, and the key that decides each (``derived_values``).
+DERIVED_KEYS = {
+    "sim.terrain": "task",
+    "sim.voxel_size": "voxel_size",
+    "fitness.task": "task",
+    "fitness.voxel_size": "voxel_size",
+    "ppo.seed": "seed",
+}
+
+
+def derived_values(config: RunConfig) -> dict[str, Any]:
+    """The value of every ``DERIVED_KEYS`` key that ``config``'s deciding keys give."""
+    a = config.resolved_voxel_size
+    return {
+        "sim.terrain": "potholes" if config.task == "potholes" else "flat",
+        "sim.voxel_size": a,
+        "fitness.task": config.task,
+        "fitness.voxel_size": a,
+        "ppo.seed": run_seeds(config.seed).ppo,
+    }
+
+
+def _derived_error(key: str, given: Any, config: RunConfig, derived: Any) -> ConfigError:
+    if key == "ppo.seed":
+        return _ppo_seed_error(given, config.seed, derived)
+    decider = DERIVED_KEYS[key]
+    shown = f"voxel_size = {config.voxel_size!r} (None: 0.64 m / grid {config.grid})" if decider == "voxel_size" \
+        else f"{decider} = {getattr(config, decider)!r}"
+    return ConfigError(f"{key} = {given!r} is set, but the key that decides it is {decider} ({shown} gives "
+                       f"{key} = {derived!r}); drop {key} and set {decider} instead")
+
+
+def check_derived(config: RunConfig, given: Mapping[str, Any] | None = None) -> None:
+    """Refuse a derived key whose value differs from what its deciding key gives: in ``given``
+    (the raw mapping a config was read from: any value the user wrote, the default included), or
+    else in ``config`` where it differs from both the default and the derived value."""
+    defaults = {"sim": SimConfig(), "fitness": FitnessConfig(), "ppo": PPOConfig()}
+    for key, derived in derived_values(config).items():
+        section, name = key.split(".")
+        value = getattr(getattr(config, section), name)
+        sub = given.get(section) if given is not None else None
+        if isinstance(sub, Mapping) and name in sub:
+            conflict = value != derived
+        else:
+            conflict = value != derived and value != getattr(defaults[section], name)
+        if conflict:
+            raise _derived_error(key, value, config, derived)
+
+
+def _check_policy(config: RunConfig) -> dict[str, Any]:
+    """The resolved controller config (preset + ``policy`` overrides) as a dict without
+    ``latent_dim`` (the VAE's, known once it is loaded) unless the user set it; refuses a bad preset,
+    key, type or width here, before any work."""
+    latent_dim = config.policy.get("latent_dim", 8)
+    if isinstance(latent_dim, bool) or not isinstance(latent_dim, int) or latent_dim < 1:
+        raise ConfigError(f"policy.latent_dim = {latent_dim!r} must be a positive integer (or left out: the VAE's)")
+    resolved = to_dict(policy_config(config, latent_dim))
+    if "latent_dim" not in config.policy:
+        resolved.pop("latent_dim")
+    return resolved
+
+
 def finalize(config: RunConfig) -> RunConfig:
-    """Make the derived fields consistent (terrain and fitness follow the task, voxel size) and check ranges."""
-    if config.generations < 1:
-        raise ConfigError(f"generations must be at least 1, got {config.generations}")
-    if config.grid < 16:
-        raise ConfigError(f"grid must be at least 16, got {config.grid}")
-    if config.episode_seconds <= 0:
-        raise ConfigError(f"episode_seconds must be positive, got {config.episode_seconds}")
-    if config.voxel_samples < 1:
-        raise ConfigError(f"voxel_samples must be at least 1, got {config.voxel_samples}")
-    if not config.device.startswith(("cpu", "cuda")):
-        raise ConfigError(f"device must be cpu or cuda, got {config.device!r}")
+    """Check every range (``eco.run.checks``), refuse derived keys set against their deciding key,
+    fill in the derived keys (terrain and fitness follow the task, voxel size, ``ppo.seed``) and the
+    resolved controller config (``policy``: the preset with its overrides applied), so that the
+    config written to a run directory says exactly what ran."""
+    check_ranges(config)
     if config.demo.predesign and config.demo.name is None:
         raise ConfigError("demo.predesign is true but demo.name is not set; name a demo (eco.morph.demo_names())")
-    ppo_seed = run_seeds(config.seed).ppo
-    if config.ppo.seed not in (PPOConfig().seed, ppo_seed):
-        raise _ppo_seed_error(config.ppo.seed, config.seed, ppo_seed)
-    a = config.resolved_voxel_size
-    terrain = "potholes" if config.task == "potholes" else "flat"
+    check_derived(config)
+    check_memory(config)
+    derived = derived_values(config)
+    a = derived["sim.voxel_size"]
     return dataclasses.replace(
         config,
         voxel_size=a,
-        ppo=dataclasses.replace(config.ppo, seed=ppo_seed),
-        sim=dataclasses.replace(config.sim, terrain=terrain, voxel_size=a),
+        policy=_check_policy(config),
+        ppo=dataclasses.replace(config.ppo, seed=derived["ppo.seed"]),
+        sim=dataclasses.replace(config.sim, terrain=derived["sim.terrain"], voxel_size=a),
         fitness=dataclasses.replace(config.fitness, task=config.task, voxel_size=a),
     )
 
@@ -222,14 +281,12 @@ def _ppo_seed_error(given: int, seed: int, derived: int) -> ConfigError:
 
 
 def _from_data(data: Mapping[str, Any]) -> RunConfig:
-    """``from_dict`` then ``finalize``, refusing a ``ppo.seed`` in ``data`` that ``seed`` does not give
-    (also ``ppo.seed: 0``, which ``finalize`` alone cannot tell from the default)."""
+    """``from_dict`` then ``finalize``, refusing a derived key in ``data`` (``ppo.seed``,
+    ``sim.terrain``, ...) that its deciding key does not give, even one equal to the default
+    (which ``finalize`` alone cannot tell from a value left out)."""
     config = from_dict(RunConfig, data)
-    ppo = data.get("ppo")
-    if isinstance(ppo, Mapping) and "seed" in ppo:
-        derived = run_seeds(config.seed).ppo
-        if config.ppo.seed != derived:
-            raise _ppo_seed_error(config.ppo.seed, config.seed, derived)
+    check_ranges(config)
+    check_derived(config, data)
     return finalize(config)
 
 

@@ -58,7 +58,7 @@ def load_run_vae(config: RunConfig):
     try:
         return load_vae(path, device=config.device, expect_grid=config.grid)
     except CheckpointError as err:
-        raise ConfigError(f"VAE checkpoint {path}: {err}") from err
+        raise ConfigError(str(err) if str(path) in str(err) else f"VAE checkpoint {path}: {err}") from err
 
 
 def _rng_states() -> dict[str, Any]:

@@ -1,0 +1,134 @@
+"""The command-line convention every ``eco`` command follows, and the ``eco`` console command.
+
+``eco <command> [options]`` dispatches to the command's ``main(argv)`` (``COMMANDS``); each is
+also ``python -m <module>``. One convention for all of them:
+
+- ``--device cpu|cuda|cuda:N`` (``add_device``), ``--threads N`` torch CPU threads
+  (``add_threads``), ``--resume DIR``;
+- ``key=value`` config overrides as positional arguments, ``--set key=value`` an alias
+  (``add_overrides``, ``overrides``);
+- defaults shown in ``--help`` (``parser``);
+- a refused input is one line ``eco <command>: error: ...`` on stderr and exit status 2
+  (``fail``, ``guarded``), never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from typing import Callable
+
+from eco.run.checks import DEVICE_PATTERN
+
+#: ``eco`` subcommand -> (module whose ``main(argv)`` runs it, one line of what it does).
+COMMANDS: dict[str, tuple[str, str]] = {
+    "run": ("eco.run.__main__", "evolve robots while PPO trains the mixture-of-experts controller"),
+    "view": ("eco.viewer.view_cli", "serve the web viewer of a run directory"),
+    "export": ("eco.viewer.export_cli", "write one design of a run as USD, glTF (glb), OBJ or STL"),
+    "sweep": ("eco.sweep.__main__", "every condition x seed of a sweep file, each a run directory"),
+    "analysis": ("eco.analysis.__main__", "the paper's figures and report.md from sweep trials"),
+    "bench": ("eco.bench.__main__", "run one benchmark and print its figures"),
+    "genome": ("eco.genome.__main__", "the VAE genome: train, export or evaluate a checkpoint"),
+    "pretrain": ("eco.run.pretrain", "pretrain an expert on a demo body (evo by demo)"),
+    "sizes": ("eco.policy.sizes", "parameter counts of the paper's controllers (Table 3)"),
+    "toy": ("eco.rl.toy", "PPO on the mixture on a toy task (a smoke test of learning)"),
+}
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
+    """Keeps the description's line breaks and appends ``(default: ...)`` to every option's help."""
+
+
+def parser(command: str, description: str, epilog: str | None = None) -> argparse.ArgumentParser:
+    """The parser of ``eco <command>``: its usage and errors say ``eco <command>``, defaults shown."""
+    return argparse.ArgumentParser(prog=f"eco {command}", description=description, epilog=epilog,
+                                   formatter_class=HelpFormatter)
+
+
+def device(text: str) -> str:
+    """argparse type of ``--device``: ``cpu``, ``cuda`` or ``cuda:N``."""
+    if not DEVICE_PATTERN.match(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is not cpu, cuda or cuda:N (N a GPU index, e.g. cuda:0)")
+    return text
+
+
+def add_device(p: argparse.ArgumentParser, default: str | None = "cpu", what: str = "where to compute") -> None:
+    shown = "the config's" if default is None else default
+    p.add_argument("--device", type=device, default=default, metavar="cpu|cuda|cuda:N",
+                   help=f"{what}" + ("" if default is not None else f" (None: {shown})"))
+
+
+def threads(text: str) -> int:
+    """argparse type of ``--threads``: a positive integer."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} must be at least 1")
+    return value
+
+
+def add_threads(p: argparse.ArgumentParser, default: int | None = None) -> None:
+    p.add_argument("--threads", type=threads, default=default, metavar="N",
+                   help="torch CPU threads (None: torch's choice)" if default is None else "torch CPU threads")
+
+
+def add_overrides(p: argparse.ArgumentParser, example: str = "evo.population_size=8") -> None:
+    """``key=value`` overrides as positional arguments, and ``--set key=value`` (repeatable) as an alias."""
+    p.add_argument("overrides", nargs="*", metavar="key=value", help=f"config overrides, e.g. {example}")
+    p.add_argument("--set", dest="set_overrides", action="append", nargs="+", default=[], metavar="key=value",
+                   help="config overrides (an alias of the positional key=value)")
+
+
+def overrides(args: argparse.Namespace) -> list[str]:
+    """The ``key=value`` items of ``add_overrides``'s two spellings, positional first."""
+    return list(args.overrides) + [item for group in args.set_overrides for item in group]
+
+
+def fail(command: str, message: object) -> int:
+    """Print ``eco <command>: error: <message>`` (its first line) on stderr; returns 2."""
+    text = " ".join(str(message).split()) or type(message).__name__
+    print(f"eco {command}: error: {text}", file=sys.stderr, flush=True)
+    return 2
+
+
+def refusals() -> tuple[type[BaseException], ...]:
+    """The exceptions that mean "bad input" (printed as one line, exit 2)."""
+    import yaml
+
+    from eco.config import ConfigError
+
+    return (ConfigError, ValueError, OSError, KeyError, EOFError, yaml.YAMLError)
+
+
+def guarded(command: str, body: Callable[[], int]) -> int:
+    """``body()``, a refused input (``refusals``) turned into ``fail``'s one line and exit 2."""
+    try:
+        return int(body() or 0)
+    except refusals() as err:
+        if isinstance(err, KeyError):
+            err = f"missing key {err}"
+        return fail(command, err)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``eco <command> [options]``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    width = max(len(name) for name in COMMANDS)
+    usage = "usage: eco <command> [options]   (eco <command> --help for its options)\n\ncommands:\n" + "\n".join(
+        f"  {name:<{width}}  {what}" for name, (_, what) in COMMANDS.items())
+    if not argv or argv[0] in ("-h", "--help"):
+        print(usage)
+        return 0 if argv else 2
+    if argv[0] not in COMMANDS:
+        print(usage, file=sys.stderr)
+        print(f"eco: error: unknown command {argv[0]!r}; the commands are {', '.join(COMMANDS)}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(COMMANDS[argv[0]][0])
+    return int(module.main(argv[1:]) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

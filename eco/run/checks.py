@@ -1,0 +1,156 @@
+"""Range checks of a run config, in one place: every value a run would crash on (or silently
+misread) is refused here with a ``ConfigError`` naming its key path, before anything is written.
+
+``check_ranges(config)`` walks the whole ``RunConfig`` tree: every float must be finite, and the
+keys in ``RULES`` must satisfy their bound. ``check_memory(config)`` refuses a population or an
+episode whose rollout storage cannot fit the machine, with the estimate.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import re
+from typing import Any, Callable
+
+from eco.config import ConfigError
+
+#: ``cpu``, ``cuda`` or ``cuda:N`` (N a device index).
+DEVICE_PATTERN = re.compile(r"^(cpu|cuda(:[0-9]+)?)$")
+
+
+def _rule(test: Callable[[Any], bool], text: str) -> tuple[Callable[[Any], bool], str]:
+    return test, text
+
+
+POSITIVE = _rule(lambda v: v > 0, "must be positive")
+NON_NEGATIVE = _rule(lambda v: v >= 0, "must be zero or positive")
+AT_LEAST_1 = _rule(lambda v: v >= 1, "must be at least 1")
+AT_LEAST_2 = _rule(lambda v: v >= 2, "must be at least 2")
+FRACTION = _rule(lambda v: 0 <= v <= 1, "must be in [0, 1]")
+SAFETY = _rule(lambda v: 0 < v <= 1, "must be in (0, 1] (above 1 the explicit integrator is unstable)")
+GRID = _rule(lambda v: v >= 16, "must be at least 16 (the smallest shipped VAE)")
+
+#: Key path -> (test, what it must be). A None value (an optional key left unset) is not tested.
+RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "seed": NON_NEGATIVE,
+    "generations": AT_LEAST_1,
+    "grid": GRID,
+    "voxel_size": POSITIVE,
+    "episode_seconds": POSITIVE,
+    "voxel_samples": AT_LEAST_1,
+    "torch_threads": NON_NEGATIVE,
+    "min_valid_fraction": FRACTION,
+    "demo.prior_count": AT_LEAST_1,
+    "demo.alpha": NON_NEGATIVE,
+    "record.frame_every": AT_LEAST_1,
+    "evo.population_size": AT_LEAST_2,
+    "evo.elite_count": NON_NEGATIVE,
+    "evo.sigma0": POSITIVE,
+    "evo.bound_stds": POSITIVE,
+    "ppo.actor_lr": POSITIVE,
+    "ppo.critic_lr": POSITIVE,
+    "ppo.weight_decay": NON_NEGATIVE,
+    "ppo.value_weight": NON_NEGATIVE,
+    "ppo.diversity_weight": NON_NEGATIVE,
+    "ppo.max_grad_norm": POSITIVE,
+    "fitness.voxel_size": POSITIVE,
+    "fitness.still_threshold": NON_NEGATIVE,
+    "fitness.upright_scale": POSITIVE,
+    "sim.voxel_size": POSITIVE,
+    "sim.youngs_modulus": POSITIVE,
+    "sim.soft_density": POSITIVE,
+    "sim.bone_density": POSITIVE,
+    "sim.damping_ratio": NON_NEGATIVE,
+    "sim.tissue_damping": NON_NEGATIVE,
+    "sim.pothole_cell": POSITIVE,
+    "sim.pothole_depth": NON_NEGATIVE,
+    "sim.pothole_field": POSITIVE,
+    "sim.static_friction": NON_NEGATIVE,
+    "sim.dynamic_friction": NON_NEGATIVE,
+    "sim.contact_stiffness_factor": POSITIVE,
+    "sim.contact_damping_ratio": NON_NEGATIVE,
+    "sim.torque_limit": POSITIVE,
+    "sim.joint_target_ke": NON_NEGATIVE,
+    "sim.joint_target_kd": NON_NEGATIVE,
+    "sim.joint_limit_ke": NON_NEGATIVE,
+    "sim.joint_limit_kd": NON_NEGATIVE,
+    "sim.joint_armature": NON_NEGATIVE,
+    "sim.control_hz": POSITIVE,
+    "sim.dt": POSITIVE,
+    "sim.dt_safety": SAFETY,
+    "sim.mass_matrix_interval": AT_LEAST_1,
+    "sim.mass_matrix_max_age": POSITIVE,
+    "sim.start_gap": NON_NEGATIVE,
+    "sim.fault_max_speed": POSITIVE,
+    "sim.fault_max_distance": POSITIVE,
+}
+
+#: Bytes one sampled voxel adds to the rollout storage per control step: robot and bone index
+#: (int64 each) + position and velocity (3 float32 each) + strain (1 float32) = 8 + 8 + 12 + 12 + 4.
+VOXEL_STEP_BYTES = 44
+
+
+def _leaves(config: Any, prefix: str = ""):
+    """(key path, value) of every non-dataclass field of ``config``, depth first."""
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        key = f"{prefix}{field.name}"
+        if dataclasses.is_dataclass(value):
+            yield from _leaves(value, key + ".")
+        else:
+            yield key, value
+
+
+def check_ranges(config: Any) -> None:
+    """Refuse a non-finite float anywhere and a value outside its ``RULES`` bound (``ConfigError``
+    naming the key path, the value and the bound); ``device`` must match ``DEVICE_PATTERN``."""
+    for key, value in _leaves(config):
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ConfigError(f"{key} = {value} is not a finite number; give a finite value")
+        rule = RULES.get(key)
+        if rule is not None and value is not None and not rule[0](value):
+            raise ConfigError(f"{key} = {value!r} {rule[1]}")
+    if not DEVICE_PATTERN.match(config.device):
+        raise ConfigError(f"device = {config.device!r} is not cpu, cuda or cuda:N (N a GPU index, e.g. cuda:0)")
+
+
+def memory_limit(device: str) -> tuple[int, str]:
+    """Bytes of memory the rollout storage lives in, and which: the GPU's total memory on a CUDA
+    device that torch sees, else the machine's physical memory."""
+    if device.startswith("cuda"):
+        try:
+            import torch
+
+            if torch.cuda.is_available():
+                index = int(device.split(":")[1]) if ":" in device else 0
+                if index < torch.cuda.device_count():
+                    return int(torch.cuda.get_device_properties(index).total_memory), f"the memory of {device}"
+        except Exception:  # noqa: BLE001 (no usable CUDA: the device check refuses it later)
+            pass
+    return int(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")), "this machine's memory"
+
+
+def rollout_bytes(config: Any) -> int:
+    """Estimate [bytes] of one generation's rollout storage: (population + elites) robots x
+    control steps x sampled voxels per robot (``voxel_samples``, at most grid^3) x
+    ``VOXEL_STEP_BYTES``. Bones, joints and the simulation itself come on top."""
+    robots = config.evo.population_size + config.evo.elite_count
+    voxels = min(config.voxel_samples, config.grid**3)
+    return robots * config.control_steps * voxels * VOXEL_STEP_BYTES
+
+
+def check_memory(config: Any) -> None:
+    """Refuse a config whose rollout storage (``rollout_bytes``) exceeds the memory it lives in."""
+    need = rollout_bytes(config)
+    have, which = memory_limit(config.device)
+    if need > have:
+        robots = config.evo.population_size + config.evo.elite_count
+        raise ConfigError(
+            f"evo.population_size = {config.evo.population_size}, episode_seconds = {config.episode_seconds}: "
+            f"one generation's rollout storage needs about {need / 2**30:.3g} GiB ({robots} robots x "
+            f"{config.control_steps} control steps x {min(config.voxel_samples, config.grid**3)} voxels x "
+            f"{VOXEL_STEP_BYTES} bytes) but {which} is {have / 2**30:.3g} GiB; lower evo.population_size, "
+            "episode_seconds or voxel_samples"
+        )

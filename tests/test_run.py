@@ -54,7 +54,7 @@ def test_smoke_run_writes_a_complete_run_directory(smoke_run):
     assert arrays["routing"].shape == (n, 4)
     assert (out / "checkpoints" / "last.pt").is_file() and (out / "config.yaml").is_file()
     assert json.loads((out / "run.json").read_text())["status"] == "finished"
-    assert "run directory" in result.stdout and "python -m eco.view" in result.stdout
+    assert "run directory" in result.stdout and "eco view" in result.stdout
 
 
 def test_best_rollout_is_recorded(smoke_run):

@@ -83,7 +83,7 @@ def test_local_pool_writes_one_run_directory_per_trial(local_sweep):
         assert [r["generation"] for r in scientific(run)] == [0, 1]
         assert (run / "checkpoints" / "last.pt").is_file()
         log = out / "logs" / trial["condition"] / f"seed-{trial['seed']}.log"
-        assert trial["log"] == str(log) and "python -m eco.view" in log.read_text() and "exit status 0" in log.read_text()
+        assert trial["log"] == str(log) and "eco view" in log.read_text() and "exit status 0" in log.read_text()
     # seeds give different trials, the same seed of another condition too
     assert scientific(out / "moe" / "seed-0") != scientific(out / "moe" / "seed-1")
     assert "4 trials: 4 finished" in result.stdout
@@ -307,7 +307,7 @@ def test_refused_sweep_exits_2_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "out"
     assert sweep_main([str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1 and "evo.populaton_size" in err
+    assert err.startswith("eco sweep: error: ") and len(err.strip().splitlines()) == 1 and "evo.populaton_size" in err
     assert not out.exists()
     (tmp_path / "not-a-sweep").mkdir()
     (tmp_path / "not-a-sweep" / "x").write_text("x")

@@ -1,18 +1,41 @@
-"""``python -m eco.export RUN_DIR --generation N --rank R --out FILE.usd [--animate]``."""
+"""``eco export RUN_DIR --generation N --rank R --out FILE.{usd,usda,usdc,glb,obj,stl} [--animate]``
+(also ``python -m eco.export``): one design of a run as a USD stage (physics and animation) or, through
+trimesh, as a glTF binary, OBJ or STL mesh file (``eco.viewer.mesh_export``)."""
 
 from __future__ import annotations
 
-import argparse
-import sys
+from pathlib import Path
 
 from eco.viewer.rundata import RunDirectoryError, RunView
 
 
+#: ``--format`` -> the suffixes its output file may have.
+FORMATS = {"usd": (".usd", ".usda", ".usdc"), "glb": (".glb",), "obj": (".obj",), "stl": (".stl",)}
+
+
+def format_of(out: str, given: str | None) -> str:
+    """The export format: ``given`` (checked against the suffix of ``out``), else the suffix's."""
+    suffix = Path(out).suffix.lower()
+    by_suffix = next((name for name, suffixes in FORMATS.items() if suffix in suffixes), None)
+    if given is not None:
+        if suffix not in FORMATS[given]:
+            raise ValueError(f"--format {given} writes {' or '.join(FORMATS[given])} files, but --out is {out}")
+        return given
+    if by_suffix is None:
+        raise ValueError(f"--out {out}: the suffix must be one of {', '.join(s for v in FORMATS.values() for s in v)} "
+                         "(or give --format)")
+    return by_suffix
+
+
 def export_design(run_dir: str, generation: int | None, rank: int, out: str, animate: bool = False,
-                  collision: bool = True) -> str:
-    """Export one design of a run as USD; returns a one-line summary. Raises ValueError / RunDirectoryError."""
+                  collision: bool = True, fmt: str | None = None) -> str:
+    """Export one design of a run (USD, or a glb/obj/stl mesh file); returns a one-line summary.
+    Raises ValueError / RunDirectoryError (damaged files included: the message names the file)."""
     from eco.viewer.usd import design_to_usd
 
+    fmt = format_of(out, fmt)
+    if animate and fmt != "usd":
+        raise ValueError(f"--animate needs a USD file (--format usd); {fmt} files hold the design at rest")
     view = RunView(run_dir)
     if not view.generations:
         raise ValueError(f"{run_dir} holds no generation yet")
@@ -35,34 +58,46 @@ def export_design(run_dir: str, generation: int | None, rank: int, out: str, ani
     if animate:
         rollout = view.rollout(number)
         if rollout is None:
-            raise ValueError(f"--animate: generation {number} has no recorded rollout ({view.dir.rollout_path(number)})")
+            why = [n for n in view.notes() if n.startswith(f"rollout of generation {number}:")]
+            raise ValueError(why[0] if why else f"--animate: generation {number} has no recorded rollout ({view.dir.rollout_path(number)})")
         recorded = int(rollout.get("index", -1))
         if recorded != index:
             r = gen.rank_of(recorded)
             raise ValueError(f"--animate: the run recorded a rollout only of design {recorded} of generation {number}"
                              f" (rank {r}); export that one with --rank {r}, or leave out --animate")
-    path = design_to_usd(spec, out, rollout, collision=collision)
+    if fmt == "usd":
+        path = design_to_usd(spec, out, rollout, collision=collision)
+    else:
+        from eco.viewer.mesh_export import design_to_mesh_file
+
+        path = design_to_mesh_file(spec, out)
     frames = f", {len(rollout['com'])} animated frames" if rollout is not None else ""
     return (f"wrote {path}: generation {number}, rank {rank} (design {index}, fitness {gen.fitness[index]:.4f}), "
             f"{spec.bone_count} bones, {spec.joint_count} revolute joints{frames}")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.export", description=(
-        "Write one design of a run directory as a USD stage: voxel surface meshes with materials, "
-        "bones as UsdPhysics rigid bodies, joints as revolute joints; --animate adds the recorded rollout."))
-    parser.add_argument("run_dir", help="run directory written by python -m eco.run")
-    parser.add_argument("--generation", type=int, default=None, help="generation number (default: the last on disk)")
+    from eco import cli
+
+    parser = cli.parser("export", (__doc__ or "").split("\n\n")[0].replace("``", ""))
+    parser.add_argument("run_dir", help="run directory written by eco run")
+    parser.add_argument("--generation", type=int, default=None, help="generation number (None: the last on disk)")
     parser.add_argument("--rank", type=int, default=0, help="rank by fitness among valid designs (0 = best)")
-    parser.add_argument("--out", required=True, help="output file (.usd, .usda or .usdc)")
-    parser.add_argument("--animate", action="store_true", help="add the generation's recorded rollout as time samples")
-    parser.add_argument("--no-collision", action="store_true", help="leave out collision shapes on the bone meshes")
+    parser.add_argument("--out", required=True, help="output file (.usd/.usda/.usdc, .glb, .obj or .stl)")
+    parser.add_argument("--format", choices=sorted(FORMATS), default=None,
+                        help="usd (rigid bodies, joints, materials; --animate), glb, obj or stl (meshes through "
+                             "trimesh); None: from the suffix of --out")
+    parser.add_argument("--animate", action="store_true", help="add the generation's recorded rollout as time samples (usd)")
+    parser.add_argument("--no-collision", action="store_true", help="leave out collision shapes on the bone meshes (usd)")
     args = parser.parse_args(argv)
-    if not args.out.endswith((".usd", ".usda", ".usdc")):
-        parser.error(f"--out must end in .usd, .usda or .usdc, got {args.out}")
     try:
-        print(export_design(args.run_dir, args.generation, args.rank, args.out, args.animate, not args.no_collision))
-    except (RunDirectoryError, ValueError) as err:
-        print(f"eco.export: error: {err}", file=sys.stderr)
-        return 2
-    return 0
+        format_of(args.out, args.format)
+    except ValueError as err:
+        parser.error(str(err))
+
+    def body() -> int:
+        print(export_design(args.run_dir, args.generation, args.rank, args.out, args.animate, not args.no_collision,
+                            args.format))
+        return 0
+
+    return cli.guarded("export", body)

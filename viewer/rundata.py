@@ -6,6 +6,7 @@ numpy, eco.morph and eco.run.rundir only (never eco.rl / eco.evo).
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -13,12 +14,163 @@ from typing import Any
 import numpy as np
 
 from eco.morph import compile_robot
+from eco.morph.compiler import check_label_grid
+from eco.morph.spec import FIRST_BONE, MAX_BONE_LABELS
 from eco.run.rundir import RunDirectory, RunDirectoryError
 
-__all__ = ["Generation", "RunView", "RunDirectoryError"]
+__all__ = ["Generation", "RunView", "RunDirectoryError", "read_history_lines", "check_generation_arrays", "check_rollout"]
 
 #: A run whose status says "running" but that has written nothing for this long is probably stopped.
 STALE_SECONDS = 600.0
+
+#: History fields the page plots or prints: each must be a number (or null).
+NUMBER_FIELDS = ("best_fitness", "mean_fitness", "mean_peak_fitness", "valid_fraction", "sigma",
+                 "effective_limb_count", "mass_bias")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _first_line(err: BaseException) -> str:
+    return " ".join(str(err).split()) or type(err).__name__
+
+
+def read_history_lines(path: Path) -> tuple[list[dict[str, Any]], list[str]]:
+    """The usable records of a history.jsonl and a note per damaged line (naming the file and line).
+
+    A record must be a JSON object with a non-negative integer ``generation``; a field of
+    ``NUMBER_FIELDS`` that is not a number (or null) becomes None, an ``expert_usage`` that is not
+    a list of numbers is dropped, both with a note. A last line without its newline that does not
+    parse is a line being written: skipped without a note.
+    """
+    name = path.name
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        return [], []
+    except OSError as err:
+        return [], [f"{name} cannot be read ({err.strerror or err}); the curves are left out."]
+    records, notes = [], []
+    lines = raw.split(b"\n")
+    for number, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        last = number == len(lines)  # no newline after it: maybe being written
+        try:
+            record = json.loads(line.decode("utf-8"))
+        except UnicodeDecodeError:
+            notes.append(f"{name} line {number} is not UTF-8 text; it is skipped.")
+            continue
+        except ValueError:
+            if not last:
+                notes.append(f"{name} line {number} is not valid JSON; it is skipped.")
+            continue
+        if not isinstance(record, dict):
+            notes.append(f"{name} line {number} is a JSON {type(record).__name__}, not a record; it is skipped.")
+            continue
+        generation = record.get("generation")
+        if isinstance(generation, bool) or not isinstance(generation, int) or generation < 0:
+            notes.append(f"{name} line {number} has generation {generation!r}, not a generation number; it is skipped.")
+            continue
+        bad = [k for k in NUMBER_FIELDS if record.get(k) is not None and not _is_number(record[k])]
+        for key in bad:
+            record[key] = None
+        usage = record.get("expert_usage")
+        if usage is not None and not (isinstance(usage, list) and all(_is_number(u) for u in usage)):
+            record.pop("expert_usage")
+            bad.append("expert_usage")
+        if bad:
+            notes.append(f"{name} line {number} (generation {generation}): {', '.join(bad)} not a number; left out.")
+        records.append(record)
+    return records, notes
+
+
+def _read_json_object(path: Path) -> tuple[dict[str, Any], str | None]:
+    """A JSON object file, or ({}, a note naming the file) when it is missing, unreadable or not an object."""
+    try:
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        return {}, None
+    except (OSError, UnicodeDecodeError, ValueError) as err:
+        return {}, f"{path.name} cannot be read ({_first_line(err)[:160]}); its fields are left out."
+    if not isinstance(data, dict):
+        return {}, f"{path.name} holds a JSON {type(data).__name__}, not an object; its fields are left out."
+    return data, None
+
+
+def check_generation_arrays(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The arrays of a generation file, checked: ``labels`` (n, G, G, G) integer labels in range
+    (``check_label_grid``); per-design arrays of another length or kind are dropped (so the page
+    shows defaults for them). Raises ValueError when the labels are unusable."""
+    labels = arrays.get("labels")
+    if labels is None or labels.ndim != 4:
+        raise ValueError("it has no (n, G, G, G) label grids")
+    n = labels.shape[0]
+    if n == 0:
+        raise ValueError("it holds 0 designs")
+    check_label_grid(labels[0])  # shape (G, G, G) and integer dtype
+    lo, hi = int(labels.min()), int(labels.max())
+    top = FIRST_BONE + MAX_BONE_LABELS - 1
+    if lo < 0 or hi > top:
+        raise ValueError(f"its labels lie in {lo}..{hi}, outside 0..{top} (0 empty, 1 soft, 2..{top} bone ids)")
+    out = {"labels": labels.astype(np.uint8)}
+    kinds = {"fitness": "f", "told_fitness": "f", "effective_limb_count": "f", "mass_bias": "f", "joint_count": "f",
+             "valid": "b", "is_elite": "b", "reason": "U"}
+    for key, value in arrays.items():
+        if key == "labels":
+            continue
+        kind = kinds.get(key)
+        if key in ("routing", "latents"):
+            ok = value.ndim == 2 and value.shape[0] == n and np.issubdtype(value.dtype, np.number)
+            if ok and key == "routing":
+                ok = bool(np.all(np.isfinite(value)))
+        elif kind == "f":
+            ok = value.shape == (n,) and np.issubdtype(value.dtype, np.number) and value.dtype != np.bool_
+        elif kind == "b":
+            ok = value.shape == (n,) and (value.dtype == np.bool_ or np.issubdtype(value.dtype, np.integer))
+        elif kind == "U":
+            ok = value.shape == (n,) and value.dtype.kind in "US"
+        else:
+            ok = True
+        if ok:
+            out[key] = value
+    return out
+
+
+def check_rollout(data: dict[str, np.ndarray], grid: int | None) -> str | None:
+    """What is wrong with a recorded rollout (``record_replay``'s arrays), or None when it is usable:
+    ``com`` (T, 3) with T >= 1, ``offset`` (T, V, 3), ``voxel_coords`` (V, 3) integers in 0..grid-1,
+    ``labels`` (V,), finite numbers, a scalar integer ``index`` and a positive ``frame_dt``."""
+    needed = ("com", "offset", "voxel_coords", "labels")
+    missing = [k for k in needed if k not in data]
+    if missing:
+        return f"it lacks {', '.join(missing)}"
+    com, offset, coords, labels = (np.asarray(data[k]) for k in needed)
+    if com.ndim != 2 or com.shape[1] != 3 or com.shape[0] < 1:
+        return f"com has shape {com.shape}, expected (frames >= 1, 3)"
+    if coords.ndim != 2 or coords.shape[1] != 3 or coords.shape[0] < 1 or not np.issubdtype(coords.dtype, np.integer):
+        return f"voxel_coords has shape {coords.shape} and dtype {coords.dtype}, expected (voxels >= 1, 3) integers"
+    if offset.shape != (com.shape[0], coords.shape[0], 3):
+        return f"offset has shape {offset.shape}, expected {(com.shape[0], coords.shape[0], 3)}"
+    if labels.shape != (coords.shape[0],) or not np.issubdtype(labels.dtype, np.integer):
+        return f"labels has shape {labels.shape} and dtype {labels.dtype}, expected ({coords.shape[0]},) integers"
+    if not (np.issubdtype(com.dtype, np.number) and np.issubdtype(offset.dtype, np.number)):
+        return "com or offset is not numeric"
+    if not (np.all(np.isfinite(com)) and np.all(np.isfinite(offset))):
+        return "com or offset holds non-finite numbers"
+    top = grid if grid is not None else int(coords.max()) + 1
+    if coords.min() < 0 or coords.max() >= top:
+        return f"voxel_coords lie in {int(coords.min())}..{int(coords.max())}, outside the grid 0..{top - 1}"
+    if "index" in data:
+        index = np.asarray(data["index"])
+        if index.shape != () or not np.issubdtype(index.dtype, np.integer):
+            return f"index is {index!r}, expected one integer"
+    if "frame_dt" in data:
+        dt = np.asarray(data["frame_dt"])
+        if dt.shape != () or not np.issubdtype(dt.dtype, np.number) or not (np.isfinite(dt) and dt > 0):
+            return f"frame_dt is {dt!r}, expected one positive number [s]"
+    return None
 
 
 @dataclasses.dataclass
@@ -102,6 +254,9 @@ class RunView:
         self.generations: list[int] = []
         self.config: dict[str, Any] = {}
         self._stamp: tuple | None = None
+        self._file_notes: dict[str, str] = {}
+        self._history_notes: list[str] = []
+        self._rollout_notes: dict[int, str] = {}
         self.refresh()
 
     # ---- reading ---------------------------------------------------------------------------------
@@ -109,10 +264,14 @@ class RunView:
         try:
             import yaml
 
-            data = yaml.safe_load(self.dir.config_path.read_text())
-            return data if isinstance(data, dict) else {}
-        except Exception:  # a config being written or unreadable: the notes say so
+            data = yaml.safe_load(self.dir.config_path.read_bytes().decode("utf-8"))
+        except Exception as err:  # noqa: BLE001 (a config being written or unreadable: the notes say so)
+            self._file_notes["config"] = f"config.yaml cannot be parsed ({_first_line(err)[:160]}); voxel size and grid are taken from run.json or the arrays."
             return {}
+        if not isinstance(data, dict):
+            self._file_notes["config"] = f"config.yaml holds a {type(data).__name__}, not a mapping; voxel size and grid are taken from run.json or the arrays."
+            return {}
+        return data
 
     def refresh(self) -> bool:
         """Re-read status, history and the list of generations; True when anything changed."""
@@ -127,8 +286,11 @@ class RunView:
         if stamp == self._stamp:
             return False
         self._stamp = stamp
-        self.status = self.dir.read_status()
-        self.history = self.dir.read_history()
+        self._file_notes = {}
+        self.status, note = _read_json_object(self.dir.status_path)
+        if note:
+            self._file_notes["status"] = note
+        self.history, self._history_notes = read_history_lines(self.dir.history_path)
         self.config = self._read_config()
         self.generations = gens
         return True
@@ -137,7 +299,7 @@ class RunView:
     def voxel_size(self) -> float:
         for source in (self.status, self.config):
             v = source.get("voxel_size")
-            if isinstance(v, (int, float)) and v > 0:
+            if _is_number(v) and np.isfinite(v) and v > 0:
                 return float(v)
         return 0.64 / self.grid
 
@@ -145,7 +307,7 @@ class RunView:
     def grid(self) -> int:
         for source in (self.status, self.config):
             g = source.get("grid")
-            if isinstance(g, int) and g > 0:
+            if isinstance(g, int) and not isinstance(g, bool) and 0 < g <= 1024:
                 return g
         for number in self.generations[:1]:  # neither file says: the label grids do
             gen = self.generation(number)
@@ -156,12 +318,12 @@ class RunView:
     @property
     def expert_count(self) -> int | None:
         k = self.status.get("expert_count")
-        return int(k) if isinstance(k, int) else None
+        return int(k) if isinstance(k, int) and not isinstance(k, bool) and k > 0 else None
 
     @property
     def planned_generations(self) -> int | None:
         g = self.config.get("generations")
-        return int(g) if isinstance(g, int) else None
+        return int(g) if isinstance(g, int) and not isinstance(g, bool) and g > 0 else None
 
     @property
     def running(self) -> bool:
@@ -189,14 +351,12 @@ class RunView:
         if cached is not None and cached[0] == stamp:
             return cached[1]
         try:
-            arrays = self.dir.load_generation(number)
-            if "labels" not in arrays or arrays["labels"].ndim != 4:
-                raise ValueError("it has no (n, G, G, G) label grids")
-        except Exception as err:  # truncated, corrupt or foreign file: note it, never crash
-            self._bad[number] = f"generation {number}: {path.name} cannot be read ({err})"
+            arrays = check_generation_arrays(self.dir.load_generation(number))
+        except Exception as err:  # noqa: BLE001 (truncated, corrupt or foreign file: note it, never crash)
+            self._bad[number] = f"generation {number}: {path.name} cannot be read ({_first_line(err)[:200]})"
             return None
         self._bad.pop(number, None)
-        known = any(isinstance(src.get(k), (int, float)) for src in (self.status, self.config) for k in ("voxel_size", "grid"))
+        known = any(_is_number(src.get(k)) for src in (self.status, self.config) for k in ("voxel_size", "grid"))
         voxel_size = self.voxel_size if known else 0.64 / arrays["labels"].shape[1]  # the run's default rule
         gen = Generation(number, arrays, voxel_size)
         self._cache[number] = (stamp, gen)
@@ -204,14 +364,21 @@ class RunView:
 
     def rollout(self, number: int) -> dict[str, np.ndarray] | None:
         """The recorded best-design rollout of a generation; None when missing or unreadable."""
-        if not self.dir.rollout_path(number).is_file():
+        path = self.dir.rollout_path(number)
+        if not path.is_file():
             return None
         try:
             data = self.dir.load_rollout(number)
-        except Exception:
+        except Exception as err:  # noqa: BLE001 (truncated, corrupt or foreign file)
+            self._rollout_notes[number] = f"rollout of generation {number}: rollouts/{path.name} cannot be read ({_first_line(err)[:200]})"
             return None
-        needed = ("com", "offset", "voxel_coords", "labels")
-        return data if all(k in data for k in needed) else None
+        gen = self.generation(number)
+        problem = check_rollout(data, gen.grid if gen is not None else None)
+        if problem is not None:
+            self._rollout_notes[number] = f"rollout of generation {number}: rollouts/{path.name} is not shown: {problem}"
+            return None
+        self._rollout_notes.pop(number, None)
+        return data
 
     def record(self, number: int) -> dict[str, Any] | None:
         for r in self.history:
@@ -230,8 +397,9 @@ class RunView:
         of = f" of {planned}" if planned else ""
         if not self.status:
             notes.append("run.json is missing or unreadable: the run is being created, or was not written by python -m eco.run.")
-        if not self.config:
-            notes.append("config.yaml cannot be parsed; voxel size and grid are taken from run.json or the arrays.")
+        notes.extend(self._file_notes.values())
+        if not self.config and "config" not in self._file_notes:
+            notes.append("config.yaml is empty; voxel size and grid are taken from run.json or the arrays.")
         if status == "running":
             stale = now - self.last_write() > STALE_SECONDS
             if stale:
@@ -251,5 +419,7 @@ class RunView:
         pending = [g for g in self.generations if g not in recorded]
         if pending:
             notes.append(f"Generation {pending[-1]} is being written (arrays on disk, history line not yet).")
+        notes.extend(self._history_notes)
         notes.extend(self._bad.values())
+        notes.extend(self._rollout_notes.values())
         return notes

@@ -1,8 +1,8 @@
-"""``python -m eco.view RUN_DIR [--port 8080] [--host 127.0.0.1]``: serve the viewer page of a run directory."""
+"""``eco view RUN_DIR [--port 8080] [--host 127.0.0.1]``: serve the viewer page of a run directory."""
 
 from __future__ import annotations
 
-import argparse
+import argparse  # noqa: F401 (argparse.SUPPRESS)
 import signal
 import sys
 import threading
@@ -13,20 +13,23 @@ LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.view", description=(
+    from eco import cli
+
+    parser = cli.parser("view", (
         "Serve a web page (viser) showing a run directory: populations with routing and genotype bars, "
-        "the best rollout of each generation, curves across generations; follows a run being written."))
-    parser.add_argument("run_dir", help="run directory written by python -m eco.run")
+        "the best rollout of each generation, curves across generations; follows a run being written. "
+        "Damaged files are named in the page's notes; the rest is shown."))
+    parser.add_argument("run_dir", help="run directory written by eco run")
     parser.add_argument("--port", type=int, default=8080, help="port (0: any free port; the URL is printed)")
     parser.add_argument("--host", default="127.0.0.1",
                         help="address to bind (default loopback only; the page has no authentication)")
-    parser.add_argument("--generation", type=int, default=None, help="generation shown first (default: the last)")
+    parser.add_argument("--generation", type=int, default=None, help="generation shown first (None: the last)")
     parser.add_argument("--poll", type=float, default=1.0, help="seconds between checks of the run directory (live mode)")
     parser.add_argument("--max-designs", type=int, default=256, help="most designs drawn per generation")
     parser.add_argument("--exit-after", type=float, default=None, help=argparse.SUPPRESS)  # tests: stop by itself
     args = parser.parse_args(argv)
     if args.host not in LOOPBACK:
-        print(f"eco.view: WARNING: binding to {args.host}: the page has no authentication; anyone who can reach "
+        print(f"eco view: WARNING: binding to {args.host}: the page has no authentication; anyone who can reach "
               "this address can see the run. Use the default --host 127.0.0.1 (and an SSH tunnel) unless that is "
               "what you want.", file=sys.stderr, flush=True)
     try:
@@ -34,14 +37,13 @@ def main(argv: list[str] | None = None) -> int:
 
         server, viewer = serve(args.run_dir, args.host, args.port, poll_seconds=args.poll,
                                generation=args.generation, max_designs=args.max_designs)
-    except RunDirectoryError as err:
-        print(f"eco.view: error: {err}", file=sys.stderr)
-        return 2
+    except (RunDirectoryError, OSError) as err:
+        return cli.fail("view", err)
     host = server.get_host()
     shown = f"[{host}]" if ":" in host else host
-    print(f"eco.view: serving {viewer.view.path} at http://{shown}:{server.get_port()}/ (Ctrl-C to stop)", flush=True)
+    print(f"eco view: serving {viewer.view.path} at http://{shown}:{server.get_port()}/ (Ctrl-C to stop)", flush=True)
     for note in viewer.view.notes():
-        print(f"eco.view: note: {note}", flush=True)
+        print(f"eco view: note: {note}", flush=True)
     done = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: done.set())
     try:

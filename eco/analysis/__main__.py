@@ -1,8 +1,7 @@
-"""``python -m eco.analysis SWEEP_DIR... [--out REPORT_DIR]``: the paper's figures and report.md from sweep trials."""
+"""``eco analysis SWEEP_DIR... [--out REPORT_DIR]``: the paper's figures and report.md from sweep trials."""
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -10,20 +9,22 @@ from eco.analysis.stats import BootstrapSettings
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m eco.analysis",
-        description="Turn sweep trials (DIR/<condition>/seed-<k>/ run directories) into the paper's figures "
+    from eco import cli
+
+    parser = cli.parser(
+        "analysis",
+        "Turn sweep trials (DIR/<condition>/seed-<k>/ run directories) into the paper's figures "
                     "(PNG and SVG; a GIF of the best rollout) and report.md with the statistics.",
     )
     parser.add_argument("sweeps", nargs="+", metavar="SWEEP_DIR", help="sweep directories (or single run directories)")
     parser.add_argument("--out", metavar="REPORT_DIR", default=None,
-                        help="where to write the figures and report.md (default: SWEEP_DIR/report of the first sweep)")
+                        help="where to write the figures and report.md (None: SWEEP_DIR/report of the first sweep)")
     parser.add_argument("--baseline", default=None,
-                        help="compare every condition against this one (default: the sweep.yaml's baseline, else every pair)")
+                        help="compare every condition against this one (None: the sweep.yaml's baseline, else every pair)")
     parser.add_argument("--ci-method", default="BCa", choices=["BCa", "percentile", "basic"],
-                        help="scipy.stats.bootstrap method (default BCa)")
-    parser.add_argument("--resamples", type=int, default=9999, help="bootstrap and permutation resamples (default 9999)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the resampling (default 0)")
+                        help="scipy.stats.bootstrap method")
+    parser.add_argument("--resamples", type=int, default=9999, help="bootstrap and permutation resamples")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the resampling")
     parser.add_argument("--no-gif", action="store_true", help="skip the rollout GIFs")
     args = parser.parse_args(argv)
     if args.resamples < 100:
@@ -32,7 +33,15 @@ def main(argv: list[str] | None = None) -> int:
     from eco.analysis.report import write_report
 
     settings = BootstrapSettings(method=args.ci_method, n_resamples=args.resamples, seed=args.seed)
-    report = write_report(args.sweeps, out, settings=settings, baseline=args.baseline, gif=not args.no_gif)
+    missing = [s for s in args.sweeps if not Path(s).is_dir()]
+    if missing:
+        return cli.fail("analysis", f"{missing[0]} is not a directory; give sweep directories (or run directories)")
+    reports: list = []
+    status = cli.guarded("analysis", lambda: reports.append(
+        write_report(args.sweeps, out, settings=settings, baseline=args.baseline, gif=not args.no_gif)))
+    if status:
+        return status
+    report = reports[0]
     print(f"wrote {report.markdown} and {sum(len(f.files) for f in report.figures)} figure files "
           f"in {report.seconds:.1f} s")
     for line in report.skipped:

@@ -1,4 +1,4 @@
-"""``python -m eco.bench <name> [options]``: run one benchmark and print its figures.
+"""``eco bench <name> [options]`` (``python -m eco.bench``): run one benchmark and print its figures.
 
 Each benchmark module (listed in ``BENCHMARKS``) exposes ``main(argv) -> int``; its last printed
 line is one JSON object with the measured figures.
@@ -21,8 +21,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help") or argv[0] not in BENCHMARKS:
         if argv and argv[0] not in ("-h", "--help"):
-            print(f"unknown benchmark {argv[0]!r}", file=sys.stderr)
-        print("usage: python -m eco.bench <name> [options]\n\nbenchmarks:")
+            print(f"eco bench: error: unknown benchmark {argv[0]!r}; choose one of {', '.join(BENCHMARKS)}", file=sys.stderr)
+        print("usage: eco bench <name> [options]   (eco bench <name> --help for its options)\n\nbenchmarks:")
         for name, (_, what) in BENCHMARKS.items():
             print(f"  {name:8s} {what}")
         return 0 if argv and argv[0] in ("-h", "--help") else 2

@@ -6,7 +6,8 @@ capped at 1 before numpy loads). Prints a table and, last, one JSON object with 
 
 from __future__ import annotations
 
-import argparse
+from eco import cli
+
 import collections
 import json
 import os
@@ -17,7 +18,7 @@ import time
 def main(argv: list[str] | None = None) -> int:
     for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ.setdefault(var, "1")
-    parser = argparse.ArgumentParser(prog="python -m eco.bench morph", description=__doc__.splitlines()[0])
+    parser = cli.parser("bench morph", __doc__.splitlines()[0])
     parser.add_argument("--grids", type=int, nargs="+", default=[16, 32, 64], help="grid sizes (default 16 32 64)")
     parser.add_argument("--designs", type=int, default=1000, help="designs per grid for the compiler (default 1000)")
     parser.add_argument("--seed", type=int, default=0)

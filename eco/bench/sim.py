@@ -23,6 +23,8 @@ coloring of the 26-neighbour spring graph; ``ModelBuilder.color`` ignores spring
 
 from __future__ import annotations
 
+from eco import cli
+
 import argparse
 import json
 import os
@@ -38,8 +40,8 @@ TARGET_ANGLES = np.array([-1.4, -0.7, 0.0, 0.7, 1.4], np.float32)
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m eco.bench sim", description=__doc__.split("\n\n")[0])
-    p.add_argument("--device", default="cpu", help="warp device: cpu or cuda (default cpu)")
+    p = cli.parser("bench sim", __doc__.split("\n\n")[0])
+    p.add_argument("--device", default="cpu", type=cli.device, metavar="cpu|cuda|cuda:N", help="warp device")
     p.add_argument("--robots", type=int, default=8, help="robots in the population (default 8)")
     p.add_argument("--grid", type=int, default=16, help="design grid G, designs are G^3 (default 16)")
     p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds timed per stack (default 1)")

@@ -9,7 +9,8 @@ implied ``cores_to_feed_model``. Timing only: nothing here is asserted in tests.
 
 from __future__ import annotations
 
-import argparse
+from eco import cli
+
 import json
 import sys
 import time
@@ -71,9 +72,9 @@ def bench(config, device: str = "cpu", seconds: float = 20.0) -> dict:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.genome.bench", description=__doc__.split("\n\n")[0])
+    parser = cli.parser("bench vae", __doc__.split("\n\n")[0])
     parser.add_argument("--config")
-    parser.add_argument("--device", default="cpu", choices=["cpu", "cuda"])
+    parser.add_argument("--device", default="cpu", type=cli.device, metavar="cpu|cuda|cuda:N")
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--threads", type=int, default=None)
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")

@@ -9,7 +9,8 @@ Options: ``--robots N`` (16), ``--voxels N`` (5000 per robot), ``--grid N`` (16)
 
 from __future__ import annotations
 
-import argparse
+from eco import cli
+
 import json
 import sys
 import time
@@ -48,11 +49,11 @@ def _time(fn, device: torch.device, repeats: int) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.policy.bench", description=__doc__.splitlines()[0])
+    parser = cli.parser("bench policy", __doc__.splitlines()[0])
     parser.add_argument("--robots", type=int, default=16)
     parser.add_argument("--voxels", type=int, default=5000)
     parser.add_argument("--grid", type=int, default=16)
-    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--device", default="cpu", type=cli.device, metavar="cpu|cuda|cuda:N")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
     device = torch.device(args.device)

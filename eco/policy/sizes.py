@@ -126,15 +126,22 @@ def _pct(ours: int, paper: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    if "--search" in argv:
+    from eco import cli
+
+    parser = cli.parser("sizes", "Parameter counts of the paper's controllers (Table 3) and of the reduced presets; "
+                        "exit status 1 when a paper size is off by more than the tolerance.")
+    which = parser.add_mutually_exclusive_group()
+    which.add_argument("--reduced", action="store_true", help="the reduced presets (the paper's widths / 4) instead")
+    which.add_argument("--search", action="store_true", help="search the width scale that meets each paper budget")
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.search:
         for expert_count, budget in PAPER_EXPERT_PARAMETERS.items():
             scale, count, config = search(budget)
             print(f"{expert_count} experts: scale {scale:.3f} -> {count} ({_pct(count, budget)}): {config}")
         scale, count, config = search(PAPER_CRITIC_PARAMETERS, critic=True)
         print(f"critic: scale {scale:.3f} -> {count} ({_pct(count, PAPER_CRITIC_PARAMETERS)}): {config}")
         return 0
-    if "--reduced" in argv:
+    if args.reduced:
         print(f"{'experts':>7}  {'expert':>8} {'policy':>8} {'ratio':>6} {'paper':>6}   {'critic':>8}")
         for row in reduced_rows():
             print(f"{row['expert_count']:>7}  {_m(row['expert']):>8} {_m(row['policy']):>8} {row['ratio']:>6.3f} "

@@ -125,9 +125,17 @@ def toy_configs(expert_count: int = 4, diversity_weight: float = 0.05) -> tuple[
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    updates = int(argv[0]) if argv else 60
-    torch.set_num_threads(1)
+    from eco import cli
+
+    parser = cli.parser("toy", "PPO on the mixture of experts on the toy task of eco.rl.toy (a smoke test that the "
+                        "controller learns): prints the success rate before and after, and the gate weights per cluster.")
+    parser.add_argument("updates", nargs="?", type=int, default=60, help="PPO updates")
+    cli.add_threads(parser, default=1)
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    if args.updates < 1:
+        parser.error(f"updates must be at least 1, got {args.updates}")
+    updates = args.updates
+    torch.set_num_threads(args.threads)
     policy_config, ppo_config = toy_configs()
     result, _ = train_toy(policy_config, ppo_config, updates, verbose=True)
     print(f"success {result.initial_success:.3f} -> {result.final_success:.3f}")

@@ -63,18 +63,21 @@ def demo_rewards(trajectory, weights: DemoReward, period: float, joint_robot: np
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.run.pretrain", description=__doc__.splitlines()[0])
-    parser.add_argument("--config", help="run config whose expert architecture to train (default: the embedded default)")
+    from eco import cli
+
+    parser = cli.parser("pretrain", (__doc__ or "").splitlines()[0])
+    parser.add_argument("--config", help="run config whose expert architecture to train (None: the embedded default)")
     parser.add_argument("--demo", default="quadruped-radial-8dof", help="demo body (eco.morph.demo_names())")
     parser.add_argument("--out", required=True, help="where to save the expert (.pt)")
-    parser.add_argument("--device", default=None, help="cpu or cuda (default: the config's)")
+    cli.add_device(parser, default=None, what="cpu, cuda or cuda:N")
+    cli.add_threads(parser)
     parser.add_argument("--robots", type=int, default=8, help="copies of the demo rolled out in parallel")
     parser.add_argument("--iterations", type=int, default=50, help="rollout + PPO update rounds")
-    parser.add_argument("--seconds", type=float, default=None, help="episode length [s] (default: the config's)")
+    parser.add_argument("--seconds", type=float, default=None, help="episode length [s] (None: the config's)")
     parser.add_argument("--lr", type=float, default=6e-5, help="actor and critic learning rate (the paper: 6e-5)")
     parser.add_argument("--seed", type=int, default=None,
-                        help="seed of every random stream, derived as a run's are (eco.run.config.run_seeds); default: the config's seed")
-    parser.add_argument("overrides", nargs="*", metavar="key=value", help="run config overrides")
+                        help="seed of every random stream, derived as a run's are (eco.run.config.run_seeds); None: the config's seed")
+    cli.add_overrides(parser)
     args = parser.parse_args(argv)
 
     import torch
@@ -93,18 +96,23 @@ def main(argv: list[str] | None = None) -> int:
     from eco.sim import build_simulation
 
     try:
-        overrides = parse_overrides(args.overrides)
+        overrides = parse_overrides(cli.overrides(args))
         if args.device:
             overrides["device"] = args.device
+        if args.threads is not None:
+            overrides["torch_threads"] = args.threads
         config = load_run_config(args.config, overrides)
         check_device(config.device)
         if args.demo not in demo_names():
             raise ConfigError(f"unknown demo {args.demo!r}; choose one of {', '.join(demo_names())}")
+        if args.robots < 1 or args.iterations < 1:
+            raise ConfigError(f"--robots and --iterations must be at least 1, got {args.robots} and {args.iterations}")
         latent_dim = int(load_run_vae(config).latent_mean.shape[0])
         seeds = run_seeds(config.seed if args.seed is None else args.seed)
-    except (ConfigError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    except cli.refusals() as err:
+        return cli.fail("pretrain", err)
+    if config.torch_threads > 0:
+        torch.set_num_threads(config.torch_threads)
     seed_global_streams(seeds)
     spec = compile_robot(demo_design(args.demo, config.grid), voxel_size=config.resolved_voxel_size)
     assert spec, f"demo {args.demo} does not compile at grid {config.grid}: {spec}"

@@ -1,11 +1,11 @@
-"""``python -m eco.sweep SWEEP.yaml --out DIR``: every condition x seed of a sweep file, each a normal run directory.
+"""``eco sweep SWEEP.yaml --out DIR`` (``python -m eco.sweep``): every condition x seed of a sweep file, each a normal run directory.
 
 Examples::
 
-    python -m eco.sweep configs/sweeps/smoke.yaml --out runs/smoke-sweep              # local pool
-    python -m eco.sweep configs/sweeps/smoke.yaml --out runs/smoke-sweep --workers 2  # 2 trials at once
-    python -m eco.sweep configs/sweeps/smoke.yaml --out runs/smoke-sweep --ray        # a local Ray cluster
-    python -m eco.sweep SWEEP.yaml --out /shared/runs/s --ray auto                    # join a Ray cluster
+    eco sweep configs/sweeps/smoke.yaml --out runs/smoke-sweep              # local pool
+    eco sweep configs/sweeps/smoke.yaml --out runs/smoke-sweep --workers 2  # 2 trials at once
+    eco sweep configs/sweeps/smoke.yaml --out runs/smoke-sweep --ray        # a local Ray cluster
+    eco sweep SWEEP.yaml --out /shared/runs/s --ray auto                    # join a Ray cluster
 
 Each trial is ``python -m eco.run`` in its own subprocess writing DIR/<condition>/seed-<k>/ (view,
 export and resume it as any run); its output goes to DIR/logs/<condition>/seed-<k>.log. Rerunning
@@ -26,14 +26,19 @@ from typing import Any
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m eco.sweep", description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n", 2)[2])
+    from eco import cli
+
+    doc = __doc__ or ""
+    parser = cli.parser("sweep", doc.splitlines()[0], doc.split("\n", 2)[2])
     parser.add_argument("sweep", help="sweep file (YAML; configs/sweeps/README.md describes the keys)")
     parser.add_argument("--out", required=True, help="sweep directory (created; a rerun continues it)")
-    parser.add_argument("--workers", type=int, help="trials at once (default: one per GPU on cuda, else cores / CPU threads per trial)")
+    parser.add_argument("--workers", type=int, help="trials at once (None: one per GPU on cuda, else cores / CPU threads per trial)")
     parser.add_argument("--ray", nargs="?", const="", default=None, metavar="ADDRESS",
                         help="run the trials as Ray tasks: a local cluster, or the cluster at ADDRESS (e.g. auto, ray://head:10001)")
-    parser.add_argument("--device", help="cpu or cuda for every trial (default: each condition's config)")
+    from eco.cli import device
+
+    parser.add_argument("--device", type=device, metavar="cpu|cuda|cuda:N",
+                        help="device of every trial (None: each condition's config)")
     parser.add_argument("--dry-run", action="store_true", help="validate and show what each trial would do; write nothing")
     return parser
 
@@ -53,8 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _main(args)
     except SweepError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        from eco.cli import fail
+
+        return fail("sweep", err)
 
 
 def _main(args: argparse.Namespace) -> int:
@@ -215,14 +221,14 @@ def _main(args: argparse.Namespace) -> int:
         save_status(force=True)
         view.close()
     if interrupted:
-        print(f"interrupted; rerun the same command to continue: python -m eco.sweep {args.sweep} --out {args.out}", file=sys.stderr)
+        print(f"interrupted; rerun the same command to continue: eco sweep {args.sweep} --out {args.out}", file=sys.stderr)
         return 130
     failed = [t for t in trials if t.state != "finished"]
     if failed:
         print(f"{len(failed)} trial(s) failed; fix the cause (their logs) and rerun the same command: finished trials "
               "are skipped, the others resume", file=sys.stderr)
         return 1
-    print(f"view a trial: python -m eco.view {trials[0].path}")
+    print(f"view a trial: eco view {trials[0].path}")
     return 0
 
 

@@ -21,13 +21,13 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/python -m eco.run --device $(DEVICE) $(ARGS)
+	$(BIN)/eco run --device $(DEVICE) $(ARGS)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest $(PYTEST_ARGS)
 
 bench: $(STAMP)
-	$(BIN)/python -m eco.bench morph
+	$(BIN)/eco bench morph
 
 clean-venv:
 	rm -rf $(VENV)

@@ -40,10 +40,19 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescript
     """Keeps the description's line breaks and appends ``(default: ...)`` to every option's help."""
 
 
+class Parser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose options all show their default in ``--help``, even those
+    declared without a help text (argparse shows defaults only after a help text)."""
+
+    def add_argument(self, *args, **kwargs):
+        if kwargs.get("help") is None and args and str(args[0]).startswith("-"):
+            kwargs["help"] = " "
+        return super().add_argument(*args, **kwargs)
+
+
 def parser(command: str, description: str, epilog: str | None = None) -> argparse.ArgumentParser:
     """The parser of ``eco <command>``: its usage and errors say ``eco <command>``, defaults shown."""
-    return argparse.ArgumentParser(prog=f"eco {command}", description=description, epilog=epilog,
-                                   formatter_class=HelpFormatter)
+    return Parser(prog=f"eco {command}", description=description, epilog=epilog, formatter_class=HelpFormatter)
 
 
 def device(text: str) -> str:

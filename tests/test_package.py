@@ -61,3 +61,50 @@ def test_main_job_command_answers_help():
     out = subprocess.run([sys.executable, "-m", "eco.run", "--help"], capture_output=True, text=True, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     assert "--resume" in out.stdout and "key=value" in out.stdout
+
+
+@pytest.mark.slow
+def test_wheel_install_runs_eco_outside_the_checkout(tmp_path):
+    """A wheel (non-editable) installed into a fresh venv, with this environment's packages as its
+    dependencies (offline: --no-deps --no-index): the ``eco`` console command finds the embedded
+    default config and the shipped VAE from the package, in a folder that is not the checkout."""
+    import sysconfig
+
+    wheels = tmp_path / "wheels"
+    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "--no-index",
+                            "-w", str(wheels), str(ROOT)], capture_output=True, text=True, timeout=600)
+    assert build.returncode == 0, build.stderr[-2000:]
+    wheel = next(wheels.glob("eco-*.whl"))
+    venv = tmp_path / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
+    python = venv / "bin" / "python"
+    site = subprocess.run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    # the dependencies: this environment's site-packages, after the venv's own (the wheel's eco wins)
+    Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+    install = subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", "--no-index",
+                              str(wheel)], capture_output=True, text=True, timeout=600)
+    assert install.returncode == 0, install.stderr[-2000:]
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    eco = str(venv / "bin" / "eco")
+
+    def eco_run(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+        return subprocess.run([eco, *args], capture_output=True, text=True, cwd=elsewhere, env=env, timeout=timeout)
+
+    where = subprocess.run([str(python), "-c", "import eco.run.config as c; print(c.DEFAULT_CONFIG)"],
+                           capture_output=True, text=True, cwd=elsewhere, env=env)
+    assert where.stdout.strip().startswith(site) and where.stdout.strip().endswith("eco/configs/default.yaml"), where
+    shown = eco_run("run", "--device", "cpu", "--show-config")
+    assert shown.returncode == 0, shown.stderr
+    assert "generations: int = 10  (this config: 15)" in shown.stdout  # the embedded default's value
+    paper = eco_run("run", "--config", "configs/paper/flat-moe.yaml", "--show-config")  # a shipped config by its checkout path
+    assert paper.returncode == 0 and "policy_preset: str = small-4  (this config: paper-4)" in paper.stdout, paper.stderr
+    run = eco_run("run", "--device", "cpu", "--out", "run", "generations=1", "episode_seconds=0.3", "evo.population_size=2",
+                  "evo.elite_count=0", "voxel_samples=32", "ppo.learning_epochs=1", "ppo.batch_size=4", "ppo.steps_per_epoch=1",
+                  timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert (elsewhere / "run" / "config.yaml").is_file() and "eco view run" in run.stdout
+    bad = eco_run("run", "--device", "cpu", "evo.sigma0=0")
+    assert bad.returncode == 2 and bad.stderr.strip() == "eco run: error: evo.sigma0 = 0.0 must be positive"

@@ -27,7 +27,21 @@ from eco.rl import PPOConfig
 from eco.sim import SimConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_CONFIG = REPO_ROOT / "configs" / "default.yaml"
+#: The configs that ship with eco: ``configs/`` of the checkout, installed as package data
+#: ``eco/configs/`` (in the checkout ``eco/configs`` is a link to ``../configs``).
+PACKAGE_CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+DEFAULT_CONFIG = PACKAGE_CONFIGS / "default.yaml"
+
+
+def config_path(path: str | Path) -> Path:
+    """``path``, or where a path written relative to the checkout (``configs/paper/flat-moe.yaml``)
+    lies among the shipped configs when it does not exist here (eco installed, run elsewhere)."""
+    path = Path(path)
+    if not path.exists() and not path.is_absolute() and path.parts[:1] == ("configs",):
+        shipped = PACKAGE_CONFIGS.joinpath(*path.parts[1:])
+        if shipped.is_file():
+            return shipped
+    return path
 
 POLICY_PRESETS = (
     "paper-1", "paper-2", "paper-4", "paper-8", "reduced-1", "reduced-2", "reduced-4", "reduced-8", "small-1", "small-4", "custom",
@@ -292,7 +306,7 @@ def _from_data(data: Mapping[str, Any]) -> RunConfig:
 
 def load_run_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> RunConfig:
     """Defaults <- YAML (``path`` or the embedded default) <- overrides; finalized."""
-    data = load_yaml(path if path is not None else DEFAULT_CONFIG)
+    data = load_yaml(config_path(path) if path is not None else DEFAULT_CONFIG)
     if overrides:
         data = merge(data, overrides)
     return _from_data(data)

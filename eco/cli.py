@@ -109,7 +109,8 @@ def refusals() -> tuple[type[BaseException], ...]:
 
     from eco.config import ConfigError
 
-    return (ConfigError, ValueError, OSError, KeyError, EOFError, yaml.YAMLError)
+    # TypeError: a damaged file holding a value of the wrong kind (a JSON list where a record belongs)
+    return (ConfigError, ValueError, OSError, KeyError, EOFError, TypeError, yaml.YAMLError)
 
 
 def guarded(command: str, body: Callable[[], int]) -> int:

@@ -177,3 +177,30 @@ def test_history_reader_keeps_good_lines_and_skips_a_line_being_written(tmp_path
     assert notes == ["history.jsonl line 2 is a JSON list, not a record; it is skipped.",
                      "history.jsonl line 3 (generation 1): best_fitness not a number; left out."]
     assert RunView  # imported for the module's readers
+
+
+RESUME_CASES = ["history-json-list", "history-invalid-utf8", "history-string-generation", "history-directory",
+                "status-list", "status-invalid-json", "config-invalid-yaml", "config-binary", "config-list",
+                "config-wrong-types"]
+
+
+@pytest.mark.parametrize("name", RESUME_CASES)
+def test_resume_of_a_damaged_run_is_one_line_or_resumes(pristine, tmp_path, capsys, name):
+    """``eco run --resume`` on a damaged run directory: either it resumes (the damage is in a file
+    it repairs or rewrites) or one line ``eco run: error: cannot resume DIR: ...``, never a traceback.
+    Only the construction runs here (``_build``), not the generations."""
+    from eco.run.__main__ import _build, build_parser
+
+    damage = dict((d[0], d[1]) for d in DAMAGES)[name]
+    run = _damaged(pristine, tmp_path, damage)
+    started: list = []
+    from eco import cli
+
+    code = cli.guarded("run", lambda: _build(build_parser().parse_args(["--resume", str(run)]), started))
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    if code == 0:
+        assert started and started[0].generation == 0
+    else:
+        lines = err.strip().splitlines()
+        assert code == 2 and len(lines) == 1 and lines[0].startswith(f"eco run: error: cannot resume {run}: "), err

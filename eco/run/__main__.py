@@ -130,7 +130,11 @@ def _build(args, started: list) -> int:
     from eco.run.loop import Run
 
     if args.resume:
-        started.append(Run.resume(args.resume, device=args.device))
+        try:
+            started.append(Run.resume(args.resume, device=args.device))
+        except (*cli.refusals(), AttributeError) as err:  # a damaged run file (run.json a JSON list: AttributeError)
+            text = f"missing key {err}" if isinstance(err, KeyError) else " ".join(str(err).split())
+            raise ConfigError(f"cannot resume {args.resume}: {text}") from err
     else:
         out = Path(args.out) if args.out else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
         started.append(Run.start(config, out))

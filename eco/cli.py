@@ -19,7 +19,7 @@ import importlib
 import sys
 from typing import Callable
 
-from eco.run.checks import DEVICE_PATTERN
+from eco.config import DEVICE_PATTERN
 
 #: ``eco`` subcommand -> (module whose ``main(argv)`` runs it, one line of what it does).
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -123,21 +123,26 @@ def guarded(command: str, body: Callable[[], int]) -> int:
         return fail(command, err)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """``eco <command> [options]``."""
+def dispatch(prog: str, commands: dict[str, tuple[str, str]], argv: list[str] | None) -> int:
+    """``prog <command> [options]``: run ``commands[command]``'s module ``main(options)``; with no
+    command (or ``--help``) print the list of commands (exit 2, or 0 for ``--help``)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    width = max(len(name) for name in COMMANDS)
-    usage = "usage: eco <command> [options]   (eco <command> --help for its options)\n\ncommands:\n" + "\n".join(
-        f"  {name:<{width}}  {what}" for name, (_, what) in COMMANDS.items())
+    width = max(len(name) for name in commands)
+    usage = f"usage: {prog} <command> [options]   ({prog} <command> --help for its options)\n\ncommands:\n" + "\n".join(
+        f"  {name:<{width}}  {what}" for name, (_, what) in commands.items())
     if not argv or argv[0] in ("-h", "--help"):
         print(usage)
         return 0 if argv else 2
-    if argv[0] not in COMMANDS:
+    if argv[0] not in commands:
         print(usage, file=sys.stderr)
-        print(f"eco: error: unknown command {argv[0]!r}; the commands are {', '.join(COMMANDS)}", file=sys.stderr)
+        print(f"{prog}: error: unknown command {argv[0]!r}; the commands are {', '.join(commands)}", file=sys.stderr)
         return 2
-    module = importlib.import_module(COMMANDS[argv[0]][0])
-    return int(module.main(argv[1:]) or 0)
+    return int(importlib.import_module(commands[argv[0]][0]).main(argv[1:]) or 0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``eco <command> [options]``."""
+    return dispatch("eco", COMMANDS, argv)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,10 @@ from typing import Any, Mapping, TypeVar
 T = TypeVar("T")
 
 
+#: A device: ``cpu``, ``cuda`` or ``cuda:N`` (N a GPU index).
+DEVICE_PATTERN = re.compile(r"^(cpu|cuda(:[0-9]+)?)$")
+
+
 class ConfigError(ValueError):
     """A configuration value or key is invalid; the message says which and how to fix it."""
 

@@ -5,7 +5,6 @@ Each subcommand is also its own module: ``python -m eco.genome.train``, ``.expor
 
 from __future__ import annotations
 
-import importlib
 import sys
 
 #: subcommand -> (module with ``main(argv)``, what it does)
@@ -17,17 +16,9 @@ TOOLS = {
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    usage = "usage: eco genome {train,export,evaluate} [options]\n\nsubcommands:\n" + "\n".join(
-        f"  {name:<9} {what}" for name, (_, what) in TOOLS.items())
-    if not argv or argv[0] in ("-h", "--help"):
-        print(usage)
-        return 0 if argv else 2
-    if argv[0] not in TOOLS:
-        print(usage, file=sys.stderr)
-        print(f"eco genome: error: unknown subcommand {argv[0]!r}; choose one of {', '.join(TOOLS)}", file=sys.stderr)
-        return 2
-    return int(importlib.import_module(TOOLS[argv[0]][0]).main(argv[1:]) or 0)
+    from eco.cli import dispatch
+
+    return dispatch("eco genome", TOOLS, argv)
 
 
 if __name__ == "__main__":

@@ -11,13 +11,9 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import re
 from typing import Any, Callable
 
-from eco.config import ConfigError
-
-#: ``cpu``, ``cuda`` or ``cuda:N`` (N a device index).
-DEVICE_PATTERN = re.compile(r"^(cpu|cuda(:[0-9]+)?)$")
+from eco.config import DEVICE_PATTERN, ConfigError
 
 
 def _rule(test: Callable[[Any], bool], text: str) -> tuple[Callable[[Any], bool], str]:

@@ -55,6 +55,13 @@ def test_smoke_run_writes_a_complete_run_directory(smoke_run):
     assert (out / "checkpoints" / "last.pt").is_file() and (out / "config.yaml").is_file()
     assert json.loads((out / "run.json").read_text())["status"] == "finished"
     assert "run directory" in result.stdout and "eco view" in result.stdout
+    # the resolved controller config (preset small-4 with the smoke config's head override) is in
+    # config.yaml: it says exactly what ran
+    import yaml
+
+    policy = yaml.safe_load((out / "config.yaml").read_text())["policy"]
+    assert policy["expert_count"] == 4 and policy["expert"]["head_widths"] == [16]
+    assert policy["expert"]["encoder"]["voxel_pooling"] == "sparse" and "latent_dim" not in policy
 
 
 def test_best_rollout_is_recorded(smoke_run):

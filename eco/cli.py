@@ -46,7 +46,7 @@ class Parser(argparse.ArgumentParser):
 
     def add_argument(self, *args, **kwargs):
         if kwargs.get("help") is None and args and str(args[0]).startswith("-"):
-            kwargs["help"] = " "
+            kwargs["help"] = "(default: %(default)s)"
         return super().add_argument(*args, **kwargs)
 
 

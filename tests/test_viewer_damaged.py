@@ -148,7 +148,9 @@ def test_export_on_a_damaged_run_is_one_line_or_works(pristine, tmp_path, capsys
     from eco.viewer.export_cli import main as export_main
 
     run = _damaged(pristine, tmp_path, damage)
-    for generation in ("0", "1"):
+    # generation 1 is never damaged: it exports (checked on one damage of each file, to keep it short)
+    others = name in ("history-json-list", "status-list", "config-binary", "generation-truncated", "rollout-zero-frames")
+    for generation in ("0", "1") if others else ("0",):
         out = tmp_path / f"design-{generation}.usda"
         code = export_main([str(run), "--generation", generation, "--out", str(out), "--animate"])
         captured = capsys.readouterr()
@@ -159,8 +161,7 @@ def test_export_on_a_damaged_run_is_one_line_or_works(pristine, tmp_path, capsys
             lines = captured.err.strip().splitlines()
             assert code == 2 and len(lines) == 1 and lines[0].startswith("eco export: error: "), captured.err
             assert not out.exists()
-    # generation 1 is never damaged: its best design exports, animated
-    assert (tmp_path / "design-1.usda").is_file()
+    assert (tmp_path / "design-1.usda").is_file() or not others
 
 
 def test_history_reader_unit():

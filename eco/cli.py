@@ -37,7 +37,13 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter, argparse.RawDescriptionHelpFormatter):
-    """Keeps the description's line breaks and appends ``(default: ...)`` to every option's help."""
+    """Keeps the description's line breaks and appends ``(default: ...)`` to every option's help
+    (not to an option whose default is None or empty: its help says what leaving it out means)."""
+
+    def _get_help_string(self, action):
+        if action.default is None or action.default == [] or action.default is False:
+            return action.help
+        return super()._get_help_string(action)
 
 
 class Parser(argparse.ArgumentParser):

@@ -12,7 +12,7 @@ import dataclasses
 import torch
 
 from eco.policy.batch import GraphBatch
-from eco.policy.observe import PopulationGraph, graph_batch_from_population, nearest_bones, population_features, sample_voxels
+from eco.policy.observe import PopulationGraph, nearest_bones, population_features, sample_voxels
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,47 +33,24 @@ def fixed_voxel_sample(sim, max_per_robot: int, generator: torch.Generator) -> V
     return VoxelSample(index=index, bone=bone)
 
 
-def observation_batch(sim, sample: VoxelSample, latent: torch.Tensor):
+def observation_batch(sim, sample: VoxelSample, latent: torch.Tensor) -> GraphBatch:
     """The controller's view of the population now (a copy: the simulator's views change in place).
 
-    Quaternions go from Newton's xyzw to the batch's wxyz.
+    Quaternions go from Newton's xyzw to the batch's wxyz. A rollout builds the structure once
+    instead (``ObservationBuilder``); this builds it for one call.
     """
-    obs, lay = sim.obs, sim.layout
-    q = obs.bone_orientation
-    return graph_batch_from_population(
-        latent=latent,
-        robot_com=obs.robot_com,
-        bone_robot=lay.bone_robot,
-        bone_com=obs.bone_com,
-        bone_orientation=torch.cat([q[:, 3:4], q[:, 0:3]], dim=1),
-        bone_linear_velocity=obs.bone_linear_velocity,
-        bone_angular_velocity=obs.bone_angular_velocity,
-        bone_mass=obs.bone_mass,
-        joint_robot=lay.joint_robot,
-        joint_parent=lay.joint_parent,
-        joint_child=lay.joint_child,
-        joint_anchor=obs.joint_anchor,
-        joint_axis=obs.joint_axis,
-        joint_lower=obs.joint_lower,
-        joint_upper=obs.joint_upper,
-        joint_angle=obs.joint_angle,
-        voxel_robot=lay.voxel_robot,
-        voxel_bone=sample.bone,
-        voxel_position=obs.voxel_position,
-        voxel_velocity=obs.voxel_velocity,
-        voxel_strain=obs.voxel_strain,
-        voxel_sample=sample.index,
-    )
+    return ObservationBuilder(sim, sample, latent)()
 
 
 class ObservationBuilder:
-    """``observation_batch`` with the graph structure built once: ``builder()`` is the batch of
-    the population now, bit for bit what ``observation_batch(sim, sample, latent)`` returns.
+    """The controller's view of a population with the graph structure built once: ``builder()``
+    is the batch of the population now, bit for bit what ``eco.policy.observe.
+    graph_batch_from_population`` builds from the same views (``tests/test_run_observe.py``).
 
     The index vectors (sampled voxels' robots and bones, bones' and joints' robots) and the rows
     per robot do not change during a generation; building them once leaves gathers and
-    arithmetic per step, with no host synchronisation on CUDA (``observation_batch`` checks for
-    unassigned voxels and counts rows with ``bincount``, each a device-to-host wait).
+    arithmetic per step, with no host synchronisation on CUDA (``graph_batch_from_population``
+    checks for unassigned voxels and counts rows with ``bincount``, each a device-to-host wait).
     """
 
     def __init__(self, sim, sample: VoxelSample, latent: torch.Tensor):

@@ -97,7 +97,7 @@ for line in open('$TMP/smoke/history.jsonl'):
   grep '^history' "$OUT/smoke.txt" | sed 's/^/    /' | cut -c1-600 | tee -a "$LOG"
 fi
 
-step sync 90 "$PY" scripts/gpu/sync18.py --device "$DEVICE" ${SYNC_ARGS[@]+"${SYNC_ARGS[@]}"}
+step sync 150 "$PY" scripts/gpu/sync18.py --device "$DEVICE" ${SYNC_ARGS[@]+"${SYNC_ARGS[@]}"}
 
 step generation 200 "$PY" -m eco.bench generation "${GEN_ARGS[@]}" --device "$DEVICE"
 

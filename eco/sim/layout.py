@@ -18,6 +18,7 @@ from scipy import ndimage
 from eco.morph.spec import RobotSpec
 
 from .config import SimConfig
+from .hinge_inertia import skeleton_hinge_inertia
 
 #: The 26 neighbour offsets, each spring stored once per endpoint; kind = (nonzero count) - 1.
 NEIGHBOUR_OFFSETS = np.array(
@@ -218,8 +219,11 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     node_local = np.zeros_like(cat["voxel_position"])
     node_local[bone_nodes] = cat["voxel_position"][bone_nodes] - cat["bone_com"][bone_of[bone_nodes]]
 
-    # effective inertia of each hinge, bounded below by half the smaller of the two bones'
-    # inertias about the hinge line (parallel axis: u^T I u + m |r_perp|^2)
+    # effective inertia of each hinge: the smaller of half the smaller bone's inertia about the
+    # hinge line (parallel axis: u^T I u + m |r_perp|^2) and the free-floating skeleton's exact
+    # 1 / (H^-1)_jj at the compiled pose (hinge_inertia.py). The first alone is no lower bound:
+    # a free 2-bone chain of 4 x 2 x 2 voxels has 0.31 of it, and its limit spring, capped at
+    # I / dt^2 for omega dt <= 1, ran at omega dt 1.8 and returned more energy than it took.
     joint_inertia = np.zeros(len(cat["joint_robot"]))
     for j in range(joint_inertia.shape[0]):
         u = cat["joint_axis"][j]
@@ -229,6 +233,9 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
             r_perp = r - np.dot(r, u) * u
             about.append(u @ cat["bone_inertia"][b] @ u + cat["bone_mass"][b] * np.dot(r_perp, r_perp))
         joint_inertia[j] = 0.5 * min(about)
+    joint_inertia = np.minimum(joint_inertia, skeleton_hinge_inertia(
+        np.asarray(bone_offset), np.asarray(joint_offset), np.asarray(roots), cat["bone_mass"], cat["bone_com"],
+        cat["bone_inertia"], cat["joint_parent"], cat["joint_child"], cat["joint_anchor"], cat["joint_axis"]))
 
     i32 = lambda x: np.asarray(x, dtype=np.int32)  # noqa: E731
     return PopulationLayout(

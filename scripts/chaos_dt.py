@@ -5,7 +5,7 @@ PYTHONPATH=. python scripts/chaos_dt.py --designs 20 --out /tmp/audit/chaos.npz 
 For each substep factor k (dt = dt_default / k), every design runs 4 s with two open-loop target
 sequences (square wave +-1.4 rad, period 0.4 s, random phase per hinge; random targets from the
 policy's 5 angles every 0.1 s) and the fitness quantity d_T (horizontal COM distance from the start
-at the end, eco.evo.fitness) is recorded. At k = 1 (and 4) the same runs are repeated with the soft
+at the end, eco.evo.fitness) is recorded. At the factors of --perturb-at (default 1) the same runs are repeated with the soft
 nodes' initial velocities perturbed by 1e-9 m/s (random directions): the COM separation over time
 and |d_T - d_T'| measure the sensitivity to the initial state.
 """
@@ -55,7 +55,9 @@ def main():
     ap.add_argument("--terrain", default="flat")
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--out", required=True)
+    ap.add_argument("--perturb-at", default="1")
     a = ap.parse_args()
+    perturb_at = [int(f) for f in a.perturb_at.split(",") if f]
     torch.set_num_threads(1)
     specs = vae_designs(a.designs, 0)
     base = SimConfig(voxel_size=A, terrain=a.terrain)
@@ -70,7 +72,7 @@ def main():
             com, d, fr = rollout(sim, seq)
             results[f"d_{name}_k{k}"], results[f"frozen_{name}_k{k}"] = d, fr
             results[f"com_{name}_k{k}"] = com
-            if k in (1, 4):
+            if k in perturb_at:
                 comp, dp, _ = rollout(sim, seq, perturb=1e-9, seed=7)
                 results[f"dp_{name}_k{k}"] = dp
                 results[f"sep_{name}_k{k}"] = np.linalg.norm(comp - com, axis=2)  # (R, T+1)

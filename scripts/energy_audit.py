@@ -30,6 +30,29 @@ def vae_designs(count, seed):
     return specs[:count]
 
 
+def probe_designs(path="/work/main/runs/probe/generations"):
+    """Valid designs of an evolution run's generation files (labels re-compiled at 4 cm)."""
+    import glob
+    specs = []
+    for f in sorted(glob.glob(path + "/gen_*.npz")):
+        d = np.load(f, allow_pickle=True)
+        for lab, ok in zip(d["labels"], d["valid"]):
+            if ok:
+                s = compile_robot(lab, voxel_size=A)
+                if not isinstance(s, InvalidDesign):
+                    specs.append(s)
+    return specs
+
+
+def example_designs():
+    from eco.sim.examples import a_frame_robot, chain_robot, column_robot, demo_robot
+    out = [a_frame_robot(voxel_size=A), column_robot(height=6, width=3, voxel_size=A),
+           chain_robot(3, 3, 2, 1, ("y", "z"), voxel_size=A)]
+    for name in ("quadruped-radial-8dof", "quadruped-bilateral-4dof", "quadruped-bilateral-8dof"):
+        out.append(demo_robot(name, grid=16, voxel_size=A))
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--designs", type=int, default=8)
@@ -40,9 +63,12 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], help="SimConfig field=value")
     ap.add_argument("--json", default=None)
     ap.add_argument("--every", type=int, default=1)
+    ap.add_argument("--source", default="vae", help="vae | probe | examples")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    specs = vae_designs(a.designs, a.seed)
+    specs = {"vae": lambda: vae_designs(a.designs, a.seed), "probe": probe_designs, "examples": example_designs}[a.source]()
+    if a.source != "vae":
+        specs = specs[: a.designs]
     kw = {}
     for s in a.set:
         k, v = s.split("=")

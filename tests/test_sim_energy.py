@@ -117,3 +117,30 @@ def test_a_passive_drop_loses_energy():
     res = run_audit(sim, np.zeros(sim.joint_count), periods=8, record_every=2)
     assert np.all(res.energy - res.energy[0] <= np.maximum(res.work, 0.0) + 0.02)
     assert np.all(res.energy[-1] < res.energy[0] - 0.1)  # the landing dissipated energy
+
+
+def square_wave(joints: int, periods: int) -> np.ndarray:
+    """+-1.4 rad, period 0.4 s at 10 Hz, hinges alternating in phase: (periods, joints)."""
+    phase = np.arange(joints) % 2
+    return np.array([np.where(((p // 2) + phase) % 2 == 0, 1.4, -1.4) for p in range(periods)], np.float32)
+
+
+@pytest.mark.parametrize("projection, bound", [(True, 0.010), (False, None)])
+def test_free_robots_do_not_swim_under_a_square_wave(projection, bound):
+    # no gravity, no terrain: only internal forces, the COM must stay put. Featherstone's step leaks
+    # linear momentum at O(dt); a periodic gait adds it up: without the projection a bare 3-bone
+    # chain at 4 cm voxels swam 0.27 m in 4 s (the check must see it: projection False), with it
+    # 4 mm (the positions' own O(dt) error; momentum stays at 1e-5 kg m/s)
+    specs = [chain_robot(3, 4, 2, 0, ("y", "z"), voxel_size=A), chain_robot(3, 4, 2, 1, ("y", "z"), voxel_size=A)]
+    config = SimConfig(voxel_size=A, gravity=0.0, terrain="none", momentum_projection=projection)
+    sim = build_simulation(specs, config, device="cpu")
+    start = sim.obs.robot_com.double().numpy().copy()
+    for targets in square_wave(sim.joint_count, 40):
+        sim.step(targets)
+    drift = np.linalg.norm(sim.obs.robot_com.double().numpy() - start, axis=1)
+    assert not sim.obs.robot_frozen.any()
+    if bound is not None:
+        assert np.all(drift < bound), drift
+        assert np.abs(sim.total_linear_momentum()).max() < 1e-3
+    else:
+        assert drift.max() > 0.1, drift

@@ -98,6 +98,12 @@ class SimConfig:
     actions drift the same at one age whatever the dt; docs/benchmarks.md), on top of the
     integrator's own O(dt) momentum error. 1 ms keeps the reuse at 1 cm voxels (dt ~0.46 ms,
     interval 2) and exact rebuilds at 2 and 4 cm voxels, where dt alone is ~0.9 and ~1.9 ms."""
+    momentum_projection: bool = True
+    """After every Featherstone step, shift each robot's bones by one common velocity so that their
+    total linear momentum changes by exactly dt x (the forces on them + gravity)
+    (``kernels/momentum.py``). Without it the semi-implicit joint-space step leaks momentum at
+    O(dt): at 4 cm voxels free robots (no gravity, no ground) under a +-1.4 rad square wave drifted
+    0.22 m on average, up to 1.8 m, in 4 s, as much as they travel on the ground."""
     start_gap: float = 0.001
     """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
     low_height: float = 0.05

@@ -11,7 +11,8 @@ Per substep (all launches recorded once into a graph per control period):
 3. forces on bone nodes, and the reactions of the tissue damping on the soft nodes attached to a
    bone, are reduced into that bone's ``body_f`` (``bone_wrench_*``),
 4. PD torques toward the target angles, clamped to the torque limit, go into ``joint_f``,
-5. Newton's ``SolverFeatherstone`` advances the articulations,
+5. Newton's ``SolverFeatherstone`` advances the articulations; its O(dt^2)-per-step error in the
+   bones' linear momentum is projected out (``kernels/momentum.py``, ``SimConfig.momentum_projection``),
 6. frozen robots are held in place.
 
 At the end of a period the observation buffers are refreshed, robots with non-finite or exploded
@@ -29,7 +30,7 @@ import torch
 import warp as wp
 
 from eco.kernels import contact as contact_kernels
-from eco.kernels import coupling, joints, lattice, robots
+from eco.kernels import coupling, joints, lattice, momentum, robots
 from eco.morph.spec import RobotSpec
 
 from .config import SimConfig
@@ -179,6 +180,7 @@ class Simulation:
         lay, cfg = self.layout_np, self.config
         builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, cfg.gravity))
         self.revolute_joint_ids = []
+        self.root_joint_ids = []
         for r in range(self.robot_count):
             builder.begin_world(label=f"robot_{r}")
             b0, b1 = int(lay.bone_offset[r]), int(lay.bone_offset[r + 1])
@@ -197,6 +199,7 @@ class Simulation:
                 raise RuntimeError("Newton body indices do not follow the layout's bone order")
             # body k of the robot is the child of its k-th joint (free root joint first)
             joint_ids = [builder.add_joint_free(int(lay.root_bone[r]), label=f"robot_{r}/root")]
+            self.root_joint_ids.append(joint_ids[0])
             for j in range(int(lay.joint_offset[r]), int(lay.joint_offset[r + 1])):
                 p, c = int(lay.joint_parent[j]), int(lay.joint_child[j])
                 anchor = lay.joint_anchor[j]
@@ -237,6 +240,9 @@ class Simulation:
         rev = np.asarray(self.revolute_joint_ids)
         self.joint_coord = arr(q_start[rev], wp.int32)
         self.joint_dof = arr(qd_start[rev], wp.int32)
+        self.root_dof = arr(qd_start[np.asarray(self.root_joint_ids)], wp.int32)
+        self.bone_start = arr(lay.bone_offset, wp.int32)
+        self.momentum_predicted = wp.zeros(self.robot_count, wp.vec3, device=dev)
         # robot of every generalized coordinate / dof (articulation = world = robot)
         joint_world = model.joint_world.numpy()
         coord_robot = np.zeros(model.joint_coord_count, np.int32)
@@ -427,7 +433,15 @@ class Simulation:
                           self.joint_robot, self.robot_frozen, s_in.joint_q, s_in.joint_qd,
                           self.joint_ke, self.joint_kd, self.torque_limit],
                   outputs=[self.robot_fault, self.control.joint_f])
+        if cfg.momentum_projection:
+            wp.launch(momentum.predict_bone_momentum, dim=self.robot_count, device=dev,
+                      inputs=[self.bone_start, self.model.body_mass, s_in.body_qd, s_in.body_f, gravity, self.dt],
+                      outputs=[self.momentum_predicted])
         self.solver.step(s_in, s_out, self.control, None, self.dt)
+        if cfg.momentum_projection:
+            wp.launch(momentum.project_bone_momentum, dim=self.robot_count, device=dev,
+                      inputs=[self.bone_start, self.root_dof, self.model.body_mass, self.momentum_predicted],
+                      outputs=[s_out.body_qd, s_out.joint_qd])
         # frozen robots stay where they were
         wp.launch(robots.hold_frozen_coords, dim=self.model.joint_coord_count, device=dev,
                   inputs=[self.coord_robot, self.robot_frozen, self.joint_q_saved], outputs=[s_out.joint_q])

@@ -185,7 +185,9 @@ def test_tissue_damping_conserves_momentum_in_free_space():
         momentum.append(np.linalg.norm(sim.total_linear_momentum(), axis=1).max())
         scale.append(peak)
     assert scale[0] > 1e-2, "nothing moved: the test would be vacuous"
-    # both at the integrator's O(dt) level (relative to the undamped run's sum of m |v|), and the
-    # damping adds nothing to it (a missing reaction on the bones would leak ~c m dv dt per step)
-    assert momentum[0] < 5e-3 * scale[0], (momentum, scale)
-    assert abs(momentum[1] - momentum[0]) < 0.1 * momentum[0], (momentum, scale)
+    # with the momentum projection (kernels/momentum.py) both stay at float32 rounding (~3e-8 and
+    # 5e-8 kg m/s against a sum of m |v| of 0.03): the damping adds nothing (a missing reaction on
+    # the bones leaked 0.018 kg m/s, which the projection cannot hide: it only sees the bones'
+    # forces, so the soft nodes' unpaired momentum would stay)
+    assert momentum[0] < 1e-5 * scale[0], (momentum, scale)
+    assert momentum[1] < 1e-5 * scale[0], (momentum, scale)

@@ -54,19 +54,20 @@ def main():
     ap.add_argument("--factors", default="1,2,4,8")
     ap.add_argument("--terrain", default="flat")
     ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--gravity", type=float, default=-9.81)
     ap.add_argument("--out", required=True)
     ap.add_argument("--perturb-at", default="1")
     a = ap.parse_args()
     perturb_at = [int(f) for f in a.perturb_at.split(",") if f]
     torch.set_num_threads(1)
     specs = vae_designs(a.designs, 0)
-    base = SimConfig(voxel_size=A, terrain=a.terrain)
+    base = SimConfig(voxel_size=A, terrain=a.terrain, gravity=a.gravity)
     dt0 = base.substep_dt()
     periods = int(round(a.seconds * base.control_hz))
     results = {}
     for k in [int(f) for f in a.factors.split(",")]:
         t0 = time.time()
-        sim = build_simulation(specs, SimConfig(voxel_size=A, terrain=a.terrain, dt=dt0 / k), device="cpu")
+        sim = build_simulation(specs, SimConfig(voxel_size=A, terrain=a.terrain, gravity=a.gravity, dt=dt0 / k), device="cpu")
         seqs = sequences(sim.joint_count, periods, 1)
         for name, seq in seqs.items():
             com, d, fr = rollout(sim, seq)

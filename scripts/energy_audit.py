@@ -30,17 +30,23 @@ def vae_designs(count, seed):
     return specs[:count]
 
 
-def probe_designs(path="/work/main/runs/probe/generations"):
-    """Valid designs of an evolution run's generation files (labels re-compiled at 4 cm)."""
+def evolved_designs(pattern="/work/main/runs/repro-16/*/seed-*/generations/gen_*.npz"):
+    """Valid designs of evolution runs' generation files, best fitness first (labels re-compiled
+    at 4 cm; identical label grids once)."""
     import glob
-    specs = []
-    for f in sorted(glob.glob(path + "/gen_*.npz")):
+    found = {}
+    for f in sorted(glob.glob(pattern)):
         d = np.load(f, allow_pickle=True)
-        for lab, ok in zip(d["labels"], d["valid"]):
-            if ok:
-                s = compile_robot(lab, voxel_size=A)
-                if not isinstance(s, InvalidDesign):
-                    specs.append(s)
+        for lab, ok, fit in zip(d["labels"], d["valid"], d["fitness"]):
+            if ok and np.isfinite(fit):
+                key = lab.tobytes()
+                if key not in found or found[key][0] < fit:
+                    found[key] = (float(fit), lab)
+    specs = []
+    for fit, lab in sorted(found.values(), key=lambda t: -t[0]):
+        s = compile_robot(lab, voxel_size=A)
+        if not isinstance(s, InvalidDesign):
+            specs.append(s)
     return specs
 
 
@@ -63,10 +69,10 @@ def main(argv=None):
     ap.add_argument("--set", action="append", default=[], help="SimConfig field=value")
     ap.add_argument("--json", default=None)
     ap.add_argument("--every", type=int, default=1)
-    ap.add_argument("--source", default="vae", help="vae | probe | examples")
+    ap.add_argument("--source", default="vae", help="vae | evolved (the repro-16 sweep's best) | examples")
     a = ap.parse_args(argv)
     torch.set_num_threads(1)
-    specs = {"vae": lambda: vae_designs(a.designs, a.seed), "probe": probe_designs, "examples": example_designs}[a.source]()
+    specs = {"vae": lambda: vae_designs(a.designs, a.seed), "evolved": evolved_designs, "examples": example_designs}[a.source]()
     if a.source != "vae":
         specs = specs[: a.designs]
     kw = {}

@@ -102,6 +102,12 @@ class SimConfig:
     """Form Featherstone's P = M J from the block-diagonal spatial mass matrix's 6x6 blocks
     instead of Newton's dense product (``kernels/articulation.py``): the same P, bit for bit,
     for B times fewer multiply-adds (B bodies of the articulation). False: Newton's own launch."""
+    momentum_projection: bool = True
+    """After every Featherstone step, shift each robot's bones by one common velocity so that their
+    total linear momentum changes by exactly dt x (the forces on them + gravity)
+    (``kernels/momentum.py``). Without it the semi-implicit joint-space step leaks momentum at
+    O(dt): at 4 cm voxels free robots (no gravity, no ground) under a +-1.4 rad square wave drifted
+    0.22 m on average, up to 1.8 m, in 4 s, as much as they travel on the ground."""
     start_gap: float = 0.001
     """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
     low_height: float = 0.05

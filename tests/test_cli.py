@@ -33,7 +33,7 @@ HELP = {
     ("genome", "train"): "--max-minutes",
     ("genome", "export"): "--fp32",
     ("genome", "evaluate"): "--random-count",
-    ("pretrain",): "--demo",
+    ("pretrain",): "--resume",
     ("sizes",): "--reduced",
     ("toy",): "updates",
 }

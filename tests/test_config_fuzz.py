@@ -188,6 +188,11 @@ def test_empty_file_is_the_defaults_and_good_configs_still_load(tmp_path):
     for path in sorted((REPO / "configs").rglob("*.yaml")):
         if "sweeps" in path.parts or "vae" in path.parts:
             continue
+        if "pretrain" in path.parts:  # pretraining configs (python -m eco.run.pretrain)
+            from eco.run.pretrain.config import load_pretrain_config
+
+            load_pretrain_config(path)
+            continue
         config = load_run_config(path)  # the shipped configs pass every check
         assert config.sim.voxel_size == config.resolved_voxel_size, path
 

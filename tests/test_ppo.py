@@ -118,8 +118,10 @@ def test_micro_batches_give_the_same_update():
     samples = _rollout(_learner())  # (acting advances a learner's generator: keep both fresh)
     whole, split = _learner(), _learner(micro_batch_size=3)
     logs_whole, logs_split = whole.update(samples), split.update(samples)
+    # float32 gradients summed in another order (per micro-batch): on an AVX-512 CPU the parameters
+    # after the update differ by up to 3e-6 (of ~0.2, measured 2026-12-17): the bound is 3x that
     for a, b in zip(_parameters(whole), _parameters(split)):
-        assert torch.allclose(a, b, atol=1e-6)
+        assert torch.allclose(a, b, atol=1e-5)
     for key in ("policy_loss", "value_loss", "entropy", "approx_kl"):
         assert logs_split[key] == pytest.approx(logs_whole[key], rel=1e-5, abs=1e-7), key
 

@@ -211,6 +211,7 @@ def test_resume_gives_the_same_history_and_arrays(tmp_path):
     reference = whole.run()
     cut = Run.start(config, tmp_path / "cut")
     cut.step()
+    cut.dir.release()  # the cut run's process ends: one run directory, one writer
     resumed = Run.resume(tmp_path / "cut").run()
 
     def scientific(history):

@@ -74,6 +74,7 @@ def test_ppo_seed_follows_seed_and_is_written_to_the_resolved_config(tmp_path):
     written = yaml.safe_load((tmp_path / "r" / "config.yaml").read_text())
     assert written["seed"] == 7 and written["ppo"]["seed"] == run.config.ppo.seed
     # the resolved config reads back (resume), and a ppo.seed that agrees with seed is accepted
+    run.dir.release()  # as when its process ends: one run directory, one writer
     assert Run.resume(tmp_path / "r").config == run.config
     assert load_run_config(SMOKE, {"seed": 7, "ppo": {"seed": run.config.ppo.seed}}) == run.config
 
@@ -85,7 +86,7 @@ def test_a_ppo_seed_that_disagrees_with_seed_is_refused(overrides):
 
 
 def test_a_resolved_config_whose_seed_was_edited_is_refused(tmp_path):
-    start(tmp_path, "r", 3)
+    start(tmp_path, "r", 3).dir.release()
     path = tmp_path / "r" / "config.yaml"
     data = yaml.safe_load(path.read_text())
     data["seed"] = 4

@@ -17,20 +17,23 @@ import sys
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m eco.run.pretrain", description=__doc__.splitlines()[0],
-                                     formatter_class=argparse.RawDescriptionHelpFormatter, epilog=__doc__.split("\n", 2)[2])
-    parser.add_argument("--config", help="pretraining YAML config (eco.run.pretrain.config.PretrainConfig; default: its defaults)")
+    from eco import cli
+
+    parser = cli.parser("pretrain", __doc__.splitlines()[0], epilog=__doc__.split("\n", 2)[2])
+    parser.add_argument("--config", help="pretraining YAML config (eco.run.pretrain.config.PretrainConfig; None: its defaults)")
     parser.add_argument("--out", help="run directory to create")
     parser.add_argument("--resume", metavar="DIR", help="continue the pretraining run in DIR from its last checkpoint")
-    parser.add_argument("--seed", type=int, help="random seed (default: the config's, 0)")
-    parser.add_argument("--device", help="cpu or cuda (default: the config's, cpu)")
-    parser.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides, e.g. reward.stand=0.01 iterations=50")
+    parser.add_argument("--seed", type=int, help="random seed (None: the config's, 0)")
+    cli.add_device(parser, default=None, what="cpu, cuda or cuda:N")
+    cli.add_threads(parser)
+    cli.add_overrides(parser, example="reward.stand=0.01 iterations=50")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     raw = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(raw)
+    from eco import cli
     from eco.config import ConfigError, parse_overrides
     from eco.run.progress import quiet_warp
     from eco.run.rundir import RunDirectoryError
@@ -41,22 +44,24 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         if args.resume:
-            if args.out or args.config or args.overrides or args.seed is not None:
-                raise ConfigError("--resume takes the run directory's own config; drop --out, --config, --seed and overrides")
+            if args.out or args.config or cli.overrides(args) or args.seed is not None or args.threads is not None:
+                raise ConfigError("--resume takes the run directory's own config; drop --out, --config, --seed, --threads "
+                                  "and overrides")
             run = Pretraining.resume(args.resume, device=args.device)
         else:
             if not args.out:
                 raise ConfigError("give --out DIR (the run directory to create) or --resume DIR")
-            overrides = parse_overrides(args.overrides)
+            overrides = parse_overrides(cli.overrides(args))
             if args.seed is not None:
                 overrides["seed"] = args.seed
+            if args.threads is not None:
+                overrides["torch_threads"] = args.threads
             if args.device:
                 overrides["device"] = args.device
             config = load_pretrain_config(args.config, overrides)
             run = Pretraining.start(config, args.out, command=" ".join(["python -m eco.run.pretrain", *raw]))
     except (ConfigError, RunDirectoryError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        return cli.fail("pretrain", err)
     c = run.config
     print(f"pretraining an expert on {c.demo} ({run.spec.joint_count} joints, grid {c.grid}^3, {c.policy_preset} expert 0): "
           f"{c.robots} copies x {c.control_steps} steps x {c.iterations} iterations on {c.device}, from iteration "

@@ -1,11 +1,11 @@
 # The paper's flat task with the ECo-MoE controller (4 experts, routing diversity loss).
-# 64^3 designs at 1 cm, latent 512 (a 64^3 VAE trained by eco.genome.train, configs/vae/grid64.yaml),
+# 64^3 designs at 1 cm, latent 512 (the shipped 64^3 VAE, eco/assets/vae/grid64.pt),
 # population 64 + top-4 elites, 5 learning epochs of PPO (batch 128, 40 steps), 10 s episodes.
 task: flat
 grid: 64
 voxel_size: 0.01
 generations: 120
-vae_checkpoint: vae/grid64.pt
+vae_checkpoint: shipped  # eco/assets/vae/grid64.pt, the VAE shipped for grid 64 (scripts/gpu/vae64.sh trains it)
 episode_seconds: 10.0
 voxel_samples: 5000
 policy_preset: paper-4

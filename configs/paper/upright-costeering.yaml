@@ -4,7 +4,7 @@ task: upright
 grid: 64
 voxel_size: 0.01
 generations: 120
-vae_checkpoint: vae/grid64.pt
+vae_checkpoint: shipped  # eco/assets/vae/grid64.pt, the VAE shipped for grid 64 (scripts/gpu/vae64.sh trains it)
 policy_preset: paper-4
 evo: {population_size: 64, elite_count: 4}
 ppo: {learning_epochs: 5, batch_size: 128, steps_per_epoch: 40, micro_batch_size: 16}

@@ -39,7 +39,7 @@ train:
   reuse: 4
   pool_size: 131072
   augment: true
-  eval_every: 1000
+  eval_every: 2000
   eval_count: 256
   checkpoint_every: 500
   stats_count: 2000

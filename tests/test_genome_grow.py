@@ -18,12 +18,12 @@ from eco.morph import compile_robot, generate_body_plans
 
 torch.set_num_threads(1)
 
-COMPACT64 = VAEConfig(grid=64, width=4, top_width=8, levels=4, top_blocks=0, coordinates=True)
+COMPACT64 = VAEConfig(grid=64, channels=(8, 12, 16, 32, 64), levels=4, top_blocks=0, coordinates=True)  # grown from grid32-grow
 
 
 def test_compact_widths_and_full_resolution_blocks():
-    assert COMPACT64.widths == [8, 8, 16, 32, 64]
-    assert VAEConfig(grid=32, width=8, levels=3).widths == [8, 16, 32, 64]  # top_width 0: the doubling rule
+    assert COMPACT64.widths == [8, 12, 16, 32, 64]
+    assert VAEConfig(grid=32, width=8, levels=3).widths == [8, 16, 32, 64]  # no channels: the doubling rule
     assert COMPACT64.full_res_blocks == 0 and VAEConfig().full_res_blocks == 1
     vae = VAE(COMPACT64)
     # residual blocks: encoder levels 1..3 and the bottleneck, decoder levels 4..1; none at 64^3
@@ -38,7 +38,7 @@ def test_compact_widths_and_full_resolution_blocks():
 
 def test_compact_forward_shapes():
     # the same layout one grid smaller (2^3 bottleneck) keeps the test fast
-    config = VAEConfig(grid=32, latent_size=16, width=4, top_width=8, levels=4, top_blocks=0, groups=2)
+    config = VAEConfig(grid=32, latent_size=16, channels=(8, 12, 16, 32, 64), levels=4, top_blocks=0, groups=2)
     vae = VAE(config)
     labels = torch.from_numpy(generate_body_plans(2, 32, seed=1))
     logits, mean, logvar = vae(labels, generator=torch.Generator().manual_seed(0))
@@ -46,16 +46,16 @@ def test_compact_forward_shapes():
     assert vae.decode(np.zeros((3, 16), np.float32)).shape == (3, 32, 32, 32)
 
 
-def test_bad_top_width_or_blocks_is_a_config_error():
-    with pytest.raises(ConfigError, match="top_width"):
-        VAEConfig(top_width=-1)
+def test_bad_channels_or_top_blocks_is_a_config_error():
+    with pytest.raises(ConfigError, match=r"model.channels = \[8, 16\] must hold levels \+ 1 = 3"):
+        VAEConfig(levels=2, channels=(8, 16))
     with pytest.raises(ConfigError, match="top_blocks"):
         VAEConfig(top_blocks=-2)
 
 
 def _grown_pair():
     small = load_vae(shipped_checkpoint(16))
-    big = VAE(VAEConfig(grid=32, width=8, top_width=12, levels=3, coordinates=True))
+    big = VAE(VAEConfig(grid=32, channels=(12, 16, 32, 64), levels=3, coordinates=True))
     copied = grow_into(big, small.state_dict(), small.config)
     return small, big, copied
 
@@ -84,7 +84,7 @@ def test_growing_the_shipped_16_model_copies_its_inner_network_exactly():
 
 def test_growing_refuses_a_model_whose_inner_channels_differ():
     small = load_vae(shipped_checkpoint(16))
-    with pytest.raises(CheckpointError, match="set model.width=8"):
+    with pytest.raises(CheckpointError, match=r"set model.channels=\[C, 16, 32, 64\]"):
         grown_state(small.state_dict(), small.config, VAEConfig(grid=32, width=12, levels=3))
     with pytest.raises(CheckpointError, match="model.grid must be 32"):
         grown_state(small.state_dict(), small.config, VAEConfig(grid=64, width=8, levels=3))
@@ -141,7 +141,7 @@ def test_reuse_pool_augments_each_design_by_a_symmetry():
 
 
 def _pool_config(steps: int) -> GenomeConfig:
-    model = VAEConfig(grid=16, latent_size=8, width=4, top_width=4, levels=2, top_blocks=0, groups=2)
+    model = VAEConfig(grid=16, latent_size=8, channels=(4, 6, 8), levels=2, top_blocks=0, groups=2)
     train = TrainConfig(
         steps=steps, batch_size=4, reuse=2, pool_size=6, augment=True, valid_only=False, warmup_steps=2, eval_every=1000,
         eval_count=4, checkpoint_every=1000, stats_count=8, beta=0.1, beta_warmup_steps=2,

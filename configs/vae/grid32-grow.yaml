@@ -5,9 +5,9 @@
 # - from scratch, 32^3 learns like 16^3 (g32: 0.849 / 0.637 after 597k designs; g16b: 0.846 /
 #   0.655 after 1.05M), and 16^3 needed ~8M designs to reach the bar: more than a 20-minute window
 #   gives. The generator scales every body to the grid, so a 32^3 design is a 16^3 one at twice the
-#   resolution: levels 1-3 here have the shipped model's channels (16, 32, 64; width 8) and start
-#   from its weights, latent heads and genome basis; only the full-resolution layers are new
-#   (top_width 12 channels at 32^3, as g32's width 12).
+#   resolution: levels 1-3 here have the shipped model's channels (16, 32, 64) and start from
+#   its weights, latent heads and genome basis; only the full-resolution layers are new (12
+#   channels at 32^3, as g32's width 12).
 # - valid designs only (train.valid_only) and the principal-axes genome basis lifted the 16^3
 #   random-latent valid fraction from 0.30 to 0.55 (stages v16, vg16).
 # - valid 32^3 designs cost about 1.9 generated designs and as many compiles each: a data worker
@@ -21,8 +21,7 @@
 model:
   grid: 32
   latent_size: 512
-  width: 8
-  top_width: 12
+  channels: [12, 16, 32, 64]
   levels: 3
   blocks: 1
   pool_channels: 256

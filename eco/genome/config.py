@@ -26,12 +26,11 @@ class VAEConfig:
     """Dimension d of the latent genotype z."""
     width: int = 16
     """Channels after the encoder stem; level l has width * 2**l channels (reference: 32)."""
-    top_width: int = 0
-    """Channels at full resolution (level 0: the stem, its residual blocks, the decoder's last
-    transposed conv and blocks) when not ``width`` (0: ``width``). Levels l >= 1 keep width * 2**l.
-    A compact large-grid model keeps few channels where the voxels are most numerous, and a
-    model grown from one of half the grid (``eco.genome.grow``) has ``width`` = half the
-    smaller model's width."""
+    channels: tuple[int, ...] = ()
+    """Channels of each level 0..levels when not the doubling rule width * 2**l (empty: the rule;
+    ``width`` is then unused). A compact large-grid model keeps few channels at full resolution,
+    where the voxels are most numerous, and a model grown from one of half the grid
+    (``eco.genome.grow``) has that model's channels at its levels 1..levels."""
     top_blocks: int = -1
     """Residual blocks at full resolution in the encoder and the decoder (-1: ``blocks``); 0 makes
     the stem's output go straight to the first stride-2 conv (a strided early layer)."""
@@ -58,8 +57,13 @@ class VAEConfig:
             )
         if self.pool_channels < 0:
             raise ConfigError(f"model.pool_channels must be >= 0, got {self.pool_channels}")
-        if self.top_width < 0 or self.top_blocks < -1:
-            raise ConfigError(f"model.top_width must be >= 0 and model.top_blocks >= -1, got {self.top_width} and {self.top_blocks}")
+        if self.channels and (len(self.channels) != self.levels + 1 or min(self.channels) < 1):
+            raise ConfigError(
+                f"model.channels = {list(self.channels)} must hold levels + 1 = {self.levels + 1} positive counts (level 0 first), "
+                "or be empty for width * 2**level"
+            )
+        if self.top_blocks < -1:
+            raise ConfigError(f"model.top_blocks must be >= -1 (-1: model.blocks), got {self.top_blocks}")
         for name in ("latent_size", "width", "blocks", "groups"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"model.{name} must be >= 1, got {getattr(self, name)}")
@@ -68,8 +72,8 @@ class VAEConfig:
 
     @property
     def widths(self) -> list[int]:
-        """Channels per level 0..levels: ``top_width`` (or ``width``) at 0, width * 2**l beyond."""
-        return [self.top_width or self.width] + [self.width * 2**level for level in range(1, self.levels + 1)]
+        """Channels per level 0..levels: ``channels``, or width * 2**level."""
+        return list(self.channels) if self.channels else [self.width * 2**level for level in range(self.levels + 1)]
 
     @property
     def full_res_blocks(self) -> int:

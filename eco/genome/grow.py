@@ -38,7 +38,7 @@ def check_growable(small: VAEConfig, big: VAEConfig) -> None:
     elif big.widths[1:] != small.widths:
         problems.append(
             f"the channels of levels 1..{big.levels} must be the smaller model's {small.widths}, not {big.widths[1:]}: "
-            f"set model.width={small.widths[0] // 2} (and model.top_width for level 0)"
+            f"set model.channels=[C, {', '.join(map(str, small.widths))}] (C: the full-resolution channels)"
         )
     if big.blocks != small.blocks or big.blocks != small.full_res_blocks:
         problems.append(f"model.blocks must be {small.blocks} (the smaller model's, at every level it has), not {big.blocks}")

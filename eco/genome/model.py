@@ -1,8 +1,8 @@
 """The VAE over voxel label grids (the reference architecture, parameterised by grid and width).
 
 Encoder: one-hot labels (B, K+2, G, G, G) -> stem conv -> ``levels`` x [residual blocks, stride-2
-conv to the next level's channels (``VAEConfig.widths``: doubling, except a separate full-resolution
-width ``top_width``; ``top_blocks`` residual blocks at full resolution, 0 for a strided early
+conv to the next level's channels (``VAEConfig.widths``: width doubling per level, or the
+explicit ``channels``; ``top_blocks`` residual blocks at full resolution, 0 for a strided early
 layer)] -> 1x1 conv to ``pool_channels`` -> global max-pool -> MLP -> mean
 and log-variance (B, d).
 Decoder: z (B, d) -> linear to (B, C, b, b, b), b = G / 2**levels -> ``levels`` x [residual

@@ -92,7 +92,9 @@ print(cl, r, b)
 EOF
 )
   cp /tmp/vae32-bench.json "$dir/bench.json"
+  batch0=$batch
   read -r CL R batch <<< "$choice"
+  if [ -z "${batch:-}" ]; then say "bench: no choice could be made (see above); using R=4, contiguous"; CL=false; R=4; batch=$(( 4 * ((batch0 + 2) / 4) )); fi
   say "bench: $(tr -d '\n' < "$dir/bench.json" | tr -s ' ')"
 else
   batch=$(( R * ((batch + R / 2) / R) ))

@@ -109,8 +109,11 @@ say "train: $cmd"
 ( while sleep 20; do cp "$run/metrics.jsonl" "$dir/metrics.jsonl" 2>/dev/null; done ) &
 copier=$!
 $cmd 2>&1 | tee -a "$log"
+trained=${PIPESTATUS[0]}
 kill $copier 2>/dev/null
 cp "$run/metrics.jsonl" "$dir/metrics.jsonl"
+if [ ! -e "$run/checkpoint.pt" ]; then say "training failed (status $trained) before its first checkpoint: nothing to export"; touch "$dir/DONE"; exit 1; fi
+say "training status $trained"
 
 # 3. export (latent stats re-measured with the fp16 weights) and evaluate on COUNT held-out designs
 note="$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || true), $(date -u +%F), scripts/gpu/vae32.sh: $minutes min, $workers data workers, reuse $R, channels_last $CL"

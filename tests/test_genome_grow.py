@@ -169,3 +169,15 @@ def test_resume_with_reuse_pool_and_compact_model_is_bit_identical(tmp_path):
 def test_reuse_must_divide_the_batch():
     with pytest.raises(ConfigError, match="train.reuse = 3 must be >= 1 and divide train.batch_size = 8"):
         TrainConfig(batch_size=8, reuse=3)
+
+
+def test_small_valid_only_batches_draw_small_chunks_and_large_ones_are_unchanged():
+    from eco.genome.data import VALID_CHUNK, SyntheticBatches, step_seed, valid_body_plans
+
+    seed = step_seed(3, 0)
+    small = SyntheticBatches(16, 4, 3, valid_only=True)[0].numpy()
+    assert np.array_equal(small, valid_body_plans(4, 16, seed, chunk=4))
+    assert all(compile_robot(d) for d in small)  # a batch of 4 compiles chunks of 4 designs, not 32
+    # batch sizes >= VALID_CHUNK keep the chunk of every earlier run (e.g. the shipped vg16's 256)
+    large = SyntheticBatches(16, VALID_CHUNK, 3, valid_only=True)[0].numpy()
+    assert np.array_equal(large, valid_body_plans(VALID_CHUNK, 16, seed))

@@ -27,21 +27,23 @@ def step_seed(seed: int, step: int) -> int:
     return int(state[0]) << 31 | int(state[1]) >> 1
 
 
-def valid_body_plans(count: int, grid: int, seed: int, max_draws: int | None = None) -> np.ndarray:
+def valid_body_plans(count: int, grid: int, seed: int, max_draws: int | None = None, chunk: int = VALID_CHUNK) -> np.ndarray:
     """The first ``count`` designs (count, G, G, G), uint8, of the stream of ``seed`` that ``compile_robot`` accepts.
 
-    The stream is chunks of ``VALID_CHUNK`` designs, chunk ``r`` drawn with seed ``step_seed(seed, r)``;
-    the result depends on (count, grid, seed) only, and a larger count extends a smaller one.
+    The stream is chunks of ``chunk`` designs (default ``VALID_CHUNK``), chunk ``r`` drawn with seed
+    ``step_seed(seed, r)``; the result depends on (count, grid, seed, chunk) only, and a larger count
+    extends a smaller one. Every design of a chunk is generated and compiled, so a count much smaller
+    than the chunk wastes most of that work: the training stream passes chunk = min(VALID_CHUNK, count).
     Raises ``RuntimeError`` after ``max_draws`` chunks (default: enough for a valid rate down to
     about 2.5%; the generator's is 0.54 at 16³-64³ and 0.07 at 8³).
     """
     if max_draws is None:
-        max_draws = 100 + 40 * -(-count // VALID_CHUNK)
+        max_draws = 100 + 40 * -(-count // chunk)
     kept: list[np.ndarray] = []
     for draw in range(max_draws):
         if len(kept) >= count:
             break
-        kept.extend(d for d in generate_body_plans(VALID_CHUNK, grid, step_seed(seed, draw)) if compile_robot(d))
+        kept.extend(d for d in generate_body_plans(chunk, grid, step_seed(seed, draw)) if compile_robot(d))
     if len(kept) < count:
         raise RuntimeError(f"only {len(kept)} of {max_draws * VALID_CHUNK} generated {grid}^3 designs compile; {count} were asked for")
     return np.stack(kept[:count]) if count else np.zeros((0, grid, grid, grid), np.uint8)
@@ -70,7 +72,8 @@ class SyntheticBatches(torch.utils.data.Dataset):
     def __getitem__(self, step: int) -> torch.Tensor:
         seed = step_seed(self.seed, step)
         if self.valid_only:
-            labels = valid_body_plans(self.batch_size, self.grid, seed)
+            # small batches (train.reuse) draw smaller chunks: the stream's items need not extend each other
+            labels = valid_body_plans(self.batch_size, self.grid, seed, chunk=max(1, min(VALID_CHUNK, self.batch_size)))
         else:
             labels = generate_body_plans(self.batch_size, self.grid, seed)
         if self.permute_bones:

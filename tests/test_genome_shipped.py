@@ -95,3 +95,73 @@ def test_shipped_checkpoint_meets_the_quality_bar_on_a_subsample():
     metrics = evaluate_vae(vae, heldout_designs(SHIPPED_GRID, 300, vae.genome_config.train.heldout_seed), random_count=400, seed=0)
     for key, bar in QUALITY_BAR.items():
         assert metrics[key] >= bar, (key, metrics[key], bar)
+
+
+# ---------------------------------------------------------------- every shipped grid (16, 32, 64)
+# grid16.pt ships: its tests always run. grid32.pt and grid64.pt are tested once they ship (issue
+# 19); until then their tests skip, saying so.
+import pytest  # noqa: E402
+
+from eco.genome import shipped_grids  # noqa: E402
+from eco.genome.checkpoint import CheckpointError  # noqa: E402
+
+
+def _shipped(grid: int):
+    if grid != 16 and grid not in shipped_grids():
+        pytest.skip(f"eco/assets/vae/grid{grid}.pt is not shipped yet (issue 19)")
+    return shipped_checkpoint(grid)
+
+
+GRIDS = [16, 32, 64]
+
+
+@pytest.mark.parametrize("grid", GRIDS)
+def test_every_shipped_model_is_small_with_a_sidecar_that_gives_its_stages(grid):
+    path = _shipped(grid)
+    assert path.stat().st_size <= 20 * 10**6
+    sidecar = json.loads(path.with_suffix(".json").read_text())
+    assert sidecar["bytes"] == path.stat().st_size and sidecar["metrics"]["heldout_count"] == 1000
+    assert sidecar["metrics"]["grid"] == grid and sidecar["metrics"]["meets_quality_bar"] is True
+    assert all("eco.genome.train" in stage["train_command"] for stage in sidecar["lineage"])
+    # the checkpoint's config is its last stage's --config file with that command's --set overrides
+    vae = load_vae(path, expect_grid=grid, expect_label_count=10, expect_latent_size=512)
+    words = shlex.split(sidecar["train_command"])
+    documented = load_genome_config(words[words.index("--config") + 1], parse_overrides(_set_overrides(sidecar["train_command"])))
+    shipped, expected = dataclasses.asdict(vae.genome_config), dataclasses.asdict(documented)
+    if "--fit-steps" in sidecar["train_command"]:
+        shipped["train"].pop("steps"), expected["train"].pop("steps")
+    assert shipped == expected
+
+
+@pytest.mark.parametrize("grid", GRIDS)
+def test_every_shipped_model_decodes_valid_designs_and_meets_its_bar_on_a_subsample(grid):
+    # re-measured, not read from the sidecar: the first held-out designs and random latents of the
+    # sidecar's seed (fewer at 64^3, where each costs 8x); the pooled figures of a few hundred designs
+    # scatter by about 0.01 around the 1000-design ones
+    from eco.genome.data import heldout_designs
+    from eco.genome.evaluate import quality_bar
+    from eco.genome.metrics import evaluate_vae
+
+    vae = load_vae(_shipped(grid))
+    held, random_count = {16: (300, 400), 32: (200, 300), 64: (100, 200)}[grid]
+    metrics = evaluate_vae(vae, heldout_designs(grid, held, vae.genome_config.train.heldout_seed), random_count=random_count, seed=0)
+    margin = {"occupied_iou": 0.0, "bone_iou": 0.0, "valid_fraction_random": 0.0} if grid == 16 else {"occupied_iou": 0.01, "bone_iou": 0.015, "valid_fraction_random": 0.04}
+    for key, bar in quality_bar(grid).items():
+        assert metrics[key] >= bar - margin[key], (key, metrics[key], bar)
+    assert metrics["valid_fraction_random"] * random_count >= 1  # some random latents decode to robots
+
+
+def test_a_paper_config_resolves_its_shipped_vae_by_grid():
+    from eco.run.config import load_run_config
+    from eco.run.loop import vae_path
+
+    config = load_run_config("configs/paper/upright-moe.yaml")
+    assert config.grid == 64 and config.vae_checkpoint == "shipped"
+    if 64 in shipped_grids():
+        vae = load_vae(vae_path(config), expect_grid=64)
+        assert vae.config.grid == 64 and vae.config.latent_size == 512
+    else:  # until grid64.pt ships: one clear line naming the file and how to get it
+        with pytest.raises(CheckpointError) as err:
+            vae_path(config)
+        message = str(err.value)
+        assert "\n" not in message and "grid64.pt is missing" in message and "scripts/gpu/vae64.sh" in message

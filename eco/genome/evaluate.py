@@ -23,8 +23,17 @@ from eco.genome.config import TrainConfig
 from eco.genome.data import heldout_designs
 from eco.genome.metrics import evaluate_vae, reconstruction_metrics
 
-#: Targets of the shipped checkpoint (issue 4).
+#: Targets of the shipped checkpoint (issue 4): the 16³ and 32³ bar.
 QUALITY_BAR = {"occupied_iou": 0.90, "bone_iou": 0.75, "valid_fraction_random": 0.5}
+
+#: The bar a shipped model of each grid must meet on 1000 held-out designs (issue 19: 64³ at least
+#: 0.85 / 0.65 / 0.4, the 16³ bar being the goal).
+QUALITY_BARS = {16: QUALITY_BAR, 32: QUALITY_BAR, 64: {"occupied_iou": 0.85, "bone_iou": 0.65, "valid_fraction_random": 0.4}}
+
+
+def quality_bar(grid: int) -> dict[str, float]:
+    """The quality bar of a model for ``grid`` (``QUALITY_BARS``; the 16³ bar for other grids)."""
+    return QUALITY_BARS.get(grid, QUALITY_BAR)
 
 
 def evaluate_checkpoint(path: str, count: int = 1000, random_count: int = 1000, seed: int = 0, device: str = "cpu") -> dict:
@@ -41,7 +50,7 @@ def evaluate_checkpoint(path: str, count: int = 1000, random_count: int = 1000, 
     metrics["grid"] = vae.config.grid
     metrics["parameters"] = sum(p.numel() for p in vae.parameters())
     metrics["evaluate_seconds"] = time.monotonic() - start
-    metrics["meets_quality_bar"] = all(metrics[k] >= v for k, v in QUALITY_BAR.items())
+    metrics["meets_quality_bar"] = all(metrics[k] >= v for k, v in quality_bar(vae.config.grid).items())
     return metrics
 
 

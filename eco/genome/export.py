@@ -22,7 +22,7 @@ import torch
 
 from eco.genome.checkpoint import load_vae, save_checkpoint, training_payload
 from eco.genome.data import latent_stats_designs
-from eco.genome.evaluate import QUALITY_BAR, evaluate_checkpoint
+from eco.genome.evaluate import evaluate_checkpoint, quality_bar
 from eco.genome.metrics import latent_stats
 from eco.genome.model import VAE
 
@@ -95,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
         "checkpoint": dest.name,
         "bytes": dest.stat().st_size,
         "weights_dtype": "float32" if args.fp32 else "float16",
-        "quality_bar": QUALITY_BAR,
+        "quality_bar": quality_bar(source.config.grid),
         "metrics": metrics,
         "train_command": args.train_command,
         "export_command": "python -m eco.genome.export " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),

@@ -181,3 +181,29 @@ def test_small_valid_only_batches_draw_small_chunks_and_large_ones_are_unchanged
     # batch sizes >= VALID_CHUNK keep the chunk of every earlier run (e.g. the shipped vg16's 256)
     large = SyntheticBatches(16, VALID_CHUNK, 3, valid_only=True)[0].numpy()
     assert np.array_equal(large, valid_body_plans(VALID_CHUNK, 16, seed))
+
+
+def test_trainer_grow_starts_from_the_smaller_model_and_the_32_recipe_grows_into_the_64_one(tmp_path):
+    from eco.genome.checkpoint import save_checkpoint, training_payload
+    from eco.genome.config import load_genome_config
+
+    small_config = GenomeConfig(model=VAEConfig(grid=8, latent_size=8, channels=(4, 6), levels=1, groups=2), train=TrainConfig())
+    torch.manual_seed(3)
+    small = VAE(small_config.model)
+    save_checkpoint(tmp_path / "small.pt", training_payload(small, small_config, 7, {}, half=True))
+    big_model = VAEConfig(grid=16, latent_size=8, channels=(3, 4, 6), levels=2, groups=2)
+    config = GenomeConfig(model=big_model, train=_pool_config(steps=2).train)
+    trainer = Trainer(config, tmp_path / "grown", grow=tmp_path / "small.pt", log=lambda *_: None)
+    shift = big_model.full_res_blocks + 3
+    for name, value in small.down.state_dict().items():
+        index, rest = name.split(".", 1)
+        assert torch.equal(trainer.vae.down.state_dict()[f"{int(index) + shift}.{rest}"], value.half().float()), name
+    assert torch.equal(trainer.vae.expand.weight, small.expand.weight.half().float())
+    trainer.run()
+    assert load_vae(tmp_path / "grown" / "checkpoint.pt").step == 2
+    # the shipped recipes chain: 16^3 shipped -> grid32-grow -> grid64-grow
+    g32 = load_genome_config("configs/vae/grid32-grow.yaml").model
+    g64 = load_genome_config("configs/vae/grid64-grow.yaml").model
+    assert g32.widths[1:] == load_vae(shipped_checkpoint(16)).config.widths
+    assert g64.widths[1:] == g32.widths and g64.full_res_blocks == 0
+    grown_state(VAE(g32).state_dict(), g32, g64)  # no error: the 64^3 recipe grows from the 32^3 one

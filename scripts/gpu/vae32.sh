@@ -11,8 +11,9 @@
 # design reused R times on average in random cube symmetries. R is fitted from two measurements
 # taken at the start, on this machine, in parallel: the model step (eco.genome.bench, contiguous
 # and channels-last 3D; the faster layout is used) and the valid-design stream of W data workers
-# (eco.genome.bench --data-only); R = round(0.9 * model rate / data rate), 1..16. Both go to
-# bench.json. The learning-rate schedule is fitted to MINUTES (--fit-steps).
+# (eco.genome.bench --data-only); R = round(0.9 * model rate / data rate), 1..RMAX (16). Both go
+# to bench.json. DRY=1 uses R=2 whatever the CPU measured, so that the reuse pool runs. The
+# learning-rate schedule is fitted to MINUTES (--fit-steps).
 #
 # Files, all in DIR (default $OUT), at most 6, each <= 16 MiB, written as they appear so that a
 # cut-off call still returns the latest model:
@@ -36,16 +37,21 @@
 #     (fresh optimizer and schedule from the exported weights, new seed so that it sees new designs;
 #      carry the two files in the job's tree)
 # Environment: MINUTES (18), W data workers (4), BATCH (256), R and CL (fitted when unset; CL is
-# true/false for channels-last), SEED (7), LR (5e-4), COUNT (1000), RUN (/tmp/vae32run),
-# PYTHON (python3). DRY=1 runs it all on the CPU in about 10 minutes with tiny sizes (checks paths,
+# true/false for channels-last), RMAX (16), SEED (7), LR (5e-4), COUNT (1000), RUN (/tmp/vae32run),
+# PYTHON (python3); NAME, CONFIG, GROW, GROW_LINEAGE (set by vae64.sh). DRY=1 runs it all on the
+# CPU in 10-25 minutes with tiny sizes (most of it compiling the noise an untrained model decodes; checks paths,
 # overrides, export and evaluation; its numbers mean nothing).
 set -u
 dir=${1:-${OUT:?give an output folder or set OUT}}
 mkdir -p "$dir"
 rm -f "$dir/DONE"
 py=${PYTHON:-python3}
-config=configs/vae/grid32-grow.yaml
-run=${RUN:-/tmp/vae32run}
+# scripts/gpu/vae64.sh runs this script with NAME=vae64, CONFIG, GROW and GROW_LINEAGE of 64^3
+name=${NAME:-vae32}
+config=${CONFIG:-configs/vae/grid32-grow.yaml}
+grow=${GROW:-eco/assets/vae/grid16.pt}
+grow_lineage=${GROW_LINEAGE:-${grow%.pt}.json}
+run=${RUN:-/tmp/${name}run}
 minutes=${MINUTES:-18}
 workers=${W:-4}
 batch=${BATCH:-256}
@@ -54,7 +60,7 @@ lr=${LR:-5e-4}
 count=${COUNT:-1000}
 dev=cuda
 export PYTHONUNBUFFERED=1
-log="$dir/vae32.log"
+log="$dir/$name.log"
 say() { echo "$(date -u +%T) $*" | tee -a "$log"; }
 tiny=""
 if [ "${DRY:-0}" = 1 ]; then
@@ -62,7 +68,7 @@ if [ "${DRY:-0}" = 1 ]; then
   dev=cpu; minutes=${MINUTES:-2}; batch=${BATCH:-8}; workers=${W:-1}; count=${COUNT:-2}
   tiny="train.eval_count=1 train.stats_count=16 train.pool_size=64 train.eval_every=1000 train.checkpoint_every=2 train.warmup_steps=1 train.steps=6"
 fi
-say "vae32.sh: dir=$dir run=$run minutes=$minutes workers=$workers batch=$batch seed=$seed lr=$lr dev=$dev"
+say "$name: config=$config dir=$dir run=$run minutes=$minutes workers=$workers batch=$batch seed=$seed lr=$lr dev=$dev"
 { nvidia-smi -L 2>/dev/null || echo "no nvidia-smi"; $py -c "import torch, sys; print(sys.version.split()[0], 'torch', torch.__version__, 'cuda', torch.cuda.is_available())"; nproc; } 2>&1 | tee -a "$log"
 
 # 1. throughput: the model step per memory layout (sequential, on the GPU) while the data stream
@@ -70,28 +76,28 @@ say "vae32.sh: dir=$dir run=$run minutes=$minutes workers=$workers batch=$batch 
 if [ -z "${R:-}" ] || [ -z "${CL:-}" ]; then
   secs=20; msecs=6; mbatch=$batch
   if [ "$dev" = cpu ]; then secs=3; msecs=1; mbatch=2; fi
-  $py -m eco.genome.bench --config $config --data-only --workers "$workers" --seconds $secs > /tmp/vae32-bench-data.json 2>>"$log" &
+  $py -m eco.genome.bench --config $config --data-only --workers "$workers" --seconds $secs > /tmp/$name-bench-data.json 2>>"$log" &
   data_pid=$!
   for cl in false true; do
     $py -m eco.genome.bench --config $config --device $dev --seconds $msecs --set train.batch_size=$mbatch train.reuse=1 train.channels_last=$cl \
-      > /tmp/vae32-bench-cl-$cl.json 2>>"$log" || echo '{"model_designs_per_s": 0}' > /tmp/vae32-bench-cl-$cl.json
+      > /tmp/$name-bench-cl-$cl.json 2>>"$log" || echo '{"model_designs_per_s": 0}' > /tmp/$name-bench-cl-$cl.json
   done
-  wait $data_pid || echo '{"stream_designs_per_s": 0}' > /tmp/vae32-bench-data.json
-  choice=$($py - "$batch" "${R:-}" "${CL:-}" <<'EOF'
+  wait $data_pid || echo '{"stream_designs_per_s": 0}' > /tmp/$name-bench-data.json
+  choice=$($py - "$batch" "${R:-}" "${CL:-}" "$name" "${RMAX:-16}" <<'EOF'
 import json, sys
-batch, r_set, cl_set = int(sys.argv[1]), sys.argv[2], sys.argv[3]
-data = json.load(open("/tmp/vae32-bench-data.json"))
-model = {cl: json.load(open(f"/tmp/vae32-bench-cl-{cl}.json")) for cl in ("false", "true")}
+batch, r_set, cl_set, name, rmax = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5])
+data = json.load(open(f"/tmp/{name}-bench-data.json"))
+model = {cl: json.load(open(f"/tmp/{name}-bench-cl-{cl}.json")) for cl in ("false", "true")}
 cl = cl_set or max(model, key=lambda k: model[k].get("model_designs_per_s", 0))
 m, d = model[cl].get("model_designs_per_s", 0), data.get("stream_designs_per_s", 0)
-r = int(r_set) if r_set else (max(1, min(16, round(0.9 * m / d))) if d > 0 and m > 0 else 4)
+r = int(r_set) if r_set else (max(1, min(rmax, round(0.9 * m / d))) if d > 0 and m > 0 else 4)
 b = r * max(1, round(batch / r))
 json.dump({"model": model, "data": data, "channels_last": cl, "reuse": r, "batch_size": b,
-           "model_over_data": m / d if d else None}, open("/tmp/vae32-bench.json", "w"), indent=1)
+           "model_over_data": m / d if d else None}, open(f"/tmp/{name}-bench.json", "w"), indent=1)
 print(cl, r, b)
 EOF
 )
-  cp /tmp/vae32-bench.json "$dir/bench.json"
+  cp /tmp/$name-bench.json "$dir/bench.json"
   batch0=$batch
   read -r CL R batch <<< "$choice"
   if [ -z "${batch:-}" ]; then say "bench: no choice could be made (see above); using R=4, contiguous"; CL=false; R=4; batch=$(( 4 * ((batch0 + 2) / 4) )); fi
@@ -99,12 +105,14 @@ EOF
 else
   batch=$(( R * ((batch + R / 2) / R) ))
 fi
+if [ "$dev" = cpu ] && [ "${DRY:-0}" = 1 ]; then R=2; batch=$(( 2 * ((batch + 1) / 2) )); fi
 say "chosen: channels_last=$CL reuse=$R batch=$batch (fresh designs per step $((batch / R)))"
 
 # 2. train: grow the shipped 16^3 model (or continue INIT), to MINUTES, exporting at every checkpoint
-if [ -n "${INIT:-}" ]; then start="--init $INIT"; lineage=${LINEAGE:-}; else start="--grow eco/assets/vae/grid16.pt"; lineage=${LINEAGE:-eco/assets/vae/grid16.json}; fi
+if [ -n "${INIT:-}" ]; then start="--init $INIT"; lineage=${LINEAGE:-}; else start="--grow $grow"; lineage=${LINEAGE:-$grow_lineage}; fi
+[ -e "${INIT:-$grow}" ] || { say "missing ${INIT:-$grow}: the model to start from (GROW or INIT)"; touch "$dir/DONE"; exit 1; }
 fit="--fit-steps"; [ "$dev" = cpu ] && fit=""
-cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/vae32.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.data_workers=$workers train.seed=$seed train.lr=$lr $tiny"
+cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/$name.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.data_workers=$workers train.seed=$seed train.lr=$lr $tiny"
 say "train: $cmd"
 ( while sleep 20; do cp "$run/metrics.jsonl" "$dir/metrics.jsonl" 2>/dev/null; done ) &
 copier=$!
@@ -116,14 +124,14 @@ if [ ! -e "$run/checkpoint.pt" ]; then say "training failed (status $trained) be
 say "training status $trained"
 
 # 3. export (latent stats re-measured with the fp16 weights) and evaluate on COUNT held-out designs
-note="$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || true), $(date -u +%F), scripts/gpu/vae32.sh: $minutes min, $workers data workers, reuse $R, channels_last $CL"
-[ "$dev" = cpu ] && note="CPU dry run of scripts/gpu/vae32.sh, $(date -u +%F)"
-say "export: $run/checkpoint.pt -> $dir/vae32.pt"
-$py -m eco.genome.export "$run/checkpoint.pt" "$dir/vae32.pt" --device $dev --count "$count" --remeasure-latent \
-  ${lineage:+--lineage "$lineage"} --train-command "$cmd" --note "$note" > /tmp/vae32-export.out 2>&1
+note="$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || true), $(date -u +%F), scripts/gpu/$name.sh: $minutes min, $workers data workers, reuse $R, channels_last $CL"
+[ "$dev" = cpu ] && note="CPU dry run of scripts/gpu/$name.sh, $(date -u +%F)"
+say "export: $run/checkpoint.pt -> $dir/$name.pt"
+$py -m eco.genome.export "$run/checkpoint.pt" "$dir/$name.pt" --device $dev --count "$count" --remeasure-latent \
+  ${lineage:+--lineage "$lineage"} --train-command "$cmd" --note "$note" > /tmp/$name-export.out 2>&1
 status=$?
-cat /tmp/vae32-export.out >> "$log"
-$py - "$dir/vae32.json" <<'EOF' 2>&1 | tee -a "$log"
+cat /tmp/$name-export.out >> "$log"
+$py - "$dir/$name.json" <<'EOF' 2>&1 | tee -a "$log"
 import json, sys
 m = json.load(open(sys.argv[1]))["metrics"]
 print("final:", {k: round(m[k], 4) if isinstance(m[k], float) else m[k] for k in

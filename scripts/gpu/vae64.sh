@@ -20,5 +20,7 @@
 # measured rates. Later windows continue the export: INIT=vae64.pt LINEAGE=vae64.json SEED=12.
 set -u
 here=$(dirname "$0")
-NAME=vae64 CONFIG=${CONFIG:-configs/vae/grid64-grow.yaml} GROW=${GROW:-eco/assets/vae/grid32.pt} BATCH=${BATCH:-64} \
+batch=${BATCH:-64}
+[ "${DRY:-0}" = 1 ] && batch=${BATCH:-4}  # a CPU dry run: 4 designs of 64^3 a step
+NAME=vae64 CONFIG=${CONFIG:-configs/vae/grid64-grow.yaml} GROW=${GROW:-eco/assets/vae/grid32.pt} BATCH=$batch \
   exec bash "$here/vae32.sh" "$@"

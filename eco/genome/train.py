@@ -18,6 +18,17 @@ from the checkpoint's config to repeat the run exactly on other hardware).
 
     python -m eco.genome.train --config configs/vae/grid16.yaml --device cuda --out runs/ft16 \
         --init eco/assets/vae/grid16.pt --resume --set train.seed=1 train.lr=5e-4
+
+``--grow CHECKPOINT`` starts a model for twice the grid from a trained one (progressive growing,
+``eco.genome.grow``: the smaller model becomes levels 1.. of the larger), with a fresh optimizer;
+``--resume`` wins over it as over ``--init``. ``--export PATH`` also writes the fp16 weights (an
+export without sidecar) at every checkpoint, so that a run cut off on a GPU machine leaves its
+latest model in a folder that comes back. ``train.reuse`` / ``train.augment`` feed the step from
+a pool of reused designs in random cube symmetries (``eco.genome.pool``); the pool is rebuilt on
+``--resume``, which stays bit-identical.
+
+    python -m eco.genome.train --config configs/vae/grid32-grow.yaml --device cuda --out runs/g32 \
+        --grow eco/assets/vae/grid16.pt --max-minutes 18 --fit-steps --export runs/g32.pt
 """
 
 from __future__ import annotations

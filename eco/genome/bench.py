@@ -65,7 +65,7 @@ def bench(config, device: str = "cpu", seconds: float = 20.0) -> dict:
     model_rate = steps * t.batch_size / (time.perf_counter() - start)
     return {
         "grid": m.grid,
-        "width": m.width,
+        "channels": m.widths,
         "batch_size": t.batch_size,
         "channels_last": t.channels_last,
         "valid_only": t.valid_only,

@@ -1,6 +1,7 @@
 # The reference VAE (reference-facts.md, "VAE"): 64^3, latent 512, 32 -> 64 -> 128 -> 256 channels,
 # three levels to an 8^3 bottleneck, AdamW lr 3e-5, batch 32 (8 per GPU x 4), ~12.8M designs
-# (400k steps at batch 32). Not trained here: docs/benchmarks.md estimates its cost.
+# (400k steps at batch 32). Not trained here: docs/benchmarks.md estimates its cost (19.5 H100-hours).
+# The 64^3 model this project trains is the compact one grown from 32^3: configs/vae/grid64-grow.yaml.
 model:
   grid: 64
   latent_size: 512

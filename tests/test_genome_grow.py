@@ -18,12 +18,12 @@ from eco.morph import compile_robot, generate_body_plans
 
 torch.set_num_threads(1)
 
-COMPACT64 = VAEConfig(grid=64, width=4, top_width=8, levels=4, top_blocks=0, coordinates=True)
+COMPACT64 = VAEConfig(grid=64, channels=(8, 12, 16, 32, 64), levels=4, top_blocks=0, coordinates=True)  # grown from grid32-grow
 
 
 def test_compact_widths_and_full_resolution_blocks():
-    assert COMPACT64.widths == [8, 8, 16, 32, 64]
-    assert VAEConfig(grid=32, width=8, levels=3).widths == [8, 16, 32, 64]  # top_width 0: the doubling rule
+    assert COMPACT64.widths == [8, 12, 16, 32, 64]
+    assert VAEConfig(grid=32, width=8, levels=3).widths == [8, 16, 32, 64]  # no channels: the doubling rule
     assert COMPACT64.full_res_blocks == 0 and VAEConfig().full_res_blocks == 1
     vae = VAE(COMPACT64)
     # residual blocks: encoder levels 1..3 and the bottleneck, decoder levels 4..1; none at 64^3
@@ -38,7 +38,7 @@ def test_compact_widths_and_full_resolution_blocks():
 
 def test_compact_forward_shapes():
     # the same layout one grid smaller (2^3 bottleneck) keeps the test fast
-    config = VAEConfig(grid=32, latent_size=16, width=4, top_width=8, levels=4, top_blocks=0, groups=2)
+    config = VAEConfig(grid=32, latent_size=16, channels=(8, 12, 16, 32, 64), levels=4, top_blocks=0, groups=2)
     vae = VAE(config)
     labels = torch.from_numpy(generate_body_plans(2, 32, seed=1))
     logits, mean, logvar = vae(labels, generator=torch.Generator().manual_seed(0))
@@ -46,16 +46,16 @@ def test_compact_forward_shapes():
     assert vae.decode(np.zeros((3, 16), np.float32)).shape == (3, 32, 32, 32)
 
 
-def test_bad_top_width_or_blocks_is_a_config_error():
-    with pytest.raises(ConfigError, match="top_width"):
-        VAEConfig(top_width=-1)
+def test_bad_channels_or_top_blocks_is_a_config_error():
+    with pytest.raises(ConfigError, match=r"model.channels = \[8, 16\] must hold levels \+ 1 = 3"):
+        VAEConfig(levels=2, channels=(8, 16))
     with pytest.raises(ConfigError, match="top_blocks"):
         VAEConfig(top_blocks=-2)
 
 
 def _grown_pair():
     small = load_vae(shipped_checkpoint(16))
-    big = VAE(VAEConfig(grid=32, width=8, top_width=12, levels=3, coordinates=True))
+    big = VAE(VAEConfig(grid=32, channels=(12, 16, 32, 64), levels=3, coordinates=True))
     copied = grow_into(big, small.state_dict(), small.config)
     return small, big, copied
 
@@ -84,7 +84,7 @@ def test_growing_the_shipped_16_model_copies_its_inner_network_exactly():
 
 def test_growing_refuses_a_model_whose_inner_channels_differ():
     small = load_vae(shipped_checkpoint(16))
-    with pytest.raises(CheckpointError, match="set model.width=8"):
+    with pytest.raises(CheckpointError, match=r"set model.channels=\[C, 16, 32, 64\]"):
         grown_state(small.state_dict(), small.config, VAEConfig(grid=32, width=12, levels=3))
     with pytest.raises(CheckpointError, match="model.grid must be 32"):
         grown_state(small.state_dict(), small.config, VAEConfig(grid=64, width=8, levels=3))
@@ -141,7 +141,7 @@ def test_reuse_pool_augments_each_design_by_a_symmetry():
 
 
 def _pool_config(steps: int) -> GenomeConfig:
-    model = VAEConfig(grid=16, latent_size=8, width=4, top_width=4, levels=2, top_blocks=0, groups=2)
+    model = VAEConfig(grid=16, latent_size=8, channels=(4, 6, 8), levels=2, top_blocks=0, groups=2)
     train = TrainConfig(
         steps=steps, batch_size=4, reuse=2, pool_size=6, augment=True, valid_only=False, warmup_steps=2, eval_every=1000,
         eval_count=4, checkpoint_every=1000, stats_count=8, beta=0.1, beta_warmup_steps=2,
@@ -169,3 +169,41 @@ def test_resume_with_reuse_pool_and_compact_model_is_bit_identical(tmp_path):
 def test_reuse_must_divide_the_batch():
     with pytest.raises(ConfigError, match="train.reuse = 3 must be >= 1 and divide train.batch_size = 8"):
         TrainConfig(batch_size=8, reuse=3)
+
+
+def test_small_valid_only_batches_draw_small_chunks_and_large_ones_are_unchanged():
+    from eco.genome.data import VALID_CHUNK, SyntheticBatches, step_seed, valid_body_plans
+
+    seed = step_seed(3, 0)
+    small = SyntheticBatches(16, 4, 3, valid_only=True)[0].numpy()
+    assert np.array_equal(small, valid_body_plans(4, 16, seed, chunk=4))
+    assert all(compile_robot(d) for d in small)  # a batch of 4 compiles chunks of 4 designs, not 32
+    # batch sizes >= VALID_CHUNK keep the chunk of every earlier run (e.g. the shipped vg16's 256)
+    large = SyntheticBatches(16, VALID_CHUNK, 3, valid_only=True)[0].numpy()
+    assert np.array_equal(large, valid_body_plans(VALID_CHUNK, 16, seed))
+
+
+def test_trainer_grow_starts_from_the_smaller_model_and_the_32_recipe_grows_into_the_64_one(tmp_path):
+    from eco.genome.checkpoint import save_checkpoint, training_payload
+    from eco.genome.config import load_genome_config
+
+    small_config = GenomeConfig(model=VAEConfig(grid=8, latent_size=8, channels=(4, 6), levels=1, groups=2), train=TrainConfig())
+    torch.manual_seed(3)
+    small = VAE(small_config.model)
+    save_checkpoint(tmp_path / "small.pt", training_payload(small, small_config, 7, {}, half=True))
+    big_model = VAEConfig(grid=16, latent_size=8, channels=(3, 4, 6), levels=2, groups=2)
+    config = GenomeConfig(model=big_model, train=_pool_config(steps=2).train)
+    trainer = Trainer(config, tmp_path / "grown", grow=tmp_path / "small.pt", log=lambda *_: None)
+    shift = big_model.full_res_blocks + 3
+    for name, value in small.down.state_dict().items():
+        index, rest = name.split(".", 1)
+        assert torch.equal(trainer.vae.down.state_dict()[f"{int(index) + shift}.{rest}"], value.half().float()), name
+    assert torch.equal(trainer.vae.expand.weight, small.expand.weight.half().float())
+    trainer.run()
+    assert load_vae(tmp_path / "grown" / "checkpoint.pt").step == 2
+    # the shipped recipes chain: 16^3 shipped -> grid32-grow -> grid64-grow
+    g32 = load_genome_config("configs/vae/grid32-grow.yaml").model
+    g64 = load_genome_config("configs/vae/grid64-grow.yaml").model
+    assert g32.widths[1:] == load_vae(shipped_checkpoint(16)).config.widths
+    assert g64.widths[1:] == g32.widths and g64.full_res_blocks == 0
+    grown_state(VAE(g32).state_dict(), g32, g64)  # no error: the 64^3 recipe grows from the 32^3 one

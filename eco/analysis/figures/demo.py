@@ -2,7 +2,8 @@
 
 The demo's own values come from compiling the demo design at the trials' grid and voxel size
 (``compile_robot(demo_design(name, grid), voxel_size)``, then ``effective_limb_count`` /
-``mass_bias_magnitude``), drawn as dashed reference lines. Conditions of the same task without a
+``mass_bias_magnitude``), drawn as dashed reference lines. The mass bias is in voxels, the
+paper's unit, with metres on a second axis when the trials share one voxel size. Conditions of the same task without a
 demo are drawn alongside, as in the paper (ECo-MoE and the baseline).
 """
 
@@ -93,6 +94,11 @@ def plot_demo(group: DemoGroup, settings: BootstrapSettings, colors: dict[str, s
                         color=DEMO_REFERENCE_COLOR)
         ax.set_title(f"{letter}  {label.split(' [')[0]}", loc="left", fontweight="bold", fontsize=10)
         ax.set_ylabel(label)
+        if key == "mass_bias" and len(references) == 1:
+            # voxels are the paper's unit but do not compare across grids: metres on the right
+            voxel = next(iter(references))[1]
+            right = ax.secondary_yaxis("right", functions=(lambda v, a=voxel: v * a, lambda m, a=voxel: m / a))
+            right.set_ylabel(f"[m] (voxel {voxel * 100:g} cm)")
     ax = axes[2]
     for c in group.conditions:
         mean, low, high = mean_ci(cumulative_fitness(c, length), settings)

@@ -43,6 +43,14 @@ def straight(tmp_path_factory):
     return out, history
 
 
+def read_checkpoint(path):
+    """A pretraining checkpoint (an eco.statefile: plain values and tensors, no pickle)."""
+    from eco import statefile
+    from eco.run.pretrain.trainer import CHECKPOINT_FORMAT
+
+    return statefile.read(path, CHECKPOINT_FORMAT)
+
+
 def test_run_directory_holds_config_history_checkpoint_and_expert(straight):
     out, history = straight
     assert [r["iteration"] for r in history] == [1, 2, 3, 4]
@@ -62,7 +70,7 @@ def test_run_directory_holds_config_history_checkpoint_and_expert(straight):
             assert key in record["ppo"]
     # validation after iterations 2 and 4 (every 2, and the last)
     assert [r["validation"] is not None for r in history] == [False, True, False, True]
-    checkpoint = torch.load(out / "checkpoints" / "last.pt", map_location="cpu", weights_only=False)
+    checkpoint = read_checkpoint(out / "checkpoints" / "last.pt")
     assert checkpoint["iteration"] == 4
     assert {"policy", "critic", "actor_optimizer", "critic_optimizer", "generator"} <= set(checkpoint["learner"])
     assert json.loads((out / "run.json").read_text())["status"] == "finished"
@@ -101,8 +109,8 @@ def test_resume_continues_bit_identically(straight, tmp_path):
     assert scientific(resumed.dir.read_history()) == scientific(history)
     for name, tensor in expert_tensors(out / "expert.pt").items():
         assert torch.equal(tensor, expert_tensors(cut / "expert.pt")[name]), name
-    a = torch.load(out / "checkpoints" / "last.pt", map_location="cpu", weights_only=False)["learner"]
-    b = torch.load(cut / "checkpoints" / "last.pt", map_location="cpu", weights_only=False)["learner"]
+    a = read_checkpoint(out / "checkpoints" / "last.pt")["learner"]
+    b = read_checkpoint(cut / "checkpoints" / "last.pt")["learner"]
     for name, tensor in a["policy"].items():
         assert torch.equal(tensor, b["policy"][name]), name
     for name, tensor in a["critic"].items():

@@ -40,13 +40,16 @@ import numpy as np
 import torch
 import yaml
 
+from eco import statefile
 from eco.config import ConfigError, to_dict
 from eco.files import atomic_write, atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
 from eco.run.pretrain.reward import TERMS, demo_rewards, reward_components, upright, weighted_terms
 from eco.run.rundir import RunDirectory
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+CHECKPOINT_FORMAT = "eco.pretrain.checkpoint/2"
+"""``checkpoints/last.pt`` is an ``eco.statefile`` of this format (version 1 was a torch pickle)."""
 EXPERT_FILE = "expert.pt"
 SIDECAR_FILE = "expert.json"
 
@@ -188,17 +191,17 @@ class Pretraining:
             "cpu_seconds": self.cpu_seconds,
             "wall_seconds": self.wall_seconds,
         }
-        buffer = io.BytesIO()
-        torch.save(state, buffer)
-        atomic_write(self.dir.checkpoint_path, lambda f: f.write(buffer.getvalue()))
+        # plain values and tensors only, digest-checked (eco.statefile), as eco.run's: resuming a
+        # pretraining run received from someone else runs no code
+        statefile.write(self.dir.checkpoint_path, state, CHECKPOINT_FORMAT)
 
     def _load_checkpoint(self) -> None:
         from eco.run.loop import _set_rng_states
 
         path = self.dir.checkpoint_path
         try:
-            state = torch.load(path, map_location="cpu", weights_only=False)
-        except Exception as err:
+            state = statefile.read(path, CHECKPOINT_FORMAT)
+        except (statefile.StateFileError, OSError) as err:
             raise ConfigError(f"checkpoint {path} cannot be read ({err}); it is corrupt or truncated") from err
         if state.get("version") != CHECKPOINT_VERSION or state.get("kind") != "pretrain":
             raise ConfigError(f"checkpoint {path} is not a version-{CHECKPOINT_VERSION} pretraining checkpoint")

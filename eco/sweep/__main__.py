@@ -43,6 +43,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--skip-finished-in", action="append", default=[], metavar="DIR",
                         help="skip the trials that DIR (e.g. a committed compact copy, docs/reproduction/repro-16) holds "
                              "finished with the same config; repeatable")
+    parser.add_argument("--order", choices=("seeds", "conditions"), default="seeds",
+                        help="trial order: seeds (default: every condition's first seed, then the second, ...; a partial "
+                             "sweep compares every condition) or conditions (all seeds of the first condition, then the "
+                             "next: a partial sweep settles the first claims)")
     return parser
 
 
@@ -94,17 +98,20 @@ def _main(args: argparse.Namespace) -> int:
             raise SweepError(f"--skip-finished-in {root}: not a directory")
 
     trials: list[Trial] = []
-    for seed in sweep.seeds:  # seed-major: every condition's first seed first, so partial sweeps compare
-        for condition in sweep.conditions:
-            trial = Trial(condition=condition.name, seed=seed, path=out.trial_dir(condition.name, seed),
-                          log=out.log_path(condition.name, seed), attempt=out.attempt_path(condition.name, seed),
-                          generations=condition.config.generations, program=sweep.program)
-            expected = normal(condition.resolve(seed), sweep.program)
-            plan(trial, expected)
-            elsewhere = finished_elsewhere(trial, expected, elsewhere_roots) if trial.action in ("start", "restart") else None
-            if elsewhere is not None:
-                trial.action, trial.state, trial.note = "skip", "finished", f"finished in {elsewhere}: skipped"
-            trials.append(trial)
+    if args.order == "seeds":  # seed-major: every condition's first seed first, so partial sweeps compare
+        pairs = [(condition, seed) for seed in sweep.seeds for condition in sweep.conditions]
+    else:  # condition-major: the sweep file's conditions in order, each with all its seeds
+        pairs = [(condition, seed) for condition in sweep.conditions for seed in sweep.seeds]
+    for condition, seed in pairs:
+        trial = Trial(condition=condition.name, seed=seed, path=out.trial_dir(condition.name, seed),
+                      log=out.log_path(condition.name, seed), attempt=out.attempt_path(condition.name, seed),
+                      generations=condition.config.generations, program=sweep.program)
+        expected = normal(condition.resolve(seed), sweep.program)
+        plan(trial, expected)
+        elsewhere = finished_elsewhere(trial, expected, elsewhere_roots) if trial.action in ("start", "restart") else None
+        if elsewhere is not None:
+            trial.action, trial.state, trial.note = "skip", "finished", f"finished in {elsewhere}: skipped"
+        trials.append(trial)
     todo = [t for t in trials if t.action in ("start", "restart", "resume")]
     counts = ", ".join(f"{sum(t.action == a for t in trials)} {a}" for a in ("start", "restart", "resume", "skip", "none")
                        if any(t.action == a for t in trials))

@@ -5,7 +5,8 @@
 #   setsid nohup bash scripts/gpu/repro16.sh /root/repro > /root/repro.log 2>&1 &
 #
 # WORKERS trials at once (default 11 of the 16 cores: the rest are left to the GPU jobs of the same
-# calls). A tiny run first compiles Warp's CPU kernels once, so the workers do not all compile them
+# calls), in ORDER (default conditions: every seed of the first condition, then the next, so that a
+# cut-off sweep settles the first claims; seeds: the first seed of every condition first). A tiny run first compiles Warp's CPU kernels once, so the workers do not all compile them
 # at the same time. Trials already finished in the committed compact copy (docs/reproduction/repro-16)
 # are skipped. Any later call collects what has finished:
 #
@@ -33,6 +34,7 @@ PY
 fi
 dir=${1:-/root/repro}
 workers=${WORKERS:-11}
+order=${ORDER:-conditions}  # conditions: all seeds of flat, then upright, ... (claims in order)
 sweep=${SWEEP:-configs/sweeps/repro-16.yaml}
 base=${BASE:-configs/repro/base16.yaml}
 skip=()
@@ -42,6 +44,6 @@ echo "$(date -u +%FT%TZ) warm-up: compiling Warp's CPU kernels"
 python3 -m eco.run --config "$base" --out "$dir/warmup" --device cpu generations=1 episode_seconds=0.5 \
   > "$dir/warmup.log" 2>&1 || { echo "warm-up failed:"; tail -20 "$dir/warmup.log"; }
 echo "$(date -u +%FT%TZ) sweep: $workers workers"
-python3 -m eco.sweep "$sweep" --out "$dir/repro-16" --workers "$workers" --device cpu "${skip[@]}" > "$dir/sweep.log" 2>&1
+python3 -m eco.sweep "$sweep" --out "$dir/repro-16" --workers "$workers" --order "$order" --device cpu "${skip[@]}" > "$dir/sweep.log" 2>&1
 echo "$(date -u +%FT%TZ) sweep exited with $?"
 touch "$dir/DONE"

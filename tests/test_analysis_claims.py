@@ -97,13 +97,38 @@ def test_missing_conditions_are_not_run(tmp_path):
     assert set(verdicts.values()) == {"not run"}
 
 
-def test_the_committed_claims_block_is_what_the_committed_results_give():
-    """docs/reproduction.md's generated block must be regenerated from docs/reproduction/repro-16
-    (``python -m eco.analysis.claims docs/reproduction/repro-16``) whenever results land."""
-    doc, results = ROOT / "docs" / "reproduction.md", ROOT / "docs" / "reproduction" / "repro-16"
-    if not results.is_dir() or not any(results.glob("*/seed-*/run.json")):
+def test_the_committed_claims_block_is_what_the_committed_results_give(tmp_path):
+    """``python -m eco.analysis docs/reproduction --out DIR`` runs on the committed results and its
+    claims table (DIR/claims.md, also a section of DIR/report.md) is docs/reproduction.md's generated
+    block: regenerate the block (``python -m eco.analysis.claims docs/reproduction``) whenever results
+    land."""
+    from eco.analysis.__main__ import main as analysis_main
+
+    doc, results = ROOT / "docs" / "reproduction.md", ROOT / "docs" / "reproduction"
+    if not any(results.glob("*/*/seed-*/run.json")):
         pytest.skip("no committed repro-16 results yet (docs/reproduction/repro-16)")
     text = doc.read_text()
     assert claims.BEGIN in text and claims.END in text, "docs/reproduction.md has no generated claims block"
     committed = text[text.index(claims.BEGIN):text.index(claims.END) + len(claims.END)]
-    assert committed == claims.claims_markdown([results])
+    out = tmp_path / "report"
+    assert analysis_main([str(results), "--out", str(out), "--no-gif", "--resamples", "9999"]) == 0
+    regenerated = (out / "claims.md").read_text().strip()
+    assert regenerated == committed
+    report = (out / "report.md").read_text()
+    assert committed in report and "![fitness](fitness.png)" in report
+    assert regenerated == claims.claims_markdown([results])  # the claims module alone says the same
+
+
+def test_update_replaces_only_the_block_and_refuses_a_document_without_markers(tmp_path, capsys):
+    root = write_sweep(tmp_path / "s", {"flat-moe4": dict(generations=3, population=4)}, seeds=2)
+    doc = tmp_path / "doc.md"
+    doc.write_text(f"# before\n\n{claims.BEGIN}\nold table\n{claims.END}\n\nafter\n")
+    assert claims.main([str(root), "--update", str(doc)]) == 0
+    text = doc.read_text()
+    assert text.startswith("# before\n\n" + claims.BEGIN) and text.endswith(claims.END + "\n\nafter\n")
+    assert "old table" not in text and "| 1 |" in text
+    bare = tmp_path / "bare.md"
+    bare.write_text("no markers here\n")
+    assert claims.main([str(root), "--update", str(bare)]) == 2
+    assert bare.read_text() == "no markers here\n"
+    assert "has no block between" in capsys.readouterr().err

@@ -248,15 +248,29 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eco.analysis.claims", description=__doc__.splitlines()[0])
     parser.add_argument("sweeps", nargs="+", help="sweep directories (full or compact copies)")
     parser.add_argument("--out", help="write the block here (default: print it)")
+    parser.add_argument("--update", metavar="DOC", help="replace the block between the markers in DOC "
+                        "(e.g. docs/reproduction.md) in place")
     args = parser.parse_args(argv)
     for root in args.sweeps:
         if not Path(root).is_dir():
             print(f"python -m eco.analysis.claims: error: {root} is not a directory", file=sys.stderr)
             return 2
     text = claims_markdown(args.sweeps)
+    if args.update:
+        doc = Path(args.update)
+        old = doc.read_text() if doc.is_file() else ""
+        if BEGIN not in old or END not in old[old.find(BEGIN):]:
+            print(f"python -m eco.analysis.claims: error: {doc} has no block between {BEGIN} and {END}; "
+                  "add the two marker lines where the table belongs", file=sys.stderr)
+            return 2
+        start, end = old.index(BEGIN), old.index(END, old.index(BEGIN)) + len(END)
+        tmp = doc.with_name(doc.name + ".tmp")
+        tmp.write_text(old[:start] + text + old[end:])
+        tmp.replace(doc)  # atomic: a failed write leaves the document as it was
+        print(f"updated the claims block of {doc}")
     if args.out:
         Path(args.out).write_text(text + "\n")
-    else:
+    elif not args.update:
         print(text)
     return 0
 

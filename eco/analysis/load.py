@@ -534,14 +534,25 @@ def _condition_order(description: dict[str, Any]) -> list[str]:
     return []
 
 
+def _sweeps_under(root: Path) -> list[Path]:
+    """``[root]``, or the sweep directories directly under ``root`` when ``root`` is a folder of
+    sweeps (no ``sweep.yaml`` and no run directory of its own, some child with a ``sweep.yaml``)."""
+    if not root.is_dir() or (root / "sweep.yaml").is_file() or _is_run(root):
+        return [root]
+    sweeps = sorted(p for p in root.iterdir() if p.is_dir() and (p / "sweep.yaml").is_file())
+    return sweeps or [root]
+
+
 def load_sweeps(roots: Iterable[str | Path]) -> Sweep:
     """Discover and read every trial under the given sweep directories.
 
     Layouts: ``ROOT/<condition>/<seed>/`` run directories (the sweep's), ``ROOT/<condition>/`` a
-    run directory, or ``ROOT`` itself a run directory (its folder name is the condition). A
-    condition name found under two roots is qualified with the root's folder name.
+    run directory, or ``ROOT`` itself a run directory (its folder name is the condition). A ROOT
+    that is none of these but holds sweep directories (folders with a ``sweep.yaml``, e.g.
+    ``docs/reproduction`` holding ``repro-16``) stands for those sweeps. A condition name found
+    under two roots is qualified with the root's folder name.
     """
-    roots = [Path(r) for r in roots]
+    roots = [sweep for r in roots for sweep in _sweeps_under(Path(r))]
     notes: list[str] = []
     found: list[tuple[Path, str, str, Path]] = []  # root, condition, seed, path
     baseline = None

@@ -217,6 +217,22 @@ class _Builder:
         if any_written:
             self.sections.append("\n".join(text))
 
+    def claims_section(self, roots: list[str | Path]) -> None:
+        """The paper's claims (``eco.analysis.claims``) as one planned test each, when the sweep holds
+        any of their conditions (configs/sweeps/repro-16.yaml's names): written into the report and
+        into ``claims.md``, the block docs/reproduction.md carries."""
+        from eco.analysis.claims import CLAIMS, claims_markdown
+
+        named = {n for claim in CLAIMS for n in claim.conditions}
+        if not named & {c.name for c in self.sweep.conditions}:
+            return  # another sweep: the claims are not its question
+        block = self.attempt("claims table", lambda: claims_markdown(roots, self.settings))
+        if block is not None:  # None: attempt() reported the failure
+            (self.out / "claims.md").write_text(block + "\n")
+            self.sections.append("\n".join(["## 6. The paper's claims", "",
+                                             "One planned test per claim (`python -m eco.analysis.claims`; also in "
+                                             "`claims.md`).", "", block]))
+
     def markdown(self, seconds: float) -> str:
         roots = ", ".join(f"`{r}`" for r in self.sweep.roots)
         head = [
@@ -254,6 +270,7 @@ def write_report(roots: list[str | Path], out: str | Path, settings: BootstrapSe
         builder.routing_section()
         builder.demo_section()
         builder.designs_section()
+        builder.claims_section(roots)
     else:
         builder.skipped.append("every figure: no readable trial in the given directories")
     seconds = time.perf_counter() - start

@@ -23,13 +23,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from eco.evo import augmented_fitness, episode_fitness, peak_fitness, step_rewards
+from eco.env import PopulationEnv, RewardFn, TaskReward
+from eco.evo import augmented_fitness, episode_fitness, peak_fitness
 from eco.morph import compile_robot, effective_limb_count, mass_bias_fraction, mass_bias_magnitude, mass_bias_metres
-from eco.policy import action_angles
 from eco.rl import PPO, RolloutStorage, gate_statistics
 from eco.run.clock import PhaseClock
 from eco.run.config import RunConfig
-from eco.run.observe import ObservationBuilder, VoxelSample, fixed_voxel_sample
+from eco.run.observe import VoxelSample, fixed_voxel_sample
 from eco.sim import build_simulation
 
 DIVERGED = "diverged"
@@ -46,15 +46,13 @@ class Trajectory:
     low_fraction: np.ndarray
     actions: np.ndarray
     frozen: np.ndarray
+    rewards: np.ndarray | None = None
+    """(R, T) float64 per-step rewards of the rollout (``PopulationEnv``'s reward function), None
+    where the trajectory was not made by an environment."""
     voxel_frames: list | None = None
     """Only when asked (``run_episode(keep_frames=k)``): the voxel positions (V, 3) [m] of every
     robot (torch tensors on the simulation's device) at steps 0, k, 2k, ..., in ``record_replay``'s
     frame order."""
-
-
-def task_rewards(trajectory: Trajectory, config: RunConfig) -> np.ndarray:
-    """The task's per-step rewards (R, T) (``eco.evo.step_rewards``)."""
-    return step_rewards(trajectory.com, config.fitness, trajectory.low_fraction)
 
 
 def rollout_fitness(trajectory: Trajectory, config: RunConfig) -> np.ndarray:
@@ -144,74 +142,67 @@ def decode_and_compile(latents: np.ndarray, vae, config: RunConfig, clock: Phase
 
 
 def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, steps: int, config: RunConfig,
-                deterministic: bool, storage: RolloutStorage | None = None, reward_fn=task_rewards,
+                deterministic: bool, storage: RolloutStorage | None = None, reward_fn: RewardFn | None = None,
                 clock: PhaseClock | None = None, phase: str = "rollout", keep_frames: int = 0) -> Trajectory:
-    """Reset and roll out ``steps`` control steps; fill ``storage`` with PPO samples if given.
+    """Reset and roll out ``steps`` control steps through a ``PopulationEnv``; fill ``storage``
+    with PPO samples if given.
 
-    ``reward_fn(trajectory, config) -> (R, T)`` rewards; the task's by default. ``clock`` gets
+    ``reward_fn`` the per-step reward (``eco.env.rewards``: ``StepView`` -> (R,) float64, in torch
+    on the simulation's device); None: the task's (``TaskReward(config.fitness)``). ``clock`` gets
     ``{phase}_physics`` (the simulator's steps) and ``{phase}_controller`` (observations and
     the controller's actions). ``keep_frames`` k > 0 keeps every robot's voxel positions at
-    steps 0, k, 2k, ... (``Trajectory.voxel_frames``, on the device).
+    steps 0, k, 2k, ... (``Trajectory.voxel_frames``, on the device). The controller only acts
+    here (``PPO.act`` runs under ``torch.no_grad``). Nothing is copied to the host before the
+    episode's end.
     """
     clock = clock or PhaseClock()
-    physics, controller = f"{phase}_physics", f"{phase}_controller"
-    with clock(physics):
-        sim.reset()
-    obs, root = sim.obs, sim.layout.root_bone
-    com, pose, low, actions = [obs.robot_com.clone()], [obs.bone_pose[root]], [], []
-    steps_data = []
-    frames = [obs.voxel_position.clone()] if keep_frames > 0 else None
-    with clock(controller):
-        observe = ObservationBuilder(sim, sample, latent)  # the graph structure, once per rollout
-        batch = observe()
-    for t in range(steps):
+    controller = f"{phase}_controller"
+    if reward_fn is None:
+        reward_fn = TaskReward(config.fitness)
+    env = PopulationEnv(sim, sample, latent, steps, reward_fn, keep_frames=keep_frames, clock=clock, phase=phase)
+    return roll_out(env, learner, deterministic, storage, clock, controller)
+
+
+def roll_out(env: PopulationEnv, learner: PPO, deterministic: bool, storage: RolloutStorage | None = None,
+             clock: PhaseClock | None = None, controller: str = "rollout_controller") -> Trajectory:
+    """One episode of ``env`` with ``learner``'s actions (sampled, or modes when ``deterministic``);
+    each step's sample goes to ``storage`` as it comes (observation, actions, log-probabilities,
+    values, reward, done), and after the last step the robots that froze are excluded from it
+    (``RolloutStorage.exclude``; see ``store_rollout`` for why the whole episode). Returns the
+    episode's ``Trajectory`` (one host copy per buffer, at the end)."""
+    clock = clock or PhaseClock()
+    batch = env.reset()
+    for _ in range(env.steps):
         with clock(controller):
             act = learner.act(batch, deterministic=deterministic)
-            angles = action_angles(act.actions).to(sim.actions.device, torch.float32)
-        with clock(physics):
-            sim.step(angles)
-        com.append(obs.robot_com.clone())
-        pose.append(obs.bone_pose[root])  # advanced indexing copies
-        low.append(obs.robot_low_fraction.clone())
-        actions.append(angles)
-        steps_data.append((batch, act))
-        if frames is not None and (t + 1) % keep_frames == 0:
-            frames.append(obs.voxel_position.clone())
-        with clock(controller):
-            batch = observe()
-    trajectory = Trajectory(
-        com=torch.stack(com, dim=1).double().cpu().numpy(),
-        root_pose=torch.stack(pose, dim=1).double().cpu().numpy(),
-        low_fraction=torch.stack(low, dim=1).double().cpu().numpy(),
-        actions=torch.stack(actions).cpu().numpy(),
-        frozen=obs.robot_frozen.cpu().numpy().astype(bool),
-        voxel_frames=frames,
-    )
+        next_batch, rewards, dones, _info = env.step(act.actions)
+        if storage is not None:
+            storage.add(batch, act.actions, act.log_probs, act.values, rewards, dones)
+        batch = next_batch
     if storage is not None:
-        store_rollout(storage, steps_data, reward_fn(trajectory, config), trajectory.frozen)
-    return trajectory
+        storage.exclude(env.frozen)
+    return env.trajectory()
 
 
 def store_rollout(storage: RolloutStorage, steps_data, rewards: np.ndarray, frozen: np.ndarray) -> None:
-    """Add an episode to ``storage``: ``steps_data`` T pairs (observation batch, ``ActStep``),
-    ``rewards`` (R, T), ``frozen`` (R,) bool (the robot's simulation diverged).
+    """Add a finished episode to ``storage``: ``steps_data`` T pairs (observation batch,
+    ``ActStep``), ``rewards`` (R, T), ``frozen`` (R,) bool (the robot's simulation diverged).
+    ``roll_out`` does the same step by step as the samples come.
 
     A frozen robot's whole episode is stored as invalid: PPO leaves it out of the policy and value
     losses, the advantage normalisation and the logs (``eco.rl.ppo``), as evolution gives it no
     fitness. The whole episode, not only the steps after the freeze: the rollout records only
     that a robot froze, not when, and the returns of its earlier steps would include the rewards
     lost to the divergence. Its rewards are also zeroed so that a non-finite reward cannot reach
-    the returns of the storage.
+    the returns of the storage (``RolloutStorage.exclude``).
     """
-    rewards = np.array(rewards, dtype=np.float64)  # a copy
-    rewards[frozen] = 0.0
     device = steps_data[0][1].log_probs.device
-    rewards = torch.as_tensor(rewards.T.copy(), dtype=torch.float32, device=device)
-    valid = torch.as_tensor(~np.asarray(frozen, dtype=bool), device=device)
+    rewards = torch.as_tensor(np.array(rewards, dtype=np.float64).T.copy(), device=device)  # (T, R), a copy
     steps = len(steps_data)
     for t, (step_batch, act) in enumerate(steps_data):
-        done = torch.full((rewards.shape[1],), 1.0 if t == steps - 1 else 0.0, device=device)
-        storage.add(step_batch, act.actions, act.log_probs, act.values, rewards[t], done, valid)
+        done = torch.full((rewards.shape[1],), t == steps - 1, dtype=torch.bool, device=device)
+        storage.add(step_batch, act.actions, act.log_probs, act.values, rewards[t], done)
+    storage.exclude(torch.as_tensor(np.asarray(frozen, dtype=bool), device=device))
 
 
 #: the evaluation rollout keeps every robot's voxel frames for the best design's record when they
@@ -309,7 +300,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
         # clock reads after the device work is done)
         with phase("learn"):
             for epoch in range(config.ppo.learning_epochs):
-                storage = RolloutStorage()
+                storage = RolloutStorage(capacity=steps)
                 with clock("learn_rollout"):
                     trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=False,
                                              storage=storage, clock=clock, phase="learn_rollout")
@@ -318,7 +309,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
                 with clock("learn_update"):
                     logs = learner.update(samples)
                 alive = ~trajectory.frozen
-                logs["episode_reward"] = float(task_rewards(trajectory, config)[alive].sum(axis=1).mean()) if np.any(alive) else float("nan")
+                logs["episode_reward"] = float(trajectory.rewards[alive].sum(axis=1).mean()) if np.any(alive) else float("nan")
                 ppo_logs.append(logs)
                 if progress is not None:
                     progress.phase(f"learn {epoch + 1}/{config.ppo.learning_epochs}")

@@ -44,7 +44,7 @@ from eco import statefile
 from eco.config import ConfigError, to_dict
 from eco.files import atomic_write, atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
-from eco.run.pretrain.reward import TERMS, demo_rewards, reward_components, upright, weighted_terms
+from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
 from eco.run.rundir import RunDirectory
 
 CHECKPOINT_VERSION = 2
@@ -136,6 +136,8 @@ class Pretraining:
                                              torch.Generator().manual_seed(self.validation_sample_seed))
         self.val_latent = torch.zeros(v.robots, self.latent_dim, device=device)
         self.val_joint_robot = self.val_sim.layout.joint_robot.cpu().numpy()
+        self._train_reward = self._reward_fn(self.sim.layout.joint_robot)
+        self._val_reward = self._reward_fn(self.val_sim.layout.joint_robot)
         self.iteration = 0
         self.best_return: float | None = None
         self.best_iteration: int | None = None
@@ -224,13 +226,13 @@ class Pretraining:
         return self._writer or None
 
     # ---- rollouts ------------------------------------------------------------------------------
-    def _reward_fn(self, joint_robot: np.ndarray):
-        period = 1.0 / self.config.sim.control_hz
+    def _reward_fn(self, joint_robot):
+        """The per-step pretraining reward (Eq. 10) in torch for a population whose joints belong
+        to robots ``joint_robot`` (J,): ``eco.env.DemoReward``, equal to the bit to
+        ``eco.run.pretrain.reward.demo_rewards`` of the finished trajectory."""
+        from eco.env import DemoReward
 
-        def reward_fn(trajectory, _config):
-            return demo_rewards(trajectory, self.config.reward, period, joint_robot)
-
-        return reward_fn
+        return DemoReward(self.config.reward, 1.0 / self.config.sim.control_hz, joint_robot)
 
     def _bootstrap(self, storage, trajectory) -> torch.Tensor:
         """V(s_T) (R,) of the state the rollout ended in, with the last step's ``done`` cleared so
@@ -254,7 +256,8 @@ class Pretraining:
         self.learner.generator = torch.Generator().manual_seed(self.validation_action_seed)
         try:
             trajectory = run_episode(self.val_sim, self.learner, self.val_sample, self.val_latent,
-                                     self.config.validation_steps, self.config, v.deterministic)
+                                     self.config.validation_steps, self.config, v.deterministic,
+                                     reward_fn=self._val_reward)
         finally:
             self.learner.generator = saved
         return _rollout_summary(trajectory, self.config, self.val_joint_robot)
@@ -275,9 +278,9 @@ class Pretraining:
 
         config = self.config
         wall, cpu = time.perf_counter(), time.process_time()
-        storage = RolloutStorage()
+        storage = RolloutStorage(capacity=config.control_steps)
         trajectory = run_episode(self.sim, self.learner, self.sample, self.latent, config.control_steps, config,
-                                 False, storage, self._reward_fn(self.joint_robot))
+                                 False, storage, self._train_reward)
         last_values = self._bootstrap(storage, trajectory) if config.bootstrap_time_limit else None
         t_update = time.perf_counter()
         logs = self.learner.update(storage.finish(last_values, config.ppo.gamma, config.ppo.gae_lambda))

@@ -68,6 +68,19 @@ def test_task_reward_equals_numpy_step_rewards_bit_for_bit(task, measure):
     assert np.array_equal(ours, reference)
 
 
+def test_exact_sqrt_is_correctly_rounded():
+    from eco.env.rewards import exact_sqrt, norm_rows
+
+    rng = np.random.default_rng(0)
+    x = rng.uniform(0, 1, 200_000) * 10.0 ** rng.integers(-60, 20, 200_000)
+    x[:6] = [0.0, 1.0, 4.0, 0.25, 2.0, 1e-12]
+    assert np.array_equal(exact_sqrt(torch.as_tensor(x)).numpy(), np.sqrt(x))
+    assert exact_sqrt(torch.tensor([0.0, 4.0, 2.25], dtype=torch.float64)).tolist() == [0.0, 2.0, 1.5]
+    v = rng.normal(size=(50_000, 3))
+    assert np.array_equal(norm_rows(torch.as_tensor(v)).numpy(), np.linalg.norm(v, axis=-1))
+    assert norm_rows(torch.tensor([[3.0, 4.0], [0.0, 0.0]], dtype=torch.float64)).tolist() == [5.0, 0.0]
+
+
 def test_task_reward_hand_computed():
     # robot 0 walks +x 2 voxels a step; robot 1 stands; robot 2 steps back 1 voxel; robot 3 bounces in z
     v = 0.01
@@ -103,8 +116,9 @@ def random_quaternions(rng, shape):
 
 def test_demo_reward_equals_numpy_demo_rewards_bit_for_bit():
     rng = np.random.default_rng(7)
-    robots, steps = 5, 30
-    joint_robot = np.array([0, 0, 1, 1, 1, 2, 3, 3, 3, 3, 3, 4], np.int32)  # different joint counts
+    steps = 30
+    robots = 6
+    joint_robot = np.array([0, 0, 2, 2, 2, 3, 4, 4, 4, 4, 4], np.int32)  # different counts; robots 1 and 5 have none
     root = np.concatenate([rng.normal(0, 0.1, (robots, steps + 1, 3)) + [0, 0, 0.15],
                            random_quaternions(rng, (robots, steps + 1))], axis=-1).astype(np.float32)
     angles = rng.uniform(-1, 1, (steps, joint_robot.size)).astype(np.float32)

@@ -22,6 +22,7 @@ import torch
 
 from eco.env.rewards import F64, RewardFn, StepView
 from eco.policy import action_angles
+from eco.policy.mixture import ACTION_ANGLES
 from eco.policy.batch import GraphBatch
 from eco.run.observe import ObservationBuilder, VoxelSample
 
@@ -48,6 +49,7 @@ class PopulationEnv:
         self.joint_count = int(sim.layout.joint_robot.shape[0])
         self.device = sim.obs.robot_com.device
         self.root = sim.layout.root_bone.to(self.device, torch.int64)
+        self._angle_table = action_angles(torch.arange(len(ACTION_ANGLES))).to(sim.actions.device, torch.float32)
         with self._phase(self._controller):
             self.observe = ObservationBuilder(sim, sample, latent)  # the graph structure, once
         r, t, j, dev = self.robot_count, self.steps, self.joint_count, self.device
@@ -109,7 +111,7 @@ class PopulationEnv:
             raise ValueError(f"actions must be the controller's action indices, an integer tensor of shape "
                              f"(joints,) = ({self.joint_count},), got {got}")
         t, obs = self.t, self.sim.obs
-        angles = action_angles(actions).to(self.sim.actions.device, torch.float32)
+        angles = self._angle_table[actions]  # action_angles, its table kept on the device
         with self._phase(self._physics):
             self.sim.step(angles)
         self.com[:, t + 1] = obs.robot_com

@@ -91,11 +91,12 @@ def exact_sqrt(x: torch.Tensor) -> torch.Tensor:
     torch's float64 ``sqrt`` on the CPU is not always correctly rounded (this build's vectorised
     kernel is off by one ulp on about 1% of inputs), so its result y is corrected by one exact
     test against each neighbouring midpoint (``_above_midpoint``). Inputs below 1e-280 (where u^2
-    would underflow) keep torch's result; there exact equality is not claimed. Same shape."""
+    would underflow) or above 1e280, inf and NaN keep torch's result; there exact equality is not
+    claimed. Same shape."""
     y = torch.sqrt(x)
     inf = torch.full_like(y, float("inf"))
     up, down = torch.nextafter(y, inf), torch.nextafter(y, -inf)
-    safe = x > 1e-280
+    safe = (x > 1e-280) & (x < 1e280)
     one = torch.ones_like(y)
     gap_up = torch.where(safe, up - y, one)
     gap_down = torch.where(safe, y - down, one)
@@ -132,28 +133,33 @@ class TaskReward:
     def __call__(self, view: StepView) -> torch.Tensor:
         c = self.config
         step_progress = horizontal_distance(view.com_after, view.com_start) - horizontal_distance(view.com_before, view.com_start)
-        progress = torch.maximum(step_progress / c.voxel_size, torch.tensor(c.reward_floor, dtype=F64, device=step_progress.device))
+        progress = torch.clamp_min(step_progress / c.voxel_size, c.reward_floor)  # np.maximum, NaN kept
         if c.still_measure == "progress":
             moved = step_progress.abs()
         else:
             moved = norm_rows(view.com_after - view.com_before)
-        reward = torch.where(moved < c.still_threshold, torch.tensor(c.still_penalty, dtype=F64, device=moved.device), progress)
+        reward = torch.where(moved < c.still_threshold, c.still_penalty, progress)
         if c.task == "upright":
             reward = reward - view.low_fraction
         return reward
 
 
-def joint_table(joint_robot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Where every joint goes in a (R, J_max) table of the robots' joints in joint order:
-    ``(row, column)`` each (J,) int64. ``joint_robot`` (J,) integer, each robot's joints
-    contiguous and the robots in ascending order (the simulation's layout)."""
+def joint_table(joint_robot: torch.Tensor) -> torch.Tensor:
+    """The robots' joints as a (R, J_max) table of joint indices in joint order, padded with J
+    (one past the last joint: gather from a vector with a trailing 0 to pad with zeros).
+    ``joint_robot`` (J,) integer, each robot's joints contiguous and the robots in ascending
+    order (the simulation's layout); R = its largest entry + 1."""
     joint_robot = joint_robot.to(torch.int64)
-    if joint_robot.numel() and bool((joint_robot[1:] < joint_robot[:-1]).any()):
+    joints = joint_robot.shape[0]
+    if joints and bool((joint_robot[1:] < joint_robot[:-1]).any()):
         raise ValueError("joint_robot must list each robot's joints contiguously, robots in ascending order")
+    if joints == 0:
+        return torch.zeros(0, 1, dtype=torch.int64, device=joint_robot.device)
     count = torch.bincount(joint_robot)
     start = torch.cumsum(count, 0) - count
-    column = torch.arange(joint_robot.shape[0], device=joint_robot.device) - start[joint_robot]
-    return joint_robot, column
+    column = torch.arange(int(count.max()), device=joint_robot.device)
+    index = start[:, None] + column[None, :]
+    return torch.where(column[None, :] < count[:, None], index, joints)
 
 
 class DemoReward:
@@ -168,8 +174,7 @@ class DemoReward:
 
     def __init__(self, weights, period: float, joint_robot):
         self.weights, self.period = weights, float(period)
-        self.row, self.column = joint_table(torch.as_tensor(joint_robot))
-        self.width = int(self.column.max()) + 1 if self.column.numel() else 0
+        self.table = joint_table(torch.as_tensor(joint_robot))  # (R', J_max), built once
 
     def components(self, view: StepView) -> dict[str, torch.Tensor]:
         """The unweighted components c (R,) of the step, by term name (``eco.run.pretrain.reward.TERMS``)."""
@@ -181,13 +186,15 @@ class DemoReward:
             change = torch.zeros_like(view.angles, dtype=F64)
         else:
             change = (view.angles - view.previous_angles).to(F64)  # float32 difference, as numpy's
-        device = change.device
         robots = root.shape[0]
-        table = torch.zeros(robots, max(self.width, 1), dtype=F64, device=device)
-        table[self.row.to(device), self.column.to(device)] = change * change
-        act = torch.zeros(robots, dtype=F64, device=device)
-        for k in range(self.width):  # left to right in joint order, as bincount adds
-            act = act + table[:, k]
+        if self.table.device != change.device:
+            self.table = self.table.to(change.device)
+        squares = torch.cat([change * change, change.new_zeros(1)])[self.table]  # (R', J_max), zero padded
+        act = torch.zeros(squares.shape[0], dtype=F64, device=change.device)
+        for k in range(squares.shape[1]):  # from 0, left to right in joint order, as bincount adds
+            act = act + squares[:, k]
+        if act.shape[0] < robots:  # the last robots have no joints
+            act = torch.cat([act, act.new_zeros(robots - act.shape[0])])
         return {
             "move": (root[:, 0] - view.root_before[:, 0]) / self.period,
             "stand": (up_z >= w.eta_cos).to(F64),

@@ -23,6 +23,10 @@ Inputs are trajectories of one robot or a population, sampled at the control rat
   and unbounded as f -> 0; kept for comparison with the reference only).
 - peak fitness: a design's best fitness over the rollouts of its generation (``peak_fitness``), the
   quantity the paper's fitness curves average over the population.
+
+Rollouts compute the per-step reward step by step in torch on the simulation's device
+(``eco.env.TaskReward``, equal to the bit to ``step_rewards``); ``step_rewards`` here is its numpy
+reference. The episode fitness stays here, computed once per rollout from the trajectory.
 """
 
 from __future__ import annotations

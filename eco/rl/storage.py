@@ -1,7 +1,8 @@
 """Rollout storage for a population: one row per robot-step, per-joint data stored flat.
 
 Robots have different joint counts, so per-joint actions are stored as one flat vector per step
-(length J of that step's batch, in the batch's joint order); everything per robot is (R,) per step.
+(length J of the population's joints, in the batch's joint order, the same every step); everything
+per robot is (R,) per step. The per-step tensors go into buffers preallocated on the device.
 After ``finish`` the rollout is flattened into ``RolloutSamples``: sample n = t * R + r.
 
 Every sample carries a ``valid`` flag: False marks a sample that must not teach the controller (a

@@ -1,8 +1,8 @@
 """Rollout storage for a population: one row per robot-step, per-joint data stored flat.
 
 Robots have different joint counts, so per-joint actions are stored as one flat vector per step
-(length J of the population's joints, in the batch's joint order, the same every step); everything
-per robot is (R,) per step. The per-step tensors go into buffers preallocated on the device.
+(length J of that step's batch, in the batch's joint order); everything per robot is (R,) per
+step, in buffers preallocated on the device.
 After ``finish`` the rollout is flattened into ``RolloutSamples``: sample n = t * R + r.
 
 Every sample carries a ``valid`` flag: False marks a sample that must not teach the controller (a
@@ -69,9 +69,10 @@ class RolloutStorage:
     The per-step tensors live in buffers preallocated on the device of the first step's tensors
     when that step is added: ``capacity`` steps (the episode's length when the caller knows it;
     None: 64, doubled whenever full). ``log_probs``, ``values``, ``rewards``, ``dones`` (float32)
-    and ``valid`` (bool) read as (steps, R) views of them, ``actions`` as (steps, J) int64.
-    Observations are kept as the list of the steps' batches (each step's ``GraphBatch`` is a
-    fresh set of feature tensors already; ``finish`` concatenates them once).
+    and ``valid`` (bool) read as (steps, R) views of them. Observations and the per-joint
+    ``actions`` (J,) int64 are kept as lists of the steps' tensors (each step's ``GraphBatch`` and
+    actions are fresh tensors already, and a step's joint count may differ from another's when
+    the batches are not of one population; ``finish`` concatenates them once).
     """
 
     def __init__(self, capacity: int | None = None) -> None:
@@ -79,6 +80,7 @@ class RolloutStorage:
             raise ValueError(f"capacity must be a positive number of steps (or None), got {capacity}")
         self.capacity = None if capacity is None else int(capacity)
         self.observations: list[GraphBatch] = []
+        self.actions: list[torch.Tensor] = []
         self._buffers: dict[str, torch.Tensor] | None = None
         self._count = 0
 
@@ -100,16 +102,14 @@ class RolloutStorage:
     rewards = property(lambda self: self._view("rewards"), doc="(steps, R) float32 rewards.")
     dones = property(lambda self: self._view("dones"), doc="(steps, R) float32, 1 where the episode ended with the step.")
     valid = property(lambda self: self._view("valid"), doc="(steps, R) bool, False for samples not to learn from.")
-    actions = property(lambda self: self._view("actions"), doc="(steps, J) int64 action indices.")
 
-    def _allocate(self, robots: int, joints: int, device: torch.device) -> None:
+    def _allocate(self, robots: int, device: torch.device) -> None:
         rows = self.capacity or 64
         f32 = dict(dtype=torch.float32, device=device)
         self._buffers = {
             "log_probs": torch.empty(rows, robots, **f32), "values": torch.empty(rows, robots, **f32),
             "rewards": torch.empty(rows, robots, **f32), "dones": torch.empty(rows, robots, **f32),
             "valid": torch.empty(rows, robots, dtype=torch.bool, device=device),
-            "actions": torch.empty(rows, joints, dtype=torch.int64, device=device),
         }
 
     def _grow(self) -> None:
@@ -134,19 +134,17 @@ class RolloutStorage:
             raise ValueError(f"every step must hold the same {self.robot_count} robots, got {robots}")
         if actions.shape != (observation.total_joint_count,):
             raise ValueError(f"actions must be (joints,) = ({observation.total_joint_count},), got {tuple(actions.shape)}")
-        if self._buffers is not None and actions.shape[0] != self._buffers["actions"].shape[1]:
-            raise ValueError(f"every step must hold the same {self._buffers['actions'].shape[1]} joints, got {actions.shape[0]}")
         for name, value in (("log_probs", log_probs), ("values", values), ("rewards", rewards), ("dones", dones)) + (
                 (("valid", valid),) if valid is not None else ()):
             if value.shape != (robots,):
                 raise ValueError(f"{name} must be (robots,) = ({robots},), got {tuple(value.shape)}")
         if self._buffers is None:
-            self._allocate(robots, actions.shape[0], log_probs.device)
+            self._allocate(robots, log_probs.device)
         elif self._count == self._buffers["rewards"].shape[0]:
             self._grow()
         t, b = self._count, self._buffers
         self.observations.append(observation)
-        b["actions"][t] = actions.detach()
+        self.actions.append(actions.detach().long())
         b["log_probs"][t] = log_probs.detach()
         b["values"][t] = values.detach()
         b["rewards"][t] = rewards.detach()
@@ -184,7 +182,7 @@ class RolloutStorage:
         )
         return RolloutSamples(
             observations=GraphBatch.concat(self.observations),
-            actions=self.actions.reshape(-1),
+            actions=torch.cat(self.actions),
             log_probs=self.log_probs.reshape(-1),
             values=values.reshape(-1),
             advantages=advantages.reshape(-1),
@@ -195,6 +193,6 @@ class RolloutStorage:
 
     def clear(self) -> None:
         """Forget the stored steps (and the buffers: samples ``finish`` returned are views of them)."""
-        self.observations = []
+        self.observations, self.actions = [], []
         self._buffers = None
         self._count = 0

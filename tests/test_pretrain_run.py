@@ -200,7 +200,7 @@ def test_time_limit_bootstrap_ends_the_returns_with_the_value_of_the_last_state(
     last = run._bootstrap(storage, trajectory)
     samples = storage.finish(last, 0.99, None)
     robots = config.robots
-    rewards = torch.stack(storage.rewards)  # (T, R)
+    rewards = storage.rewards  # (T, R)
     # G_{T-1} = r_{T-1} + gamma V(s_T): the time limit is not a terminal state
     assert torch.allclose(samples.returns[-robots:], rewards[-1] + 0.99 * value_after)
     assert torch.all(storage.dones[-1] == 0) and not torch.allclose(value_after, torch.zeros_like(value_after))
@@ -209,7 +209,7 @@ def test_time_limit_bootstrap_ends_the_returns_with_the_value_of_the_last_state(
     run_episode(run.sim, run.learner, run.sample, run.latent, config.control_steps, config, False, terminal,
                 run._reward_fn(run.joint_robot))
     ended = terminal.finish(None, 0.99, None)
-    assert torch.allclose(ended.returns[-robots:], torch.stack(terminal.rewards)[-1])
+    assert torch.allclose(ended.returns[-robots:], terminal.rewards[-1])
 
 
 def test_validation_selection_prefers_upright_then_return():

@@ -4,7 +4,9 @@ Times one PPO-sized pass (policy + critic) over a batch of synthetic robots for 
 experts, with the sparse voxel branch and the dense U-Net (``--grid`` cells per side; the paper
 uses 64, which needs a GPU). The last printed line is one JSON object with the figures [ms].
 Options: ``--robots N`` (16), ``--voxels N`` (5000 per robot), ``--grid N`` (16), ``--device``,
-``--repeats N`` (3).
+``--repeats N`` (3), ``--experts 1,2,4,8`` and ``--pooling sparse,unet`` (the variants to time).
+``--deterministic`` times every variant a second time with the deterministic segment ops (the run
+config's ``deterministic``, ``eco.policy.segment.set_deterministic``) and prints the cost ratio.
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from eco.policy.batch import GraphBatch
 from eco.policy.config import PAPER_EXPERTS, paper_policy_config
 from eco.policy.critic import Critic
 from eco.policy.mixture import MixturePolicy
+from eco.policy.segment import deterministic_segments
 from eco.policy.synthetic import random_robot
 
 
@@ -55,15 +58,27 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--grid", type=int, default=16)
     parser.add_argument("--device", default="cpu", type=cli.device, metavar="cpu|cuda|cuda:N")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--experts", default=",".join(str(k) for k in PAPER_EXPERTS),
+                        help="comma-separated expert counts to time (default: all of the paper's)")
+    parser.add_argument("--pooling", default="sparse,unet", help="comma-separated voxel poolings: sparse, unet")
+    parser.add_argument("--deterministic", action="store_true",
+                        help="also time each variant with the deterministic segment ops; print the cost ratio")
     args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    experts = [int(k) for k in args.experts.split(",") if k.strip()]
+    if not experts or any(k not in PAPER_EXPERTS for k in experts):
+        parser.error(f"--experts takes expert counts among {PAPER_EXPERTS}, got {args.experts!r}")
+    poolings = [p.strip() for p in args.pooling.split(",") if p.strip()]
+    if not poolings or any(p not in ("sparse", "unet") for p in poolings):
+        parser.error(f"--pooling takes sparse and/or unet, got {args.pooling!r}")
     device = torch.device(args.device)
     g = torch.Generator().manual_seed(0)
     robots = [random_robot(g, 3 + r % 6, args.voxels, 512) for r in range(args.robots)]
     batch = GraphBatch.from_robots(robots).to(device)
     figures = {}
     print(f"{args.robots} robots, {args.voxels} voxels each, device {device}; times per pass [ms]")
-    for pooling, grid in (("sparse", args.grid), ("unet", args.grid)):
-        for expert_count in PAPER_EXPERTS:
+    forms = (False, True) if args.deterministic else (False,)
+    for pooling, grid in ((p, args.grid) for p in poolings):
+        for expert_count in experts:
             torch.manual_seed(0)
             config = _variant(expert_count, pooling, grid)
             policy, critic = MixturePolicy(config).to(device), Critic(config.critic).to(device)
@@ -79,9 +94,22 @@ def main(argv: list[str] | None = None) -> int:
                 loss.backward()
 
             name = f"{pooling}{'' if pooling == 'sparse' else grid}_k{expert_count}"
-            figures[name] = {"forward_ms": round(_time(forward, device, args.repeats), 2),
-                             "forward_backward_ms": round(_time(backward, device, args.repeats), 2)}
-            print(f"  {name:12s} forward {figures[name]['forward_ms']:9.2f}   forward+backward {figures[name]['forward_backward_ms']:9.2f}")
+            figures[name] = {}
+            for deterministic in forms:
+                prefix = "deterministic_" if deterministic else ""
+                with deterministic_segments(deterministic):
+                    figures[name][f"{prefix}forward_ms"] = round(_time(forward, device, args.repeats), 2)
+                    figures[name][f"{prefix}forward_backward_ms"] = round(_time(backward, device, args.repeats), 2)
+            f = figures[name]
+            line = f"  {name:12s} forward {f['forward_ms']:9.2f}   forward+backward {f['forward_backward_ms']:9.2f}"
+            if args.deterministic:
+                f["deterministic_forward_ratio"] = round(f["deterministic_forward_ms"] / f["forward_ms"], 3)
+                f["deterministic_forward_backward_ratio"] = round(
+                    f["deterministic_forward_backward_ms"] / f["forward_backward_ms"], 3)
+                line += (f"   deterministic: forward {f['deterministic_forward_ms']:9.2f} "
+                         f"(x{f['deterministic_forward_ratio']:.2f})   forward+backward "
+                         f"{f['deterministic_forward_backward_ms']:9.2f} (x{f['deterministic_forward_backward_ratio']:.2f})")
+            print(line)
     print(json.dumps(figures))
     return 0
 

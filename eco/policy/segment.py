@@ -4,11 +4,131 @@ A *segment* is the set of rows of ``values`` whose entry in ``index`` is the sam
 is the number of segments (segments may be empty). These are the building blocks of the flat graph
 batch: per-robot pooling (``index = bone_robot``), pooling voxels onto bones (``index = voxel_bone``)
 and the attention softmax over a node's incoming edges (``index = edge destination``).
+
+Two forms of the sums, maxima and softmaxes, switched by ``set_deterministic`` (the run config's
+``deterministic``):
+
+- the default scatters (``index_add``, ``scatter_reduce``): one pass, but on CUDA ``index_add``
+  adds floats with atomics in whatever order the threads arrive, so two runs differ in the last
+  bits, and the differences grow through training;
+- the deterministic form: the rows are sorted by segment once per call (a stable sort, so rows
+  keep their order inside a segment) and every segment is reduced by ``torch.segment_reduce``
+  over its contiguous rows, which sums in a fixed order (no atomics). Broadcasting a per-segment
+  value back to its rows has its own backward (a sorted segment sum), so gradients are fixed too.
+  Same values as the scatters up to float rounding (the summation order differs); on the CPU the
+  scatters are already reproducible at one torch thread, so the option is for CUDA.
 """
 
 from __future__ import annotations
 
+import contextlib
+from typing import Iterator
+
 import torch
+
+_DETERMINISTIC = False
+
+
+def set_deterministic(flag: bool) -> None:
+    """Use the deterministic sorted-segment form (True) or the scatters (False) from now on, in
+    this process. True also asks cuDNN for deterministic convolution algorithms (the dense
+    U-Net's ``Conv3d``; ``torch.backends.cudnn.deterministic``, no autotuning)."""
+    global _DETERMINISTIC
+    if not isinstance(flag, bool):
+        raise TypeError(f"set_deterministic takes True or False, got {flag!r}")
+    _DETERMINISTIC = flag
+    torch.backends.cudnn.deterministic = flag
+    if flag:
+        torch.backends.cudnn.benchmark = False
+
+
+def is_deterministic() -> bool:
+    """Whether the segment ops use the deterministic sorted-segment form."""
+    return _DETERMINISTIC
+
+
+@contextlib.contextmanager
+def deterministic_segments(flag: bool = True) -> Iterator[None]:
+    """``set_deterministic(flag)`` inside the block, the previous settings restored after it."""
+    previous = (_DETERMINISTIC, torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark)
+    set_deterministic(flag)
+    try:
+        yield
+    finally:
+        set_deterministic(previous[0])
+        torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark = previous[1], previous[2]
+
+
+def _sorted(index: torch.Tensor, segment_count: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """Stable order of the rows by segment (N,) and the rows per segment (segment_count,), both
+    computed on the index's device without a host synchronisation (``index`` must lie in
+    [0, segment_count): checked on the CPU, by an asynchronous device assert on CUDA)."""
+    if index.numel():
+        inside = (index.min() >= 0) & (index.max() < segment_count)
+        if index.device.type == "cpu":
+            if not bool(inside):
+                raise IndexError(f"segment index out of range [0, {segment_count}): min {int(index.min())}, "
+                                 f"max {int(index.max())}; pass segment_count > every index")
+        else:
+            torch._assert_async(inside, f"segment index out of range [0, {segment_count})")
+    keys, order = torch.sort(index, stable=True)
+    bounds = torch.searchsorted(keys, torch.arange(segment_count + 1, device=index.device, dtype=keys.dtype))
+    return order, bounds[1:] - bounds[:-1]
+
+
+def _reduce_sorted(rows: torch.Tensor, counts: torch.Tensor, reduce: str) -> torch.Tensor:
+    """``torch.segment_reduce`` of rows sorted by segment (N, ...) -> (S, ...); empty segments 0."""
+    out = torch.segment_reduce(rows, reduce, lengths=counts, axis=0, unsafe=True)
+    if reduce == "max":
+        empty = (counts == 0).view(-1, *([1] * (rows.dim() - 1)))
+        out = torch.where(empty, torch.zeros((), dtype=out.dtype, device=out.device), out)
+    return out
+
+
+class _SortedSum(torch.autograd.Function):
+    """Segment sum of ``values`` (N, ...) over ``index``: forward and backward without atomics
+    (gradient of a row: the gradient of its segment, a gather)."""
+
+    @staticmethod
+    def forward(ctx, values, index, segment_count):
+        order, counts = _sorted(index, segment_count)
+        ctx.save_for_backward(index)
+        return _reduce_sorted(values[order], counts, "sum")
+
+    @staticmethod
+    def backward(ctx, grad):
+        (index,) = ctx.saved_tensors
+        return _Broadcast.apply(grad, index), None, None
+
+
+class _Broadcast(torch.autograd.Function):
+    """``per_segment[index]`` (S, ...) -> (N, ...), whose backward is a sorted segment sum (the
+    plain gather's backward is an ``index_put_`` accumulation)."""
+
+    @staticmethod
+    def forward(ctx, per_segment, index):
+        ctx.save_for_backward(index)
+        ctx.segment_count = per_segment.shape[0]
+        return per_segment[index]
+
+    @staticmethod
+    def backward(ctx, grad):
+        (index,) = ctx.saved_tensors
+        return _SortedSum.apply(grad, index, ctx.segment_count), None
+
+
+def _sorted_max(values: torch.Tensor, index: torch.Tensor, segment_count: int) -> torch.Tensor:
+    order, counts = _sorted(index, segment_count)
+    # the gather by a permutation has an exact backward (every row receives one gradient)
+    return _reduce_sorted(values[order], counts, "max")
+
+
+def broadcast(per_segment: torch.Tensor, index: torch.Tensor) -> torch.Tensor:
+    """Each row's segment value: ``per_segment[index]``, (S, ...) -> (N, ...) (deterministic
+    gradient in the deterministic form)."""
+    if _DETERMINISTIC and per_segment.requires_grad:
+        return _Broadcast.apply(per_segment, index)
+    return per_segment[index]
 
 
 def _expand(index: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
@@ -18,6 +138,8 @@ def _expand(index: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
 
 def segment_sum(values: torch.Tensor, index: torch.Tensor, segment_count: int) -> torch.Tensor:
     """Sum of ``values`` (N, ...) per segment; shape (segment_count, ...); empty segments are 0."""
+    if _DETERMINISTIC:
+        return _SortedSum.apply(values, index, segment_count)
     out = values.new_zeros((segment_count, *values.shape[1:]))
     return out.index_add(0, index, values)
 
@@ -27,6 +149,8 @@ def segment_max(values: torch.Tensor, index: torch.Tensor, segment_count: int) -
 
     Gradients flow to the maximal rows (split evenly among ties).
     """
+    if _DETERMINISTIC:
+        return _sorted_max(values, index, segment_count)
     out = values.new_zeros((segment_count, *values.shape[1:]))
     return out.scatter_reduce(0, _expand(index, values), values, reduce="amax", include_self=False)
 
@@ -47,7 +171,7 @@ def segment_softmax(scores: torch.Tensor, index: torch.Tensor, segment_count: in
     peak = segment_max(scores.detach(), index, segment_count)
     weights = torch.exp(scores - peak[index])
     total = segment_sum(weights, index, segment_count)
-    return weights / total[index]
+    return weights / broadcast(total, index)
 
 
 def segment_offsets(counts: torch.Tensor) -> torch.Tensor:

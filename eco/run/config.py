@@ -168,6 +168,14 @@ class RunConfig:
     """CPU threads of torch; 0 keeps torch's default. One is fastest for this controller's many
     small segment operations (measured: 20x faster per scatter than two threads on a busy
     2-core machine), and it leaves the other cores to the simulation."""
+    deterministic: bool = False
+    """Reproducible controller on CUDA: the segment sums, maxima and softmaxes of the graph
+    transformer and the pooling (``eco.policy.segment``) reduce sorted segments with
+    ``torch.segment_reduce`` instead of scattering with float atomics, and cuDNN picks
+    deterministic convolutions (the dense U-Net), so that two runs of one config give the same
+    bits. Costs controller time (``python -m eco.policy.bench --deterministic`` prints how much).
+    The values agree with the default form up to float rounding; on the CPU the default is
+    already reproducible at one torch thread."""
     min_valid_fraction: float = 0.5
     """Below this fraction of valid designs the generation is recorded as degenerate (the
     reference refused such generations); it still runs on the valid designs it has."""

@@ -29,6 +29,7 @@ from eco.evo import LatentSearch
 from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
 from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
+from eco.policy.segment import set_deterministic
 from eco.rl import PPO
 from eco.run.config import RunConfig, RunSeeds, config_from_dict, policy_config, pretrained_expert_path, run_seeds
 from eco.files import DiskFullError, atomic_write_text, is_disk_full, sweep_temporaries
@@ -103,6 +104,7 @@ class Run:
         check_device(config.device)
         if config.torch_threads > 0:
             torch.set_num_threads(config.torch_threads)
+        set_deterministic(config.deterministic)
         self.seeds = run_seeds(config.seed)
         if config.ppo.seed != self.seeds.ppo:
             raise ConfigError(f"ppo.seed = {config.ppo.seed} but seed = {config.seed} gives {self.seeds.ppo}; "

@@ -29,7 +29,7 @@ the cap binds only for heavy bones at coarse substeps and lifts as dt shrinks.
 
 import warp as wp
 
-from .terrain import TERRAIN_NONE, terrain_sdf
+from .terrain import TERRAIN_NONE, TerrainParams, terrain_sdf
 
 CONTACT_NONE = wp.constant(0)
 CONTACT_STICK = wp.constant(1)
@@ -38,16 +38,11 @@ CONTACT_SLIDE = wp.constant(2)
 
 @wp.struct
 class ContactParams:
-    """Terrain and contact constants of one simulation (SI units)."""
+    """Terrain and contact constants of one simulation (SI units), passed to the lattice kernels
+    as one argument; built on the host by ``eco.sim.terrain.contact_params``."""
 
-    terrain_kind: int
-    """0 none, 1 flat, 2 potholes (``kernels.terrain``)."""
-    terrain_cell: float
-    """Pothole cell edge [m]."""
-    terrain_depth: float
-    """Pothole depth [m]."""
-    terrain_half_cells: int
-    """Pothole cells from the field's centre to its edge."""
+    terrain: TerrainParams
+    """The ground (``kernels.terrain``)."""
     radius: float
     """Contact radius of a node: half the voxel edge [m]."""
     stiffness: float
@@ -76,9 +71,8 @@ def terrain_contact_force(
     state = anchor[i]
     force = wp.vec3(0.0)
     new_state = wp.vec4(0.0)
-    if params.terrain_kind != TERRAIN_NONE and xi[2] < params.radius:
-        dist, normal = terrain_sdf(xi, params.terrain_kind, params.terrain_cell, params.terrain_depth,
-                                   params.terrain_half_cells)
+    if params.terrain.kind != TERRAIN_NONE and xi[2] < params.radius:
+        dist, normal = terrain_sdf(xi, params.terrain)
         depth = params.radius - dist
         if depth > 0.0:
             ke = params.stiffness

@@ -5,6 +5,8 @@ checkerboard of square columns of edge ``cell``: cell (i, j) = (floor(x / cell),
 has its top at z = 0 when i + j is even and at z = -depth when odd, inside |x|, |y| < half_field;
 outside the field the ground is flat at 0. The walls between cells are real surfaces: the
 distance is the exact signed distance to the union of the columns around the point.
+The terrain's constants travel as one ``TerrainParams`` struct (built on the host by
+``eco.sim.terrain.terrain_params``).
 """
 
 import warp as wp
@@ -12,6 +14,20 @@ import warp as wp
 TERRAIN_NONE = wp.constant(0)
 TERRAIN_FLAT = wp.constant(1)
 TERRAIN_POTHOLES = wp.constant(2)
+
+
+@wp.struct
+class TerrainParams:
+    """The terrain of one simulation (SI units)."""
+
+    kind: int
+    """0 none, 1 flat, 2 potholes."""
+    cell: float
+    """Pothole cell edge [m]."""
+    depth: float
+    """Pothole depth [m]."""
+    half_cells: int
+    """Pothole cells from the field's centre to its edge."""
 
 
 @wp.func
@@ -47,9 +63,12 @@ def column_sdf(p: wp.vec3, x0: float, y0: float, cell: float, top: float):
 
 
 @wp.func
-def terrain_sdf(p: wp.vec3, terrain_kind: int, cell: float, depth: float, half_cells: int):
+def terrain_sdf(p: wp.vec3, terrain: TerrainParams):
     """Signed distance [m] from p to the terrain (positive above) and the unit contact normal."""
-    if terrain_kind == TERRAIN_FLAT:
+    cell = terrain.cell
+    depth = terrain.depth
+    half_cells = terrain.half_cells
+    if terrain.kind == TERRAIN_FLAT:
         return p[2], wp.vec3(0.0, 0.0, 1.0)
     # potholes: exact distance to the union of the 3 x 3 columns around p
     i = int(wp.floor(p[0] / cell))
@@ -71,15 +90,12 @@ def terrain_sdf(p: wp.vec3, terrain_kind: int, cell: float, depth: float, half_c
 @wp.kernel
 def terrain_query(
     points: wp.array(dtype=wp.vec3),
-    terrain_kind: int,
-    cell: float,
-    depth: float,
-    half_cells: int,
+    terrain: TerrainParams,
     distance_out: wp.array(dtype=float),
     normal_out: wp.array(dtype=wp.vec3),
 ):
     """Signed distance [m] and contact normal of the terrain at each point (for tests and tools)."""
     i = wp.tid()
-    dist, normal = terrain_sdf(points[i], terrain_kind, cell, depth, half_cells)
+    dist, normal = terrain_sdf(points[i], terrain)
     distance_out[i] = dist
     normal_out[i] = normal

@@ -167,37 +167,24 @@ def _build_vbd(specs, device):
     import warp as wp
 
     from eco.sim import SimConfig
+    from eco.sim.articulation import HingeGains, add_robot_articulation
     from eco.sim.layout import build_layout
+    from eco.sim.model import resolve_config
+    from eco.sim.terrain import contact_radius
 
-    cfg = SimConfig()
+    cfg = resolve_config(specs, SimConfig())  # the specs' voxel size
     lay = build_layout(specs, cfg)
     lat = cfg.lattice_constants()
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, cfg.gravity))
     builder.default_shape_cfg.mu = cfg.dynamic_friction
-    radius = 0.5 * cfg.voxel_size
+    radius = contact_radius(cfg.voxel_size)
+    # the same bones and hinges as ours (one builder), PD through Newton's joint targets, Newton's
+    # default limit gains and armature
+    gains = HingeGains(target_ke=cfg.joint_target_ke, target_kd=cfg.joint_target_kd)
     for r in range(len(specs)):
         builder.begin_world(label=f"robot_{r}")
-        b0, b1 = int(lay.bone_offset[r]), int(lay.bone_offset[r + 1])
-        body_base = builder.body_count
-        for b in range(b0, b1):
-            builder.add_link(
-                xform=wp.transform(wp.vec3(*lay.bone_com[b]), wp.quat_identity()),
-                inertia=wp.mat33(*lay.bone_inertia[b].reshape(-1)),
-                mass=float(lay.bone_mass[b]),
-            )
-        joints = [builder.add_joint_free(body_base + int(lay.root_bone[r]) - b0)]
-        for j in range(int(lay.joint_offset[r]), int(lay.joint_offset[r + 1])):
-            p, c = int(lay.joint_parent[j]), int(lay.joint_child[j])
-            anchor = lay.joint_anchor[j]
-            joints.append(builder.add_joint_revolute(
-                body_base + p - b0, body_base + c - b0,
-                parent_xform=wp.transform(wp.vec3(*(anchor - lay.bone_com[p])), wp.quat_identity()),
-                child_xform=wp.transform(wp.vec3(*(anchor - lay.bone_com[c])), wp.quat_identity()),
-                axis=wp.vec3(*lay.joint_axis[j]),
-                limit_lower=float(lay.joint_lower[j]), limit_upper=float(lay.joint_upper[j]),
-                target_ke=cfg.joint_target_ke, target_kd=cfg.joint_target_kd,
-            ))
-        builder.add_articulation(joints)
+        b0 = int(lay.bone_offset[r])
+        body_ids, _, _ = add_robot_articulation(builder, lay, r, gains)
         v0, v1 = int(lay.voxel_offset[r]), int(lay.voxel_offset[r + 1])
         particle_base = builder.particle_count
         count = v1 - v0
@@ -217,7 +204,7 @@ def _build_vbd(specs, device):
             b_i = int(lay.voxel_bone[i])
             if b_i >= 0:
                 builder.add_attachment_particle_body(
-                    particle_base + i - v0, body_base + b_i - b0,
+                    particle_base + i - v0, body_ids[b_i - b0],
                     body_point=wp.vec3(*(lay.voxel_position[i] - lay.bone_com[b_i])), stiffness=float("inf"))
         builder.end_world()
     builder.add_ground_plane()

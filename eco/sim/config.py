@@ -19,8 +19,11 @@ class SimConfig:
     0.35 has no field here. Load from YAML with ``eco.config.from_dict(SimConfig, mapping)``.
     """
 
-    voxel_size: float = 0.01
-    """Edge length of one voxel [m]; must equal every spec's ``voxel_size``."""
+    voxel_size: float | None = 0.01
+    """Edge length of one voxel [m]. The simulator takes the voxel size from the specs it
+    simulates (``eco.sim.layout.spec_voxel_size``; its ``SimModel.config`` carries that value);
+    a value here must agree with them (it is a check, and the size the config-only helpers such
+    as ``stable_dt`` use before any spec exists). None: whatever the specs say."""
     youngs_modulus: float = 3.0e4
     """Young's modulus of soft tissue and of soft-bone links [Pa]. Lattice spring stiffnesses are
     ``c * youngs_modulus * voxel_size`` (c from the cubic-lattice elasticity fit), so the bulk
@@ -122,6 +125,12 @@ class SimConfig:
     fault_max_distance: float = 50.0
     """A robot whose node or bone is further than this from its origin [m] is flagged."""
 
+    def _voxel(self) -> float:
+        if self.voxel_size is None:
+            raise ValueError("SimConfig.voxel_size is None (the specs' voxel size): use the SimModel's config "
+                             "(``eco.sim.model.resolve_config(specs, config)``) or set voxel_size")
+        return self.voxel_size
+
     def effective_torque_limit(self) -> float:
         """Motor torque limit [N m] after applying the terrain default."""
         if self.torque_limit is not None:
@@ -138,7 +147,7 @@ class SimConfig:
         non-central terms). With k2 = k3 = k this gives mu = 7/3 k / a = 2 E / 5, so
         k = 6/35 E a and k1 = 22/35 E a.
         """
-        a = self.voxel_size
+        a = self._voxel()
         k = 6.0 / 35.0 * self.youngs_modulus * a
         stiffness = (22.0 / 35.0 * self.youngs_modulus * a, k, k)
         rest = (a, a * math.sqrt(2.0), a * math.sqrt(3.0))
@@ -149,7 +158,7 @@ class SimConfig:
     def contact_stiffness(self) -> float:
         """Normal and tangential (friction anchor) contact stiffness per node [N/m]. The damping
         follows from ``contact_damping_ratio`` and the carried mass inside the kernel."""
-        return self.contact_stiffness_factor * self.youngs_modulus * self.voxel_size
+        return self.contact_stiffness_factor * self.youngs_modulus * self._voxel()
 
     def stable_dt(self) -> float:
         """Explicit stability bound times the safety factor [s].
@@ -165,7 +174,7 @@ class SimConfig:
         diagonal = 2 * k1 + 4 * k2 + 8.0 / 3.0 * k3
         off_diagonal = 6 * k1 + 12 * k2 + 8 * k3
         lam = diagonal + off_diagonal + self.contact_stiffness()
-        m = min(self.soft_density, self.bone_density) * self.voxel_size**3
+        m = min(self.soft_density, self.bone_density) * self._voxel() ** 3
         return self.dt_safety * 2.0 / math.sqrt(lam / m)
 
     def _requested_dt(self) -> float:

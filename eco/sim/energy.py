@@ -35,7 +35,7 @@ import warp as wp
 
 from eco.kernels import coupling
 
-from .terrain import terrain_distance
+from .terrain import contact_radius, terrain_distance
 
 
 @dataclasses.dataclass
@@ -101,7 +101,7 @@ class EnergyAudit:
         self.upper = lay.joint_upper.astype(np.float64)
         self.g = float(sim.config.gravity)
         self.k_contact = float(sim.config.contact_stiffness())
-        self.radius = 0.5 * sim.config.voxel_size
+        self.radius = contact_radius(sim.config.voxel_size)
         self.has_terrain = sim.config.terrain != "none"
         self.cur = 0
         self.steps = 0

@@ -111,10 +111,33 @@ def _links(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
     return start, neighbour[keep], kind[keep]
 
 
+VOXEL_SIZE_RTOL = 1e-6
+"""Relative tolerance between the specs' voxel sizes and a set ``SimConfig.voxel_size``."""
+
+
+def spec_voxel_size(specs: list[RobotSpec], config: SimConfig | None = None) -> float:
+    """The voxel edge [m] of ``specs``: the first spec's, which every other spec (and
+    ``config.voxel_size`` when set) must match to ``VOXEL_SIZE_RTOL``; ValueError otherwise."""
+    if not specs:
+        raise ValueError("no robot specs: a simulation needs at least one robot")
+    a = float(specs[0].voxel_size)
+    if not a > 0:
+        raise ValueError(f"robot 0 has voxel_size {a} m; voxel sizes must be positive")
+    for r, spec in enumerate(specs):
+        if not np.isclose(spec.voxel_size, a, rtol=VOXEL_SIZE_RTOL, atol=0.0):
+            raise ValueError(f"robot {r} has voxel_size {spec.voxel_size} m but robot 0 has {a} m; "
+                             "one simulation takes robots of one voxel size")
+    if config is not None and config.voxel_size is not None and not np.isclose(
+            config.voxel_size, a, rtol=VOXEL_SIZE_RTOL, atol=0.0):
+        raise ValueError(f"the robots have voxel_size {a} m but the SimConfig says {config.voxel_size} m; "
+                         "set SimConfig.voxel_size to the specs' (or None to take it from them)")
+    return a
+
+
 def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     """Place every robot at its world origin (COM over (0, 0), lowest voxel resting just above
-    z = 0) and flatten the population."""
-    a = config.voxel_size
+    z = 0) and flatten the population. The voxel edge is the specs' (``spec_voxel_size``)."""
+    a = spec_voxel_size(specs, config)
     voxel_offset = [0]
     bone_offset = [0]
     joint_offset = [0]
@@ -126,8 +149,6 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     placements = []
     link_total = 0
     for r, spec in enumerate(specs):
-        if not np.isclose(spec.voxel_size, a, rtol=1e-6):
-            raise ValueError(f"robot {r} has voxel_size {spec.voxel_size} m but the SimConfig says {a} m")
         if spec.joint_count < 1:
             raise ValueError(f"robot {r} has no joints; eco.sim needs at least one hinge")
         v0, b0 = voxel_offset[-1], bone_offset[-1]

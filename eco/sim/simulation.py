@@ -1,49 +1,40 @@
-"""The batched simulator: one Newton ``Model`` (one world per robot) plus our soft lattice.
+"""The batched simulator: a thin object over the model, state, control and solver (``model.py``,
+``state.py``, ``solver.py``, ``period.py``), split the way Newton splits its solvers.
 
-Per substep (all launches recorded once into a graph per control period):
+- ``SimModel``: fixed data built from the specs (layout, masses, springs, gains, contact
+  constants, the Newton model of the bones; the voxel size from the specs),
+- ``SimState`` x 2: the double-buffered time levels (node positions and velocities, bone states),
+  plus the in-place ``ContactState`` (the solver's) and ``RobotHealth`` (faults, frozen robots),
+- ``SimControl``: the hinge target angles,
+- ``SimSolver.step(state_in, state_out, control, dt)``: one substep (lattice kernels, bone
+  coupling, PD, Featherstone, momentum projection, frozen robots held),
+- ``PeriodEnd``: the end-of-period fault checks and observation buffers.
 
-1. bone nodes follow their bones (``bone_node_kinematics``),
-2. every node gathers its springs', gravity, tissue-damping and terrain-contact forces (stick-slip
-   friction anchors, ``kernels/contact.py``) and soft nodes integrate (double-buffered positions
-   and velocities); springs are evaluated once into a buffer
-   (``lattice_link_forces`` + ``lattice_step``, CPU default) or at both ends inside the node
-   kernel (``lattice_step_gather``, CUDA default), see ``SimConfig.spring_evaluation``,
-3. forces on bone nodes, and the reactions of the tissue damping on the soft nodes attached to a
-   bone, are reduced into that bone's ``body_f`` (``bone_wrench_*``),
-4. PD torques toward the target angles, clamped to the torque limit, go into ``joint_f``,
-5. Newton's ``SolverFeatherstone`` advances the articulations; its O(dt^2)-per-step error in the
-   bones' linear momentum is projected out (``kernels/momentum.py``, ``SimConfig.momentum_projection``),
-6. frozen robots are held in place.
-
-At the end of a period the observation buffers are refreshed, robots with non-finite or exploded
-states are flagged and frozen (restored to the last healthy state of the previous period).
+``Simulation`` owns those, the captured graphs (a block of substeps and the end of a period) and
+the torch views of the observation and action buffers; its public API (``build_simulation``,
+``step``, ``reset``, ``obs``, ``actions``, ``layout``, ``launch_period``, ...) is what the rest of
+eco uses. At the end of a period the observation buffers are refreshed, robots with non-finite
+or exploded states are flagged and frozen (restored to the last healthy state of the previous
+period).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 
-import newton
 import numpy as np
 import torch
 import warp as wp
 
-from eco.kernels import contact as contact_kernels
-from eco.kernels import articulation, coupling, joints, lattice, momentum, robots
 from eco.morph.spec import RobotSpec
 
 from .config import SimConfig
-from .layout import PopulationLayout, build_layout
-from .terrain import TERRAIN_KIND
-
-try:  # Newton's dense batched GEMM of the Featherstone mass matrix (see Simulation._solver_step)
-    from newton._src.solvers.featherstone.kernels import eval_dense_gemm_batched as _DENSE_GEMM
-except ImportError:  # pragma: no cover - another Newton layout: its launches run unchanged
-    _DENSE_GEMM = None
-
-
+from .layout import PopulationLayout
+from .model import SimModel
+from .period import PeriodEnd
+from .solver import SimSolver
+from .state import RobotHealth, SimControl, SimState
 
 
 @dataclasses.dataclass(frozen=True)
@@ -132,21 +123,34 @@ class Simulation:
 
     ``actions`` is a (J,) float32 torch view of the hinge target angles [rad]: write into it in
     place (or pass ``step(actions)``); each ``step()`` advances one control period with them.
+
+    Parts (see the module docstring): ``sim_model`` (``SimModel``), ``buffers`` (two
+    ``SimState``), ``sim_control`` (``SimControl``), ``health`` (``RobotHealth``), ``sim_solver``
+    (``SimSolver``), ``period_end`` (``PeriodEnd``). The older flat names stay as aliases of the
+    same arrays: ``model`` (Newton's model), ``solver`` (Newton's Featherstone solver),
+    ``states`` / ``x`` / ``v`` (the two buffers' bone states, node positions, velocities),
+    ``control`` (Newton's control, ``joint_f``), ``target``, ``robot_frozen``, ...
     """
 
     def __init__(self, specs: list[RobotSpec], config: SimConfig, device: str | None = None, capture: bool = True):
         t0 = time.perf_counter()
-        self.config = config
-        self.device = wp.get_device(device)
-        self.layout_np: PopulationLayout = build_layout(specs, config)
-        self.robot_count = len(specs)
-        self.substeps = config.substeps_per_period()
-        self.dt = config.substep_dt()
-        self.period = 1.0 / config.control_hz
-        self.torque_limit = config.effective_torque_limit()
-        self._stable_gains()
-        self._build_newton()
-        self._allocate()
+        self.sim_model = m = SimModel(specs, config, device)
+        self.config: SimConfig = m.config
+        """The config with the specs' voxel size (``SimModel.config``)."""
+        self.device = m.device
+        self.layout_np: PopulationLayout = m.layout
+        self.robot_count = m.robot_count
+        self.substeps = m.substeps
+        self.dt = m.dt
+        self.period = m.period
+        self.torque_limit = m.torque_limit
+        self.health = RobotHealth(m)
+        self.sim_solver = SimSolver(m, self.health)
+        self.buffers = [SimState(m), SimState(m)]
+        self.sim_control = SimControl(m)
+        self.period_end = PeriodEnd(m, self.health)
+        self._aliases()
+        self._make_torch_views()
         self.sim_time = 0.0
         # A period is ``substeps / capture_substeps`` repeats of the same block of substeps (the
         # double buffers and Featherstone's mass-matrix rebuilds both return to their phase after
@@ -154,7 +158,7 @@ class Simulation:
         # end-of-period kernels. Capturing one block and the end once, instead of the whole
         # period, records the same launches in the same order (bit-identical replay) at a
         # fraction of the capture cost, which is paid at every build (once per generation).
-        self.capture_substeps = math.lcm(2, config.effective_mass_matrix_interval())
+        self.capture_substeps = m.capture_substeps
         if self.substeps % self.capture_substeps:
             raise RuntimeError(f"{self.substeps} substeps per period is not a multiple of {self.capture_substeps}")
         self.graph = None
@@ -182,183 +186,39 @@ class Simulation:
         wp.synchronize_device(self.device)
         self.build_seconds = time.perf_counter() - t0
 
-    # ---- construction ---------------------------------------------------------------------
-    def _stable_gains(self) -> None:
-        """Per-hinge PD and limit gains, capped so that the explicit substep stays stable.
-
-        With I the hinge's effective inertia (a lower bound from the two bones, plus the motor
-        armature), semi-implicit Euler needs kd dt / I < 2 and sqrt(ke / I) dt < 2. We keep the
-        PD well inside (omega dt <= 0.3, kd dt / I <= 0.25) and the limit spring at omega dt <= 1.
-        With the default armature the caps do not bite at 1 cm voxels.
-        """
-        cfg, dt = self.config, self.dt
-        inertia = self.layout_np.joint_inertia + cfg.joint_armature
-        self.joint_ke_np = np.minimum(cfg.joint_target_ke, 0.09 * inertia / dt**2)
-        self.joint_kd_np = np.minimum(cfg.joint_target_kd, 0.25 * inertia / dt)
-        self.limit_ke = np.minimum(cfg.joint_limit_ke, inertia / dt**2)
-        self.limit_kd = np.minimum(cfg.joint_limit_kd, 0.25 * inertia / dt)
-
-    def _build_newton(self) -> None:
-        lay, cfg = self.layout_np, self.config
-        builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, cfg.gravity))
-        self.revolute_joint_ids = []
-        self.root_joint_ids = []
-        for r in range(self.robot_count):
-            builder.begin_world(label=f"robot_{r}")
-            b0, b1 = int(lay.bone_offset[r]), int(lay.bone_offset[r + 1])
-            body_ids = []
-            for b in range(b0, b1):
-                body_ids.append(
-                    builder.add_link(
-                        xform=wp.transform(wp.vec3(*lay.bone_com[b]), wp.quat_identity()),
-                        com=wp.vec3(0.0, 0.0, 0.0),
-                        inertia=wp.mat33(*lay.bone_inertia[b].reshape(-1)),
-                        mass=float(lay.bone_mass[b]),
-                        label=f"robot_{r}/bone_{int(lay.bone_spec_index[b])}",
-                    )
-                )
-            if body_ids != list(range(b0, b1)):
-                raise RuntimeError("Newton body indices do not follow the layout's bone order")
-            # body k of the robot is the child of its k-th joint (free root joint first)
-            joint_ids = [builder.add_joint_free(int(lay.root_bone[r]), label=f"robot_{r}/root")]
-            self.root_joint_ids.append(joint_ids[0])
-            for j in range(int(lay.joint_offset[r]), int(lay.joint_offset[r + 1])):
-                p, c = int(lay.joint_parent[j]), int(lay.joint_child[j])
-                anchor = lay.joint_anchor[j]
-                jid = builder.add_joint_revolute(
-                    p,
-                    c,
-                    parent_xform=wp.transform(wp.vec3(*(anchor - lay.bone_com[p])), wp.quat_identity()),
-                    child_xform=wp.transform(wp.vec3(*(anchor - lay.bone_com[c])), wp.quat_identity()),
-                    axis=wp.vec3(*lay.joint_axis[j]),
-                    limit_lower=float(lay.joint_lower[j]),
-                    limit_upper=float(lay.joint_upper[j]),
-                    limit_ke=float(self.limit_ke[j]),
-                    limit_kd=float(self.limit_kd[j]),
-                    target_ke=0.0,
-                    target_kd=0.0,
-                    armature=cfg.joint_armature,
-                    label=f"robot_{r}/hinge_{j - int(lay.joint_offset[r])}",
-                )
-                joint_ids.append(jid)
-                self.revolute_joint_ids.append(jid)
-            builder.add_articulation(joint_ids, label=f"robot_{r}")
-            builder.end_world()
-        self.model = builder.finalize(device=self.device)
-        self.model.particle_grid = None  # no particle-particle contact across worlds
-        self.solver = newton.solvers.SolverFeatherstone(
-            self.model, angular_damping=0.0, update_mass_matrix_interval=cfg.effective_mass_matrix_interval()
-        )
-        self.states = [self.model.state(), self.model.state()]
-        self.control = self.model.control()
-        newton.eval_fk(self.model, self.model.joint_q, self.model.joint_qd, self.states[0])
-
-    def _allocate(self) -> None:
-        lay, cfg, dev = self.layout_np, self.config, self.device
-        arr = lambda x, dtype: wp.array(np.ascontiguousarray(x), dtype=dtype, device=dev)  # noqa: E731
-        model = self.model
-        q_start = model.joint_q_start.numpy()
-        qd_start = model.joint_qd_start.numpy()
-        rev = np.asarray(self.revolute_joint_ids)
-        self.joint_coord = arr(q_start[rev], wp.int32)
-        self.joint_dof = arr(qd_start[rev], wp.int32)
-        self.root_dof = arr(qd_start[np.asarray(self.root_joint_ids)], wp.int32)
-        self.bone_start = arr(lay.bone_offset, wp.int32)
-        self.momentum_predicted = wp.zeros(self.robot_count, wp.vec3, device=dev)
-        # robot of every generalized coordinate / dof (articulation = world = robot)
-        joint_world = model.joint_world.numpy()
-        coord_robot = np.zeros(model.joint_coord_count, np.int32)
-        dof_robot = np.zeros(model.joint_dof_count, np.int32)
-        for jn in range(model.joint_count):
-            coord_robot[q_start[jn] : q_start[jn + 1]] = joint_world[jn]
-            dof_robot[qd_start[jn] : qd_start[jn + 1]] = joint_world[jn]
-        self.coord_robot = arr(coord_robot, wp.int32)
-        self.dof_robot = arr(dof_robot, wp.int32)
-
-        # static lattice model
-        self.node_count = int(lay.voxel_robot.shape[0])
-        self.node_mass = arr(lay.voxel_mass, wp.float32)
-        self.node_robot = arr(lay.voxel_robot, wp.int32)
-        self.node_body = arr(lay.voxel_bone, wp.int32)
-        self.node_attached = arr(lay.voxel_attached, wp.int32)
-        self.wrench_node = arr(lay.wrench_node, wp.int32)
-        self.node_local = arr(lay.node_local, wp.vec3)
-        self.link_start = arr(lay.link_start, wp.int32)
-        self.link_packed = arr(lay.link_packed, wp.int32)
-        mode = cfg.spring_evaluation
-        self.spring_evaluation = ("both_ends" if dev.is_cuda else "once") if mode == "auto" else mode
-        self.spring_count = int(lay.spring_a.shape[0])
-        # the once-per-spring path needs the spring list, its incidences and a force buffer
-        keep = self.spring_evaluation == "once"
-        empty = np.zeros(0, np.int32)
-        self.spring_a = arr(lay.spring_a if keep else empty, wp.int32)
-        self.spring_b = arr(lay.spring_b if keep else empty, wp.int32)
-        self.spring_kind = arr(lay.spring_kind if keep else empty, wp.int32)
-        self.node_link = arr(lay.node_link if keep else empty, wp.int32)
-        self.spring_force = wp.zeros(self.spring_count if keep else 0, wp.vec3, device=dev)
-        self.bone_node = arr(lay.bone_node, wp.int32)
-        self.chunk_body = arr(lay.chunk_body, wp.int32)
-        self.chunk_start = arr(lay.chunk_start, wp.int32)
-        self.body_chunk_start = arr(lay.body_chunk_start, wp.int32)
-        self.body_robot = arr(lay.bone_robot, wp.int32)
-        self.joint_robot = arr(lay.joint_robot, wp.int32)
-        self.joint_ke = arr(self.joint_ke_np, wp.float32)
-        self.joint_kd = arr(self.joint_kd_np, wp.float32)
-        self.joint_lower = arr(lay.joint_lower, wp.float32)
-        self.joint_upper = arr(lay.joint_upper, wp.float32)
-        self.joint_parent_body = arr(lay.joint_parent, wp.int32)
-        self.joint_anchor_local = arr(lay.joint_anchor - lay.bone_com[lay.joint_parent], wp.vec3)
-        self.joint_axis_local = arr(lay.joint_axis, wp.vec3)
-        self.voxel_start = arr(lay.voxel_offset, wp.int32)
-        self.node_chunk_start = arr(lay.node_chunk_start, wp.int32)
-        self.robot_chunk_start = arr(lay.robot_chunk_start, wp.int32)
-        chunk_count = len(lay.node_chunk_start) - 1
-        self.summary_weighted = wp.zeros(chunk_count, wp.vec4, device=dev)
-        self.summary_low = wp.zeros(chunk_count, wp.int32, device=dev)
-        lat = cfg.lattice_constants()
-        self.link_rest = wp.vec3(*lat["rest"])
-        self.link_stiffness = wp.vec3(*lat["stiffness"])
-        self.link_damping = wp.vec3(*lat["damping"])
-        params = contact_kernels.ContactParams()
-        params.terrain_kind = TERRAIN_KIND[cfg.terrain]
-        params.terrain_cell = cfg.pothole_cell
-        params.terrain_depth = cfg.pothole_depth
-        params.terrain_half_cells = int(round(cfg.pothole_field / 2 / cfg.pothole_cell))
-        params.radius = 0.5 * cfg.voxel_size
-        params.stiffness = cfg.contact_stiffness()
-        params.damping_ratio = cfg.contact_damping_ratio
-        params.static_friction = cfg.static_friction
-        params.dynamic_friction = cfg.dynamic_friction
-        self.contact_params = params
-        # per-node contact state (anchor xyz, mode) and the mass each bone's touching nodes carry
-        self.contact_anchor = wp.zeros(self.node_count, wp.vec4, device=dev)
-        self.partial_contacts = wp.zeros(len(lay.chunk_body), wp.int32, device=dev)
-        self.body_contact_mass = wp.clone(self.model.body_mass)
-
-        # lattice state (double buffered) and per-period buffers
-        self.x = [arr(lay.voxel_position, wp.vec3), arr(lay.voxel_position, wp.vec3)]
-        self.v = [wp.zeros(self.node_count, wp.vec3, device=dev), wp.zeros(self.node_count, wp.vec3, device=dev)]
-        self.node_force = wp.zeros(self.node_count, wp.vec3, device=dev)
-        self.wrench_partial = wp.zeros(len(lay.chunk_body), wp.spatial_vector, device=dev)
-        self.x_saved = wp.clone(self.x[0])
-        self.joint_q_saved = wp.clone(self.states[0].joint_q)
-        self.body_q_saved = wp.clone(self.states[0].body_q)
-        self.x_initial = wp.clone(self.x[0])
-        self.joint_q_initial = wp.clone(self.model.joint_q)
-        self.body_q_initial = wp.clone(self.states[0].body_q)
-        J = len(self.revolute_joint_ids)
-        self.joint_count = J
-        self.target = wp.zeros(J, wp.float32, device=dev)
-        self.robot_fault = wp.zeros(self.robot_count, wp.int32, device=dev)
-        self.robot_frozen = wp.zeros(self.robot_count, wp.int32, device=dev)
-        self.voxel_strain = wp.zeros(self.node_count, wp.float32, device=dev)
-        self.joint_angle = wp.zeros(J, wp.float32, device=dev)
-        self.joint_anchor = wp.zeros(J, wp.vec3, device=dev)
-        self.joint_axis = wp.zeros(J, wp.vec3, device=dev)
-        self.robot_com = wp.zeros(self.robot_count, wp.vec3, device=dev)
-        self.robot_low_fraction = wp.zeros(self.robot_count, wp.float32, device=dev)
-
-        self._make_torch_views()
+    def _aliases(self) -> None:
+        """The flat attribute names of the single-class simulator, as aliases of the parts' arrays
+        (tools, tests and the energy audit read them)."""
+        m, solver, health, end = self.sim_model, self.sim_solver, self.health, self.period_end
+        self.model = m.newton
+        self.solver = solver.featherstone
+        self.control = solver.control
+        self.states = [b.body for b in self.buffers]
+        self.x = [b.x for b in self.buffers]
+        self.v = [b.v for b in self.buffers]
+        self.target = self.sim_control.target
+        for name in ("robot_fault", "robot_frozen"):
+            setattr(self, name, getattr(health, name.removeprefix("robot_")))
+        for name in ("x_saved", "joint_q_saved", "body_q_saved"):
+            setattr(self, name, getattr(health, name))
+        self.contact_anchor = solver.contact.anchor
+        self.body_contact_mass = solver.contact.carried_mass
+        self.contact_params = m.contact
+        for name in ("node_force", "spring_force", "wrench_partial", "partial_contacts", "momentum_predicted"):
+            setattr(self, name, getattr(solver, name))
+        for name in ("voxel_strain", "joint_angle", "joint_anchor", "joint_axis", "robot_com", "robot_low_fraction",
+                     "summary_weighted", "summary_low"):
+            setattr(self, name, getattr(end, name))
+        for name in ("joint_ke_np", "joint_kd_np", "limit_ke", "limit_kd", "revolute_joint_ids", "root_joint_ids",
+                     "joint_coord", "joint_dof", "root_dof", "bone_start", "coord_robot", "dof_robot", "node_count",
+                     "node_mass", "node_robot", "node_body", "node_attached", "wrench_node", "node_local", "link_start",
+                     "link_packed", "spring_evaluation", "spring_count", "spring_a", "spring_b", "spring_kind",
+                     "node_link", "bone_node", "chunk_body", "chunk_start", "body_chunk_start", "body_robot",
+                     "joint_robot", "joint_ke", "joint_kd", "joint_lower", "joint_upper", "joint_parent_body",
+                     "joint_anchor_local", "joint_axis_local", "voxel_start", "node_chunk_start", "robot_chunk_start",
+                     "link_rest", "link_stiffness", "link_damping", "x_initial", "joint_q_initial", "body_q_initial",
+                     "joint_count", "voxel_size"):
+            setattr(self, name, getattr(m, name))
 
     def _make_torch_views(self) -> None:
         """Torch views (zero copy) of the observation buffers and the action buffer.
@@ -420,121 +280,12 @@ class Simulation:
 
     # ---- stepping -----------------------------------------------------------------------
     def _substep(self, cur: int) -> None:
-        dev, cfg = self.device, self.config
-        s_in, s_out = self.states[cur], self.states[1 - cur]
-        x, v = self.x[cur], self.v[cur]
-        wp.launch(coupling.bone_node_kinematics, dim=self.bone_node.shape[0], device=dev,
-                  inputs=[self.bone_node, self.node_body, self.node_local, s_in.body_q, s_in.body_qd],
-                  outputs=[x, v])
-        contact = [self.dt, self.contact_params, self.contact_anchor]
-        gravity = wp.vec3(0.0, 0.0, cfg.gravity)
-        node_inputs = [x, v, self.node_mass, self.node_body, self.node_attached, self.node_robot, self.robot_frozen,
-                       s_in.body_q, s_in.body_qd, self.body_contact_mass, cfg.tissue_damping]
-        if self.spring_evaluation == "once":
-            wp.launch(lattice.lattice_link_forces, dim=self.spring_count, device=dev,
-                      inputs=[x, v, self.spring_a, self.spring_b, self.spring_kind, self.link_rest,
-                              self.link_stiffness, self.link_damping],
-                      outputs=[self.spring_force])
-            wp.launch(lattice.lattice_step, dim=self.node_count, device=dev,
-                      inputs=[*node_inputs, self.link_start, self.node_link, self.spring_force, gravity, *contact],
-                      outputs=[self.x[1 - cur], self.v[1 - cur], self.node_force])
-        else:
-            wp.launch(lattice.lattice_step_gather, dim=self.node_count, device=dev,
-                      inputs=[*node_inputs, self.link_start, self.link_packed, self.link_rest, self.link_stiffness,
-                              self.link_damping, gravity, *contact],
-                      outputs=[self.x[1 - cur], self.v[1 - cur], self.node_force])
-        wp.launch(coupling.bone_wrench_partial, dim=self.chunk_body.shape[0], device=dev,
-                  inputs=[self.chunk_body, self.chunk_start, self.wrench_node, self.node_body, x, self.node_force,
-                          self.contact_anchor, s_in.body_q],
-                  outputs=[self.wrench_partial, self.partial_contacts])
-        wp.launch(coupling.bone_wrench_sum, dim=self.model.body_count, device=dev,
-                  inputs=[self.body_chunk_start, self.wrench_partial, self.partial_contacts, self.model.body_mass],
-                  outputs=[s_in.body_f, self.body_contact_mass])
-        wp.launch(joints.joint_pd_torque, dim=self.joint_count, device=dev,
-                  inputs=[self.target, self.joint_coord, self.joint_dof, self.joint_lower, self.joint_upper,
-                          self.joint_robot, self.robot_frozen, s_in.joint_q, s_in.joint_qd,
-                          self.joint_ke, self.joint_kd, self.torque_limit],
-                  outputs=[self.robot_fault, self.control.joint_f])
-        if cfg.momentum_projection:
-            wp.launch(momentum.predict_bone_momentum, dim=self.robot_count, device=dev,
-                      inputs=[self.bone_start, self.model.body_mass, s_in.body_qd, s_in.body_f, gravity, self.dt],
-                      outputs=[self.momentum_predicted])
-        self._solver_step(s_in, s_out)
-        if cfg.momentum_projection:
-            wp.launch(momentum.project_bone_momentum, dim=self.robot_count, device=dev,
-                      inputs=[self.bone_start, self.root_dof, self.model.body_mass, self.momentum_predicted],
-                      outputs=[s_out.body_qd, s_out.joint_qd])
-        # frozen robots stay where they were
-        wp.launch(robots.hold_frozen_coords, dim=self.model.joint_coord_count, device=dev,
-                  inputs=[self.coord_robot, self.robot_frozen, self.joint_q_saved], outputs=[s_out.joint_q])
-        wp.launch(robots.hold_frozen_dofs, dim=self.model.joint_dof_count, device=dev,
-                  inputs=[self.dof_robot, self.robot_frozen], outputs=[s_out.joint_qd])
-        wp.launch(robots.snapshot_or_restore_bodies, dim=self.model.body_count, device=dev,
-                  inputs=[self.body_robot, self.robot_frozen, s_out.body_q, s_out.body_qd, self.body_q_saved, 1])
-
-    def _solver_step(self, s_in, s_out) -> None:
-        """Newton's Featherstone step, with its dense P = M J launch replaced by the
-        block-diagonal product (``kernels/articulation.py``: same P, 36 B n instead of 36 B^2 n
-        multiply-adds per articulation). Only that launch, recognised by its kernel, flags and
-        the solver's own M, is redirected; any other (or a Newton that forms H differently) runs
-        as Newton launches it. ``SimConfig.block_mass_product`` False leaves the solver alone."""
-        solver = self.solver
-        if not self.config.block_mass_product or not hasattr(solver, "M"):
-            solver.step(s_in, s_out, self.control, None, self.dt)
-            return
-        launch = wp.launch
-
-        def redirected(kernel, dim=None, inputs=(), *args, **kwargs):
-            if (kernel is _DENSE_GEMM and len(inputs) == 10 and inputs[3] is False and inputs[4] is False
-                    and inputs[8] is solver.M and inputs[9] is solver.J):
-                m_rows, j_cols, _, _, _, m_start, j_start, p_start = inputs[:8]
-                if p_start is j_start:
-                    return launch(articulation.block_diagonal_mass_product, dim=dim,
-                                  inputs=[m_rows, j_cols, m_start, j_start, solver.M, solver.J],
-                                  outputs=[kwargs.get("outputs", [None])[0]], device=kwargs.get("device"))
-            return launch(kernel, dim, inputs, *args, **kwargs)
-
-        wp.launch = redirected
-        try:
-            solver.step(s_in, s_out, self.control, None, self.dt)
-        finally:
-            wp.launch = launch
+        """One substep from buffer ``cur`` into buffer ``1 - cur`` (``SimSolver.step``)."""
+        self.sim_solver.step(self.buffers[cur], self.buffers[1 - cur], self.sim_control, self.dt)
 
     def _end_of_period(self) -> None:
-        dev, cfg = self.device, self.config
-        s = self.states[0]
-        x, v = self.x[0], self.v[0]
-        wp.launch(coupling.bone_node_kinematics, dim=self.bone_node.shape[0], device=dev,
-                  inputs=[self.bone_node, self.node_body, self.node_local, s.body_q, s.body_qd], outputs=[x, v])
-        # faults: flag, latch into frozen, then save the healthy / restore the frozen
-        wp.launch(robots.detect_node_faults, dim=self.node_count, device=dev,
-                  inputs=[x, v, self.node_robot, cfg.fault_max_distance, cfg.fault_max_speed],
-                  outputs=[self.robot_fault])
-        wp.launch(robots.detect_body_faults, dim=self.model.body_count, device=dev,
-                  inputs=[s.body_q, s.body_qd, self.body_robot, cfg.fault_max_distance, cfg.fault_max_speed],
-                  outputs=[self.robot_fault])
-        wp.launch(robots.latch_faults, dim=self.robot_count, device=dev, inputs=[self.robot_fault, self.robot_frozen])
-        wp.launch(robots.snapshot_or_restore_nodes, dim=self.node_count, device=dev,
-                  inputs=[self.node_robot, self.robot_frozen, x, v, self.x_saved])
-        wp.launch(robots.snapshot_or_restore_coords, dim=self.model.joint_coord_count, device=dev,
-                  inputs=[self.coord_robot, self.robot_frozen, s.joint_q, self.joint_q_saved])
-        wp.launch(robots.hold_frozen_dofs, dim=self.model.joint_dof_count, device=dev,
-                  inputs=[self.dof_robot, self.robot_frozen], outputs=[s.joint_qd])
-        wp.launch(robots.snapshot_or_restore_bodies, dim=self.model.body_count, device=dev,
-                  inputs=[self.body_robot, self.robot_frozen, s.body_q, s.body_qd, self.body_q_saved, 0])
-        # observations
-        wp.launch(lattice.lattice_strain, dim=self.node_count, device=dev,
-                  inputs=[x, self.link_start, self.link_packed, self.link_rest], outputs=[self.voxel_strain])
-        wp.launch(joints.joint_observe, dim=self.joint_count, device=dev,
-                  inputs=[self.joint_coord, self.joint_parent_body, self.joint_anchor_local, self.joint_axis_local,
-                          s.joint_q, s.body_q],
-                  outputs=[self.joint_angle, self.joint_anchor, self.joint_axis])
-        wp.launch(robots.robot_summary_partial, dim=self.summary_low.shape[0], device=dev,
-                  inputs=[self.node_chunk_start, x, self.node_mass, cfg.low_height],
-                  outputs=[self.summary_weighted, self.summary_low])
-        wp.launch(robots.robot_summary, dim=self.robot_count, device=dev,
-                  inputs=[self.robot_chunk_start, self.voxel_start, self.summary_weighted, self.summary_low],
-                  outputs=[self.robot_com, self.robot_low_fraction])
+        """Fault checks and observations of buffer 0 (``PeriodEnd.launch``)."""
+        self.period_end.launch(self.buffers[0])
 
     def _launch_block(self) -> None:
         """Launch ``capture_substeps`` substeps directly (the block the graph holds)."""
@@ -594,26 +345,12 @@ class Simulation:
 
     def reset(self) -> None:
         """Every robot back at its start pose, at rest, not frozen; actions zero."""
-        s = self.states
-        for st in s:
-            wp.copy(st.joint_q, self.joint_q_initial)
-            st.joint_qd.zero_()
-            wp.copy(st.body_q, self.body_q_initial)
-            st.body_qd.zero_()
-            st.body_f.zero_()
-        for buf in self.x:
-            wp.copy(buf, self.x_initial)
-        for buf in self.v:
-            buf.zero_()
-        self.contact_anchor.zero_()
-        wp.copy(self.body_contact_mass, self.model.body_mass)
-        wp.copy(self.x_saved, self.x_initial)
-        wp.copy(self.joint_q_saved, self.joint_q_initial)
-        wp.copy(self.body_q_saved, self.body_q_initial)
-        self.control.joint_f.zero_()
-        self.target.zero_()
-        self.robot_fault.zero_()
-        self.robot_frozen.zero_()
+        m = self.sim_model
+        for buffer in self.buffers:
+            buffer.reset(m)
+        self.sim_solver.reset()
+        self.health.reset(m)
+        self.sim_control.reset()
         self._end_of_period()
         torch_stream = self._torch_stream()
         if torch_stream is not None:  # observations are read on torch's stream right after a reset

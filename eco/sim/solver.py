@@ -1,0 +1,152 @@
+"""The solver: one substep of the coupled soft lattice and bones, ``step(state_in, state_out, control, dt)``.
+
+A substep (``SimSolver.step``), every launch on the model's device:
+
+1. bone nodes follow their bones (``bone_node_kinematics``; writes ``state_in``'s bone nodes),
+2. every node gathers its springs', gravity, tissue-damping and terrain-contact forces (stick-slip
+   friction anchors, ``kernels/contact.py``) and soft nodes integrate into ``state_out``; springs
+   are evaluated once into a buffer (``lattice_link_forces`` + ``lattice_step``, CPU default) or
+   at both ends inside the node kernel (``lattice_step_gather``, CUDA default),
+3. forces on bone nodes, and the reactions of the tissue damping on the soft nodes attached to a
+   bone, are reduced into that bone's ``body_f`` (``bone_wrench_*``, chunked, no atomics),
+4. PD torques toward ``control.target``, clamped to the torque limit, go into ``joint_f``,
+5. Newton's ``SolverFeatherstone`` advances the articulations from ``state_in`` to ``state_out``;
+   its O(dt^2)-per-step error in the bones' linear momentum is projected out
+   (``kernels/momentum.py``, ``SimConfig.momentum_projection``),
+6. frozen robots are held at their last healthy state.
+
+The solver owns what only a substep needs: the contact history (``ContactState``, updated in
+place), Newton's Featherstone solver and its ``Control`` (``joint_f`` (dofs,) [N m], written by
+the PD kernel), and scratch buffers. It reads the robots' health (``RobotHealth``) and writes
+their faults.
+"""
+
+from __future__ import annotations
+
+import newton
+import warp as wp
+
+from eco.kernels import articulation, coupling, joints, lattice, momentum, robots
+
+from .model import SimModel
+from .state import ContactState, RobotHealth, SimControl, SimState
+
+try:  # Newton's dense batched GEMM of the Featherstone mass matrix (see SimSolver._featherstone_step)
+    from newton._src.solvers.featherstone.kernels import eval_dense_gemm_batched as _DENSE_GEMM
+except ImportError:  # pragma: no cover - another Newton layout: its launches run unchanged
+    _DENSE_GEMM = None
+
+
+class SimSolver:
+    """Advances a ``SimState`` by one substep (see the module docstring)."""
+
+    def __init__(self, model: SimModel, health: RobotHealth):
+        self.model = model
+        self.health = health
+        self.featherstone = newton.solvers.SolverFeatherstone(
+            model.newton, angular_damping=0.0, update_mass_matrix_interval=model.mass_matrix_interval)
+        """Newton's Featherstone solver of the bones (its mass matrix ``M`` and Jacobian ``J``)."""
+        self.control = model.newton.control()
+        """Newton's control: ``joint_f`` (dofs,) generalized forces [N m], the PD torques."""
+        self.contact = ContactState(model)
+        dev, lay = model.device, model.layout
+        keep = model.spring_evaluation == "once"
+        self.spring_force = wp.zeros(model.spring_count if keep else 0, wp.vec3, device=dev)
+        """(S,) force of each spring on its first node [N] (the ``once`` path only)."""
+        self.node_force = wp.zeros(model.node_count, wp.vec3, device=dev)
+        """(V,) force each node passes to a bone [N]."""
+        self.wrench_partial = wp.zeros(len(lay.chunk_body), wp.spatial_vector, device=dev)
+        """(C,) partial bone wrenches of the chunked reduction."""
+        self.partial_contacts = wp.zeros(len(lay.chunk_body), wp.int32, device=dev)
+        """(C,) touching nodes per chunk."""
+        self.momentum_predicted = wp.zeros(model.robot_count, wp.vec3, device=dev)
+        """(R,) the bones' linear momentum after the step that the forces predict [kg m/s]."""
+
+    def reset(self) -> None:
+        """No contact history, no generalized forces."""
+        self.contact.reset(self.model)
+        self.control.joint_f.zero_()
+
+    def step(self, state_in: SimState, state_out: SimState, control: SimControl, dt: float) -> None:
+        """Advance ``state_in`` by one substep of ``dt`` [s] into ``state_out`` (the model's gains
+        are capped for ``model.dt``); also writes the bone nodes of ``state_in``, the bones'
+        ``body_f``, the contact history and the robots' faults."""
+        m, dev, health, contact = self.model, self.model.device, self.health, self.contact
+        s_in, s_out = state_in.body, state_out.body
+        x, v = state_in.x, state_in.v
+        wp.launch(coupling.bone_node_kinematics, dim=m.bone_node.shape[0], device=dev,
+                  inputs=[m.bone_node, m.node_body, m.node_local, s_in.body_q, s_in.body_qd],
+                  outputs=[x, v])
+        contact_inputs = [dt, m.contact, contact.anchor]
+        node_inputs = [x, v, m.node_mass, m.node_body, m.node_attached, m.node_robot, health.frozen,
+                       s_in.body_q, s_in.body_qd, contact.carried_mass, m.tissue_damping]
+        if m.spring_evaluation == "once":
+            wp.launch(lattice.lattice_link_forces, dim=m.spring_count, device=dev,
+                      inputs=[x, v, m.spring_a, m.spring_b, m.spring_kind, m.link_rest,
+                              m.link_stiffness, m.link_damping],
+                      outputs=[self.spring_force])
+            wp.launch(lattice.lattice_step, dim=m.node_count, device=dev,
+                      inputs=[*node_inputs, m.link_start, m.node_link, self.spring_force, m.gravity, *contact_inputs],
+                      outputs=[state_out.x, state_out.v, self.node_force])
+        else:
+            wp.launch(lattice.lattice_step_gather, dim=m.node_count, device=dev,
+                      inputs=[*node_inputs, m.link_start, m.link_packed, m.link_rest, m.link_stiffness,
+                              m.link_damping, m.gravity, *contact_inputs],
+                      outputs=[state_out.x, state_out.v, self.node_force])
+        wp.launch(coupling.bone_wrench_partial, dim=m.chunk_body.shape[0], device=dev,
+                  inputs=[m.chunk_body, m.chunk_start, m.wrench_node, m.node_body, x, self.node_force,
+                          contact.anchor, s_in.body_q],
+                  outputs=[self.wrench_partial, self.partial_contacts])
+        wp.launch(coupling.bone_wrench_sum, dim=m.body_count, device=dev,
+                  inputs=[m.body_chunk_start, self.wrench_partial, self.partial_contacts, m.newton.body_mass],
+                  outputs=[s_in.body_f, contact.carried_mass])
+        wp.launch(joints.joint_pd_torque, dim=m.joint_count, device=dev,
+                  inputs=[control.target, m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper,
+                          m.joint_robot, health.frozen, s_in.joint_q, s_in.joint_qd,
+                          m.joint_ke, m.joint_kd, m.torque_limit],
+                  outputs=[health.fault, self.control.joint_f])
+        if m.config.momentum_projection:
+            wp.launch(momentum.predict_bone_momentum, dim=m.robot_count, device=dev,
+                      inputs=[m.bone_start, m.newton.body_mass, s_in.body_qd, s_in.body_f, m.gravity, dt],
+                      outputs=[self.momentum_predicted])
+        self._featherstone_step(s_in, s_out, dt)
+        if m.config.momentum_projection:
+            wp.launch(momentum.project_bone_momentum, dim=m.robot_count, device=dev,
+                      inputs=[m.bone_start, m.root_dof, m.newton.body_mass, self.momentum_predicted],
+                      outputs=[s_out.body_qd, s_out.joint_qd])
+        # frozen robots stay where they were
+        newton_model = m.newton
+        wp.launch(robots.hold_frozen_coords, dim=newton_model.joint_coord_count, device=dev,
+                  inputs=[m.coord_robot, health.frozen, health.joint_q_saved], outputs=[s_out.joint_q])
+        wp.launch(robots.hold_frozen_dofs, dim=newton_model.joint_dof_count, device=dev,
+                  inputs=[m.dof_robot, health.frozen], outputs=[s_out.joint_qd])
+        wp.launch(robots.snapshot_or_restore_bodies, dim=m.body_count, device=dev,
+                  inputs=[m.body_robot, health.frozen, s_out.body_q, s_out.body_qd, health.body_q_saved, 1])
+
+    def _featherstone_step(self, s_in, s_out, dt: float) -> None:
+        """Newton's Featherstone step, with its dense P = M J launch replaced by the
+        block-diagonal product (``kernels/articulation.py``: same P, 36 B n instead of 36 B^2 n
+        multiply-adds per articulation). Only that launch, recognised by its kernel, flags and
+        the solver's own M, is redirected; any other (or a Newton that forms H differently) runs
+        as Newton launches it. ``SimConfig.block_mass_product`` False leaves the solver alone."""
+        solver = self.featherstone
+        if not self.model.config.block_mass_product or not hasattr(solver, "M"):
+            solver.step(s_in, s_out, self.control, None, dt)
+            return
+        launch = wp.launch
+
+        def redirected(kernel, dim=None, inputs=(), *args, **kwargs):
+            if (kernel is _DENSE_GEMM and len(inputs) == 10 and inputs[3] is False and inputs[4] is False
+                    and inputs[8] is solver.M and inputs[9] is solver.J):
+                m_rows, j_cols, _, _, _, m_start, j_start, p_start = inputs[:8]
+                if p_start is j_start:
+                    return launch(articulation.block_diagonal_mass_product, dim=dim,
+                                  inputs=[m_rows, j_cols, m_start, j_start, solver.M, solver.J],
+                                  outputs=[kwargs.get("outputs", [None])[0]], device=kwargs.get("device"))
+            return launch(kernel, dim, inputs, *args, **kwargs)
+
+        wp.launch = redirected
+        try:
+            solver.step(s_in, s_out, self.control, None, dt)
+        finally:
+            wp.launch = launch

@@ -9,6 +9,12 @@ Usage::
         sim.step()                       # one control period, one graph launch
         obs = sim.obs                    # torch views of the Warp buffers (zero copy)
 
+Parts, split the way Newton splits its solvers (``Simulation`` owns them, the captured graphs and
+the torch views): ``SimModel`` (``model.py``: fixed data from the specs, the voxel size theirs),
+``SimState`` / ``ContactState`` / ``RobotHealth`` / ``SimControl`` (``state.py``),
+``SimSolver.step(state_in, state_out, control, dt)`` (``solver.py``: one substep) and
+``PeriodEnd`` (``period.py``: fault checks and observations at a period's end).
+
 Layout (flat over the population, no padding; ``sim.layout``, int64 index vectors):
 R robots, V voxels, B bones, J hinges. Robot r owns voxels ``voxel_offset[r]:voxel_offset[r+1]``
 (in its spec's voxel order), bones ``bone_offset[r]:bone_offset[r+1]`` (root first, then the child
@@ -26,7 +32,11 @@ Observations (``sim.obs``, float32 unless noted, world frame, SI units):
 """
 
 from eco.sim.config import SimConfig
+from eco.sim.model import SimModel
 from eco.sim.simulation import Layout, Observations, Simulation, build_simulation
+from eco.sim.solver import SimSolver
+from eco.sim.state import SimControl, SimState
 from eco.sim.terrain import terrain_distance
 
-__all__ = ["Layout", "Observations", "SimConfig", "Simulation", "build_simulation", "terrain_distance"]
+__all__ = ["Layout", "Observations", "SimConfig", "SimControl", "SimModel", "SimSolver", "SimState", "Simulation",
+           "build_simulation", "terrain_distance"]

@@ -107,6 +107,22 @@ def test_deterministic_form_calls_no_scatter(monkeypatch):
         segment_sum(values, index, 9)
 
 
+def test_sorted_segments_are_reused_per_index_tensor_until_it_changes():
+    index = torch.tensor([1, 0, 1, 2])
+    values = torch.tensor([1.0, 2.0, 4.0, 8.0])
+    with deterministic_segments():
+        assert segment_sum(values, index, 3).tolist() == [2.0, 5.0, 8.0]
+        first = segment._sorted(index, 3)
+        assert segment._sorted(index, 3)[0] is first[0]  # cached
+        index[3] = 0  # in place: the version counter moves, the cache must not answer
+        assert segment_sum(values, index, 3).tolist() == [10.0, 5.0, 0.0]
+        assert segment._sorted(index, 3)[0] is not first[0]
+        key = (id(index), 3)
+        assert key in segment._SORT_CACHE
+        del index
+        assert key not in segment._SORT_CACHE  # freed with its index
+
+
 def test_out_of_range_index_is_refused_with_a_message():
     with deterministic_segments(), pytest.raises(IndexError, match=r"out of range \[0, 3\)"):
         segment_sum(torch.ones(3), torch.tensor([0, 1, 3]), 3)

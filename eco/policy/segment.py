@@ -22,6 +22,7 @@ Two forms of the sums, maxima and softmaxes, switched by ``set_deterministic`` (
 from __future__ import annotations
 
 import contextlib
+import weakref
 from typing import Iterator
 
 import torch
@@ -59,10 +60,36 @@ def deterministic_segments(flag: bool = True) -> Iterator[None]:
         torch.backends.cudnn.deterministic, torch.backends.cudnn.benchmark = previous[1], previous[2]
 
 
+_SORT_CACHE: dict[tuple[int, int], tuple[weakref.ref, int, torch.Tensor, torch.Tensor]] = {}
+_SORT_CACHE_SIZE = 32
+
+
 def _sorted(index: torch.Tensor, segment_count: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Stable order of the rows by segment (N,) and the rows per segment (segment_count,), both
     computed on the index's device without a host synchronisation (``index`` must lie in
-    [0, segment_count): checked on the CPU, by an asynchronous device assert on CUDA)."""
+    [0, segment_count): checked on the CPU, by an asynchronous device assert on CUDA).
+
+    The graph transformer reduces over the same index tensor in every layer and again in the
+    backward: the result is kept for the last ``_SORT_CACHE_SIZE`` index tensors, keyed by the
+    tensor object itself (a weak reference) and its in-place version counter, so a modified or
+    freed index is sorted afresh."""
+    if index.is_inference():  # no version counter to trust
+        return _sort(index, segment_count)
+    key = (id(index), segment_count)
+    hit = _SORT_CACHE.get(key)
+    if hit is not None and hit[0]() is index and hit[1] == index._version:
+        return hit[2], hit[3]
+    order, counts = _sort(index, segment_count)
+    if len(_SORT_CACHE) >= _SORT_CACHE_SIZE:
+        _SORT_CACHE.pop(next(iter(_SORT_CACHE)))
+    # the entry goes when its index is freed (before the id can be reused)
+    ref = weakref.ref(index, lambda _, key=key: _SORT_CACHE.pop(key, None))
+    _SORT_CACHE[key] = (ref, index._version, order, counts)
+    return order, counts
+
+
+def _sort(index: torch.Tensor, segment_count: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """``_sorted`` without the cache."""
     if index.numel():
         inside = (index.min() >= 0) & (index.max() < segment_count)
         if index.device.type == "cpu":

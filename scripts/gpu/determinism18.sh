@@ -38,5 +38,5 @@ step() {  # step NAME TIMEOUT COMMAND...
 }
 { nvidia-smi 2>&1 | head -15; "$PY" -c "import sys, torch; print(sys.version); print('torch', torch.__version__, 'cuda', torch.version.cuda, torch.cuda.is_available())"; } >>"$LOG" 2>&1
 step repeat 120 "$PY" scripts/gpu/determinism18.py --out "$OUT/determinism18.jsonl" --device "$DEVICE" "${SIZE[@]}" "${REPEAT_EXTRA[@]}"
-step bench 50 "$PY" -m eco.policy.bench --device "$DEVICE" "${SIZE[@]}" --deterministic "${BENCH_EXTRA[@]}"
+step bench 55 "$PY" -m eco.policy.bench --device "$DEVICE" "${SIZE[@]}" --deterministic "${BENCH_EXTRA[@]}"
 echo "[$(date -u +%H:%M:%S)] done" >>"$LOG"

@@ -4,7 +4,6 @@ config's constants, and the VBD benchmark's bones and hinges are ours (one artic
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
 import torch

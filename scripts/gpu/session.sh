@@ -5,13 +5,14 @@
 #
 #   call 2: bash scripts/gpu/session.sh start  $OUT   copy the tree to /root/eco, start the reduced
 #                                                     sweep detached on the CPU cores (repro16.sh),
-#                                                     then every issue-18 measurement (bench18.sh)
+#                                                     then every issue-18 measurement (bench18.sh,
+#                                                     determinism18.sh)
 #   call 3: bash scripts/gpu/session.sh demo   $OUT   the three demo experts (pretrain22.sh), then
 #                                                     collect the finished sweep trials
 #   any:    bash scripts/gpu/session.sh collect $OUT  collect the finished sweep trials only
 #
-# Environment: WORKERS (sweep trials at once, default 13), BUDGET (bench18's, default 480 s).
-# Files back, at most 8 per call: bench18.tar.gz (bench18's 8 files) or demo22.tar.gz
+# Environment: WORKERS (sweep trials at once, default 13), BUDGET (bench18's, default 360 s).
+# Files back, at most 8 per call: bench18.tar.gz (bench18's and determinism18's files) or demo22.tar.gz
 # (pretrain22's 4 files), repro16-compact.tar.gz, repro16-status.json, repro16-sweep.log, session.log.
 set -u
 stage=${1:?start, demo or collect}
@@ -31,9 +32,11 @@ case "$stage" in
     (cd /root/eco && WORKERS=${WORKERS:-13} setsid nohup bash scripts/gpu/repro16.sh /root/repro \
       > /root/repro.log 2>&1 < /dev/null &)
     say "sweep started detached (WORKERS=${WORKERS:-13}); bench18 next"
-    OUT=/root/b18 BUDGET=${BUDGET:-480} PYTHON=python3 timeout 540 bash scripts/gpu/bench18.sh > /root/b18.out 2>&1
+    OUT=/root/b18 BUDGET=${BUDGET:-360} PYTHON=python3 timeout 400 bash scripts/gpu/bench18.sh > /root/b18.out 2>&1
     say "bench18 exited $?"
-    tar czf "$out/bench18.tar.gz" -C /root b18 b18.out
+    OUT=/root/d18 timeout 150 bash scripts/gpu/determinism18.sh > /root/d18.out 2>&1
+    say "determinism18 exited $?"
+    tar czf "$out/bench18.tar.gz" -C /root b18 b18.out d18 d18.out
     tail -40 /root/b18/bench18.log 2>/dev/null | tee -a "$log"
     collect
     ;;

@@ -5,17 +5,16 @@
 #
 #   call 2: bash scripts/gpu/session.sh start  $OUT   copy the tree to /root/eco, start the reduced
 #                                                     sweep detached on the CPU cores (repro16.sh),
-#                                                     then every issue-18 measurement (bench18.sh,
-#                                                     determinism18.sh)
-#   call 3: bash scripts/gpu/session.sh demo   $OUT   the three demo experts (pretrain22.sh), then
-#                                                     collect the finished sweep trials
+#                                                     then the three demo experts (pretrain22.sh)
+#   call 3: BUDGET=360 bash scripts/gpu/session.sh bench $OUT   every issue-18 measurement
+#                                                     (bench18.sh, then determinism18.sh)
 #   any:    bash scripts/gpu/session.sh collect $OUT  collect the finished sweep trials only
 #
 # Environment: WORKERS (sweep trials at once, default 13), BUDGET (bench18's, default 360 s).
 # Files back, at most 8 per call: bench18.tar.gz (bench18's and determinism18's files) or demo22.tar.gz
 # (pretrain22's 4 files), repro16-compact.tar.gz, repro16-status.json, repro16-sweep.log, session.log.
 set -u
-stage=${1:?start, demo or collect}
+stage=${1:?start, bench or collect}
 out=${2:?output folder}
 mkdir -p "$out"
 log="$out/session.log"
@@ -31,8 +30,15 @@ case "$stage" in
     rm -rf /root/eco && mkdir -p /root/eco && tar c --exclude=./.gpubundle --exclude=./runs . | tar x -C /root/eco
     (cd /root/eco && WORKERS=${WORKERS:-13} setsid nohup bash scripts/gpu/repro16.sh /root/repro \
       > /root/repro.log 2>&1 < /dev/null &)
-    say "sweep started detached (WORKERS=${WORKERS:-13}); bench18 next"
-    OUT=/root/b18 BUDGET=${BUDGET:-360} PYTHON=python3 timeout 400 bash scripts/gpu/bench18.sh > /root/b18.out 2>&1
+    say "sweep started detached (WORKERS=${WORKERS:-13}); pretrain22 next"
+    OUT=/root/p22 PYTHON=python3 timeout 520 bash scripts/gpu/pretrain22.sh > /root/p22.out 2>&1
+    say "pretrain22 exited $?"
+    tar czf "$out/demo22.tar.gz" -C /root p22 p22.out
+    tail -30 /root/p22/pretrain22.log 2>/dev/null | tee -a "$log"
+    collect
+    ;;
+  bench)
+    OUT=/root/b18 BUDGET=${BUDGET:-360} PYTHON=python3 timeout $((${BUDGET:-360} + 40)) bash scripts/gpu/bench18.sh > /root/b18.out 2>&1
     say "bench18 exited $?"
     OUT=/root/d18 timeout 150 bash scripts/gpu/determinism18.sh > /root/d18.out 2>&1
     say "determinism18 exited $?"
@@ -40,18 +46,11 @@ case "$stage" in
     tail -40 /root/b18/bench18.log 2>/dev/null | tee -a "$log"
     collect
     ;;
-  demo)
-    OUT=/root/p22 PYTHON=python3 timeout 520 bash scripts/gpu/pretrain22.sh > /root/p22.out 2>&1
-    say "pretrain22 exited $?"
-    tar czf "$out/demo22.tar.gz" -C /root p22 p22.out
-    tail -30 /root/p22/pretrain22.log 2>/dev/null | tee -a "$log"
-    collect
-    ;;
   collect)
     collect
     ;;
   *)
-    echo "session.sh: unknown stage $stage (start, demo or collect)" >&2
+    echo "session.sh: unknown stage $stage (start, bench or collect)" >&2
     exit 2
     ;;
 esac

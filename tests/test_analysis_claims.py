@@ -57,14 +57,20 @@ def results(sweep_dir):
 
 
 def test_verdicts_follow_the_constructed_truth(results):
-    assert results[1].verdict.startswith("consistent")
-    assert results[2].verdict == "supported"
-    assert results[3].verdict == "not supported (opposite direction, significant)"
+    assert results[1].verdict == "reproduced (no significant difference)"
+    assert results[2].verdict == "reproduced"
+    assert results[3].verdict == "not reproduced (the opposite, significant)"
     # near one-hot gates per design: top-1 share ~1, and 6 designs a generation leave the usage lumpy (fewer in use)
-    assert results[4].verdict == "supported"
-    assert results[5].verdict.startswith("consistent")
-    assert results[6].verdict.startswith("not supported")
-    assert results[7].verdict == "not supported (not significant)"
+    assert results[4].verdict == "reproduced"
+    assert results[5].verdict.startswith("reproduced")
+    assert results[6].verdict == "not reproduced (the opposite, significant)"  # far below upright-moe4
+    assert results[7].verdict == "inconclusive at this scale (not significant)"
+
+
+def test_one_trial_a_side_gives_no_verdict(tmp_path):
+    conditions = {k: dict(v, generations=3, population=4) for k, v in _conditions().items()}
+    results = claims.evaluate(load_sweeps([write_sweep(tmp_path, conditions, seeds=1)]), FAST)
+    assert {r.claim.number: r.verdict for r in results} == {n: "too few trials" for n in range(1, 8)}
 
 
 def test_final_fitness_is_the_cumulative_max_of_the_recorded_population_means(sweep_dir):

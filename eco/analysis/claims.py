@@ -22,11 +22,13 @@ Per-trial quantities (the unit of every statistic is the trial):
 The routing and morphology quantities are averaged over the last ``LATE`` generations the compared
 conditions share (the paper reads its routing figures late in evolution; one generation is noisy).
 
-Verdicts: *supported* (a difference in the paper's direction with p < 0.05), *not supported* (p >=
-0.05, or the opposite direction), *consistent* (claim 1, a claim of no difference: p >= 0.05; with 5
-trials a side this is weak evidence, the CI says how large a difference the data cannot exclude),
-*not run* (a condition is missing). Differences: bootstrap CI of the difference of means and the
-two-sided permutation test of ``eco.analysis.stats.compare``.
+Verdicts, in the issue's words: *reproduced* (a difference in the paper's direction with p < 0.05;
+for claim 1, a claim of no difference, p >= 0.05: with 5 trials a side that is weak evidence, and the
+CI says how large a difference the data cannot exclude), *not reproduced* (a significant difference
+against the paper), *inconclusive at this scale* (p >= 0.05 where the paper claims a difference),
+*too few trials* (a compared condition has fewer than 2 finished trials), *not run* (a condition is
+missing). Differences: bootstrap CI of the difference of means and the two-sided permutation test
+of ``eco.analysis.stats.compare``.
 """
 
 from __future__ import annotations
@@ -169,26 +171,37 @@ def evaluate(sweep: Sweep, settings: BootstrapSettings) -> list[ClaimResult]:
     return results
 
 
+TOO_FEW = "too few trials"
+INCONCLUSIVE = "inconclusive at this scale (not significant)"
+
+
+def _directional(toward: bool, p: float) -> str:
+    """The verdict on a claimed difference: its direction as the paper's (``toward``) and its p-value."""
+    if p >= ALPHA:
+        return INCONCLUSIVE
+    return "reproduced" if toward else "not reproduced (the opposite, significant)"
+
+
 def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Condition], length: int,
                   settings: BootstrapSettings) -> ClaimResult:
     at = f"generation {length - 1}"
+    few = min(len(c.trials) for c in named) < 2
     if claim.kind in ("more", "same"):
         a, b = named
         fa, fb = final_fitness(a, length), final_fitness(b, length)
         d = compare(fa, fb, settings, (a.name, b.name))
         evidence = (f"fitness at {at}: {a.name} {_mean_ci(fa, settings)}, {b.name} {_mean_ci(fb, settings)}; "
                     f"difference {_diff(d)}")
-        if not np.isfinite(d.p_value):
-            verdict = "too few trials"
+        if few or not np.isfinite(d.p_value):
+            verdict = TOO_FEW
         elif claim.kind == "same":
-            verdict = "consistent (no significant difference)" if d.p_value >= ALPHA else "not supported (significant difference)"
+            verdict = "reproduced (no significant difference)" if d.p_value >= ALPHA else "not reproduced (significant difference)"
         else:
-            verdict = "supported" if d.difference > 0 and d.p_value < ALPHA else (
-                "not supported (opposite direction, significant)" if d.p_value < ALPHA else "not supported (not significant)")
+            verdict = _directional(d.difference > 0, d.p_value)
         return ClaimResult(claim, evidence, verdict)
     if claim.kind == "collapse":
         a, b = named
-        parts, significant = [], []
+        parts, significant, against = [], [], []
         for label, fn, collapsed_when in (("top-1 share", top1_share, "higher"), ("experts in use", experts_in_use, "lower")):
             va, vb = _late_mean(fn, a, length), _late_mean(fn, b, length)
             d = compare(vb, va, settings, (b.name, a.name))
@@ -196,8 +209,9 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
                          f"{b.name} {_mean_ci(vb, settings)}; {b.name} - {a.name} {_diff(d)}")
             toward = d.difference > 0 if collapsed_when == "higher" else d.difference < 0
             significant.append(bool(toward and np.isfinite(d.p_value) and d.p_value < ALPHA))
-        verdict = ("supported" if all(significant) else "partly supported (one measure)" if any(significant)
-                   else "not supported (not significant)")
+            against.append(bool(not toward and np.isfinite(d.p_value) and d.p_value < ALPHA))
+        verdict = (TOO_FEW if few else "reproduced" if all(significant) else "partly reproduced (one measure)"
+                   if any(significant) else "not reproduced (the opposite, significant)" if any(against) else INCONCLUSIVE)
         return ClaimResult(claim, "; ".join(parts), verdict)
     if claim.kind == "spread":
         parts, fractions = [], []
@@ -209,8 +223,8 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
             parts.append(f"K={k}: experts in use {_mean_ci(v, settings)} = {_f(fractions[-1], 2)} of K, "
                          f"top-1 share {_mean_ci(t1, settings)}")
         decreasing = all(np.isfinite(fractions)) and all(x > y for x, y in zip(fractions, fractions[1:]))
-        verdict = ("consistent (the share of experts in use falls as K grows)" if decreasing
-                   else "not consistent (the share of experts in use does not fall with K)")
+        verdict = (TOO_FEW if few else "reproduced (the share of experts in use falls as K grows)" if decreasing
+                   else "not reproduced (the share of experts in use does not fall with K)")
         return ClaimResult(claim, f"last {LATE} generations to {at}: " + "; ".join(parts), verdict)
     if claim.kind == "demo":
         (demo,) = named
@@ -225,8 +239,10 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
                     f"{best_other.name} {_mean_ci(fo, settings)}; difference {_diff(d)}. Form of {demo.name} (last "
                     f"{LATE} generations): effective limb count {_mean_ci(limbs, settings)}, mass bias "
                     f"{_mean_ci(bias, settings)} voxels. PretrainOnly and CoSteering: not in this sweep")
-        verdict = ("supported for PredesignOnly (CoSteering and PretrainOnly not run)" if d.difference > 0 and d.p_value < ALPHA
-                   else "not supported (not significant)" if d.p_value >= ALPHA else "not supported (opposite direction)")
+        few = few or len(best_other.trials) < 2
+        verdict = TOO_FEW if few or not np.isfinite(d.p_value) else _directional(d.difference > 0, d.p_value)
+        if verdict == "reproduced":
+            verdict = "reproduced for PredesignOnly (CoSteering and PretrainOnly not run)"
         return ClaimResult(claim, evidence, verdict)
     raise ValueError(f"unknown claim kind {claim.kind!r}")
 

@@ -1,9 +1,9 @@
 """``python -m eco.run.pretrain`` end to end on CPU at tiny sizes: the run directory, resume bit
-identity, the kept checkpoint, the config (no silent overrides), bad input."""
+identity, the kept checkpoint, the config (no silent overrides), bad input, one writer per run
+directory and history repair on resume (issue 20's protections, as ``eco.run`` has them)."""
 
 import json
-import subprocess
-import sys
+import os
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +14,7 @@ import yaml
 from eco.config import ConfigError
 from eco.run.pretrain import load_pretrain_config, validation_seeds
 from eco.run.pretrain.trainer import Pretraining
+from eco.run.rundir import RunDirectoryError
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -31,7 +32,16 @@ def scientific(history):
 
 
 def expert_tensors(path):
-    return torch.load(path, map_location="cpu", weights_only=True)["state_dict"]
+    """The parameters an expert file holds, read as an eco.statefile (no pickle)."""
+    from eco import statefile
+    from eco.policy.expert import EXPERT_FILE_FORMAT
+
+    return statefile.read(path, EXPERT_FILE_FORMAT)["state_dict"]
+
+
+def files(folder):
+    """{relative path: bytes} of every file below ``folder``."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(Path(folder).rglob("*")) if p.is_file()}
 
 
 @pytest.fixture(scope="module")
@@ -92,19 +102,31 @@ def test_kept_expert_is_the_best_validation_checkpoint(straight):
     assert sum(p.numel() for p in expert.parameters()) > 0
 
 
-def test_resume_continues_bit_identically(straight, tmp_path):
+def test_resume_continues_bit_identically(straight, tmp_path, capsys):
     out, history = straight
     cut = tmp_path / "cut"
     run = Pretraining.start(load_pretrain_config(None, TINY), cut)
     run.step()
     run.step()
     run.step()  # iteration 3 writes its history line and checkpoint
-    # a history line written after the last checkpoint (killed before the checkpoint) is dropped
+    run.dir.release()  # the writer lock goes with the process that is "killed" here
+    kept = (cut / "history.jsonl").read_text().splitlines()
+    assert len(kept) == 3
+    # after the last checkpoint: iteration 4's whole line (killed before its checkpoint: dropped,
+    # the resumed run writes it again), then a line torn in the middle by the kill (damaged: moved,
+    # verbatim, to history.removed.jsonl, never silently deleted)
+    line4 = (out / "history.jsonl").read_text().splitlines()[3]
+    torn = line4[: len(line4) // 2]
     with open(cut / "history.jsonl", "a") as f:
-        f.write(json.dumps({"iteration": 4, "junk": True}) + "\n")
-    del run
+        f.write(line4 + "\n" + torn)
+    capsys.readouterr()
     resumed = Pretraining.resume(cut)
     assert resumed.iteration == 3
+    assert (cut / "history.jsonl").read_text().splitlines() == kept  # verbatim
+    assert (cut / "history.removed.jsonl").read_text() == torn + "\n"
+    err = capsys.readouterr().err
+    assert "moved 1 damaged line(s) (line 5) to history.removed.jsonl" in err and err.startswith("eco: ")
+    assert resumed.notes == [line[len("eco: "):] for line in err.strip().splitlines()]
     resumed.run()
     assert scientific(resumed.dir.read_history()) == scientific(history)
     for name, tensor in expert_tensors(out / "expert.pt").items():
@@ -139,16 +161,29 @@ def test_config_errors_name_the_key():
     assert load_pretrain_config(None, {"voxel_size": 0.02}).reward.h_min == 0.15
 
 
-def test_cli_refuses_a_used_directory_and_mixed_resume(straight, tmp_path):
+def pretrain_cli(capsys, *argv) -> tuple[int, list[str]]:
+    """``python -m eco.run.pretrain ARGV`` in this process (the command's own ``main``, without a
+    second interpreter's imports): its exit code and stderr lines."""
+    from eco.run.pretrain.__main__ import main
+
+    capsys.readouterr()
+    code = main([str(a) for a in argv])
+    return code, capsys.readouterr().err.strip().splitlines()
+
+
+def test_cli_refuses_a_used_directory_and_mixed_resume(straight, capsys):
     out, _ = straight
-    used = subprocess.run([sys.executable, "-m", "eco.run.pretrain", "--out", str(out)], capture_output=True, text=True, cwd=ROOT)
-    assert used.returncode == 2 and "already exists" in used.stderr
-    mixed = subprocess.run([sys.executable, "-m", "eco.run.pretrain", "--resume", str(out), "iterations=9"],
-                           capture_output=True, text=True, cwd=ROOT)
-    assert mixed.returncode == 2 and "--resume takes the run directory's own config" in mixed.stderr
+    before = files(out)
+    code, err = pretrain_cli(capsys, "--out", out)
+    assert code == 2 and len(err) == 1 and "already exists" in err[0] and f"--resume {out}" in err[0]
+    code, err = pretrain_cli(capsys, "--resume", out, "iterations=9")
+    assert code == 2 and len(err) == 1 and "--resume takes the run directory's own config" in err[0]
+    assert files(out) == before
 
 
-def test_a_pretraining_sweep_runs_through_eco_sweep(tmp_path):
+def test_a_pretraining_sweep_runs_through_eco_sweep(tmp_path, capsys, monkeypatch):
+    from eco.sweep.__main__ import main as sweep_main
+
     base = tmp_path / "tiny.yaml"
     base.write_text(yaml.safe_dump(dict(TINY, iterations=2, validation={"every": 1, "robots": 1})))
     sweep = tmp_path / "sweep.yaml"
@@ -157,9 +192,12 @@ def test_a_pretraining_sweep_runs_through_eco_sweep(tmp_path):
         "conditions": {"stand0.02": {"overrides": {"reward.stand": 0.02}}},
     }))
     out = tmp_path / "out"
-    result = subprocess.run([sys.executable, "-m", "eco.sweep", str(sweep), "--out", str(out), "--workers", "1"],
-                            capture_output=True, text=True, cwd=ROOT, timeout=900)
-    assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
+    # eco.sweep's own main in this process (its trial, python -m eco.run.pretrain, is a process of
+    # its own as always): a second interpreter would only import what this one has
+    monkeypatch.chdir(ROOT)
+    code = sweep_main([str(sweep), "--out", str(out), "--workers", "1"])
+    printed = capsys.readouterr()
+    assert code == 0, printed.out[-3000:] + printed.err[-3000:]
     trial = out / "stand0.02" / "seed-0"
     config = yaml.safe_load((trial / "config.yaml").read_text())
     assert config["reward"]["stand"] == 0.02 and config["seed"] == 0
@@ -168,9 +206,9 @@ def test_a_pretraining_sweep_runs_through_eco_sweep(tmp_path):
     status = json.loads((out / "status.json").read_text())["trials"]
     assert status[0]["state"] == "finished" and status[0]["best_fitness"] == history[-1]["best_validation_return"]
     # a rerun skips the finished trial
-    again = subprocess.run([sys.executable, "-m", "eco.sweep", str(sweep), "--out", str(out)], capture_output=True,
-                           text=True, cwd=ROOT, timeout=600)
-    assert again.returncode == 0 and "1 skip" in again.stdout, again.stdout[-2000:]
+    assert sweep_main([str(sweep), "--out", str(out)]) == 0
+    again = capsys.readouterr().out
+    assert "1 skip" in again, again[-2000:]
 
 
 def test_shipped_pretraining_sweeps_are_the_papers_grids():
@@ -228,3 +266,27 @@ def test_validation_selection_prefers_upright_then_return():
     assert not better_validation({"episode_return": None, "frozen": 2}, None, 0.8)
     with pytest.raises(ConfigError, match="min_upright_fraction"):
         load_pretrain_config(None, {"validation": {"min_upright_fraction": 1.5}})
+
+
+def test_a_second_pretraining_writer_is_refused_in_one_line_naming_the_holder(tmp_path, capsys):
+    out = tmp_path / "locked"
+    first = Pretraining.start(load_pretrain_config(None, dict(TINY, iterations=1)), out)  # holds the writer lock
+    try:
+        before = files(out)
+        # the command: one line, exit 2, the holder named, nothing in the directory changed (the
+        # lock is an flock on its own open file, so a second opener is refused in this process as
+        # in any other; tests/test_fault_injection.py has a holder in another process)
+        code, err = pretrain_cli(capsys, "--resume", out)
+        assert code == 2 and len(err) == 1, err
+        assert f"is being written by pid {os.getpid()} on host" in err[0] and "one writer" in err[0]
+        with pytest.raises(RunDirectoryError, match=f"pid {os.getpid()}"):
+            Pretraining.resume(out)
+        with pytest.raises(RunDirectoryError, match="already exists"):
+            Pretraining.start(load_pretrain_config(None, TINY), out)
+        assert files(out) == before
+        first.run()  # finishes and releases the lock
+    finally:
+        first.dir.release()
+    again = Pretraining.resume(out)  # the first writer has ended: accepted
+    again.dir.release()
+    assert again.iteration == 1 and [r["iteration"] for r in again.dir.read_history()] == [1]

@@ -139,15 +139,11 @@ class GenerationBench:
 
         from eco.policy import Critic, MixturePolicy
         from eco.rl import PPO
-        from eco.run.config import policy_config, run_seeds
-        from eco.run.loop import check_device, seed_global_streams
+        from eco.run.config import policy_config
+        from eco.run.process import prepare_process
 
-        check_device(config.device)
-        if config.torch_threads > 0:
-            torch.set_num_threads(config.torch_threads)
         self.config = config
-        self.seeds = run_seeds(config.seed)
-        seed_global_streams(self.seeds)
+        self.seeds = prepare_process(config)  # as eco.run.Run: device check, torch threads, seeds, global streams
         size, vae = _latent_dim(config, synthetic, latent_dim)
         self.latent_dim = size
         mean = np.zeros(size) if vae is None else np.asarray(vae.latent_mean, np.float64)

@@ -13,42 +13,32 @@ seed gives the same run, bit for bit on CPU.
 
 from __future__ import annotations
 
-import random
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-import yaml
 
 from eco import statefile
-from eco.config import ConfigError, to_dict
+from eco.config import ConfigError
 from eco.evo import LatentSearch
 from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
 from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
 from eco.rl import PPO
-from eco.run.config import RunConfig, RunSeeds, config_from_dict, policy_config, pretrained_expert_path, run_seeds
-from eco.files import DiskFullError, atomic_write_text, is_disk_full, sweep_temporaries
+from eco.run.config import RunConfig, config_from_dict, policy_config, pretrained_expert_path
+from eco.files import DiskFullError, is_disk_full
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
+from eco.run.process import (check_device, create_run_directory, prepare_process, resume_run_directory,  # noqa: F401
+                             rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
+                             tensorboard_writer)
 from eco.run.progress import Progress
 from eco.run.rundir import RunDirectory
 
 CHECKPOINT_VERSION = 2
 CHECKPOINT_FORMAT = "eco.run.checkpoint/2"
 """``checkpoints/last.pt`` is an ``eco.statefile`` of this format (version 1 was a torch pickle)."""
-
-
-def check_device(device: str) -> None:
-    """Refuse a CUDA device that is not there, before any work."""
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ConfigError(
-            f"--device {device} was asked for but no CUDA GPU is visible to torch "
-            f"(torch {torch.__version__}, built {'with' if torch.backends.cuda.is_built() else 'without'} CUDA); "
-            "use --device cpu or install a CUDA build of torch"
-        )
 
 
 def vae_path(config: RunConfig) -> Path:
@@ -64,29 +54,6 @@ def load_run_vae(config: RunConfig):
         raise ConfigError(str(err) if str(path) in str(err) else f"VAE checkpoint {path}: {err}") from err
 
 
-def _rng_states() -> dict[str, Any]:
-    states = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
-    if torch.cuda.is_available():
-        states["cuda"] = torch.cuda.get_rng_state_all()
-    return states
-
-
-def seed_global_streams(seeds: RunSeeds) -> None:
-    """Seed torch's (CPU and CUDA), Python's and numpy's global generators from ``seeds``."""
-    torch.manual_seed(seeds.torch)
-    random.seed(seeds.python)
-    np.random.seed(seeds.numpy)
-
-
-def _set_rng_states(states: dict[str, Any]) -> None:
-    python = states["python"]  # (version, 625 ints, gauss_next): random.setstate wants the inner tuple
-    random.setstate((python[0], tuple(python[1]), python[2]))
-    np.random.set_state(states["numpy"])
-    torch.set_rng_state(states["torch"])
-    if "cuda" in states and torch.cuda.is_available():
-        torch.cuda.set_rng_state_all(states["cuda"])
-
-
 def _nanmean(values: np.ndarray | None) -> float | None:
     """Mean over the finite entries; None when there are none (or no array)."""
     if values is None or not np.any(np.isfinite(values)):
@@ -100,14 +67,10 @@ class Run:
     def __init__(self, config: RunConfig, run_dir: RunDirectory):
         self.config = config
         self.dir = run_dir
-        check_device(config.device)
-        if config.torch_threads > 0:
-            torch.set_num_threads(config.torch_threads)
-        self.seeds = run_seeds(config.seed)
+        self.seeds = prepare_process(config)  # device check, torch threads, seeds, global streams
         if config.ppo.seed != self.seeds.ppo:
             raise ConfigError(f"ppo.seed = {config.ppo.seed} but seed = {config.seed} gives {self.seeds.ppo}; "
                               "build the config with eco.run.config.load_run_config or finalize")
-        seed_global_streams(self.seeds)
         self.vae = load_run_vae(config)
         self.latent_dim = int(self.vae.latent_mean.shape[0])
         self.policy_config = policy_config(config, self.latent_dim)
@@ -137,14 +100,9 @@ class Run:
         # everything that can refuse the config (device, VAE grid, controller) runs before the
         # directory is created
         run = cls(config, RunDirectory(out))
-
-        def populate(run_dir: RunDirectory) -> None:
-            atomic_write_text(run_dir.config_path, yaml.safe_dump(to_dict(config), sort_keys=False))
-            run_dir.write_status(status="running", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                                 latent_dim=run.latent_dim, expert_count=run.policy_config.expert_count,
-                                 grid=config.grid, voxel_size=config.resolved_voxel_size, task=config.task)
-
-        run.dir = RunDirectory.create(out, populate, keep_lock=True)
+        run.dir = create_run_directory(out, config, latent_dim=run.latent_dim,
+                                       expert_count=run.policy_config.expert_count, grid=config.grid,
+                                       voxel_size=config.resolved_voxel_size, task=config.task)
         return run
 
     @classmethod
@@ -154,29 +112,9 @@ class Run:
         Takes the run's writer lock first (a second writer is refused), then removes temporary
         files of killed writes, loads and checks the checkpoint (digest, generation), and keeps
         every intact history line of the generations it counts; what it repaired is printed."""
-        run_dir = RunDirectory.open(path)
-        run_dir.lock(announce=False)  # the holder's name is written once the checkpoint is accepted
-        try:
-            data = yaml.safe_load(run_dir.config_path.read_text())
-            if device is not None:
-                data["device"] = device
-            run = cls(config_from_dict(data), run_dir)
-            if run_dir.checkpoint_path.is_file():
-                run._load_checkpoint()
-        except BaseException:
-            run_dir.release()
-            raise
-        run_dir.announce()
-        notes = []
-        swept = sweep_temporaries(run_dir.path)
-        if swept:
-            names = ", ".join(str(p.relative_to(run_dir.path)) for p in swept[:4]) + (" ..." if len(swept) > 4 else "")
-            notes.append(f"removed {len(swept)} temporary file(s) of interrupted writes: {names}")
-        notes += run_dir.truncate_history(run.generation)
-        for note in notes:
-            print(f"eco: {note}", file=sys.stderr, flush=True)
+        run, notes = resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
+                                          lambda run: run.generation)
         run.notes = notes
-        run_dir.write_status(status="running", drop=("stopped", "reason", "resume"))
         return run
 
     # ---- checkpoints -----------------------------------------------------------------------------
@@ -234,12 +172,7 @@ class Run:
     # ---- one generation ---------------------------------------------------------------------------
     def _writer_(self):
         if self._writer is None:
-            try:
-                from torch.utils.tensorboard import SummaryWriter
-            except ImportError:  # tensorboard is optional at run time
-                self._writer = False
-            else:
-                self._writer = SummaryWriter(str(self.dir.tensorboard_path), purge_step=self.generation)
+            self._writer = tensorboard_writer(self.dir.tensorboard_path, self.generation)
         return self._writer or None
 
     def step(self, progress: Progress | None = None) -> dict[str, Any]:

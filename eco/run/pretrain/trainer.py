@@ -13,8 +13,8 @@ Layout of the run directory::
                            validation return) are what ``eco.sweep`` reads
       checkpoints/last.pt  learner (actor, critic, both AdamW optimisers, PPO's generator), RNG
                            states, iteration, best validation so far, CPU seconds spent (atomic)
-      expert.pt            the kept expert: best validation return so far (GraphTransformerExpert.save,
-                           the file ``demo.pretrained_expert`` takes)
+      expert.pt            the kept expert: best validation return so far (GraphTransformerExpert.save:
+                           an ``eco.statefile``, no pickle; the file ``demo.pretrained_expert`` takes)
       expert.json          its sidecar: iteration, validation return and terms, cost, command
       tensorboard/         the history's scalars
 
@@ -22,8 +22,11 @@ Each iteration: one training rollout of ``robots`` copies (sampled actions, PPO'
 PPO update (``ppo.steps_per_epoch`` minibatches of ``ppo.batch_size``), then, every
 ``validation.every`` iterations and after the last, a validation rollout on held-out seeds; a
 better validation return than any before replaces ``expert.pt``. The order of writes is expert,
-history line, TensorBoard, checkpoint: an iteration counts once its checkpoint exists, and a
-resume truncates history lines written after it. Every random stream is restored on resume, and
+history line, TensorBoard, checkpoint: an iteration counts once its checkpoint exists. As with
+``eco.run`` (``eco.run.process``), the directory is created atomically and has one writer (an OS
+lock on ``.lock``; a second ``start`` or ``resume`` is refused naming the holder), and a resume
+drops history lines written after the checkpoint and moves damaged ones, verbatim, to
+``history.removed.jsonl``, keeping every intact record. Every random stream is restored on resume, and
 the simulation is reset before each rollout, so on the CPU a resumed run writes the same history
 and the same expert as one never interrupted.
 """
@@ -31,20 +34,20 @@ and the same expert as one never interrupted.
 from __future__ import annotations
 
 import dataclasses
-import io
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import torch
-import yaml
 
 from eco import statefile
 from eco.config import ConfigError, to_dict
-from eco.files import atomic_write, atomic_write_json, atomic_write_text, to_json_line
+from eco.files import atomic_write_json
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
 from eco.run.pretrain.reward import TERMS, demo_rewards, reward_components, upright, weighted_terms
+from eco.run.process import (create_run_directory, prepare_process, resume_run_directory, rng_states, set_rng_states,
+                             tensorboard_writer)
 from eco.run.rundir import RunDirectory
 
 CHECKPOINT_VERSION = 2
@@ -100,19 +103,15 @@ class Pretraining:
         from eco.morph import compile_robot, demo_design
         from eco.policy import Critic, MixturePolicy
         from eco.rl import PPO
-        from eco.run.config import policy_config, run_seeds
+        from eco.run.config import policy_config
         from eco.run.generation import voxel_sample_generator
-        from eco.run.loop import check_device, load_run_vae, seed_global_streams
+        from eco.run.loop import load_run_vae
         from eco.run.observe import fixed_voxel_sample
         from eco.sim import build_simulation
 
         self.config = config
         self.dir = run_dir
-        check_device(config.device)
-        if config.torch_threads > 0:
-            torch.set_num_threads(config.torch_threads)
-        self.seeds = run_seeds(config.seed)
-        seed_global_streams(self.seeds)
+        self.seeds = prepare_process(config)  # device check, torch threads, seeds, global streams
         self.latent_dim = int(load_run_vae(config).latent_mean.shape[0])
         self.spec = compile_robot(demo_design(config.demo, config.grid), voxel_size=config.resolved_voxel_size)
         if not self.spec:
@@ -143,48 +142,45 @@ class Pretraining:
         self.cpu_seconds = 0.0
         self.wall_seconds = 0.0
         self._writer = None
+        self.notes: list[str] = []
+        """What ``resume`` repaired (also printed)."""
         self._started = time.perf_counter()
         self.stopping = False
 
     # ---- construction ------------------------------------------------------------------------
     @classmethod
     def start(cls, config: PretrainConfig, out: str | Path, command: str = "") -> "Pretraining":
-        """A new run in ``out`` (refused if it exists and is not empty)."""
+        """A new run in ``out`` (refused if it exists and is not empty), created atomically and
+        locked as ``eco.run``'s (``eco.run.process.create_run_directory``)."""
         RunDirectory.check_new(out)
         run = cls(config, RunDirectory(out))  # everything that can refuse the config runs first
-        run.dir.path.mkdir(parents=True, exist_ok=True)
-        (run.dir.path / "checkpoints").mkdir(exist_ok=True)
-        atomic_write_text(run.dir.config_path, yaml.safe_dump(to_dict(config), sort_keys=False))
-        run.dir.write_status(status="running", kind="pretrain", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                             command=command, demo=config.demo, joint_count=int(run.spec.joint_count),
-                             grid=config.grid, voxel_size=config.resolved_voxel_size)
+        run.dir = create_run_directory(out, config, kind="pretrain", command=command, demo=config.demo,
+                                       joint_count=int(run.spec.joint_count), grid=config.grid,
+                                       voxel_size=config.resolved_voxel_size)
         return run
 
     @classmethod
     def resume(cls, path: str | Path, device: str | None = None) -> "Pretraining":
-        """Continue the run in ``path`` from its last checkpoint (or from the start if it has none)."""
-        run_dir = RunDirectory.open(path)
-        data = yaml.safe_load(run_dir.config_path.read_text())
-        if device is not None:
-            data["device"] = device
-        run = cls(config_from_dict(data), run_dir)
-        if run_dir.checkpoint_path.is_file():
-            run._load_checkpoint()
-        kept = [r for r in run_dir.read_history() if int(r["iteration"]) <= run.iteration]
-        atomic_write_text(run_dir.history_path, "".join(to_json_line(r) + "\n" for r in kept))
-        run_dir.write_status(status="running")
+        """Continue the run in ``path`` from its last checkpoint (or from the start if it has none).
+
+        As ``eco.run``'s resume (``eco.run.process.resume_run_directory``): the writer lock first (a
+        second writer is refused, naming the holder), then the checkpoint; temporary files of
+        killed writes are removed, and the history keeps every intact line of the iterations the
+        checkpoint counts, damaged or repeated lines moved verbatim to ``history.removed.jsonl``
+        (each repair printed). The history's ``generation`` is ``iteration - 1``."""
+        run, notes = resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
+                                          lambda run: run.iteration)
+        run.notes = notes
         return run
 
     # ---- checkpoints ---------------------------------------------------------------------------
     def _save_checkpoint(self) -> None:
-        from eco.run.loop import _rng_states
-
         state = {
             "version": CHECKPOINT_VERSION,
             "kind": "pretrain",
             "iteration": self.iteration,
             "learner": self.learner.state_dict(),
-            "rng": _rng_states(),
+            "rng": rng_states(),
             "best_return": self.best_return,
             "best_iteration": self.best_iteration,
             "best_validation": self.best_validation,
@@ -196,8 +192,6 @@ class Pretraining:
         statefile.write(self.dir.checkpoint_path, state, CHECKPOINT_FORMAT)
 
     def _load_checkpoint(self) -> None:
-        from eco.run.loop import _set_rng_states
-
         path = self.dir.checkpoint_path
         try:
             state = statefile.read(path, CHECKPOINT_FORMAT)
@@ -206,7 +200,7 @@ class Pretraining:
         if state.get("version") != CHECKPOINT_VERSION or state.get("kind") != "pretrain":
             raise ConfigError(f"checkpoint {path} is not a version-{CHECKPOINT_VERSION} pretraining checkpoint")
         self.learner.load_state_dict(state["learner"])
-        _set_rng_states(state["rng"])
+        set_rng_states(state["rng"])
         self.iteration = int(state["iteration"])
         self.best_return, self.best_iteration = state["best_return"], state["best_iteration"]
         self.best_validation = state["best_validation"]
@@ -215,12 +209,7 @@ class Pretraining:
 
     def _writer_(self):
         if self._writer is None:
-            try:
-                from torch.utils.tensorboard import SummaryWriter
-            except ImportError:  # tensorboard is optional at run time
-                self._writer = False
-            else:
-                self._writer = SummaryWriter(str(self.dir.tensorboard_path), purge_step=self.iteration + 1)
+            self._writer = tensorboard_writer(self.dir.tensorboard_path, self.iteration + 1)
         return self._writer or None
 
     # ---- rollouts ------------------------------------------------------------------------------
@@ -314,9 +303,7 @@ class Pretraining:
 
     # ---- writing -------------------------------------------------------------------------------
     def _write_expert(self, validation: dict[str, Any]) -> None:
-        buffer = io.BytesIO()
-        torch.save(self.policy.experts[0].checkpoint(), buffer)
-        atomic_write(self.dir.path / EXPERT_FILE, lambda f: f.write(buffer.getvalue()))
+        self.policy.experts[0].save(self.dir.path / EXPERT_FILE)  # an eco.statefile, atomically: opening it runs no code
         status = self.dir.read_status()
         atomic_write_json(self.dir.path / SIDECAR_FILE, {
             "demo": self.config.demo, "grid": self.config.grid, "policy_preset": self.config.policy_preset,
@@ -368,11 +355,12 @@ class Pretraining:
                 if self.stopping and self.iteration < self.config.iterations:
                     stopped = "time_limit"
                     break
+            self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), stopped=stopped,
+                                  iterations_done=self.iteration)
         finally:
             if own:
                 progress.close()
             if self._writer:
                 self._writer.close()
-        self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), stopped=stopped,
-                              iterations_done=self.iteration)
+            self.dir.release()  # the writer lock (Pretraining.start / resume)
         return self.dir.read_history()

@@ -242,21 +242,28 @@ def test_bad_vae_files_are_one_line_naming_the_file(tmp_path, capsys):
 
 
 def test_bad_expert_files_are_one_line_naming_the_file(tmp_path, capsys):
+    from eco import statefile
+    from eco.policy import GraphTransformerExpert, tiny_policy_config
+    from eco.policy.expert import EXPERT_FILE_FORMAT
+
     folder = tmp_path / "experts"
     folder.mkdir()
-    buffer = io.BytesIO()
-    torch.save({"kind": "eco.policy.expert/1"}, buffer)
+    good = folder / "good.pt"
+    GraphTransformerExpert(tiny_policy_config(expert_count=1, latent_dim=4).expert).save(good)
+    old = io.BytesIO()
+    torch.save(GraphTransformerExpert(tiny_policy_config(expert_count=1, latent_dim=4).expert).checkpoint(), old)
     cases = [
-        (_write(folder / "truncated.pt", buffer.getvalue()[:10]), "cannot be read as an expert checkpoint"),
-        (_write(folder / "foreign.pt", pickle.dumps({"x": Path("foreign")})), "cannot be read as an expert checkpoint"),
+        (_write(folder / "truncated.pt", good.read_bytes()[:100]), "cannot be read as an expert checkpoint"),
+        (_write(folder / "foreign.pt", pickle.dumps({"x": Path("foreign")})), "older torch expert file"),
+        (_write(folder / "torch.pt", old.getvalue()), "python -m eco.run.upgrade"),
         (_write(folder / "text.pt", "hello\n"), "cannot be read as an expert checkpoint"),
+        (_write(folder / "other-format.pt", statefile.dumps({"a": 1}, "eco.run.checkpoint/2")), f"expected {EXPERT_FILE_FORMAT!r}"),
+        (_write(folder / "not-an-expert.pt", statefile.dumps({"a": 1, "b": "text"}, EXPERT_FILE_FORMAT)), "not an expert checkpoint"),
         (folder, "is a directory"),
     ]
-    torch.save({"a": 1, "b": "text"}, folder / "not-an-expert.pt")
-    cases.append((folder / "not-an-expert.pt", "not an expert checkpoint"))
     for path, expected in cases:
         line = refused(tmp_path, capsys, ["--config", str(SMOKE), f"demo.pretrained_expert={path}"])
-        assert expected in line, (path.name, line)
+        assert expected in line and str(path) in line, (path.name, line)
 
 
 def test_genome_tools_on_a_truncated_checkpoint_print_one_line(tmp_path, capsys):

@@ -2,17 +2,24 @@
 
 Head input per joint (as in the reference): [layer-1 feature of the parent bone, layer-1 feature of
 the child bone, the robot's pooled graph feature] -> MLP -> ``action_count`` logits.
+
+An expert file (``GraphTransformerExpert.save``: a pretraining run's ``expert.pt``, a shipped
+``eco/assets/experts/<demo>-<grid>.pt``, what ``demo.pretrained_expert`` names) is an
+``eco.statefile`` of format ``EXPERT_FILE_FORMAT``: plain values and tensors, SHA-256 checked, so
+opening one runs no code. Version 1 was a ``torch.save`` pickle; it is refused (a crafted pickle
+can run code, and ``torch.load(weights_only=True)`` is a restricted unpickler, not a format that
+cannot carry code); ``python -m eco.run.upgrade FILE --trust`` converts a file you trust.
 """
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 from typing import Any, Mapping
 
 import torch
 from torch import nn
 
+from eco import statefile
 from eco.config import from_dict, to_dict
 from eco.policy.batch import GraphBatch
 from eco.policy.config import ExpertConfig
@@ -21,6 +28,8 @@ from eco.policy.voxel import mlp
 
 #: Marker stored in expert checkpoints.
 EXPERT_CHECKPOINT_KIND = "eco.policy.expert"
+EXPERT_FILE_FORMAT = "eco.policy.expert/2"
+"""The ``eco.statefile`` format of expert files (version 1: a ``torch.save`` pickle, refused)."""
 
 
 class GraphTransformerExpert(nn.Module):
@@ -45,7 +54,8 @@ class GraphTransformerExpert(nn.Module):
         return {"kind": EXPERT_CHECKPOINT_KIND, "config": to_dict(self.config), "state_dict": self.state_dict()}
 
     def save(self, path: str | Path) -> None:
-        torch.save(self.checkpoint(), Path(path))
+        """Write ``checkpoint()`` to ``path`` as an ``eco.statefile`` (atomically; no pickle)."""
+        statefile.write(Path(path), self.checkpoint(), EXPERT_FILE_FORMAT)
 
     @staticmethod
     def load(path: str | Path) -> "GraphTransformerExpert":
@@ -85,22 +95,33 @@ def check_fits(target: nn.Module, state_dict: Mapping[str, torch.Tensor], what: 
             raise ValueError(f"{what}: the checkpoint has parameter {name!r}, which the mixture's expert architecture lacks")
 
 
+def is_pickle(raw: bytes) -> bool:
+    """Whether ``raw`` starts as a ``torch.save`` file (a zip archive) or a pickle (protocol 2-5)."""
+    return raw[:4] == b"PK\x03\x04" or (len(raw) >= 2 and raw[0] == 0x80 and 2 <= raw[1] <= 5)
+
+
 def read_expert_file(path: str | Path) -> Any:
-    """``torch.load`` (weights only) of an expert file, every failure one ValueError naming the file:
-    missing, a directory, truncated, a foreign pickle."""
+    """The checkpoint dict an expert file holds (``eco.statefile``, format ``EXPERT_FILE_FORMAT``),
+    every failure one ValueError naming the file: missing, a directory, truncated or bit-flipped
+    (digest), another kind of file, an older torch file (refused with the command that converts
+    it). Nothing is unpickled."""
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"expert file {path} is a directory; give the .pt file that GraphTransformerExpert.save wrote")
     if not path.is_file():
         raise ValueError(f"expert file {path} does not exist")
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # torch's note on the pickle protocol of a foreign file
-            return torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 (truncated file or foreign pickle: any unpickling failure)
-        raise ValueError(f"expert file {path} cannot be read as an expert checkpoint ({type(err).__name__}: truncated, "
-                         "damaged, or a pickle of objects other than tensors); save the expert again with "
-                         "GraphTransformerExpert.save") from None
+        raw = path.read_bytes()
+    except OSError as err:
+        raise ValueError(f"expert file {path} cannot be read ({err.strerror or err})") from None
+    if is_pickle(raw):
+        raise ValueError(f"expert file {path} is an older torch expert file (a pickle, which could run code, so it is not "
+                         f"loaded); if the file is yours, convert it once: python -m eco.run.upgrade {path} --trust")
+    try:
+        return statefile.loads(raw, EXPERT_FILE_FORMAT, name=f"expert file {path}")
+    except statefile.StateFileError as err:
+        raise ValueError(f"{err}; it cannot be read as an expert checkpoint: save the expert again with "
+                         "GraphTransformerExpert.save (or python -m eco.run.pretrain)") from None
 
 
 def expert_state(source: "GraphTransformerExpert | Mapping[str, Any] | str | Path", target: GraphTransformerExpert, what: str) -> dict[str, torch.Tensor]:
@@ -110,6 +131,7 @@ def expert_state(source: "GraphTransformerExpert | Mapping[str, Any] | str | Pat
     """
     config = None
     if isinstance(source, (str, Path)):
+        what = f"{what} (file {source})"
         source = read_expert_file(source)
     if isinstance(source, GraphTransformerExpert):
         config, state = to_dict(source.config), source.state_dict()

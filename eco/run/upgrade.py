@@ -1,4 +1,4 @@
-"""``python -m eco.run.upgrade RUN_DIR --trust``: convert a version-1 run checkpoint (a torch pickle) to version 2.
+"""``python -m eco.run.upgrade RUN_DIR|EXPERT_FILE --trust``: convert a version-1 run checkpoint or expert file (a torch pickle) to version 2.
 
 Version 1 of ``checkpoints/last.pt`` was a ``torch.save`` pickle holding a pickled pycma object;
 loading it runs whatever code the file names, so ``--resume`` refuses it. For a run directory
@@ -6,6 +6,12 @@ you made yourself (or otherwise trust), this command loads it once, with pickle,
 same state as an ``eco.statefile`` (plain values and tensors, SHA-256 checked): the CMA-ES state
 through ``eco.evo.cma_state.capture``, so the run continues exactly as it would have. The old file
 is kept as ``checkpoints/last.v1.pt``. Nothing is loaded without ``--trust``.
+
+Given a file instead of a run directory, it converts an expert file (``GraphTransformerExpert.save``
+of an older eco: a pretraining run's ``expert.pt``, a ``demo.pretrained_expert``) the same way:
+loaded once with ``torch.load(weights_only=True)``, checked by building the expert it describes,
+written back as an ``eco.statefile`` (format ``eco.policy.expert/2``); the old file is kept beside
+it as ``NAME.v1``.
 """
 
 from __future__ import annotations
@@ -62,18 +68,52 @@ def upgrade(run_dir: str | Path) -> str:
     return f"{path}: version 1 -> {CHECKPOINT_VERSION} (generation {state['generation']}); the old file is {backup}"
 
 
+def upgrade_expert(path: str | Path) -> str:
+    """Convert the version-1 expert file at ``path`` (a ``torch.save`` pickle; trusted files only)
+    to an ``eco.statefile``; returns a one-line summary. ValueError when there is nothing to convert."""
+    import warnings
+
+    import torch
+
+    from eco.policy.expert import EXPERT_FILE_FORMAT, GraphTransformerExpert, is_pickle, read_expert_file
+
+    path = Path(path)
+    raw = path.read_bytes()
+    if not is_pickle(raw):
+        read_expert_file(path)  # a readable new-format file passes; anything else raises its own one line
+        raise ValueError(f"{path} is already an expert file of format {EXPERT_FILE_FORMAT}")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # torch's note on the pickle protocol of an old file
+            checkpoint = torch.load(path, map_location="cpu", weights_only=True)  # trusted by the caller
+    except Exception as err:  # noqa: BLE001 (any unpickling failure)
+        raise ValueError(f"{path} cannot be read as a torch expert file ({type(err).__name__}: {str(err)[:200]})") from None
+    if not isinstance(checkpoint, dict) or not isinstance(checkpoint.get("config"), dict) or "state_dict" not in checkpoint:
+        raise ValueError(f"{path} is not an expert checkpoint (GraphTransformerExpert.save): no config and state_dict")
+    from eco.config import from_dict
+    from eco.policy.config import ExpertConfig
+
+    expert = GraphTransformerExpert(from_dict(ExpertConfig, checkpoint["config"]))
+    expert.load_state_dict(checkpoint["state_dict"])  # the parameters fit the architecture it names
+    backup = path.with_name(path.name + ".v1")
+    os.replace(path, backup)
+    expert.save(path)
+    return f"{path}: torch expert file -> {EXPERT_FILE_FORMAT}; the old file is {backup}"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eco.run.upgrade", description=__doc__.splitlines()[0])
-    parser.add_argument("run_dir")
+    parser.add_argument("run_dir", metavar="RUN_DIR|EXPERT_FILE",
+                        help="a run directory (its checkpoints/last.pt) or an expert file (expert.pt)")
     parser.add_argument("--trust", action="store_true",
                         help="load the old checkpoint with pickle (it can run code: only for files you trust)")
     args = parser.parse_args(argv)
     if not args.trust:
-        print("error: a version-1 checkpoint is a pickle and loading it can run code; pass --trust if this run "
-              "directory is yours", file=sys.stderr)
+        print("error: a version-1 checkpoint or expert file is a pickle and loading it can run code; pass --trust if "
+              "the file is yours", file=sys.stderr)
         return 2
     try:
-        print(upgrade(args.run_dir))
+        print(upgrade_expert(args.run_dir) if Path(args.run_dir).is_file() else upgrade(args.run_dir))
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -9,8 +9,10 @@
 #   pretrain22.log            this script's log (timings, each run's last lines)
 #   demoN.log                 each training run's progress lines (N = 1, 2, 3)
 #   walk22.json               the walk reports (expert vs zero action vs random, 10 s, CUDA and CPU)
-#   experts22.tar.gz          per demo: expert.pt, expert.json (sidecar), history.jsonl, config.yaml,
-#                             run.json; unpack into eco/assets/experts/ with scripts/gpu/unpack22.sh
+#   experts22.tar.gz          per demo: expert.pt (an eco.statefile of format eco.policy.expert/2, as
+#                             GraphTransformerExpert.save writes it), expert.json (sidecar), history.jsonl,
+#                             config.yaml, run.json; unpack into eco/assets/experts/ with scripts/gpu/unpack22.sh
+#                             (which checks each expert file's format before copying it)
 set -u
 OUT=${OUT:?set OUT to the results folder}
 mkdir -p "$OUT"

@@ -2,6 +2,8 @@
 killed mid-run and resumed to the uninterrupted history, reruns that skip finished trials, and
 sweep files refused with one-line errors before anything is written."""
 
+import contextlib
+import io
 import json
 import os
 import signal
@@ -9,6 +11,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import yaml
@@ -45,6 +48,22 @@ def eco_sweep(*args, timeout=600, env=None):
                           cwd=ROOT, timeout=timeout, env=env)
 
 
+def sweep_here(*args) -> SimpleNamespace:
+    """``python -m eco.sweep ARGS`` through its own ``main`` in this process, as ``eco_sweep`` returns
+    it (``returncode``, ``stdout``, ``stderr``). The trials are processes of their own either way;
+    a second interpreter for the sweep itself would only import torch, Warp and Newton again to
+    resolve the trials' configs."""
+    out, err = io.StringIO(), io.StringIO()
+    cwd = os.getcwd()
+    os.chdir(ROOT)
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = sweep_main([str(a) for a in args])
+    finally:
+        os.chdir(cwd)
+    return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
+
+
 def scientific(run_dir: Path) -> list[dict]:
     """A trial's history without its wall times."""
     lines = (run_dir / "history.jsonl").read_text().splitlines()
@@ -63,7 +82,7 @@ def tiny(tmp_path_factory):
 @pytest.fixture(scope="module")
 def local_sweep(tiny, tmp_path_factory):
     out = tmp_path_factory.mktemp("local") / "sweep"
-    result = eco_sweep(tiny, "--out", out, "--workers", "2")
+    result = sweep_here(tiny, "--out", out, "--workers", "2")
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     return out, result
 
@@ -99,7 +118,7 @@ def test_local_pool_writes_one_run_directory_per_trial(local_sweep):
 def test_rerun_skips_finished_trials(local_sweep, tiny):
     out, _ = local_sweep
     before = snapshot(out)
-    result = eco_sweep(tiny, "--out", out)
+    result = sweep_here(tiny, "--out", out)
     assert result.returncode == 0, result.stderr[-3000:]
     assert "4 finished (4 skipped as finished before)" in result.stdout
     after = snapshot(out)
@@ -120,14 +139,14 @@ def test_trials_finished_in_a_compact_copy_are_skipped_elsewhere(local_sweep, ti
     config = copy / "baseline" / "seed-1" / "config.yaml"
     config.write_text(config.read_text().replace("episode_seconds: 0.5", "episode_seconds: 0.6"))
     fresh = tmp_path / "fresh"
-    result = eco_sweep(tiny, "--out", fresh, "--skip-finished-in", copy, "--dry-run")
+    result = sweep_here(tiny, "--out", fresh, "--skip-finished-in", copy, "--dry-run")
     assert result.returncode == 0, result.stderr[-3000:]
     assert "2 start, 2 skip" in result.stdout, result.stdout
     rows = {line.split()[0]: line for line in result.stdout.splitlines() if line.split() and "/seed-" in line.split()[0]}
     assert "finished in" in rows["moe/seed-0"] and "finished in" in rows["baseline/seed-0"]
     assert "finished in" not in rows["moe/seed-1"] and "finished in" not in rows["baseline/seed-1"]
     assert not fresh.exists()
-    missing = eco_sweep(tiny, "--out", fresh, "--skip-finished-in", tmp_path / "nowhere")
+    missing = sweep_here(tiny, "--out", fresh, "--skip-finished-in", tmp_path / "nowhere")
     assert missing.returncode == 2 and "nowhere: not a directory" in missing.stderr and not fresh.exists()
 
 
@@ -151,13 +170,15 @@ def test_ray_cluster_runs_the_same_trials(local_sweep, tiny, tmp_path):
     except ImportError:
         pytest.skip("ray is not installed (pip install 'eco[ray]'); CI installs it with the dev extra")
     reference, _ = local_sweep
+    # both conditions at seed 1 (not the default seed): two trials on two Ray workers at once, each
+    # equal to the local pool's; the other two trials would only repeat the same check
+    sweep = write_sweep(tmp_path / "ray.yaml", {**TINY, "seeds": [1]})
     out = tmp_path / "ray"
-    result = eco_sweep(tiny, "--out", out, "--ray", "--workers", "2", env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0"})
+    result = eco_sweep(sweep, "--out", out, "--ray", "--workers", "2", env={**os.environ, "RAY_USAGE_STATS_ENABLED": "0"})
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
-    assert "a local Ray cluster" in result.stdout and "4 trials: 4 finished" in result.stdout
+    assert "a local Ray cluster" in result.stdout and "2 trials: 2 finished" in result.stdout
     for condition in ("moe", "baseline"):
-        for seed in (0, 1):
-            assert scientific(out / condition / f"seed-{seed}") == scientific(reference / condition / f"seed-{seed}")
+        assert scientific(out / condition / "seed-1") == scientific(reference / condition / "seed-1")
 
 
 @pytest.mark.slow
@@ -181,7 +202,7 @@ def test_killed_trial_is_resumed_to_the_uninterrupted_history(local_sweep, tmp_p
     assert len(scientific(out / "moe" / "seed-1")) == 1, "the kill must land inside generation 1"
     assert json.loads((out / "status.json").read_text())["trials"][0]["state"] == "failed"
 
-    result = eco_sweep(sweep, "--out", out)
+    result = sweep_here(sweep, "--out", out)
     assert result.returncode == 0, result.stdout[-3000:] + result.stderr[-3000:]
     assert "resumed" in result.stdout and "1 finished (1 resumed)" in result.stdout
     assert "--resume" in log.read_text().split("# eco.sweep ")[-1]

@@ -112,10 +112,8 @@ class Run:
         Takes the run's writer lock first (a second writer is refused), then removes temporary
         files of killed writes, loads and checks the checkpoint (digest, generation), and keeps
         every intact history line of the generations it counts; what it repaired is printed."""
-        run, notes = resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
-                                          lambda run: run.generation)
-        run.notes = notes
-        return run
+        return resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
+                                    lambda run: run.generation)
 
     # ---- checkpoints -----------------------------------------------------------------------------
     def _save_checkpoint(self) -> None:

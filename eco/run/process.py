@@ -98,8 +98,8 @@ def create_run_directory(out: str | Path, config: Any, **status: Any) -> RunDire
 
 
 def resume_run_directory(path: str | Path, device: str | None, make: Callable[[dict[str, Any], RunDirectory], T],
-                         counted: Callable[[T], int]) -> tuple[T, list[str]]:
-    """Reopen the run directory at ``path`` as its one writer; returns ``(run, notes)``.
+                         counted: Callable[[T], int]) -> T:
+    """Reopen the run directory at ``path`` as its one writer; returns the run, its ``notes`` set.
 
     Takes the writer lock first (``RunDirectoryError`` naming the holder if another process has
     it; nothing is changed then), reads ``config.yaml`` (``device`` replaces its device when given),
@@ -107,8 +107,8 @@ def resume_run_directory(path: str | Path, device: str | None, make: Callable[[d
     calls its ``_load_checkpoint()``; if either raises, the lock is released and nothing is changed. Then: temporary files of killed writes
     are removed, the history keeps the records of the ``counted(run)`` steps the checkpoint counts
     (``RunDirectory.truncate_history``: every intact line verbatim, damaged or repeated ones moved
-    to ``history.removed.jsonl``), each repair is printed to stderr as ``eco: NOTE`` and returned,
-    and ``run.json`` says ``running`` again."""
+    to ``history.removed.jsonl``), each repair is printed to stderr as ``eco: NOTE`` and kept in
+    ``run.notes``, and ``run.json`` says ``running`` again."""
     run_dir = RunDirectory.open(path)
     run_dir.lock(announce=False)  # the holder's name is written once the checkpoint is accepted
     try:
@@ -131,7 +131,8 @@ def resume_run_directory(path: str | Path, device: str | None, make: Callable[[d
     for note in notes:
         print(f"eco: {note}", file=sys.stderr, flush=True)
     run_dir.write_status(status="running", drop=("stopped", "reason", "resume"))
-    return run, notes
+    run.notes = notes  # type: ignore[attr-defined]
+    return run
 
 
 def tensorboard_writer(path: Path, purge_step: int):

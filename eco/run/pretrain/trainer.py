@@ -168,10 +168,8 @@ class Pretraining:
         killed writes are removed, and the history keeps every intact line of the iterations the
         checkpoint counts, damaged or repeated lines moved verbatim to ``history.removed.jsonl``
         (each repair printed). The history's ``generation`` is ``iteration - 1``."""
-        run, notes = resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
-                                          lambda run: run.iteration)
-        run.notes = notes
-        return run
+        return resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
+                                    lambda run: run.iteration)
 
     # ---- checkpoints ---------------------------------------------------------------------------
     def _save_checkpoint(self) -> None:

@@ -19,6 +19,18 @@ def eco_run(*args, timeout=600):
     return subprocess.run([sys.executable, "-m", "eco.run", *args], capture_output=True, text=True, cwd=ROOT, timeout=timeout)
 
 
+def run_cli(capsys, *args) -> tuple[int, str, str]:
+    """``python -m eco.run ARGS`` through the command's own ``main`` in this process (what it
+    checks is the same; a second interpreter would only spend its start importing torch, Warp and
+    Newton again): exit code, stdout, stderr."""
+    from eco.run.__main__ import main
+
+    capsys.readouterr()
+    code = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
 def scientific(history):
     """History records without their wall times (the only part that may differ between runs)."""
     return [{k: v for k, v in record.items() if k != "seconds"} for record in history]
@@ -77,7 +89,7 @@ def test_best_rollout_is_recorded(smoke_run):
         assert rollout["labels"].shape == (voxels,) and int(rollout["index"]) == record["best_index"]
 
 
-def test_killed_run_resumes_to_the_same_history(tmp_path, smoke_run):
+def test_killed_run_resumes_to_the_same_history(tmp_path, smoke_run, capsys):
     reference, _ = smoke_run
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "eco.run", "--config", str(SMOKE), "--out", str(out), "--seed", "3", "generations=2"]
@@ -91,8 +103,8 @@ def test_killed_run_resumes_to_the_same_history(tmp_path, smoke_run):
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    resumed = eco_run("--resume", str(out))
-    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    code, _, err = run_cli(capsys, "--resume", out)  # the killed process is gone; its resume may run here
+    assert code == 0, err[-3000:]
     assert scientific(read_history(out)) == scientific(read_history(reference))
 
 
@@ -105,29 +117,29 @@ def test_killed_run_resumes_to_the_same_history(tmp_path, smoke_run):
         (["grid=32"], "grid 32"),
     ],
 )
-def test_bad_input_is_refused_before_any_work(tmp_path, args, message):
+def test_bad_input_is_refused_before_any_work(tmp_path, args, message, capsys):
     out = tmp_path / "never"
-    result = eco_run("--config", str(SMOKE), "--out", str(out), *args)
-    assert result.returncode == 2
-    assert message in result.stderr
+    code, _, err = run_cli(capsys, "--config", SMOKE, "--out", out, *args)
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert message in err
     assert not out.exists(), "nothing may be written for a refused run"
 
 
-def test_vae_with_another_grid_is_refused(tmp_path):
+def test_vae_with_another_grid_is_refused(tmp_path, capsys):
     from eco.genome import shipped_checkpoint
 
-    result = eco_run("--config", str(SMOKE), "--out", str(tmp_path / "x"), "grid=32", f"vae_checkpoint={shipped_checkpoint()}")
-    assert result.returncode == 2
-    assert "grid 16" in result.stderr and "grid 32" in result.stderr
+    code, _, err = run_cli(capsys, "--config", SMOKE, "--out", tmp_path / "x", "grid=32", f"vae_checkpoint={shipped_checkpoint()}")
+    assert code == 2
+    assert "grid 16" in err and "grid 32" in err
 
 
-def test_existing_run_directory_needs_resume(smoke_run):
+def test_existing_run_directory_needs_resume(smoke_run, capsys):
     out, _ = smoke_run
-    result = eco_run("--config", str(SMOKE), "--out", str(out))
-    assert result.returncode == 2 and "--resume" in result.stderr
+    code, _, err = run_cli(capsys, "--config", SMOKE, "--out", out)
+    assert code == 2 and "--resume" in err
 
 
-def test_resume_with_another_vae_file_is_refused_and_changes_nothing(tmp_path):
+def test_resume_with_another_vae_file_is_refused_and_changes_nothing(tmp_path, capsys):
     import shutil
 
     from eco.genome import shipped_checkpoint
@@ -136,14 +148,14 @@ def test_resume_with_another_vae_file_is_refused_and_changes_nothing(tmp_path):
     vae = tmp_path / "vae.pt"
     shutil.copy(shipped_checkpoint(), vae)
     out = tmp_path / "run"
-    started = eco_run("--config", str(SMOKE), "--out", str(out), "generations=1", f"vae_checkpoint={vae}")
-    assert started.returncode == 0, started.stderr[-3000:]
+    code, _, err = run_cli(capsys, "--config", SMOKE, "--out", out, "generations=1", f"vae_checkpoint={vae}")
+    assert code == 0, err[-3000:]
     # the same weights under another file (a re-export): its SHA-256 differs, and resume must say so
     payload = read_checkpoint(vae)
     payload["metrics"] = {}
     save_checkpoint(vae, payload)
     before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    resumed = eco_run("--resume", str(out))
-    assert resumed.returncode == 2
-    assert "was started with a VAE checkpoint of SHA-256" in resumed.stderr and str(vae) in resumed.stderr
+    code, _, err = run_cli(capsys, "--resume", out)
+    assert code == 2
+    assert "was started with a VAE checkpoint of SHA-256" in err and str(vae) in err
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before

@@ -14,6 +14,9 @@ ROOT = Path(__file__).resolve().parents[1]
 FORBIDDEN = {
     "eco.morph": ["warp", "torch", "newton", "eco.genome", "eco.sim", "eco.policy", "eco.rl", "eco.evo"],
     "eco.config": ["warp", "torch", "numpy", "eco.morph"],
+    # reading, checking or showing a config does not start the physics (eco.sim's names load lazily)
+    "eco.run.config": ["warp", "newton", "eco.sim.simulation"],
+    "eco.run.pretrain.config": ["warp", "newton", "eco.sim.simulation"],
 }
 
 
@@ -30,32 +33,6 @@ def test_lower_layers_do_not_import_higher_ones(layer):
         assert not any(m == name or m.startswith(name + ".") for m in loaded), f"{layer} imports {name}"
 
 
-def test_install_from_the_repository_provides_kernels_and_viewer(tmp_path):
-    """A plain (non-editable) install into a fresh venv imports eco.kernels and eco.viewer."""
-    venv = tmp_path / "venv"
-    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
-    python = venv / "bin" / "python"
-    if not (venv / "bin" / "pip").exists():
-        pytest.skip("this Python's venv has no pip")
-    # --no-deps: the point is where the package's own modules land, not its dependencies
-    build = subprocess.run(
-        [str(python), "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", str(ROOT)],
-        capture_output=True,
-        text=True,
-    )
-    if build.returncode != 0 and "setuptools" in (build.stderr + build.stdout):
-        build = subprocess.run(
-            [str(python), "-m", "pip", "install", "-q", "--no-deps", str(ROOT)], capture_output=True, text=True
-        )
-    assert build.returncode == 0, build.stderr[-2000:]
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    code = "import eco, eco.kernels, eco.viewer; print(eco.kernels.__file__); print(eco.viewer.__file__)"
-    out = subprocess.run([str(python), "-c", code], capture_output=True, text=True, cwd=tmp_path, env=env)
-    assert out.returncode == 0, out.stderr
-    for line in out.stdout.split():
-        assert str(venv) in line, f"{line} was not imported from the installed package"
-
-
 def test_main_job_command_answers_help():
     """The main job's entry point imports and parses (tests/test_run.py runs it end to end)."""
     out = subprocess.run([sys.executable, "-m", "eco.run", "--help"], capture_output=True, text=True, cwd=ROOT)
@@ -66,8 +43,11 @@ def test_main_job_command_answers_help():
 @pytest.mark.slow
 def test_wheel_install_runs_eco_outside_the_checkout(tmp_path):
     """A wheel (non-editable) installed into a fresh venv, with this environment's packages as its
-    dependencies (offline: --no-deps --no-index): the ``eco`` console command finds the embedded
-    default config and the shipped VAE from the package, in a folder that is not the checkout."""
+    dependencies (offline: --no-deps --no-index): the package's own modules (``eco.kernels`` and
+    ``eco.viewer`` included) are imported from the install, and the ``eco`` console command finds the
+    embedded default config and the shipped VAE from the package, in a folder that is not the
+    checkout. (One build and one install serve every check: a second install into another venv
+    would repeat the same build.)"""
     import sysconfig
 
     wheels = tmp_path / "wheels"
@@ -93,9 +73,14 @@ def test_wheel_install_runs_eco_outside_the_checkout(tmp_path):
     def eco_run(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
         return subprocess.run([eco, *args], capture_output=True, text=True, cwd=elsewhere, env=env, timeout=timeout)
 
-    where = subprocess.run([str(python), "-c", "import eco.run.config as c; print(c.DEFAULT_CONFIG)"],
-                           capture_output=True, text=True, cwd=elsewhere, env=env)
-    assert where.stdout.strip().startswith(site) and where.stdout.strip().endswith("eco/configs/default.yaml"), where
+    code = ("import eco, eco.kernels, eco.viewer, eco.run.config as c; "
+            "print(eco.__file__); print(eco.kernels.__file__); print(eco.viewer.__file__); print(c.DEFAULT_CONFIG)")
+    where = subprocess.run([str(python), "-c", code], capture_output=True, text=True, cwd=elsewhere, env=env)
+    assert where.returncode == 0, where.stderr[-2000:]
+    *modules, default = where.stdout.split()
+    for line in modules:
+        assert line.startswith(site), f"{line} was not imported from the installed package"
+    assert default.startswith(site) and default.endswith("eco/configs/default.yaml"), where
     shown = eco_run("run", "--device", "cpu", "--show-config")
     assert shown.returncode == 0, shown.stderr
     assert "generations: int = 10  (this config: 15)" in shown.stdout  # the embedded default's value

@@ -25,8 +25,27 @@ Observations (``sim.obs``, float32 unless noted, world frame, SI units):
 (J,); ``robot_com`` (R, 3), ``robot_low_fraction`` (R,), ``robot_frozen`` (R, int32).
 """
 
+
+import importlib
+
 from eco.sim.config import SimConfig
-from eco.sim.simulation import Layout, Observations, Simulation, build_simulation
-from eco.sim.terrain import terrain_distance
+
+_LAZY = {"Layout": "eco.sim.simulation", "Observations": "eco.sim.simulation", "Simulation": "eco.sim.simulation",
+         "build_simulation": "eco.sim.simulation", "terrain_distance": "eco.sim.terrain"}
+"""Names imported on first use (PEP 562): reading a config (``SimConfig``) does not import Warp and
+Newton, so a command that only checks or shows a config, or refuses one, starts in a fraction of the time."""
 
 __all__ = ["Layout", "Observations", "SimConfig", "Simulation", "build_simulation", "terrain_distance"]
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'eco.sim' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))

@@ -138,3 +138,19 @@ def test_update_replaces_only_the_block_and_refuses_a_document_without_markers(t
     assert claims.main([str(root), "--update", str(bare)]) == 2
     assert bare.read_text() == "no markers here\n"
     assert "has no block between" in capsys.readouterr().err
+
+
+def test_smallest_p_of_the_exact_permutation_test():
+    assert claims.smallest_p(2, 2) == pytest.approx(1 / 3)
+    assert claims.smallest_p(3, 3) == pytest.approx(0.1)
+    assert claims.smallest_p(4, 4) == pytest.approx(2 / 70)
+    assert claims.smallest_p(5, 5) == pytest.approx(2 / 252)
+
+
+def test_no_difference_with_too_few_trials_to_show_one_is_inconclusive(tmp_path):
+    flat = lambda g: 0.3 + 0.02 * g  # noqa: E731
+    root = write_sweep(tmp_path, {"flat-moe4": dict(generations=3, population=4, fitness_mean=flat),
+                                  "flat-baseline": dict(generations=3, population=4, expert_count=1, fitness_mean=flat,
+                                                        diversity_weight=0.0)}, seeds=3)
+    (result,) = [r for r in claims.evaluate(load_sweeps([root]), FAST) if r.claim.number == 1]
+    assert result.verdict == "inconclusive at this scale (3 vs 3 trials cannot reach p < 0.05)"

@@ -175,6 +175,14 @@ TOO_FEW = "too few trials"
 INCONCLUSIVE = "inconclusive at this scale (not significant)"
 
 
+def smallest_p(n_a: int, n_b: int) -> float:
+    """The smallest two-sided p-value the exact permutation test of a difference of means can give
+    with ``n_a`` and ``n_b`` trials: 2 / C(n_a + n_b, n_a) (the two most extreme partitions)."""
+    import math
+
+    return min(1.0, 2.0 / math.comb(n_a + n_b, n_a))
+
+
 def _directional(toward: bool, p: float) -> str:
     """The verdict on a claimed difference: its direction as the paper's (``toward``) and its p-value."""
     if p >= ALPHA:
@@ -194,6 +202,9 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
                     f"difference {_diff(d)}")
         if few or not np.isfinite(d.p_value):
             verdict = TOO_FEW
+        elif claim.kind == "same" and smallest_p(len(a.trials), len(b.trials)) >= ALPHA:
+            # no difference could have come out significant: the absence of one says nothing
+            verdict = f"inconclusive at this scale ({len(a.trials)} vs {len(b.trials)} trials cannot reach p < {ALPHA})"
         elif claim.kind == "same":
             verdict = "reproduced (no significant difference)" if d.p_value >= ALPHA else "not reproduced (significant difference)"
         else:

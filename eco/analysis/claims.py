@@ -202,8 +202,8 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
                     f"difference {_diff(d)}")
         if few or not np.isfinite(d.p_value):
             verdict = TOO_FEW
-        elif claim.kind == "same" and smallest_p(len(a.trials), len(b.trials)) >= ALPHA:
-            # no difference could have come out significant: the absence of one says nothing
+        elif smallest_p(len(a.trials), len(b.trials)) >= ALPHA:
+            # no difference could have come out significant: neither its absence nor its sign says much
             verdict = f"inconclusive at this scale ({len(a.trials)} vs {len(b.trials)} trials cannot reach p < {ALPHA})"
         elif claim.kind == "same":
             verdict = "reproduced (no significant difference)" if d.p_value >= ALPHA else "not reproduced (significant difference)"

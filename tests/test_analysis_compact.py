@@ -115,3 +115,31 @@ def test_compact_refuses_an_out_holding_another_sweeps_copy(dirs, tmp_path, caps
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "another sweep" in err
     assert sorted(p.name for p in other.iterdir()) == ["sweep.yaml"]
+
+
+def test_every_trial_keeps_its_top_designs_and_a_running_trial_does_not_shift_the_pick(dirs, tmp_path):
+    """The top-designs figure can show any trial a later report picks (trials accumulate): every
+    trial keeps the grids of its top designs at the figure's generations; with --finished-only the
+    pick is made among the finished trials, and the figure draws from the copy without failing."""
+    from eco.analysis.figures.common import generation_points
+    from eco.analysis.report import write_report
+
+    full, _ = dirs
+    sweep = tmp_path / "sweep"
+    shutil.copytree(full, sweep)
+    running = sweep / "moe" / "seed-2"  # cut short and marked running: it must not decide the pick
+    run = json.loads((running / "run.json").read_text())
+    run["status"] = "running"
+    (running / "run.json").write_text(json.dumps(run))
+    for g in range(3, 7):
+        (running / "generations" / f"gen_{g:05d}.npz").unlink()
+    copy = tmp_path / "copy"
+    assert main([str(sweep), "--out", str(copy), "--finished-only"]) == 0
+    loaded = load_sweeps([copy])
+    assert "seed-2" not in {t.seed for t in loaded.conditions[0].trials if t.name.startswith("moe/")}
+    for trial in loaded.trials:
+        for g in generation_points(trial.length):
+            labels, ranking = trial.labels(g), trial.generations[g].ranking()[:5]
+            assert all(labels[i].any() for i in ranking), (trial.name, g)
+    report = write_report([copy], tmp_path / "report", settings=FAST, gif=False)
+    assert not [s for s in report.skipped if "top designs" in s], report.skipped

@@ -60,7 +60,12 @@ DROPPED = ("latents", "labels", "reason")
 def _shown(sweep) -> dict[Path, dict[str, dict[int, set[int]]]]:
     """Per trial path: ``labels`` (generation -> design indices whose label grids the figures show),
     ``latents`` (generations whose every latent the top-designs figure shows), ``rollouts`` (generations
-    whose rollout the GIF shows)."""
+    whose rollout the GIF shows).
+
+    Every trial keeps the label grids of its top designs at the figure's generations (empty grids
+    elsewhere compress to almost nothing), so whichever trial a later report picks, as trials
+    accumulate, has its designs; the full latents (the genotype bars) and the rollout are kept for
+    the trial picked now (per task, as ``eco.analysis.report`` picks it)."""
     keep: dict[Path, dict[str, dict[int, set[int]]]] = {}
     for task in sweep.tasks():
         conditions = sweep.conditions_of(task)
@@ -68,14 +73,18 @@ def _shown(sweep) -> dict[Path, dict[str, dict[int, set[int]]]]:
         if not trials:
             continue
         length = min(t.length for t in trials)
+        for other in trials:
+            shown = keep.setdefault(other.path.resolve(), {"labels": {}, "latents": {}, "rollouts": {}})
+            for g in generation_points(other.length):
+                gen = other.generations.get(g)
+                if gen is not None:
+                    shown["labels"].setdefault(g, set()).update(gen.ranking()[:TOP])
         _, trial = pick_trial(conditions, length)
         if trial is None:
             continue
-        shown = keep.setdefault(trial.path.resolve(), {"labels": {}, "latents": {}, "rollouts": {}})
+        shown = keep[trial.path.resolve()]
         for g in generation_points(trial.length):
-            gen = trial.generations.get(g)
-            if gen is not None:
-                shown["labels"].setdefault(g, set()).update(gen.ranking()[:TOP])
+            if trial.generations.get(g) is not None:
                 shown["latents"][g] = set()
         gif = _gif_generation(trial)
         if gif is not None:
@@ -84,6 +93,18 @@ def _shown(sweep) -> dict[Path, dict[str, dict[int, set[int]]]]:
             if rollout is not None and "index" in rollout:
                 shown["labels"].setdefault(gif, set()).add(int(rollout["index"]))
     return keep
+
+
+def _finished(sweep):
+    """``sweep`` with only its finished trials (conditions left without any dropped)."""
+    import dataclasses
+
+    conditions = []
+    for c in sweep.conditions:
+        done = [t for t in c.trials if t.status.get("status") == "finished"]
+        if done:
+            conditions.append(dataclasses.replace(c, trials=done))
+    return dataclasses.replace(sweep, conditions=conditions)
 
 
 def _gif_generation(trial: Trial) -> int | None:
@@ -178,7 +199,9 @@ def compact_sweep(sweep_dir: str | Path, out: str | Path, finished_only: bool = 
         if mine.is_file() and theirs.is_file() and mine.read_bytes() != theirs.read_bytes():
             raise ValueError(f"{theirs} is another sweep's {name}: give an empty --out or the copy of this sweep")
     sweep = load_sweeps([root])
-    keep = _shown(sweep)
+    # what the figures show is chosen among the trials that are copied: with finished_only, a trial
+    # still running (shorter) would shift the common length and the pick
+    keep = _shown(_finished(sweep) if finished_only else sweep)
     out.mkdir(parents=True, exist_ok=True)
     for name in SWEEP_FILES:
         _copy(root / name, out / name)

@@ -177,6 +177,12 @@ def plot_top_designs(trial: Trial, condition_text: str, out: Path, name: str, to
                 continue
             i = ranking[j]
             grid = labels.shape[1]
+            if i >= labels.shape[0] or not labels[i].any():
+                # a compact copy (eco.analysis.compact) keeps the grids of the designs the figures showed
+                # when it was made; an empty grid is one it left out
+                fig.text(x0 + w / 2, y0 + h / 2, f"#{j + 1}: grid not in\nthe compact copy", ha="center", va="center",
+                         fontsize=8, color="0.5")
+                continue
             ax = fig.add_axes((x0, y0 + 0.17 * h, w, 0.72 * h), projection="3d")
             draw_design(ax, part_grid(labels[i], voxel or 0.64 / grid))
             ax.set_rasterized(True)
@@ -192,7 +198,7 @@ def plot_top_designs(trial: Trial, condition_text: str, out: Path, name: str, to
                 for spine in inset.spines.values():
                     spine.set_linewidth(0.4)
                     spine.set_color("0.5")
-            if latents is not None:
+            if latents is not None and latents.shape[0] == labels.shape[0]:  # not a compact copy's mean latent
                 z = latents[i]
                 stride = max(1, z.shape[0] // 32)
                 part = z[::stride]

@@ -88,7 +88,7 @@ def plot_fitness(panels: list[TaskPanel], settings: BootstrapSettings, colors: d
         if i == 0:
             ax.set_ylabel(f"cumulative max of\npopulation-mean {('peak fitness' if fields == {'peak_fitness'} else 'fitness')}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.16), frameon=False)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.22), frameon=False)  # below the x label
         ax.text(0.01, 0.99, panel.range_note, transform=ax.transAxes, fontsize=7, va="top", color="0.35")
     fig.suptitle(wrap(f"Cumulative max of the population-mean {field_phrase(fields)}", int(11 * fig.get_figwidth()))
                  + "\n" + wrap(f"mean over trials; bands: {settings.short()}", int(11 * fig.get_figwidth())), fontsize=10)

@@ -201,15 +201,14 @@ def compact_sweep(sweep_dir: str | Path, out: str | Path, finished_only: bool = 
     sweep = load_sweeps([root])
     # what the figures show is chosen among the trials that are copied: with finished_only, a trial
     # still running (shorter) would shift the common length and the pick
-    keep = _shown(_finished(sweep) if finished_only else sweep)
+    copied = _finished(sweep) if finished_only else sweep
+    keep = _shown(copied)
     out.mkdir(parents=True, exist_ok=True)
     for name in SWEEP_FILES:
         _copy(root / name, out / name)
     _merge_status(root / "status.json", out / "status.json", finished_only)
     written = []
-    for trial in sweep.trials:
-        if finished_only and trial.status.get("status") != "finished":
-            continue
+    for trial in copied.trials:
         rel = trial.path.resolve().relative_to(root)
         target = out / rel
         if rel.parts:

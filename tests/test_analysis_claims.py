@@ -40,6 +40,9 @@ def _conditions():
         "upright-moe8": dict(up, expert_count=8, fitness_mean=low, routing_concentration=0.05),
         # claim 6: the predesign condition is not above the best other (upright-moe4)
         "upright-predesign": dict(up, fitness_mean=low, demo=dict(name="quadruped-radial-8dof", predesign=True)),
+        # claim 6b: every CoSteering design is a revoxelized Demo 1, the others cycle through all demos
+        "upright-costeering": dict(up, fitness_mean=low, designs=("quadruped-radial-8dof",),
+                                   demo=dict(name="quadruped-radial-8dof", predesign=True, pretrained_expert="shipped")),
         # claim 7: the same distribution as upright-moe4 -> not significant
         "upright-moe4-whole": dict(up, fitness_mean=high),
     }
@@ -64,13 +67,28 @@ def test_verdicts_follow_the_constructed_truth(results):
     assert results[4].verdict == "reproduced"
     assert results[5].verdict.startswith("reproduced")
     assert results[6].verdict == "not reproduced (the opposite, significant)"  # far below upright-moe4
+    assert results[6].evidence.endswith(". PretrainOnly: not in this sweep")  # CoSteering is in it
+    assert results["6b"].verdict == "reproduced", results["6b"].evidence
     assert results[7].verdict == "inconclusive at this scale (not significant)"
+
+
+def test_a_steered_condition_farther_from_the_demo_is_not_reproduced(tmp_path):
+    """Claim 6b's direction: here the unsteered condition's designs are all Demo 1 and CoSteering's cycle
+    through every demo, so CoSteering is significantly farther from the demo's form."""
+    up = dict(task="upright", generations=3, population=4)
+    root = write_sweep(tmp_path, {
+        "upright-moe4": dict(up, designs=("quadruped-radial-8dof",)),
+        "upright-costeering": dict(up, demo=dict(name="quadruped-radial-8dof", predesign=True, pretrained_expert="shipped")),
+    }, seeds=4)
+    (result,) = [r for r in claims.evaluate(load_sweeps([root]), FAST) if r.claim.number == "6b"]
+    assert result.verdict == "not reproduced (the opposite, significant)", result.evidence
+    assert result.evidence.startswith("the demo (quadruped-radial-8dof, 16^3): effective limb count ")
 
 
 def test_one_trial_a_side_gives_no_verdict(tmp_path):
     conditions = {k: dict(v, generations=3, population=4) for k, v in _conditions().items()}
     results = claims.evaluate(load_sweeps([write_sweep(tmp_path, conditions, seeds=1)]), FAST)
-    assert {r.claim.number: r.verdict for r in results} == {n: "too few trials" for n in range(1, 8)}
+    assert {r.claim.number: r.verdict for r in results} == {n: "too few trials" for n in (1, 2, 3, 4, 5, 6, "6b", 7)}
 
 
 def test_final_fitness_is_the_cumulative_max_of_the_recorded_population_means(sweep_dir):

@@ -18,6 +18,9 @@ Per-trial quantities (the unit of every statistic is the trial):
   over K experts, 1 when it has collapsed onto one expert index.
 - **effective limb count** and **mass bias** [voxels of the run's grid]: population means, as the
   evo-by-demo figure.
+- **form distance** (claim 6b): per trial, the absolute difference between the late mean of each of those
+  two and the demo's own value (its design compiled at the trials' grid, as the evo-by-demo figure's
+  dashed lines); the steered condition is compared with every other condition of its task, on both.
 
 The routing and morphology quantities are averaged over the last ``LATE`` generations the compared
 conditions share (the paper reads its routing figures late in evolution; one generation is noisy).
@@ -53,11 +56,12 @@ BEGIN, END = "<!-- claims:begin (python -m eco.analysis.claims) -->", "<!-- clai
 
 @dataclasses.dataclass(frozen=True)
 class Claim:
-    number: int
+    number: int | str
     text: str
     kind: str
     """``more`` (a > b), ``same`` (no difference), ``collapse`` (routing of b concentrates, a spreads),
-    ``spread`` (routing vs K, descriptive), ``demo`` (a has the highest fitness of the task)."""
+    ``spread`` (routing vs K, descriptive), ``demo`` (a has the highest fitness of the task), ``form`` (a's
+    designs are closer to its demo's form than every other condition of the task)."""
     conditions: tuple[str, ...]
 
 
@@ -74,6 +78,8 @@ CLAIMS = (
           ("upright-moe2", "upright-moe4", "upright-moe8")),
     Claim(6, "Evo by demo (Demo 1): PredesignOnly reaches the highest Upright fitness", "demo",
           ("upright-predesign",)),
+    Claim("6b", "Evo by demo (Demo 1): CoSteering moves evolution closest to the demo's form (effective limb count, "
+          "mass bias)", "form", ("upright-costeering",)),
     Claim(7, "(not the paper's) Eq. 4 as a mixture of whole-action policies: fitness against the per-joint form", "more",
           ("upright-moe4-whole", "upright-moe4")),
 )
@@ -164,7 +170,7 @@ def evaluate(sweep: Sweep, settings: BootstrapSettings) -> list[ClaimResult]:
             results.append(ClaimResult(claim, f"condition(s) {', '.join(missing)} not in the sweep", "not run"))
             continue
         conditions = [by_name[n] for n in claim.conditions]
-        if claim.kind == "demo":
+        if claim.kind in ("demo", "form"):
             conditions = sweep.conditions_of(conditions[0].task)
         length = min(t.length for c in conditions for t in c.trials)
         results.append(_evaluate_one(claim, [by_name[n] for n in claim.conditions], conditions, length, settings))
@@ -181,6 +187,10 @@ def smallest_p(n_a: int, n_b: int) -> float:
     import math
 
     return min(1.0, 2.0 / math.comb(n_a + n_b, n_a))
+
+
+def _unreachable(n_a: int, n_b: int) -> str:
+    return f"inconclusive at this scale ({n_a} vs {n_b} trials cannot reach p < {ALPHA})"
 
 
 def _directional(toward: bool, p: float) -> str:
@@ -204,7 +214,7 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
             verdict = TOO_FEW
         elif smallest_p(len(a.trials), len(b.trials)) >= ALPHA:
             # no difference could have come out significant: neither its absence nor its sign says much
-            verdict = f"inconclusive at this scale ({len(a.trials)} vs {len(b.trials)} trials cannot reach p < {ALPHA})"
+            verdict = _unreachable(len(a.trials), len(b.trials))
         elif claim.kind == "same":
             verdict = "reproduced (no significant difference)" if d.p_value >= ALPHA else "not reproduced (significant difference)"
         else:
@@ -249,13 +259,75 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
         evidence = (f"fitness at {at}: {demo.name} {_mean_ci(fd, settings)}; the best other Upright condition "
                     f"{best_other.name} {_mean_ci(fo, settings)}; difference {_diff(d)}. Form of {demo.name} (last "
                     f"{LATE} generations): effective limb count {_mean_ci(limbs, settings)}, mass bias "
-                    f"{_mean_ci(bias, settings)} voxels. PretrainOnly and CoSteering: not in this sweep")
+                    f"{_mean_ci(bias, settings)} voxels")
+        absent = [v for v in ("PretrainOnly", "CoSteering") if v not in {c.demo_variant for c in task_conditions}]
+        if absent:
+            evidence += f". {' and '.join(absent)}: not in this sweep"
         few = few or len(best_other.trials) < 2
-        verdict = TOO_FEW if few or not np.isfinite(d.p_value) else _directional(d.difference > 0, d.p_value)
-        if verdict == "reproduced":
-            verdict = "reproduced for PredesignOnly (CoSteering and PretrainOnly not run)"
+        if few or not np.isfinite(d.p_value):
+            verdict = TOO_FEW
+        elif smallest_p(len(demo.trials), len(best_other.trials)) >= ALPHA:
+            verdict = _unreachable(len(demo.trials), len(best_other.trials))
+        else:
+            verdict = _directional(d.difference > 0, d.p_value)
+        if verdict == "reproduced" and absent:
+            verdict = f"reproduced for PredesignOnly ({' and '.join(absent)} not run)"
         return ClaimResult(claim, evidence, verdict)
+    if claim.kind == "form":
+        return _evaluate_form(claim, named[0], task_conditions, length, settings, few)
     raise ValueError(f"unknown claim kind {claim.kind!r}")
+
+
+def _form_distances(condition: Condition, reference: tuple[float, float], length: int) -> dict[str, np.ndarray]:
+    """Per trial, |late-mean effective limb count - the demo's| and |late-mean mass bias - the demo's| [voxels]."""
+    return {"limb-count distance": np.abs(_late_mean(_population_mean("effective_limb_count"), condition, length) - reference[0]),
+            "mass-bias distance": np.abs(_late_mean(_population_mean("mass_bias"), condition, length) - reference[1])}
+
+
+def _evaluate_form(claim: Claim, steered: Condition, task_conditions: list[Condition], length: int,
+                   settings: BootstrapSettings, few: bool) -> ClaimResult:
+    """Claim 6b: the steered condition's designs are nearer the demo's form than those of every other condition
+    of the task, on both measures (each a planned comparison of per-trial distances; all must be significant)."""
+    from eco.analysis.figures.demo import demo_reference
+
+    at = f"generation {length - 1}"
+    trial = steered.trials[0]
+    grid = trial.grid or 16
+    voxel = trial.voxel_size or 0.64 / grid
+    reference = demo_reference(steered.demo_name or "", grid, voxel)
+    if isinstance(reference, str):
+        return ClaimResult(claim, reference, "not run")
+    others = [c for c in task_conditions if c.name != steered.name]
+    if not others:
+        return ClaimResult(claim, f"no other {steered.task} condition to compare with", "not run")
+    mine = _form_distances(steered, reference, length)
+    parts = [f"the demo ({steered.demo_name}, {grid}^3): effective limb count {_f(reference[0], 2)}, mass bias "
+             f"{_f(reference[1], 2)} voxels; per-trial distances from it over the last {LATE} generations to {at}: "
+             f"{steered.name} ({steered.demo_variant}) " + ", ".join(f"{k} {_mean_ci(v, settings)}" for k, v in mine.items())]
+    toward, against, reachable = [], [], []
+    for other in others:
+        theirs = _form_distances(other, reference, length)
+        few = few or len(other.trials) < 2
+        reachable.append(smallest_p(len(steered.trials), len(other.trials)) < ALPHA)
+        for measure in mine:
+            d = compare(theirs[measure], mine[measure], settings, (other.name, steered.name))
+            parts.append(f"{other.name} - {steered.name} {measure} {_diff(d)}")
+            significant = np.isfinite(d.p_value) and d.p_value < ALPHA
+            toward.append(bool(significant and d.difference > 0))
+            against.append(bool(significant and d.difference < 0))
+    if few:
+        verdict = TOO_FEW
+    elif all(toward):
+        verdict = "reproduced"
+    elif any(against) and not any(toward):
+        verdict = "not reproduced (the opposite, significant)"
+    elif any(toward):
+        verdict = f"partly reproduced ({sum(toward)} of {len(toward)} comparisons)"
+    elif not any(reachable):
+        verdict = f"inconclusive at this scale (too few trials a side to reach p < {ALPHA})"
+    else:
+        verdict = INCONCLUSIVE
+    return ClaimResult(claim, "; ".join(parts), verdict)
 
 
 def claims_markdown(roots: list[str | Path], settings: BootstrapSettings | None = None) -> str:

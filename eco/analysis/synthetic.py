@@ -71,6 +71,7 @@ def write_trial(
     demo: dict | None = None,
     status: str = "finished",
     rollout_frames: int = 12,
+    designs: tuple[str, ...] | None = None,
 ) -> Path:
     """Write one run directory; returns its path.
 
@@ -78,7 +79,9 @@ def write_trial(
     ``peak``, else only ``fitness``), a fraction ``invalid_fraction`` invalid (null / NaN); latents
     ``plane.T @ path_fn(g) + N(0, latent_noise)`` per design, where ``plane`` (2, latent_dim) has
     orthonormal rows (default: the first two coordinate axes); routing ~ Dirichlet(concentration)
-    of width ``expert_count`` (none when 1).
+    of width ``expert_count`` (none when 1). The designs are revoxelized demo bodies, cycling through
+    ``designs`` (demo names; default every demo), so their form is known: one name gives designs of that
+    demo's limb count and mass bias.
     """
     path = Path(path)
     rng = np.random.default_rng([seed, zlib.crc32(path.parent.name.encode())])
@@ -96,7 +99,7 @@ def write_trial(
                                                              diversity_weight, demo), sort_keys=False))
     (path / "run.json").write_text(json.dumps({"status": status, "task": task, "grid": grid, "voxel_size": voxel_size,
                                                "expert_count": expert_count, "latent_dim": latent_dim}))
-    names = demo_names()
+    names = tuple(designs) if designs else demo_names()
     history = []
     for g in range(generations):
         n = population

@@ -290,3 +290,36 @@ def test_a_second_pretraining_writer_is_refused_in_one_line_naming_the_holder(tm
     again = Pretraining.resume(out)  # the first writer has ended: accepted
     again.dir.release()
     assert again.iteration == 1 and [r["iteration"] for r in again.dir.read_history()] == [1]
+
+
+def test_a_full_disk_stops_the_pretraining_in_one_line_and_resume_finishes_it(straight, tmp_path, capsys, monkeypatch):
+    """ENOSPC while writing iteration 3's history line: run.json says stopped (why, and how to resume), the
+    command exits 3 with one line, and once space is back --resume ends where the uninterrupted run did."""
+    import errno
+
+    from eco.run.pretrain.__main__ import main
+    from eco.run.rundir import RunDirectory
+
+    out, history = straight
+    real = RunDirectory.append_history
+
+    def append(self, record):
+        if record["iteration"] == 3:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.history_path))
+        real(self, record)
+
+    monkeypatch.setattr(RunDirectory, "append_history", append)
+    full = tmp_path / "full"
+    args = ["--out", str(full), *[f"{k}={json.dumps(v) if isinstance(v, dict) else v}" for k, v in TINY.items()]]
+    capsys.readouterr()
+    assert main(args) == 3
+    err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("[eco] iteration")]
+    assert len(err) == 1 and err[0].startswith(f"error: disk full at {full / 'history.jsonl'}"), err
+    assert err[0].endswith(f"python -m eco.run.pretrain --resume {full}")
+    status = json.loads((full / "run.json").read_text())
+    assert status["status"] == "stopped" and status["reason"].startswith("disk full at ")
+    assert status["resume"] == f"python -m eco.run.pretrain --resume {full}"
+    assert [r["iteration"] for r in RunDirectory(full).read_history()] == [1, 2]  # what was written stays
+    monkeypatch.setattr(RunDirectory, "append_history", real)  # space freed
+    assert main(["--resume", str(full)]) == 0
+    assert scientific(RunDirectory(full).read_history()) == scientific(history)

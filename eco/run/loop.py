@@ -28,7 +28,6 @@ from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
 from eco.rl import PPO
 from eco.run.config import RunConfig, config_from_dict, policy_config, pretrained_expert_path
-from eco.files import DiskFullError, is_disk_full
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.process import (check_device, create_run_directory, prepare_process, resume_run_directory,  # noqa: F401
                              rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
@@ -271,13 +270,9 @@ class Run:
                 head = f"best {best:.4f} m" if best is not None else "no valid design"
                 progress.generation_done(f"{head}, valid {record['valid_fraction']:.2f}")
         except BaseException as err:
-            full = err if isinstance(err, DiskFullError) else (
-                DiskFullError(err.filename or self.dir.path) if is_disk_full(err) else None)
-            reason = str(full) if full is not None else ("interrupted" if isinstance(err, KeyboardInterrupt) else None)
-            if reason is not None:
-                self._mark_stopped(reason)
-                if full is not None:
-                    raise full from err
+            full = self.dir.stop_for(err, resume=f"python -m eco.run --resume {self.dir.path}")
+            if full is not None:
+                raise full from err
             raise
         else:
             self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
@@ -292,10 +287,3 @@ class Run:
             self.dir.release()
         return self.dir.read_history()
 
-    def _mark_stopped(self, reason: str) -> None:
-        """run.json: status "stopped" and why; on a disk too full even for that, it stays as it was."""
-        try:
-            self.dir.write_status(status="stopped", stopped=time.strftime("%Y-%m-%dT%H:%M:%S%z"), reason=reason,
-                                  resume=f"python -m eco.run --resume {self.dir.path}")
-        except OSError:
-            pass

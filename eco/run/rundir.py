@@ -309,6 +309,24 @@ class RunDirectory:
             status.pop(key, None)
         atomic_write_json(self.status_path, status)
 
+    def stop_for(self, err: BaseException, resume: str) -> "DiskFullError | None":
+        """After ``err`` ended a run: a full disk or an interruption (Ctrl-C) marks run.json ``stopped``,
+        with why and ``resume`` (the command that continues it); on a disk too full even for that, it
+        stays as it was. Returns the ``DiskFullError`` ("disk full at <path>") to raise for a full disk,
+        else None (re-raise ``err``)."""
+        from eco.files import DiskFullError, is_disk_full
+
+        full = err if isinstance(err, DiskFullError) else (
+            DiskFullError(getattr(err, "filename", None) or self.path) if is_disk_full(err) else None)
+        reason = str(full) if full is not None else ("interrupted" if isinstance(err, KeyboardInterrupt) else None)
+        if reason is not None:
+            try:
+                self.write_status(status="stopped", stopped=time.strftime("%Y-%m-%dT%H:%M:%S%z"), reason=reason,
+                                  resume=resume)
+            except OSError:
+                pass
+        return full
+
     def read_status(self) -> dict[str, Any]:
         try:
             return json.loads(self.status_path.read_text())

@@ -36,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     from eco import cli
     from eco.config import ConfigError, parse_overrides
     from eco.run.progress import quiet_warp
+    from eco.files import DiskFullError
     from eco.run.rundir import RunDirectoryError
 
     quiet_warp()
@@ -62,11 +63,19 @@ def main(argv: list[str] | None = None) -> int:
             run = Pretraining.start(config, args.out, command=" ".join(["python -m eco.run.pretrain", *raw]))
     except (ConfigError, RunDirectoryError, ValueError) as err:
         return cli.fail("pretrain", err)
+    except DiskFullError as err:  # "disk full at <path>" while creating or resuming
+        print(f"eco pretrain: error: {err}; free some space and run the same command again", file=sys.stderr)
+        return 3
     c = run.config
     print(f"pretraining an expert on {c.demo} ({run.spec.joint_count} joints, grid {c.grid}^3, {c.policy_preset} expert 0): "
           f"{c.robots} copies x {c.control_steps} steps x {c.iterations} iterations on {c.device}, from iteration "
           f"{run.iteration}; run directory {run.dir.path}", flush=True)
-    history = run.run()
+    try:
+        history = run.run()
+    except DiskFullError as err:  # run.json says "stopped"; what was written stays
+        print(f"error: {err}; the pretraining is stopped: free some space, then python -m eco.run.pretrain --resume "
+              f"{run.dir.path}", file=sys.stderr)
+        return 3
     last = history[-1] if history else {}
     print(f"done: best validation return {last.get('best_validation_return')} at iteration {last.get('best_iteration')}; "
           f"{last.get('cpu_seconds', 0.0) / 60:.1f} CPU-minutes. Use demo.pretrained_expert={run.dir.path / 'expert.pt'}")

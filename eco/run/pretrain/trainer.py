@@ -339,7 +339,11 @@ class Pretraining:
             self._save_checkpoint()
 
     def run(self, progress=None) -> list[dict[str, Any]]:
-        """Iterations up to ``config.iterations``; returns the whole history."""
+        """Iterations up to ``config.iterations``; returns the whole history.
+
+        A full disk raises ``DiskFullError`` ("disk full at <path>") after marking the run ``stopped``
+        in run.json (what was written stays; resume once space is freed); an interruption (Ctrl-C)
+        marks it ``stopped`` too."""
         from eco.run.progress import Progress
 
         own = progress is None
@@ -358,6 +362,11 @@ class Pretraining:
                     break
             self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), stopped=stopped,
                                   iterations_done=self.iteration)
+        except BaseException as err:
+            full = self.dir.stop_for(err, resume=f"python -m eco.run.pretrain --resume {self.dir.path}")
+            if full is not None:
+                raise full from err
+            raise
         finally:
             if own:
                 progress.close()

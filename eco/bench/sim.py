@@ -46,12 +46,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--grid", type=int, default=16, help="design grid G, designs are G^3 (default 16)")
     p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds timed per stack (default 1)")
     p.add_argument("--seed", type=int, default=0, help="body-plan seed (default 0)")
-    p.add_argument("--stacks", default="ours,vbd", help="comma-separated stacks to run: ours, vbd")
+    p.add_argument("--stacks", default="ours,vbd",
+                   help="comma-separated stacks to run: ours, vbd, generic (Newton particles + springs + bones, "
+                        "SolverSemiImplicit, eco.bench.generic; not in the default: its dt is ~60x smaller)")
     p.add_argument("--vbd-dt", type=float, default=1e-3,
                    help="VBD substep [s] (default 1e-3: the largest of 5e-3, 2.5e-3, 1e-3 at which VBD "
                         "kept 8 synthetic 16^3 robots stable under random targets)")
     p.add_argument("--vbd-iterations", type=int, default=10, help="VBD iterations per substep (default 10)")
     p.add_argument("--vbd-seconds", type=float, default=None, help="simulated seconds for VBD (default --seconds)")
+    p.add_argument("--generic-dt", type=float, default=None,
+                   help="generic substep [s] (default eco.bench.generic.DEFAULT_DT: the largest of 1e-3 halved "
+                        "10 times at which the generic stack kept 2 and 8 synthetic 16^3 robots stable on CPU)")
+    p.add_argument("--generic-probe", action="store_true",
+                   help="generic: first find the largest stable dt of that halving series over --seconds on these "
+                        "robots (one run per dt, checked every period), then time the stack at it")
     p.add_argument("--spring-evaluation", default="auto", choices=["auto", "once", "both_ends"],
                    help="our lattice path (SimConfig.spring_evaluation; auto: once on CPU, both_ends on CUDA)")
     p.add_argument("--no-capture", action="store_true", help="launch kernels directly instead of graph replay")
@@ -134,6 +142,7 @@ def _run_ours(args) -> dict:
         "nodes": sim.node_count,
         "bones": sim.model.body_count,
         "hinges": sim.joint_count,
+        "springs": sim.model.spring_count,
         "dt": sim.dt,
         "substeps_per_period": sim.substeps,
         "graph": sim.graph is not None,
@@ -166,6 +175,7 @@ def _build_vbd(specs, device):
     import newton
     import warp as wp
 
+    from eco.bench.generic import add_robot_particles
     from eco.sim import SimConfig
     from eco.sim.articulation import HingeGains, add_robot_articulation
     from eco.sim.layout import build_layout
@@ -185,21 +195,8 @@ def _build_vbd(specs, device):
         builder.begin_world(label=f"robot_{r}")
         b0 = int(lay.bone_offset[r])
         body_ids, _, _ = add_robot_articulation(builder, lay, r, gains)
+        particle_base = add_robot_particles(builder, lay, lat, r, radius)
         v0, v1 = int(lay.voxel_offset[r]), int(lay.voxel_offset[r + 1])
-        particle_base = builder.particle_count
-        count = v1 - v0
-        builder.add_particles(pos=[wp.vec3(*p) for p in lay.voxel_position[v0:v1]], vel=[wp.vec3(0.0)] * count,
-                              mass=lay.voxel_mass[v0:v1].tolist(), radius=[radius] * count)
-        # the same springs as ours, appended in bulk (add_spring costs ~5 us each)
-        in_robot = (lay.spring_a >= v0) & (lay.spring_a < v1)
-        a = lay.spring_a[in_robot].astype(np.int64) - v0 + particle_base
-        b = lay.spring_b[in_robot].astype(np.int64) - v0 + particle_base
-        kind = lay.spring_kind[in_robot]
-        builder.spring_indices.extend(np.stack([a, b], axis=1).reshape(-1).tolist())
-        builder.spring_stiffness.extend(np.asarray(lat["stiffness"])[kind].tolist())
-        builder.spring_damping.extend(np.asarray(lat["damping"])[kind].tolist())
-        builder.spring_control.extend([0.0] * a.shape[0])
-        builder.spring_rest_length.extend(np.asarray(lat["rest"])[kind].tolist())
         for i in range(v0, v1):
             b_i = int(lay.voxel_bone[i])
             if b_i >= 0:
@@ -217,6 +214,81 @@ def _build_vbd(specs, device):
     return model, lay
 
 
+def _substeps(dt: float, control_hz: float) -> tuple[int, float]:
+    """Substeps per control period (even: the double-buffered states return home) for a
+    requested substep ``dt`` [s], and the substep that fits them exactly."""
+    substeps = max(2, round(1.0 / control_hz / dt))
+    substeps += substeps % 2
+    return substeps, 1.0 / control_hz / substeps
+
+
+def _capture(period, device, no_capture: bool, stack: str):
+    """Run ``period`` once (loads kernels, allocates solver buffers), then capture it as a graph
+    unless ``no_capture``; None when capture is off or failed (the caller launches directly)."""
+    import warp as wp
+
+    period()
+    if no_capture:
+        return None
+    try:
+        with wp.ScopedCapture(device=device) as cap:
+            period()
+        return cap.graph
+    except Exception as err:  # a Newton solver or the collision pipeline may not capture everywhere
+        print(f"{stack}: graph capture failed, launching directly ({err!r})", file=sys.stderr)
+        return None
+
+
+def _revolute_dofs(model) -> np.ndarray:
+    """The dof of every revolute joint of a Newton ``model`` (its ``joint_target_q`` index too:
+    one coordinate per hinge)."""
+    import newton
+
+    return model.joint_qd_start.numpy()[:-1][model.joint_type.numpy() == int(newton.JointType.REVOLUTE)]
+
+
+def _timed_periods(model, control, period, graph, periods: int, rng, device) -> tuple[float, float]:
+    """``periods`` control periods with random hinge targets (``TARGET_ANGLES``, drawn per period
+    from the numpy Generator ``rng``; host -> device once per period, like ours), graph replay
+    when ``graph``. Returns (wall s, process CPU s)."""
+    import warp as wp
+
+    dof_index = _revolute_dofs(model)
+    target_q = np.zeros(model.joint_dof_count, np.float32)
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(periods):
+        target_q[dof_index] = TARGET_ANGLES[rng.integers(0, len(TARGET_ANGLES), dof_index.shape[0])]
+        control.joint_target_q.assign(target_q)
+        if graph is not None:
+            wp.capture_launch(graph)
+        else:
+            period()
+    wp.synchronize_device(device)
+    return time.perf_counter() - t0, time.process_time() - c0
+
+
+def _particle_health(lay, state, bound: float = 50.0) -> dict:
+    """Divergence figures of a Newton ``state`` whose particles are ``lay``'s voxels: a robot
+    diverged when a particle is non-finite, further than ``bound`` [m] from the origin or faster
+    than ``bound`` [m/s], or a body pose is non-finite."""
+    x = state.particle_q.numpy()
+    v = state.particle_qd.numpy()
+    ok = np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1)
+    with np.errstate(invalid="ignore", over="ignore"):
+        ok &= (np.linalg.norm(x, axis=1) < bound) & (np.linalg.norm(v, axis=1) < bound)
+    bad = set(np.unique(lay.voxel_robot[~ok]).tolist())
+    if state.body_count:
+        body_ok = np.isfinite(state.body_q.numpy()).all(axis=1) & np.isfinite(state.body_qd.numpy()).all(axis=1)
+        bad |= set(np.searchsorted(lay.bone_offset, np.flatnonzero(~body_ok), side="right") - 1)
+    speed = np.linalg.norm(v, axis=1)
+    return {
+        "diverged": bool(bad),
+        "diverged_robots": len(bad),
+        "max_speed": float(np.nanmax(speed)) if np.isfinite(speed).any() else float("nan"),
+        "non_finite_nodes": int((~np.isfinite(x).all(axis=1)).sum()),
+    }
+
+
 def _run_vbd(args) -> dict:
     import newton
     import warp as wp
@@ -230,11 +302,8 @@ def _run_vbd(args) -> dict:
     states = [model.state(), model.state()]
     control = model.control()
     newton.eval_fk(model, model.joint_q, model.joint_qd, states[0])
-    dt = args.vbd_dt
     control_hz = 10.0
-    substeps = max(2, round(1.0 / control_hz / dt))
-    substeps += substeps % 2
-    dt = 1.0 / control_hz / substeps
+    substeps, dt = _substeps(args.vbd_dt, control_hz)
 
     def period():
         for k in range(substeps):
@@ -243,58 +312,36 @@ def _run_vbd(args) -> dict:
             pipeline.collide(s_in, contacts)
             solver.step(s_in, s_out, control, contacts, dt)
 
-    period()  # loads kernels, allocates solver buffers
-    graph = None
-    if not args.no_capture:
-        try:
-            with wp.ScopedCapture(device=device) as cap:
-                period()
-            graph = cap.graph
-        except Exception as err:  # VBD or the collision pipeline may not capture everywhere
-            print(f"vbd: graph capture failed, launching directly ({err!r})", file=sys.stderr)
+    graph = _capture(period, device, args.no_capture, "vbd")
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0
     seconds = args.vbd_seconds if args.vbd_seconds is not None else args.seconds
     periods = max(1, round(seconds * control_hz))
-    rng = np.random.default_rng(args.seed)
-    dof_index = model.joint_qd_start.numpy()[:-1][model.joint_type.numpy() == int(newton.JointType.REVOLUTE)]
-    target_q = np.zeros(model.joint_dof_count, np.float32)
-    t0, c0 = time.perf_counter(), time.process_time()
-    for _ in range(periods):
-        target_q[dof_index] = TARGET_ANGLES[rng.integers(0, len(TARGET_ANGLES), dof_index.shape[0])]
-        control.joint_target_q.assign(target_q)  # host -> device once per period, like ours
-        if graph is not None:
-            wp.capture_launch(graph)
-        else:
-            period()
-    wp.synchronize_device(device)
-    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    x = states[0].particle_q.numpy()
-    v = states[0].particle_qd.numpy()
-    ok = np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1)
-    ok &= (np.linalg.norm(x, axis=1) < 50.0) & (np.linalg.norm(v, axis=1) < 50.0)
-    bad_robots = np.unique(lay.voxel_robot[~ok])
+    wall, cpu = _timed_periods(model, control, period, graph, periods, np.random.default_rng(args.seed), device)
     return {
         "stack": "vbd",
         "robots": len(specs),
         "nodes": model.particle_count,
         "bones": model.body_count,
         "hinges": int(lay.joint_robot.shape[0]),
+        "springs": model.spring_count,
         "dt": dt,
         "iterations": args.vbd_iterations,
         "substeps_per_period": substeps,
         "graph": graph is not None,
         "build_s": build_s,
         **_throughput(model.particle_count, substeps, periods, control_hz, wall, cpu, device),
-        "diverged": bool(bad_robots.size),
-        "diverged_robots": int(bad_robots.size),
-        "max_speed": float(np.nanmax(np.linalg.norm(v, axis=1))) if np.isfinite(v).any() else float("nan"),
-        "non_finite_nodes": int((~np.isfinite(x).all(axis=1)).sum()),
+        **_particle_health(lay, states[0]),
     }
 
 
 def _worker(args) -> int:
-    result = _run_ours(args) if args.worker == "ours" else _run_vbd(args)
+    if args.worker == "generic":
+        from eco.bench.generic import run_generic
+
+        result = run_generic(args)
+    else:
+        result = _run_ours(args) if args.worker == "ours" else _run_vbd(args)
     print(json.dumps(result))
     return 0
 
@@ -321,15 +368,27 @@ def _print_profile(stack: str, result: dict) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    stacks = [s.strip() for s in args.stacks.split(",") if s.strip()]
+    unknown = sorted(set(stacks) - {"ours", "vbd", "generic"})
+    if unknown or not stacks:
+        parser.error(f"--stacks {args.stacks!r}: unknown stack(s) {unknown}; choose from ours, vbd, generic")
+    if args.generic_dt is not None and not args.generic_dt > 0.0:
+        parser.error(f"--generic-dt {args.generic_dt}: the substep must be > 0 s (e.g. 7.8125e-6)")
+    if args.generic_dt is None:
+        from eco.bench.generic import DEFAULT_DT
+
+        args.generic_dt = DEFAULT_DT
     if args.worker:
         return _worker(args)
-    stacks = [s.strip() for s in args.stacks.split(",") if s.strip()]
     print(f"eco.bench sim: {args.robots} synthetic robots at {args.grid}^3 on {args.device}, "
-          f"{args.seconds} simulated s per stack (VBD: dt {args.vbd_dt} s, {args.vbd_iterations} iterations)")
+          f"{args.seconds} simulated s per stack (VBD: dt {args.vbd_dt} s, {args.vbd_iterations} iterations; "
+          f"generic: dt {'probed' if args.generic_probe else args.generic_dt} s)")
     results = {s: _spawn(s, argv) for s in stacks}
     rows = [
         ("nodes (voxels)", "nodes", "{:.0f}"),
+        ("springs", "springs", "{:.0f}"),
         ("substep dt [s]", "dt", "{:.3g}"),
         ("substeps / control period", "substeps_per_period", "{:.0f}"),
         ("graph replay", "graph", "{}"),
@@ -362,6 +421,10 @@ def main(argv: list[str] | None = None) -> int:
     if "ours" in results and "vbd" in results and "sim_s_per_s" in results["ours"] and "sim_s_per_s" in results["vbd"]:
         summary["speedup_sim_s_per_s"] = results["ours"]["sim_s_per_s"] / results["vbd"]["sim_s_per_s"]
         print(f"ours / vbd simulated-seconds-per-second: {summary['speedup_sim_s_per_s']:.2f}x")
+    if "ours" in results and "generic" in results and "sim_s_per_s" in results["ours"] and "sim_s_per_s" in results["generic"]:
+        summary["speedup_vs_generic_sim_s_per_s"] = results["ours"]["sim_s_per_s"] / results["generic"]["sim_s_per_s"]
+        print(f"ours / generic simulated-seconds-per-second: {summary['speedup_vs_generic_sim_s_per_s']:.2f}x "
+              f"(generic dt {results['generic']['dt']:.3g} s, {results['generic']['dt_source']})")
     print(json.dumps(summary))
     return 0 if all("error" not in r for r in results.values()) else 1
 

@@ -293,16 +293,17 @@ def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     return v + w * t + np.cross(u, t)
 
 
-def probe_dt(specs, device, seconds: float, seed: int, series=DT_SERIES) -> list[dict]:
+def probe_dt(specs, device, seconds: float, seed: int, series=DT_SERIES, control_hz: float = 10.0) -> list[dict]:
     """Run the generic stack on ``specs`` for ``seconds`` simulated s at each dt of ``series``
-    (largest first), random targets as the timed run, checking divergence after every control
-    period; stop at the first dt that stays stable. Returns one record per dt tried:
-    {dt, diverged, periods (run before stopping), max_speed}."""
+    (largest first), random targets as the timed run (one draw per control period of
+    1 / ``control_hz`` s), checking divergence after every period; stop at the first dt that
+    stays stable. Returns one record per dt tried: {dt, diverged, periods (run before stopping),
+    max_speed}."""
     from eco.bench.sim import _particle_health, _timed_periods
 
     trials = []
     for dt in series:
-        stack = GenericStack(specs, device, dt)
+        stack = GenericStack(specs, device, dt, control_hz)
         periods = max(1, round(seconds * stack.control_hz))
         health = None
         rng = np.random.default_rng(seed)

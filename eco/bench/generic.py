@@ -157,6 +157,17 @@ class GenericModel:
     attach_ke: float
     attach_kd: float
     hinge_dof: np.ndarray
+    config: object = None
+
+    def set_hinge_gains(self, dt: float) -> None:
+        """Cap the hinges' PD and limit gains for substep ``dt`` [s] (``capped_hinge_gains``, the
+        bare bones' effective inertia) in the model's per-dof arrays."""
+        gains = capped_hinge_gains(self.config, self.layout.joint_inertia, dt)
+        for name, value in gains.items():
+            array = getattr(self.model, f"joint_{name}")
+            values = array.numpy()
+            values[self.hinge_dof] = value
+            array.assign(values)
 
     def apply_attachments(self, state) -> None:
         """Add every attachment's force to ``state.particle_f`` and its wrench to ``state.body_f``
@@ -170,7 +181,7 @@ class GenericModel:
 
 def build_generic(specs, device, dt: float) -> GenericModel:
     """The generic stack's Newton model of ``specs`` (one world per robot) for substep ``dt`` [s]
-    (the hinge gains are capped for it); see the module docstring."""
+    (the hinge gains are capped for it: ``GenericModel.set_hinge_gains``); see the module docstring."""
     import newton
 
     from eco.sim import SimConfig
@@ -193,9 +204,7 @@ def build_generic(specs, device, dt: float) -> GenericModel:
     builder.default_shape_cfg.kd = contact_kd
     builder.default_shape_cfg.kf = contact_kd
     builder.default_shape_cfg.mu = cfg.dynamic_friction
-    gains = capped_hinge_gains(cfg, lay.joint_inertia, dt)
-    hinge = HingeGains(limit_ke=gains["limit_ke"], limit_kd=gains["limit_kd"], target_ke=cfg.joint_target_ke,
-                       target_kd=cfg.joint_target_kd)
+    hinge = HingeGains(target_ke=cfg.joint_target_ke, target_kd=cfg.joint_target_kd)  # capped below
     radius = contact_radius(cfg.voxel_size)
     att_particle, att_body, att_point, hinge_joints = [], [], [], []
     for r in range(len(specs)):
@@ -218,15 +227,10 @@ def build_generic(specs, device, dt: float) -> GenericModel:
     model.soft_contact_kd = contact_kd
     model.soft_contact_kf = contact_kd
     model.soft_contact_mu = cfg.dynamic_friction
-    # the capped per-hinge PD gains (HingeGains takes one target gain for all hinges)
     hinge_dof = model.joint_qd_start.numpy()[np.asarray(hinge_joints, np.int64)]
-    for name in ("target_ke", "target_kd"):
-        values = getattr(model, f"joint_{name}").numpy()
-        values[hinge_dof] = gains[name]
-        getattr(model, f"joint_{name}").assign(values)
     bone_mass = cfg.bone_density * cfg.voxel_size**3
     attach_ke = 6.0 * k1 + 12.0 * k2 + 8.0 * k3
-    return GenericModel(
+    gen = GenericModel(
         model=model,
         layout=lay,
         attach_particle=wp.array(np.asarray(att_particle, np.int32), dtype=wp.int32, device=device),
@@ -235,7 +239,10 @@ def build_generic(specs, device, dt: float) -> GenericModel:
         attach_ke=attach_ke,
         attach_kd=2.0 * math.sqrt(attach_ke * bone_mass),
         hinge_dof=hinge_dof,
+        config=cfg,
     )
+    gen.set_hinge_gains(dt)
+    return gen
 
 
 def make_solver(gen: GenericModel):
@@ -247,24 +254,41 @@ def make_solver(gen: GenericModel):
 
 class GenericStack:
     """The generic stack ready to step: model, solver, collision pipeline, double-buffered states,
-    control, and ``period()``, one control period of ``substeps`` substeps of ``dt`` [s]."""
+    control, and ``period()``, one control period of ``substeps`` substeps of ``dt`` [s]. Built
+    once; ``set_dt`` and ``reset`` let a probe try several substeps on the same model."""
 
     def __init__(self, specs, device, dt: float, control_hz: float = 10.0):
         import newton
 
-        from eco.bench.sim import _substeps
-
-        self.substeps, self.dt = _substeps(dt, control_hz)
         self.control_hz = control_hz
-        self.gen = build_generic(specs, device, self.dt)
+        self.gen = build_generic(specs, device, dt)
         model = self.gen.model
         self.solver = make_solver(self.gen)
         self.pipeline = newton.CollisionPipeline(model)
         self.contacts = self.pipeline.contacts()
         self.states = [model.state(), model.state()]
         self.control = model.control()
-        newton.eval_fk(model, model.joint_q, model.joint_qd, self.states[0])
+        self.set_dt(dt)
+        self.reset()
+
+    def set_dt(self, dt: float) -> None:
+        """Substep ``dt`` [s] (rounded so that an even number of substeps fills a period), the
+        hinge gains capped for it, contacts collided about every ``COLLIDE_SECONDS``."""
+        from eco.bench.sim import _substeps
+
+        self.substeps, self.dt = _substeps(dt, self.control_hz)
+        self.gen.set_hinge_gains(self.dt)
         self.collide_interval = max(1, int(round(COLLIDE_SECONDS / self.dt)))
+
+    def reset(self) -> None:
+        """Every robot back to its compiled pose at rest (``states[0]``), targets zero."""
+        import newton
+
+        model, s = self.gen.model, self.states[0]
+        s.particle_q.assign(model.particle_q)
+        s.particle_qd.zero_()
+        newton.eval_fk(model, model.joint_q, model.joint_qd, s)
+        self.control.joint_target_q.zero_()
 
     def period(self) -> None:
         """One control period; the states return to ``states[0]`` (even substep count)."""
@@ -294,16 +318,18 @@ def _quat_rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def probe_dt(specs, device, seconds: float, seed: int, series=DT_SERIES, control_hz: float = 10.0) -> list[dict]:
-    """Run the generic stack on ``specs`` for ``seconds`` simulated s at each dt of ``series``
+    """Run the generic stack on ``specs`` (a list of specs, or a built ``GenericStack``) for ``seconds`` simulated s at each dt of ``series``
     (largest first), random targets as the timed run (one draw per control period of
     1 / ``control_hz`` s), checking divergence after every period; stop at the first dt that
     stays stable. Returns one record per dt tried: {dt, diverged, periods (run before stopping),
     max_speed}."""
     from eco.bench.sim import _particle_health, _timed_periods
 
+    stack = specs if isinstance(specs, GenericStack) else GenericStack(specs, device, series[0], control_hz)
     trials = []
     for dt in series:
-        stack = GenericStack(specs, device, dt, control_hz)
+        stack.set_dt(dt)
+        stack.reset()
         periods = max(1, round(seconds * stack.control_hz))
         health = None
         rng = np.random.default_rng(seed)
@@ -327,19 +353,21 @@ def run_generic(args) -> dict:
     from eco.bench.sim import _capture, _particle_health, _throughput, _timed_periods, _worker_setup
 
     specs, device = _worker_setup(args)
-    probe = None
-    dt = args.generic_dt
-    if args.generic_probe:
-        probe = probe_dt(specs, str(device), args.seconds, args.seed)
+    t0 = time.perf_counter()
+    stack = GenericStack(specs, str(device), args.generic_dt)
+    probe, probe_s = None, 0.0
+    if args.generic_probe:  # on the same model: only the substep and the gains capped for it change
+        t1 = time.perf_counter()
+        probe = probe_dt(stack, str(device), args.seconds, args.seed)
+        probe_s = time.perf_counter() - t1
         if probe[-1]["diverged"]:
             raise RuntimeError(f"generic: no dt of {DT_SERIES[0]:g}..{DT_SERIES[-1]:g} s kept the robots stable; "
                                "pass a smaller --generic-dt")
-        dt = probe[-1]["dt"]
-    t0 = time.perf_counter()
-    stack = GenericStack(specs, str(device), dt)
+        stack.set_dt(probe[-1]["dt"])
+        stack.reset()
     graph = _capture(stack.period, device, args.no_capture, "generic")
     wp.synchronize_device(device)
-    build_s = time.perf_counter() - t0
+    build_s = time.perf_counter() - t0 - probe_s
     periods = max(1, round(args.seconds * stack.control_hz))
     model = stack.gen.model
     wall, cpu = _timed_periods(model, stack.control, stack.period, graph, periods, np.random.default_rng(args.seed), device)
@@ -355,6 +383,7 @@ def run_generic(args) -> dict:
         "dt": stack.dt,
         "dt_source": "probe" if probe else "--generic-dt",
         "dt_probe": probe,
+        "dt_probe_s": probe_s if probe else None,
         "substeps_per_period": stack.substeps,
         "collide_interval": stack.collide_interval,
         "attach_ke": stack.gen.attach_ke,

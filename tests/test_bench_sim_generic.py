@@ -131,3 +131,13 @@ def test_attachment_wrench_moves_a_newton_body_as_the_force_at_the_anchor():
     np.testing.assert_allclose(twist[3:], world_inv_inertia @ np.cross(r, f_body) * dt, rtol=1e-3)
     # and the particle the opposite force over its own mass
     np.testing.assert_allclose(state1.particle_qd.numpy()[0], -f_body / 1e-3 * dt, rtol=1e-4)
+
+
+def test_generic_xpbd_stack_stays_stable_at_its_default_dt_and_diverges_at_4x_it(specs):
+    stack = generic.GenericStack(specs, "cpu", generic.DEFAULT_XPBD_DT, control_hz=100.0, solver="xpbd")
+    # XPBD's hinge targets are implicit: our gains, uncapped
+    assert np.all(stack.gen.model.joint_target_ke.numpy()[stack.gen.hinge_dof] == 10.0)
+    trials = generic.probe_dt(stack, "cpu", seconds=0.02, seed=0, series=(4 * generic.DEFAULT_XPBD_DT, generic.DEFAULT_XPBD_DT),
+                              control_hz=100.0)
+    assert [t["diverged"] for t in trials] == [True, False], trials
+    assert trials[1]["periods"] == 2 and trials[1]["max_speed"] < 10.0

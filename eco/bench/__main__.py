@@ -12,7 +12,7 @@ import sys
 BENCHMARKS = {
     "generation": ("eco.bench.generation", "one generation of a run config, wall and CPU time per phase"),
     "morph": ("eco.bench.morph", "body-plan generator and compiler throughput, validity rate per grid size"),
-    "sim": ("eco.bench.sim", "batched soft-robot physics: ours vs Newton's SolverVBD"),
+    "sim": ("eco.bench.sim", "batched soft-robot physics: ours vs Newton's VBD and generic stacks"),
     "policy": ("eco.policy.bench", "forward / forward+backward time of the paper controllers"),
     "vae": ("eco.genome.bench", "VAE training throughput (designs/s)"),
 }

@@ -1,4 +1,4 @@
-"""The ``generic`` stack of ``python -m eco.bench sim``: the robots as a Newton user would build them.
+"""The ``generic`` stacks of ``python -m eco.bench sim``: the robots as a Newton user would build them.
 
 What a user of Newton 1.8 would pick instead of our simulator when asked to simulate these soft
 robots with Newton's generic building blocks (issue 18):
@@ -11,8 +11,14 @@ robots with Newton's generic building blocks (issue 18):
   limits), driven by Newton's joint PD (``joint_target_ke/kd``);
 - ground contact through Newton's collision pipeline (particle-plane soft contacts, contact
   stiffness and damping ratio as ours, friction 0.8);
-- stepped by ``SolverSemiImplicit`` (symplectic Euler of particles, springs, bodies, penalty
-  joints and contacts in one ``step``).
+- stack ``generic``: stepped by ``SolverSemiImplicit`` (symplectic Euler of particles, springs,
+  bodies, penalty joints and contacts in one ``step``), the solver Newton's docs name for
+  particles + springs + rigid bodies;
+- stack ``generic_xpbd``: the same model stepped by ``SolverXPBD`` (joints, springs and contacts
+  as position constraints, ``--generic-xpbd-iterations`` per substep, Newton's default 2;
+  particle-particle contact off through ``particle_max_radius = 0``, as ``particle_grid = None``
+  turns it off for the others: it ignores worlds). Its hinge gains are ours uncapped (XPBD's joint
+  targets are implicit) and its joint limits are hard constraints.
 
 Newton 1.8 offers no particle-body coupling for this solver: ``add_attachment_particle_body``
 is honoured by ``SolverVBD`` (and the ADMM coupling solver) only; ``SolverSemiImplicit`` and
@@ -32,10 +38,10 @@ from the substep, so that only ``dt`` changes between the probe's trials):
 - attachment stiffness ``k_a = 6 k1 + 12 k2 + 8 k3`` [N/m], the sum of the 26 lattice links of a
   full node (the attachment is as stiff as the tissue around a node), damping
   ``2 sqrt(k_a m)`` (critical for the bone voxel's mass m);
-- Newton's joint attachment penalty: ``joint_attach_ke`` = Newton's default 1e4 (N/m for the
+- (SemiImplicit) Newton's joint attachment penalty: ``joint_attach_ke`` = Newton's default 1e4 (N/m for the
   anchors' gap, N m/rad for the hinge axes' swing), ``joint_attach_kd`` = 1 (Newton's default 100
   puts ``kd dt / m`` over 2 for a 3 g bone at any dt above 6e-5 s);
-- the hinge PD and limit gains are ours (10 N m/rad, 0.1 N m s/rad; limits 2000, 0.05), capped
+- (SemiImplicit) the hinge PD and limit gains are ours (10 N m/rad, 0.1 N m s/rad; limits 2000, 0.05), capped
   per hinge with our law (``SimModel._stable_gains``: omega dt <= 0.3, kd dt / I <= 0.25, limit
   omega dt <= 1) at the generic dt with I the hinge's effective inertia; SolverSemiImplicit has
   no motor armature and no torque limit, so I is the bare bones' (ours adds 1e-4 kg m^2);
@@ -48,11 +54,13 @@ from the substep, so that only ``dt`` changes between the probe's trials):
 Like VBD's model (``eco.bench.sim``), the bone voxels' particles carry their voxel mass on top of
 their bone's mass (the attachment doubles the bones' mass; ours keeps bone nodes kinematic).
 
-The substep: symplectic Euler is stable only below ``2 / omega_max``, and the stiffest mode here is
-a hinge's swing penalty (``joint_attach_ke`` over the smallest bone's inertia), not the lattice.
-``probe_dt`` halves a dt series until the stack keeps every robot finite, within 50 m of the
-origin and under 50 m/s over the benchmark (``eco.bench.sim``'s divergence test for VBD); the
-default ``--generic-dt`` is what it found on the CPU (see ``DEFAULT_DT``).
+The substep: symplectic Euler is stable only below ``2 / omega_max``, and the stiffest mode of the
+SemiImplicit stack is a hinge's swing penalty (``joint_attach_ke`` over the smallest bone's
+inertia), not the lattice; XPBD's is the explicit attachment coupling. ``probe_dt`` halves a dt
+series until the stack keeps every robot finite, within 50 m of the origin and under 50 m/s (and
+every body pose finite) over the benchmark (``eco.bench.sim``'s divergence test); the defaults
+``--generic-dt`` and ``--generic-xpbd-dt`` are what it found on the CPU (``DEFAULT_DT``,
+``DEFAULT_XPBD_DT``); ``--generic-probe`` finds them for the robots at hand.
 """
 
 from __future__ import annotations
@@ -64,9 +72,14 @@ import numpy as np
 import warp as wp
 
 #: ``--generic-dt`` default [s]: the largest dt of ``DT_SERIES`` at which the generic stack kept
-#: 2 and 8 synthetic 16^3 robots (seed 0) stable over 0.2 simulated s under random targets
-#: (``--generic-probe``, CPU, 2026-12-17)
+#: 2 synthetic 16^3 robots (seed 0) stable over 0.2 simulated s under random targets (1.5625e-5
+#: and every larger one diverged; ``--generic-probe``, CPU, 2026-12-17). Bigger bones allow more:
+#: the stiffest mode is a hinge's swing penalty, omega = sqrt(1e4 / I) over the smallest bone
+#: inertia I (1.4e-7 kg m^2 here, 5e-8 among 8 such robots, 3.8e-5 among 16 robots at 64^3)
 DEFAULT_DT = 7.8125e-6
+#: ``--generic-xpbd-dt`` default [s]: the same probe's result for SolverXPBD (2 iterations): 1e-3
+#: and 5e-4 diverged, 2.5e-4 kept 2 synthetic 16^3 robots stable over 0.2 s (CPU, 2026-12-17)
+DEFAULT_XPBD_DT = 2.5e-4
 #: the probe's dt series [s]: 1e-3 halved 10 times
 DT_SERIES = tuple(1e-3 / 2**k for k in range(11))
 #: Newton's joint attachment penalty as chosen here (see the module docstring)
@@ -132,9 +145,14 @@ def add_robot_particles(builder, lay, lat: dict, r: int, radius: float) -> int:
     return base
 
 
-def capped_hinge_gains(cfg, inertia: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+def capped_hinge_gains(cfg, inertia: np.ndarray, dt: float | None) -> dict[str, np.ndarray]:
     """Our hinge gain law (``SimModel._stable_gains``) for hinges of effective inertia ``inertia``
-    (J,) [kg m^2] at substep ``dt`` [s]: target_ke/kd, limit_ke/kd (J,) each."""
+    (J,) [kg m^2] at substep ``dt`` [s]: target_ke/kd, limit_ke/kd (J,) each; ``dt`` None: the
+    config's gains, uncapped."""
+    if dt is None:
+        ones = np.ones_like(inertia)
+        return {"target_ke": cfg.joint_target_ke * ones, "target_kd": cfg.joint_target_kd * ones,
+                "limit_ke": cfg.joint_limit_ke * ones, "limit_kd": cfg.joint_limit_kd * ones}
     return {
         "target_ke": np.minimum(cfg.joint_target_ke, 0.09 * inertia / dt**2),
         "target_kd": np.minimum(cfg.joint_target_kd, 0.25 * inertia / dt),
@@ -159,9 +177,10 @@ class GenericModel:
     hinge_dof: np.ndarray
     config: object = None
 
-    def set_hinge_gains(self, dt: float) -> None:
+    def set_hinge_gains(self, dt: float | None) -> None:
         """Cap the hinges' PD and limit gains for substep ``dt`` [s] (``capped_hinge_gains``, the
-        bare bones' effective inertia) in the model's per-dof arrays."""
+        bare bones' effective inertia) in the model's per-dof arrays; ``dt`` None: the config's
+        gains uncapped (XPBD's joint targets are implicit)."""
         gains = capped_hinge_gains(self.config, self.layout.joint_inertia, dt)
         for name, value in gains.items():
             array = getattr(self.model, f"joint_{name}")
@@ -245,11 +264,24 @@ def build_generic(specs, device, dt: float) -> GenericModel:
     return gen
 
 
-def make_solver(gen: GenericModel):
-    """``SolverSemiImplicit`` with the joint attachment penalty chosen here."""
+#: the generic stack's solvers (``--generic-solver``)
+SOLVERS = ("semi_implicit", "xpbd")
+
+
+def make_solver(gen: GenericModel, solver: str = "semi_implicit", iterations: int = 2):
+    """``SolverSemiImplicit`` with the joint attachment penalty chosen here, or ``SolverXPBD``
+    with ``iterations`` constraint iterations per substep (Newton's default 2)."""
     import newton
 
-    return newton.solvers.SolverSemiImplicit(gen.model, joint_attach_ke=JOINT_ATTACH_KE, joint_attach_kd=JOINT_ATTACH_KD)
+    if solver == "semi_implicit":
+        return newton.solvers.SolverSemiImplicit(gen.model, joint_attach_ke=JOINT_ATTACH_KE, joint_attach_kd=JOINT_ATTACH_KD)
+    if solver == "xpbd":
+        # XPBD runs particle-particle contact whenever particle_max_radius > 0 (and asserts a
+        # particle grid); like particle_grid = None for the other solvers, 0 turns it off: it
+        # ignores worlds and would push touching lattice neighbours apart
+        gen.model.particle_max_radius = 0.0
+        return newton.solvers.SolverXPBD(gen.model, iterations=iterations)
+    raise ValueError(f"generic solver {solver!r}: choose one of {', '.join(SOLVERS)}")
 
 
 class GenericStack:
@@ -257,13 +289,15 @@ class GenericStack:
     control, and ``period()``, one control period of ``substeps`` substeps of ``dt`` [s]. Built
     once; ``set_dt`` and ``reset`` let a probe try several substeps on the same model."""
 
-    def __init__(self, specs, device, dt: float, control_hz: float = 10.0):
+    def __init__(self, specs, device, dt: float, control_hz: float = 10.0, solver: str = "semi_implicit",
+                 iterations: int = 2):
         import newton
 
         self.control_hz = control_hz
+        self.solver_name = solver
         self.gen = build_generic(specs, device, dt)
         model = self.gen.model
-        self.solver = make_solver(self.gen)
+        self.solver = make_solver(self.gen, solver, iterations)
         self.pipeline = newton.CollisionPipeline(model)
         self.contacts = self.pipeline.contacts()
         self.states = [model.state(), model.state()]
@@ -277,7 +311,7 @@ class GenericStack:
         from eco.bench.sim import _substeps
 
         self.substeps, self.dt = _substeps(dt, self.control_hz)
-        self.gen.set_hinge_gains(self.dt)
+        self.gen.set_hinge_gains(self.dt if self.solver_name == "semi_implicit" else None)
         self.collide_interval = max(1, int(round(COLLIDE_SECONDS / self.dt)))
 
     def reset(self) -> None:
@@ -344,8 +378,9 @@ def probe_dt(specs, device, seconds: float, seed: int, series=DT_SERIES, control
     return trials
 
 
-def run_generic(args) -> dict:
-    """The ``generic`` worker of ``eco.bench sim``: optional dt probe, build, capture, timed run."""
+def run_generic(args, solver: str = "semi_implicit") -> dict:
+    """The ``generic`` (``solver`` semi_implicit) or ``generic_xpbd`` (xpbd) worker of
+    ``eco.bench sim``: build, optional dt probe, capture, timed run."""
     import time
 
     import warp as wp
@@ -354,7 +389,11 @@ def run_generic(args) -> dict:
 
     specs, device = _worker_setup(args)
     t0 = time.perf_counter()
-    stack = GenericStack(specs, str(device), args.generic_dt)
+    xpbd = solver == "xpbd"
+    dt = args.generic_xpbd_dt if xpbd else args.generic_dt
+    dt = dt if dt is not None else (DEFAULT_XPBD_DT if xpbd else DEFAULT_DT)
+    iterations = args.generic_xpbd_iterations
+    stack = GenericStack(specs, str(device), dt, solver=solver, iterations=iterations)
     probe, probe_s = None, 0.0
     if args.generic_probe:  # on the same model: only the substep and the gains capped for it change
         t1 = time.perf_counter()
@@ -372,8 +411,9 @@ def run_generic(args) -> dict:
     model = stack.gen.model
     wall, cpu = _timed_periods(model, stack.control, stack.period, graph, periods, np.random.default_rng(args.seed), device)
     return {
-        "stack": "generic",
-        "solver": "SolverSemiImplicit",
+        "stack": "generic_xpbd" if xpbd else "generic",
+        "solver": type(stack.solver).__name__,
+        "iterations": iterations if xpbd else None,
         "robots": len(specs),
         "nodes": model.particle_count,
         "bones": model.body_count,
@@ -381,15 +421,15 @@ def run_generic(args) -> dict:
         "springs": model.spring_count,
         "attachments": int(stack.gen.attach_particle.shape[0]),
         "dt": stack.dt,
-        "dt_source": "probe" if probe else "--generic-dt",
+        "dt_source": "probe" if probe else ("--generic-xpbd-dt" if xpbd else "--generic-dt"),
         "dt_probe": probe,
         "dt_probe_s": probe_s if probe else None,
         "substeps_per_period": stack.substeps,
         "collide_interval": stack.collide_interval,
         "attach_ke": stack.gen.attach_ke,
         "attach_kd": stack.gen.attach_kd,
-        "joint_attach_ke": JOINT_ATTACH_KE,
-        "joint_attach_kd": JOINT_ATTACH_KD,
+        "joint_attach_ke": None if xpbd else JOINT_ATTACH_KE,
+        "joint_attach_kd": None if xpbd else JOINT_ATTACH_KD,
         "graph": graph is not None,
         "build_s": build_s,
         **_throughput(model.particle_count, stack.substeps, periods, stack.control_hz, wall, cpu, device),

@@ -1,4 +1,4 @@
-"""``python -m eco.bench sim``: our batched soft-robot physics vs Newton's SolverVBD, same robots.
+"""``python -m eco.bench sim``: our batched soft-robot physics vs Newton's VBD and generic stacks, same robots.
 
 Each stack runs in its own subprocess (clean peak-memory figures, no shared caches beyond Warp's
 kernel cache) on the same synthetic robots (``generate_body_plans`` + ``compile_robot``, the first
@@ -19,6 +19,12 @@ stiffness and damping, bones and hinges are the same Newton bodies and joints (P
 pipeline with friction 0.8. Particles are colored by the parity of their grid index (a proper
 coloring of the 26-neighbour spring graph; ``ModelBuilder.color`` ignores springs). It steps at
 ``--vbd-dt`` with ``--vbd-iterations``.
+
+The generic stacks (``generic``: SolverSemiImplicit, ``generic_xpbd``: SolverXPBD) are the same
+particles, springs, bones and hinges with a user-written particle-body attachment kernel, since
+neither solver honours ``add_attachment_particle_body``: see ``eco.bench.generic``. They step at
+``--generic-dt`` / ``--generic-xpbd-dt`` or, with ``--generic-probe``, at the largest stable dt of
+a halving series found on these robots first (the record keeps the probe).
 """
 
 from __future__ import annotations
@@ -35,6 +41,9 @@ import time
 
 import numpy as np
 
+#: the stacks ``--stacks`` can name
+STACKS = ("ours", "vbd", "generic", "generic_xpbd")
+
 #: hinge target angles [rad] drawn at random every control period, for both stacks
 TARGET_ANGLES = np.array([-1.4, -0.7, 0.0, 0.7, 1.4], np.float32)
 
@@ -47,19 +56,27 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seconds", type=float, default=1.0, help="simulated seconds timed per stack (default 1)")
     p.add_argument("--seed", type=int, default=0, help="body-plan seed (default 0)")
     p.add_argument("--stacks", default="ours,vbd",
-                   help="comma-separated stacks to run: ours, vbd, generic (Newton particles + springs + bones, "
-                        "SolverSemiImplicit, eco.bench.generic; not in the default: its dt is ~60x smaller)")
+                   help="comma-separated stacks to run: ours, vbd, generic (Newton particles + springs + bones + a "
+                        "user-written attachment kernel, SolverSemiImplicit; eco.bench.generic), generic_xpbd (the "
+                        "same model stepped by SolverXPBD); the generic stacks are not in the default (slow builds "
+                        "and graph captures on CPU)")
     p.add_argument("--vbd-dt", type=float, default=1e-3,
                    help="VBD substep [s] (default 1e-3: the largest of 5e-3, 2.5e-3, 1e-3 at which VBD "
                         "kept 8 synthetic 16^3 robots stable under random targets)")
     p.add_argument("--vbd-iterations", type=int, default=10, help="VBD iterations per substep (default 10)")
     p.add_argument("--vbd-seconds", type=float, default=None, help="simulated seconds for VBD (default --seconds)")
     p.add_argument("--generic-dt", type=float, default=None,
-                   help="generic substep [s] (default eco.bench.generic.DEFAULT_DT: the largest of 1e-3 halved "
-                        "10 times at which the generic stack kept 2 and 8 synthetic 16^3 robots stable on CPU)")
+                   help="generic substep [s] (default eco.bench.generic.DEFAULT_DT = 7.8125e-6: the largest of 1e-3 "
+                        "halved 10 times at which SolverSemiImplicit kept 2 synthetic 16^3 robots stable on CPU; "
+                        "bigger bones allow more, see --generic-probe)")
     p.add_argument("--generic-probe", action="store_true",
-                   help="generic: first find the largest stable dt of that halving series over --seconds on these "
-                        "robots (one run per dt, checked every period), then time the stack at it")
+                   help="generic stacks: first find the largest stable dt of that halving series over --seconds on "
+                        "these robots (one run per dt on the same model, checked every period), then time the "
+                        "stack at it (equal stability on any robots; costs one run per dt tried)")
+    p.add_argument("--generic-xpbd-dt", type=float, default=None,
+                   help="generic_xpbd substep [s] (default eco.bench.generic.DEFAULT_XPBD_DT = 2.5e-4, found as --generic-dt's)")
+    p.add_argument("--generic-xpbd-iterations", type=int, default=2,
+                   help="generic_xpbd: XPBD iterations per substep (default 2, Newton's)")
     p.add_argument("--spring-evaluation", default="auto", choices=["auto", "once", "both_ends"],
                    help="our lattice path (SimConfig.spring_evaluation; auto: once on CPU, both_ends on CUDA)")
     p.add_argument("--no-capture", action="store_true", help="launch kernels directly instead of graph replay")
@@ -336,10 +353,10 @@ def _run_vbd(args) -> dict:
 
 
 def _worker(args) -> int:
-    if args.worker == "generic":
+    if args.worker in ("generic", "generic_xpbd"):
         from eco.bench.generic import run_generic
 
-        result = run_generic(args)
+        result = run_generic(args, "semi_implicit" if args.worker == "generic" else "xpbd")
     else:
         result = _run_ours(args) if args.worker == "ours" else _run_vbd(args)
     print(json.dumps(result))
@@ -371,20 +388,20 @@ def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     stacks = [s.strip() for s in args.stacks.split(",") if s.strip()]
-    unknown = sorted(set(stacks) - {"ours", "vbd", "generic"})
+    unknown = sorted(set(stacks) - set(STACKS))
     if unknown or not stacks:
-        parser.error(f"--stacks {args.stacks!r}: unknown stack(s) {unknown}; choose from ours, vbd, generic")
-    if args.generic_dt is not None and not args.generic_dt > 0.0:
-        parser.error(f"--generic-dt {args.generic_dt}: the substep must be > 0 s (e.g. 7.8125e-6)")
-    if args.generic_dt is None:
-        from eco.bench.generic import DEFAULT_DT
-
-        args.generic_dt = DEFAULT_DT
+        parser.error(f"--stacks {args.stacks!r}: unknown stack(s) {unknown}; choose from {', '.join(STACKS)}")
+    for name in ("generic_dt", "generic_xpbd_dt"):
+        value = getattr(args, name)
+        if value is not None and not value > 0.0:
+            parser.error(f"--{name.replace('_', '-')} {value}: the substep must be > 0 s (e.g. 7.8125e-6)")
+    if args.generic_xpbd_iterations < 1:
+        parser.error(f"--generic-xpbd-iterations {args.generic_xpbd_iterations}: needs at least 1 iteration")
     if args.worker:
         return _worker(args)
     print(f"eco.bench sim: {args.robots} synthetic robots at {args.grid}^3 on {args.device}, "
           f"{args.seconds} simulated s per stack (VBD: dt {args.vbd_dt} s, {args.vbd_iterations} iterations; "
-          f"generic: dt {'probed' if args.generic_probe else args.generic_dt} s)")
+          f"generic: dt {'probed' if args.generic_probe else (args.generic_dt or 'default')} s)")
     results = {s: _spawn(s, argv) for s in stacks}
     rows = [
         ("nodes (voxels)", "nodes", "{:.0f}"),
@@ -421,10 +438,12 @@ def main(argv: list[str] | None = None) -> int:
     if "ours" in results and "vbd" in results and "sim_s_per_s" in results["ours"] and "sim_s_per_s" in results["vbd"]:
         summary["speedup_sim_s_per_s"] = results["ours"]["sim_s_per_s"] / results["vbd"]["sim_s_per_s"]
         print(f"ours / vbd simulated-seconds-per-second: {summary['speedup_sim_s_per_s']:.2f}x")
-    if "ours" in results and "generic" in results and "sim_s_per_s" in results["ours"] and "sim_s_per_s" in results["generic"]:
-        summary["speedup_vs_generic_sim_s_per_s"] = results["ours"]["sim_s_per_s"] / results["generic"]["sim_s_per_s"]
-        print(f"ours / generic simulated-seconds-per-second: {summary['speedup_vs_generic_sim_s_per_s']:.2f}x "
-              f"(generic dt {results['generic']['dt']:.3g} s, {results['generic']['dt_source']})")
+    for name in ("generic", "generic_xpbd"):
+        if "ours" in results and name in results and "sim_s_per_s" in results["ours"] and "sim_s_per_s" in results[name]:
+            summary[f"speedup_vs_{name}_sim_s_per_s"] = results["ours"]["sim_s_per_s"] / results[name]["sim_s_per_s"]
+            print(f"ours / {name} simulated-seconds-per-second: {summary[f'speedup_vs_{name}_sim_s_per_s']:.2f}x "
+                  f"({results[name]['solver']}, dt {results[name]['dt']:.3g} s from {results[name]['dt_source']}"
+                  f"{', DIVERGED' if results[name]['diverged'] else ''})")
     print(json.dumps(summary))
     return 0 if all("error" not in r for r in results.values()) else 1
 

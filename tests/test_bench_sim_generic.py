@@ -141,3 +141,34 @@ def test_generic_xpbd_stack_stays_stable_at_its_default_dt_and_diverges_at_4x_it
                               control_hz=100.0)
     assert [t["diverged"] for t in trials] == [True, False], trials
     assert trials[1]["periods"] == 2 and trials[1]["max_speed"] < 10.0
+
+
+def test_sim_benchmark_probes_the_generic_xpbd_dt_and_records_the_probe(capsys):
+    import json
+
+    from eco.bench import sim as bench
+
+    code = bench.main(["--device", "cpu", "--robots", "2", "--grid", "16", "--seconds", "0.1",
+                       "--stacks", "generic_xpbd", "--generic-probe"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert code == 0, out
+    record = json.loads(out[-1])["stacks"]["generic_xpbd"]
+    assert record["solver"] == "SolverXPBD" and record["dt_source"] == "probe"
+    # the halving series from 1e-3 down to the first stable dt, which the timed run then uses
+    assert [t["dt"] for t in record["dt_probe"]] == pytest.approx([1e-3, 5e-4, 2.5e-4])
+    assert [t["diverged"] for t in record["dt_probe"]] == [True, True, False]
+    assert record["dt"] == pytest.approx(generic.DEFAULT_XPBD_DT)
+    assert record["substeps_per_period"] == 400 and record["graph"] is True
+    assert record["nodes"] == 889 and record["springs"] > 0 and record["attachments"] > 0
+    assert record["diverged"] is False and record["sim_s_per_s"] > 0
+
+
+def test_sim_benchmark_rejects_an_unknown_stack_and_a_bad_dt(capsys):
+    from eco.bench import sim as bench
+
+    with pytest.raises(SystemExit):
+        bench.main(["--stacks", "ours,genric"])
+    assert "unknown stack(s) ['genric']" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        bench.main(["--stacks", "generic", "--generic-dt", "0"])
+    assert "--generic-dt 0.0: the substep must be > 0 s" in capsys.readouterr().err

@@ -159,7 +159,7 @@ def _run_ours(args) -> dict:
         "nodes": sim.node_count,
         "bones": sim.model.body_count,
         "hinges": sim.joint_count,
-        "springs": sim.model.spring_count,
+        "springs": sim.spring_count,
         "dt": sim.dt,
         "substeps_per_period": sim.substeps,
         "graph": sim.graph is not None,
@@ -399,9 +399,14 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--generic-xpbd-iterations {args.generic_xpbd_iterations}: needs at least 1 iteration")
     if args.worker:
         return _worker(args)
-    print(f"eco.bench sim: {args.robots} synthetic robots at {args.grid}^3 on {args.device}, "
-          f"{args.seconds} simulated s per stack (VBD: dt {args.vbd_dt} s, {args.vbd_iterations} iterations; "
-          f"generic: dt {'probed' if args.generic_probe else (args.generic_dt or 'default')} s)")
+    line = (f"eco.bench sim: {args.robots} synthetic robots at {args.grid}^3 on {args.device}, "
+            f"{args.seconds} simulated s per stack (VBD: dt {args.vbd_dt} s, {args.vbd_iterations} iterations")
+    if {"generic", "generic_xpbd"} & set(stacks):
+        from eco.bench.generic import DEFAULT_DT, DEFAULT_XPBD_DT
+
+        line += ("; generic stacks: dt probed" if args.generic_probe else
+                 f"; generic: dt {args.generic_dt or DEFAULT_DT:g} s, generic_xpbd: dt {args.generic_xpbd_dt or DEFAULT_XPBD_DT:g} s")
+    print(line + ")")
     results = {s: _spawn(s, argv) for s in stacks}
     rows = [
         ("nodes (voxels)", "nodes", "{:.0f}"),

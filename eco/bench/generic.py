@@ -20,7 +20,7 @@ robots with Newton's generic building blocks (issue 18):
   turns it off for the others: it ignores worlds). Its hinge gains are ours uncapped (XPBD's joint
   targets are implicit) and its joint limits are hard constraints.
 
-Newton 1.8 offers no particle-body coupling for this solver: ``add_attachment_particle_body``
+Newton 1.8 offers no particle-body coupling for these solvers: ``add_attachment_particle_body``
 is honoured by ``SolverVBD`` (and the ADMM coupling solver) only; ``SolverSemiImplicit`` and
 ``SolverXPBD`` never read ``model.attachment_particle_body_*`` (checked in the installed
 ``newton/_src/solvers``). So the user writes the minimal coupling: ``attachment_forces`` below,
@@ -38,11 +38,11 @@ from the substep, so that only ``dt`` changes between the probe's trials):
 - attachment stiffness ``k_a = 6 k1 + 12 k2 + 8 k3`` [N/m], the sum of the 26 lattice links of a
   full node (the attachment is as stiff as the tissue around a node), damping
   ``2 sqrt(k_a m)`` (critical for the bone voxel's mass m);
-- (SemiImplicit) Newton's joint attachment penalty: ``joint_attach_ke`` = Newton's default 1e4 (N/m for the
-  anchors' gap, N m/rad for the hinge axes' swing), ``joint_attach_kd`` = 1 (Newton's default 100
-  puts ``kd dt / m`` over 2 for a 3 g bone at any dt above 6e-5 s);
-- (SemiImplicit) the hinge PD and limit gains are ours (10 N m/rad, 0.1 N m s/rad; limits 2000, 0.05), capped
-  per hinge with our law (``SimModel._stable_gains``: omega dt <= 0.3, kd dt / I <= 0.25, limit
+- (SemiImplicit) Newton's joint attachment penalty: ``joint_attach_ke`` = Newton's default 1e4
+  (N/m for the anchors' gap, N m/rad for the hinge axes' swing), ``joint_attach_kd`` = 1
+  (Newton's default 100 puts ``kd dt / m`` over 2 for a 3 g bone at any dt above 6e-5 s);
+- (SemiImplicit) the hinge PD and limit gains are ours (10 N m/rad, 0.1 N m s/rad; limits 2000,
+  0.05), capped per hinge with our law (``SimModel._stable_gains``: omega dt <= 0.3, kd dt / I <= 0.25, limit
   omega dt <= 1) at the generic dt with I the hinge's effective inertia; SolverSemiImplicit has
   no motor armature and no torque limit, so I is the bare bones' (ours adds 1e-4 kg m^2);
 - ground contact: the soft-contact and ground-shape materials both get stiffness
@@ -73,12 +73,14 @@ import warp as wp
 
 #: ``--generic-dt`` default [s]: the largest dt of ``DT_SERIES`` at which the generic stack kept
 #: 2 synthetic 16^3 robots (seed 0) stable over 0.2 simulated s under random targets (1.5625e-5
-#: and every larger one diverged; ``--generic-probe``, CPU, 2026-12-17). Bigger bones allow more:
+#: and every larger one diverged; ``--generic-probe``, CPU, 2026-12-17). Smaller bones need less:
+#: the CLI's default 8 robots diverged at 7.8125e-6 and 3.90625e-6 and held at 1.953125e-6 (over
+#: 0.02 s; ``--generic-probe`` finds it for the robots at hand). Bigger bones allow more:
 #: the stiffest mode is a hinge's swing penalty, omega = sqrt(1e4 / I) over the smallest bone
 #: inertia I (1.4e-7 kg m^2 here, 5e-8 among 8 such robots, 3.8e-5 among 16 robots at 64^3)
 DEFAULT_DT = 7.8125e-6
 #: ``--generic-xpbd-dt`` default [s]: the same probe's result for SolverXPBD (2 iterations): 1e-3
-#: and 5e-4 diverged, 2.5e-4 kept 2 synthetic 16^3 robots stable over 0.2 s (CPU, 2026-12-17)
+#: and 5e-4 diverged, 2.5e-4 kept 2 and 8 synthetic 16^3 robots stable over 0.2 s (CPU, 2026-12-17)
 DEFAULT_XPBD_DT = 2.5e-4
 #: the probe's dt series [s]: 1e-3 halved 10 times
 DT_SERIES = tuple(1e-3 / 2**k for k in range(11))

@@ -68,7 +68,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--generic-dt", type=float, default=None,
                    help="generic substep [s] (default eco.bench.generic.DEFAULT_DT = 7.8125e-6: the largest of 1e-3 "
                         "halved 10 times at which SolverSemiImplicit kept 2 synthetic 16^3 robots stable on CPU; "
-                        "bigger bones allow more, see --generic-probe)")
+                        "the default 8 robots need 1.953125e-6, bigger bones allow more: see --generic-probe)")
     p.add_argument("--generic-probe", action="store_true",
                    help="generic stacks: first find the largest stable dt of that halving series over --seconds on "
                         "these robots (one run per dt on the same model, checked every period), then time the "

@@ -172,3 +172,14 @@ def test_sim_benchmark_rejects_an_unknown_stack_and_a_bad_dt(capsys):
     with pytest.raises(SystemExit):
         bench.main(["--stacks", "generic", "--generic-dt", "0"])
     assert "--generic-dt 0.0: the substep must be > 0 s" in capsys.readouterr().err
+
+
+def test_swing_dt_bound_is_symplectic_eulers_limit_for_the_smallest_bone(specs):
+    from eco.sim.layout import build_layout
+    from eco.sim.model import resolve_config
+
+    lay = build_layout(specs, resolve_config(specs, SimConfig()))
+    smallest = min(np.linalg.eigvalsh(lay.bone_inertia[b]).min() for b in range(lay.bone_inertia.shape[0]))
+    assert generic.swing_dt_bound(lay) == pytest.approx(2.0 / math.sqrt(generic.JOINT_ATTACH_KE / smallest))
+    # the CPU default lies within a factor 2 of it (the probe found it stable, twice it not)
+    assert 0.5 < generic.DEFAULT_DT / generic.swing_dt_bound(lay) < 2.0

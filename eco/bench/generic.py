@@ -270,6 +270,16 @@ def build_generic(specs, device, dt: float) -> GenericModel:
 SOLVERS = ("semi_implicit", "xpbd")
 
 
+def swing_dt_bound(layout) -> float:
+    """Symplectic Euler's limit 2 / omega [s] of the stiffest hinge-swing penalty of ``layout``'s
+    bones: omega = sqrt(``JOINT_ATTACH_KE`` / I), I the smallest principal inertia of a bone
+    [kg m^2]. The SemiImplicit stack's largest stable dt of the probe's series lay within a factor
+    2 of it (2 robots at 16^3: bound 7.4e-6 s, 7.8e-6 stable, 1.6e-5 not; 1 robot at 64^3: bound
+    1.6e-4 s, 1.25e-4 stable, 2.5e-4 not): the attached bone particles double the inertia."""
+    smallest = float(np.linalg.eigvalsh(layout.bone_inertia).min())
+    return 2.0 * math.sqrt(smallest / JOINT_ATTACH_KE)
+
+
 def make_solver(gen: GenericModel, solver: str = "semi_implicit", iterations: int = 2):
     """``SolverSemiImplicit`` with the joint attachment penalty chosen here, or ``SolverXPBD``
     with ``iterations`` constraint iterations per substep (Newton's default 2)."""
@@ -430,6 +440,7 @@ def run_generic(args, solver: str = "semi_implicit") -> dict:
         "collide_interval": stack.collide_interval,
         "attach_ke": stack.gen.attach_ke,
         "attach_kd": stack.gen.attach_kd,
+        "swing_dt_bound": None if xpbd else swing_dt_bound(stack.gen.layout),
         "joint_attach_ke": None if xpbd else JOINT_ATTACH_KE,
         "joint_attach_kd": None if xpbd else JOINT_ATTACH_KD,
         "graph": graph is not None,

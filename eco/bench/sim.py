@@ -429,6 +429,14 @@ def main(argv: list[str] | None = None) -> int:
             cells.append(f"{fmt.format(value) if value is not None else '-':>16s}")
         print(f"{label:28s}" + "".join(cells))
     for s in stacks:
+        bound = results[s].get("swing_dt_bound")
+        if bound and results[s].get("dt_source") != "probe":
+            dt = results[s]["dt"]
+            if dt > 2 * bound or dt < bound / 4:
+                print(f"{s}: warning: dt {dt:.3g} s is {dt / bound:.2g}x these robots' hinge-swing bound {bound:.3g} s "
+                      f"({'expect divergence' if dt > bound else 'far below it: slower than it needs to be'}); "
+                      "--generic-probe finds the largest stable dt for equal stability")
+    for s in stacks:
         if "error" in results[s]:
             print(f"{s}: failed: {results[s]['error']}")
     for s in stacks:

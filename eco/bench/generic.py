@@ -273,9 +273,9 @@ SOLVERS = ("semi_implicit", "xpbd")
 def swing_dt_bound(layout) -> float:
     """Symplectic Euler's limit 2 / omega [s] of the stiffest hinge-swing penalty of ``layout``'s
     bones: omega = sqrt(``JOINT_ATTACH_KE`` / I), I the smallest principal inertia of a bone
-    [kg m^2]. The SemiImplicit stack's largest stable dt of the probe's series lay within a factor
-    2 of it (2 robots at 16^3: bound 7.4e-6 s, 7.8e-6 stable, 1.6e-5 not; 1 robot at 64^3: bound
-    1.6e-4 s, 1.25e-4 stable, 2.5e-4 not): the attached bone particles double the inertia."""
+    [kg m^2]. Every dt the probe found stable lay below 1.25x it, every one above 1.6x it
+    diverged (2 robots at 16^3: bound 7.4e-6 s, 7.8e-6 stable, 1.6e-5 not; 8 robots: bound
+    4.5e-6 s, 7.8e-6 not; 1 robot at 64^3: bound 1.6e-4 s, 1.25e-4 stable, 2.5e-4 not)."""
     smallest = float(np.linalg.eigvalsh(layout.bone_inertia).min())
     return 2.0 * math.sqrt(smallest / JOINT_ATTACH_KE)
 

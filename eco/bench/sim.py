@@ -432,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
         bound = results[s].get("swing_dt_bound")
         if bound and results[s].get("dt_source") != "probe":
             dt = results[s]["dt"]
-            if dt > 2 * bound or dt < bound / 4:
+            if dt > 1.25 * bound or dt < bound / 4:
                 print(f"{s}: warning: dt {dt:.3g} s is {dt / bound:.2g}x these robots' hinge-swing bound {bound:.3g} s "
                       f"({'expect divergence' if dt > bound else 'far below it: slower than it needs to be'}); "
                       "--generic-probe finds the largest stable dt for equal stability")

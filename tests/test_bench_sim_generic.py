@@ -183,3 +183,27 @@ def test_swing_dt_bound_is_symplectic_eulers_limit_for_the_smallest_bone(specs):
     assert generic.swing_dt_bound(lay) == pytest.approx(2.0 / math.sqrt(generic.JOINT_ATTACH_KE / smallest))
     # the CPU default lies within a factor 2 of it (the probe found it stable, twice it not)
     assert 0.5 < generic.DEFAULT_DT / generic.swing_dt_bound(lay) < 2.0
+
+
+def test_sim_summary_compares_ours_with_each_generic_stack_and_warns_on_an_unprobed_dt(monkeypatch, capsys):
+    import json
+
+    from eco.bench import sim as bench
+
+    def fake(stack, argv):
+        base = {"stack": stack, "nodes": 10, "dt": 1e-3, "sim_s_per_s": 2.0, "diverged": False, "peak_memory_kind": "rss"}
+        if stack == "generic":  # 8x under its robots' swing bound, not probed
+            return {**base, "solver": "SolverSemiImplicit", "dt": 1e-5, "sim_s_per_s": 0.5, "dt_source": "--generic-dt",
+                    "swing_dt_bound": 8e-5}
+        if stack == "generic_xpbd":
+            return {**base, "solver": "SolverXPBD", "dt": 2.5e-4, "sim_s_per_s": 0.25, "dt_source": "probe"}
+        return base
+
+    monkeypatch.setattr(bench, "_spawn", fake)
+    assert bench.main(["--stacks", "ours,generic,generic_xpbd"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    summary = json.loads(out[-1])
+    assert summary["speedup_vs_generic_sim_s_per_s"] == pytest.approx(4.0)
+    assert summary["speedup_vs_generic_xpbd_sim_s_per_s"] == pytest.approx(8.0)
+    warnings = [line for line in out if "warning" in line]
+    assert len(warnings) == 1 and warnings[0].startswith("generic: warning: dt 1e-05 s is 0.12x")

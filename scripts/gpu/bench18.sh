@@ -21,8 +21,10 @@
 #   4. sim         python -m eco.bench sim --device cuda --robots 64 --grid 64 --seconds 1
 #                  --stacks ours --profile
 #   5. generic     ours vs Newton's generic stack (particles + add_spring + bones,
-#                  SolverSemiImplicit), when eco.bench sim offers --stacks generic (16 robots at
-#                  64^3: the generic stack's Python-side build of a 64-robot model takes minutes)
+#                  SolverSemiImplicit, and the same model on SolverXPBD), when eco.bench sim offers
+#                  --stacks generic (16 robots at 64^3: the generic stack's Python-side build of a
+#                  64-robot model takes minutes), each at the largest stable dt its probe finds for
+#                  these robots (--generic-probe: the CPU defaults were probed at 16^3)
 #   6. full        the same generation as 3 at the paper's 10 s episodes, only if the time left
 #                  in BUDGET allows it (its timeout is the remaining budget)
 # At most 8 files come back: bench18.log, records.jsonl, smoke.txt, sync.txt, generation.txt,
@@ -53,7 +55,7 @@ else
   GEN_ARGS=(--config configs/paper/upright-moe.yaml --synthetic-designs "episode_seconds=$EPISODE")
   FULL_ARGS=(--config configs/paper/upright-moe.yaml --synthetic-designs)
   SIM_ARGS=(--robots 64 --grid 64 --seconds 1)
-  GENERIC_ARGS=(--robots 16 --grid 64 --seconds 0.2)
+  GENERIC_ARGS=(--robots 16 --grid 64 --seconds 0.2 --generic-probe)
   SYNC_ARGS=()
 fi
 
@@ -104,7 +106,7 @@ step generation 200 "$PY" -m eco.bench generation "${GEN_ARGS[@]}" --device "$DE
 step sim 100 "$PY" -m eco.bench sim --device "$DEVICE" "${SIM_ARGS[@]}" --stacks ours --profile
 
 if "$PY" -m eco.bench sim --help 2>/dev/null | grep -q generic; then
-  step generic 120 "$PY" -m eco.bench sim --device "$DEVICE" "${GENERIC_ARGS[@]}" --stacks ours,generic
+  step generic 240 "$PY" -m eco.bench sim --device "$DEVICE" "${GENERIC_ARGS[@]}" --stacks ours,generic,generic_xpbd
 else
   log "generic: skipped, this eco.bench sim has no generic stack"
 fi

@@ -178,8 +178,42 @@ def segment_max(values: torch.Tensor, index: torch.Tensor, segment_count: int) -
     """
     if _DETERMINISTIC:
         return _sorted_max(values, index, segment_count)
+    if values.requires_grad and torch.is_grad_enabled():
+        return _ScatterMax.apply(values, index, segment_count)
+    return _scatter_max(values, index, segment_count)
+
+
+def _scatter_max(values: torch.Tensor, index: torch.Tensor, segment_count: int) -> torch.Tensor:
+    """The scatter form of ``segment_max`` (no autograd of its own)."""
     out = values.new_zeros((segment_count, *values.shape[1:]))
     return out.scatter_reduce(0, _expand(index, values), values, reduce="amax", include_self=False)
+
+
+class _ScatterMax(torch.autograd.Function):
+    """``segment_max`` by ``scatter_reduce`` with the gradient of torch's own ``scatter_reduce``
+    backward, bit for bit, computed with row gathers (``index_select``) and one ``index_add``
+    instead of element-wise ``gather``/``scatter_add`` over the broadcast index and the
+    ``scatter`` that masks the unused ``self`` gradient: on the CPU it is a few times cheaper,
+    and the voxel pooling's backward was the largest single cost of a PPO step.
+
+    Torch's rule, kept exactly (``tests/test_policy_segment.py`` compares both): a segment's
+    gradient is split evenly among its rows equal to the maximum, and the count also includes the
+    (zero) ``self`` of ``new_zeros`` when the maximum is 0, so that a zero maximum shared by n
+    rows gives each row 1/(n + 1) of it (the segment ops only meet it after a ReLU, whose
+    backward drops those rows' gradients anyway)."""
+
+    @staticmethod
+    def forward(ctx, values, index, segment_count):
+        out = _scatter_max(values, index, segment_count)
+        ctx.save_for_backward(values, index, out)
+        return out
+
+    @staticmethod
+    def backward(ctx, grad):
+        values, index, out = ctx.saved_tensors
+        hit = values == out.index_select(0, index)
+        count = (out == 0).to(grad.dtype).index_add_(0, index, hit.to(grad.dtype))
+        return hit * (grad / count).index_select(0, index), None, None
 
 
 def segment_mean(values: torch.Tensor, index: torch.Tensor, segment_count: int) -> torch.Tensor:

@@ -11,7 +11,8 @@ from torch import nn
 
 from eco.policy.batch import BONE_COM, GraphBatch
 from eco.policy.config import GraphEncoderConfig
-from eco.policy.segment import segment_max
+from eco.policy.pooling import linear_relu_segment_max
+from eco.policy.segment import is_deterministic, segment_max
 
 
 def mlp(widths: list[int] | tuple[int, ...], final_activation: bool) -> nn.Sequential:
@@ -73,8 +74,13 @@ class VoxelBranch(nn.Module):
             if self.config.sparse_position_input:
                 bone_com = batch.bone_features[:, BONE_COM]
                 inputs.append(batch.voxel_position - bone_com[batch.voxel_bone])
-            features = self.voxel_mlp(torch.cat(inputs, dim=1))
-            return segment_max(features, batch.voxel_bone, batch.total_bone_count)
+            inputs = torch.cat(inputs, dim=1)
+            if len(self.voxel_mlp) == 2 and not is_deterministic():
+                # one Linear + ReLU (every preset): fused with the pooling, the same values and
+                # gradients for less work (eco.policy.pooling)
+                linear = self.voxel_mlp[0]
+                return linear_relu_segment_max(inputs, linear.weight, linear.bias, batch.voxel_bone, batch.total_bone_count)
+            return segment_max(self.voxel_mlp(inputs), batch.voxel_bone, batch.total_bone_count)
         return self._dense(batch, self.voxel_mlp(torch.cat(inputs, dim=1)))
 
     def _cell(self, position: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

@@ -66,15 +66,13 @@ class _LinearReluMax(torch.autograd.Function):
 def _sparse_feature_grad(grad: torch.Tensor, index: torch.Tensor, pre: torch.Tensor, peak: torch.Tensor) -> torch.Tensor:
     """(N, C) gradient of the pre-ReLU features for a finite ``grad`` (S, C): each row equal to a
     positive maximum of its segment gets grad / (rows at that maximum); every other row 0."""
-    channels = pre.shape[1]
     rows, cols = torch.nonzero(pre == peak.index_select(0, index), as_tuple=True)
-    segments = index[rows]
-    positive = peak[segments, cols] > 0  # a maximum at or below 0 is cut by the ReLU
-    rows, cols, segments = rows[positive], cols[positive], segments[positive]
-    flat = segments * channels + cols
+    flat = index[rows] * pre.shape[1] + cols  # (segment, channel) of each row at its maximum
     count = torch.bincount(flat, minlength=peak.numel()).view_as(peak).to(grad.dtype)
+    # a maximum at or below 0 is cut by the ReLU: its rows get 0
+    share = torch.where(peak > 0, grad / count, 0.0)
     out = torch.zeros_like(pre)
-    out[rows, cols] = (grad / count).view(-1)[flat]
+    out[rows, cols] = share.view(-1)[flat]
     return out
 
 

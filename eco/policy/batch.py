@@ -25,6 +25,7 @@ Feature layouts (all lengths in metres in the robot's frame, relative to its who
 from __future__ import annotations
 
 import dataclasses
+import weakref
 from typing import Sequence
 
 import numpy as np
@@ -133,13 +134,46 @@ class GraphBatch:
 
     @property
     def edge_source(self) -> torch.Tensor:
-        """Source bone of each directed edge, (2J,)."""
-        return torch.cat([self.joint_parent, self.joint_child])
+        """Source bone of each directed edge, (2J,) (built once per batch)."""
+        return self._derived("edge_source", lambda: torch.cat([self.joint_parent, self.joint_child]))
 
     @property
     def edge_target(self) -> torch.Tensor:
-        """Destination bone of each directed edge, (2J,)."""
-        return torch.cat([self.joint_child, self.joint_parent])
+        """Destination bone of each directed edge, (2J,) (built once per batch)."""
+        return self._derived("edge_target", lambda: torch.cat([self.joint_child, self.joint_parent]))
+
+    def voxel_inputs(self, position: bool) -> torch.Tensor:
+        """The per-voxel input of the voxel branch, (V, 4) velocity and strain, or with
+        ``position`` (V, 7) also the voxel's position relative to its bone's COM [m].
+
+        Every encoder of a controller (each expert's and the critic's) reads the same one, so it
+        is built once per batch (not kept when a feature requires grad: the cached tensor would
+        carry one backward graph into another)."""
+        def build() -> torch.Tensor:
+            inputs = [self.voxel_velocity, self.voxel_strain]
+            if position:
+                inputs.append(self.voxel_position - self.bone_features[:, BONE_COM][self.voxel_bone])
+            return torch.cat(inputs, dim=1)
+
+        if torch.is_grad_enabled() and any(
+                t.requires_grad for t in (self.voxel_velocity, self.voxel_strain, self.voxel_position, self.bone_features)):
+            return build()
+        return self._derived(f"voxel_inputs_{position}", build)
+
+    def _derived(self, name: str, build) -> torch.Tensor:
+        """A tensor computed from the batch's fields, kept for the batch's lifetime after the
+        first call (a batch's tensors are not modified once built: every step builds a new
+        batch). One built under ``torch.inference_mode`` is kept apart: outside it, autograd
+        cannot save it. Kept outside the instance, so that ``batch.__dict__`` stays its fields."""
+        entry = _DERIVED.get(id(self))
+        if entry is None or entry[0]() is not self:
+            key = id(self)
+            entry = _DERIVED[key] = (weakref.ref(self, lambda _: _DERIVED.pop(key, None)), {})
+        cache = entry[1]
+        name = f"{name}_inference" if torch.is_inference_mode_enabled() else name
+        if name not in cache:
+            cache[name] = build()
+        return cache[name]
 
     @property
     def device(self) -> torch.device:
@@ -298,6 +332,9 @@ class GraphBatch:
             if idx.numel() and not torch.equal(self.bone_robot[idx], owner):
                 raise ValueError(f"{name} points at a bone of another robot")
 
+
+#: Tensors derived from a batch (``GraphBatch._derived``), by the batch's id: (weak reference, {name: tensor}).
+_DERIVED: dict[int, tuple[weakref.ref, dict[str, torch.Tensor]]] = {}
 
 #: Per-row fields concatenated by ``from_robots`` / ``concat`` (edge features are handled apart
 #: because their parent->child and child->parent halves are stored in two blocks).

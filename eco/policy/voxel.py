@@ -69,19 +69,15 @@ class VoxelBranch(nn.Module):
 
     def forward(self, batch: GraphBatch) -> torch.Tensor:
         """Bone features from voxels, (B, output_width)."""
-        inputs = [batch.voxel_velocity, batch.voxel_strain]
         if self.pooling == "sparse":
-            if self.config.sparse_position_input:
-                bone_com = batch.bone_features[:, BONE_COM]
-                inputs.append(batch.voxel_position - bone_com[batch.voxel_bone])
-            inputs = torch.cat(inputs, dim=1)
+            inputs = batch.voxel_inputs(position=self.config.sparse_position_input)
             if len(self.voxel_mlp) == 2 and not is_deterministic():
                 # one Linear + ReLU (every preset): fused with the pooling, the same values and
                 # gradients for less work (eco.policy.pooling)
                 linear = self.voxel_mlp[0]
                 return linear_relu_segment_max(inputs, linear.weight, linear.bias, batch.voxel_bone, batch.total_bone_count)
             return segment_max(self.voxel_mlp(inputs), batch.voxel_bone, batch.total_bone_count)
-        return self._dense(batch, self.voxel_mlp(torch.cat(inputs, dim=1)))
+        return self._dense(batch, self.voxel_mlp(batch.voxel_inputs(position=False)))
 
     def _cell(self, position: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Integer cell (N, 3) of positions [m] relative to the robot COM, and whether it is inside."""

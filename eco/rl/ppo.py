@@ -74,11 +74,14 @@ class PPO:
     def _build_optimizers(self) -> None:
         # Only trainable parameters: a frozen (pretrained) expert is never handed to the optimiser,
         # so neither gradients nor weight decay can move it.
+        # foreach: torch's multi-tensor AdamW, the same arithmetic per element as the single-tensor
+        # loop that is the CPU default (bit for bit) in one call per operation for all parameters
         self.actor_optimizer = torch.optim.AdamW(
-            self.policy.trainable_parameters(), lr=self.config.actor_lr, weight_decay=self.config.weight_decay
+            self.policy.trainable_parameters(), lr=self.config.actor_lr, weight_decay=self.config.weight_decay,
+            foreach=True,
         )
         self.critic_optimizer = torch.optim.AdamW(
-            self.critic.parameters(), lr=self.config.critic_lr, weight_decay=self.config.weight_decay
+            self.critic.parameters(), lr=self.config.critic_lr, weight_decay=self.config.weight_decay, foreach=True
         )
 
     # ----------------------------------------------------------------------------- acting
@@ -146,6 +149,7 @@ class PPO:
 
         self.policy.train()
         self.critic.train()
+        actor_parameters, critic_parameters = self.policy.trainable_parameters(), list(self.critic.parameters())
         for index in self._minibatches(pool):
             self.actor_optimizer.zero_grad(set_to_none=True)
             self.critic_optimizer.zero_grad(set_to_none=True)
@@ -174,8 +178,8 @@ class PPO:
                     log("entropy", share * entropy.mean())
                     log("approx_kl", share * approx_kl(log_prob, batch.log_probs))
                     log("clip_fraction", share * clip_fraction(log_prob, batch.log_probs, config.clip_ratio))
-            log("actor_grad_norm", nn.utils.clip_grad_norm_(self.policy.trainable_parameters(), config.max_grad_norm))
-            log("critic_grad_norm", nn.utils.clip_grad_norm_(self.critic.parameters(), config.max_grad_norm))
+            log("actor_grad_norm", nn.utils.clip_grad_norm_(actor_parameters, config.max_grad_norm))
+            log("critic_grad_norm", nn.utils.clip_grad_norm_(critic_parameters, config.max_grad_norm))
             self.actor_optimizer.step()
             self.critic_optimizer.step()
         self.update_count += 1

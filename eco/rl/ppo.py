@@ -85,14 +85,19 @@ class PPO:
         )
 
     # ----------------------------------------------------------------------------- acting
-    @torch.no_grad()
+    @torch.inference_mode()
     def act(self, batch: GraphBatch, deterministic: bool = False) -> ActStep:
-        """Sample (or, ``deterministic``, take the mode of) one action per joint, with V(s)."""
+        """Sample (or, ``deterministic``, take the mode of) one action per joint, with V(s).
+
+        Under ``torch.inference_mode`` (no autograd bookkeeping at all, cheaper per operation
+        than ``no_grad``): the returned tensors are inference tensors, which can be read, copied
+        and concatenated anywhere but not modified in place or saved for a backward pass
+        (``RolloutStorage`` copies them)."""
         distribution = self.policy(batch)
         actions = distribution.mode() if deterministic else distribution.sample(self.generator)
         return ActStep(actions, distribution.log_prob(actions), self.critic(batch), distribution.gate_weights)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def values(self, batch: GraphBatch) -> torch.Tensor:
         """V(s) per robot, (R,) (e.g. to bootstrap ``RolloutStorage.finish``)."""
         return self.critic(batch)

@@ -192,3 +192,19 @@ def test_toy_task_cannot_be_solved_without_the_gate():
     policy_config, ppo_config = toy_configs(expert_count=1, diversity_weight=0.0)
     result, _ = train_toy(policy_config, ppo_config, updates=20, robot_count=32, seed=0)
     assert result.final_success < 0.65
+
+
+@pytest.mark.parametrize("deterministic", [False, True])
+def test_acting_without_the_critic_draws_the_same_actions(deterministic):
+    """A rollout that stores nothing skips the critic (``values=False``): the same actions,
+    log-probabilities and gate weights, and the sampling generator where it would be."""
+    with_critic, without = _learner(seed=4), _learner(seed=4)
+    g = torch.Generator().manual_seed(2)
+    for _ in range(3):
+        batch = random_batch(g, 5, 4)
+        a = with_critic.act(batch, deterministic=deterministic)
+        b = without.act(batch, deterministic=deterministic, values=False)
+        assert b.values is None and a.values.shape == (5,)
+        assert torch.equal(a.actions, b.actions) and torch.equal(a.log_probs, b.log_probs)
+        assert torch.equal(a.gate_weights, b.gate_weights)
+    assert torch.equal(with_critic.generator.get_state(), without.generator.get_state())

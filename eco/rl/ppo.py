@@ -36,12 +36,13 @@ from eco.rl.storage import RolloutSamples
 class ActStep:
     """What ``PPO.act`` returns for one control step of R robots.
 
-    ``actions`` (J,) int64 action indices; ``log_probs``, ``values`` (R,); ``gate_weights`` (R, K).
+    ``actions`` (J,) int64 action indices; ``log_probs``, ``values`` (R,) (``values`` None when
+    ``act`` was told not to run the critic); ``gate_weights`` (R, K).
     """
 
     actions: torch.Tensor
     log_probs: torch.Tensor
-    values: torch.Tensor
+    values: torch.Tensor | None
     gate_weights: torch.Tensor
 
 
@@ -86,8 +87,10 @@ class PPO:
 
     # ----------------------------------------------------------------------------- acting
     @torch.inference_mode()
-    def act(self, batch: GraphBatch, deterministic: bool = False) -> ActStep:
-        """Sample (or, ``deterministic``, take the mode of) one action per joint, with V(s).
+    def act(self, batch: GraphBatch, deterministic: bool = False, values: bool = True) -> ActStep:
+        """Sample (or, ``deterministic``, take the mode of) one action per joint, with V(s) unless
+        ``values`` is False (a rollout that stores nothing needs no critic; no random draw depends
+        on it).
 
         Under ``torch.inference_mode`` (no autograd bookkeeping at all, cheaper per operation
         than ``no_grad``): the returned tensors are inference tensors, which can be read, copied
@@ -95,7 +98,8 @@ class PPO:
         (``RolloutStorage`` copies them)."""
         distribution = self.policy(batch)
         actions = distribution.mode() if deterministic else distribution.sample(self.generator)
-        return ActStep(actions, distribution.log_prob(actions), self.critic(batch), distribution.gate_weights)
+        return ActStep(actions, distribution.log_prob(actions), self.critic(batch) if values else None,
+                       distribution.gate_weights)
 
     @torch.inference_mode()
     def values(self, batch: GraphBatch) -> torch.Tensor:

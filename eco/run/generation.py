@@ -174,7 +174,7 @@ def roll_out(env: PopulationEnv, learner: PPO, deterministic: bool, storage: Rol
     batch = env.reset()
     for _ in range(env.steps):
         with clock(controller):
-            act = learner.act(batch, deterministic=deterministic)
+            act = learner.act(batch, deterministic=deterministic, values=storage is not None)
         next_batch, rewards, dones, _info = env.step(act.actions)
         if storage is not None:
             storage.add(batch, act.actions, act.log_probs, act.values, rewards, dones)

@@ -36,12 +36,13 @@ from eco.rl.storage import RolloutSamples
 class ActStep:
     """What ``PPO.act`` returns for one control step of R robots.
 
-    ``actions`` (J,) int64 action indices; ``log_probs``, ``values`` (R,); ``gate_weights`` (R, K).
+    ``actions`` (J,) int64 action indices; ``log_probs``, ``values`` (R,) (``values`` None when
+    ``act`` was told not to run the critic); ``gate_weights`` (R, K).
     """
 
     actions: torch.Tensor
     log_probs: torch.Tensor
-    values: torch.Tensor
+    values: torch.Tensor | None
     gate_weights: torch.Tensor
 
 
@@ -74,22 +75,33 @@ class PPO:
     def _build_optimizers(self) -> None:
         # Only trainable parameters: a frozen (pretrained) expert is never handed to the optimiser,
         # so neither gradients nor weight decay can move it.
+        # foreach: torch's multi-tensor AdamW, the same arithmetic per element as the single-tensor
+        # loop that is the CPU default (bit for bit) in one call per operation for all parameters
         self.actor_optimizer = torch.optim.AdamW(
-            self.policy.trainable_parameters(), lr=self.config.actor_lr, weight_decay=self.config.weight_decay
+            self.policy.trainable_parameters(), lr=self.config.actor_lr, weight_decay=self.config.weight_decay,
+            foreach=True,
         )
         self.critic_optimizer = torch.optim.AdamW(
-            self.critic.parameters(), lr=self.config.critic_lr, weight_decay=self.config.weight_decay
+            self.critic.parameters(), lr=self.config.critic_lr, weight_decay=self.config.weight_decay, foreach=True
         )
 
     # ----------------------------------------------------------------------------- acting
-    @torch.no_grad()
-    def act(self, batch: GraphBatch, deterministic: bool = False) -> ActStep:
-        """Sample (or, ``deterministic``, take the mode of) one action per joint, with V(s)."""
+    @torch.inference_mode()
+    def act(self, batch: GraphBatch, deterministic: bool = False, values: bool = True) -> ActStep:
+        """Sample (or, ``deterministic``, take the mode of) one action per joint, with V(s) unless
+        ``values`` is False (a rollout that stores nothing needs no critic; no random draw depends
+        on it).
+
+        Under ``torch.inference_mode`` (no autograd bookkeeping at all, cheaper per operation
+        than ``no_grad``): the returned tensors are inference tensors, which can be read, copied
+        and concatenated anywhere but not modified in place or saved for a backward pass
+        (``RolloutStorage`` copies them)."""
         distribution = self.policy(batch)
         actions = distribution.mode() if deterministic else distribution.sample(self.generator)
-        return ActStep(actions, distribution.log_prob(actions), self.critic(batch), distribution.gate_weights)
+        return ActStep(actions, distribution.log_prob(actions), self.critic(batch) if values else None,
+                       distribution.gate_weights)
 
-    @torch.no_grad()
+    @torch.inference_mode()
     def values(self, batch: GraphBatch) -> torch.Tensor:
         """V(s) per robot, (R,) (e.g. to bootstrap ``RolloutStorage.finish``)."""
         return self.critic(batch)
@@ -146,6 +158,7 @@ class PPO:
 
         self.policy.train()
         self.critic.train()
+        actor_parameters, critic_parameters = self.policy.trainable_parameters(), list(self.critic.parameters())
         for index in self._minibatches(pool):
             self.actor_optimizer.zero_grad(set_to_none=True)
             self.critic_optimizer.zero_grad(set_to_none=True)
@@ -174,8 +187,8 @@ class PPO:
                     log("entropy", share * entropy.mean())
                     log("approx_kl", share * approx_kl(log_prob, batch.log_probs))
                     log("clip_fraction", share * clip_fraction(log_prob, batch.log_probs, config.clip_ratio))
-            log("actor_grad_norm", nn.utils.clip_grad_norm_(self.policy.trainable_parameters(), config.max_grad_norm))
-            log("critic_grad_norm", nn.utils.clip_grad_norm_(self.critic.parameters(), config.max_grad_norm))
+            log("actor_grad_norm", nn.utils.clip_grad_norm_(actor_parameters, config.max_grad_norm))
+            log("critic_grad_norm", nn.utils.clip_grad_norm_(critic_parameters, config.max_grad_norm))
             self.actor_optimizer.step()
             self.critic_optimizer.step()
         self.update_count += 1

@@ -14,7 +14,7 @@ from eco.env import DemoReward, PopulationEnv, StepView, TaskReward
 from eco.evo import FitnessConfig, step_rewards
 from eco.policy import Critic, MixturePolicy, action_angles, tiny_policy_config
 from eco.rl import PPO, PPOConfig, RolloutStorage
-from eco.run.generation import Trajectory, run_episode, store_rollout
+from eco.run.generation import Trajectory, population_env, run_episode, store_rollout
 from eco.run.observe import ObservationBuilder, fixed_voxel_sample
 from eco.run.pretrain.config import DemoReward as DemoWeights
 from eco.run.pretrain.reward import demo_rewards
@@ -331,3 +331,29 @@ def test_storage_is_preallocated_and_grows():
     assert storage.rewards[:, 1].tolist() == [0.0] * 3 and storage.valid[:, 1].tolist() == [False] * 3
     with pytest.raises(ValueError, match=r"robots must be an \(R,\) = \(3,\)"):
         storage.exclude(torch.tensor([True]))
+
+
+def test_one_env_for_every_episode_of_a_generation_gives_what_fresh_envs_give(population):
+    """The generation's episodes share one environment (its graph structure built once): each
+    episode is bit for bit the one a new environment gives, and a returned trajectory owns its
+    arrays (the next episode, which rewrites the env's buffers, leaves it as it was)."""
+    sim, sample, latent = population
+    config = Config(FitnessConfig(task="flat", voxel_size=0.04))
+    fresh_ppo, shared_ppo = learner(seed=6), learner(seed=6)
+    env = population_env(sim, sample, latent, STEPS, config, phase="learn_rollout")
+    fresh, shared = [], []
+    for deterministic in (False, False, True):
+        fresh.append(run_episode(sim, fresh_ppo, sample, latent, STEPS, config, deterministic))
+        shared.append(run_episode(sim, shared_ppo, sample, latent, STEPS, config, deterministic, env=env,
+                                  phase="evaluate" if deterministic else "learn_rollout", keep_frames=2 * deterministic))
+    kept = [{n: getattr(t, n).copy() for n in ("com", "actions", "frozen", "rewards")} for t in shared]
+    run_episode(sim, shared_ppo, sample, latent, STEPS, config, False, env=env)  # rewrites the env's buffers
+    for a, b, before in zip(fresh, shared, kept):
+        for name in ("com", "root_pose", "low_fraction", "actions", "frozen", "rewards"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+        for name, value in before.items():
+            assert np.array_equal(getattr(b, name), value), f"{name} changed under a finished trajectory"
+    assert shared[0].voxel_frames is None and len(shared[2].voxel_frames) == STEPS // 2 + 1  # keep_frames per episode
+    assert not np.array_equal(shared[0].actions, shared[1].actions)  # sampled episodes differ: a real comparison
+    with pytest.raises(ValueError, match="another simulation or episode length"):
+        run_episode(sim, shared_ppo, sample, latent, STEPS + 1, config, False, env=env)

@@ -66,6 +66,15 @@ class PopulationEnv:
         self.frames: list[torch.Tensor] | None = None
         self.t = -1  # no episode yet
 
+    def configure(self, phase: str | None = None, keep_frames: int | None = None) -> "PopulationEnv":
+        """Settings for the next episodes of this environment (one per generation, its graph structure
+        built once): ``phase`` the clock's phase prefix, ``keep_frames`` as in the constructor."""
+        if phase is not None:
+            self._physics, self._controller = f"{phase}_physics", f"{phase}_controller"
+        if keep_frames is not None:
+            self.keep_frames = int(keep_frames)
+        return self
+
     def _phase(self, name: str):
         if self.clock is None:
             from contextlib import nullcontext
@@ -150,12 +159,13 @@ class PopulationEnv:
 
         if self.t != self.steps:
             raise RuntimeError(f"the episode is not finished ({self.t} of {self.steps} steps)")
+        # copies, never views: on the CPU .cpu().numpy() shares the buffers the next episode overwrites
         return Trajectory(
             com=self.com.double().cpu().numpy(),
             root_pose=self.root_pose.double().cpu().numpy(),
             low_fraction=self.low_fraction.double().cpu().numpy(),
-            actions=self.angles.cpu().numpy(),
-            frozen=self.frozen.cpu().numpy(),
+            actions=self.angles.cpu().numpy().copy(),
+            frozen=self.frozen.cpu().numpy().copy(),
             voxel_frames=self.frames,
-            rewards=self.rewards.cpu().numpy(),
+            rewards=self.rewards.cpu().numpy().copy(),
         )

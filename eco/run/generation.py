@@ -143,7 +143,8 @@ def decode_and_compile(latents: np.ndarray, vae, config: RunConfig, clock: Phase
 
 def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, steps: int, config: RunConfig,
                 deterministic: bool, storage: RolloutStorage | None = None, reward_fn: RewardFn | None = None,
-                clock: PhaseClock | None = None, phase: str = "rollout", keep_frames: int = 0) -> Trajectory:
+                clock: PhaseClock | None = None, phase: str = "rollout", keep_frames: int = 0,
+                env: PopulationEnv | None = None) -> Trajectory:
     """Reset and roll out ``steps`` control steps through a ``PopulationEnv``; fill ``storage``
     with PPO samples if given.
 
@@ -153,14 +154,26 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
     the controller's actions). ``keep_frames`` k > 0 keeps every robot's voxel positions at
     steps 0, k, 2k, ... (``Trajectory.voxel_frames``, on the device). The controller only acts
     here (``PPO.act`` runs under ``torch.no_grad``). Nothing is copied to the host before the
-    episode's end.
+    episode's end. ``env`` an environment of this ``sim``, ``sample`` and ``latent`` made before
+    (``population_env``; its graph structure is reused) and its ``reward_fn``; None: a new one.
     """
     clock = clock or PhaseClock()
     controller = f"{phase}_controller"
-    if reward_fn is None:
-        reward_fn = TaskReward(config.fitness)
-    env = PopulationEnv(sim, sample, latent, steps, reward_fn, keep_frames=keep_frames, clock=clock, phase=phase)
+    if env is None:
+        env = population_env(sim, sample, latent, steps, config, reward_fn, clock, phase)
+    elif env.sim is not sim or env.steps != steps:
+        raise ValueError("env belongs to another simulation or episode length")
+    env.configure(phase=phase, keep_frames=keep_frames)
     return roll_out(env, learner, deterministic, storage, clock, controller)
+
+
+def population_env(sim, sample: VoxelSample, latent: torch.Tensor, steps: int, config: RunConfig,
+                   reward_fn: RewardFn | None = None, clock: PhaseClock | None = None,
+                   phase: str = "rollout") -> PopulationEnv:
+    """The ``PopulationEnv`` of a generation's simulation; ``reward_fn`` None: the task's reward;
+    ``phase`` the clock's phase of its making (the observation structure) and first episodes."""
+    return PopulationEnv(sim, sample, latent, steps, reward_fn if reward_fn is not None else TaskReward(config.fitness),
+                         clock=clock, phase=phase)
 
 
 def roll_out(env: PopulationEnv, learner: PPO, deterministic: bool, storage: RolloutStorage | None = None,
@@ -294,8 +307,9 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
             sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(rng))
             latent = torch.as_tensor(latents[valid_index], dtype=torch.float32, device=device)
             simulated_nodes, substeps = sim.node_count, sim.substeps
+            steps = config.control_steps
+            env = population_env(sim, sample, latent, steps, config, clock=clock, phase="learn_rollout")  # every episode
 
-        steps = config.control_steps
         # the learning phase split into its two costs (both end in a host copy, so on CUDA the
         # clock reads after the device work is done)
         with phase("learn"):
@@ -303,7 +317,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
                 storage = RolloutStorage(capacity=steps)
                 with clock("learn_rollout"):
                     trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=False,
-                                             storage=storage, clock=clock, phase="learn_rollout")
+                                             storage=storage, clock=clock, phase="learn_rollout", env=env)
                     per_rollout[valid_index, epoch] = rollout_fitness(trajectory, config)
                     samples = storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda)
                 with clock("learn_update"):
@@ -319,7 +333,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
         keep = every if config.record.best_rollout and frame_bytes <= EVALUATION_FRAMES_MAX_BYTES else 0
         with phase("evaluate"):
             trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=True,
-                                     clock=clock, phase="evaluate", keep_frames=keep)
+                                     clock=clock, phase="evaluate", keep_frames=keep, env=env)
             scores = rollout_fitness(trajectory, config)
         per_rollout[valid_index, -1] = scores
         for k, i in enumerate(valid_index):

@@ -102,9 +102,10 @@ class SimConfig:
     integrator's own O(dt) momentum error. 1 ms keeps the reuse at 1 cm voxels (dt ~0.46 ms,
     interval 2) and exact rebuilds at 2 and 4 cm voxels, where dt alone is ~0.9 and ~1.9 ms."""
     block_mass_product: bool = True
-    """Form Featherstone's P = M J from the block-diagonal spatial mass matrix's 6x6 blocks
-    instead of Newton's dense product (``kernels/articulation.py``): the same P, bit for bit,
-    for B times fewer multiply-adds (B bodies of the articulation). False: Newton's own launch."""
+    """Form Featherstone's P = M J and H = J^T P from their nonzero terms only (M's 6x6 body
+    blocks, J's ancestor-dof columns; ``kernels/articulation.py``, one thread per entry) instead
+    of Newton's dense products (one thread per articulation): the same P and H, bit for bit, for
+    B times fewer multiply-adds in P (B bodies of the articulation). False: Newton's own launches."""
     momentum_projection: bool = True
     """After every Featherstone step, shift each robot's bones by one common velocity so that their
     total linear momentum changes by exactly dt x (the forces on them + gravity)

@@ -10,7 +10,8 @@ A substep (``SimSolver.step``), every launch on the model's device:
 3. forces on bone nodes, and the reactions of the tissue damping on the soft nodes attached to a
    bone, are reduced into that bone's ``body_f`` (``bone_wrench_*``, chunked, no atomics),
 4. PD torques toward ``control.target``, clamped to the torque limit, go into ``joint_f``,
-5. Newton's ``SolverFeatherstone`` advances the articulations from ``state_in`` to ``state_out``;
+5. Newton's ``SolverFeatherstone`` advances the articulations from ``state_in`` to ``state_out``
+   (its dense mass-matrix products replaced by structure-aware ones, ``_featherstone_step``);
    its O(dt^2)-per-step error in the bones' linear momentum is projected out
    (``kernels/momentum.py``, ``SimConfig.momentum_projection``),
 6. frozen robots are held at their last healthy state.
@@ -28,6 +29,7 @@ import warp as wp
 
 from eco.kernels import articulation, coupling, joints, lattice, momentum, robots
 
+from .mass_matrix import MassMatrixStructure
 from .model import SimModel
 from .state import ContactState, RobotHealth, SimControl, SimState
 
@@ -61,6 +63,10 @@ class SimSolver:
         """(C,) touching nodes per chunk."""
         self.momentum_predicted = wp.zeros(model.robot_count, wp.vec3, device=dev)
         """(R,) the bones' linear momentum after the step that the forces predict [kg m/s]."""
+        fs = self.featherstone
+        structured = model.config.block_mass_product and _DENSE_GEMM is not None and hasattr(fs, "M")
+        self.mass_structure = MassMatrixStructure(model.newton, fs) if structured else None
+        """Index arrays of the structure-aware P = M J and H = J^T P (None: Newton's dense products)."""
 
     def reset(self) -> None:
         """No contact history, no generalized forces."""
@@ -124,25 +130,35 @@ class SimSolver:
                   inputs=[m.body_robot, health.frozen, s_out.body_q, s_out.body_qd, health.body_q_saved, 1])
 
     def _featherstone_step(self, s_in, s_out, dt: float) -> None:
-        """Newton's Featherstone step, with its dense P = M J launch replaced by the
-        block-diagonal product (``kernels/articulation.py``: same P, 36 B n instead of 36 B^2 n
-        multiply-adds per articulation). Only that launch, recognised by its kernel, flags and
-        the solver's own M, is redirected; any other (or a Newton that forms H differently) runs
-        as Newton launches it. ``SimConfig.block_mass_product`` False leaves the solver alone."""
-        solver = self.featherstone
-        if not self.model.config.block_mass_product or not hasattr(solver, "M"):
+        """Newton's Featherstone step, with its two dense mass-matrix products, P = M J and
+        H = J^T P, replaced by the structure-aware ones (``kernels/articulation.py``, one thread
+        per entry, only the nonzero terms of the dense sums, in their order: the same P and H
+        bit for bit). Only those two launches, recognised by their kernel, flags and the
+        solver's own M, J, P, H and offsets, are redirected; any other (or a Newton that forms
+        H differently) runs as Newton launches it. ``SimConfig.block_mass_product`` False leaves
+        the solver alone."""
+        solver, structure = self.featherstone, self.mass_structure
+        if structure is None:
             solver.step(s_in, s_out, self.control, None, dt)
             return
         launch = wp.launch
 
         def redirected(kernel, dim=None, inputs=(), *args, **kwargs):
-            if (kernel is _DENSE_GEMM and len(inputs) == 10 and inputs[3] is False and inputs[4] is False
-                    and inputs[8] is solver.M and inputs[9] is solver.J):
-                m_rows, j_cols, _, _, _, m_start, j_start, p_start = inputs[:8]
-                if p_start is j_start:
-                    return launch(articulation.block_diagonal_mass_product, dim=dim,
-                                  inputs=[m_rows, j_cols, m_start, j_start, solver.M, solver.J],
-                                  outputs=[kwargs.get("outputs", [None])[0]], device=kwargs.get("device"))
+            outputs = kwargs.get("outputs") or [None]
+            if kernel is _DENSE_GEMM and len(inputs) == 10 and inputs[4] is False and not args:
+                starts = inputs[5:8]
+                if (inputs[3] is False and inputs[8] is solver.M and inputs[9] is solver.J
+                        and outputs[0] is solver.P and starts[0] is solver.articulation_M_start
+                        and starts[1] is solver.articulation_J_start and starts[2] is starts[1]):
+                    return launch(articulation.sparse_mass_product, dim=solver.P.shape[0],
+                                  inputs=[structure.p_terms, solver.M, solver.J], outputs=[solver.P],
+                                  device=kwargs.get("device"))
+                if (inputs[3] is True and inputs[8] is solver.J and inputs[9] is solver.P
+                        and outputs[0] is solver.H and starts[0] is solver.articulation_J_start
+                        and starts[1] is starts[0] and starts[2] is solver.articulation_H_start):
+                    return launch(articulation.sparse_mass_matrix, dim=solver.H.shape[0],
+                                  inputs=[structure.h_terms, structure.h_body_start, structure.h_body_row,
+                                          solver.J, solver.P], outputs=[solver.H], device=kwargs.get("device"))
             return launch(kernel, dim, inputs, *args, **kwargs)
 
         wp.launch = redirected

@@ -53,8 +53,11 @@ def sparse_mass_matrix(
     cj = t[1]
     n = t[2]
     total = float(0.0)
-    for q in range(h_body_start[e], h_body_start[e + 1]):
+    q = h_body_start[e]
+    end = h_body_start[e + 1]
+    while q < end:  # a while loop: Warp's runtime ``range`` costs more per iteration on CPUs
         r = h_body_row[q]
         for l in range(6):
             total += J[ci + r + l * n] * P[cj + r + l * n]
+        q += 1
     H[e] = total

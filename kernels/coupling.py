@@ -53,13 +53,16 @@ def bone_wrench_partial(
     force = wp.vec3(0.0)
     torque = wp.vec3(0.0)
     touching = int(0)
-    for t in range(chunk_start[c], chunk_start[c + 1]):
+    t = chunk_start[c]
+    end = chunk_start[c + 1]
+    while t < end:  # a while loop: Warp's runtime ``range`` costs more per iteration on CPUs
         i = wrench_node[t]
         fi = f[i]
         force += fi
         torque += wp.cross(x[i] - com, fi)
         if node_body[i] >= 0 and anchor[i][3] > 0.5:
             touching += 1
+        t += 1
     partial[c] = wp.spatial_vector(force, torque)
     partial_contacts[c] = touching
 

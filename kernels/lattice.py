@@ -3,8 +3,9 @@
 Every occupied voxel is a node; every 26-neighbour pair (except bone-bone pairs) is a spring.
 Two equivalent update paths, both gathers (no atomics, fixed summation order, deterministic):
 
-- ``lattice_link_forces`` + ``lattice_step``: each spring is evaluated once per substep (one
-  thread per spring, writing its own slot), then every node sums its incident springs' forces.
+- ``lattice_link_forces`` + ``lattice_step``: each spring is evaluated once per substep (by
+  the thread of its first node, writing the spring's own slot), then every node sums its
+  incident springs' forces.
   Half the arithmetic: the faster path on CPUs.
 - ``lattice_step_gather``: each node evaluates its own springs from its neighbours' states, so
   every spring is computed at both ends. No per-spring buffer through memory: the faster path on
@@ -33,22 +34,28 @@ wp.set_module_options(
 def lattice_link_forces(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
-    spring_a: wp.array(dtype=wp.int32),
-    spring_b: wp.array(dtype=wp.int32),
-    spring_kind: wp.array(dtype=wp.int32),
+    spring_start: wp.array(dtype=wp.int32),
+    spring_packed: wp.array(dtype=wp.int32),
     link_rest: wp.vec3,
     link_stiffness: wp.vec3,
     link_damping: wp.vec3,
     spring_force: wp.array(dtype=wp.vec3),
 ):
-    """Force [N] of spring s on its first node a: f = -(k (|d| - L) + c (v_a - v_b) . n) n, d = x_a - x_b."""
-    s = wp.tid()
-    a = spring_a[s]
-    b = spring_b[s]
-    kind = spring_kind[s]
-    spring_force[s] = spring_force_on(
-        x[a], v[a], x[b], v[b], link_rest[kind], link_stiffness[kind], link_damping[kind]
-    )
+    """Force [N] of each spring s = (a, b) on its first node a, one thread per node a over its
+    springs ``spring_start[a]:spring_start[a+1]`` (``spring_packed[s]`` = b * 4 + kind):
+    f = -(k (|d| - L) + c (v_a - v_b) . n) n, d = x_a - x_b. Node a's x, v are loaded once for
+    all its springs (a while loop: Warp's runtime ``range`` costs more per iteration on CPUs)."""
+    a = wp.tid()
+    xa = x[a]
+    va = v[a]
+    s = spring_start[a]
+    end = spring_start[a + 1]
+    while s < end:
+        packed = spring_packed[s]
+        b = packed >> 2
+        kind = packed & 3
+        spring_force[s] = spring_force_on(xa, va, x[b], v[b], link_rest[kind], link_stiffness[kind], link_damping[kind])
+        s += 1
 
 
 @wp.func
@@ -220,11 +227,14 @@ def lattice_step_gather(
         hold_frozen_node(i, xi, anchor, x_out, v_out, f_out)
         return
     f = wp.vec3(0.0)
-    for l in range(link_start[i], link_start[i + 1]):
+    l = link_start[i]
+    end = link_start[i + 1]
+    while l < end:  # a while loop: Warp's runtime ``range`` costs more per iteration on CPUs
         packed = link_packed[l]
         j = packed >> 2
         kind = packed & 3
         f = f + spring_force_on(xi, vi, x[j], v[j], link_rest[kind], link_stiffness[kind], link_damping[kind])
+        l += 1
     contact_and_integrate(i, xi, vi, f, node_mass[i], node_body[i], node_attached[i], body_q, body_qd,
                           body_contact_mass, tissue_damping, gravity, dt, contact, anchor, x_out, v_out, f_out)
 
@@ -243,10 +253,12 @@ def lattice_strain(
     start = link_start[i]
     end = link_start[i + 1]
     total = float(0.0)
-    for l in range(start, end):
+    l = start
+    while l < end:
         packed = link_packed[l]
         rest = link_rest[packed & 3]
         total += wp.abs(wp.length(xi - x[packed >> 2]) - rest) / rest
+        l += 1
     if end > start:
         total = total / float(end - start)
     strain_out[i] = total

@@ -55,6 +55,7 @@ class PopulationLayout:
     spring_a: np.ndarray  # (S,) int32 first node of each spring (S = L / 2, a < b)
     spring_b: np.ndarray  # (S,) int32 second node
     spring_kind: np.ndarray  # (S,) int32 0 face, 1 edge, 2 corner
+    spring_start: np.ndarray  # (V+1,) int32 springs sorted by (a, b): node a's are spring_start[a]:spring_start[a+1]
     node_link: np.ndarray  # (L,) int32 incident springs in link_start CSR order: spring * 2 + side
     bone_robot: np.ndarray  # (B,) int32
     bone_spec_index: np.ndarray  # (B,) int32 the bone's index in its RobotSpec
@@ -206,7 +207,8 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     kind = cat["link_packed"] & 3
     low, high = np.minimum(row, neighbour), np.maximum(row, neighbour)
     keys, first, spring_of_link = np.unique(low * voxel_offset[-1] + high, return_index=True, return_inverse=True)
-    spring_a, spring_b, spring_kind = low[first], high[first], kind[first]
+    spring_a, spring_b, spring_kind = low[first], high[first], kind[first]  # sorted by (a, b): unique keys
+    spring_start = np.searchsorted(spring_a, np.arange(voxel_offset[-1] + 1))
     node_link = spring_of_link.reshape(-1) * 2 + (row != low)
     if node_link.size and node_link.max() >= 2**31:
         raise ValueError("population too large for int32 spring incidences")
@@ -274,6 +276,7 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         spring_a=i32(spring_a),
         spring_b=i32(spring_b),
         spring_kind=i32(spring_kind),
+        spring_start=i32(spring_start),
         node_link=i32(node_link),
         bone_robot=cat["bone_robot"],
         bone_spec_index=cat["bone_spec_index"],

@@ -164,12 +164,11 @@ class SimModel:
         # the once-per-spring path needs the spring list and its incidences
         keep = self.spring_evaluation == "once"
         empty = np.zeros(0, np.int32)
-        self.spring_a = arr(lay.spring_a if keep else empty, wp.int32)
-        """(S,) first node of each spring (empty on the both_ends path)."""
-        self.spring_b = arr(lay.spring_b if keep else empty, wp.int32)
-        """(S,) second node of each spring."""
-        self.spring_kind = arr(lay.spring_kind if keep else empty, wp.int32)
-        """(S,) 0 face, 1 edge, 2 corner."""
+        self.spring_start = arr(lay.spring_start if keep else empty, wp.int32)
+        """(V+1,) CSR of the springs by first node: node a's are ``spring_start[a]:spring_start[a+1]``
+        (empty on the both_ends path)."""
+        self.spring_packed = arr(lay.spring_b * 4 + lay.spring_kind if keep else empty, wp.int32)
+        """(S,) second node * 4 + kind (0 face, 1 edge, 2 corner) of each spring."""
         self.node_link = arr(lay.node_link if keep else empty, wp.int32)
         """(2S,) incident springs of each node in CSR order: spring * 2 + side."""
         lat = cfg.lattice_constants()

@@ -212,7 +212,7 @@ class Simulation:
         for name in ("joint_ke_np", "joint_kd_np", "limit_ke", "limit_kd", "revolute_joint_ids", "root_joint_ids",
                      "joint_coord", "joint_dof", "root_dof", "bone_start", "coord_robot", "dof_robot", "node_count",
                      "node_mass", "node_robot", "node_body", "node_attached", "wrench_node", "node_local", "link_start",
-                     "link_packed", "spring_evaluation", "spring_count", "spring_a", "spring_b", "spring_kind",
+                     "link_packed", "spring_evaluation", "spring_count", "spring_start", "spring_packed",
                      "node_link", "bone_node", "chunk_body", "chunk_start", "body_chunk_start", "body_robot",
                      "joint_robot", "joint_ke", "joint_kd", "joint_lower", "joint_upper", "joint_parent_body",
                      "joint_anchor_local", "joint_axis_local", "voxel_start", "node_chunk_start", "robot_chunk_start",

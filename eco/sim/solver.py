@@ -87,9 +87,8 @@ class SimSolver:
         node_inputs = [x, v, m.node_mass, m.node_body, m.node_attached, m.node_robot, health.frozen,
                        s_in.body_q, s_in.body_qd, contact.carried_mass, m.tissue_damping]
         if m.spring_evaluation == "once":
-            wp.launch(lattice.lattice_link_forces, dim=m.spring_count, device=dev,
-                      inputs=[x, v, m.spring_a, m.spring_b, m.spring_kind, m.link_rest,
-                              m.link_stiffness, m.link_damping],
+            wp.launch(lattice.lattice_link_forces, dim=m.node_count, device=dev,
+                      inputs=[x, v, m.spring_start, m.spring_packed, m.link_rest, m.link_stiffness, m.link_damping],
                       outputs=[self.spring_force])
             wp.launch(lattice.lattice_step, dim=m.node_count, device=dev,
                       inputs=[*node_inputs, m.link_start, m.node_link, self.spring_force, m.gravity, *contact_inputs],

@@ -32,13 +32,6 @@ from .config import SimConfig
 from .layout import PopulationLayout, build_layout, spec_voxel_size
 from .terrain import contact_params
 
-# Warp compiles CPU kernels at -O2 unless told otherwise (CUDA at -O3). The simulator's many small
-# per-articulation kernels (Newton's Featherstone steps, ours) run ~30-45% faster at -O3 on the
-# CPU, with the same IEEE arithmetic (no fast math: runs stay bit for bit); a level set by the
-# user (``wp.config.optimization_level``) is kept.
-if wp.config.optimization_level is None:
-    wp.config.optimization_level = 3
-
 def resolve_config(specs: list[RobotSpec], config: SimConfig) -> SimConfig:
     """``config`` with ``voxel_size`` set to the specs' (``spec_voxel_size``)."""
     return dataclasses.replace(config, voxel_size=spec_voxel_size(specs, config))

@@ -147,22 +147,6 @@ def add_robot_particles(builder, lay, lat: dict, r: int, radius: float) -> int:
     return base
 
 
-def capped_hinge_gains(cfg, inertia: np.ndarray, dt: float | None) -> dict[str, np.ndarray]:
-    """Our hinge gain law (``SimModel._stable_gains``) for hinges of effective inertia ``inertia``
-    (J,) [kg m^2] at substep ``dt`` [s]: target_ke/kd, limit_ke/kd (J,) each; ``dt`` None: the
-    config's gains, uncapped."""
-    if dt is None:
-        ones = np.ones_like(inertia)
-        return {"target_ke": cfg.joint_target_ke * ones, "target_kd": cfg.joint_target_kd * ones,
-                "limit_ke": cfg.joint_limit_ke * ones, "limit_kd": cfg.joint_limit_kd * ones}
-    return {
-        "target_ke": np.minimum(cfg.joint_target_ke, 0.09 * inertia / dt**2),
-        "target_kd": np.minimum(cfg.joint_target_kd, 0.25 * inertia / dt),
-        "limit_ke": np.minimum(cfg.joint_limit_ke, inertia / dt**2),
-        "limit_kd": np.minimum(cfg.joint_limit_kd, 0.25 * inertia / dt),
-    }
-
-
 @dataclass
 class GenericModel:
     """A built generic stack: Newton ``model``, the ``layout`` it came from, the attachments
@@ -180,10 +164,19 @@ class GenericModel:
     config: object = None
 
     def set_hinge_gains(self, dt: float | None) -> None:
-        """Cap the hinges' PD and limit gains for substep ``dt`` [s] (``capped_hinge_gains``, the
-        bare bones' effective inertia) in the model's per-dof arrays; ``dt`` None: the config's
-        gains uncapped (XPBD's joint targets are implicit)."""
-        gains = capped_hinge_gains(self.config, self.layout.joint_inertia, dt)
+        """Cap the hinges' PD and limit gains for substep ``dt`` [s] (our law,
+        ``eco.sim.articulation.capped_hinge_gains``, with the bare bones' effective inertia: no
+        armature here) in the model's per-dof arrays; ``dt`` None: the config's gains uncapped
+        (XPBD's joint targets are implicit)."""
+        from eco.sim.articulation import capped_hinge_gains
+
+        cfg, inertia = self.config, self.layout.joint_inertia
+        if dt is None:
+            ones = np.ones_like(inertia)
+            gains = {"target_ke": cfg.joint_target_ke * ones, "target_kd": cfg.joint_target_kd * ones,
+                     "limit_ke": cfg.joint_limit_ke * ones, "limit_kd": cfg.joint_limit_kd * ones}
+        else:
+            gains = capped_hinge_gains(cfg, inertia, dt)
         for name, value in gains.items():
             array = getattr(self.model, f"joint_{name}")
             values = array.numpy()

@@ -33,6 +33,20 @@ class HingeGains:
     armature: float | None = None
 
 
+def capped_hinge_gains(config, inertia: np.ndarray, dt: float) -> dict[str, np.ndarray]:
+    """The hinge gain law: ``config``'s (a ``SimConfig``) PD and limit gains, capped per hinge so
+    that an explicit substep ``dt`` [s] stays stable for hinges of effective inertia ``inertia``
+    (J,) [kg m^2]. Semi-implicit Euler needs kd dt / I < 2 and sqrt(ke / I) dt < 2; the PD is kept
+    well inside (omega dt <= 0.3, kd dt / I <= 0.25), the limit spring at omega dt <= 1.
+    Returns ``target_ke`` [N m / rad], ``target_kd`` [N m s / rad], ``limit_ke``, ``limit_kd``, (J,) each."""
+    return {
+        "target_ke": np.minimum(config.joint_target_ke, 0.09 * inertia / dt**2),
+        "target_kd": np.minimum(config.joint_target_kd, 0.25 * inertia / dt),
+        "limit_ke": np.minimum(config.joint_limit_ke, inertia / dt**2),
+        "limit_kd": np.minimum(config.joint_limit_kd, 0.25 * inertia / dt),
+    }
+
+
 def add_robot_articulation(builder, layout: PopulationLayout, r: int, gains: HingeGains) -> tuple[list[int], int, list[int]]:
     """Add robot ``r``'s bones, root free joint, hinges and articulation to ``builder``'s current
     world (call between ``begin_world`` and ``end_world``).

@@ -27,7 +27,7 @@ import warp as wp
 
 from eco.morph.spec import RobotSpec
 
-from .articulation import HingeGains, add_robot_articulation
+from .articulation import HingeGains, add_robot_articulation, capped_hinge_gains
 from .config import SimConfig
 from .layout import PopulationLayout, build_layout, spec_voxel_size
 from .terrain import contact_params
@@ -73,22 +73,18 @@ class SimModel:
 
     # ---- construction ---------------------------------------------------------------------
     def _stable_gains(self) -> None:
-        """Per-hinge PD and limit gains (J,), capped so that the explicit substep stays stable.
-
-        With I the hinge's effective inertia (a lower bound from the two bones, plus the motor
-        armature), semi-implicit Euler needs kd dt / I < 2 and sqrt(ke / I) dt < 2. We keep the
-        PD well inside (omega dt <= 0.3, kd dt / I <= 0.25) and the limit spring at omega dt <= 1.
-        With the default armature the caps do not bite at 1 cm voxels.
+        """Per-hinge PD and limit gains (J,), capped so that the explicit substep stays stable
+        (``capped_hinge_gains``), I the hinge's effective inertia: a lower bound from the two
+        bones, plus the motor armature. With the default armature the caps do not bite at 1 cm voxels.
         """
-        cfg, dt = self.config, self.dt
-        inertia = self.layout.joint_inertia + cfg.joint_armature
-        self.joint_ke_np = np.minimum(cfg.joint_target_ke, 0.09 * inertia / dt**2)
+        gains = capped_hinge_gains(self.config, self.layout.joint_inertia + self.config.joint_armature, self.dt)
+        self.joint_ke_np = gains["target_ke"]
         """(J,) PD stiffness [N m / rad]."""
-        self.joint_kd_np = np.minimum(cfg.joint_target_kd, 0.25 * inertia / dt)
+        self.joint_kd_np = gains["target_kd"]
         """(J,) PD damping [N m s / rad]."""
-        self.limit_ke = np.minimum(cfg.joint_limit_ke, inertia / dt**2)
+        self.limit_ke = gains["limit_ke"]
         """(J,) limit stiffness [N m / rad]."""
-        self.limit_kd = np.minimum(cfg.joint_limit_kd, 0.25 * inertia / dt)
+        self.limit_kd = gains["limit_kd"]
         """(J,) limit damping [N m s / rad]."""
 
     def _build_newton(self) -> None:

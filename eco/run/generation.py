@@ -153,7 +153,7 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
     ``{phase}_physics`` (the simulator's steps) and ``{phase}_controller`` (observations and
     the controller's actions). ``keep_frames`` k > 0 keeps every robot's voxel positions at
     steps 0, k, 2k, ... (``Trajectory.voxel_frames``, on the device). The controller only acts
-    here (``PPO.act`` runs under ``torch.no_grad``). Nothing is copied to the host before the
+    here (``PPO.act`` runs under ``torch.inference_mode``). Nothing is copied to the host before the
     episode's end. ``env`` an environment of this ``sim``, ``sample`` and ``latent`` made before
     (``population_env``; its graph structure is reused) and its ``reward_fn``; None: a new one.
     """

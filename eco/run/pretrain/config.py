@@ -84,6 +84,45 @@ class ValidationConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class GaitWarmStart:
+    """Settings of the gait warm start (``eco.run.pretrain.gait``: not in the paper); ``candidates: 0`` is off."""
+
+    candidates: int = 0
+    """Random open-loop gaits tried; 0: no warm start (the paper's pretraining)."""
+    periods: tuple[int, ...] = (4, 5, 6, 8, 10, 12)
+    """Gait periods drawn from [control steps] (at 10 Hz: 0.4-1.2 s)."""
+    amplitude: tuple[float, float] = (0.3, 1.6)
+    """Range of each joint's amplitude [rad] (uniform)."""
+    offset: tuple[float, float] = (-1.0, 1.0)
+    """Range of each joint's mean target angle [rad] (uniform)."""
+    search_seconds: float = 10.0
+    """Length of each candidate's rollout [s]."""
+    search_copies: int = 32
+    """Candidates rolled out side by side (one simulation of this many copies per batch)."""
+    noise: float = 0.2
+    """Per joint and step, the probability that a noisy copy (the second half) takes a random action."""
+    imitation_seconds: float = 10.0
+    """Length of the imitation rollout on the training copies [s]."""
+    steps: int = 300
+    """Gradient steps of the imitation (actor and critic, Adam)."""
+    batch_size: int = 128
+    """Samples (robot-steps) per imitation step, drawn with replacement."""
+    lr: float = 1e-3
+    """Adam's learning rate for the imitation (its own optimisers: PPO's start fresh after it)."""
+
+    def __post_init__(self) -> None:
+        if self.candidates < 0 or self.search_copies < 1 or self.steps < 0 or self.batch_size < 1:
+            raise ValueError("warm_start.candidates and .steps must be >= 0, .search_copies and .batch_size >= 1, got "
+                             f"{self.candidates}, {self.steps}, {self.search_copies}, {self.batch_size}")
+        if not self.periods or min(self.periods) < 2:
+            raise ValueError(f"warm_start.periods must be a non-empty list of periods >= 2 control steps, got {self.periods}")
+        if not 0.0 <= self.noise <= 1.0:
+            raise ValueError(f"warm_start.noise must be a probability in [0, 1], got {self.noise}")
+        if self.search_seconds <= 0 or self.imitation_seconds <= 0:
+            raise ValueError("warm_start.search_seconds and .imitation_seconds must be positive")
+
+
+@dataclasses.dataclass(frozen=True)
 class PretrainConfig:
     """Pretraining one expert on copies of a demo body (Appx. B)."""
 
@@ -126,6 +165,9 @@ class PretrainConfig:
     """Validation episodes and checkpoint selection."""
     sim: SimConfig = SimConfig()
     """Physics; ``voxel_size`` follows the config's, ``terrain`` is flat."""
+    warm_start: GaitWarmStart = GaitWarmStart()
+    """Gait warm start before the first PPO iteration (``eco.run.pretrain.gait``; not in the
+    paper); the default (``candidates: 0``) is off."""
     bootstrap_time_limit: bool = False
     """The episode's end is a time limit, not a terminal state: end the returns and advantages
     with gamma V(s_T) of the state after the last step instead of 0 (Pardo et al. 2018). False:

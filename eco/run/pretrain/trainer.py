@@ -55,6 +55,7 @@ CHECKPOINT_FORMAT = "eco.pretrain.checkpoint/2"
 """``checkpoints/last.pt`` is an ``eco.statefile`` of this format (version 1 was a torch pickle)."""
 EXPERT_FILE = "expert.pt"
 SIDECAR_FILE = "expert.json"
+WARM_START_FILE = "warm_start.json"
 
 
 def better_validation(candidate: dict[str, Any], best: dict[str, Any] | None, min_upright_fraction: float) -> bool:
@@ -71,6 +72,19 @@ def better_validation(candidate: dict[str, Any], best: dict[str, Any] | None, mi
         return (summary.get("upright_fraction", 0.0) >= min_upright_fraction, summary["episode_return"])
 
     return rank(candidate) > rank(best)
+
+
+def warm_start_line(record: dict[str, Any]) -> str:
+    """One line on a warm start's record (``Pretraining.warm_start``)."""
+    score, fit, v = record["search"]["score"], record["imitation"]["after"], record["validation"]
+
+    def number(x, form):
+        return format(x, form) if x is not None else "n/a"
+
+    return (f"[eco] warm start: gait of return {number(score['episode_return'], '.3f')} (COM {score['com_forward']:+.3f} m, "
+            f"upright {score['upright_fraction']:.0%}); imitation accuracy {fit['accuracy']:.2f}; validation return "
+            f"{number(v.get('episode_return'), '.3f')} (COM {number(v.get('com_forward'), '+.3f')} m, upright "
+            f"{number(v.get('upright_fraction'), '.0%')})")
 
 
 def _rollout_summary(trajectory, config: PretrainConfig, joint_robot: np.ndarray) -> dict[str, Any]:
@@ -138,6 +152,8 @@ class Pretraining:
         self._train_reward = self._reward_fn(self.sim.layout.joint_robot)
         self._val_reward = self._reward_fn(self.val_sim.layout.joint_robot)
         self.iteration = 0
+        self.warm_started = False
+        """Whether the gait warm start (``config.warm_start``) has run (it runs once, before iteration 1)."""
         self.best_return: float | None = None
         self.best_iteration: int | None = None
         self.best_validation: dict[str, Any] | None = None
@@ -181,6 +197,7 @@ class Pretraining:
             "iteration": self.iteration,
             "learner": self.learner.state_dict(),
             "rng": rng_states(),
+            "warm_started": self.warm_started,
             "best_return": self.best_return,
             "best_iteration": self.best_iteration,
             "best_validation": self.best_validation,
@@ -202,6 +219,7 @@ class Pretraining:
         self.learner.load_state_dict(state["learner"])
         set_rng_states(state["rng"])
         self.iteration = int(state["iteration"])
+        self.warm_started = bool(state.get("warm_started", False))  # absent: a checkpoint from before warm starts
         self.best_return, self.best_iteration = state["best_return"], state["best_iteration"]
         self.best_validation = state["best_validation"]
         self.cpu_seconds = float(state["cpu_seconds"])
@@ -248,6 +266,30 @@ class Pretraining:
         finally:
             self.learner.generator = saved
         return _rollout_summary(trajectory, self.config, self.val_joint_robot)
+
+    def warm_start(self) -> dict[str, Any]:
+        """The gait warm start (``eco.run.pretrain.gait.imitate``), then a validation of the
+        imitating expert, which competes for ``expert.pt`` as iteration 0; writes
+        ``warm_start.json`` and a checkpoint (so that a resume does not repeat it). Returns the record."""
+        from eco.run.pretrain.gait import imitate
+
+        wall, cpu = time.perf_counter(), time.process_time()
+        record = imitate(self)
+        validation = self.validate()
+        if better_validation(validation, self.best_validation, self.config.validation.min_upright_fraction):
+            self.best_return, self.best_iteration = validation["episode_return"], self.iteration
+            self.best_validation = dict(validation)
+            validation["kept"] = True
+        record["validation"] = validation
+        self.cpu_seconds += time.process_time() - cpu
+        self.wall_seconds += time.perf_counter() - wall
+        record["cpu_seconds_total"] = self.cpu_seconds
+        if validation.get("kept"):
+            self._write_expert(validation)
+        atomic_write_json(self.dir.path / WARM_START_FILE, record)
+        self.warm_started = True
+        self._save_checkpoint()
+        return record
 
     def out_of_time(self) -> bool:
         """Whether ``time_limit_minutes`` (counted from this process's start) has run out."""
@@ -350,6 +392,9 @@ class Pretraining:
         progress = progress or Progress(self.config.iterations, start=self.iteration, unit="it", label="iteration", first=1)
         try:
             stopped = None
+            if self.config.warm_start.candidates > 0 and not self.warm_started and self.iteration == 0:
+                record = self.warm_start()
+                print(warm_start_line(record), flush=True)
             while self.iteration < self.config.iterations:
                 record = self.step()
                 train = record["train"]

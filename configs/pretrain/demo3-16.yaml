@@ -12,14 +12,21 @@
 # (the episode end is a time limit, so the returns end with gamma V(s_T): eco/run/pretrain/config.py).
 # The kept expert: the best validation return among those upright 80% of the time (the paper:
 # "without frequent falls"; the walking test's uprightness), if any is.
+# Not in the paper: the gait warm start (eco/run/pretrain/gait.py). PPO alone on a CPU budget
+# does not find a gait (Demo 1, 2026-12-17: 244 iterations of 8 copies and 50 of 32 copies left the
+# most probable actions standing, +0.03 m in 10 s); 256 random open-loop gaits scored by Eq. 10,
+# 3000 imitation steps of the best, then PPO on Eq. 10 as above (Demo 1: the imitating expert
+# moved +0.80 m upright, PPO took it to +1.22 m by iteration 20). 32 copies (1280 samples per
+# iteration, each used 4 times by the 40 x 128 minibatches) rather than 8 (16 times).
 demo: quadruped-bilateral-8dof
 grid: 16
 policy_preset: reduced-4
-robots: 8
+robots: 32
 episode_seconds: 4.0
 voxel_samples: 512
-iterations: 70
+iterations: 100
 reward: {move: 1.0, stand: 0.05, height: 0.05, act: 1.0e-4, eta_cos: 0.9, h_min: 0.15}
 ppo: {gamma: 0.99, gae_lambda: 0.95, entropy_weight: 0.01, actor_lr: 3.0e-4, critic_lr: 1.0e-3, batch_size: 128, steps_per_epoch: 40}
 validation: {every: 5, robots: 2, deterministic: true, seconds: 10.0, min_upright_fraction: 0.8}
 bootstrap_time_limit: true
+warm_start: {candidates: 256, steps: 3000, lr: 2.0e-3}

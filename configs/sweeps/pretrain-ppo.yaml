@@ -6,8 +6,10 @@
 # training stability (consistent return improvement without collapse across seeds): compare
 # best_validation_return and the train.episode_return curve of each trial's history.jsonl.
 # Other demos: change base to ../pretrain/demo2-16.yaml or demo3-16.yaml (paper scale: demo*-64.yaml).
-# Cost: a trial is 70 iterations of ~11-12 CPU-s (measured 2026-12-17, 2-core CPU, torch_threads 1),
-# ~14 CPU-min; the sweep 72 trials, ~17 core-hours.
+# Cost: the base's gait warm start (~2-5 CPU-min: eco/run/pretrain/gait.py; not in the paper) and 100
+# iterations of 32 copies, ~6 CPU-s each (2026-12-17, 2-core CPU, torch_threads 1): ~15 CPU-min a
+# trial, ~18 core-hours for the 72 trials. The paper's own protocol, PPO from a fresh policy:
+# add warm_start.candidates: 0 to overrides (on a CPU budget that policy does not learn to walk).
 description: pretraining PPO settings (Table 5), Demo 1 at 16^3
 program: pretrain
 base: ../pretrain/demo1-16.yaml

@@ -5,8 +5,10 @@
 # falls): each trial's history.jsonl has the validation return (best_validation_return) and the
 # upright fraction of its validation episodes; its expert.pt is its best-validation expert.
 # Other demos: change base to ../pretrain/demo2-16.yaml or demo3-16.yaml (paper scale: demo*-64.yaml).
-# Cost: a trial is 70 iterations of ~11-12 CPU-s (measured 2026-12-17, 2-core CPU, torch_threads 1),
-# ~14 CPU-min; the sweep 36 trials, ~8.4 core-hours.
+# Cost: the base's gait warm start (~2-5 CPU-min: eco/run/pretrain/gait.py; not in the paper) and 100
+# iterations of 32 copies, ~6 CPU-s each (2026-12-17, 2-core CPU, torch_threads 1): ~15 CPU-min a
+# trial, ~9 core-hours for the 36 trials. The paper's own protocol, PPO from a fresh policy:
+# add warm_start.candidates: 0 to overrides (on a CPU budget that policy does not learn to walk).
 # Returns are comparable across conditions only in their move term (the weights change the others):
 # compare validation.terms.move and validation.upright_fraction.
 description: pretraining reward weights (Table 4), Demo 1 at 16^3

@@ -1,9 +1,9 @@
 """Publish the reduced-scale reproduction's evidence from a sweep directory, in one command:
 
-    python scripts/publish_reproduction.py runs/repro-16
+    python scripts/publish_reproduction.py runs/repro-16        (and runs/repro-16-demo: claims 6, 6b)
 
-1. ``python -m eco.analysis.compact SWEEP --out docs/reproduction/repro-16 --finished-only`` (the
-   compact copy: finished trials only, merged into what is committed);
+1. ``python -m eco.analysis.compact SWEEP --out docs/reproduction/NAME --finished-only``, NAME the
+   sweep directory's name (the compact copy: finished trials only, merged into what is committed);
 2. ``python -m eco.analysis.claims docs/reproduction --update docs/reproduction.md`` (the claims block);
 3. ``python -m eco.analysis docs/reproduction --out runs/report --no-gif`` (every figure, report.md,
    claims.md), then every PNG copied to ``docs/reproduction/figures/`` as a 128-colour palette image
@@ -22,7 +22,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-COPY = ROOT / "docs" / "reproduction" / "repro-16"
+EVIDENCE = ROOT / "docs" / "reproduction"
 FIGURES = ROOT / "docs" / "reproduction" / "figures"
 
 
@@ -51,7 +51,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"publish_reproduction: error: {args.sweep} is not a directory; give the sweep's --out folder",
                   file=sys.stderr)
             return 2
-        _run("-m", "eco.analysis.compact", args.sweep, "--out", str(COPY), "--finished-only")
+        copy = EVIDENCE / Path(args.sweep).resolve().name
+        _run("-m", "eco.analysis.compact", args.sweep, "--out", str(copy), "--finished-only")
     _run("-m", "eco.analysis.claims", "docs/reproduction", "--update", "docs/reproduction.md")
     report = Path(args.report)
     if report.exists():

@@ -25,9 +25,8 @@
 # trial, ~20 min for a predesign trial; the sweep 50 x 11 + 5 x 20 = ~650 min = ~11 core-hours:
 # ~5.5 h with 2 workers, ~11 h with 1.
 #
-# Left out of claim (6), evo by demo: PretrainOnly and CoSteering need a pretrained expert for
-# Demo 1 (python -m eco.run.pretrain, issue 22), which does not exist yet; add them then as
-# conditions with demo.pretrained_expert (and demo.predesign: false for PretrainOnly).
+# Claim (6)'s other variants, PretrainOnly and CoSteering, need the shipped Demo 1 expert: they are
+# the second sweep, configs/sweeps/repro-16-demo.yaml (same sizes; eco.analysis reads both).
 description: the paper's claims at reduced scale (16^3, reduced-K controllers, 40 generations)
 base: ../repro/base16.yaml
 seeds: 5

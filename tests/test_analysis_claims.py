@@ -69,6 +69,10 @@ def test_verdicts_follow_the_constructed_truth(results):
     assert results[6].verdict == "not reproduced (the opposite, significant)"  # far below upright-moe4
     assert results[6].evidence.endswith(". PretrainOnly: not in this sweep")  # CoSteering is in it
     assert results["6b"].verdict == "reproduced", results["6b"].evidence
+    # predesigned initialisations far below the randomly initialised ECo-MoE: the paper's "higher" fails
+    assert results["6c"].verdict == "not reproduced (the opposite, significant)"
+    assert results["6d"].verdict == "not reproduced (the opposite, significant)"
+    assert results["6d"].evidence.startswith("fitness at generation 5: upright-costeering ")
     assert results[7].verdict == "inconclusive at this scale (not significant)"
 
 
@@ -88,7 +92,7 @@ def test_a_steered_condition_farther_from_the_demo_is_not_reproduced(tmp_path):
 def test_one_trial_a_side_gives_no_verdict(tmp_path):
     conditions = {k: dict(v, generations=3, population=4) for k, v in _conditions().items()}
     results = claims.evaluate(load_sweeps([write_sweep(tmp_path, conditions, seeds=1)]), FAST)
-    assert {r.claim.number: r.verdict for r in results} == {n: "too few trials" for n in (1, 2, 3, 4, 5, 6, "6b", 7)}
+    assert {r.claim.number: r.verdict for r in results} == {n: "too few trials" for n in (1, 2, 3, 4, 5, 6, "6b", "6c", "6d", 7)}
 
 
 def test_final_fitness_is_the_cumulative_max_of_the_recorded_population_means(sweep_dir):

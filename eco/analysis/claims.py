@@ -80,6 +80,12 @@ CLAIMS = (
           ("upright-predesign",)),
     Claim("6b", "Evo by demo (Demo 1): CoSteering moves evolution closest to the demo's form (effective limb count, "
           "mass bias)", "form", ("upright-costeering",)),
+    # The paper's text on Fig. 5G: "Evo-by-demo with a predesigned initialization (CoSteering and
+    # PredesignOnly) achieved significantly higher fitness than the basic, randomly initialized ECo-MoE"
+    Claim("6c", "Evo by demo (Demo 1): PredesignOnly reaches higher Upright fitness than the randomly initialised ECo-MoE",
+          "more", ("upright-predesign", "upright-moe4")),
+    Claim("6d", "Evo by demo (Demo 1): CoSteering reaches higher Upright fitness than the randomly initialised ECo-MoE",
+          "more", ("upright-costeering", "upright-moe4")),
     Claim(7, "(not the paper's) Eq. 4 as a mixture of whole-action policies: fitness against the per-joint form", "more",
           ("upright-moe4-whole", "upright-moe4")),
 )

@@ -10,8 +10,14 @@
 # episodes (as the paper); 1024 voxel samples per robot (5000; a 16^3 body has at most 4096
 # voxels); 5 PPO learning epochs of batch 128 x 40 steps (as the paper); the paper's controllers,
 # paper-4 (4 x 0.640M actor parameters) and paper-1 (2.563M), 2.038M critic (Table 3).
-# Cost: one generation of upright-moe4 measured on the 2-core CPU (2026-12-23; see
-# docs/reproduction.md, "Still owed"); not yet run on a GPU.
+# Cost: not measured on a GPU yet. On the 2-core CPU (one torch thread, 2026-12-23, 14:28-15:18 UTC)
+# generation 0 of upright-moe4 had not finished its learning phase (5 rollouts of 68 robots x 10 s,
+# 5 x 40 PPO steps of batch 128 with paper-4) after 50 min, so a trial is more than 33 CPU-hours
+# there: this is a GPU sweep. Time one generation first, on the GPU machine:
+#   python -m eco.run --config configs/repro/base16.yaml --device cuda --out /tmp/g1 task=upright
+#     policy_preset=paper-4 ppo.diversity_weight=0.01 episode_seconds=10.0 voxel_samples=1024
+#     evo.population_size=64 evo.elite_count=4 ppo.learning_epochs=5 ppo.batch_size=128
+#     ppo.steps_per_epoch=40 ppo.micro_batch_size=16 generations=1
 description: claims 1-3 at the paper's population, episode, PPO and controller sizes (16^3)
 base: ../repro/base16.yaml
 seeds: 5

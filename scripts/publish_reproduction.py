@@ -1,6 +1,6 @@
 """Publish the reduced-scale reproduction's evidence from a sweep directory, in one command:
 
-    python scripts/publish_reproduction.py runs/repro-16        (and runs/repro-16-demo: claims 6, 6b)
+    python scripts/publish_reproduction.py runs/repro-16        (and runs/repro-16-demo: claims 6-6d)
 
 1. ``python -m eco.analysis.compact SWEEP --out docs/reproduction/NAME --finished-only``, NAME the
    sweep directory's name (the compact copy: finished trials only, merged into what is committed);
@@ -23,7 +23,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 EVIDENCE = ROOT / "docs" / "reproduction"
-FIGURES = ROOT / "docs" / "reproduction" / "figures"
+FIGURES = EVIDENCE / "figures"
 
 
 def _run(*args: str) -> None:

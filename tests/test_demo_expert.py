@@ -71,7 +71,8 @@ def test_body_length_of_demo1_by_hand():
     assert body_length(spec) == pytest.approx(0.36)
 
 
-MATRIX = sorted((Path(__file__).resolve().parents[1] / "configs" / "repro").glob("upright-*-demo*.yaml"))
+REPRO_CONFIGS = Path(__file__).resolve().parents[1] / "configs" / "repro"
+MATRIX = sorted(REPRO_CONFIGS.glob("upright-*-demo*.yaml"))
 #: One tiny generation: 2 designs + 1 elite, 0.3 s episodes, one PPO step of 8 samples (the configs'
 #: controller, reduced-4, and their demo blocks stay as they are).
 TINY_GENERATION = {"generations": 1, "episode_seconds": 0.3, "voxel_samples": 32,
@@ -114,8 +115,7 @@ def test_a_costeering_generation_runs_with_the_shipped_expert(tmp_path):
     from eco.run.config import load_run_config
     from eco.run.loop import Run
 
-    config = load_run_config(Path(__file__).resolve().parents[1] / "configs" / "repro" / "upright-costeering-demo1.yaml",
-                             TINY_GENERATION)
+    config = load_run_config(REPRO_CONFIGS / "upright-costeering-demo1.yaml", TINY_GENERATION)
     run = Run.start(config, tmp_path / "run")
     before = {k: v.clone() for k, v in run.policy.experts[0].state_dict().items()}
     history = run.run()

@@ -88,8 +88,11 @@ def test_tiny_generation_phases_nest(tiny_record):
     top = sum(p.get(k, 0.0) for k in ("decode_compile", "build", "learn", "evaluate", "record"))
     assert tiny_record["wall_s"] + slack >= top
     assert tiny_record["designs_per_s"] == pytest.approx(3 / tiny_record["wall_s"])
+    # the rate is computed from unrounded times; each of the two rounded terms is off by at most 0.05 ms
     physics = p["learn_rollout_physics"] + p["evaluate_physics"]
-    assert tiny_record["node_substeps_per_s"] == pytest.approx(tiny_record["node_substeps"] / physics, rel=1e-3)
+    rounding = 2 * 0.5e-4
+    rate = tiny_record["node_substeps_per_s"]
+    assert tiny_record["node_substeps"] / (physics + rounding) <= rate <= tiny_record["node_substeps"] / (physics - rounding)
     assert tiny_record["peak_memory_kind"] == "rss" and tiny_record["peak_memory_mb"] > 0
 
 

@@ -209,6 +209,15 @@ def test_a_pretraining_sweep_runs_through_eco_sweep(tmp_path, capsys, monkeypatc
     assert sweep_main([str(sweep), "--out", str(out)]) == 0
     again = capsys.readouterr().out
     assert "1 skip" in again, again[-2000:]
+    # the selection reads the trial's kept validation back
+    from eco.analysis.pretrain import load_pretrain_sweep, select
+
+    trials, notes = load_pretrain_sweep(out)
+    assert notes == [] and len(trials) == 1 and trials[0].iterations_done == 2
+    sidecar = json.loads((trial / "expert.json").read_text())
+    assert trials[0].kept[0] == sidecar["iteration"] == history[-1]["best_iteration"]
+    assert trials[0].kept[1]["episode_return"] == pytest.approx(history[-1]["best_validation_return"])
+    assert select(trials).selected == "stand0.02"
 
 
 def test_shipped_pretraining_sweeps_are_the_papers_grids():
@@ -218,6 +227,9 @@ def test_shipped_pretraining_sweeps_are_the_papers_grids():
     grid = {(c.config.reward.stand, c.config.reward.height, c.config.reward.act) for c in rewards.conditions}
     assert rewards.program == "pretrain" and len(grid) == 18
     assert {g[0] for g in grid} == {g[1] for g in grid} == {0.005, 0.01, 0.02} and {g[2] for g in grid} == {1e-4, 5e-4}
+    short = load_sweep(ROOT / "configs" / "sweeps" / "pretrain-rewards-short.yaml")
+    assert {(c.config.reward.stand, c.config.reward.height, c.config.reward.act) for c in short.conditions} == grid
+    assert tuple(short.seeds) == (0,) and all(c.config.iterations == 50 for c in short.conditions)
     ppo = load_sweep(ROOT / "configs" / "sweeps" / "pretrain-ppo.yaml")
     grid = {(c.config.ppo.actor_lr, c.config.ppo.critic_lr, c.config.ppo.gae_lambda) for c in ppo.conditions}
     assert len(grid) == 36 and {g[2] for g in grid} == {0.8, 0.9, 0.95, None}

@@ -198,6 +198,7 @@ def test_a_pretraining_sweep_runs_through_eco_sweep(tmp_path, capsys, monkeypatc
     code = sweep_main([str(sweep), "--out", str(out), "--workers", "1"])
     printed = capsys.readouterr()
     assert code == 0, printed.out[-3000:] + printed.err[-3000:]
+    assert "best validation return" in printed.out + printed.err and " m\n" not in printed.out + printed.err
     trial = out / "stand0.02" / "seed-0"
     config = yaml.safe_load((trial / "config.yaml").read_text())
     assert config["reward"]["stand"] == 0.02 and config["seed"] == 0

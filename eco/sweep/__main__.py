@@ -187,7 +187,11 @@ def _main(args: argparse.Namespace) -> int:
         if error is None and returncode == 0 and complete:
             trial.state = "finished"
             trial.note = {"resume": "resumed and finished", "restart": "restarted and finished"}.get(trial.action, "")
-            best = "no valid design" if trial.best_fitness is None else f"best {trial.best_fitness:.4f} m"
+            if trial.program == "pretrain":  # its best_fitness is the best validation return, unitless
+                best = ("no validation kept" if trial.best_fitness is None
+                        else f"best validation return {trial.best_fitness:.4f}")
+            else:
+                best = "no valid design" if trial.best_fitness is None else f"best {trial.best_fitness:.4f} m"
             view.event(trial, f"finished: {trial.generation}/{trial.generations} generations, {best}")
         else:
             trial.state = "failed"

@@ -142,18 +142,21 @@ def load_vae(
 
 def load_weights(vae: VAE, state: dict[str, torch.Tensor]) -> None:
     """``vae.load_state_dict(state)``; a checkpoint written before ``latent_basis`` existed has
-    its latent stats in the network's own coordinates, i.e. the identity basis."""
+    its latent stats in the network's own coordinates, i.e. the identity basis, and one written
+    before ``logit_bias`` existed has no calibrated bias, i.e. zero."""
     if "latent_basis" not in state:
         state = {**state, "latent_basis": torch.eye(vae.config.latent_size)}
+    if "logit_bias" not in state:
+        state = {**state, "logit_bias": torch.zeros(vae.config.label_count)}
     vae.load_state_dict(state)
 
 
 def training_payload(vae: VAE, config: GenomeConfig, step: int, metrics: dict, optimizer=None, half: bool = False) -> dict[str, Any]:
-    """The payload of a checkpoint: weights (fp16 when ``half``; latent stats stay fp32), config, step."""
+    """The payload of a checkpoint: weights (fp16 when ``half``; latent stats and the logit bias stay fp32), config, step."""
     state = {}
     for k, v in vae.state_dict().items():
         v = v.detach().cpu()
-        state[k] = v.half() if half and v.is_floating_point() and not k.startswith("latent_") else v
+        state[k] = v.half() if half and v.is_floating_point() and not k.startswith("latent_") and k != "logit_bias" else v
     payload = {"config": to_dict(config), "step": int(step), "metrics": dict(metrics), "state_dict": state}
     if optimizer is not None:
         payload["optimizer"] = optimizer.state_dict()

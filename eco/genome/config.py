@@ -49,11 +49,24 @@ class VAEConfig:
     """Classes per voxel (K + 2); the morphology pipeline's convention is 10."""
     groups: int = 8
     """GroupNorm groups (capped at the channel count); GroupNorm keeps outputs batch-independent."""
+    resample: int = 1
+    """Design voxels per network voxel along each axis: the network works on a grid of
+    G / resample. Above 1 (a coarse model) the encoder reads the design mode-pooled over
+    resample³ blocks and the decoder's logits are trilinearly upsampled back to G³, so a 64³ model
+    with resample 2 costs a 32³ network and can start as a trained 32³ model (``--init``); it has
+    no learned layer at full resolution, which bounds its IoU (docs/benchmarks.md, issue 19)."""
 
     def __post_init__(self) -> None:
-        if self.grid < 8 or self.levels < 1 or self.grid % (2**self.levels):
+        if self.resample < 1:
+            raise ConfigError(f"model.resample must be >= 1 (1: the network works at the design's grid), got {self.resample}")
+        if self.resample > 1 and (self.grid % self.resample or self.grid // self.resample < 8):
             raise ConfigError(
-                f"model.grid = {self.grid} must be >= 8 and divisible by 2**levels = {2**self.levels}"
+                f"model.grid = {self.grid} must be divisible by model.resample = {self.resample} into a network grid of at least 8"
+            )
+        if self.grid < 8 or self.levels < 1 or self.network_grid % (2**self.levels):
+            what = "" if self.resample == 1 else f", and its network grid (grid / resample = {self.network_grid})"
+            raise ConfigError(
+                f"model.grid = {self.grid} must be >= 8{what} and divisible by 2**levels = {2**max(self.levels, 0)}"
             )
         if self.pool_channels < 0:
             raise ConfigError(f"model.pool_channels must be >= 0, got {self.pool_channels}")
@@ -81,9 +94,19 @@ class VAEConfig:
         return self.blocks if self.top_blocks < 0 else self.top_blocks
 
     @property
+    def network_grid(self) -> int:
+        """Voxels per side of the grid the network works on (``grid / resample``)."""
+        return self.grid // self.resample
+
+    @property
     def bottleneck(self) -> int:
         """Voxels per side of the deepest feature grid."""
-        return self.grid // 2**self.levels
+        return self.network_grid // 2**self.levels
+
+    def network(self) -> "VAEConfig":
+        """This shape with the design grid set to the network's (``resample`` 1): two configs
+        with the same ``network()`` have the same parameters, so weights move between them."""
+        return dataclasses.replace(self, grid=self.network_grid, resample=1)
 
 
 @dataclasses.dataclass(frozen=True)

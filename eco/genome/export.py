@@ -27,23 +27,34 @@ from eco.genome.metrics import latent_stats
 from eco.genome.model import VAE
 
 
-def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, remeasure_latent: bool = False) -> VAE:
+def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, remeasure_latent: bool = False,
+                      calibrate: int = 0) -> VAE:
     """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer);
-    returns the VAE as exported (``load_vae``: with its ``step`` and ``genome_config``).
+    returns the VAE as exported (``load_vae``: with its ``step`` and ``genome_config``; with
+    ``calibration``, the record of ``calibrate_empty_offset``, when ``calibrate`` > 0).
 
     ``remeasure_latent``: measure the latent mean, std and basis afresh, as the trainer does at each
     save (``train.latent_basis`` of the checkpoint's config, on ``latent_stats_designs``), with the
     weights as exported (fp16-rounded when ``half``), e.g. for a checkpoint trained before
     ``latent_basis`` existed.
+
+    ``calibrate``: fit the empty-class logit offset on this many calibration designs
+    (``eco.genome.calibrate``), with the weights as exported.
     """
     vae = load_vae(source)
     config = vae.genome_config
+    if half and (remeasure_latent or calibrate):
+        # measure with the weights that ship, so that re-exporting an export reproduces it
+        with torch.no_grad():
+            for parameter in vae.parameters():
+                parameter.copy_(parameter.half().float())
     if remeasure_latent:
-        if half:  # measure with the weights that ship, so that re-exporting an export reproduces it
-            with torch.no_grad():
-                for parameter in vae.parameters():
-                    parameter.copy_(parameter.half().float())
         vae.set_latent_stats(*latent_stats(vae, latent_stats_designs(config), config.train.latent_basis))
+    vae.calibration = None
+    if calibrate:
+        from eco.genome.calibrate import calibrate_empty_offset
+
+        vae.calibration = calibrate_empty_offset(vae, calibrate)
     save_checkpoint(dest, training_payload(vae, config, vae.step, vae.metrics, half=half))
     return vae
 
@@ -89,17 +100,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lineage", help="sidecar (.json) of the stage this one continued (--init): its lineage is kept")
     parser.add_argument("--remeasure-latent", action="store_true",
                         help="measure the latent mean, std and basis afresh (train.latent_basis of SOURCE's config)")
+    parser.add_argument("--calibrate-empty", type=int, default=0, metavar="COUNT",
+                        help="fit the empty-class logit offset on COUNT calibration designs (eco.genome.calibrate; 0: keep SOURCE's)")
     parser.add_argument("--count", type=int, default=1000, help="held-out designs of the evaluation")
     cli.add_threads(parser)
     cli.add_device(parser, what="device of the evaluation")
     args = parser.parse_args(argv)
+    if args.calibrate_empty < 0:
+        parser.error("--calibrate-empty must be >= 0 (0: no calibration)")
     if args.threads:
         torch.set_num_threads(args.threads)
     earlier = previous_lineage(args.lineage) if args.lineage else None  # read first: a bad path loses nothing
     status = cli.guarded("genome export", lambda: _checked(args.source))
     if status:
         return status
-    source = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent)
+    source = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent,
+                               calibrate=args.calibrate_empty)
     metrics = evaluate_checkpoint(args.dest, count=args.count, random_count=args.count, device=args.device)
     dest = Path(args.dest)
     sidecar = {
@@ -112,6 +128,8 @@ def main(argv: list[str] | None = None) -> int:
         "export_command": "eco genome export " + " ".join(shlex.quote(a) for a in (argv if argv is not None else sys.argv[1:])),
         "note": args.note,
     }
+    if source.calibration is not None:
+        sidecar["calibration"] = source.calibration
     if earlier is not None:
         t = source.genome_config.train
         designs = source.step * (t.batch_size // t.reuse)  # fresh designs; with train.reuse each was presented reuse times on average

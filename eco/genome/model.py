@@ -7,7 +7,11 @@ layer)] -> 1x1 conv to ``pool_channels`` -> global max-pool -> MLP -> mean
 and log-variance (B, d).
 Decoder: z (B, d) -> linear to (B, C, b, b, b), b = G / 2**levels -> ``levels`` x [residual
 blocks, stride-2 transposed conv halving the channels] -> residual block -> 1x1 conv to K+2
-logits (B, K+2, G, G, G). A design is the per-voxel argmax.
+logits (B, K+2, G, G, G), plus a per-class ``logit_bias`` (K+2,) (zero unless calibrated:
+``eco.genome.calibrate``). A design is the per-voxel argmax.
+A coarse model (``VAEConfig.resample`` r > 1) runs the same network on G / r voxels a side: the
+encoder reads the design mode-pooled over r³ blocks, the decoder's logits are trilinearly
+upsampled by r before the bias.
 """
 
 from __future__ import annotations
@@ -57,7 +61,7 @@ class VAE(nn.Module):
         c = widths[0]
         per_level = [config.full_res_blocks] + [config.blocks] * config.levels  # residual blocks at each level
         self.stem = nn.Conv3d(k + (3 if config.coordinates else 0), c, 3, padding=1)
-        axis = torch.linspace(-1.0, 1.0, config.grid)
+        axis = torch.linspace(-1.0, 1.0, config.network_grid)
         coords = torch.stack(torch.meshgrid(axis, axis, axis, indexing="ij"))[None]  # (1, 3, G, G, G)
         self.register_buffer("coords", coords, persistent=False)
         down = []
@@ -94,15 +98,27 @@ class VAE(nn.Module):
         # likelihood; measured as the principal axes of the encoded designs it makes their
         # per-dimension (diagonal) Gaussian, which CMA-ES starts from, their full-covariance one.
         self.register_buffer("latent_basis", torch.eye(config.latent_size))
+        # added to every voxel's logits (K+2,): a calibrated decision threshold between the
+        # classes (``eco.genome.calibrate``), zero as trained
+        self.register_buffer("logit_bias", torch.zeros(k))
 
     # ------------------------------------------------------------------ training path (torch)
     def one_hot(self, labels: torch.Tensor) -> torch.Tensor:
         """(B, G, G, G) integer labels -> (B, K+2, G, G, G) float one-hot."""
         return F.one_hot(labels.long(), self.config.label_count).permute(0, 4, 1, 2, 3).float()
 
+    def pooled(self, labels: torch.Tensor) -> torch.Tensor:
+        """(B, G, G, G) labels -> (B, G/r, G/r, G/r): each r³ block's most frequent label, a tie
+        going to the lower label (r = ``resample``; the labels themselves when r is 1)."""
+        r = self.config.resample
+        if r == 1:
+            return labels
+        counts = F.avg_pool3d(self.one_hot(labels), r)  # (B, K+2, G/r, G/r, G/r), fractions of r³
+        return counts.argmax(dim=1)  # argmax returns the first maximum: the lower label wins a tie
+
     def encode_tensor(self, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, G, G, G) labels on the model's device -> mean, log-variance, each (B, d)."""
-        x = self.one_hot(labels)
+        x = self.one_hot(self.pooled(labels))
         if self.config.coordinates:
             x = torch.cat([x, self.coords.expand(x.shape[0], -1, -1, -1, -1)], dim=1)
         h = self.pool_proj(self.down(self.stem(x)))
@@ -114,7 +130,13 @@ class VAE(nn.Module):
         """(B, d) latents -> (B, K+2, G, G, G) logits."""
         b = self.config.bottleneck
         top = self.expand.out_features // b**3
-        return self.up(self.expand(z).view(z.shape[0], top, b, b, b))
+        logits = self.up(self.expand(z).view(z.shape[0], top, b, b, b))
+        if self.config.resample > 1:
+            # trilinear rather than nearest: a class boundary between two network voxels lands
+            # between their design voxels where the logits cross (docs/benchmarks.md: +0.011
+            # occupied IoU at 64^3 over nearest)
+            logits = F.interpolate(logits, scale_factor=self.config.resample, mode="trilinear", align_corners=False)
+        return logits + self.logit_bias.to(logits.dtype).view(1, -1, 1, 1, 1)
 
     def forward(
         self, labels: torch.Tensor, sample: bool = True, generator: torch.Generator | None = None

@@ -130,7 +130,7 @@ class Trainer:
                 "the new full-resolution layers random; fresh optimizer and schedule"
             )
         elif init is not None:
-            payload = self._load_weights(Path(init), "start from")
+            payload = self._load_weights(Path(init), "start from", same_network=True)
             if checkpoint_config(payload).train.seed == config.train.seed:
                 # the data stream is a function of (seed, step): the same seed replays the designs the
                 # initial run was trained on, in the same order
@@ -145,15 +145,23 @@ class Trainer:
         self.metrics_file = open(self.out / "metrics.jsonl", "a")
         self.writer = _tensorboard(self.out / "tb")
 
-    def _load_weights(self, path: Path, verb: str) -> dict:
-        """Read ``path``, check that its model config is the run's, load its weights; returns its payload."""
+    def _load_weights(self, path: Path, verb: str, same_network: bool = False) -> dict:
+        """Read ``path``, check that its model config is the run's, load its weights; returns its payload.
+
+        ``same_network``: its network need only be the run's (``VAEConfig.network``), e.g. a
+        trained 32³ model starting a coarse 64³ one (``model.grid: 64, resample: 2``)."""
         payload = read_checkpoint(path)
         stored = checkpoint_config(payload)
-        if stored.model != self.config.model:
+        fits = stored.model.network() == self.config.model.network() if same_network else stored.model == self.config.model
+        if not fits:
+            what = "network (model config but grid and resample)" if same_network else "model config"
             raise ConfigError(
-                f"cannot {verb} {path}: its model config {to_dict(stored.model)} differs from the run's "
+                f"cannot {verb} {path}: its {what} {to_dict(stored.model)} differs from the run's "
                 f"{to_dict(self.config.model)}; use the same model.* values as that checkpoint"
             )
+        if stored.model != self.config.model:
+            self.log(f"{path} is a grid-{stored.model.grid} model; its network runs this grid-{self.config.model.grid} "
+                     f"model at resample {self.config.model.resample}")
         # an fp16 export loads into the float32 parameters (load_state_dict copies with a cast)
         load_weights(self.vae, payload["state_dict"])
         return payload
@@ -296,7 +304,7 @@ class Trainer:
                 break
             if self.step >= t.steps and not fitting:
                 break
-        if self.step != last_save:
+        if self.step != last_save or not (self.out / CHECKPOINT_NAME).is_file():  # train.steps 0: the --init weights
             self.save()
         bar.close()
         self.log(f"{'stopped at the wall-time limit' if stopped_early else 'finished'} at step {self.step}; checkpoint {self.out / CHECKPOINT_NAME}")

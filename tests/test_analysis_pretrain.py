@@ -97,3 +97,21 @@ def test_the_command_writes_the_table_and_refuses_a_non_sweep(tmp_path, capsys):
     (tmp_path / "empty").mkdir()
     assert main([str(tmp_path / "empty")]) == 2
     assert "holds no pretraining trial" in capsys.readouterr().err
+
+
+def test_the_compact_copy_reads_back_as_the_sweep_without_its_weights(tmp_path, capsys):
+    sweep = tmp_path / "sweep"
+    trial = _trial(sweep, "steady", 0, {2: _validation(2.0, 2.5, 0.95, kept=True)}, warm=_validation(1.0, 1.5, 0.9))
+    (trial / "expert.pt").write_bytes(b"weights")
+    (trial / "checkpoints").mkdir()
+    (trial / "checkpoints" / "latest.pt").write_bytes(b"state")
+    (sweep / "sweep.yaml").write_text("program: pretrain\n")
+    copy = tmp_path / "copy"
+    assert main([str(sweep), "--copy-to", str(copy)]) == 0
+    assert "copied" in capsys.readouterr().out
+    assert sorted(p.relative_to(copy).as_posix() for p in copy.rglob("*") if p.is_file()) == [
+        "steady/seed-0/config.yaml", "steady/seed-0/history.jsonl", "steady/seed-0/warm_start.json", "sweep.yaml"]
+    original, copied = (selection_json(select(load_pretrain_sweep(p)[0])) for p in (sweep, copy))
+    assert copied == original
+    assert main([str(sweep), "--copy-to", str(sweep / "inside")]) == 2
+    assert "must lie outside the sweep" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""``python -m eco.analysis.pretrain SWEEP_DIR [--out REPORT.md]``: the values a pretraining sweep selects.
+"""``python -m eco.analysis.pretrain SWEEP_DIR [--out REPORT.md] [--copy-to DIR]``: the values a pretraining sweep selects.
 
 A pretraining sweep (``program: pretrain``: ``configs/sweeps/pretrain-rewards.yaml``, the paper's
 Table 4, and ``pretrain-ppo.yaml``, its Table 5) writes ``DIR/<condition>/seed-<k>/`` run
@@ -33,11 +33,16 @@ import yaml
 
 from eco.run.rundir import CONFIG_FILE, HISTORY_FILE
 
-__all__ = ["PretrainTrial", "Selection", "load_pretrain_sweep", "select", "selection_markdown", "main"]
+__all__ = ["PretrainTrial", "Selection", "compact_pretrain_sweep", "load_pretrain_sweep", "main", "select", "selection_markdown"]
 
 #: The file the gait warm start writes (``eco.run.pretrain.trainer.WARM_START_FILE``); its
 #: validation competes for the kept expert as iteration 0.
 WARM_START_FILE = "warm_start.json"
+#: What a compact copy of a pretraining trial keeps (``compact_pretrain_sweep``): its config,
+#: history, warm start, kept expert's sidecar and status, not the weights or checkpoints.
+TRIAL_FILES = (CONFIG_FILE, HISTORY_FILE, WARM_START_FILE, "expert.json", "run.json")
+#: The sweep-level files a compact copy keeps.
+SWEEP_FILES = ("sweep.yaml", "status.json")
 SCORES = ("move", "return")
 
 
@@ -131,6 +136,28 @@ def load_pretrain_sweep(root: str | Path) -> tuple[list[PretrainTrial], list[str
             if trial is not None:
                 trials.append(trial)
     return trials, notes
+
+
+def compact_pretrain_sweep(root: str | Path, dest: str | Path) -> int:
+    """Copy the small files of every trial of the pretraining sweep ``root`` (``TRIAL_FILES``,
+    ``SWEEP_FILES``) to ``dest``, laid out as ``root`` is, so that ``load_pretrain_sweep(dest)``
+    reads it as the sweep; returns the bytes copied. Refuses a ``dest`` inside ``root``."""
+    import shutil
+
+    root, dest = Path(root).resolve(), Path(dest).resolve()
+    if dest == root or root in dest.parents:
+        raise ValueError(f"the copy {dest} must lie outside the sweep {root}")
+    copied = 0
+    sources = [root / name for name in SWEEP_FILES]
+    for trial in sorted(root.glob(f"*/seed-*/{CONFIG_FILE}")):
+        sources += [trial.parent / name for name in TRIAL_FILES]
+    for source in sources:
+        if source.is_file():
+            target = dest / source.relative_to(root)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(source, target)
+            copied += source.stat().st_size
+    return copied
 
 
 def _weights(trial: PretrainTrial) -> tuple:
@@ -252,6 +279,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--by", choices=SCORES, default=None,
                         help="score: move (the move term) or return (None: move when reward weights differ)")
     parser.add_argument("--title", default=None, help="the section title (None: the sweep directory's name)")
+    parser.add_argument("--copy-to", metavar="DIR", default=None,
+                        help="also copy the trials' small files (config, history, warm start, sidecars; no weights) to DIR")
     args = parser.parse_args(argv)
     root = Path(args.sweep)
     if not root.is_dir():
@@ -271,6 +300,12 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(selection_json(selection), indent=1) + "\n")
+    if args.copy_to:
+        try:
+            copied = compact_pretrain_sweep(root, args.copy_to)
+        except ValueError as err:
+            return cli.fail("analysis.pretrain", f"--copy-to: {err}")
+        print(f"copied {copied / 2**20:.2f} MiB of {len(trials)} trial(s) to {args.copy_to}")
     return 0
 
 

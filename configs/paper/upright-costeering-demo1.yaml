@@ -8,7 +8,7 @@ task: upright
 grid: 64
 voxel_size: 0.01
 generations: 120
-vae_checkpoint: shipped  # eco/assets/vae/grid64.pt, the VAE shipped for grid 64 (scripts/gpu/vae64.sh trains it)
+vae_checkpoint: shipped  # eco/assets/vae/grid64.pt, the VAE shipped for grid 64 (configs/vae/grid64-coarse.yaml; scripts/gpu/vae64.sh trains a finer one)
 episode_seconds: 10.0
 voxel_samples: 5000
 policy_preset: paper-4

@@ -169,11 +169,30 @@ def test_init_starts_from_an_exported_checkpoint_with_a_fresh_schedule(tmp_path)
         Trainer(other, tmp_path / "other", init=export, log=lambda *_: None)
 
 
-def test_fit_steps_ends_the_schedule_at_the_wall_time_limit_and_resume_keeps_it(tmp_path):
+class _FakeTime:
+    """``time`` as eco.genome.train sees it, with a clock that advances 50 ms at every reading: the
+    wall-time logic then sees the same times however loaded the machine is."""
+
+    def __init__(self):
+        import time
+
+        self._time, self.now = time, 0.0
+
+    def monotonic(self) -> float:
+        self.now += 0.05
+        return self.now
+
+    def __getattr__(self, name):
+        return getattr(self._time, name)
+
+
+def test_fit_steps_ends_the_schedule_at_the_wall_time_limit_and_resume_keeps_it(tmp_path, monkeypatch):
     import dataclasses
 
+    from eco.genome import train as train_module
     from eco.genome.checkpoint import checkpoint_config, read_checkpoint
 
+    monkeypatch.setattr(train_module, "time", _FakeTime())
     base = _tiny_genome_config(steps=10**6)
     config = dataclasses.replace(base, train=dataclasses.replace(base.train, warmup_steps=40))
     trainer = Trainer(config, tmp_path / "fit", log=lambda *_: None)
@@ -183,7 +202,7 @@ def test_fit_steps_ends_the_schedule_at_the_wall_time_limit_and_resume_keeps_it(
     fitted = trainer.config.train.steps
     assert trainer.steps_fitted and 40 < fitted < 10**6
     # the count came from the measured rate: the run reaches most of it before the 6 s limit
-    # (all of it unless the machine slowed down after the warm-up) and never runs past it
+    # (all of it unless the steps slowed down after the warm-up) and never runs past it
     assert 0.25 * fitted <= trainer.step <= fitted, (trainer.step, fitted)
     payload = read_checkpoint(tmp_path / "fit" / "checkpoint.pt")
     assert payload["steps_fitted"] and checkpoint_config(payload).train.steps == fitted

@@ -1,9 +1,11 @@
 # A short run of the paper's pretraining reward-weight sweep (Appx. B, Table 4): the conditions of
 # pretrain-rewards.yaml (Demo 1 at 16^3, w_stand, w_height in {0.005, 0.01, 0.02} x w_act in
 # {1e-4, 5e-4}) with 1 seed and 50 iterations instead of 2 seeds and 100, to fit a 2-core CPU
-# (2026-12-23: ~9 CPU-min a trial, ~80 min with 2 workers):
+# (measured 2026-12-23 on the 2-core VM: 8.9-11.3 CPU-min a trial, 3.0 CPU-hours in all; results in
+# docs/pretrain/rewards-short.md and docs/benchmarks.md):
 #   python -m eco.sweep configs/sweeps/pretrain-rewards-short.yaml --out runs/pretrain-rewards-short --workers 2
-#   python -m eco.analysis.pretrain runs/pretrain-rewards-short --out docs/pretrain/rewards-short.md
+#   python -m eco.analysis.pretrain runs/pretrain-rewards-short --out docs/pretrain/rewards-short.md \
+#     --copy-to docs/pretrain/rewards-short
 # The shipped Demo 1 expert's best validation came at iteration 45 of 100, so 50 iterations see most
 # of the gain. Selection as in pretrain-rewards.yaml: the move term among conditions whose kept
 # expert stays upright (eco.analysis.pretrain).

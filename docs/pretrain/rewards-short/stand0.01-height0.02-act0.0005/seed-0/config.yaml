@@ -1,0 +1,102 @@
+seed: 0
+device: cpu
+torch_threads: 1
+demo: quadruped-radial-8dof
+grid: 16
+voxel_size: 0.04
+vae_checkpoint: shipped
+policy_preset: reduced-4
+policy: {}
+robots: 32
+iterations: 50
+episode_seconds: 4.0
+voxel_samples: 512
+reward:
+  move: 1.0
+  stand: 0.01
+  height: 0.02
+  act: 0.0005
+  eta_cos: 0.9
+  h_min: 0.15
+ppo:
+  clip_ratio: 0.2
+  actor_lr: 0.0003
+  critic_lr: 0.001
+  weight_decay: 0.01
+  gamma: 0.99
+  gae_lambda: 0.95
+  entropy_weight: 0.01
+  value_weight: 1.0
+  diversity_weight: 0.0
+  normalize_advantages: true
+  max_grad_norm: 4.0
+  learning_epochs: 1
+  batch_size: 128
+  steps_per_epoch: 40
+  micro_batch_size: null
+  seed: 2891495331969630074
+validation:
+  every: 5
+  robots: 2
+  deterministic: true
+  seconds: 10.0
+  min_upright_fraction: 0.8
+sim:
+  voxel_size: 0.04
+  youngs_modulus: 30000.0
+  soft_density: 800.0
+  bone_density: 1500.0
+  damping_ratio: 0.1
+  tissue_damping: 10.0
+  gravity: -9.81
+  terrain: flat
+  pothole_cell: 0.1
+  pothole_depth: 0.1
+  pothole_field: 10.0
+  static_friction: 1.0
+  dynamic_friction: 0.8
+  contact_stiffness_factor: 2.0
+  contact_damping_ratio: 0.5
+  torque_limit: null
+  joint_target_ke: 10.0
+  joint_target_kd: 0.1
+  joint_limit_ke: 2000.0
+  joint_limit_kd: 0.05
+  joint_armature: 0.0001
+  control_hz: 10.0
+  dt: null
+  dt_safety: 0.5
+  mass_matrix_interval: null
+  mass_matrix_max_age: 0.001
+  block_mass_product: true
+  momentum_projection: true
+  start_gap: 0.001
+  low_height: 0.05
+  spring_evaluation: auto
+  fault_max_speed: 50.0
+  fault_max_distance: 50.0
+warm_start:
+  candidates: 256
+  periods:
+  - 4
+  - 5
+  - 6
+  - 8
+  - 10
+  - 12
+  amplitude:
+  - 0.3
+  - 1.6
+  offset:
+  - -1.0
+  - 1.0
+  search_seconds: 10.0
+  search_copies: 32
+  noise: 0.2
+  imitation_seconds: 10.0
+  steps: 3000
+  batch_size: 128
+  lr: 0.002
+bootstrap_time_limit: true
+checkpoint_every: 1
+time_limit_minutes: null

@@ -15,9 +15,9 @@ import json
 import torch
 from torch.nn import functional as F
 
-from eco.genome.config import VAEConfig
+from eco.genome.config import LABEL_COUNT
 from eco.genome.metrics import reconstruction_metrics
-from eco.genome.model import VAE
+from eco.genome.model import mode_pool
 from eco.morph import generate_body_plans
 
 
@@ -29,14 +29,13 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     torch.set_num_threads(1)
-    config = VAEConfig(grid=args.grid, resample=args.resample, levels=1, latent_size=8, width=4, pool_channels=0)
-    pool = VAE(config).eval()  # only its pooling is used: the block mode with the coarse model's tie rule
     designs = generate_body_plans(args.count, args.grid, args.seed)
     for mode in ("nearest", "trilinear"):
         decoded = []
         for start in range(0, len(designs), 16):
             with torch.no_grad():
-                pooled = pool.one_hot(pool.pooled(torch.as_tensor(designs[start : start + 16])))
+                pooled = mode_pool(torch.as_tensor(designs[start : start + 16]), args.resample, LABEL_COUNT)
+                pooled = F.one_hot(pooled, LABEL_COUNT).permute(0, 4, 1, 2, 3).float()
                 kw = {"align_corners": False} if mode == "trilinear" else {}
                 decoded.append(F.interpolate(pooled, scale_factor=args.resample, mode=mode, **kw).argmax(1).to(torch.uint8))
         metrics = reconstruction_metrics(designs, torch.cat(decoded).numpy())

@@ -31,7 +31,9 @@ from typing import Any
 
 import yaml
 
-from eco.run.rundir import CONFIG_FILE, HISTORY_FILE
+from eco.analysis.compact import _copy
+from eco.analysis.load import _seed_key
+from eco.run.rundir import CONFIG_FILE, HISTORY_FILE, RunDirectory
 
 __all__ = ["PretrainTrial", "Selection", "compact_pretrain_sweep", "load_pretrain_sweep", "main", "select", "selection_markdown"]
 
@@ -106,14 +108,10 @@ def _read_trial(path: Path, condition: str, seed: str, notes: list[str]) -> Pret
         except (OSError, ValueError) as err:
             notes.append(f"{condition}/{seed}: {WARM_START_FILE} unreadable ({type(err).__name__})")
     done, cpu = 0, None
-    history = path / HISTORY_FILE
-    lines = history.read_text().splitlines() if history.exists() else []
-    for n, line in enumerate(lines, 1):
-        try:
-            record = json.loads(line)
-        except ValueError:
-            notes.append(f"{condition}/{seed}: {HISTORY_FILE} line {n} is not JSON; skipped")
-            continue
+    intact, damaged = RunDirectory(path).scan_history()
+    for n, _ in damaged:
+        notes.append(f"{condition}/{seed}: {HISTORY_FILE} line {n} is not JSON or not a history record; skipped")
+    for _, _, record in intact:
         done = max(done, int(record.get("iteration", 0)))
         cpu = record.get("cpu_seconds", cpu)
         if isinstance(record.get("validation"), dict):
@@ -131,7 +129,7 @@ def load_pretrain_sweep(root: str | Path) -> tuple[list[PretrainTrial], list[str
         return ([trial] if trial else []), notes
     trials = []
     for condition in sorted(p for p in root.iterdir() if p.is_dir() and p.name not in ("logs", "report")):
-        for seed in sorted((p for p in condition.glob("seed-*") if p.is_dir()), key=lambda p: (len(p.name), p.name)):
+        for seed in sorted((p for p in condition.glob("seed-*") if p.is_dir()), key=lambda p: _seed_key(p.name)):
             trial = _read_trial(seed, condition.name, seed.name, notes)
             if trial is not None:
                 trials.append(trial)
@@ -142,8 +140,6 @@ def compact_pretrain_sweep(root: str | Path, dest: str | Path) -> int:
     """Copy the small files of every trial of the pretraining sweep ``root`` (``TRIAL_FILES``,
     ``SWEEP_FILES``) to ``dest``, laid out as ``root`` is, so that ``load_pretrain_sweep(dest)``
     reads it as the sweep; returns the bytes copied. Refuses a ``dest`` inside ``root``."""
-    import shutil
-
     root, dest = Path(root).resolve(), Path(dest).resolve()
     if dest == root or root in dest.parents:
         raise ValueError(f"the copy {dest} must lie outside the sweep {root}")
@@ -153,9 +149,7 @@ def compact_pretrain_sweep(root: str | Path, dest: str | Path) -> int:
         sources += [trial.parent / name for name in TRIAL_FILES]
     for source in sources:
         if source.is_file():
-            target = dest / source.relative_to(root)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            shutil.copyfile(source, target)
+            _copy(source, dest / source.relative_to(root))
             copied += source.stat().st_size
     return copied
 

@@ -31,6 +31,16 @@ def _norm(channels: int, groups: int) -> nn.GroupNorm:
     return nn.GroupNorm(g, channels)
 
 
+def mode_pool(labels: torch.Tensor, factor: int, label_count: int) -> torch.Tensor:
+    """(B, G, G, G) labels -> (B, G/f, G/f, G/f): each f³ block's most frequent label, a tie going
+    to the lower label (f = ``factor``; the labels themselves when f is 1)."""
+    if factor == 1:
+        return labels
+    one_hot = F.one_hot(labels.long(), label_count).permute(0, 4, 1, 2, 3).float()
+    counts = F.avg_pool3d(one_hot, factor)  # (B, K+2, G/f, G/f, G/f), fractions of f³
+    return counts.argmax(dim=1)  # argmax returns the first maximum: the lower label wins a tie
+
+
 class ResBlock3d(nn.Module):
     """x + conv(act(norm(conv(act(norm(x)))))), 3x3x3 convolutions, channels kept."""
 
@@ -108,13 +118,8 @@ class VAE(nn.Module):
         return F.one_hot(labels.long(), self.config.label_count).permute(0, 4, 1, 2, 3).float()
 
     def pooled(self, labels: torch.Tensor) -> torch.Tensor:
-        """(B, G, G, G) labels -> (B, G/r, G/r, G/r): each r³ block's most frequent label, a tie
-        going to the lower label (r = ``resample``; the labels themselves when r is 1)."""
-        r = self.config.resample
-        if r == 1:
-            return labels
-        counts = F.avg_pool3d(self.one_hot(labels), r)  # (B, K+2, G/r, G/r, G/r), fractions of r³
-        return counts.argmax(dim=1)  # argmax returns the first maximum: the lower label wins a tie
+        """(B, G, G, G) labels -> the network's grid (B, G/r, G/r, G/r) (``mode_pool``, r = ``resample``)."""
+        return mode_pool(labels, self.config.resample, self.config.label_count)
 
     def encode_tensor(self, labels: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(B, G, G, G) labels on the model's device -> mean, log-variance, each (B, d)."""

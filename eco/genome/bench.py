@@ -4,8 +4,8 @@
 
 Prints JSON: ``generate_designs_per_s_per_core`` (the synthetic generator on one core; valid
 designs only with ``train.valid_only``), ``model_designs_per_s`` (forward + backward + AdamW on a
-fixed batch, no data cost; bf16 autocast on CUDA, ``train.channels_last`` as configured) and the
-implied ``cores_to_feed_model``. ``--data-only --workers W`` instead times the training stream
+fixed batch, no data cost; bf16 autocast on CUDA unless ``--precision fp32``, ``train.channels_last``
+as configured, ``torch.compile`` with ``--compile``) and the implied ``cores_to_feed_model``. ``--data-only --workers W`` instead times the training stream
 itself (``batch_stream`` with W worker processes, the trainer's data path):
 ``stream_designs_per_s``. Timing only: nothing here is asserted in tests.
 """
@@ -26,8 +26,14 @@ from eco.genome.loss import vae_loss
 from eco.genome.model import VAE
 
 
-def bench(config, device: str = "cpu", seconds: float = 20.0) -> dict:
-    """Measure generator and model throughput for ``config`` (GenomeConfig) on ``device``."""
+def bench(config, device: str = "cpu", seconds: float = 20.0, precision: str = "bf16", compile: bool = False) -> dict:
+    """Measure generator and model throughput for ``config`` (GenomeConfig) on ``device``.
+
+    ``precision``: ``bf16`` autocasts the forward pass on CUDA (the trainer's setting; on the CPU it
+    runs fp32 either way), ``fp32`` never does. ``compile``: the model step runs ``torch.compile``d
+    (its compilation happens in the warm-up, outside the timing)."""
+    if precision not in ("bf16", "fp32"):
+        raise ValueError(f"precision must be bf16 or fp32, got {precision!r}")
     t, m = config.train, config.model
     data = SyntheticBatches(m.grid, t.batch_size, t.seed, valid_only=t.valid_only)
     start, batches = time.perf_counter(), []
@@ -42,16 +48,18 @@ def bench(config, device: str = "cpu", seconds: float = 20.0) -> dict:
         vae = vae.to(memory_format=torch.channels_last_3d)
     opt = torch.optim.AdamW(vae.parameters(), lr=t.lr)
     labels = batches[0].to(dev)
+    amp = precision == "bf16" and dev.type == "cuda"
+    model = torch.compile(vae) if compile else vae
 
     def step():
-        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=dev.type == "cuda"):
-            logits, mean, logvar = vae(labels)
+        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=amp):
+            logits, mean, logvar = model(labels)
         loss = vae_loss(logits.float(), labels, mean.float(), logvar.float(), t.beta)["loss"]
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
 
-    for _ in range(3):  # warm-up (cudnn autotune, allocator)
+    for _ in range(3):  # warm-up (cudnn autotune, allocator, the compilation)
         step()
     if dev.type == "cuda":
         torch.cuda.synchronize()
@@ -69,6 +77,8 @@ def bench(config, device: str = "cpu", seconds: float = 20.0) -> dict:
         "channels": m.widths,
         "batch_size": t.batch_size,
         "channels_last": t.channels_last,
+        "precision": "bf16" if amp else "fp32",
+        "compiled": compile,
         "valid_only": t.valid_only,
         "device": torch.cuda.get_device_name(dev) if dev.type == "cuda" else f"cpu ({torch.get_num_threads()} threads)",
         "parameters": sum(p.numel() for p in vae.parameters()),
@@ -101,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE")
     parser.add_argument("--data-only", action="store_true", help="time the training stream only (see --workers)")
     parser.add_argument("--workers", type=int, default=None, help="with --data-only: worker processes (default train.data_workers)")
+    parser.add_argument("--precision", choices=("bf16", "fp32"), default="bf16", help="bf16 autocast on CUDA (the trainer's) or fp32")
+    parser.add_argument("--compile", action="store_true", help="time the model step under torch.compile")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -111,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
         workers = config.train.data_workers if args.workers is None else args.workers
         print(json.dumps(stream_rate(config, workers, args.seconds), indent=1))
     else:
-        print(json.dumps(bench(config, args.device, args.seconds), indent=1))
+        print(json.dumps(bench(config, args.device, args.seconds, args.precision, args.compile), indent=1))
     return 0
 
 

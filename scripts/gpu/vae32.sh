@@ -38,7 +38,8 @@
 #      carry the two files in the job's tree)
 # Environment: MINUTES (18), W data workers (4), BATCH (256), R and CL (fitted when unset; CL is
 # true/false for channels-last), RMAX (16), SEED (7), LR (5e-4), COUNT (1000), RUN (/tmp/vae32run),
-# PYTHON (python3); NAME, CONFIG, GROW, GROW_LINEAGE (set by vae64.sh). DRY=1 runs it all on the
+# PYTHON (python3), SET (more train overrides, e.g. SET="train.weighted_ce=0.05"); NAME, CONFIG, GROW,
+# GROW_LINEAGE (set by vae64.sh). DRY=1 runs it all on the
 # CPU in 10-25 minutes with tiny sizes (most of it compiling the noise an untrained model decodes; checks paths,
 # overrides, export and evaluation; its numbers mean nothing).
 set -u
@@ -112,7 +113,7 @@ say "chosen: channels_last=$CL reuse=$R batch=$batch (fresh designs per step $((
 if [ -n "${INIT:-}" ]; then start="--init $INIT"; lineage=${LINEAGE:-}; else start="--grow $grow"; lineage=${LINEAGE:-$grow_lineage}; fi
 [ -e "${INIT:-$grow}" ] || { say "missing ${INIT:-$grow}: the model to start from (GROW or INIT)"; touch "$dir/DONE"; exit 1; }
 fit="--fit-steps"; [ "$dev" = cpu ] && fit=""
-cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/$name.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.data_workers=$workers train.seed=$seed train.lr=$lr $tiny"
+cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/$name.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.data_workers=$workers train.seed=$seed train.lr=$lr ${SET:-} $tiny"
 say "train: $cmd"
 ( while sleep 20; do cp "$run/metrics.jsonl" "$dir/metrics.jsonl" 2>/dev/null; done ) &
 copier=$!

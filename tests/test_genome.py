@@ -107,6 +107,24 @@ def test_reconstruction_metrics_hand_computed():
     assert m["voxel_accuracy"] == pytest.approx(62 / 64)
 
 
+def test_compile_outcomes_name_the_rule_and_the_fractions_sum_to_one():
+    from eco.genome.metrics import compile_outcomes, outcome_fractions, valid_fraction
+    from eco.morph.spec import InvalidReason
+
+    empty = np.zeros((16, 16, 16), np.uint8)
+    soft = empty.copy()
+    soft[4:12, 4:12, 4:12] = 1  # a soft cube without bone: (0 + 1) / (512 + 1) < 0.2
+    demo = demo_design("quadruped-radial-8dof", 16)
+    designs = np.stack([empty, soft, demo, demo])
+    outcomes = compile_outcomes(designs)
+    assert outcomes == [InvalidReason.EMPTY, InvalidReason.RIGID_RATIO, None, None]
+    fractions = outcome_fractions(outcomes, "x_")
+    assert fractions["x_valid"] == 0.5 == valid_fraction(designs)
+    assert fractions["x_invalid_empty"] == 0.25 and fractions["x_invalid_rigid_ratio"] == 0.25
+    assert fractions["x_invalid_no_bones"] == 0.0
+    assert len(fractions) == 1 + len(InvalidReason) and sum(fractions.values()) == pytest.approx(1.0)
+
+
 def _tiny_genome_config(steps: int) -> GenomeConfig:
     return GenomeConfig(
         model=VAEConfig(grid=8, latent_size=16, width=8, levels=1, groups=4),

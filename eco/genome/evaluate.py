@@ -7,6 +7,8 @@ reconstructions, of the held-out designs themselves (base rate) and of designs d
 ``--random-count`` latents drawn from N(latent_mean, latent_std). The reconstruction metrics are
 also given on the first ``--count`` held-out designs that compile (keys ``valid_designs_*``): the
 designs a model trained with ``train.valid_only`` was trained on, and the ones evolution keeps.
+For the designs that do not compile, ``rejected_{data,reconstructed,random}_invalid_<reason>`` give
+the fraction of each set that each compiler rule (``eco.morph.spec.InvalidReason``) turned down.
 """
 
 from __future__ import annotations

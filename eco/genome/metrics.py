@@ -8,13 +8,34 @@ import torch
 from eco.genome.loss import vae_loss
 from eco.genome.model import VAE
 from eco.morph import FIRST_BONE, compile_robot
+from eco.morph.spec import InvalidReason
+
+
+def compile_outcomes(designs: np.ndarray) -> list[InvalidReason | None]:
+    """For each label grid (N, G, G, G): None if ``compile_robot`` accepts it, else the rule that
+    rejected it."""
+    outcomes = []
+    for design in designs:
+        spec = compile_robot(design)
+        outcomes.append(None if spec else spec.reason)
+    return outcomes
 
 
 def valid_fraction(designs: np.ndarray) -> float:
     """Fraction of label grids (N, G, G, G) that ``compile_robot`` accepts."""
     if len(designs) == 0:
         return float("nan")
-    return float(np.mean([bool(compile_robot(d)) for d in designs]))
+    return float(np.mean([outcome is None for outcome in compile_outcomes(designs)]))
+
+
+def outcome_fractions(outcomes: list[InvalidReason | None], prefix: str) -> dict[str, float]:
+    """``{prefix}valid`` and ``{prefix}invalid_{reason}`` for every InvalidReason: fractions of
+    ``outcomes`` (``compile_outcomes``) that sum to 1 (NaN when there are none)."""
+    n = len(outcomes)
+    fractions = {f"{prefix}valid": sum(o is None for o in outcomes) / n if n else float("nan")}
+    for reason in InvalidReason:
+        fractions[f"{prefix}invalid_{reason.value}"] = sum(o is reason for o in outcomes) / n if n else float("nan")
+    return fractions
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
@@ -107,7 +128,10 @@ def evaluate_vae(
 
     Reconstructions decode the posterior mean. Random latents are drawn from
     N(vae.latent_mean, vae.latent_std**2) per dimension with ``seed``. ``valid_fraction_data`` is the
-    base rate: the fraction of the held-out designs themselves that compile.
+    base rate: the fraction of the held-out designs themselves that compile. ``rejected_*`` say
+    which compiler rule turned the invalid ones down (``outcome_fractions``: ``rejected_data_``,
+    ``rejected_reconstructed_`` and ``rejected_random_`` then ``invalid_<reason>``), as fractions of
+    all the set's designs.
     """
     mean, _ = vae.encode(designs)
     decoded = vae.decode(mean)
@@ -119,9 +143,10 @@ def evaluate_vae(
         mu, std = vae.latent_mean.cpu().numpy(), vae.latent_std.cpu().numpy()
         z = (mu + std * rng.standard_normal((random_count, mu.shape[0]))).astype(np.float32)
         random_designs = vae.decode(z)
-        out["valid_fraction_data"] = valid_fraction(designs)
-        out["valid_fraction_reconstructed"] = valid_fraction(decoded)
-        out["valid_fraction_random"] = valid_fraction(random_designs)
+        for name, grids in (("data", designs), ("reconstructed", decoded), ("random", random_designs)):
+            fractions = outcome_fractions(compile_outcomes(grids), f"rejected_{name}_")
+            out[f"valid_fraction_{name}"] = fractions.pop(f"rejected_{name}_valid")
+            out.update(fractions)
         out["random_count"] = float(random_count)
         out["random_occupied_fraction"] = float((random_designs > 0).mean())
         out["random_bone_fraction"] = float((random_designs >= FIRST_BONE).mean())

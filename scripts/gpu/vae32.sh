@@ -38,7 +38,7 @@
 #      carry the two files in the job's tree)
 # Environment: MINUTES (18), W data workers (4), BATCH (256), R and CL (fitted when unset; CL is
 # true/false for channels-last), RMAX (16), SEED (7), LR (5e-4), COUNT (1000), RUN (/tmp/vae32run),
-# PYTHON (python3), SET (more train overrides, e.g. SET="train.weighted_ce=0.05"); NAME, CONFIG, GROW,
+# PYTHON (python3), SET (more overrides, e.g. SET="train.beta=0.04"); NAME, CONFIG, GROW,
 # GROW_LINEAGE (set by vae64.sh). DRY=1 runs it all on the
 # CPU in 10-25 minutes with tiny sizes (most of it compiling the noise an untrained model decodes; checks paths,
 # overrides, export and evaluation; its numbers mean nothing).

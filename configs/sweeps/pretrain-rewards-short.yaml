@@ -7,8 +7,9 @@
 #   python -m eco.analysis.pretrain runs/pretrain-rewards-short --out docs/pretrain/rewards-short.md \
 #     --copy-to docs/pretrain/rewards-short
 # The shipped Demo 1 expert's best validation came at iteration 45 of 100; here 10 of the 18 trials
-# were still improving at iteration 50, so the full sweep's 100 iterations could change the order. Selection as in pretrain-rewards.yaml: the move term among conditions whose kept
-# expert stays upright (eco.analysis.pretrain).
+# were still improving at iteration 50, so the full sweep's 100 iterations could change the order.
+# Selection as in pretrain-rewards.yaml: the move term among conditions whose kept expert stays
+# upright (eco.analysis.pretrain).
 description: pretraining reward weights (Table 4), Demo 1 at 16^3, 1 seed x 50 iterations
 program: pretrain
 base: ../pretrain/demo1-16.yaml

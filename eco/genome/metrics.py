@@ -22,10 +22,8 @@ def compile_outcomes(designs: np.ndarray) -> list[InvalidReason | None]:
 
 
 def valid_fraction(designs: np.ndarray) -> float:
-    """Fraction of label grids (N, G, G, G) that ``compile_robot`` accepts."""
-    if len(designs) == 0:
-        return float("nan")
-    return float(np.mean([outcome is None for outcome in compile_outcomes(designs)]))
+    """Fraction of label grids (N, G, G, G) that ``compile_robot`` accepts (NaN for none)."""
+    return outcome_fractions(compile_outcomes(designs), "")["valid"]
 
 
 def outcome_fractions(outcomes: list[InvalidReason | None], prefix: str) -> dict[str, float]:

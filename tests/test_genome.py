@@ -166,6 +166,26 @@ def test_resume_continues_identically(tmp_path):
         assert torch.equal(x, y), name
 
 
+def test_compiled_training_takes_the_eager_steps(tmp_path):
+    """train.compile runs the encoder and decoder torch.compile'd, the eps draw eager: the same
+    seeded steps, so the same weights up to floating-point rounding, in the same checkpoint keys."""
+    config = _tiny_genome_config(steps=3)
+    compiled = GenomeConfig(model=config.model, train=dataclasses.replace(config.train, compile=True))
+    eager = Trainer(config, tmp_path / "eager", log=lambda *_: None)
+    initial = {k: v.clone() for k, v in eager.vae.state_dict().items()}
+    eager.run()
+    Trainer(compiled, tmp_path / "compiled", log=lambda *_: None).run()
+    a = load_vae(tmp_path / "eager" / "checkpoint.pt").state_dict()
+    b = load_vae(tmp_path / "compiled" / "checkpoint.pt").state_dict()
+    assert a.keys() == b.keys()
+    # the trained parameters (the latent stats measured after training are eigenvectors, which
+    # amplify rounding; they are measured by the same eager code in both runs)
+    for name, _ in eager.vae.named_parameters():
+        assert torch.allclose(a[name], b[name], rtol=1e-4, atol=1e-5), name
+    # the steps moved the weights well past that tolerance: the two runs are not two untouched models
+    assert max(float((a[k] - initial[k]).abs().max()) for k in ("stem.weight", "expand.weight")) > 1e-3
+
+
 def test_init_starts_from_an_exported_checkpoint_with_a_fresh_schedule(tmp_path):
     config = _tiny_genome_config(steps=12)
     Trainer(config, tmp_path / "first", log=lambda *_: None).run()

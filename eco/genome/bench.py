@@ -23,18 +23,20 @@ import torch
 from eco.genome.config import load_genome_config
 from eco.genome.data import SyntheticBatches, batch_stream
 from eco.genome.loss import vae_loss
-from eco.genome.model import VAE
+from eco.genome.model import VAE, training_forward
 
 
 def bench(config, device: str = "cpu", seconds: float = 20.0, precision: str = "bf16", compile: bool = False) -> dict:
     """Measure generator and model throughput for ``config`` (GenomeConfig) on ``device``.
 
     ``precision``: ``bf16`` autocasts the forward pass on CUDA (the trainer's setting; on the CPU it
-    runs fp32 either way), ``fp32`` never does. ``compile``: the model step runs ``torch.compile``d
-    (its compilation happens in the warm-up, outside the timing)."""
+    runs fp32 either way), ``fp32`` never does. ``compile`` (or ``train.compile``): the encoder and
+    decoder run ``torch.compile``d as in the trainer (``training_forward``; the compilation happens
+    in the warm-up, outside the timing)."""
     if precision not in ("bf16", "fp32"):
         raise ValueError(f"precision must be bf16 or fp32, got {precision!r}")
     t, m = config.train, config.model
+    compile = compile or t.compile
     data = SyntheticBatches(m.grid, t.batch_size, t.seed, valid_only=t.valid_only)
     start, batches = time.perf_counter(), []
     while time.perf_counter() - start < seconds / 4 or not batches:
@@ -49,11 +51,12 @@ def bench(config, device: str = "cpu", seconds: float = 20.0, precision: str = "
     opt = torch.optim.AdamW(vae.parameters(), lr=t.lr)
     labels = batches[0].to(dev)
     amp = precision == "bf16" and dev.type == "cuda"
-    model = torch.compile(vae) if compile else vae
+    # the trainer's path: eps from a seeded generator, encoder and decoder compiled with ``compile``
+    forward, noise = training_forward(vae, compile), torch.Generator(device=dev)
 
     def step():
         with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=amp):
-            logits, mean, logvar = model(labels)
+            logits, mean, logvar = forward(labels, generator=noise)
         loss = vae_loss(logits.float(), labels, mean.float(), logvar.float(), t.beta)["loss"]
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -151,12 +151,14 @@ class VAE(nn.Module):
         ``generator`` draws eps (the trainer reseeds it every step so that a resumed run is identical).
         """
         mean, logvar = self.encode_tensor(labels)
-        if sample:
-            eps = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
-            z = mean + torch.exp(0.5 * logvar) * eps
-        else:
-            z = mean
+        z = self.sample_latent(mean, logvar, generator) if sample else mean
         return self.decode_logits(z), mean, logvar
+
+    @staticmethod
+    def sample_latent(mean: torch.Tensor, logvar: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+        """z = mean + exp(logvar / 2) * eps (B, d), eps ~ N(0, I) drawn from ``generator``."""
+        eps = torch.randn(mean.shape, generator=generator, device=mean.device, dtype=mean.dtype)
+        return mean + torch.exp(0.5 * logvar) * eps
 
     # ------------------------------------------------------------------ genome API (numpy in/out)
     @property
@@ -245,3 +247,23 @@ class VAE(nn.Module):
         self.train(was_training)
         g = self.config.grid
         return torch.cat(out).numpy() if out else np.zeros((0, g, g, g), np.uint8)
+
+
+def training_forward(vae: VAE, compile: bool = False):
+    """The sampling training path of ``vae``, ``forward(labels, generator) -> (logits, mean, logvar)``.
+
+    With ``compile`` the encoder and the decoder each run ``torch.compile``d (compiled on the first
+    call, again for a new batch shape) and the eps draw between them stays eager: it takes the
+    trainer's seeded ``torch.Generator``, which a compiled graph would break at. The weights stay
+    ``vae``'s own, so checkpoints and exports are unchanged. Measured on an H100 (docs/benchmarks.md,
+    "Each training choice's effect"): 1.28x the eager model step at 32^3 and 64^3.
+    """
+    if not compile:
+        return vae
+    encode, decode = torch.compile(vae.encode_tensor), torch.compile(vae.decode_logits)
+
+    def forward(labels: torch.Tensor, generator: torch.Generator | None = None):
+        mean, logvar = encode(labels)
+        return decode(vae.sample_latent(mean, logvar, generator)), mean, logvar
+
+    return forward

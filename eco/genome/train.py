@@ -51,7 +51,7 @@ from eco.genome.data import batch_stream, heldout_designs, latent_stats_designs,
 from eco.genome.loss import vae_loss
 from eco.genome.metrics import evaluate_vae, latent_stats
 from eco.genome.grow import grow_into
-from eco.genome.model import VAE
+from eco.genome.model import VAE, training_forward
 from eco.genome.pool import ReusePool, fresh_per_step, pool_capacity
 
 CHECKPOINT_NAME = "checkpoint.pt"
@@ -249,6 +249,7 @@ class Trainer:
         window_start, window_designs, last_save = time.monotonic(), 0, self.step
         self.vae.train()
         noise = torch.Generator(device=self.device)
+        forward = training_forward(self.vae, t.compile)
         stopped_early = False
         for labels in stream:
             lr, beta = learning_rate(self.config, self.step), kl_weight(self.config, self.step)
@@ -259,7 +260,7 @@ class Trainer:
                 labels = pool.batch(labels, self.step)
             noise.manual_seed(step_seed(t.seed + 1, self.step))  # eps of step t depends on (seed, t) only
             with torch.autocast(self.device.type, dtype=torch.bfloat16, enabled=use_amp):
-                logits, mean, logvar = self.vae(labels, generator=noise)
+                logits, mean, logvar = forward(labels, generator=noise)
             terms = vae_loss(logits.float(), labels, mean.float(), logvar.float(), beta, t.class_weight_floor, t.weighted_ce)
             self.optimizer.zero_grad(set_to_none=True)
             terms["loss"].backward()

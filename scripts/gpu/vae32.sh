@@ -37,7 +37,9 @@
 #     (fresh optimizer and schedule from the exported weights, new seed so that it sees new designs;
 #      carry the two files in the job's tree)
 # Environment: MINUTES (18), W data workers (4), BATCH (256), R and CL (fitted when unset; CL is
-# true/false for channels-last), RMAX (16), SEED (7), LR (5e-4), COUNT (1000), RUN (/tmp/vae32run),
+# true/false for channels-last), COMPILE (false; true: train.compile, 1.28x the model step on an H100
+# after ~50 s of compilation, and the start-up benchmarks time the compiled step), RMAX (16),
+# SEED (7), LR (5e-4), COUNT (1000), RUN (/tmp/vae32run),
 # PYTHON (python3), SET (more overrides, e.g. SET="train.beta=0.04"); NAME, CONFIG, GROW,
 # GROW_LINEAGE (set by vae64.sh). DRY=1 runs it all on the
 # CPU in 10-25 minutes with tiny sizes (most of it compiling the noise an untrained model decodes; checks paths,
@@ -59,6 +61,7 @@ batch=${BATCH:-256}
 seed=${SEED:-7}
 lr=${LR:-5e-4}
 count=${COUNT:-1000}
+compile=${COMPILE:-false}
 dev=cuda
 export PYTHONUNBUFFERED=1
 log="$dir/$name.log"
@@ -69,7 +72,7 @@ if [ "${DRY:-0}" = 1 ]; then
   dev=cpu; minutes=${MINUTES:-2}; batch=${BATCH:-8}; workers=${W:-1}; count=${COUNT:-2}
   tiny="train.eval_count=1 train.stats_count=16 train.pool_size=64 train.eval_every=1000 train.checkpoint_every=2 train.warmup_steps=1 train.steps=6"
 fi
-say "$name: config=$config dir=$dir run=$run minutes=$minutes workers=$workers batch=$batch seed=$seed lr=$lr dev=$dev"
+say "$name: config=$config dir=$dir run=$run minutes=$minutes workers=$workers batch=$batch seed=$seed lr=$lr compile=$compile dev=$dev"
 { nvidia-smi -L 2>/dev/null || echo "no nvidia-smi"; $py -c "import torch, sys; print(sys.version.split()[0], 'torch', torch.__version__, 'cuda', torch.cuda.is_available())"; nproc; } 2>&1 | tee -a "$log"
 
 # 1. throughput: the model step per memory layout (sequential, on the GPU) while the data stream
@@ -80,7 +83,7 @@ if [ -z "${R:-}" ] || [ -z "${CL:-}" ]; then
   $py -m eco.genome.bench --config $config --data-only --workers "$workers" --seconds $secs > /tmp/$name-bench-data.json 2>>"$log" &
   data_pid=$!
   for cl in false true; do
-    $py -m eco.genome.bench --config $config --device $dev --seconds $msecs --set train.batch_size=$mbatch train.reuse=1 train.channels_last=$cl \
+    $py -m eco.genome.bench --config $config --device $dev --seconds $msecs --set train.batch_size=$mbatch train.reuse=1 train.channels_last=$cl train.compile=$compile \
       > /tmp/$name-bench-cl-$cl.json 2>>"$log" || echo '{"model_designs_per_s": 0}' > /tmp/$name-bench-cl-$cl.json
   done
   wait $data_pid || echo '{"stream_designs_per_s": 0}' > /tmp/$name-bench-data.json
@@ -113,7 +116,7 @@ say "chosen: channels_last=$CL reuse=$R batch=$batch (fresh designs per step $((
 if [ -n "${INIT:-}" ]; then start="--init $INIT"; lineage=${LINEAGE:-}; else start="--grow $grow"; lineage=${LINEAGE:-$grow_lineage}; fi
 [ -e "${INIT:-$grow}" ] || { say "missing ${INIT:-$grow}: the model to start from (GROW or INIT)"; touch "$dir/DONE"; exit 1; }
 fit="--fit-steps"; [ "$dev" = cpu ] && fit=""
-cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/$name.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.data_workers=$workers train.seed=$seed train.lr=$lr ${SET:-} $tiny"
+cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/$name.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.compile=$compile train.data_workers=$workers train.seed=$seed train.lr=$lr ${SET:-} $tiny"
 say "train: $cmd"
 ( while sleep 20; do cp "$run/metrics.jsonl" "$dir/metrics.jsonl" 2>/dev/null; done ) &
 copier=$!
@@ -125,7 +128,7 @@ if [ ! -e "$run/checkpoint.pt" ]; then say "training failed (status $trained) be
 say "training status $trained"
 
 # 3. export (latent stats re-measured with the fp16 weights) and evaluate on COUNT held-out designs
-note="$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || true), $(date -u +%F), scripts/gpu/$name.sh: $minutes min, $workers data workers, reuse $R, channels_last $CL"
+note="$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || true), $(date -u +%F), scripts/gpu/$name.sh: $minutes min, $workers data workers, reuse $R, channels_last $CL, compile $compile"
 [ "$dev" = cpu ] && note="CPU dry run of scripts/gpu/$name.sh, $(date -u +%F)"
 say "export: $run/checkpoint.pt -> $dir/$name.pt"
 $py -m eco.genome.export "$run/checkpoint.pt" "$dir/$name.pt" --device $dev --count "$count" --remeasure-latent \

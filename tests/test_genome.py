@@ -365,6 +365,28 @@ def test_probe_fits_a_fixed_set():
     assert [r["step"] for r in rows] == [0, 125, 250]
     # an untrained decoder reconstructs almost nothing; 250 steps on 4 fixed designs fit them
     assert rows[0]["occupied_iou"] < 0.2 and rows[-1]["occupied_iou"] > 0.9, rows
+    # ... and four memorised designs do not generalise to four others
+    assert rows[-1]["heldout_occupied_iou"] < rows[-1]["occupied_iou"] - 0.1, rows[-1]
+
+
+def test_probe_init_starts_from_the_checkpoints_weights(tmp_path):
+    from eco.genome.metrics import reconstruction_metrics
+    from eco.genome.probe import fixed_designs, probe
+
+    config = GenomeConfig(model=VAEConfig(grid=8, latent_size=16, width=4, levels=1, groups=2),
+                          train=TrainConfig(steps=1, batch_size=4, lr=1e-3))
+    torch.manual_seed(3)
+    path = tmp_path / "vae.pt"
+    save_checkpoint(path, training_payload(VAE(config.model), config, step=7, metrics={}))
+    rows = probe(config, designs=4, steps=0, init=path, log=lambda *_: None)
+    vae = load_vae(path)
+    designs = fixed_designs(config, 4, 5)
+    expected = reconstruction_metrics(designs, vae.decode(vae.encode(designs)[0]))
+    assert rows[0]["occupied_iou"] == pytest.approx(expected["occupied_iou"])
+    assert rows[0]["bone_iou"] == pytest.approx(expected["bone_iou"], nan_ok=True)
+    other = GenomeConfig(model=dataclasses.replace(config.model, width=8), train=config.train)
+    with pytest.raises(ConfigError, match="--init"):
+        probe(other, designs=4, steps=0, init=path, log=lambda *_: None)
 
 
 def test_valid_body_plans_all_compile_and_extend_deterministically():

@@ -48,7 +48,7 @@ def probe(config: GenomeConfig, designs: int = 256, steps: int = 2000, report_ev
           seed: int = 5, log=print, init: str | Path | None = None) -> list[dict[str, float]]:
     """Train ``config.model`` on ``designs`` fixed designs (generator seed ``seed``) for ``steps``
     AdamW steps of ``config.train.batch_size``, constant lr ``config.train.lr``, beta and
-    class-weighted CE from ``config.train`` (no warm-ups); report the fit every ``report_every``.
+    class-weighted CE from ``config.train`` (no warm-ups from a fresh model); report the fit every ``report_every``.
     ``init``: start from that checkpoint's weights (its model config must be ``config.model``);
     the lr then ramps up linearly over ``train.warmup_steps``, because a fresh AdamW's first
     full-size steps knock a trained model off its minimum (at 32³, 10 steps at 3e-4 cost 0.09
@@ -60,9 +60,6 @@ def probe(config: GenomeConfig, designs: int = 256, steps: int = 2000, report_ev
     """
     t = config.train
     torch.manual_seed(t.seed)
-    designs_np = fixed_designs(config, designs, seed)
-    others = fixed_designs(config, designs, seed + 1)
-    data = torch.as_tensor(designs_np).long()
     if init is None:
         vae = VAE(config.model)
     else:
@@ -73,6 +70,9 @@ def probe(config: GenomeConfig, designs: int = 256, steps: int = 2000, report_ev
                 f"{to_dict(config.model)}; pass the --config it was trained with"
             )
         vae.train()
+    designs_np = fixed_designs(config, designs, seed)
+    others = fixed_designs(config, designs, seed + 1)
+    data = torch.as_tensor(designs_np).long()
     opt = torch.optim.AdamW(vae.parameters(), lr=t.lr, weight_decay=t.weight_decay)
     pick = torch.Generator().manual_seed(t.seed)
     rows, start, kl = [], time.perf_counter(), float("nan")

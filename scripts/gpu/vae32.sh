@@ -38,7 +38,7 @@
 #      carry the two files in the job's tree)
 # Environment: MINUTES (18), W data workers (4), BATCH (256), R and CL (fitted when unset; CL is
 # true/false for channels-last), COMPILE (false; true: train.compile, 1.28x the model step on an H100
-# after ~50 s of compilation, and the start-up benchmarks time the compiled step), RMAX (16),
+# after ~35 s more start-up, and the start-up benchmarks time the compiled step), RMAX (16),
 # SEED (7), LR (5e-4), COUNT (1000), RUN (/tmp/vae32run),
 # PYTHON (python3), SET (more overrides, e.g. SET="train.beta=0.04"); NAME, CONFIG, GROW,
 # GROW_LINEAGE (set by vae64.sh). DRY=1 runs it all on the

@@ -371,7 +371,7 @@ def test_probe_fits_a_fixed_set():
 
 def test_probe_init_starts_from_the_checkpoints_weights(tmp_path):
     from eco.genome.metrics import reconstruction_metrics
-    from eco.genome.probe import fixed_designs, probe
+    from eco.genome.probe import probe
 
     config = GenomeConfig(model=VAEConfig(grid=8, latent_size=16, width=4, levels=1, groups=2),
                           train=TrainConfig(steps=1, batch_size=4, lr=1e-3))
@@ -380,7 +380,7 @@ def test_probe_init_starts_from_the_checkpoints_weights(tmp_path):
     save_checkpoint(path, training_payload(VAE(config.model), config, step=7, metrics={}))
     rows = probe(config, designs=4, steps=0, init=path, log=lambda *_: None)
     vae = load_vae(path)
-    designs = fixed_designs(config, 4, 5)
+    designs = heldout_designs(8, 4, 5)  # the probe's fixed set: seed 5, every design
     expected = reconstruction_metrics(designs, vae.decode(vae.encode(designs)[0]))
     assert rows[0]["occupied_iou"] == pytest.approx(expected["occupied_iou"])
     assert rows[0]["bone_iou"] == pytest.approx(expected["bone_iou"], nan_ok=True)

@@ -178,9 +178,10 @@ class TrainConfig:
     channels_last: bool = False
     """Train with channels-last 3D tensors (NDHWC memory layout; a speed option on GPUs)."""
     compile: bool = False
-    """Run the training step's encoder and decoder ``torch.compile``d (``eco.genome.model.training_forward``;
-    a speed option on GPUs: 1.28x the model step on an H100, after about 35 s more start-up for the compilation; the
-    same weights and results up to floating-point rounding)."""
+    """Run the training step's encoder and decoder ``torch.compile``d
+    (``eco.genome.model.training_forward``; a speed option on GPUs: 1.28x the model step on an H100,
+    after about 35 s more start-up for the compilation; the same weights and results up to
+    floating-point rounding)."""
 
     def __post_init__(self) -> None:
         if self.reuse < 1 or self.batch_size % self.reuse:

@@ -23,25 +23,15 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from eco.config import ConfigError, to_dict
 from eco.genome.checkpoint import CheckpointError, load_vae
 from eco.genome.config import GenomeConfig, load_genome_config
-from eco.genome.data import valid_body_plans
+from eco.genome.data import heldout_designs
 from eco.genome.loss import vae_loss
 from eco.genome.metrics import reconstruction_metrics
 from eco.genome.model import VAE
-from eco.morph import generate_body_plans
-
-
-def fixed_designs(config: GenomeConfig, count: int, seed: int) -> np.ndarray:
-    """``count`` designs (count, G, G, G) of generator seed ``seed``: only ones that compile with
-    ``train.valid_only``."""
-    if config.train.valid_only:
-        return valid_body_plans(count, config.model.grid, seed)
-    return generate_body_plans(count, grid=config.model.grid, seed=seed)
 
 
 def probe(config: GenomeConfig, designs: int = 256, steps: int = 2000, report_every: int = 250,
@@ -70,8 +60,8 @@ def probe(config: GenomeConfig, designs: int = 256, steps: int = 2000, report_ev
                 f"{to_dict(config.model)}; pass the --config it was trained with"
             )
         vae.train()
-    designs_np = fixed_designs(config, designs, seed)
-    others = fixed_designs(config, designs, seed + 1)
+    designs_np = heldout_designs(config.model.grid, designs, seed, t.valid_only)
+    others = heldout_designs(config.model.grid, designs, seed + 1, t.valid_only)
     data = torch.as_tensor(designs_np).long()
     opt = torch.optim.AdamW(vae.parameters(), lr=t.lr, weight_decay=t.weight_decay)
     pick = torch.Generator().manual_seed(t.seed)

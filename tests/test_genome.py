@@ -207,6 +207,35 @@ def test_init_starts_from_an_exported_checkpoint_with_a_fresh_schedule(tmp_path)
         Trainer(other, tmp_path / "other", init=export, log=lambda *_: None)
 
 
+
+def test_resume_refuses_other_training_settings_or_other_starting_weights(tmp_path):
+    """A resumed run takes its own steps: a command asking for another seed, loss weight or --init
+    file would have its settings silently ignored (on a GPU machine a finished run then re-exported
+    its old model as the new one), so it is refused; the schedule's length may change."""
+    config = _tiny_genome_config(steps=4)
+    Trainer(config, tmp_path / "first", log=lambda *_: None).run()
+    export = tmp_path / "export.pt"
+    save_checkpoint(export, training_payload(load_vae(tmp_path / "first" / "checkpoint.pt"), config, step=4, metrics={}, half=True))
+    other_export = tmp_path / "other.pt"
+    save_checkpoint(other_export, training_payload(load_vae(tmp_path / "first" / "checkpoint.pt"), config, step=3, metrics={}, half=True))
+    tuned = GenomeConfig(model=config.model, train=dataclasses.replace(config.train, seed=1))
+    Trainer(tuned, tmp_path / "tuned", init=export, log=lambda *_: None).run(max_minutes=0.0)
+    for train, match in (
+        (dataclasses.replace(tuned.train, seed=2), r"train.seed 1 -> 2"),
+        (dataclasses.replace(tuned.train, weighted_ce=0.3), r"train.weighted_ce 1.0 -> 0.3"),
+    ):
+        with pytest.raises(ConfigError, match=f"cannot --resume .*{match}.*another --out"):
+            Trainer(GenomeConfig(model=config.model, train=train), tmp_path / "tuned", resume=True, init=export, log=lambda *_: None)
+    with pytest.raises(ConfigError, match=r"--init other.pt \(the run started from export.pt, other weights\)"):
+        Trainer(tuned, tmp_path / "tuned", resume=True, init=other_export, log=lambda *_: None)
+    # what only changes the schedule's length, speed or bookkeeping may change
+    longer = GenomeConfig(model=config.model, train=dataclasses.replace(tuned.train, steps=9, data_workers=1, eval_every=7))
+    resumed = Trainer(longer, tmp_path / "tuned", resume=True, init=export, log=lambda *_: None)
+    assert resumed.step == 1 and resumed.start["name"] == "export.pt"
+    resumed.run(max_minutes=0.0)  # its next checkpoint keeps the start
+    assert Trainer(tuned, tmp_path / "tuned", resume=True, log=lambda *_: None).step == 2
+
+
 class _FakeTime:
     """``time`` as eco.genome.train sees it, with a clock that advances 50 ms at every reading: the
     wall-time logic then sees the same times however loaded the machine is."""

@@ -10,7 +10,9 @@ with a checkpoint, before a wall-time limit. ``--init CHECKPOINT`` starts from t
 another checkpoint of the same model config (a training checkpoint or an fp16 export such as the
 shipped one) with a fresh optimizer and schedule: a continuation that needs no optimizer state,
 e.g. across GPU sessions. With ``--resume`` too, an existing run checkpoint wins (a killed
-fine-tune resumes instead of starting over). ``--fit-steps`` (with ``--max-minutes``) sets
+fine-tune resumes instead of starting over), provided the command repeats the run's own training
+settings and starting weights: one that changes them (another seed, lr, loss weight, ``--init``
+file) is refused, since its steps would never be taken (``RESUME_MAY_CHANGE`` lists what may change). ``--fit-steps`` (with ``--max-minutes``) sets
 ``train.steps`` so that the cosine schedule ends at the wall-time limit: it times the second half
 of the warm-up (whose learning rate does not depend on ``steps``) and extrapolates; the fitted
 count is saved in the checkpoint and a resumed run keeps it (re-run with ``--set train.steps=N``
@@ -46,7 +48,7 @@ import torch
 
 from eco.config import ConfigError, parse_overrides, to_dict
 from eco.genome.checkpoint import CheckpointError, checkpoint_config, load_weights, read_checkpoint, save_checkpoint, training_payload
-from eco.genome.config import GenomeConfig, load_genome_config
+from eco.genome.config import GenomeConfig, TrainConfig, load_genome_config
 from eco.genome.data import batch_stream, heldout_designs, latent_stats_designs, step_seed
 from eco.genome.loss import vae_loss
 from eco.genome.metrics import evaluate_vae, latent_stats
@@ -111,8 +113,12 @@ class Trainer:
         self.metrics: dict = {}
         self.steps_fitted = False  # train.steps was chosen by --fit-steps (kept on resume)
         path = self.out / CHECKPOINT_NAME
+        # what the run started from (a digest of the --init / --grow file), kept in every checkpoint
+        self.start = _start_of(init if init is not None else grow, "init" if init is not None else "grow")
         if resume and path.is_file():
             payload = self._load_weights(path, "resume")
+            _check_resumable(path, payload, self.config.train, self.start)
+            self.start = payload.get("start", self.start)
             if "optimizer" in payload:
                 self.optimizer.load_state_dict(payload["optimizer"])
             self.step, self.metrics = int(payload["step"]), dict(payload.get("metrics", {}))
@@ -204,6 +210,7 @@ class Trainer:
         self.vae.train()
         payload = training_payload(self.vae, self.config, self.step, self.metrics, self.optimizer)
         payload["steps_fitted"] = self.steps_fitted
+        payload["start"] = self.start
         save_checkpoint(self.out / CHECKPOINT_NAME, payload)
         if self.export_path is not None:  # the weights as they ship (fp16, no optimizer), e.g. for a cut-off GPU call
             save_checkpoint(self.export_path, training_payload(self.vae, self.config, self.step, self.metrics, half=True))
@@ -366,6 +373,44 @@ def _yaml(data: dict) -> str:
     import yaml
 
     return yaml.safe_dump(data, sort_keys=False)
+
+
+# Settings a resumed run may change: the schedule's length (extending a run) and what only changes
+# speed or bookkeeping. Any other train.* value changes the steps themselves.
+RESUME_MAY_CHANGE = frozenset({"steps", "data_workers", "compile", "channels_last", "eval_every", "eval_count", "checkpoint_every"})
+
+
+def _start_of(path: str | Path | None, how: str) -> dict | None:
+    """``{"how": "init"|"grow", "name": file name, "sha256": digest of its bytes}`` of the starting
+    weights, or None for a run from random weights. The digest, not the path, identifies them: a run
+    folder may be resumed from another checkout or machine."""
+    if path is None or not Path(path).is_file():  # a missing file is reported where it is loaded
+        return None
+    import hashlib
+
+    return {"how": how, "name": Path(path).name, "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+
+
+def _check_resumable(path: Path, payload: dict, train: TrainConfig, start: dict | None) -> None:
+    """Refuse to ``--resume`` a run checkpoint under other training settings or other starting weights.
+
+    Resuming continues the run's own steps; a command that asks for another seed, learning rate,
+    loss weight, ... or another ``--init`` would otherwise be silently ignored (its steps never taken:
+    a finished run then just re-exports its old model)."""
+    stored = checkpoint_config(payload).train
+    changed = [
+        f"train.{f.name} {getattr(stored, f.name)!r} -> {getattr(train, f.name)!r}"
+        for f in dataclasses.fields(stored)
+        if f.name not in RESUME_MAY_CHANGE and getattr(stored, f.name) != getattr(train, f.name)
+    ]
+    before = payload.get("start")
+    if start is not None and before is not None and start["sha256"] != before["sha256"]:
+        changed.append(f"--{start['how']} {start['name']} (the run started from {before['name']}, other weights)")
+    if changed:
+        raise ConfigError(
+            f"cannot --resume {path}: this command changes {'; '.join(changed)}; repeat the run's own settings "
+            f"(its config.yaml) to continue it, or give another --out to start a new run"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

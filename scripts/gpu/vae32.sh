@@ -25,21 +25,24 @@
 #   vae32.json      the sidecar: metrics on COUNT (1000) held-out designs, commands, lineage
 #                   (the 16^3 model's five stages, then this one): ready to ship
 #   DONE            written last
-# The full training checkpoint (with the optimizer, ~45 MB) stays in RUN (default /tmp/vae32run).
+# The full training checkpoint (with the optimizer, ~45 MB) stays in RUN (default /tmp/vae32run-<digest
+# of the command's start, seed, lr, batch, R, CL and SET>: the same command on the same machine
+# resumes its own run, any other starts a new one; the trainer refuses to resume a run under other
+# settings, and then nothing is exported).
 #
 # Usage, from the repo root on the GPU machine (torch with CUDA; no bundle needed):
 #   one call, foreground:  MINUTES=6 bash scripts/gpu/vae32.sh
 #   20 minutes, detached:  call 1: setsid nohup bash scripts/gpu/vae32.sh /tmp/v32 > /tmp/v32.out 2>&1 < /dev/null &
 #                                  sleep 540; cp /tmp/v32/* $OUT/
 #                          call 2: sleep 540; cp /tmp/v32/* $OUT/      call 3: until [ -e /tmp/v32/DONE ]; do sleep 10; done; cp /tmp/v32/* $OUT/
-#   same machine, continue a stopped run:   RUN=/tmp/vae32run bash scripts/gpu/vae32.sh   (--resume wins)
+#   same machine, continue a stopped run:   the same command again (its RUN digest is the same)
 #   later window, continue an export:       INIT=path/vae32.pt LINEAGE=path/vae32.json SEED=11 LR=2e-4 bash scripts/gpu/vae32.sh
 #     (fresh optimizer and schedule from the exported weights, new seed so that it sees new designs;
 #      carry the two files in the job's tree)
 # Environment: MINUTES (18), W data workers (4), BATCH (256), R and CL (fitted when unset; CL is
 # true/false for channels-last), COMPILE (false; true: train.compile, 1.28x the model step on an H100
 # after ~35 s more start-up, and the start-up benchmarks time the compiled step), RMAX (16),
-# SEED (7), LR (5e-4), COUNT (1000), RUN (/tmp/vae32run),
+# SEED (7), LR (5e-4), COUNT (1000), RUN (see above),
 # PYTHON (python3), SET (more overrides, e.g. SET="train.beta=0.04"); NAME, CONFIG, GROW,
 # GROW_LINEAGE (set by vae64.sh). DRY=1 runs it all on the
 # CPU in 10-25 minutes with tiny sizes (most of it compiling the noise an untrained model decodes; checks paths,
@@ -54,7 +57,6 @@ name=${NAME:-vae32}
 config=${CONFIG:-configs/vae/grid32-grow.yaml}
 grow=${GROW:-eco/assets/vae/grid16.pt}
 grow_lineage=${GROW_LINEAGE:-${grow%.pt}.json}
-run=${RUN:-/tmp/${name}run}
 minutes=${MINUTES:-18}
 workers=${W:-4}
 batch=${BATCH:-256}
@@ -63,6 +65,10 @@ lr=${LR:-5e-4}
 count=${COUNT:-1000}
 compile=${COMPILE:-false}
 dev=cuda
+# the run folder of this very command: 2026-12-24, a second command on a warm machine with another
+# seed and loss weight found the first command's finished run in the one default folder, resumed
+# it, took no step and re-exported its model
+run=${RUN:-/tmp/${name}run-$(echo "$config ${INIT:-$grow} $seed $lr $batch ${R:-} ${CL:-} ${SET:-} ${DRY:-0}" | md5sum | cut -c1-8)}
 export PYTHONUNBUFFERED=1
 log="$dir/$name.log"
 say() { echo "$(date -u +%T) $*" | tee -a "$log"; }
@@ -118,13 +124,18 @@ if [ -n "${INIT:-}" ]; then start="--init $INIT"; lineage=${LINEAGE:-}; else sta
 fit="--fit-steps"; [ "$dev" = cpu ] && fit=""
 cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/$name.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.compile=$compile train.data_workers=$workers train.seed=$seed train.lr=$lr ${SET:-} $tiny"
 say "train: $cmd"
+started=$(mktemp); sleep 1  # the checkpoint must be newer than this to be this command's
 ( while sleep 20; do cp "$run/metrics.jsonl" "$dir/metrics.jsonl" 2>/dev/null; done ) &
 copier=$!
 $cmd 2>&1 | tee -a "$log"
 trained=${PIPESTATUS[0]}
 kill $copier 2>/dev/null
 cp "$run/metrics.jsonl" "$dir/metrics.jsonl"
-if [ ! -e "$run/checkpoint.pt" ]; then say "training failed (status $trained) before its first checkpoint: nothing to export"; touch "$dir/DONE"; exit 1; fi
+# a failed command exports nothing unless it wrote a checkpoint (a run cut off in its steps); a refused
+# --resume (other settings) must not re-export the folder's old model as this command's
+if [ ! -e "$run/checkpoint.pt" ] || { [ "$trained" != 0 ] && [ ! "$run/checkpoint.pt" -nt "$started" ]; }; then
+  say "training failed (status $trained) before writing a checkpoint: nothing to export"; touch "$dir/DONE"; exit 1
+fi
 say "training status $trained"
 
 # 3. export (latent stats re-measured with the fp16 weights) and evaluate on COUNT held-out designs

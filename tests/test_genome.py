@@ -148,6 +148,16 @@ def test_training_lowers_heldout_loss(tmp_path):
     assert vae.step == 200
     # the latent stats were measured: not the initial zeros / ones
     assert vae.latent_std.min() > 0 and not torch.allclose(vae.latent_std, torch.ones(16))
+    # every log row says how fast designs were presented and what share of the wall time the loop
+    # spent blocked on the data stream (in-process generation here: all of it between steps)
+    import json
+
+    rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    logged = [r for r in rows if "designs_per_s" in r]
+    assert [r["step"] for r in logged] == [50, 100, 150, 200]
+    for r in logged:
+        assert r["designs_per_s"] > 0 and r["fresh_designs_per_s"] == r["designs_per_s"]  # reuse 1
+        assert 0.0 < r["data_wait_fraction"] < 1.0
 
 
 def test_resume_continues_identically(tmp_path):

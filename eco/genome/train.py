@@ -254,11 +254,15 @@ class Trainer:
         bar = _progress(self.step, t.steps)
         fit_start = (t.warmup_steps // 2, None)  # (step, wall time) where the warm-up timing starts
         window_start, window_designs, last_save = time.monotonic(), 0, self.step
+        # host time blocked on the data stream: with the device queue it tells a data-bound run from a
+        # step-bound one (2026-12-24: a compiled run drew far fewer fresh designs than either bound said)
+        window_wait, wait_start = 0.0, time.monotonic()
         self.vae.train()
         noise = torch.Generator(device=self.device)
         forward = training_forward(self.vae, t.compile)
         stopped_early = False
         for labels in stream:
+            window_wait += time.monotonic() - wait_start
             lr, beta = learning_rate(self.config, self.step), kl_weight(self.config, self.step)
             for group in self.optimizer.param_groups:
                 group["lr"] = lr
@@ -292,9 +296,13 @@ class Trainer:
                 row = {"step": self.step, "lr": lr, "beta": beta, **{k: float(v.detach()) for k, v in terms.items()}}
                 row["designs_per_s"] = window_designs / max(now - window_start, 1e-9)
                 row["fresh_designs_per_s"] = row["designs_per_s"] / t.reuse
-                window_start, window_designs = now, 0
+                row["data_wait_fraction"] = window_wait / max(now - window_start, 1e-9)
+                window_start, window_designs, window_wait = now, 0, 0.0
                 self.record(row)
-                bar.status(f"loss {row['loss']:.4f} ce {row['ce']:.4f} wce {row['wce']:.4f} kl {row['kl']:.4f} {row['designs_per_s']:.0f} designs/s")
+                bar.status(
+                    f"loss {row['loss']:.4f} ce {row['ce']:.4f} wce {row['wce']:.4f} kl {row['kl']:.4f} "
+                    f"{row['designs_per_s']:.0f} designs/s, {100 * row['data_wait_fraction']:.0f}% waiting for data"
+                )
             if self.step % t.eval_every == 0 or at_end:
                 self.metrics = {"step": self.step, **self.evaluate()}
                 self.record(self.metrics)
@@ -312,6 +320,7 @@ class Trainer:
                 break
             if self.step >= t.steps and not fitting:
                 break
+            wait_start = time.monotonic()
         if self.step != last_save or not (self.out / CHECKPOINT_NAME).is_file():  # train.steps 0: the --init weights
             self.save()
         bar.close()

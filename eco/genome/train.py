@@ -12,10 +12,10 @@ shipped one) with a fresh optimizer and schedule: a continuation that needs no o
 e.g. across GPU sessions. With ``--resume`` too, an existing run checkpoint wins (a killed
 fine-tune resumes instead of starting over), provided the command repeats the run's own training
 settings and starting weights: one that changes them (another seed, lr, loss weight, ``--init``
-file) is refused, since its steps would never be taken (``RESUME_MAY_CHANGE`` lists what may change). ``--fit-steps`` (with ``--max-minutes``) sets
-``train.steps`` so that the cosine schedule ends at the wall-time limit: it times the second half
-of the warm-up (whose learning rate does not depend on ``steps``) and extrapolates; the fitted
-count is saved in the checkpoint and a resumed run keeps it (re-run with ``--set train.steps=N``
+file) is refused, since its steps would never be taken (``RESUME_MAY_CHANGE`` lists what may
+change). ``--fit-steps`` (with ``--max-minutes``) sets ``train.steps`` so that the cosine
+schedule ends at the wall-time limit: it times the second half of the warm-up (whose learning
+rate does not depend on ``steps``) and extrapolates; the fitted count is saved in the checkpoint and a resumed run keeps it (re-run with ``--set train.steps=N``
 from the checkpoint's config to repeat the run exactly on other hardware).
 
     python -m eco.genome.train --config configs/vae/grid16.yaml --device cuda --out runs/ft16 \

@@ -217,7 +217,6 @@ def test_init_starts_from_an_exported_checkpoint_with_a_fresh_schedule(tmp_path)
         Trainer(other, tmp_path / "other", init=export, log=lambda *_: None)
 
 
-
 def test_resume_refuses_other_training_settings_or_other_starting_weights(tmp_path):
     """A resumed run takes its own steps: a command asking for another seed, loss weight or --init
     file would have its settings silently ignored (on a GPU machine a finished run then re-exported
@@ -242,6 +241,7 @@ def test_resume_refuses_other_training_settings_or_other_starting_weights(tmp_pa
     longer = GenomeConfig(model=config.model, train=dataclasses.replace(tuned.train, steps=9, data_workers=1, eval_every=7))
     resumed = Trainer(longer, tmp_path / "tuned", resume=True, init=export, log=lambda *_: None)
     assert resumed.step == 1 and resumed.start["name"] == "export.pt"
+    assert resumed.start["sha256"] == load_vae(export).digest  # the file's stored digest, as eco.run records it
     resumed.run(max_minutes=0.0)  # its next checkpoint keeps the start
     assert Trainer(tuned, tmp_path / "tuned", resume=True, log=lambda *_: None).step == 2
 

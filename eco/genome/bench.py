@@ -7,7 +7,8 @@ designs only with ``train.valid_only``), ``model_designs_per_s`` (forward + back
 fixed batch, no data cost; bf16 autocast on CUDA unless ``--precision fp32``,
 ``train.channels_last`` as configured, ``torch.compile`` with ``--compile``) and the implied
 ``cores_to_feed_model``. ``--data-only --workers W`` instead times the training stream itself
-(``batch_stream`` with W worker processes, the trainer's data path): ``stream_designs_per_s``. Timing only: nothing here is asserted in tests.
+(``batch_stream`` with W worker processes, the trainer's data path): ``stream_designs_per_s``.
+Timing only: nothing here is asserted in tests.
 """
 
 from __future__ import annotations

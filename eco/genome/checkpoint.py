@@ -44,6 +44,18 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
     return _read_with_digest(path)[0]
 
 
+def stored_digest(path: str | Path) -> str | None:
+    """The SHA-256 (hex) that a checkpoint file stores for its payload, read from its header alone
+    (``read_checkpoint`` checks it against the payload); None when ``path`` is no readable eco
+    checkpoint file. It identifies the weights wherever the file is copied to."""
+    try:
+        with open(path, "rb") as f:
+            head = f.read(len(MAGIC) + 32)
+    except OSError:
+        return None
+    return head[len(MAGIC) :].hex() if len(head) == len(MAGIC) + 32 and head.startswith(MAGIC) else None
+
+
 def _read_with_digest(path: str | Path) -> tuple[dict[str, Any], str]:
     """``read_checkpoint`` and the file's stored (and checked) SHA-256, hex."""
     path = Path(path)

@@ -15,8 +15,9 @@ settings and starting weights: one that changes them (another seed, lr, loss wei
 file) is refused, since its steps would never be taken (``RESUME_MAY_CHANGE`` lists what may
 change). ``--fit-steps`` (with ``--max-minutes``) sets ``train.steps`` so that the cosine
 schedule ends at the wall-time limit: it times the second half of the warm-up (whose learning
-rate does not depend on ``steps``) and extrapolates; the fitted count is saved in the checkpoint and a resumed run keeps it (re-run with ``--set train.steps=N``
-from the checkpoint's config to repeat the run exactly on other hardware).
+rate does not depend on ``steps``) and extrapolates; the fitted count is saved in the checkpoint
+and a resumed run keeps it (re-run with ``--set train.steps=N`` from the checkpoint's config to
+repeat the run exactly on other hardware).
 
     python -m eco.genome.train --config configs/vae/grid16.yaml --device cuda --out runs/ft16 \
         --init eco/assets/vae/grid16.pt --resume --set train.seed=1 train.lr=5e-4
@@ -47,7 +48,9 @@ import numpy as np
 import torch
 
 from eco.config import ConfigError, parse_overrides, to_dict
-from eco.genome.checkpoint import CheckpointError, checkpoint_config, load_weights, read_checkpoint, save_checkpoint, training_payload
+from eco.genome.checkpoint import (
+    CheckpointError, checkpoint_config, load_weights, read_checkpoint, save_checkpoint, stored_digest, training_payload,
+)
 from eco.genome.config import GenomeConfig, TrainConfig, load_genome_config
 from eco.genome.data import batch_stream, heldout_designs, latent_stats_designs, step_seed
 from eco.genome.loss import vae_loss
@@ -390,14 +393,11 @@ RESUME_MAY_CHANGE = frozenset({"steps", "data_workers", "compile", "channels_las
 
 
 def _start_of(path: str | Path | None, how: str) -> dict | None:
-    """``{"how": "init"|"grow", "name": file name, "sha256": digest of its bytes}`` of the starting
-    weights, or None for a run from random weights. The digest, not the path, identifies them: a run
-    folder may be resumed from another checkout or machine."""
-    if path is None or not Path(path).is_file():  # a missing file is reported where it is loaded
-        return None
-    import hashlib
-
-    return {"how": how, "name": Path(path).name, "sha256": hashlib.sha256(Path(path).read_bytes()).hexdigest()}
+    """``{"how": "init"|"grow", "name": file name, "sha256": the checkpoint's stored digest}`` of the
+    starting weights, or None for a run from random weights. The digest, not the path, identifies
+    them: a run folder may be resumed from another checkout or machine."""
+    digest = None if path is None else stored_digest(path)  # a missing or foreign file is reported where it is loaded
+    return None if digest is None else {"how": how, "name": Path(path).name, "sha256": digest}
 
 
 def _check_resumable(path: Path, payload: dict, train: TrainConfig, start: dict | None) -> None:

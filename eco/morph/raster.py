@@ -79,34 +79,58 @@ def _extent(prim: Primitive) -> tuple[np.ndarray, np.ndarray]:
     return c - reach, c + reach
 
 
-def _depth(prim: Primitive, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(bone depth, soft inside) for points (..., 3).
+def _depth(prim: Primitive, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(bone depth, soft inside), each (len(x), len(y), len(z)), at the voxel centres x, y, z (1-D, float32).
 
     Bone depth is a normalised distance, < 1 inside the bone part (inf where outside it); soft
-    inside is a bool mask of the soft part.
+    inside is a bool mask of the soft part. Each coordinate's difference to the primitive depends
+    on one axis only, so it is formed on that axis (1-D) and broadcast: the arithmetic per voxel
+    is that of the points' coordinate triples, in the same order and precision (float32), without
+    building them.
     """
+    if isinstance(prim, Sphere):
+        c = np.asarray(prim.center, np.float32)
+        dist = _norm(*_rel((x, y, z), c))
+        bone = np.where(dist <= prim.bone_radius, dist / max(prim.bone_radius, 1e-9), np.inf)
+        return bone, dist <= prim.soft_radius
     if isinstance(prim, Capsule):
         a, b = np.asarray(prim.a, np.float32), np.asarray(prim.b, np.float32)
         ab = b - a
         length2 = float(ab @ ab)
-        rel = points - a
-        t = (rel @ ab) / length2 if length2 > 0 else np.zeros(points.shape[:-1], np.float32)
-        closest = np.clip(t, 0.0, 1.0)[..., None] * ab
-        dist = np.linalg.norm(rel - closest, axis=-1)
+        rel = _rel((x, y, z), a)
+        if length2 > 0:
+            t = _dot(rel, ab) / length2
+        else:
+            t = np.zeros((len(x), len(y), len(z)), np.float32)
+        clipped = np.clip(t, 0.0, 1.0)
+        dist = _norm(*(r - clipped * ab[i] for i, r in enumerate(rel)))
         soft = dist <= prim.soft_radius
         in_cylinder = (t >= 0.0) & (t <= 1.0)
         bone = np.where(in_cylinder & (dist <= prim.bone_radius), dist / max(prim.bone_radius, 1e-9), np.inf)
         return bone, soft
-    if isinstance(prim, Sphere):
-        dist = np.linalg.norm(points - np.asarray(prim.center, np.float32), axis=-1)
-        bone = np.where(dist <= prim.bone_radius, dist / max(prim.bone_radius, 1e-9), np.inf)
-        return bone, dist <= prim.soft_radius
-    local = (points - np.asarray(prim.center, np.float32)) @ np.asarray(prim.axes, np.float32).T
+    rel = _rel((x, y, z), np.asarray(prim.center, np.float32))
+    axes = np.asarray(prim.axes, np.float32)
     half = np.asarray(prim.half_extents, np.float32)
-    ratio = np.max(np.abs(local) / np.maximum(half, 1e-9), axis=-1)
-    soft = np.all(np.abs(local) <= half + prim.soft_margin, axis=-1)
+    local = [np.abs(_dot(rel, axes[k])) for k in range(3)]
+    ratio = np.maximum(np.maximum(local[0] / max(half[0], 1e-9), local[1] / max(half[1], 1e-9)), local[2] / max(half[2], 1e-9))
+    soft = (local[0] <= half[0] + prim.soft_margin) & (local[1] <= half[1] + prim.soft_margin) & (local[2] <= half[2] + prim.soft_margin)
     bone = np.where(ratio <= 1.0, ratio, np.inf)
     return bone, soft
+
+
+def _rel(axes: tuple[np.ndarray, np.ndarray, np.ndarray], origin: np.ndarray) -> list[np.ndarray]:
+    """The three coordinate differences to ``origin``, shaped (n, 1, 1), (1, n, 1), (1, 1, n) to broadcast."""
+    return [(axis - origin[i]).reshape([-1 if j == i else 1 for j in range(3)]) for i, axis in enumerate(axes)]
+
+
+def _dot(rel: list[np.ndarray], v: np.ndarray) -> np.ndarray:
+    """rel . v, summed in coordinate order (as a matrix product of the coordinate triples sums it)."""
+    return rel[0] * v[0] + rel[1] * v[1] + rel[2] * v[2]
+
+
+def _norm(d0: np.ndarray, d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+    """Euclidean length of (d0, d1, d2), summed in coordinate order (as ``np.linalg.norm`` over the last axis)."""
+    return np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
 
 
 def rasterize(primitives: list[Primitive], grid: int) -> np.ndarray:
@@ -123,9 +147,8 @@ def rasterize(primitives: list[Primitive], grid: int) -> np.ndarray:
         if np.any(hi_idx <= lo_idx):
             continue
         sl = tuple(slice(l, h) for l, h in zip(lo_idx, hi_idx))
-        axes = [np.arange(l, h, dtype=np.float32) + 0.5 for l, h in zip(lo_idx, hi_idx)]
-        points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
-        bone_depth, soft = _depth(prim, points)
+        centres = [np.arange(l, h, dtype=np.float32) + 0.5 for l, h in zip(lo_idx, hi_idx)]
+        bone_depth, soft = _depth(prim, *centres)
         block = labels[sl]
         block_depth = best_depth[sl]
         # soft fills only empty cells; bone cells keep their label

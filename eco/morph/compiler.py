@@ -221,8 +221,10 @@ class _Regions:
     """Bone regions as an int grid (0 = not bone, 1.. = region) with merge bookkeeping.
 
     ``grid`` has the labels' shape; ``core`` is its view on the bounding box of all bone cells
-    (merges and drops only shrink the regions, so every region stays inside it): the bookkeeping
-    scans only that box.
+    (merges and drops only shrink the regions, so every region stays inside it). ``size`` (region:
+    cells) and ``contacts`` (``_face_contacts`` of the grid) are counted once and then kept up to
+    date by each merge and drop, which change them in closed form: merging s into t adds s's cells
+    and faces to t's and removes the faces between them; dropping r removes its faces.
     """
 
     def __init__(self, labels: np.ndarray):
@@ -244,18 +246,32 @@ class _Regions:
             for r in range(next_id, next_id + count):
                 self.label_of[r] = int(bone_label)
             next_id += count
+        counts = np.bincount(self.core.ravel(), minlength=next_id)
+        self.size: dict[int, int] = {r: int(counts[r]) for r in self.label_of}
+        self.contacts = _face_contacts(self.core)
 
     def sizes(self) -> dict[int, int]:
-        counts = np.bincount(self.core.ravel())
-        return {r: int(counts[r]) for r in self.label_of if r < len(counts) and counts[r] > 0}
+        return dict(self.size)
 
     def merge(self, source: int, target: int) -> None:
         self.core[self.core == source] = target
         self.label_of.pop(source, None)
+        self.size[target] += self.size.pop(source)
+        contacts: dict[tuple[int, int], int] = {}
+        for (a, b), faces in self.contacts.items():
+            if source in (a, b):
+                other = b if a == source else a
+                if other == target:
+                    continue  # the faces between source and target are inside one region now
+                a, b = min(other, target), max(other, target)
+            contacts[a, b] = contacts.get((a, b), 0) + faces
+        self.contacts = contacts
 
     def drop(self, region: int) -> None:
         self.core[self.core == region] = 0
         self.label_of.pop(region, None)
+        self.size.pop(region)
+        self.contacts = {pair: faces for pair, faces in self.contacts.items() if region not in pair}
 
 
 def _neighbour_with_most_faces(region: int, contacts: dict[tuple[int, int], int]) -> int | None:
@@ -269,14 +285,14 @@ def _neighbour_with_most_faces(region: int, contacts: dict[tuple[int, int], int]
 
 
 def _merge_small_and_thin(regions: _Regions, th: CompilerThresholds) -> None:
-    # small regions, smallest first; each merge changes sizes and contacts, so recompute
+    # small regions, smallest first; each merge changes sizes and contacts (the regions update them)
     while True:
         sizes = regions.sizes()
         small = sorted((n, r) for r, n in sizes.items() if n < th.min_bone_voxels)
         if not small:
             break
         _, region = small[0]
-        target = _neighbour_with_most_faces(region, _face_contacts(regions.core))
+        target = _neighbour_with_most_faces(region, regions.contacts)
         if target is None:
             regions.drop(region)
         else:
@@ -284,7 +300,7 @@ def _merge_small_and_thin(regions: _Regions, th: CompilerThresholds) -> None:
     # thin regions: volume / (faces shared with other bones) < min_thickness
     while True:
         sizes = regions.sizes()
-        contacts = _face_contacts(regions.core)
+        contacts = regions.contacts
         shared = {r: 0 for r in sizes}
         for (a, b), faces in contacts.items():
             shared[a] += faces
@@ -338,7 +354,7 @@ def _find_cycle(nodes: list[int], edges: list[tuple[int, int]]) -> list[int] | N
 
 def _merge_contact_cycles(regions: _Regions, th: CompilerThresholds) -> None:
     while True:
-        contacts = _face_contacts(regions.core)
+        contacts = regions.contacts
         edges = [pair for pair, faces in contacts.items() if faces >= th.min_contact_faces]
         cycle = _find_cycle(sorted(regions.sizes()), edges)
         if cycle is None:

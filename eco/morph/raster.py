@@ -102,7 +102,7 @@ def _depth(prim: Primitive, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> tupl
             t = _dot(rel, ab) / length2
         else:
             t = np.zeros((len(x), len(y), len(z)), np.float32)
-        clipped = np.clip(t, 0.0, 1.0)
+        clipped = np.minimum(np.maximum(t, 0.0), 1.0)  # np.clip's values, without its per-call checks
         dist = _norm(*(r - clipped * ab[i] for i, r in enumerate(rel)))
         soft = dist <= prim.soft_radius
         in_cylinder = (t >= 0.0) & (t <= 1.0)
@@ -142,8 +142,8 @@ def rasterize(primitives: list[Primitive], grid: int) -> np.ndarray:
     best_depth = np.full((grid, grid, grid), np.inf, dtype=np.float32)
     for prim in primitives:
         lo, hi = _extent(prim)
-        lo_idx = np.clip(np.floor(lo).astype(int), 0, grid)
-        hi_idx = np.clip(np.ceil(hi).astype(int) + 1, 0, grid)
+        lo_idx = np.minimum(np.maximum(np.floor(lo).astype(int), 0), grid)
+        hi_idx = np.minimum(np.maximum(np.ceil(hi).astype(int) + 1, 0), grid)
         if np.any(hi_idx <= lo_idx):
             continue
         sl = tuple(slice(l, h) for l, h in zip(lo_idx, hi_idx))

@@ -155,7 +155,8 @@ def _ball_morphology(mask: np.ndarray, radius: float, erode: bool) -> np.ndarray
     """
     reach, rows = _ball_rows(radius)
     n0, n1, n2 = mask.shape
-    padded = np.pad(mask, reach, constant_values=False)
+    padded = np.zeros((n0 + 2 * reach, n1 + 2 * reach, n2 + 2 * reach), bool)  # np.pad's result, without its overhead
+    padded[reach : reach + n0, reach : reach + n1, reach : reach + n2] = mask
     combine = np.logical_and if erode else np.logical_or
     along_axis0 = {}
     for half in sorted({h for _, _, h in rows}):

@@ -111,9 +111,12 @@ def _depth(prim: Primitive, x: np.ndarray, y: np.ndarray, z: np.ndarray) -> tupl
     rel = _rel((x, y, z), np.asarray(prim.center, np.float32))
     axes = np.asarray(prim.axes, np.float32)
     half = np.asarray(prim.half_extents, np.float32)
+    # float32 arrays, as the coordinate-triple form had them (a numpy scalar plus a Python float
+    # would be float64 under numpy 1.x's casting)
+    scale, limit = np.maximum(half, 1e-9), half + prim.soft_margin
     local = [np.abs(_dot(rel, axes[k])) for k in range(3)]
-    ratio = np.maximum(np.maximum(local[0] / max(half[0], 1e-9), local[1] / max(half[1], 1e-9)), local[2] / max(half[2], 1e-9))
-    soft = (local[0] <= half[0] + prim.soft_margin) & (local[1] <= half[1] + prim.soft_margin) & (local[2] <= half[2] + prim.soft_margin)
+    ratio = np.maximum(np.maximum(local[0] / scale[0], local[1] / scale[1]), local[2] / scale[2])
+    soft = (local[0] <= limit[0]) & (local[1] <= limit[1]) & (local[2] <= limit[2])
     bone = np.where(ratio <= 1.0, ratio, np.inf)
     return bone, soft
 

@@ -1,10 +1,11 @@
-"""The rasteriser against closed-form distances, and the compiler's ball morphology against scipy's."""
+"""The rasteriser against closed-form distances; the compiler's ball morphology against scipy's and
+its bone-region bookkeeping against a recount."""
 
 import numpy as np
 import pytest
 from scipy import ndimage
 
-from eco.morph.compiler import _ball, _ball_morphology, _largest_component
+from eco.morph.compiler import _ball, _ball_morphology, _face_contacts, _largest_component, _Regions
 from eco.morph.raster import Box, Capsule, Sphere, rasterize
 from eco.morph.spec import EMPTY, FIRST_BONE, SOFT
 
@@ -118,3 +119,31 @@ def test_largest_component_keeps_the_first_of_equal_components_in_scan_order():
     single = np.zeros((5, 5, 5), bool)
     single[2, 1:4, 2] = True
     assert np.array_equal(_largest_component(single), single)
+
+
+def test_bone_regions_keep_sizes_and_contacts_equal_to_a_recount_through_merges_and_drops():
+    rng = np.random.default_rng(3)
+    # blocky random bone labels in soft tissue: many regions, many touching pairs
+    coarse = rng.integers(FIRST_BONE - 1, FIRST_BONE + 6, size=(5, 6, 4)).astype(np.uint8)
+    labels = np.kron(coarse, np.ones((3, 3, 3), np.uint8))
+    labels[rng.random(labels.shape) < 0.15] = SOFT
+    regions = _Regions(labels)
+    assert len(regions.label_of) > 10
+
+    def check():
+        counts = np.bincount(regions.grid.ravel(), minlength=max(regions.label_of, default=0) + 1)
+        assert regions.sizes() == {r: int(counts[r]) for r in regions.label_of}
+        assert regions.contacts == _face_contacts(regions.grid)
+        # the grid's bone cells all lie in the core view
+        assert np.count_nonzero(regions.core) == np.count_nonzero(regions.grid)
+
+    check()
+    while len(regions.label_of) > 1:
+        ids = sorted(regions.label_of)
+        region = ids[int(rng.integers(len(ids)))]
+        neighbours = sorted({b if a == region else a for a, b in regions.contacts if region in (a, b)})
+        if neighbours and rng.random() < 0.8:
+            regions.merge(region, neighbours[int(rng.integers(len(neighbours)))])
+        else:
+            regions.drop(region)
+        check()

@@ -111,14 +111,17 @@ def test_largest_component_keeps_the_first_of_equal_components_in_scan_order():
     occupied[6:9, 2:5, 2:5] = True  # 27 cells, later in scan order
     occupied[1:4, 7:10, 7:10] = True  # 27 cells, first in scan order
     occupied[10, 10, 10] = True
-    kept = _largest_component(occupied)
+    kept, lower, upper = _largest_component(occupied)
     assert kept.sum() == 27 and kept[1, 7, 7] and not kept[6, 2, 2] and not kept[10, 10, 10]
+    assert lower.tolist() == [1, 7, 7] and upper.tolist() == [4, 10, 10]
     occupied[6:9, 2:5, 5] = True  # now the later blob is larger
-    kept = _largest_component(occupied)
+    kept, lower, upper = _largest_component(occupied)
     assert kept.sum() == 36 and kept[6, 2, 2]
+    assert lower.tolist() == [6, 2, 2] and upper.tolist() == [9, 5, 6]
     single = np.zeros((5, 5, 5), bool)
     single[2, 1:4, 2] = True
-    assert np.array_equal(_largest_component(single), single)
+    kept, lower, upper = _largest_component(single)
+    assert np.array_equal(kept, single) and lower.tolist() == [2, 1, 2] and upper.tolist() == [3, 4, 3]
 
 
 def test_bone_regions_keep_sizes_and_contacts_equal_to_a_recount_through_merges_and_drops():
@@ -132,7 +135,7 @@ def test_bone_regions_keep_sizes_and_contacts_equal_to_a_recount_through_merges_
 
     def check():
         counts = np.bincount(regions.grid.ravel(), minlength=max(regions.label_of, default=0) + 1)
-        assert regions.sizes() == {r: int(counts[r]) for r in regions.label_of}
+        assert regions.size == {r: int(counts[r]) for r in regions.label_of}
         assert regions.contacts == _face_contacts(regions.grid)
         # the grid's bone cells all lie in the core view
         assert np.count_nonzero(regions.core) == np.count_nonzero(regions.grid)

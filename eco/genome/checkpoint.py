@@ -25,6 +25,8 @@ from eco.genome.model import VAE
 
 MAGIC = b"ECOVAE1\n"
 FORMAT = "eco.genome.vae/1"
+#: Bytes before the payload: MAGIC, then the payload's SHA-256 (32 bytes).
+HEADER = len(MAGIC) + 32
 
 
 class CheckpointError(ValueError):
@@ -50,10 +52,16 @@ def stored_digest(path: str | Path) -> str | None:
     checkpoint file. It identifies the weights wherever the file is copied to."""
     try:
         with open(path, "rb") as f:
-            head = f.read(len(MAGIC) + 32)
+            digest = _header_digest(f.read(HEADER))
     except OSError:
         return None
-    return head[len(MAGIC) :].hex() if len(head) == len(MAGIC) + 32 and head.startswith(MAGIC) else None
+    return None if digest is None else digest.hex()
+
+
+def _header_digest(raw: bytes) -> bytes | None:
+    """The stored SHA-256 of a checkpoint file's bytes ``raw`` (at least its header), or None when
+    they do not start with an eco checkpoint header."""
+    return raw[len(MAGIC) : HEADER] if len(raw) >= HEADER and raw.startswith(MAGIC) else None
 
 
 def _read_with_digest(path: str | Path) -> tuple[dict[str, Any], str]:
@@ -67,12 +75,13 @@ def _read_with_digest(path: str | Path) -> tuple[dict[str, Any], str]:
         raw = path.read_bytes()
     except OSError as err:
         raise CheckpointError(f"VAE checkpoint {path} cannot be read: {err.strerror or err}") from None
-    if len(raw) < len(MAGIC) + 32 or raw[: len(MAGIC)] != MAGIC:
+    digest = _header_digest(raw)
+    if digest is None:
         raise CheckpointError(
             f"{path} is not an eco VAE checkpoint (it does not start with {MAGIC!r}; {len(raw)} bytes); "
             "it may be truncated, corrupted or another kind of file"
         )
-    digest, data = raw[len(MAGIC) : len(MAGIC) + 32], raw[len(MAGIC) + 32 :]
+    data = raw[HEADER:]
     if hashlib.sha256(data).digest() != digest:
         raise CheckpointError(
             f"VAE checkpoint {path} is corrupted or truncated: its SHA-256 does not match the stored one "

@@ -184,19 +184,23 @@ def _bounds(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
-def _largest_component(occupied: np.ndarray) -> np.ndarray:
-    """The largest face-connected component of a non-empty mask (the first of equal ones in scan order)."""
+def _largest_component(occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The largest face-connected component of a non-empty mask (the first of equal ones in scan
+    order), and its bounding box (lower, upper exclusive; int arrays (3,), as ``_bounds`` gives)."""
     # labelled on the mask's bounding box only: the scan order, and so the numbering, is the same
     lower, upper = _bounds(occupied)
     box = tuple(slice(l, h) for l, h in zip(lower, upper))
     components, count = ndimage.label(occupied[box], structure=_FACE_STRUCTURE)
     if count <= 1:
-        return occupied
+        return occupied, lower, upper
     sizes = np.bincount(components.ravel())
     sizes[0] = 0
+    keep = int(np.argmax(sizes))
     largest = np.zeros_like(occupied)
-    largest[box] = components == int(np.argmax(sizes))
-    return largest
+    largest[box] = components == keep
+    # the component's own box, from the labelling (no second pass over the mask)
+    own = ndimage.find_objects(components, max_label=keep)[keep - 1]
+    return largest, lower + [s.start for s in own], lower + [s.stop for s in own]
 
 
 def _face_contacts(regions: np.ndarray) -> dict[tuple[int, int], int]:
@@ -251,9 +255,6 @@ class _Regions:
         self.size: dict[int, int] = {r: int(counts[r]) for r in self.label_of}
         self.contacts = _face_contacts(self.core)
 
-    def sizes(self) -> dict[int, int]:
-        return dict(self.size)
-
     def merge(self, source: int, target: int) -> None:
         self.core[self.core == source] = target
         self.label_of.pop(source, None)
@@ -288,7 +289,7 @@ def _neighbour_with_most_faces(region: int, contacts: dict[tuple[int, int], int]
 def _merge_small_and_thin(regions: _Regions, th: CompilerThresholds) -> None:
     # small regions, smallest first; each merge changes sizes and contacts (the regions update them)
     while True:
-        sizes = regions.sizes()
+        sizes = regions.size
         small = sorted((n, r) for r, n in sizes.items() if n < th.min_bone_voxels)
         if not small:
             break
@@ -300,7 +301,7 @@ def _merge_small_and_thin(regions: _Regions, th: CompilerThresholds) -> None:
             regions.merge(region, target)
     # thin regions: volume / (faces shared with other bones) < min_thickness
     while True:
-        sizes = regions.sizes()
+        sizes = regions.size
         contacts = regions.contacts
         shared = {r: 0 for r in sizes}
         for (a, b), faces in contacts.items():
@@ -357,7 +358,7 @@ def _merge_contact_cycles(regions: _Regions, th: CompilerThresholds) -> None:
     while True:
         contacts = regions.contacts
         edges = [pair for pair, faces in contacts.items() if faces >= th.min_contact_faces]
-        cycle = _find_cycle(sorted(regions.sizes()), edges)
+        cycle = _find_cycle(sorted(regions.size), edges)
         if cycle is None:
             return
         target = min(cycle)
@@ -463,9 +464,8 @@ def compile_robot(
     occupied = grid != EMPTY
     if not np.any(occupied):
         return InvalidDesign(InvalidReason.EMPTY, "the grid holds no occupied voxel")
-    occupied = _largest_component(occupied)
     # work on the body's bounding box only (the result is placed back at ``origin``)
-    origin, upper = _bounds(occupied)
+    occupied, origin, upper = _largest_component(occupied)
     box = tuple(slice(l, h) for l, h in zip(origin, upper))
     occupied = occupied[box]
     work = np.where(occupied, grid[box], EMPTY).astype(np.uint8)
@@ -492,7 +492,7 @@ def compile_robot(
     regions = _Regions(work)
     _merge_small_and_thin(regions, th)
     _merge_contact_cycles(regions, th)
-    region_ids = sorted(regions.sizes())
+    region_ids = sorted(regions.size)
     if not region_ids:
         return InvalidDesign(InvalidReason.NO_BONES, "no bone region survived the small/thin bone merging")
     # dropped regions become soft tissue

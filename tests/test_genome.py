@@ -579,3 +579,58 @@ def test_export_remeasure_latent_measures_the_configs_basis_as_the_trainer_does(
     again = load_vae(tmp_path / "b.pt")
     for name in ("latent_mean", "latent_std", "latent_basis"):
         assert torch.equal(getattr(again, name), getattr(exported, name)), name
+
+
+def test_valid_body_plans_in_worker_processes_are_the_same_designs():
+    from eco.genome.data import valid_body_plans
+
+    serial = valid_body_plans(40, 8, seed=3)
+    assert np.array_equal(valid_body_plans(40, 8, seed=3, workers=2), serial)
+    assert np.array_equal(valid_body_plans(7, 8, seed=3, workers=2), serial[:7])
+    with pytest.raises(RuntimeError, match="only .* of 32 generated 8\\^3 designs compile; 1000 were asked for"):
+        valid_body_plans(1000, 8, seed=3, max_draws=1, workers=2)
+
+
+def test_export_stats_count_measures_on_that_many_designs_and_records_it(tmp_path):
+    from eco.genome.data import latent_stats_designs
+    from eco.genome.export import main as export_main
+    from eco.genome.metrics import latent_stats
+
+    tiny = _tiny_genome_config(steps=5)
+    # valid designs only: the export's workers generate them
+    config = GenomeConfig(model=tiny.model, train=dataclasses.replace(tiny.train, valid_only=True))
+    torch.manual_seed(0)
+    vae = VAE(config.model)
+    source = tmp_path / "run.pt"
+    save_checkpoint(source, training_payload(vae, config, step=5, metrics={}))
+    count = 2 * config.train.stats_count + 3
+    export_main([str(source), str(tmp_path / "a.pt"), "--count", "4", "--remeasure-latent",
+                 "--stats-count", str(count), "--workers", "2"])
+    exported = load_vae(tmp_path / "a.pt")
+    assert exported.genome_config.train.stats_count == count
+    designs = latent_stats_designs(exported.genome_config)
+    assert len(designs) == count and np.array_equal(designs[: config.train.stats_count], latent_stats_designs(config))
+    expected = latent_stats(exported, designs, config.train.latent_basis)
+    for name, value in zip(("latent_mean", "latent_std", "latent_basis"), expected):
+        np.testing.assert_array_equal(getattr(exported, name).numpy(), value, err_msg=name)
+    # the default count measures something else: the option is not ignored
+    assert not np.array_equal(latent_stats(exported, latent_stats_designs(config), "principal")[1], expected[1])
+    # and re-exporting the export (its config now says the count) reproduces it
+    export_main([str(tmp_path / "a.pt"), str(tmp_path / "b.pt"), "--count", "4", "--remeasure-latent"])
+    again = load_vae(tmp_path / "b.pt")
+    for name in ("latent_mean", "latent_std", "latent_basis"):
+        assert torch.equal(getattr(again, name), getattr(exported, name)), name
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--stats-count", "100"], "--stats-count needs --remeasure-latent"),
+    (["--remeasure-latent", "--stats-count", "1"], "at least 2 designs"),
+    (["--workers", "-1"], "--workers must be >= 0"),
+])
+def test_export_refuses_bad_stats_options_in_one_line(tmp_path, capsys, args, message):
+    from eco.genome.export import main as export_main
+
+    with pytest.raises(SystemExit):
+        export_main([str(tmp_path / "missing.pt"), str(tmp_path / "a.pt")] + args)
+    err = capsys.readouterr().err
+    assert message in err and not (tmp_path / "a.pt").exists()

@@ -147,7 +147,9 @@ class TrainConfig:
     checkpoint_every: int = 500
     """Atomic checkpoint every this many steps (and at the end or the wall-time limit)."""
     stats_count: int = 2000
-    """Synthetic designs encoded to measure the per-dimension latent mean and std."""
+    """Synthetic designs encoded to measure the per-dimension latent mean and std (at every save; the
+    final export may measure on more, ``eco.genome.export --stats-count``: a d-dimensional covariance
+    from N designs is off by about sqrt(d / N) relative, 0.5 for 512 dims from 2000)."""
     latent_basis: Literal["principal", "identity"] = "principal"
     """Genome coordinates measured with the latent stats: ``principal``, the principal axes of the
     encoded designs' posterior means (largest variance first), so that the per-dimension Gaussian

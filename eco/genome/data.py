@@ -11,6 +11,10 @@ designs that evolution can only discard.
 
 from __future__ import annotations
 
+import collections
+import concurrent.futures
+from collections.abc import Iterator
+
 import numpy as np
 import torch
 
@@ -27,26 +31,68 @@ def step_seed(seed: int, step: int) -> int:
     return int(state[0]) << 31 | int(state[1]) >> 1
 
 
-def valid_body_plans(count: int, grid: int, seed: int, max_draws: int | None = None, chunk: int = VALID_CHUNK) -> np.ndarray:
+def _valid_chunk(grid: int, seed: int, draw: int, chunk: int) -> np.ndarray:
+    """The designs of draw ``draw`` of ``seed``'s stream (``chunk`` generated) that compile, (k, G, G, G) uint8."""
+    kept = [d for d in generate_body_plans(chunk, grid, step_seed(seed, draw)) if compile_robot(d)]
+    return np.stack(kept) if kept else np.zeros((0, grid, grid, grid), np.uint8)
+
+
+def valid_design_chunks(grid: int, seed: int, max_draws: int, chunk: int = VALID_CHUNK, workers: int = 0) -> Iterator[np.ndarray]:
+    """The valid designs of draws 0, 1, ... ``max_draws - 1`` of ``seed``'s stream, one array (k, G, G, G) per draw, in order.
+
+    ``workers`` > 0 generates and compiles draws in that many processes, a few draws ahead of the
+    consumer; the arrays are the same either way (each draw depends on (grid, seed, draw, chunk) only).
+    Stop iterating early to stop the work.
+    """
+    if workers <= 0:
+        for draw in range(max_draws):
+            yield _valid_chunk(grid, seed, draw, chunk)
+        return
+    ahead = 4 * workers  # draws in flight: enough to keep every process busy, few enough to waste little at the end
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+        pending: collections.deque = collections.deque()
+        try:
+            for draw in range(max_draws):
+                pending.append(pool.submit(_valid_chunk, grid, seed, draw, chunk))
+                if len(pending) >= ahead:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for future in pending:
+                future.cancel()
+
+
+def _default_max_draws(count: int, chunk: int) -> int:
+    # enough for a valid rate down to about 2.5% (the generator's is 0.54 at 16³-64³ and 0.07 at 8³)
+    return 100 + 40 * -(-count // chunk)
+
+
+def valid_body_plans(count: int, grid: int, seed: int, max_draws: int | None = None, chunk: int = VALID_CHUNK,
+                     workers: int = 0) -> np.ndarray:
     """The first ``count`` designs (count, G, G, G), uint8, of the stream of ``seed`` that ``compile_robot`` accepts.
 
     The stream is chunks of ``chunk`` designs (default ``VALID_CHUNK``), chunk ``r`` drawn with seed
     ``step_seed(seed, r)``; the result depends on (count, grid, seed, chunk) only, and a larger count
     extends a smaller one. Every design of a chunk is generated and compiled, so a count much smaller
     than the chunk wastes most of that work: the training stream passes chunk = min(VALID_CHUNK, count).
+    ``workers`` > 0: generate in that many processes (``valid_design_chunks``), the same designs.
     Raises ``RuntimeError`` after ``max_draws`` chunks (default: enough for a valid rate down to
     about 2.5%; the generator's is 0.54 at 16³-64³ and 0.07 at 8³).
     """
     if max_draws is None:
-        max_draws = 100 + 40 * -(-count // chunk)
+        max_draws = _default_max_draws(count, chunk)
     kept: list[np.ndarray] = []
-    for draw in range(max_draws):
-        if len(kept) >= count:
-            break
-        kept.extend(d for d in generate_body_plans(chunk, grid, step_seed(seed, draw)) if compile_robot(d))
-    if len(kept) < count:
-        raise RuntimeError(f"only {len(kept)} of {max_draws * VALID_CHUNK} generated {grid}^3 designs compile; {count} were asked for")
-    return np.stack(kept[:count]) if count else np.zeros((0, grid, grid, grid), np.uint8)
+    have = 0
+    if count > 0:
+        for designs in valid_design_chunks(grid, seed, max_draws, chunk, workers):
+            kept.append(designs)
+            have += len(designs)
+            if have >= count:
+                break
+    if have < count:
+        raise RuntimeError(f"only {have} of {max_draws * chunk} generated {grid}^3 designs compile; {count} were asked for")
+    return np.concatenate(kept)[:count] if count else np.zeros((0, grid, grid, grid), np.uint8)
 
 
 def permute_bone_ids(labels: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -106,17 +152,17 @@ def _one_thread(_: int) -> None:
     torch.set_num_threads(1)
 
 
-def heldout_designs(grid: int, count: int, seed: int, valid_only: bool = False) -> np.ndarray:
+def heldout_designs(grid: int, count: int, seed: int, valid_only: bool = False, workers: int = 0) -> np.ndarray:
     """The held-out synthetic designs (count, G, G, G), uint8; a larger count extends a smaller one.
 
-    ``valid_only``: only designs that compile (``valid_body_plans``).
+    ``valid_only``: only designs that compile (``valid_body_plans``, generated in ``workers`` processes).
     """
-    return valid_body_plans(count, grid, seed) if valid_only else generate_body_plans(count, grid, seed)
+    return valid_body_plans(count, grid, seed, workers=workers) if valid_only else generate_body_plans(count, grid, seed)
 
 
-def latent_stats_designs(config: GenomeConfig) -> np.ndarray:
+def latent_stats_designs(config: GenomeConfig, workers: int = 0) -> np.ndarray:
     """The designs the latent stats of a model trained with ``config`` are measured on (N, G, G, G):
     ``train.stats_count`` held-out designs of seed ``train.heldout_seed + 1``, valid ones only
-    when ``train.valid_only``."""
+    when ``train.valid_only`` (generated in ``workers`` processes)."""
     t = config.train
-    return heldout_designs(config.model.grid, t.stats_count, t.heldout_seed + 1, valid_only=t.valid_only)
+    return heldout_designs(config.model.grid, t.stats_count, t.heldout_seed + 1, valid_only=t.valid_only, workers=workers)

@@ -13,6 +13,7 @@ copies the ``lineage`` list of the previous stage's sidecar into this one and ap
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import sys
@@ -28,7 +29,7 @@ from eco.genome.model import VAE
 
 
 def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, remeasure_latent: bool = False,
-                      calibrate: int = 0) -> VAE:
+                      calibrate: int = 0, stats_count: int | None = None, workers: int = 0) -> VAE:
     """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer);
     returns the VAE as exported (``load_vae``: with its ``step`` and ``genome_config``; with
     ``calibration``, the record of ``calibrate_empty_offset``, when ``calibrate`` > 0).
@@ -36,7 +37,9 @@ def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, r
     ``remeasure_latent``: measure the latent mean, std and basis afresh, as the trainer does at each
     save (``train.latent_basis`` of the checkpoint's config, on ``latent_stats_designs``), with the
     weights as exported (fp16-rounded when ``half``), e.g. for a checkpoint trained before
-    ``latent_basis`` existed.
+    ``latent_basis`` existed. ``stats_count``: on this many designs instead of the config's
+    ``train.stats_count`` (a 512-d covariance from 2000 designs is a coarse estimate: docs/benchmarks.md,
+    "Latent stats from more designs"), generated in ``workers`` processes.
 
     ``calibrate``: fit the empty-class logit offset on this many calibration designs
     (``eco.genome.calibrate``), with the weights as exported.
@@ -49,7 +52,11 @@ def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, r
             for parameter in vae.parameters():
                 parameter.copy_(parameter.half().float())
     if remeasure_latent:
-        vae.set_latent_stats(*latent_stats(vae, latent_stats_designs(config), config.train.latent_basis))
+        if stats_count is not None:
+            # the export's config says what its stats were measured on, so that re-exporting it reproduces them
+            config = dataclasses.replace(config, train=dataclasses.replace(config.train, stats_count=int(stats_count)))
+            vae.genome_config = config
+        vae.set_latent_stats(*latent_stats(vae, latent_stats_designs(config, workers=workers), config.train.latent_basis))
     vae.calibration = None
     if calibrate:
         from eco.genome.calibrate import calibrate_empty_offset
@@ -100,6 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--lineage", help="sidecar (.json) of the stage this one continued (--init): its lineage is kept")
     parser.add_argument("--remeasure-latent", action="store_true",
                         help="measure the latent mean, std and basis afresh (train.latent_basis of SOURCE's config)")
+    parser.add_argument("--stats-count", type=int, metavar="COUNT",
+                        help="with --remeasure-latent: measure on COUNT designs (default: train.stats_count of SOURCE's config)")
+    parser.add_argument("--workers", type=int, default=0, help="processes generating the latent-stats designs (0: this one)")
     parser.add_argument("--calibrate-empty", type=int, default=0, metavar="COUNT",
                         help="fit the empty-class logit offset on COUNT calibration designs (eco.genome.calibrate; 0: keep SOURCE's)")
     parser.add_argument("--count", type=int, default=1000, help="held-out designs of the evaluation")
@@ -108,6 +118,10 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.calibrate_empty < 0:
         parser.error("--calibrate-empty must be >= 0 (0: no calibration)")
+    if args.stats_count is not None and (args.stats_count < 2 or not args.remeasure_latent):
+        parser.error("--stats-count needs --remeasure-latent and at least 2 designs")
+    if args.workers < 0:
+        parser.error("--workers must be >= 0 (0: generate in this process)")
     if args.threads:
         torch.set_num_threads(args.threads)
     earlier = previous_lineage(args.lineage) if args.lineage else None  # read first: a bad path loses nothing
@@ -115,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     if status:
         return status
     source = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent,
-                               calibrate=args.calibrate_empty)
+                               calibrate=args.calibrate_empty, stats_count=args.stats_count, workers=args.workers)
     metrics = evaluate_checkpoint(args.dest, count=args.count, random_count=args.count, device=args.device)
     dest = Path(args.dest)
     sidecar = {

@@ -95,7 +95,12 @@ def latent_stats(vae: VAE, designs: np.ndarray, basis: str = "identity") -> tupl
     which makes the means uncorrelated across genome dimensions.
     """
     raw, _ = vae.encode(designs, raw=True)
-    raw = raw.astype(np.float64)
+    return stats_of_means(raw, basis)
+
+
+def stats_of_means(raw: np.ndarray, basis: str = "identity") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``latent_stats`` of posterior means ``raw`` (N, d) in the network's coordinates, already encoded."""
+    raw = np.asarray(raw, np.float64)
     d = raw.shape[1]
     if basis == "identity":
         axes = np.eye(d)

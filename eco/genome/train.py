@@ -149,7 +149,7 @@ class Trainer:
             self.log(f"--resume: no checkpoint in {self.out}, starting fresh")
         t = self.config.train
         self.heldout = heldout_designs(config.model.grid, t.eval_count, t.heldout_seed)
-        self.stats_designs = latent_stats_designs(config)
+        self.stats_designs = latent_stats_designs(config, workers=t.data_workers)
         (self.out / "config.yaml").write_text(_yaml(to_dict(self.config)))
         self.metrics_file = open(self.out / "metrics.jsonl", "a")
         self.writer = _tensorboard(self.out / "tb")

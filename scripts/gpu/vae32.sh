@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # Train the 32^3 VAE on one H100 and export it, ready to ship as eco/assets/vae/grid32.pt.
 #
-# Expected run time: MINUTES of training (default 18) + about 2.5 minutes (35 s of throughput
+# Expected run time: MINUTES of training (default 18) + about 3 minutes (35 s of throughput
 # benchmarks, ~30 s of start-up: held-out and latent-stats designs, ~60 s of final export and
-# evaluation on 1000 held-out designs). The default does NOT fit one 10-minute device call: run it
+# evaluation on 1000 held-out designs, plus the export's STATS latent-stats designs: about 20 s
+# to generate 20000 with 12 workers at their measured ~1000 valid designs/s). The default does NOT fit one 10-minute device call: run it
 # detached and poll (below), or in the foreground with MINUTES=6.
 #
 # Recipe (configs/vae/grid32-grow.yaml says why): the shipped 16^3 model grown by one level
@@ -42,7 +43,7 @@
 # Environment: MINUTES (18), W data workers (4), BATCH (256), R and CL (fitted when unset; CL is
 # true/false for channels-last), COMPILE (false; true: train.compile, 1.28x the model step on an H100
 # after ~35 s more start-up, and the start-up benchmarks time the compiled step), RMAX (16),
-# SEED (7), LR (5e-4), COUNT (1000), RUN (see above),
+# SEED (7), LR (5e-4), COUNT (1000), STATS (20000: designs of the export's latent stats), RUN (see above),
 # PYTHON (python3), SET (more overrides, e.g. SET="train.beta=0.04"); NAME, CONFIG, GROW,
 # GROW_LINEAGE (set by vae64.sh). DRY=1 runs it all on the
 # CPU in 10-25 minutes with tiny sizes (most of it compiling the noise an untrained model decodes; checks paths,
@@ -63,6 +64,8 @@ batch=${BATCH:-256}
 seed=${SEED:-7}
 lr=${LR:-5e-4}
 count=${COUNT:-1000}
+# designs the export measures the latent stats on (docs/benchmarks.md "Latent stats from more designs")
+stats=${STATS:-20000}
 compile=${COMPILE:-false}
 dev=cuda
 # the run folder of this very command: 2026-12-24, a second command on a warm machine with another
@@ -75,7 +78,7 @@ say() { echo "$(date -u +%T) $*" | tee -a "$log"; }
 tiny=""
 if [ "${DRY:-0}" = 1 ]; then
   # an untrained model decodes noise, which takes the compiler ~1 min a design on a CPU: evaluate on 1-2
-  dev=cpu; minutes=${MINUTES:-2}; batch=${BATCH:-8}; workers=${W:-1}; count=${COUNT:-2}
+  dev=cpu; minutes=${MINUTES:-2}; batch=${BATCH:-8}; workers=${W:-1}; count=${COUNT:-2}; stats=${STATS:-32}
   tiny="train.eval_count=1 train.stats_count=16 train.pool_size=64 train.eval_every=1000 train.checkpoint_every=2 train.warmup_steps=1 train.steps=6"
 fi
 say "$name: config=$config dir=$dir run=$run minutes=$minutes workers=$workers batch=$batch seed=$seed lr=$lr compile=$compile dev=$dev"
@@ -138,12 +141,13 @@ if [ ! -e "$run/checkpoint.pt" ] || { [ "$trained" != 0 ] && [ ! "$run/checkpoin
 fi
 say "training status $trained"
 
-# 3. export (latent stats re-measured with the fp16 weights) and evaluate on COUNT held-out designs
+# 3. export (latent stats re-measured with the fp16 weights on STATS designs, W processes generating
+#    them) and evaluate on COUNT held-out designs
 note="$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || true), $(date -u +%F), scripts/gpu/$name.sh: $minutes min, $workers data workers, reuse $R, channels_last $CL, compile $compile"
 [ "$dev" = cpu ] && note="CPU dry run of scripts/gpu/$name.sh, $(date -u +%F)"
 say "export: $run/checkpoint.pt -> $dir/$name.pt"
 $py -m eco.genome.export "$run/checkpoint.pt" "$dir/$name.pt" --device $dev --count "$count" --remeasure-latent \
-  ${lineage:+--lineage "$lineage"} --train-command "$cmd" --note "$note" > /tmp/$name-export.out 2>&1
+  --stats-count "$stats" --workers "$workers" ${lineage:+--lineage "$lineage"} --train-command "$cmd" --note "$note" > /tmp/$name-export.out 2>&1
 status=$?
 cat /tmp/$name-export.out >> "$log"
 $py - "$dir/$name.json" <<'EOF' 2>&1 | tee -a "$log"

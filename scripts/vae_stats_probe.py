@@ -20,6 +20,7 @@ decodes and compiles.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import time
 
@@ -27,8 +28,8 @@ import numpy as np
 import torch
 
 from eco.genome.checkpoint import load_vae
-from eco.genome.data import heldout_designs
-from eco.genome.metrics import compile_outcomes, outcome_fractions, stats_of_means
+from eco.genome.data import latent_stats_designs
+from eco.genome.metrics import compile_outcomes, outcome_fractions, random_latents, stats_of_means
 
 
 def _ints(text: str) -> list[int]:
@@ -39,15 +40,6 @@ def _ints(text: str) -> list[int]:
     if not values:
         raise argparse.ArgumentTypeError("expected at least one integer")
     return values
-
-
-def random_outcomes(vae, count: int, seed: int) -> dict[str, float]:
-    """Valid fraction and rejection fractions of ``count`` latents from N(latent_mean, latent_std**2), drawn with ``seed``
-    as ``eco.genome.metrics.evaluate_vae`` draws them."""
-    rng = np.random.default_rng(seed)
-    mu, std = vae.latent_mean.cpu().numpy(), vae.latent_std.cpu().numpy()
-    z = (mu + std * rng.standard_normal((count, mu.shape[0]))).astype(np.float32)
-    return outcome_fractions(compile_outcomes(vae.decode(z)), "")
 
 
 def main() -> None:
@@ -66,7 +58,9 @@ def main() -> None:
     vae = load_vae(args.checkpoint)
     t = vae.genome_config.train
     start = time.perf_counter()
-    designs = heldout_designs(vae.config.grid, max(args.counts), t.heldout_seed + 1, valid_only=t.valid_only)
+    # the designs latent_stats_designs measures on, as many as the largest count (a larger count extends a smaller one)
+    largest = dataclasses.replace(vae.genome_config, train=dataclasses.replace(t, stats_count=max(args.counts)))
+    designs = latent_stats_designs(largest)
     print(f"{max(args.counts)} stats designs of grid {vae.config.grid} in {time.perf_counter() - start:.0f} s", flush=True)
     start = time.perf_counter()
     raw, _ = vae.encode(designs, raw=True)
@@ -76,7 +70,8 @@ def main() -> None:
         mean, std, basis = stats_of_means(raw[:count], t.latent_basis)
         vae.set_latent_stats(mean, std, basis)
         for seed in args.seeds:
-            fractions = random_outcomes(vae, args.random, seed)
+            # the draws of eco.genome.metrics.evaluate_vae
+            fractions = outcome_fractions(compile_outcomes(vae.decode(random_latents(vae, args.random, seed))), "")
             row = {"stats_count": count, "seed": seed, "random": args.random,
                    "valid_fraction_random": fractions.pop("valid"), **fractions,
                    "total_variance": float((std.astype(np.float64) ** 2).sum()),

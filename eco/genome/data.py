@@ -63,11 +63,6 @@ def valid_design_chunks(grid: int, seed: int, max_draws: int, chunk: int = VALID
                 future.cancel()
 
 
-def _default_max_draws(count: int, chunk: int) -> int:
-    # enough for a valid rate down to about 2.5% (the generator's is 0.54 at 16³-64³ and 0.07 at 8³)
-    return 100 + 40 * -(-count // chunk)
-
-
 def valid_body_plans(count: int, grid: int, seed: int, max_draws: int | None = None, chunk: int = VALID_CHUNK,
                      workers: int = 0) -> np.ndarray:
     """The first ``count`` designs (count, G, G, G), uint8, of the stream of ``seed`` that ``compile_robot`` accepts.
@@ -81,7 +76,7 @@ def valid_body_plans(count: int, grid: int, seed: int, max_draws: int | None = N
     about 2.5%; the generator's is 0.54 at 16³-64³ and 0.07 at 8³).
     """
     if max_draws is None:
-        max_draws = _default_max_draws(count, chunk)
+        max_draws = 100 + 40 * -(-count // chunk)
     kept: list[np.ndarray] = []
     have = 0
     if count > 0:

@@ -117,6 +117,13 @@ def stats_of_means(raw: np.ndarray, basis: str = "identity") -> tuple[np.ndarray
     return z.mean(0).astype(np.float32), std.astype(np.float32), axes.astype(np.float32)
 
 
+def random_latents(vae: VAE, count: int, seed: int) -> np.ndarray:
+    """``count`` genomes (count, d) float32 drawn from N(vae.latent_mean, vae.latent_std**2) per dimension with ``seed``."""
+    rng = np.random.default_rng(seed)
+    mu, std = vae.latent_mean.cpu().numpy(), vae.latent_std.cpu().numpy()
+    return (mu + std * rng.standard_normal((count, mu.shape[0]))).astype(np.float32)
+
+
 @torch.no_grad()
 def evaluate_vae(
     vae: VAE,
@@ -142,10 +149,7 @@ def evaluate_vae(
     out.update(reconstruction_metrics(designs, decoded))
     out.update(heldout_loss(vae, designs, beta, weighted=weighted))
     if compile_designs:
-        rng = np.random.default_rng(seed)
-        mu, std = vae.latent_mean.cpu().numpy(), vae.latent_std.cpu().numpy()
-        z = (mu + std * rng.standard_normal((random_count, mu.shape[0]))).astype(np.float32)
-        random_designs = vae.decode(z)
+        random_designs = vae.decode(random_latents(vae, random_count, seed))
         for name, grids in (("data", designs), ("reconstructed", decoded), ("random", random_designs)):
             fractions = outcome_fractions(compile_outcomes(grids), f"rejected_{name}_")
             out[f"valid_fraction_{name}"] = fractions.pop(f"rejected_{name}_valid")

@@ -442,6 +442,27 @@ def _prune_joints(joints: list[_Joint], bone_count: int, th: CompilerThresholds)
     return tree
 
 
+def peeled_body(grid: np.ndarray, th: CompilerThresholds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steps 1-2 on a label grid with an occupied voxel: (occupied, work, origin) on the body's bounding box.
+
+    ``occupied`` (bool) is the largest 6-connected component, ``work`` (uint8) its labels with the
+    soft shell peeled (bone within ``shell_distance`` of the outside made soft), ``origin`` (3,)
+    the box's lowest corner in ``grid``'s voxels.
+    """
+    # work on the body's bounding box only (the result is placed back at ``origin``)
+    occupied, origin, upper = _largest_component(grid != EMPTY)
+    box = tuple(slice(l, h) for l, h in zip(origin, upper))
+    occupied = occupied[box]
+    work = np.where(occupied, grid[box], EMPTY).astype(np.uint8)
+    # 2. soft shell: a voxel is within d of the outside when the ball of radius d around it
+    # holds an empty cell. Pad so that beyond the grid edge counts as outside (the reference's
+    # bug skipped bones near the edge).
+    if th.shell_distance >= 1.0:
+        inner = _ball_morphology(occupied, th.shell_distance, erode=True)
+        work[(work >= FIRST_BONE) & ~inner] = SOFT
+    return occupied, work, origin
+
+
 def compile_robot(
     labels: np.ndarray,
     voxel_size: float = 0.01,
@@ -461,21 +482,9 @@ def compile_robot(
     size = grid.shape[0]
     th = thresholds or CompilerThresholds.for_grid(size)
 
-    occupied = grid != EMPTY
-    if not np.any(occupied):
+    if not np.any(grid != EMPTY):
         return InvalidDesign(InvalidReason.EMPTY, "the grid holds no occupied voxel")
-    # work on the body's bounding box only (the result is placed back at ``origin``)
-    occupied, origin, upper = _largest_component(occupied)
-    box = tuple(slice(l, h) for l, h in zip(origin, upper))
-    occupied = occupied[box]
-    work = np.where(occupied, grid[box], EMPTY).astype(np.uint8)
-
-    # 2. soft shell: a voxel is within d of the outside when the ball of radius d around it
-    # holds an empty cell. Pad so that beyond the grid edge counts as outside (the reference's
-    # bug skipped bones near the edge).
-    if th.shell_distance >= 1.0:
-        inner = _ball_morphology(occupied, th.shell_distance, erode=True)
-        work[(work >= FIRST_BONE) & ~inner] = SOFT
+    occupied, work, origin = peeled_body(grid, th)
 
     # 3. rigid ratio
     bone_voxels = int(np.count_nonzero(work >= FIRST_BONE))

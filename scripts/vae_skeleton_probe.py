@@ -1,0 +1,89 @@
+"""Where the skeletons of a VAE's decoded designs are lost: bones and contacts through the compiler's merges.
+
+The compiler (``eco.morph.compiler``) peels the soft shell, splits each bone label into regions,
+merges regions that are small or thin (steps 4-5), then merges every cycle of the contact graph
+(step 6: bones sharing at least ``min_contact_faces`` faces; 1.25 at 32³, so 2 faces) into one
+bone, and asks for at least ``min_joints`` (2) joints. For each compiler outcome of a set of
+designs this prints the mean number of bone labels, of regions before and after steps 4-5, of
+contact edges after them (a tree of n bones has n - 1) and of bones after step 6, and how many
+bones step 6 left. The sets: ``--random`` decodes of random latents (seed 0: the draws
+``eco.genome.evaluate`` reports) and the generator's own held-out designs (``--data``, the
+first designs of ``train.heldout_seed``) with their reconstructions (the posterior means decoded).
+docs/benchmarks.md "Why random decodes have too few
+joints" has its figures.
+
+    python scripts/vae_skeleton_probe.py stages/vae/grid32-s6.pt --random 300 --data 300
+
+At 32³ on the 2-core VM: about a minute per 300 designs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+
+import numpy as np
+import torch
+
+from eco.genome.checkpoint import load_vae
+from eco.genome.data import heldout_designs
+from eco.genome.metrics import compile_outcomes, random_latents
+from eco.morph.compiler import CompilerThresholds, _merge_contact_cycles, _merge_small_and_thin, _Regions, peeled_body
+from eco.morph.spec import EMPTY, FIRST_BONE
+
+
+def skeleton_counts(design: np.ndarray) -> dict[str, float]:
+    """Bone labels, regions before / after the small and thin merges, contact edges, bones after the cycle merges."""
+    th = CompilerThresholds.for_grid(design.shape[0])
+    if not np.any(design != EMPTY):
+        return {}
+    _, work, _ = peeled_body(design, th)
+    labels = len(np.unique(work[work >= FIRST_BONE]))
+    regions = _Regions(work)
+    before = len(regions.size)
+    _merge_small_and_thin(regions, th)
+    after = len(regions.size)
+    edges = sum(1 for faces in regions.contacts.values() if faces >= th.min_contact_faces)
+    _merge_contact_cycles(regions, th)
+    return {"labels": labels, "regions": before, "after_small_thin": after, "contact_edges": edges,
+            "after_cycles": len(regions.size)}
+
+
+def report(name: str, designs: np.ndarray) -> None:
+    """Print the skeleton counts of ``designs`` (N, G, G, G) grouped by compiler outcome."""
+    groups: dict[str, list[dict[str, float]]] = collections.defaultdict(list)
+    for design, outcome in zip(designs, compile_outcomes(designs)):
+        groups["valid" if outcome is None else outcome.value].append(skeleton_counts(design))
+    print(f"{name}: {len(designs)} designs")
+    for outcome, rows in sorted(groups.items(), key=lambda kv: -len(kv[1])):
+        rows = [r for r in rows if r]
+        if not rows:
+            print(f"  {outcome:22s} {len(groups[outcome]):5d}")
+            continue
+        means = "  ".join(f"{k} {np.mean([r[k] for r in rows]):5.2f}" for k in rows[0])
+        left = collections.Counter(int(r["after_cycles"]) for r in rows)
+        print(f"  {outcome:22s} {len(rows):5d} ({len(rows) / len(designs):.3f})  {means}  bones left {sorted(left.items())}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("checkpoint")
+    parser.add_argument("--random", type=int, default=300, help="random latents to decode (seed 0)")
+    parser.add_argument("--data", type=int, default=300, help="held-out generator designs (0: none)")
+    parser.add_argument("--threads", type=int, default=1)
+    args = parser.parse_args(argv)
+    if args.random < 0 or args.data < 0:
+        parser.error("--random and --data count designs: give 0 or more")
+    torch.set_num_threads(args.threads)
+    vae = load_vae(args.checkpoint)
+    if args.random:
+        report("random latents", vae.decode(random_latents(vae, args.random, 0)))
+    if args.data:
+        designs = heldout_designs(vae.config.grid, args.data, vae.genome_config.train.heldout_seed)
+        report("held-out designs", designs)
+        report("their reconstructions", vae.decode(vae.encode(designs)[0]))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

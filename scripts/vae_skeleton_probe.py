@@ -5,7 +5,8 @@ merges regions that are small or thin (steps 4-5), then merges every cycle of th
 (step 6: bones sharing at least ``min_contact_faces`` faces; 1.25 at 32³, so 2 faces) into one
 bone, and asks for at least ``min_joints`` (2) joints. For each compiler outcome of a set of
 designs this prints the mean number of bone labels, of regions before and after steps 4-5, of
-contact edges after them (a tree of n bones has n - 1) and of bones after step 6, and how many
+contact edges after them (a tree of n bones has n - 1) with the median faces an edge shares,
+and of bones after step 6, and how many
 bones step 6 left. The sets: ``--random`` decodes of random latents (seed 0: the draws
 ``eco.genome.evaluate`` reports) and the generator's own held-out designs (``--data``, the
 first designs of ``train.heldout_seed``) with their reconstructions (the posterior means decoded).
@@ -43,10 +44,10 @@ def skeleton_counts(design: np.ndarray) -> dict[str, float]:
     before = len(regions.size)
     _merge_small_and_thin(regions, th)
     after = len(regions.size)
-    edges = sum(1 for faces in regions.contacts.values() if faces >= th.min_contact_faces)
+    faces = [f for f in regions.contacts.values() if f >= th.min_contact_faces]
     _merge_contact_cycles(regions, th)
-    return {"labels": labels, "regions": before, "after_small_thin": after, "contact_edges": edges,
-            "after_cycles": len(regions.size)}
+    return {"labels": labels, "regions": before, "after_small_thin": after, "contact_edges": len(faces),
+            "faces_per_edge": float(np.median(faces)) if faces else 0.0, "after_cycles": len(regions.size)}
 
 
 def report(name: str, designs: np.ndarray) -> None:

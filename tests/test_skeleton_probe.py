@@ -33,7 +33,7 @@ def test_peeled_body_crops_to_the_largest_component_and_peels_the_shell():
 
 def test_a_chain_keeps_its_three_bones_and_two_contacts():
     assert probe.skeleton_counts(three_bone_chain()) == {
-        "labels": 3, "regions": 3, "after_small_thin": 3, "contact_edges": 2, "after_cycles": 3}
+        "labels": 3, "regions": 3, "after_small_thin": 3, "contact_edges": 2, "faces_per_edge": 36.0, "after_cycles": 3}
 
 
 def test_three_bones_touching_each_other_merge_into_one():
@@ -42,7 +42,7 @@ def test_three_bones_touching_each_other_merge_into_one():
     g[12:18, 10:16, 13:19] = FIRST_BONE + 1
     g[6:18, 16:22, 13:19] = FIRST_BONE + 2  # along both: a contact cycle of three
     assert probe.skeleton_counts(wrapped(g)) == {
-        "labels": 3, "regions": 3, "after_small_thin": 3, "contact_edges": 3, "after_cycles": 1}
+        "labels": 3, "regions": 3, "after_small_thin": 3, "contact_edges": 3, "faces_per_edge": 36.0, "after_cycles": 1}
 
 
 def test_a_label_in_two_places_is_two_regions():

@@ -10,10 +10,12 @@ and of bones after step 6, and how many
 bones step 6 left. The sets: ``--random`` decodes of random latents (seed 0: the draws
 ``eco.genome.evaluate`` reports) and the generator's own held-out designs (``--data``, the
 first designs of ``train.heldout_seed``) with their reconstructions (the posterior means decoded).
+``--merge-fragments`` also reports the random decodes after ``merge_fragments``, a decode rule
+that gives each bone label one region.
 docs/benchmarks.md "Why random decodes have too few
 joints" has its figures.
 
-    python scripts/vae_skeleton_probe.py stages/vae/grid32-s6.pt --random 300 --data 300
+    python scripts/vae_skeleton_probe.py stages/vae/grid32-s6.pt --random 300 --data 300 --merge-fragments
 
 At 32³ on the 2-core VM: about a minute per 300 designs.
 """
@@ -29,7 +31,17 @@ import torch
 from eco.genome.checkpoint import load_vae
 from eco.genome.data import heldout_designs
 from eco.genome.metrics import compile_outcomes, random_latents
-from eco.morph.compiler import CompilerThresholds, _merge_contact_cycles, _merge_small_and_thin, _Regions, peeled_body
+from scipy import ndimage
+
+from eco.morph.compiler import (
+    _CUBE_STRUCTURE,
+    _FACE_STRUCTURE,
+    CompilerThresholds,
+    _merge_contact_cycles,
+    _merge_small_and_thin,
+    _Regions,
+    peeled_body,
+)
 from eco.morph.spec import EMPTY, FIRST_BONE
 
 
@@ -48,6 +60,31 @@ def skeleton_counts(design: np.ndarray) -> dict[str, float]:
     _merge_contact_cycles(regions, th)
     return {"labels": labels, "regions": before, "after_small_thin": after, "contact_edges": len(faces),
             "faces_per_edge": float(np.median(faces)) if faces else 0.0, "after_cycles": len(regions.size)}
+
+
+def merge_fragments(design: np.ndarray, rounds: int = 3) -> np.ndarray:
+    """A decode rule tried and not adopted: every region of a bone label but its largest takes the label
+    of the bone it shares most faces with (a region touching no other bone keeps its label)."""
+    out = design.copy()
+    for _ in range(rounds):
+        changed = False
+        for label in np.unique(out[out >= FIRST_BONE]):
+            regions, count = ndimage.label(out == label, structure=_CUBE_STRUCTURE)
+            if count < 2:
+                continue
+            largest = 1 + int(np.argmax(np.bincount(regions.ravel())[1:]))
+            for region in range(1, count + 1):
+                mask = regions == region
+                if region == largest:
+                    continue
+                touching = out[ndimage.binary_dilation(mask, _FACE_STRUCTURE) & ~mask]
+                touching = touching[(touching >= FIRST_BONE) & (touching != label)]
+                if len(touching):
+                    out[mask] = np.bincount(touching).argmax()
+                    changed = True
+        if not changed:
+            break
+    return out
 
 
 def report(name: str, designs: np.ndarray) -> None:
@@ -71,6 +108,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("checkpoint")
     parser.add_argument("--random", type=int, default=300, help="random latents to decode (seed 0)")
     parser.add_argument("--data", type=int, default=300, help="held-out generator designs (0: none)")
+    parser.add_argument("--merge-fragments", action="store_true",
+                        help="also report the random decodes under merge_fragments (a decode rule not adopted)")
     parser.add_argument("--threads", type=int, default=1)
     args = parser.parse_args(argv)
     if args.random < 0 or args.data < 0:
@@ -78,7 +117,10 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(args.threads)
     vae = load_vae(args.checkpoint)
     if args.random:
-        report("random latents", vae.decode(random_latents(vae, args.random, 0)))
+        designs = vae.decode(random_latents(vae, args.random, 0))
+        report("random latents", designs)
+        if args.merge_fragments:
+            report("random latents, fragments merged", np.stack([merge_fragments(d) for d in designs]))
     if args.data:
         designs = heldout_designs(vae.config.grid, args.data, vae.genome_config.train.heldout_seed)
         report("held-out designs", designs)

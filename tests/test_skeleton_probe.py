@@ -50,3 +50,16 @@ def test_a_label_in_two_places_is_two_regions():
     g[6:12, 13:19, 13:19] = FIRST_BONE + 2  # the first block takes the third's label: one label, two regions
     counts = probe.skeleton_counts(g)
     assert counts["labels"] == 2 and counts["regions"] == 3 and counts["after_cycles"] == 3
+
+
+def test_merge_fragments_gives_a_stray_region_its_neighbours_label():
+    g = three_bone_chain()
+    g[12:18, 13:16, 13:19] = FIRST_BONE + 2  # half the middle block takes the third's label
+    g[18:24, 13:19, 13:19] = FIRST_BONE + 3  # and the third block a fourth label
+    g[8:10, 20:22, 13:15] = FIRST_BONE + 2  # a stray piece of that label in the first block's soft
+    merged = probe.merge_fragments(g)
+    # label 4's two regions: the middle half (largest) keeps it; the stray piece touches no bone, keeps it too
+    assert np.count_nonzero(merged == FIRST_BONE + 2) == np.count_nonzero(g == FIRST_BONE + 2)
+    g[8:10, 16:19, 13:15] = FIRST_BONE + 2  # now a piece inside the first block (label 2)
+    merged = probe.merge_fragments(g)
+    assert np.all(merged[8:10, 16:19, 13:15] == FIRST_BONE) and np.all(merged[12:18, 13:16, 13:19] == FIRST_BONE + 2)

@@ -7,7 +7,7 @@ and bone-id accuracy (on true bone voxels) over a grid of (e, b), on the reconst
 means) of the calibration designs (seed ``train.heldout_seed + 2``, never the held-out ones the
 quality bar is measured on). docs/benchmarks.md "Stages g32s2 and g32s3" has its figures.
 
-    python scripts/vae_offset_probe.py stages/vae/grid32-s6.pt 200 [--empty=-0.5,0,0.5] [--bone=-1,0,1]
+    python scripts/vae_offset_probe.py stages/vae/grid32-s7.pt 200 [--empty=-0.5,0,0.5] [--bone=-1,0,1]
 
 About 35 s of decoding per 200 32³ designs on one CPU thread, then about 1 s per grid point.
 """

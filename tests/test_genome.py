@@ -591,7 +591,7 @@ def test_valid_body_plans_in_worker_processes_are_the_same_designs():
         valid_body_plans(1000, 8, seed=3, max_draws=1, workers=2)
 
 
-def test_export_stats_count_measures_on_that_many_designs_and_records_it(tmp_path):
+def test_export_stats_count_measures_on_that_many_designs_and_records_it(tmp_path, capsys):
     from eco.genome.data import latent_stats_designs
     from eco.genome.export import main as export_main
     from eco.genome.metrics import latent_stats
@@ -608,6 +608,9 @@ def test_export_stats_count_measures_on_that_many_designs_and_records_it(tmp_pat
                  "--stats-count", str(count), "--workers", "2"])
     exported = load_vae(tmp_path / "a.pt")
     assert exported.genome_config.train.stats_count == count
+    # its progress goes to stderr (stdout is the sidecar), saying what it measured on
+    progress = capsys.readouterr().err
+    assert f"latent stats measured on {count} designs" in progress and "evaluated on 4 held-out designs" in progress
     designs = latent_stats_designs(exported.genome_config)
     assert len(designs) == count and np.array_equal(designs[: config.train.stats_count], latent_stats_designs(config))
     expected = latent_stats(exported, designs, config.train.latent_basis)

@@ -17,6 +17,7 @@ import dataclasses
 import json
 import shlex
 import sys
+import time
 from pathlib import Path
 
 import torch
@@ -128,9 +129,17 @@ def main(argv: list[str] | None = None) -> int:
     status = cli.guarded("genome export", lambda: _checked(args.source))
     if status:
         return status
+    started = time.perf_counter()
     source = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent,
                                calibrate=args.calibrate_empty, stats_count=args.stats_count, workers=args.workers)
+    # progress on stderr (stdout is the sidecar): where the time goes, and how far a cut-off run got
+    print(f"wrote {args.dest} in {time.perf_counter() - started:.1f} s"
+          + (f" (latent stats measured on {source.genome_config.train.stats_count} designs)" if args.remeasure_latent else ""),
+          file=sys.stderr, flush=True)
+    started = time.perf_counter()
     metrics = evaluate_checkpoint(args.dest, count=args.count, random_count=args.count, device=args.device)
+    print(f"evaluated on {args.count} held-out designs and {args.count} random latents in {time.perf_counter() - started:.1f} s",
+          file=sys.stderr, flush=True)
     dest = Path(args.dest)
     sidecar = {
         "checkpoint": dest.name,

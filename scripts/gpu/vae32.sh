@@ -147,9 +147,9 @@ note="$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 
 [ "$dev" = cpu ] && note="CPU dry run of scripts/gpu/$name.sh, $(date -u +%F)"
 say "export: $run/checkpoint.pt -> $dir/$name.pt"
 $py -m eco.genome.export "$run/checkpoint.pt" "$dir/$name.pt" --device $dev --count "$count" --remeasure-latent \
-  --stats-count "$stats" --workers "$workers" ${lineage:+--lineage "$lineage"} --train-command "$cmd" --note "$note" > /tmp/$name-export.out 2>&1
-status=$?
-cat /tmp/$name-export.out >> "$log"
+  --stats-count "$stats" --workers "$workers" ${lineage:+--lineage "$lineage"} --train-command "$cmd" --note "$note" 2>&1 |
+  while IFS= read -r line; do echo "$(date -u +%T) $line"; done >> "$log"  # as it comes, so that a cut-off call shows how far it got
+status=${PIPESTATUS[0]}
 $py - "$dir/$name.json" <<'EOF' 2>&1 | tee -a "$log"
 import json, sys
 m = json.load(open(sys.argv[1]))["metrics"]

@@ -4,15 +4,15 @@ The compiler (``eco.morph.compiler``) peels the soft shell, splits each bone lab
 merges regions that are small or thin (steps 4-5), then merges every cycle of the contact graph
 (step 6: bones sharing at least ``min_contact_faces`` faces; 1.25 at 32³, so 2 faces) into one
 bone, and asks for at least ``min_joints`` (2) joints. For each compiler outcome of a set of
-designs this prints the mean number of bone labels, of regions before and after steps 4-5, of
-contact edges after them (a tree of n bones has n - 1) with the median faces an edge shares,
-and of bones after step 6, and how many
-bones step 6 left. The sets: ``--random`` decodes of random latents (seed 0: the draws
-``eco.genome.evaluate`` reports) and the generator's own held-out designs (``--data``, the
-first designs of ``train.heldout_seed``) with their reconstructions (the posterior means decoded).
+designs this prints the means of: bone labels; regions before and after steps 4-5; contact edges
+after them (a tree of n bones has n - 1) and the median faces an edge shares; bones after step 6,
+with how many designs step 6 left with each number of bones.
+
+The sets: ``--random`` decodes of random latents (seed 0: the draws ``eco.genome.evaluate``
+reports), and the generator's own held-out designs (``--data``, the first designs of
+``train.heldout_seed``) with their reconstructions (the posterior means decoded).
 ``--merge-fragments`` also reports the random decodes after ``merge_fragments``, a decode rule
-that gives each bone label one region.
-docs/benchmarks.md "Why random decodes have too few
+that gives each bone label one region. docs/benchmarks.md "Why random decodes have too few
 joints" has its figures.
 
     python scripts/vae_skeleton_probe.py stages/vae/grid32-s7.pt --random 300 --data 300 --merge-fragments
@@ -27,12 +27,11 @@ import collections
 
 import numpy as np
 import torch
+from scipy import ndimage
 
 from eco.genome.checkpoint import load_vae
 from eco.genome.data import heldout_designs
 from eco.genome.metrics import compile_outcomes, random_latents
-from scipy import ndimage
-
 from eco.morph.compiler import (
     _CUBE_STRUCTURE,
     _FACE_STRUCTURE,
@@ -46,7 +45,8 @@ from eco.morph.spec import EMPTY, FIRST_BONE
 
 
 def skeleton_counts(design: np.ndarray) -> dict[str, float]:
-    """Bone labels, regions before / after the small and thin merges, contact edges, bones after the cycle merges."""
+    """Bone labels, regions before / after the small and thin merges, contact edges and the median faces
+    they share, and bones after the cycle merges, of one design (G, G, G); {} for an empty one."""
     th = CompilerThresholds.for_grid(design.shape[0])
     if not np.any(design != EMPTY):
         return {}

@@ -48,9 +48,10 @@ def skeleton_counts(design: np.ndarray) -> dict[str, float]:
     """Bone labels, regions before / after the small and thin merges, contact edges and the median faces
     they share, and bones after the cycle merges, of one design (G, G, G); {} for an empty one."""
     th = CompilerThresholds.for_grid(design.shape[0])
-    if not np.any(design != EMPTY):
+    occupied = design != EMPTY
+    if not np.any(occupied):
         return {}
-    _, work, _ = peeled_body(design, th)
+    _, work, _ = peeled_body(design, occupied, th)
     labels = len(np.unique(work[work >= FIRST_BONE]))
     regions = _Regions(work)
     before = len(regions.size)
@@ -74,9 +75,9 @@ def merge_fragments(design: np.ndarray, rounds: int = 3) -> np.ndarray:
                 continue
             largest = 1 + int(np.argmax(np.bincount(regions.ravel())[1:]))
             for region in range(1, count + 1):
-                mask = regions == region
                 if region == largest:
                     continue
+                mask = regions == region
                 touching = out[ndimage.binary_dilation(mask, _FACE_STRUCTURE) & ~mask]
                 touching = touching[(touching >= FIRST_BONE) & (touching != label)]
                 if len(touching):

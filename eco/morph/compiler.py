@@ -442,15 +442,16 @@ def _prune_joints(joints: list[_Joint], bone_count: int, th: CompilerThresholds)
     return tree
 
 
-def peeled_body(grid: np.ndarray, th: CompilerThresholds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Steps 1-2 on a label grid with an occupied voxel: (occupied, work, origin) on the body's bounding box.
+def peeled_body(grid: np.ndarray, occupied: np.ndarray, th: CompilerThresholds) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Steps 1-2 on a label grid whose occupied cells ``occupied`` (``grid != EMPTY``, not all False)
+    are given: (occupied, work, origin) on the body's bounding box.
 
-    ``occupied`` (bool) is the largest 6-connected component, ``work`` (uint8) its labels with the
-    soft shell peeled (bone within ``shell_distance`` of the outside made soft), ``origin`` (3,)
-    the box's lowest corner in ``grid``'s voxels.
+    The returned ``occupied`` (bool) is the largest 6-connected component, ``work`` (uint8) its
+    labels with the soft shell peeled (bone within ``shell_distance`` of the outside made soft),
+    ``origin`` (3,) the box's lowest corner in ``grid``'s voxels.
     """
     # work on the body's bounding box only (the result is placed back at ``origin``)
-    occupied, origin, upper = _largest_component(grid != EMPTY)
+    occupied, origin, upper = _largest_component(occupied)
     box = tuple(slice(l, h) for l, h in zip(origin, upper))
     occupied = occupied[box]
     work = np.where(occupied, grid[box], EMPTY).astype(np.uint8)
@@ -482,9 +483,10 @@ def compile_robot(
     size = grid.shape[0]
     th = thresholds or CompilerThresholds.for_grid(size)
 
-    if not np.any(grid != EMPTY):
+    occupied = grid != EMPTY
+    if not np.any(occupied):
         return InvalidDesign(InvalidReason.EMPTY, "the grid holds no occupied voxel")
-    occupied, work, origin = peeled_body(grid, th)
+    occupied, work, origin = peeled_body(grid, occupied, th)
 
     # 3. rigid ratio
     bone_voxels = int(np.count_nonzero(work >= FIRST_BONE))

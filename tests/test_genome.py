@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import json
 import subprocess
 import sys
 
@@ -629,6 +630,9 @@ def test_export_stats_count_measures_on_that_many_designs_and_records_it(tmp_pat
     (["--stats-count", "100"], "--stats-count needs --remeasure-latent"),
     (["--remeasure-latent", "--stats-count", "1"], "at least 2 designs"),
     (["--workers", "-1"], "--workers must be >= 0"),
+    (["--calibrate-bone", "-1"], "--calibrate-bone must be >= 0"),
+    (["--calibrate-bone", "3", "--bone-random", "0"], "--bone-random >= 1"),
+    (["--calibrate-bone", "3", "--bone-min-valid", "1.5"], "--bone-min-valid is a fraction in [0, 1], got 1.5"),
 ])
 def test_export_refuses_bad_stats_options_in_one_line(tmp_path, capsys, args, message):
     from eco.genome.export import main as export_main
@@ -637,3 +641,25 @@ def test_export_refuses_bad_stats_options_in_one_line(tmp_path, capsys, args, me
         export_main([str(tmp_path / "missing.pt"), str(tmp_path / "a.pt")] + args)
     err = capsys.readouterr().err
     assert message in err and not (tmp_path / "a.pt").exists()
+
+
+def test_export_calibrate_bone_sets_the_bone_bias_and_records_the_trade(tmp_path):
+    from eco.genome.export import main as export_main
+    from eco.morph.spec import FIRST_BONE
+
+    config = _tiny_genome_config(steps=5)
+    torch.manual_seed(0)
+    source = tmp_path / "run.pt"
+    save_checkpoint(source, training_payload(VAE(config.model), config, step=5, metrics={}))
+    export_main([str(source), str(tmp_path / "a.pt"), "--count", "3", "--calibrate-bone", "3", "--bone-random", "4",
+                 "--bone-min-valid", "0"])
+    sidecar = json.loads((tmp_path / "a.json").read_text())
+    record = sidecar["bone_calibration"]
+    assert record["count"] == 3 and record["random_count"] == 4 and record["min_random_valid"] == 0.0
+    by_offset = {float(b): m for b, m in record["by_offset"].items()}
+    # with no floor on the valid fraction, the offset of the best bone IoU (nearest 0 on a tie)
+    assert record["bone_offset"] == max(by_offset, key=lambda b: (round(by_offset[b]["bone_iou"], 12), -abs(b)))
+    assert record["bone_offset"] != 0.0 and "0.0" in record["by_offset"]  # this untrained model's best is below 0
+    bias = load_vae(tmp_path / "a.pt").logit_bias
+    assert torch.allclose(bias[FIRST_BONE:], torch.full_like(bias[FIRST_BONE:], record["bone_offset"]))
+    assert not bias[:FIRST_BONE].any()

@@ -160,3 +160,94 @@ def test_a_coarse_run_starts_from_a_model_of_its_network_and_zero_steps_save_it(
         Trainer(other, tmp_path / "other", init=tmp_path / "small" / "checkpoint.pt", log=lambda *_: None)
     with pytest.raises(ConfigError, match="cannot resume"):
         Trainer(GenomeConfig(model=SMALL, train=train), tmp_path / "coarse", resume=True, log=lambda *_: None)
+
+
+def test_the_bone_offset_is_the_best_bone_iou_that_keeps_the_random_valid_fraction():
+    from eco.genome.calibrate import choose_bone_offset
+
+    # hand-made trade: less bone (b < 0) -> more bone IoU, fewer valid random designs
+    by_offset = {0.0: {"bone_iou": 0.70, "random_valid": 0.55}, -0.1: {"bone_iou": 0.72, "random_valid": 0.52},
+                 -0.2: {"bone_iou": 0.74, "random_valid": 0.49}, -0.3: {"bone_iou": 0.745, "random_valid": 0.47}}
+    assert choose_bone_offset(by_offset, 0.5) == -0.1
+    assert choose_bone_offset(by_offset, 0.52) == -0.1  # the floor itself is kept
+    assert choose_bone_offset(by_offset, 0.0) == -0.3
+    assert choose_bone_offset(by_offset, 0.6) is None
+    # a tie in bone IoU: the offset nearest 0
+    flat = {0.0: {"bone_iou": 0.7, "random_valid": 0.6}, -0.5: {"bone_iou": 0.7, "random_valid": 0.6}}
+    assert choose_bone_offset(flat, 0.5) == 0.0
+
+
+def test_the_bone_offset_grid_matches_decoding_with_that_bias(monkeypatch):
+    """Each offset's bone IoU and valid fraction are those of VAE.decode with the offset in the bias,
+    random latents taken in genome coordinates (a non-identity basis) as the quality bar takes them."""
+    from eco.genome import metrics
+    from eco.genome.calibrate import bone_metrics_by_offset
+    from eco.genome.metrics import reconstruction_metrics
+    from eco.morph.spec import FIRST_BONE
+
+    small, _ = _pair(5)
+    rng = np.random.default_rng(2)
+    basis, _ = np.linalg.qr(rng.standard_normal((8, 8)))
+    small.set_latent_stats(np.zeros(8), np.ones(8), basis)
+    assert not small.identity_basis
+    with torch.no_grad():
+        small.logit_bias[0] = 0.3  # an empty offset the bone one must keep
+    designs = rng.integers(0, 5, size=(5, 8, 8, 8)).astype(np.uint8)
+    random_z = rng.standard_normal((6, 8)).astype(np.float32)
+    seen = []
+    real = metrics.compile_outcomes
+    monkeypatch.setattr(metrics, "compile_outcomes", lambda grids: seen.append(grids.copy()) or real(grids))
+    offsets = (0.0, -0.6, -1.5)
+    by_offset = bone_metrics_by_offset(small, designs, random_z, offsets, batch_size=4)
+    # batches of 4 and 2 random latents, each decoded under every offset in turn
+    decoded_grids = {b: np.concatenate([seen[i], seen[len(offsets) + i]]) for i, b in enumerate(offsets)}
+    base = small.logit_bias.clone()
+    ious = set()
+    for b in offsets:
+        with torch.no_grad():
+            small.logit_bias.copy_(base)
+            small.logit_bias[FIRST_BONE:] += b
+        np.testing.assert_array_equal(decoded_grids[b], small.decode(random_z), err_msg=str(b))
+        assert by_offset[b]["random_valid"] == metrics.valid_fraction(small.decode(random_z))
+        expected = reconstruction_metrics(designs, small.decode(small.encode(designs)[0]))["bone_iou"]
+        assert by_offset[b]["bone_iou"] == pytest.approx(expected, abs=1e-12), b
+        ious.add(round(expected, 9))
+    assert len(ious) > 1  # the offsets do move the bone set of this model
+
+
+def test_bone_calibration_adds_the_chosen_offset_to_the_bone_bias_and_keeps_the_empty_one(monkeypatch):
+    from eco.genome import calibrate
+    from eco.morph.spec import FIRST_BONE
+
+    small, _ = _pair(6)
+    small.genome_config = GenomeConfig(model=SMALL, train=TrainConfig(heldout_seed=11))
+    with torch.no_grad():
+        small.logit_bias[0] = 0.4
+    measured = {0.0: {"bone_iou": 0.6, "random_valid": 0.7}, -0.25: {"bone_iou": 0.65, "random_valid": 0.5},
+                -0.5: {"bone_iou": 0.7, "random_valid": 0.3}}
+    calls = []
+
+    def fake(vae, designs, random_z, offsets):
+        calls.append((designs, random_z))
+        return measured
+
+    monkeypatch.setattr(calibrate, "bone_metrics_by_offset", fake)
+    record = calibrate.calibrate_bone_offset(small, 3, 4, 0.5)
+    assert record["bone_offset"] == -0.25 and record["seed"] == 11 + calibrate.CALIBRATION_SEED_OFFSET
+    assert small.logit_bias[0].item() == pytest.approx(0.4) and small.logit_bias[1].item() == 0.0
+    assert torch.allclose(small.logit_bias[FIRST_BONE:], torch.full_like(small.logit_bias[FIRST_BONE:], -0.25))
+    designs, random_z = calls[0]
+    # the calibration's own data: designs and latent draws of seed heldout_seed + 2, never the bar's seed 0
+    np.testing.assert_array_equal(designs, calibrate.calibration_designs(small, 3))
+    from eco.genome.metrics import random_latents
+
+    np.testing.assert_array_equal(random_z, random_latents(small, 4, 13))
+    assert not np.array_equal(random_z, random_latents(small, 4, 0))
+    # no offset keeps the fraction: the bias stays as it was, and the record says so
+    before = small.logit_bias.clone()
+    record = calibrate.calibrate_bone_offset(small, 3, 4, 0.9)
+    assert record["bone_offset"] is None and torch.equal(small.logit_bias, before)
+    with pytest.raises(ValueError, match="at least 1 design and 1 random latent"):
+        calibrate.calibrate_bone_offset(small, 3, 0, 0.5)
+    with pytest.raises(ValueError, match=r"must lie in \[0, 1\]"):
+        calibrate.calibrate_bone_offset(small, 3, 4, 1.5)

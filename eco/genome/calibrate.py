@@ -12,6 +12,18 @@ surface does: there the offset is worth calibrating (docs/benchmarks.md, issue 1
 IoU over the reconstructions (posterior means) of ``count`` synthetic designs of seed
 ``train.heldout_seed + 2``: not the held-out designs the quality bar is measured on (seed
 ``heldout_seed``), nor the latent-stats designs (``heldout_seed + 1``).
+
+The bone/tissue boundary has the same kind of threshold: one offset b added to every bone class's
+logit (``VAE.logit_bias[FIRST_BONE:]``) makes an occupied voxel bone when its best bone logit
+exceeds the tissue logit by -b; which bone id it gets is unchanged. Training with the class-weighted
+CE tilts the logits toward bone (the loss is minimised by probabilities proportional to
+p_k (1 + w_k), w_k large for the rare bone ids), so reconstructions draw false bone and b < 0 raises
+bone IoU. But less bone also fails the compiler's rigid ratio more often, so the valid fraction of
+random latents falls with b: the two quality bars pull the threshold apart (docs/benchmarks.md,
+"A bone threshold"). ``calibrate_bone_offset`` takes, among the offsets whose random designs still
+compile at a given rate, the one of the highest bone IoU, both measured on data the evaluation
+never sees: the calibration designs above, and random latents drawn with seed
+``heldout_seed + 2`` (the quality bar draws with seed 0).
 """
 
 from __future__ import annotations
@@ -25,6 +37,10 @@ from eco.genome.model import VAE
 OFFSETS = tuple(round(x, 1) for x in np.arange(-2.0, 2.0001, 0.1))
 #: Calibration designs are of seed ``train.heldout_seed + CALIBRATION_SEED_OFFSET``.
 CALIBRATION_SEED_OFFSET = 2
+#: The bone-logit offsets tried [logit units]: 0 down to -0.5 on a 0.05 grid. b > 0 only adds false
+#: bone; below -0.5 every 32³ stage probed kept well under half its random designs valid (g32s7:
+#: 0.460 at -0.5, 0.344 at -1), and each offset costs a compile of every random latent's decode.
+BONE_OFFSETS = tuple(round(-0.05 * i, 2) + 0.0 for i in range(11))  # + 0.0: no -0.0
 
 
 def calibration_designs(vae: VAE, count: int) -> np.ndarray:
@@ -73,3 +89,84 @@ def calibrate_empty_offset(vae: VAE, count: int, offsets=OFFSETS) -> dict:
     return {"count": int(count), "seed": vae.genome_config.train.heldout_seed + CALIBRATION_SEED_OFFSET,
             "empty_offset": best, "occupied_iou_uncalibrated": by_offset.get(0.0),
             "occupied_iou_calibrated": by_offset[best], "occupied_iou_by_offset": by_offset}
+
+
+def calibration_random_latents(vae: VAE, count: int) -> np.ndarray:
+    """``count`` random genomes (count, d) of the calibration seed (``heldout_seed + 2``), drawn as
+    the quality bar's are (``eco.genome.metrics.random_latents``), which uses seed 0."""
+    from eco.genome.metrics import random_latents
+
+    return random_latents(vae, count, vae.genome_config.train.heldout_seed + CALIBRATION_SEED_OFFSET)
+
+
+@torch.no_grad()
+def bone_metrics_by_offset(vae: VAE, designs: np.ndarray, random_z: np.ndarray, offsets=BONE_OFFSETS,
+                           batch_size: int = 8) -> dict[float, dict[str, float]]:
+    """For each offset added to every bone logit (on top of the model's own ``logit_bias``): the
+    pooled bone IoU of the reconstructions of ``designs`` (N, G, G, G) and the fraction of the
+    decodes of ``random_z`` (M, d) that compile. Each batch is decoded once; the offsets only
+    change its argmax."""
+    from eco.genome.metrics import compile_outcomes
+    from eco.morph.spec import FIRST_BONE
+
+    vae.eval()
+    offsets = [float(b) for b in offsets]
+    inter = np.zeros(len(offsets))
+    union = np.zeros(len(offsets))
+    valid = np.zeros(len(offsets))
+
+    def labels(logits: torch.Tensor, b: float) -> np.ndarray:
+        shifted = logits.clone()
+        shifted[:, FIRST_BONE:] += b
+        return shifted.argmax(1).cpu().numpy().astype(np.uint8)
+
+    mean, _ = vae.encode(designs, raw=True)
+    for start in range(0, len(designs), batch_size):
+        logits = vae.decode_logits(torch.as_tensor(mean[start : start + batch_size]).to(vae.device)).float()
+        truth = designs[start : start + batch_size] >= FIRST_BONE
+        for i, b in enumerate(offsets):
+            bone = labels(logits, b) >= FIRST_BONE
+            inter[i] += np.logical_and(truth, bone).sum()
+            union[i] += np.logical_or(truth, bone).sum()
+    z = torch.as_tensor(np.asarray(random_z, dtype=np.float32)).to(vae.device)
+    if not vae.identity_basis:  # genome coordinates -> the network's, as VAE.decode
+        z = z @ vae.latent_basis.T
+    for start in range(0, len(z), batch_size):
+        logits = vae.decode_logits(z[start : start + batch_size]).float()
+        for i, b in enumerate(offsets):
+            valid[i] += sum(o is None for o in compile_outcomes(labels(logits, b)))
+    return {b: {"bone_iou": float(inter[i] / max(union[i], 1.0)),
+                "random_valid": float(valid[i] / len(random_z)) if len(random_z) else float("nan")}
+            for i, b in enumerate(offsets)}
+
+
+def choose_bone_offset(by_offset: dict[float, dict[str, float]], min_random_valid: float) -> float | None:
+    """The offset of the highest bone IoU among those of ``by_offset`` (``bone_metrics_by_offset``)
+    whose random-latent valid fraction is at least ``min_random_valid`` (a tie: the offset nearest
+    0); None when no offset reaches that fraction."""
+    allowed = [b for b, m in by_offset.items() if m["random_valid"] >= min_random_valid]
+    if not allowed:
+        return None
+    return max(allowed, key=lambda b: (round(by_offset[b]["bone_iou"], 12), -abs(b)))
+
+
+def calibrate_bone_offset(vae: VAE, count: int, random_count: int, min_random_valid: float,
+                          offsets=BONE_OFFSETS) -> dict:
+    """Set ``vae.logit_bias`` of every bone class to ``choose_bone_offset`` on ``count`` calibration
+    designs and ``random_count`` calibration latents, on top of the bias it has (the empty offset is
+    kept); when no offset keeps ``min_random_valid``, set none and say so. Returns what was measured."""
+    if count < 1 or random_count < 1:
+        raise ValueError(f"bone calibration needs at least 1 design and 1 random latent, got {count} and {random_count}")
+    if not 0.0 <= min_random_valid <= 1.0:
+        raise ValueError(f"the random-latent valid fraction to keep must lie in [0, 1], got {min_random_valid}")
+    from eco.morph.spec import FIRST_BONE
+
+    by_offset = bone_metrics_by_offset(vae, calibration_designs(vae, count), calibration_random_latents(vae, random_count), offsets)
+    best = choose_bone_offset(by_offset, min_random_valid)
+    if best is not None:
+        with torch.no_grad():
+            vae.logit_bias[FIRST_BONE:] += best
+    return {"count": int(count), "random_count": int(random_count),
+            "seed": vae.genome_config.train.heldout_seed + CALIBRATION_SEED_OFFSET,
+            "min_random_valid": float(min_random_valid), "bone_offset": best,
+            "by_offset": {str(b): m for b, m in by_offset.items()}}

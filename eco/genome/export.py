@@ -30,7 +30,8 @@ from eco.genome.model import VAE
 
 
 def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, remeasure_latent: bool = False,
-                      calibrate: int = 0, stats_count: int | None = None, workers: int = 0) -> VAE:
+                      calibrate: int = 0, stats_count: int | None = None, workers: int = 0,
+                      calibrate_bone: int = 0, bone_random: int = 1000, bone_min_valid: float | None = None) -> VAE:
     """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer);
     returns the VAE as exported (``load_vae``: with its ``step`` and ``genome_config``; with
     ``calibration``, the record of ``calibrate_empty_offset``, when ``calibrate`` > 0).
@@ -44,10 +45,15 @@ def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, r
 
     ``calibrate``: fit the empty-class logit offset on this many calibration designs
     (``eco.genome.calibrate``), with the weights as exported.
+
+    ``calibrate_bone``: then fit the bone-logit offset (``calibrate_bone_offset``) on this many
+    calibration designs and ``bone_random`` calibration latents, keeping a random-latent valid
+    fraction of ``bone_min_valid`` (default: the grid's quality bar); its record becomes
+    ``bone_calibration``.
     """
     vae = load_vae(source)
     config = vae.genome_config
-    if half and (remeasure_latent or calibrate):
+    if half and (remeasure_latent or calibrate or calibrate_bone):
         # measure with the weights that ship, so that re-exporting an export reproduces it
         with torch.no_grad():
             for parameter in vae.parameters():
@@ -63,6 +69,12 @@ def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, r
         from eco.genome.calibrate import calibrate_empty_offset
 
         vae.calibration = calibrate_empty_offset(vae, calibrate)
+    vae.bone_calibration = None
+    if calibrate_bone:
+        from eco.genome.calibrate import calibrate_bone_offset
+
+        floor = quality_bar(vae.config.grid)["valid_fraction_random"] if bone_min_valid is None else bone_min_valid
+        vae.bone_calibration = calibrate_bone_offset(vae, calibrate_bone, bone_random, floor)
     save_checkpoint(dest, training_payload(vae, config, vae.step, vae.metrics, half=half))
     return vae
 
@@ -113,12 +125,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--workers", type=int, default=0, help="processes generating the latent-stats designs (0: this one)")
     parser.add_argument("--calibrate-empty", type=int, default=0, metavar="COUNT",
                         help="fit the empty-class logit offset on COUNT calibration designs (eco.genome.calibrate; 0: keep SOURCE's)")
+    parser.add_argument("--calibrate-bone", type=int, default=0, metavar="COUNT",
+                        help="then fit the bone-logit offset on COUNT calibration designs (eco.genome.calibrate; 0: keep SOURCE's)")
+    parser.add_argument("--bone-random", type=int, default=1000, metavar="N",
+                        help="with --calibrate-bone: calibration latents whose valid fraction the offset must keep")
+    parser.add_argument("--bone-min-valid", type=float, metavar="F",
+                        help="with --calibrate-bone: the random-latent valid fraction to keep (default: the grid's quality bar)")
     parser.add_argument("--count", type=int, default=1000, help="held-out designs of the evaluation")
     cli.add_threads(parser)
     cli.add_device(parser, what="device of the evaluation")
     args = parser.parse_args(argv)
     if args.calibrate_empty < 0:
         parser.error("--calibrate-empty must be >= 0 (0: no calibration)")
+    if args.calibrate_bone < 0 or args.bone_random < 1:
+        parser.error("--calibrate-bone must be >= 0 (0: no calibration) and --bone-random >= 1")
+    if args.bone_min_valid is not None and not 0.0 <= args.bone_min_valid <= 1.0:
+        parser.error(f"--bone-min-valid is a fraction in [0, 1], got {args.bone_min_valid}")
     if args.stats_count is not None and (args.stats_count < 2 or not args.remeasure_latent):
         parser.error("--stats-count needs --remeasure-latent and at least 2 designs")
     if args.workers < 0:
@@ -131,7 +153,8 @@ def main(argv: list[str] | None = None) -> int:
         return status
     started = time.perf_counter()
     source = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent,
-                               calibrate=args.calibrate_empty, stats_count=args.stats_count, workers=args.workers)
+                               calibrate=args.calibrate_empty, stats_count=args.stats_count, workers=args.workers,
+                               calibrate_bone=args.calibrate_bone, bone_random=args.bone_random, bone_min_valid=args.bone_min_valid)
     # progress on stderr (stdout is the sidecar): where the time goes, and how far a cut-off run got
     print(f"wrote {args.dest} in {time.perf_counter() - started:.1f} s"
           + (f" (latent stats measured on {source.genome_config.train.stats_count} designs)" if args.remeasure_latent else ""),
@@ -153,6 +176,8 @@ def main(argv: list[str] | None = None) -> int:
     }
     if source.calibration is not None:
         sidecar["calibration"] = source.calibration
+    if source.bone_calibration is not None:
+        sidecar["bone_calibration"] = source.bone_calibration
     if earlier is not None:
         t = source.genome_config.train
         designs = source.step * (t.batch_size // t.reuse)  # fresh designs; with train.reuse each was presented reuse times on average

@@ -198,7 +198,10 @@ def test_the_bone_offset_grid_matches_decoding_with_that_bias(monkeypatch):
     real = metrics.compile_outcomes
     monkeypatch.setattr(metrics, "compile_outcomes", lambda grids: seen.append(grids.copy()) or real(grids))
     offsets = (0.0, -0.6, -1.5)
+    small.train()
     by_offset = bone_metrics_by_offset(small, designs, random_z, offsets, batch_size=4)
+    assert small.training  # measured in eval mode, handed back as it came
+    small.eval()
     # batches of 4 and 2 random latents, each decoded under every offset in turn
     decoded_grids = {b: np.concatenate([seen[i], seen[len(offsets) + i]]) for i, b in enumerate(offsets)}
     base = small.logit_bias.clone()

@@ -16,8 +16,8 @@ IoU over the reconstructions (posterior means) of ``count`` synthetic designs of
 The bone/tissue boundary has the same kind of threshold: one offset b added to every bone class's
 logit (``VAE.logit_bias[FIRST_BONE:]``) makes an occupied voxel bone when its best bone logit
 exceeds the tissue logit by -b; which bone id it gets is unchanged. Training with the class-weighted
-CE tilts the logits toward bone (the loss is minimised by probabilities proportional to
-p_k (1 + w_k), w_k large for the rare bone ids), so reconstructions draw false bone and b < 0 raises
+CE tilts the logits toward bone (ce + λ·wce is minimised by probabilities proportional to
+p_k (1 + λ w_k), the class weight w_k large for the rare bone ids), so reconstructions draw false bone and b < 0 raises
 bone IoU. But less bone also fails the compiler's rigid ratio more often, so the valid fraction of
 random latents falls with b: the two quality bars pull the threshold apart (docs/benchmarks.md,
 "A bone threshold"). ``calibrate_bone_offset`` takes, among the offsets whose random designs still
@@ -109,6 +109,7 @@ def bone_metrics_by_offset(vae: VAE, designs: np.ndarray, random_z: np.ndarray, 
     from eco.genome.metrics import compile_outcomes
     from eco.morph.spec import FIRST_BONE
 
+    was_training = vae.training
     vae.eval()
     offsets = [float(b) for b in offsets]
     inter = np.zeros(len(offsets))
@@ -135,6 +136,7 @@ def bone_metrics_by_offset(vae: VAE, designs: np.ndarray, random_z: np.ndarray, 
         logits = vae.decode_logits(z[start : start + batch_size]).float()
         for i, b in enumerate(offsets):
             valid[i] += sum(o is None for o in compile_outcomes(labels(logits, b)))
+    vae.train(was_training)
     return {b: {"bone_iou": float(inter[i] / max(union[i], 1.0)),
                 "random_valid": float(valid[i] / len(random_z)) if len(random_z) else float("nan")}
             for i, b in enumerate(offsets)}
@@ -152,9 +154,10 @@ def choose_bone_offset(by_offset: dict[float, dict[str, float]], min_random_vali
 
 def calibrate_bone_offset(vae: VAE, count: int, random_count: int, min_random_valid: float,
                           offsets=BONE_OFFSETS) -> dict:
-    """Set ``vae.logit_bias`` of every bone class to ``choose_bone_offset`` on ``count`` calibration
-    designs and ``random_count`` calibration latents, on top of the bias it has (the empty offset is
-    kept); when no offset keeps ``min_random_valid``, set none and say so. Returns what was measured."""
+    """Add ``choose_bone_offset``, measured on ``count`` calibration designs and ``random_count``
+    calibration latents, to every bone class's ``vae.logit_bias`` (the bias it has, the empty
+    offset included, stays under it); when no offset keeps ``min_random_valid``, add none and say so
+    (``bone_offset`` None). Returns what was measured."""
     if count < 1 or random_count < 1:
         raise ValueError(f"bone calibration needs at least 1 design and 1 random latent, got {count} and {random_count}")
     if not 0.0 <= min_random_valid <= 1.0:

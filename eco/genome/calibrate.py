@@ -129,9 +129,7 @@ def bone_metrics_by_offset(vae: VAE, designs: np.ndarray, random_z: np.ndarray, 
             bone = labels(logits, b) >= FIRST_BONE
             inter[i] += np.logical_and(truth, bone).sum()
             union[i] += np.logical_or(truth, bone).sum()
-    z = torch.as_tensor(np.asarray(random_z, dtype=np.float32)).to(vae.device)
-    if not vae.identity_basis:  # genome coordinates -> the network's, as VAE.decode
-        z = z @ vae.latent_basis.T
+    z = vae.network_latents(random_z)
     for start in range(0, len(z), batch_size):
         logits = vae.decode_logits(z[start : start + batch_size]).float()
         for i, b in enumerate(offsets):

@@ -227,9 +227,9 @@ class VAE(nn.Module):
         return torch.cat(means).numpy(), torch.cat(logvars).numpy()
 
     @torch.no_grad()
-    def decode(self, z, batch_size: int = 64) -> np.ndarray:
-        """Latents (B, d) or (d,) in genome coordinates -> label grids (B, G, G, G), uint8 (argmax of
-        the logits)."""
+    def network_latents(self, z) -> torch.Tensor:
+        """Latents (B, d) or (d,) in genome coordinates -> the network's (B, d) float32 on the model's
+        device, what ``decode_logits`` takes."""
         t = torch.as_tensor(np.asarray(z, dtype=np.float32) if not isinstance(z, torch.Tensor) else z).float()
         if t.ndim == 1:
             t = t[None]
@@ -238,6 +238,13 @@ class VAE(nn.Module):
         t = t.to(self.device)
         if not self.identity_basis:  # genome coordinates -> the network's (the basis is orthonormal)
             t = t @ self.latent_basis.T
+        return t
+
+    @torch.no_grad()
+    def decode(self, z, batch_size: int = 64) -> np.ndarray:
+        """Latents (B, d) or (d,) in genome coordinates -> label grids (B, G, G, G), uint8 (argmax of
+        the logits)."""
+        t = self.network_latents(z)
         was_training = self.training
         self.eval()
         out = []

@@ -40,6 +40,22 @@ def test_mean_ci_edge_cases():
     assert np.all(np.isfinite(low)) and np.all(low <= mean)
 
 
+def test_the_resampled_mean_is_the_same_float_for_every_order_of_the_same_trials():
+    """Bootstrap ties: a resample that reorders the observed trials must equal the observed mean
+    exactly, or BCa's bias correction depends on summation order (and so on the CPU)."""
+    import itertools
+
+    from eco.analysis.stats import _mean
+
+    x = np.random.default_rng(1).random(5) * 3.0
+    orders = np.array(list(itertools.permutations(x)))  # (120, 5)
+    along_last = _mean(orders, axis=-1)
+    assert along_last.shape == (120,) and np.all(along_last == _mean(x))  # bitwise, not approx
+    assert np.all(_mean(orders.T, axis=0) == _mean(x))
+    assert _mean(x) == pytest.approx(np.mean(x), rel=1e-15)
+    assert _mean(np.array([[1.0, 2.0], [3.0, 5.0]]), axis=0).tolist() == [2.0, 3.5]
+
+
 def test_cumulative_max_is_monotone_and_skips_missing():
     rng = np.random.default_rng(0)
     x = rng.normal(size=(4, 50))

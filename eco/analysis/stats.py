@@ -63,7 +63,22 @@ def cumulative_max(values: np.ndarray, axis: int = -1) -> np.ndarray:
 
 
 def _mean(x, axis=-1):
-    return np.mean(x, axis=axis)
+    """Mean along ``axis``, the same float for every order of the same values, on every machine.
+
+    The bootstrap and permutation tests compare resampled statistics with the observed one: with
+    few trials many resamples are a reordering of the observed sample (5!/5^5, about 4% of them,
+    for 5 trials), equal to it in exact arithmetic. ``np.mean`` sums in an order that depends on
+    the input's order and on the CPU's vector width, so those ties fell on either side of the
+    observed value by one ulp, and BCa's bias correction (the fraction of resamples below it)
+    changed from one machine to another. Sorting first and then adding one element at a time
+    (elementwise IEEE additions, exactly rounded on any CPU) makes the ties exact everywhere.
+    """
+    x = np.sort(np.asarray(x, dtype=np.float64), axis=axis)
+    x = np.moveaxis(x, axis, -1)
+    total = np.zeros(x.shape[:-1])
+    for i in range(x.shape[-1]):
+        total = total + x[..., i]
+    return total / x.shape[-1]
 
 
 def _bootstrap(data: np.ndarray, settings: BootstrapSettings, method: str) -> tuple[np.ndarray, np.ndarray]:
@@ -119,7 +134,7 @@ def mean_ci(values: np.ndarray, settings: BootstrapSettings) -> tuple[np.ndarray
 
 
 def _difference(a, b, axis=-1):
-    return np.mean(a, axis=axis) - np.mean(b, axis=axis)
+    return _mean(a, axis=axis) - _mean(b, axis=axis)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -633,6 +633,9 @@ def test_export_stats_count_measures_on_that_many_designs_and_records_it(tmp_pat
     (["--calibrate-bone", "-1"], "--calibrate-bone must be >= 0"),
     (["--calibrate-bone", "3", "--bone-random", "0"], "--bone-random >= 1"),
     (["--calibrate-bone", "3", "--bone-min-valid", "1.5"], "--bone-min-valid is a fraction in [0, 1], got 1.5"),
+    (["--calibrate-bone", "3", "--bone-min-occupied", "-0.1"], "--bone-min-occupied is a fraction in [0, 1], got -0.1"),
+    (["--calibrate-bone", "3", "--bone-empty", "0,x"], "expected comma-separated numbers like 0,0.2,0.4, got '0,x'"),
+    (["--calibrate-bone", "3", "--bone-empty", "nan"], "expected one or more offsets in [-5, 5] logit units"),
 ])
 def test_export_refuses_bad_stats_options_in_one_line(tmp_path, capsys, args, message):
     from eco.genome.export import main as export_main
@@ -652,14 +655,44 @@ def test_export_calibrate_bone_sets_the_bone_bias_and_records_the_trade(tmp_path
     source = tmp_path / "run.pt"
     save_checkpoint(source, training_payload(VAE(config.model), config, step=5, metrics={}))
     export_main([str(source), str(tmp_path / "a.pt"), "--count", "3", "--calibrate-bone", "3", "--bone-random", "4",
-                 "--bone-min-valid", "0"])
+                 "--bone-min-valid", "0", "--bone-min-occupied", "0"])
     sidecar = json.loads((tmp_path / "a.json").read_text())
     record = sidecar["bone_calibration"]
     assert record["count"] == 3 and record["random_count"] == 4 and record["min_random_valid"] == 0.0
-    by_offset = {float(b): m for b, m in record["by_offset"].items()}
+    assert record["empty_offset"] == 0.0 and {r["empty"] for r in record["grid"]} == {0.0}
+    by_offset = {r["bone"]: r for r in record["grid"]}
     # with no floor on the valid fraction, the offset of the best bone IoU (nearest 0 on a tie)
     assert record["bone_offset"] == max(by_offset, key=lambda b: (round(by_offset[b]["bone_iou"], 12), -abs(b)))
-    assert record["bone_offset"] != 0.0 and "0.0" in record["by_offset"]  # this untrained model's best is below 0
+    assert record["bone_offset"] != 0.0 and 0.0 in by_offset  # this untrained model's best is below 0
     bias = load_vae(tmp_path / "a.pt").logit_bias
     assert torch.allclose(bias[FIRST_BONE:], torch.full_like(bias[FIRST_BONE:], record["bone_offset"]))
     assert not bias[:FIRST_BONE].any()
+    # the joint search: the chosen empty offset lands in the empty class's bias
+    export_main([str(source), str(tmp_path / "b.pt"), "--count", "3", "--calibrate-bone", "3", "--bone-random", "4",
+                 "--bone-min-valid", "0", "--bone-min-occupied", "0", "--bone-empty", "0,0.5"])
+    record = json.loads((tmp_path / "b.json").read_text())["bone_calibration"]
+    assert {(r["empty"], r["bone"]) for r in record["grid"]} == {(e, b) for e in (0.0, 0.5) for b in by_offset}
+    bias = load_vae(tmp_path / "b.pt").logit_bias
+    assert bias[0].item() == pytest.approx(record["empty_offset"]) and bias[1].item() == 0.0
+    assert torch.allclose(bias[FIRST_BONE:], torch.full_like(bias[FIRST_BONE:], record["bone_offset"]))
+
+
+def test_evaluate_design_seed_measures_another_set_of_designs(tmp_path):
+    """``eco genome evaluate --design-seed S``: the reconstruction figures of the designs of seed S
+    instead of the held-out seed's (the random-latent ones are left to ``--seed``)."""
+    from eco.genome.evaluate import evaluate_checkpoint
+
+    config = _tiny_genome_config(steps=5)
+    torch.manual_seed(0)
+    path = tmp_path / "tiny.pt"
+    save_checkpoint(path, training_payload(VAE(config.model), config, step=5, metrics={}))
+    vae = load_vae(path)
+    default = evaluate_checkpoint(str(path), count=6, random_count=4)
+    other_seed = config.train.heldout_seed + 3
+    other = evaluate_checkpoint(str(path), count=6, random_count=4, design_seed=other_seed)
+    for name, seed, metrics in (("default", config.train.heldout_seed, default), ("other", other_seed, other)):
+        designs = heldout_designs(8, 6, seed)
+        expected = reconstruction_metrics(designs, vae.decode(vae.encode(designs)[0]))
+        assert metrics["occupied_iou"] == pytest.approx(expected["occupied_iou"], abs=1e-12), name
+    assert other["occupied_iou"] != default["occupied_iou"]
+    assert other["valid_fraction_random"] == default["valid_fraction_random"]  # same latents (seed 0)

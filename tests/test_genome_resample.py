@@ -162,26 +162,34 @@ def test_a_coarse_run_starts_from_a_model_of_its_network_and_zero_steps_save_it(
         Trainer(GenomeConfig(model=SMALL, train=train), tmp_path / "coarse", resume=True, log=lambda *_: None)
 
 
-def test_the_bone_offset_is_the_best_bone_iou_that_keeps_the_random_valid_fraction():
-    from eco.genome.calibrate import choose_bone_offset
+def test_the_thresholds_are_the_best_bone_iou_that_keeps_the_random_valid_fraction_and_occupied_iou():
+    from eco.genome.calibrate import choose_thresholds
+
+    def m(bone, valid, occupied=0.92):
+        return {"bone_iou": bone, "random_valid": valid, "occupied_iou": occupied}
 
     # hand-made trade: less bone (b < 0) -> more bone IoU, fewer valid random designs
-    by_offset = {0.0: {"bone_iou": 0.70, "random_valid": 0.55}, -0.1: {"bone_iou": 0.72, "random_valid": 0.52},
-                 -0.2: {"bone_iou": 0.74, "random_valid": 0.49}, -0.3: {"bone_iou": 0.745, "random_valid": 0.47}}
-    assert choose_bone_offset(by_offset, 0.5) == -0.1
-    assert choose_bone_offset(by_offset, 0.52) == -0.1  # the floor itself is kept
-    assert choose_bone_offset(by_offset, 0.0) == -0.3
-    assert choose_bone_offset(by_offset, 0.6) is None
-    # a tie in bone IoU: the offset nearest 0
-    flat = {0.0: {"bone_iou": 0.7, "random_valid": 0.6}, -0.5: {"bone_iou": 0.7, "random_valid": 0.6}}
-    assert choose_bone_offset(flat, 0.5) == 0.0
+    bone_only = {(0.0, 0.0): m(0.70, 0.55), (0.0, -0.1): m(0.72, 0.52), (0.0, -0.2): m(0.74, 0.49), (0.0, -0.3): m(0.745, 0.47)}
+    assert choose_thresholds(bone_only, 0.5) == (0.0, -0.1)
+    assert choose_thresholds(bone_only, 0.52) == (0.0, -0.1)  # the floor itself is kept
+    assert choose_thresholds(bone_only, 0.0) == (0.0, -0.3)
+    assert choose_thresholds(bone_only, 0.6) is None
+    # a tie in bone IoU: the pair nearest (0, 0)
+    flat = {(0.0, 0.0): m(0.7, 0.6), (0.0, -0.5): m(0.7, 0.6), (0.4, 0.0): m(0.7, 0.6)}
+    assert choose_thresholds(flat, 0.5) == (0.0, 0.0)
+    # jointly: a positive empty offset buys back validity for more bone offset, within the occupied floor
+    joint = {**bone_only, (0.4, -0.2): m(0.74, 0.51, 0.905), (0.8, -0.3): m(0.745, 0.53, 0.89)}
+    assert choose_thresholds(joint, 0.5, 0.9) == (0.4, -0.2)
+    assert choose_thresholds(joint, 0.5, 0.0) == (0.8, -0.3)
+    assert choose_thresholds(joint, 0.5, 0.95) is None
 
 
-def test_the_bone_offset_grid_matches_decoding_with_that_bias(monkeypatch):
-    """Each offset's bone IoU and valid fraction are those of VAE.decode with the offset in the bias,
-    random latents taken in genome coordinates (a non-identity basis) as the quality bar takes them."""
+def test_the_threshold_grid_matches_decoding_with_that_bias(monkeypatch):
+    """Each pair's occupied IoU, bone IoU and valid fraction are those of VAE.decode with the pair in
+    the bias, random latents taken in genome coordinates (a non-identity basis) as the quality bar
+    takes them."""
     from eco.genome import metrics
-    from eco.genome.calibrate import bone_metrics_by_offset
+    from eco.genome.calibrate import threshold_metrics
     from eco.genome.metrics import reconstruction_metrics
     from eco.morph.spec import FIRST_BONE
 
@@ -197,25 +205,28 @@ def test_the_bone_offset_grid_matches_decoding_with_that_bias(monkeypatch):
     seen = []
     real = metrics.compile_outcomes
     monkeypatch.setattr(metrics, "compile_outcomes", lambda grids: seen.append(grids.copy()) or real(grids))
-    offsets = (0.0, -0.6, -1.5)
+    pairs = [(e, b) for e in (0.0, 0.7) for b in (0.0, -0.6, -1.5)]
     small.train()
-    by_offset = bone_metrics_by_offset(small, designs, random_z, offsets, batch_size=4)
+    by_pair = threshold_metrics(small, designs, random_z, (0.0, -0.6, -1.5), (0.0, 0.7), batch_size=4)
     assert small.training  # measured in eval mode, handed back as it came
     small.eval()
-    # batches of 4 and 2 random latents, each decoded under every offset in turn
-    decoded_grids = {b: np.concatenate([seen[i], seen[len(offsets) + i]]) for i, b in enumerate(offsets)}
+    assert list(by_pair) == pairs
+    # batches of 4 and 2 random latents, each decoded under every pair in turn
+    decoded_grids = {p: np.concatenate([seen[i], seen[len(pairs) + i]]) for i, p in enumerate(pairs)}
     base = small.logit_bias.clone()
-    ious = set()
-    for b in offsets:
+    ious = {"occupied_iou": set(), "bone_iou": set()}
+    for e, b in pairs:
         with torch.no_grad():
             small.logit_bias.copy_(base)
+            small.logit_bias[0] += e
             small.logit_bias[FIRST_BONE:] += b
-        np.testing.assert_array_equal(decoded_grids[b], small.decode(random_z), err_msg=str(b))
-        assert by_offset[b]["random_valid"] == metrics.valid_fraction(small.decode(random_z))
-        expected = reconstruction_metrics(designs, small.decode(small.encode(designs)[0]))["bone_iou"]
-        assert by_offset[b]["bone_iou"] == pytest.approx(expected, abs=1e-12), b
-        ious.add(round(expected, 9))
-    assert len(ious) > 1  # the offsets do move the bone set of this model
+        np.testing.assert_array_equal(decoded_grids[e, b], small.decode(random_z), err_msg=str((e, b)))
+        assert by_pair[e, b]["random_valid"] == metrics.valid_fraction(small.decode(random_z))
+        expected = reconstruction_metrics(designs, small.decode(small.encode(designs)[0]))
+        for key in ious:
+            assert by_pair[e, b][key] == pytest.approx(expected[key], abs=1e-12), (key, e, b)
+            ious[key].add(round(expected[key], 9))
+    assert len(ious["occupied_iou"]) > 1 and len(ious["bone_iou"]) > 1  # both offsets move this model's sets
 
 
 def test_bone_calibration_adds_the_chosen_offset_to_the_bone_bias_and_keeps_the_empty_one(monkeypatch):
@@ -226,20 +237,32 @@ def test_bone_calibration_adds_the_chosen_offset_to_the_bone_bias_and_keeps_the_
     small.genome_config = GenomeConfig(model=SMALL, train=TrainConfig(heldout_seed=11))
     with torch.no_grad():
         small.logit_bias[0] = 0.4
-    measured = {0.0: {"bone_iou": 0.6, "random_valid": 0.7}, -0.25: {"bone_iou": 0.65, "random_valid": 0.5},
-                -0.5: {"bone_iou": 0.7, "random_valid": 0.3}}
+    measured = {(0.0, 0.0): {"occupied_iou": 0.9, "bone_iou": 0.6, "random_valid": 0.7},
+                (0.0, -0.25): {"occupied_iou": 0.9, "bone_iou": 0.65, "random_valid": 0.5},
+                (0.0, -0.5): {"occupied_iou": 0.9, "bone_iou": 0.7, "random_valid": 0.3},
+                (0.3, -0.5): {"occupied_iou": 0.85, "bone_iou": 0.7, "random_valid": 0.5}}
     calls = []
 
-    def fake(vae, designs, random_z, offsets):
-        calls.append((designs, random_z))
+    def fake(vae, designs, random_z, offsets, empty_offsets):
+        calls.append((designs, random_z, tuple(offsets), tuple(empty_offsets)))
         return measured
 
-    monkeypatch.setattr(calibrate, "bone_metrics_by_offset", fake)
-    record = calibrate.calibrate_bone_offset(small, 3, 4, 0.5)
-    assert record["bone_offset"] == -0.25 and record["seed"] == 11 + calibrate.CALIBRATION_SEED_OFFSET
+    monkeypatch.setattr(calibrate, "threshold_metrics", fake)
+    record = calibrate.calibrate_bone_offset(small, 3, 4, 0.5, min_occupied_iou=0.88)
+    assert calls[0][2:] == (calibrate.BONE_OFFSETS, (0.0,))
+    assert record["bone_offset"] == -0.25 and record["empty_offset"] == 0.0
+    assert record["seed"] == 11 + calibrate.CALIBRATION_SEED_OFFSET and record["min_occupied_iou"] == 0.88
+    assert {(r["empty"], r["bone"]) for r in record["grid"]} == set(measured)
     assert small.logit_bias[0].item() == pytest.approx(0.4) and small.logit_bias[1].item() == 0.0
     assert torch.allclose(small.logit_bias[FIRST_BONE:], torch.full_like(small.logit_bias[FIRST_BONE:], -0.25))
-    designs, random_z = calls[0]
+    # with the occupied floor lowered, the joint pair wins: both offsets go into the bias
+    with torch.no_grad():
+        small.logit_bias.zero_()
+    record = calibrate.calibrate_bone_offset(small, 3, 4, 0.5, empty_offsets=(0.0, 0.3), min_occupied_iou=0.8)
+    assert (record["empty_offset"], record["bone_offset"]) == (0.3, -0.5) and calls[-1][3] == (0.0, 0.3)
+    assert small.logit_bias[0].item() == pytest.approx(0.3) and small.logit_bias[1].item() == 0.0
+    assert torch.allclose(small.logit_bias[FIRST_BONE:], torch.full_like(small.logit_bias[FIRST_BONE:], -0.5))
+    designs, random_z = calls[0][:2]
     # the calibration's own data: designs and latent draws of seed heldout_seed + 2, never the bar's seed 0
     np.testing.assert_array_equal(designs, calibrate.calibration_designs(small, 3))
     from eco.genome.metrics import random_latents
@@ -249,8 +272,10 @@ def test_bone_calibration_adds_the_chosen_offset_to_the_bone_bias_and_keeps_the_
     # no offset keeps the fraction: the bias stays as it was, and the record says so
     before = small.logit_bias.clone()
     record = calibrate.calibrate_bone_offset(small, 3, 4, 0.9)
-    assert record["bone_offset"] is None and torch.equal(small.logit_bias, before)
+    assert record["bone_offset"] is None and record["empty_offset"] is None and torch.equal(small.logit_bias, before)
     with pytest.raises(ValueError, match="at least 1 design and 1 random latent"):
         calibrate.calibrate_bone_offset(small, 3, 0, 0.5)
-    with pytest.raises(ValueError, match=r"must lie in \[0, 1\]"):
+    with pytest.raises(ValueError, match=r"valid fraction to keep must lie in \[0, 1\]"):
         calibrate.calibrate_bone_offset(small, 3, 4, 1.5)
+    with pytest.raises(ValueError, match=r"occupied IoU to keep must lie in \[0, 1\]"):
+        calibrate.calibrate_bone_offset(small, 3, 4, 0.5, min_occupied_iou=-0.1)

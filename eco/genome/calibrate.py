@@ -24,6 +24,11 @@ random latents falls with b: the two quality bars pull the threshold apart (docs
 compile at a given rate, the one of the highest bone IoU, both measured on data the evaluation
 never sees: the calibration designs above, and random latents drawn with seed
 ``heldout_seed + 2`` (the quality bar draws with seed 0).
+
+It can search the empty offset jointly (``empty_offsets``), under a floor on occupied IoU: e > 0
+strips the bodies' outer tissue, which raises their bone fraction and so passes the compiler's
+rigid ratio more often. That buys back part of the validity a bone offset costs, paid in occupied
+IoU, the bar with the most room at 32³ (docs/benchmarks.md, "Stage g32s9").
 """
 
 from __future__ import annotations
@@ -100,74 +105,85 @@ def calibration_random_latents(vae: VAE, count: int) -> np.ndarray:
 
 
 @torch.no_grad()
-def bone_metrics_by_offset(vae: VAE, designs: np.ndarray, random_z: np.ndarray, offsets=BONE_OFFSETS,
-                           batch_size: int = 8) -> dict[float, dict[str, float]]:
-    """For each offset added to every bone logit (on top of the model's own ``logit_bias``): the
-    pooled bone IoU of the reconstructions of ``designs`` (N, G, G, G) and the fraction of the
-    decodes of ``random_z`` (M, d) that compile. Each batch is decoded once; the offsets only
-    change its argmax."""
+def threshold_metrics(vae: VAE, designs: np.ndarray, random_z: np.ndarray, bone_offsets=BONE_OFFSETS,
+                      empty_offsets=(0.0,), batch_size: int = 8) -> dict[tuple[float, float], dict[str, float]]:
+    """For each pair (e, b) of ``empty_offsets`` x ``bone_offsets``, e added to the empty logit and b
+    to every bone logit (on top of the model's own ``logit_bias``): the pooled occupied IoU and bone
+    IoU of the reconstructions of ``designs`` (N, G, G, G), and the fraction of the decodes of
+    ``random_z`` (M, d, genome coordinates) that compile. Each batch is decoded once; the offsets
+    only change its argmax. Keys are (e, b)."""
     from eco.genome.metrics import compile_outcomes
     from eco.morph.spec import FIRST_BONE
 
     was_training = vae.training
     vae.eval()
-    offsets = [float(b) for b in offsets]
-    inter = np.zeros(len(offsets))
-    union = np.zeros(len(offsets))
-    valid = np.zeros(len(offsets))
+    pairs = [(float(e) + 0.0, float(b) + 0.0) for e in empty_offsets for b in bone_offsets]  # + 0.0: no -0.0
+    counts = np.zeros((len(pairs), 5))  # occupied inter, union; bone inter, union; valid decodes
 
-    def labels(logits: torch.Tensor, b: float) -> np.ndarray:
+    def labels(logits: torch.Tensor, e: float, b: float) -> np.ndarray:
         shifted = logits.clone()
+        shifted[:, 0] += e
         shifted[:, FIRST_BONE:] += b
         return shifted.argmax(1).cpu().numpy().astype(np.uint8)
 
     mean, _ = vae.encode(designs, raw=True)
     for start in range(0, len(designs), batch_size):
         logits = vae.decode_logits(torch.as_tensor(mean[start : start + batch_size]).to(vae.device)).float()
-        truth = designs[start : start + batch_size] >= FIRST_BONE
-        for i, b in enumerate(offsets):
-            bone = labels(logits, b) >= FIRST_BONE
-            inter[i] += np.logical_and(truth, bone).sum()
-            union[i] += np.logical_or(truth, bone).sum()
+        truth = designs[start : start + batch_size]
+        for i, (e, b) in enumerate(pairs):
+            decoded = labels(logits, e, b)
+            for j, level in ((0, 1), (2, FIRST_BONE)):  # occupied: label >= 1; bone: label >= FIRST_BONE
+                t, d = truth >= level, decoded >= level
+                counts[i, j] += np.logical_and(t, d).sum()
+                counts[i, j + 1] += np.logical_or(t, d).sum()
     z = vae.network_latents(random_z)
     for start in range(0, len(z), batch_size):
         logits = vae.decode_logits(z[start : start + batch_size]).float()
-        for i, b in enumerate(offsets):
-            valid[i] += sum(o is None for o in compile_outcomes(labels(logits, b)))
+        for i, (e, b) in enumerate(pairs):
+            counts[i, 4] += sum(o is None for o in compile_outcomes(labels(logits, e, b)))
     vae.train(was_training)
-    return {b: {"bone_iou": float(inter[i] / max(union[i], 1.0)),
-                "random_valid": float(valid[i] / len(random_z)) if len(random_z) else float("nan")}
-            for i, b in enumerate(offsets)}
+    return {pair: {"occupied_iou": float(c[0] / max(c[1], 1.0)), "bone_iou": float(c[2] / max(c[3], 1.0)),
+                   "random_valid": float(c[4] / len(random_z)) if len(random_z) else float("nan")}
+            for pair, c in zip(pairs, counts)}
 
 
-def choose_bone_offset(by_offset: dict[float, dict[str, float]], min_random_valid: float) -> float | None:
-    """The offset of the highest bone IoU among those of ``by_offset`` (``bone_metrics_by_offset``)
-    whose random-latent valid fraction is at least ``min_random_valid`` (a tie: the offset nearest
-    0); None when no offset reaches that fraction."""
-    allowed = [b for b, m in by_offset.items() if m["random_valid"] >= min_random_valid]
+def choose_thresholds(by_pair: dict[tuple[float, float], dict[str, float]], min_random_valid: float,
+                      min_occupied_iou: float = 0.0) -> tuple[float, float] | None:
+    """The pair (e, b) of the highest bone IoU among those of ``by_pair`` (``threshold_metrics``)
+    whose random-latent valid fraction is at least ``min_random_valid`` and whose occupied IoU is at
+    least ``min_occupied_iou`` (a tie: the pair nearest (0, 0), then the smaller |e|); None when no
+    pair keeps both."""
+    allowed = [p for p, m in by_pair.items()
+               if m["random_valid"] >= min_random_valid and m["occupied_iou"] >= min_occupied_iou]
     if not allowed:
         return None
-    return max(allowed, key=lambda b: (round(by_offset[b]["bone_iou"], 12), -abs(b)))
+    return max(allowed, key=lambda p: (round(by_pair[p]["bone_iou"], 12), -(abs(p[0]) + abs(p[1])), -abs(p[0])))
 
 
 def calibrate_bone_offset(vae: VAE, count: int, random_count: int, min_random_valid: float,
-                          offsets=BONE_OFFSETS) -> dict:
-    """Add ``choose_bone_offset``, measured on ``count`` calibration designs and ``random_count``
-    calibration latents, to every bone class's ``vae.logit_bias`` (the bias it has, the empty
-    offset included, stays under it); when no offset keeps ``min_random_valid``, add none and say so
-    (``bone_offset`` None). Returns what was measured."""
+                          offsets=BONE_OFFSETS, empty_offsets=(0.0,), min_occupied_iou: float = 0.0) -> dict:
+    """Add the pair ``choose_thresholds`` takes, measured on ``count`` calibration designs and
+    ``random_count`` calibration latents, to ``vae.logit_bias``: e to the empty class's entry, b to
+    every bone class's (the bias it has, an empty offset fitted before included, stays under them).
+    With the default ``empty_offsets`` (0 only) that is the bone offset alone. When no pair keeps
+    ``min_random_valid`` and ``min_occupied_iou``, add none and say so (``bone_offset`` and
+    ``empty_offset`` None). Returns what was measured: every pair's figures under ``grid``."""
     if count < 1 or random_count < 1:
         raise ValueError(f"bone calibration needs at least 1 design and 1 random latent, got {count} and {random_count}")
-    if not 0.0 <= min_random_valid <= 1.0:
-        raise ValueError(f"the random-latent valid fraction to keep must lie in [0, 1], got {min_random_valid}")
+    for name, value in (("random-latent valid fraction", min_random_valid), ("occupied IoU", min_occupied_iou)):
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"the {name} to keep must lie in [0, 1], got {value}")
     from eco.morph.spec import FIRST_BONE
 
-    by_offset = bone_metrics_by_offset(vae, calibration_designs(vae, count), calibration_random_latents(vae, random_count), offsets)
-    best = choose_bone_offset(by_offset, min_random_valid)
+    by_pair = threshold_metrics(vae, calibration_designs(vae, count), calibration_random_latents(vae, random_count),
+                                offsets, empty_offsets)
+    best = choose_thresholds(by_pair, min_random_valid, min_occupied_iou)
     if best is not None:
         with torch.no_grad():
-            vae.logit_bias[FIRST_BONE:] += best
+            vae.logit_bias[0] += best[0]
+            vae.logit_bias[FIRST_BONE:] += best[1]
     return {"count": int(count), "random_count": int(random_count),
             "seed": vae.genome_config.train.heldout_seed + CALIBRATION_SEED_OFFSET,
-            "min_random_valid": float(min_random_valid), "bone_offset": best,
-            "by_offset": {str(b): m for b, m in by_offset.items()}}
+            "min_random_valid": float(min_random_valid), "min_occupied_iou": float(min_occupied_iou),
+            "empty_offset": None if best is None else best[0], "bone_offset": None if best is None else best[1],
+            "grid": [{"empty": e, "bone": b, **m} for (e, b), m in by_pair.items()]}

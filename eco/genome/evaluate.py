@@ -38,10 +38,15 @@ def quality_bar(grid: int) -> dict[str, float]:
     return QUALITY_BARS.get(grid, QUALITY_BAR)
 
 
-def evaluate_checkpoint(path: str, count: int = 1000, random_count: int = 1000, seed: int = 0, device: str = "cpu") -> dict:
-    """Metrics of the checkpoint at ``path`` on ``count`` held-out designs (the training held-out seed)."""
+def evaluate_checkpoint(path: str, count: int = 1000, random_count: int = 1000, seed: int = 0, device: str = "cpu",
+                        design_seed: int | None = None) -> dict:
+    """Metrics of the checkpoint at ``path`` on ``count`` held-out designs (the training held-out seed,
+    or ``design_seed``: another set of designs, e.g. to confirm a threshold chosen after looking at
+    the held-out figures) and ``random_count`` random latents of ``seed``."""
     vae = load_vae(path, device=device)
     heldout_seed = vae.genome_config.train.heldout_seed if hasattr(vae, "genome_config") else TrainConfig().heldout_seed
+    if design_seed is not None:
+        heldout_seed = design_seed
     start = time.monotonic()
     designs = heldout_designs(vae.config.grid, count, heldout_seed)
     metrics = evaluate_vae(vae, designs, random_count=random_count, seed=seed, beta=vae.genome_config.train.beta, weighted=vae.genome_config.train.weighted_ce)
@@ -64,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--count", type=int, default=1000, help="held-out designs")
     parser.add_argument("--random-count", type=int, default=1000, help="latents drawn from N(latent mean, latent std)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random latents")
+    parser.add_argument("--design-seed", type=int, help="seed of the designs (default: the training held-out seed)")
     cli.add_device(parser)
     cli.add_threads(parser)
     parser.add_argument("--json", help="also write the metrics to this file")
@@ -75,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         from eco.genome.checkpoint import read_checkpoint
 
         read_checkpoint(args.checkpoint)  # a damaged file: one line before any work
-        metrics = evaluate_checkpoint(args.checkpoint, args.count, args.random_count, args.seed, args.device)
+        metrics = evaluate_checkpoint(args.checkpoint, args.count, args.random_count, args.seed, args.device, args.design_seed)
         text = json.dumps(metrics, indent=1)
         print(text)
         if args.json:

@@ -31,7 +31,8 @@ from eco.genome.model import VAE
 
 def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, remeasure_latent: bool = False,
                       calibrate: int = 0, stats_count: int | None = None, workers: int = 0,
-                      calibrate_bone: int = 0, bone_random: int = 1000, bone_min_valid: float | None = None) -> VAE:
+                      calibrate_bone: int = 0, bone_random: int = 1000, bone_min_valid: float | None = None,
+                      bone_empty: tuple[float, ...] = (0.0,), bone_min_occupied: float | None = None) -> VAE:
     """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer);
     returns the VAE as exported (``load_vae``: with its ``step`` and ``genome_config``; with
     ``calibration``, the record of ``calibrate_empty_offset``, when ``calibrate`` > 0).
@@ -48,8 +49,9 @@ def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, r
 
     ``calibrate_bone``: then fit the bone-logit offset (``calibrate_bone_offset``) on this many
     calibration designs and ``bone_random`` calibration latents, keeping a random-latent valid
-    fraction of ``bone_min_valid`` (default: the grid's quality bar); its record becomes
-    ``bone_calibration``.
+    fraction of ``bone_min_valid`` and an occupied IoU of ``bone_min_occupied`` (defaults: the
+    grid's quality bar), jointly with an empty-logit offset from ``bone_empty`` (default: 0 only);
+    its record becomes ``bone_calibration``.
     """
     vae = load_vae(source)
     config = vae.genome_config
@@ -73,8 +75,12 @@ def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, r
     if calibrate_bone:
         from eco.genome.calibrate import calibrate_bone_offset
 
-        floor = quality_bar(vae.config.grid)["valid_fraction_random"] if bone_min_valid is None else bone_min_valid
-        vae.bone_calibration = calibrate_bone_offset(vae, calibrate_bone, bone_random, floor)
+        bar = quality_bar(vae.config.grid)
+        vae.bone_calibration = calibrate_bone_offset(
+            vae, calibrate_bone, bone_random,
+            bar["valid_fraction_random"] if bone_min_valid is None else bone_min_valid,
+            empty_offsets=tuple(bone_empty),
+            min_occupied_iou=bar["occupied_iou"] if bone_min_occupied is None else bone_min_occupied)
     save_checkpoint(dest, training_payload(vae, config, vae.step, vae.metrics, half=half))
     return vae
 
@@ -100,6 +106,17 @@ def previous_lineage(path: str | Path) -> list[dict]:
         return list(sidecar["lineage"])
     return [lineage_stage(Path(sidecar.get("checkpoint", path)).stem, sidecar.get("note", ""), None,
                           sidecar.get("train_command", ""), sidecar.get("export_command", ""), sidecar.get("metrics", {}))]
+
+
+def _offsets(text: str) -> tuple[float, ...]:
+    """``--bone-empty``'s comma-separated offsets (argparse turns the ValueError into a one-line error)."""
+    try:
+        values = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers like 0,0.2,0.4, got {text!r}") from None
+    if not values or not all(abs(v) <= 5.0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected one or more offsets in [-5, 5] logit units, got {text!r}")
+    return values
 
 
 def _checked(path: str) -> int:
@@ -131,6 +148,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --calibrate-bone: calibration latents whose valid fraction the offset must keep")
     parser.add_argument("--bone-min-valid", type=float, metavar="F",
                         help="with --calibrate-bone: the random-latent valid fraction to keep (default: the grid's quality bar)")
+    parser.add_argument("--bone-empty", type=_offsets, default=(0.0,), metavar="E,E,...",
+                        help="with --calibrate-bone: empty-logit offsets searched jointly with the bone offset "
+                             "(comma-separated logit units, e.g. 0,0.2,0.4; default: 0 only)")
+    parser.add_argument("--bone-min-occupied", type=float, metavar="F",
+                        help="with --calibrate-bone: the occupied IoU of the calibration designs to keep (default: the grid's quality bar)")
     parser.add_argument("--count", type=int, default=1000, help="held-out designs of the evaluation")
     cli.add_threads(parser)
     cli.add_device(parser, what="device of the evaluation")
@@ -139,8 +161,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--calibrate-empty must be >= 0 (0: no calibration)")
     if args.calibrate_bone < 0 or args.bone_random < 1:
         parser.error("--calibrate-bone must be >= 0 (0: no calibration) and --bone-random >= 1")
-    if args.bone_min_valid is not None and not 0.0 <= args.bone_min_valid <= 1.0:
-        parser.error(f"--bone-min-valid is a fraction in [0, 1], got {args.bone_min_valid}")
+    for flag, value in (("--bone-min-valid", args.bone_min_valid), ("--bone-min-occupied", args.bone_min_occupied)):
+        if value is not None and not 0.0 <= value <= 1.0:
+            parser.error(f"{flag} is a fraction in [0, 1], got {value}")
     if args.stats_count is not None and (args.stats_count < 2 or not args.remeasure_latent):
         parser.error("--stats-count needs --remeasure-latent and at least 2 designs")
     if args.workers < 0:
@@ -154,7 +177,8 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     source = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent,
                                calibrate=args.calibrate_empty, stats_count=args.stats_count, workers=args.workers,
-                               calibrate_bone=args.calibrate_bone, bone_random=args.bone_random, bone_min_valid=args.bone_min_valid)
+                               calibrate_bone=args.calibrate_bone, bone_random=args.bone_random, bone_min_valid=args.bone_min_valid,
+                               bone_empty=args.bone_empty, bone_min_occupied=args.bone_min_occupied)
     # progress on stderr (stdout is the sidecar): where the time goes, and how far a cut-off run got
     print(f"wrote {args.dest} in {time.perf_counter() - started:.1f} s"
           + (f" (latent stats measured on {source.genome_config.train.stats_count} designs)" if args.remeasure_latent else ""),

@@ -130,6 +130,10 @@ def test_every_shipped_model_is_small_with_a_sidecar_that_gives_its_stages(grid)
     shipped, expected = dataclasses.asdict(vae.genome_config), dataclasses.asdict(documented)
     if "--fit-steps" in sidecar["train_command"]:
         shipped["train"].pop("steps"), expected["train"].pop("steps")
+    # the latent stats are measured at export (`--stats-count N`, weights unchanged), possibly on more
+    # designs than training took; the sidecar must say how many
+    stats_count, trained_with = shipped["train"].pop("stats_count"), expected["train"].pop("stats_count")
+    assert stats_count == trained_with or (stats_count > trained_with and str(stats_count) in sidecar["export_command"] + sidecar["note"])
     assert shipped == expected
 
 

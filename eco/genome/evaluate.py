@@ -44,9 +44,10 @@ def evaluate_checkpoint(path: str, count: int = 1000, random_count: int = 1000, 
     or ``design_seed``: another set of designs, e.g. to confirm a threshold chosen after looking at
     the held-out figures) and ``random_count`` random latents of ``seed``."""
     vae = load_vae(path, device=device)
-    heldout_seed = vae.genome_config.train.heldout_seed if hasattr(vae, "genome_config") else TrainConfig().heldout_seed
     if design_seed is not None:
         heldout_seed = design_seed
+    else:
+        heldout_seed = vae.genome_config.train.heldout_seed if hasattr(vae, "genome_config") else TrainConfig().heldout_seed
     start = time.monotonic()
     designs = heldout_designs(vae.config.grid, count, heldout_seed)
     metrics = evaluate_vae(vae, designs, random_count=random_count, seed=seed, beta=vae.genome_config.train.beta, weighted=vae.genome_config.train.weighted_ce)

@@ -582,6 +582,34 @@ def test_export_remeasure_latent_measures_the_configs_basis_as_the_trainer_does(
         assert torch.equal(getattr(again, name), getattr(exported, name)), name
 
 
+def test_export_measures_on_the_device_it_is_given(tmp_path, monkeypatch):
+    """``--device`` is where the latent stats are measured, not only the evaluation: a 32³ export
+    on a GPU machine otherwise encoded its 20000 stats designs on the CPU (most of 127 s)."""
+    import eco.genome.export as export
+
+    config = _tiny_genome_config(steps=5)
+    torch.manual_seed(0)
+    source = tmp_path / "run.pt"
+    save_checkpoint(source, training_payload(VAE(config.model), config, step=5, metrics={}))
+    asked = {}
+    real_load, real_evaluate = export.load_vae, export.evaluate_checkpoint
+
+    def load(path, device="cpu", **kwargs):  # no GPU here: record where it was asked to run, run on the CPU
+        asked["measure"] = device
+        return real_load(path, **kwargs)
+
+    def evaluate(path, device="cpu", **kwargs):
+        asked["evaluate"] = device
+        return real_evaluate(path, **kwargs)
+
+    monkeypatch.setattr(export, "load_vae", load)
+    monkeypatch.setattr(export, "evaluate_checkpoint", evaluate)
+    export.main([str(source), str(tmp_path / "a.pt"), "--count", "4", "--remeasure-latent", "--device", "cuda:1"])
+    assert asked == {"measure": "cuda:1", "evaluate": "cuda:1"}
+    export.main([str(source), str(tmp_path / "b.pt"), "--count", "4", "--remeasure-latent"])
+    assert asked == {"measure": "cpu", "evaluate": "cpu"}
+
+
 def test_valid_body_plans_in_worker_processes_are_the_same_designs():
     from eco.genome.data import valid_body_plans
 

@@ -32,7 +32,8 @@ from eco.genome.model import VAE
 def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, remeasure_latent: bool = False,
                       calibrate: int = 0, stats_count: int | None = None, workers: int = 0,
                       calibrate_bone: int = 0, bone_random: int = 1000, bone_min_valid: float | None = None,
-                      bone_empty: tuple[float, ...] = (0.0,), bone_min_occupied: float | None = None) -> VAE:
+                      bone_empty: tuple[float, ...] = (0.0,), bone_min_occupied: float | None = None,
+                      device: str | torch.device = "cpu") -> VAE:
     """Copy the weights, config, step, metrics and latent stats of ``source`` to ``dest`` (no optimizer);
     returns the VAE as exported (``load_vae``: with its ``step`` and ``genome_config``; with
     ``calibration``, the record of ``calibrate_empty_offset``, when ``calibrate`` > 0).
@@ -52,8 +53,12 @@ def export_checkpoint(source: str | Path, dest: str | Path, half: bool = True, r
     fraction of ``bone_min_valid`` and an occupied IoU of ``bone_min_occupied`` (defaults: the
     grid's quality bar), jointly with an empty-logit offset from ``bone_empty`` (default: 0 only);
     its record becomes ``bone_calibration``.
+
+    ``device``: where the model runs while it is measured (latent stats, calibrations); the file is
+    written from a CPU copy either way. The latent stats encode ``stats_count`` designs: 20000 of
+    32³ took most of a 127 s GPU export when they were encoded on the CPU.
     """
-    vae = load_vae(source)
+    vae = load_vae(source, device=device)
     config = vae.genome_config
     if half and (remeasure_latent or calibrate or calibrate_bone):
         # measure with the weights that ship, so that re-exporting an export reproduces it
@@ -155,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="with --calibrate-bone: the occupied IoU of the calibration designs to keep (default: the grid's quality bar)")
     parser.add_argument("--count", type=int, default=1000, help="held-out designs of the evaluation")
     cli.add_threads(parser)
-    cli.add_device(parser, what="device of the evaluation")
+    cli.add_device(parser, what="device of the measurements (latent stats, calibrations) and the evaluation")
     args = parser.parse_args(argv)
     if args.calibrate_empty < 0:
         parser.error("--calibrate-empty must be >= 0 (0: no calibration)")
@@ -178,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     source = export_checkpoint(args.source, args.dest, half=not args.fp32, remeasure_latent=args.remeasure_latent,
                                calibrate=args.calibrate_empty, stats_count=args.stats_count, workers=args.workers,
                                calibrate_bone=args.calibrate_bone, bone_random=args.bone_random, bone_min_valid=args.bone_min_valid,
-                               bone_empty=args.bone_empty, bone_min_occupied=args.bone_min_occupied)
+                               bone_empty=args.bone_empty, bone_min_occupied=args.bone_min_occupied, device=args.device)
     # progress on stderr (stdout is the sidecar): where the time goes, and how far a cut-off run got
     print(f"wrote {args.dest} in {time.perf_counter() - started:.1f} s"
           + (f" (latent stats measured on {source.genome_config.train.stats_count} designs)" if args.remeasure_latent else ""),

@@ -184,6 +184,31 @@ def test_the_thresholds_are_the_best_bone_iou_that_keeps_the_random_valid_fracti
     assert choose_thresholds(joint, 0.5, 0.95) is None
 
 
+def test_the_shifted_argmax_is_the_argmax_of_the_shifted_logits_ties_included():
+    """Each pair's labels are those of adding e to the empty logit and b to every bone logit, then
+    argmax (the first class of the largest logit wins). Integer logits and offsets make ties common:
+    between empty and tissue, tissue and bone, two bones, and created by the offsets themselves."""
+    from eco.genome.calibrate import shifted_argmax
+    from eco.morph.spec import FIRST_BONE
+
+    rng = np.random.default_rng(4)
+    pairs = [(e, b) for e in (0.0, 1.0, -1.0) for b in (0.0, -1.0, 2.0, -0.25)]
+    for integer, logits in ((True, torch.as_tensor(rng.integers(-2, 3, size=(3, 10, 4, 4, 4))).float()),
+                            (False, torch.as_tensor(rng.standard_normal((3, 10, 4, 4, 4))).float())):
+        got = shifted_argmax(logits, pairs)
+        assert len(got) == len(pairs)
+        ties = 0
+        for (e, b), labels in zip(pairs, got):
+            shifted = logits.clone()
+            shifted[:, 0] += e
+            shifted[:, FIRST_BONE:] += b
+            assert labels.dtype == np.uint8 and labels.shape == (3, 4, 4, 4)
+            np.testing.assert_array_equal(labels, shifted.argmax(1).numpy(), err_msg=str((e, b)))
+            top = shifted.amax(1, keepdim=True)
+            ties += int(((shifted == top).sum(1) > 1).sum())
+        assert ties > 0 or not integer  # the integer logits do tie
+
+
 def test_the_threshold_grid_matches_decoding_with_that_bias(monkeypatch):
     """Each pair's occupied IoU, bone IoU and valid fraction are those of VAE.decode with the pair in
     the bias, random latents taken in genome coordinates (a non-identity basis) as the quality bar

@@ -104,6 +104,29 @@ def calibration_random_latents(vae: VAE, count: int) -> np.ndarray:
     return random_latents(vae, count, vae.genome_config.train.heldout_seed + CALIBRATION_SEED_OFFSET)
 
 
+def shifted_argmax(logits: torch.Tensor, pairs) -> list[np.ndarray]:
+    """For each pair (e, b) of ``pairs``, the argmax over classes of ``logits`` (B, C, G, G, G) with
+    e added to the empty logit (class 0) and b to every bone logit (classes FIRST_BONE..C-1):
+    (B, G, G, G) uint8 each, in ``pairs`` order.
+
+    Exactly that argmax, the first class of the largest logit winning a tie, but the classes are
+    reduced once per b to three candidates: empty, the best tissue class and the best shifted bone
+    class. Copying and reducing all C logits per pair took 96% of a 32³ calibration's 20 minutes."""
+    from eco.morph.spec import FIRST_BONE
+
+    tissue_logit, tissue_class = logits[:, 1:FIRST_BONE].max(1)
+    by_pair = {}
+    for b in dict.fromkeys(b for _, b in pairs):
+        bone_logit, bone_class = (logits[:, FIRST_BONE:] + b).max(1)
+        tissue_wins = tissue_logit >= bone_logit  # the tissue classes come before the bones
+        best = torch.where(tissue_wins, tissue_logit, bone_logit)
+        occupied = torch.where(tissue_wins, tissue_class + 1, bone_class + FIRST_BONE).to(torch.uint8)
+        for e in dict.fromkeys(e for e, b2 in pairs if b2 == b):
+            empty_wins = logits[:, 0] + e >= best  # the empty class is the first
+            by_pair[e, b] = torch.where(empty_wins, 0, occupied).cpu().numpy()
+    return [by_pair[pair] for pair in pairs]
+
+
 @torch.no_grad()
 def threshold_metrics(vae: VAE, designs: np.ndarray, random_z: np.ndarray, bone_offsets=BONE_OFFSETS,
                       empty_offsets=(0.0,), batch_size: int = 8) -> dict[tuple[float, float], dict[str, float]]:
@@ -120,18 +143,11 @@ def threshold_metrics(vae: VAE, designs: np.ndarray, random_z: np.ndarray, bone_
     pairs = [(float(e) + 0.0, float(b) + 0.0) for e in empty_offsets for b in bone_offsets]  # + 0.0: no -0.0
     counts = np.zeros((len(pairs), 5))  # occupied inter, union; bone inter, union; valid decodes
 
-    def labels(logits: torch.Tensor, e: float, b: float) -> np.ndarray:
-        shifted = logits.clone()
-        shifted[:, 0] += e
-        shifted[:, FIRST_BONE:] += b
-        return shifted.argmax(1).cpu().numpy().astype(np.uint8)
-
     mean, _ = vae.encode(designs, raw=True)
     for start in range(0, len(designs), batch_size):
         logits = vae.decode_logits(torch.as_tensor(mean[start : start + batch_size]).to(vae.device)).float()
         truth = designs[start : start + batch_size]
-        for i, (e, b) in enumerate(pairs):
-            decoded = labels(logits, e, b)
+        for i, decoded in enumerate(shifted_argmax(logits, pairs)):
             for j, level in ((0, 1), (2, FIRST_BONE)):  # occupied: label >= 1; bone: label >= FIRST_BONE
                 t, d = truth >= level, decoded >= level
                 counts[i, j] += np.logical_and(t, d).sum()
@@ -139,8 +155,8 @@ def threshold_metrics(vae: VAE, designs: np.ndarray, random_z: np.ndarray, bone_
     z = vae.network_latents(random_z)
     for start in range(0, len(z), batch_size):
         logits = vae.decode_logits(z[start : start + batch_size]).float()
-        for i, (e, b) in enumerate(pairs):
-            counts[i, 4] += sum(o is None for o in compile_outcomes(labels(logits, e, b)))
+        for i, decoded in enumerate(shifted_argmax(logits, pairs)):
+            counts[i, 4] += sum(o is None for o in compile_outcomes(decoded))
     vae.train(was_training)
     return {pair: {"occupied_iou": float(c[0] / max(c[1], 1.0)), "bone_iou": float(c[2] / max(c[3], 1.0)),
                    "random_valid": float(c[4] / len(random_z)) if len(random_z) else float("nan")}

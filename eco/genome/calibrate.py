@@ -147,9 +147,11 @@ def threshold_metrics(vae: VAE, designs: np.ndarray, random_z: np.ndarray, bone_
     for start in range(0, len(designs), batch_size):
         logits = vae.decode_logits(torch.as_tensor(mean[start : start + batch_size]).to(vae.device)).float()
         truth = designs[start : start + batch_size]
+        levels = ((0, 1), (2, FIRST_BONE))  # occupied: label >= 1; bone: label >= FIRST_BONE
+        true_masks = [truth >= level for _, level in levels]  # the same for every pair
         for i, decoded in enumerate(shifted_argmax(logits, pairs)):
-            for j, level in ((0, 1), (2, FIRST_BONE)):  # occupied: label >= 1; bone: label >= FIRST_BONE
-                t, d = truth >= level, decoded >= level
+            for (j, level), t in zip(levels, true_masks):
+                d = decoded >= level
                 counts[i, j] += np.logical_and(t, d).sum()
                 counts[i, j + 1] += np.logical_or(t, d).sum()
     z = vae.network_latents(random_z)

@@ -9,7 +9,7 @@ quality bar is measured on). ``--random N`` also decodes N random latents (seed 
 bar's draws) under each offset and prints the fraction that compiles and the two main reasons the
 rest do not. docs/benchmarks.md "Stages g32s2 and g32s3" and "Stage g32s7" have its figures.
 
-    python scripts/vae_offset_probe.py stages/vae/grid32-s10.pt 200 [--empty=-0.5,0,0.5] [--bone=-1,0,1] [--random 1000]
+    python scripts/vae_offset_probe.py eco/assets/vae/grid32.pt 200 [--empty=-0.5,0,0.5] [--bone=-1,0,1] [--random 1000]
 
 About 35 s of decoding per 200 32³ designs on one CPU thread, then about 1 s per grid point (with
 ``--random 1000``, about a minute more per grid point).

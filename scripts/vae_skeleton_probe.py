@@ -15,7 +15,7 @@ reports), and the generator's own held-out designs (``--data``, the first design
 that gives each bone label one region. docs/benchmarks.md "Why random decodes have too few
 joints" has its figures.
 
-    python scripts/vae_skeleton_probe.py stages/vae/grid32-s10.pt --random 300 --data 300 --merge-fragments
+    python scripts/vae_skeleton_probe.py eco/assets/vae/grid32.pt --random 300 --data 300 --merge-fragments
 
 At 32³ on the 2-core VM: about a minute per 300 designs.
 """

@@ -11,7 +11,7 @@ random draws each time: ``--random`` latents of each ``--seeds`` seed (seed 0 is
 the valid fraction and the compiler's reasons for the rest. docs/benchmarks.md "Latent stats from
 more designs" has its figures.
 
-    python scripts/vae_stats_probe.py stages/vae/grid32-s10.pt --counts 2000,5000,10000,20000 --random 1000 --seeds 0,1
+    python scripts/vae_stats_probe.py eco/assets/vae/grid32.pt --counts 2000,5000,10000,20000 --random 1000 --seeds 0,1
 
 At 32³ on the 2-core VM: about 100 valid designs/s to generate, then the encoding and the random
 decodes and compiles.

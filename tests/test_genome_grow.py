@@ -82,6 +82,17 @@ def test_growing_the_shipped_16_model_copies_its_inner_network_exactly():
         assert torch.equal(getattr(big, name), getattr(small, name)), name
 
 
+def test_growing_leaves_the_smaller_models_calibrated_thresholds_behind():
+    # logit_bias holds thresholds calibrated on the small model's own decodes (the shipped 32^3 model:
+    # 0.6 on the empty class); the grown model has a new output layer, so it starts from zero
+    small = load_vae(shipped_checkpoint(16))
+    small.logit_bias[0] = 0.6
+    big = VAE(VAEConfig(grid=32, channels=(12, 16, 32, 64), levels=3, coordinates=True))
+    grow_into(big, small.state_dict(), small.config)
+    assert "logit_bias" not in grown_state(small.state_dict(), small.config, big.config)
+    assert torch.equal(big.logit_bias, torch.zeros_like(big.logit_bias))
+
+
 def test_growing_refuses_a_model_whose_inner_channels_differ():
     small = load_vae(shipped_checkpoint(16))
     with pytest.raises(CheckpointError, match=r"set model.channels=\[C, 16, 32, 64\]"):

@@ -9,7 +9,9 @@ whose levels 1..L+1 have the channels of the smaller model's levels 0..L (``VAEC
 G³, and the smaller model's latent stats (the genome coordinates: mean, std, basis). Only the new
 full-resolution layers (stem, level-0 blocks and stride-2 conv, the last transposed conv, the
 full-resolution decoder blocks and the output 1x1 conv) start from their random initialisation,
-together with the smaller model's output layer, which is dropped. The grown model is not the small
+together with the smaller model's output layer, which is dropped, and with it the output's
+calibrated ``logit_bias`` (thresholds measured on the smaller model's decodes, eco.genome.calibrate;
+the grown model starts at zero, as training does). The grown model is not the small
 one's function at the start (the new layers are random); it starts with the small model's
 learned inner representation.
 """
@@ -55,7 +57,7 @@ def grown_state(small_state: dict[str, torch.Tensor], small: VAEConfig, big: VAE
     Encoder module ``down.i`` of the small model is ``down.(i + top_blocks + 3)`` of the big one
     (the new level 0: its residual blocks, norm, SiLU, stride-2 conv); decoder modules ``up.i`` keep
     their index up to the small model's full-resolution blocks (the big model's level-1 blocks);
-    ``stem`` and the small model's output layers are left out.
+    ``stem``, the small model's output layers and its ``logit_bias`` are left out.
     """
     check_growable(small, big)
     shift = big.full_res_blocks + 3
@@ -63,7 +65,7 @@ def grown_state(small_state: dict[str, torch.Tensor], small: VAEConfig, big: VAE
     out = {}
     for key, value in small_state.items():
         match = re.match(r"(down|up)\.(\d+)\.(.+)", key)
-        if key.startswith("stem."):
+        if key.startswith("stem.") or key == "logit_bias":  # the bias: thresholds of the small model's output
             continue
         if match is None:
             out[key] = value

@@ -4,7 +4,7 @@
 # 1. Where g32s4's compiled training (2026-12-24, H200, R = 3) lost its rate: it presented a median
 #    2120 designs/s where g32s5, eager at the same R on an H200, presented 2935 with 1.5% of its
 #    time waiting for data. 1 minute of *compiled* training from the current stage (INIT, default
-#    stages/vae/grid32-s10.pt; g32s8 on 2026-12-24) at R = 3 (its log rows give the presented
+#    eco/assets/vae/grid32.pt; g32s8 on 2026-12-24) at R = 3 (its log rows give the presented
 #    designs/s and data_wait_fraction), then the model step eager and compiled
 #    (train.compile's path, eco.genome.bench). Run on an H200 on 2026-12-24 (fifth session): compiled
 #    training kept 3661-3734 designs/s there (docs/benchmarks.md "Stage g32s8").
@@ -23,7 +23,7 @@ export PYTHONUNBUFFERED=1
 log="$dir/step_check.log"
 { nvidia-smi -L; date -u; $py -c "import numpy, scipy; print('numpy', numpy.__version__, 'scipy', scipy.__version__)"; } 2>&1 | tee -a "$log"
 rm -rf /tmp/c3check
-timeout 200 $py -m eco.genome.train --config $cfg --device cuda --out /tmp/c3check --max-minutes 1 --init "${INIT:-stages/vae/grid32-s10.pt}" \
+timeout 200 $py -m eco.genome.train --config $cfg --device cuda --out /tmp/c3check --max-minutes 1 --init "${INIT:-eco/assets/vae/grid32.pt}" \
   --set train.batch_size=255 train.reuse=3 train.compile=true train.data_workers=12 train.seed=31 train.lr=1e-4 \
   train.eval_every=100000 train.checkpoint_every=100000 2>&1 | tee -a "$log"
 cp /tmp/c3check/metrics.jsonl "$dir/compiled-r3-metrics.jsonl"

@@ -114,7 +114,7 @@ def test_killed_run_resumes_to_the_same_history(tmp_path, smoke_run, capsys):
         (["evo.populaton_size=4"], "unknown config key evo.populaton_size"),
         (["generations=two"], "generations: expected an integer"),
         (["--device", "cuda"], "no CUDA GPU"),
-        (["grid=32"], "grid 32"),
+        (["grid=48"], "no shipped VAE checkpoint for grid 48"),  # 16, 32 and 64 ship
     ],
 )
 def test_bad_input_is_refused_before_any_work(tmp_path, args, message, capsys):

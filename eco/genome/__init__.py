@@ -31,10 +31,12 @@ def shipped_checkpoint(grid: int = SHIPPED_GRID) -> Path:
     a CheckpointError saying which grids ship and how to get the missing one otherwise."""
     path = ASSETS / f"grid{grid}.pt"
     if not path.is_file():
+        # only the grids with a GPU job get one named (scripts/gpu/ holds vae32.sh and vae64.sh)
+        how = f"scripts/gpu/vae{grid}.sh on a GPU, or eco.genome.train" if grid in (32, 64) else "eco.genome.train"
         raise CheckpointError(
             f"no shipped VAE checkpoint for grid {grid} ({path} is missing; shipped grids: "
-            f"{', '.join(map(str, shipped_grids())) or 'none'}): train one (scripts/gpu/vae{grid}.sh on a GPU, "
-            "or eco.genome.train) and place it there, or set vae_checkpoint to a checkpoint's path"
+            f"{', '.join(map(str, shipped_grids())) or 'none'}): train one ({how}) and place it there, "
+            "or set vae_checkpoint to a checkpoint's path"
         )
     return path
 

@@ -174,6 +174,8 @@ def test_a_paper_config_resolves_its_shipped_vae_by_grid():
 def test_a_grid_without_a_shipped_vae_is_refused_in_one_line_naming_only_jobs_that_exist():
     from pathlib import Path
 
+    from eco.genome import GPU_JOB_GRIDS
+
     root = Path(__file__).resolve().parents[1]
     with pytest.raises(CheckpointError) as err:
         shipped_checkpoint(48)
@@ -181,5 +183,5 @@ def test_a_grid_without_a_shipped_vae_is_refused_in_one_line_naming_only_jobs_th
     assert "\n" not in message and "grid48.pt is missing" in message and "eco.genome.train" in message
     assert f"shipped grids: {', '.join(map(str, shipped_grids()))}" in message
     assert "vae48.sh" not in message  # no such GPU job
-    for grid in (32, 64):  # the grids that have one: the scripts the message would name exist
+    for grid in GPU_JOB_GRIDS:  # the grids that have one: the scripts the message would name exist
         assert (root / f"scripts/gpu/vae{grid}.sh").is_file()

@@ -21,6 +21,11 @@ SHIPPED_GRID = 16
 ASSETS = Path(__file__).resolve().parent.parent / "assets" / "vae"
 
 
+#: The grids with a GPU training job in the repository, ``scripts/gpu/vae{G}.sh`` (named by the
+#: missing-checkpoint error only for these).
+GPU_JOB_GRIDS = (32, 64)
+
+
 def shipped_grids() -> list[int]:
     """The grids with a VAE shipped in ``eco/assets/vae/`` (files ``gridG.pt``), ascending."""
     return sorted(int(p.stem[4:]) for p in ASSETS.glob("grid*.pt") if p.stem[4:].isdigit())
@@ -31,8 +36,7 @@ def shipped_checkpoint(grid: int = SHIPPED_GRID) -> Path:
     a CheckpointError saying which grids ship and how to get the missing one otherwise."""
     path = ASSETS / f"grid{grid}.pt"
     if not path.is_file():
-        # only the grids with a GPU job get one named (scripts/gpu/ holds vae32.sh and vae64.sh)
-        how = f"scripts/gpu/vae{grid}.sh on a GPU, or eco.genome.train" if grid in (32, 64) else "eco.genome.train"
+        how = f"scripts/gpu/vae{grid}.sh on a GPU, or eco.genome.train" if grid in GPU_JOB_GRIDS else "eco.genome.train"
         raise CheckpointError(
             f"no shipped VAE checkpoint for grid {grid} ({path} is missing; shipped grids: "
             f"{', '.join(map(str, shipped_grids())) or 'none'}): train one ({how}) and place it there, "
@@ -43,6 +47,7 @@ def shipped_checkpoint(grid: int = SHIPPED_GRID) -> Path:
 
 __all__ = [
     "CheckpointError",
+    "GPU_JOB_GRIDS",
     "GenomeConfig",
     "LABEL_COUNT",
     "SHIPPED_GRID",

@@ -143,11 +143,11 @@ def threshold_metrics(vae: VAE, designs: np.ndarray, random_z: np.ndarray, bone_
     pairs = [(float(e) + 0.0, float(b) + 0.0) for e in empty_offsets for b in bone_offsets]  # + 0.0: no -0.0
     counts = np.zeros((len(pairs), 5))  # occupied inter, union; bone inter, union; valid decodes
 
+    levels = ((0, 1), (2, FIRST_BONE))  # (counts column, label level): occupied label >= 1, bone >= FIRST_BONE
     mean, _ = vae.encode(designs, raw=True)
     for start in range(0, len(designs), batch_size):
         logits = vae.decode_logits(torch.as_tensor(mean[start : start + batch_size]).to(vae.device)).float()
         truth = designs[start : start + batch_size]
-        levels = ((0, 1), (2, FIRST_BONE))  # occupied: label >= 1; bone: label >= FIRST_BONE
         true_masks = [truth >= level for _, level in levels]  # the same for every pair
         for i, decoded in enumerate(shifted_argmax(logits, pairs)):
             for (j, level), t in zip(levels, true_masks):

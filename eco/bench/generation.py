@@ -146,8 +146,7 @@ class GenerationBench:
         self.seeds = prepare_process(config)  # as eco.run.Run: device check, torch threads, seeds, global streams
         size, vae = _latent_dim(config, synthetic, latent_dim)
         self.latent_dim = size
-        mean = np.zeros(size) if vae is None else np.asarray(vae.latent_mean, np.float64)
-        std = np.ones(size) if vae is None else np.asarray(vae.latent_std, np.float64)
+        mean, std = (np.zeros(size), np.ones(size)) if vae is None else vae.latent_prior()
         self.design_count = config.evo.population_size + config.evo.elite_count
         if synthetic:
             labels = synthetic_labels(self.design_count, config.grid, config.resolved_voxel_size, seed=config.seed)

@@ -178,6 +178,12 @@ class VAE(nn.Module):
         for buffer, value in ((self.latent_mean, mean), (self.latent_std, std), (self.latent_basis, basis)):
             buffer.copy_(torch.from_numpy(value))
 
+    def latent_prior(self) -> tuple[np.ndarray, np.ndarray]:
+        """The genome prior CMA-ES starts from: per-dimension ``latent_mean`` and ``latent_std``
+        (d,) each, float64 host arrays (copied from the buffers on whatever device the model is)."""
+        return (self.latent_mean.detach().cpu().numpy().astype(np.float64),
+                self.latent_std.detach().cpu().numpy().astype(np.float64))
+
     @property
     def identity_basis(self) -> bool:
         """True when genome and network latent coordinates coincide (``latent_basis`` is I)."""

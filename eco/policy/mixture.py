@@ -145,7 +145,8 @@ class MixtureDistribution:
 
         per_joint: each joint from p_j. whole_action: an expert k ~ w per robot first (R draws),
         then each joint of the robot from that expert's pi^k_j. The draws happen on the
-        generator's device (a CPU generator keeps runs reproducible across devices), then move back.
+        generator's device (the learner's is on the networks' device, so nothing waits for the
+        device on CUDA), then move back.
         """
         probs = self.joint_probs.detach()
         device = generator.device if generator is not None else probs.device

@@ -12,7 +12,7 @@ from torch import nn
 from eco.policy.batch import BONE_COM, GraphBatch
 from eco.policy.config import GraphEncoderConfig
 from eco.policy.pooling import linear_relu_segment_max
-from eco.policy.segment import is_deterministic, segment_max
+from eco.policy.segment import broadcast, is_deterministic, segment_max
 
 
 def mlp(widths: list[int] | tuple[int, ...], final_activation: bool) -> nn.Sequential:
@@ -45,9 +45,53 @@ class UNet3d(nn.Module):
         up = torch.relu(self.up(coarse))
         return torch.relu(self.decode(torch.cat([skip, up], dim=1)))
 
+    def forward_patches(self, patches: torch.Tensor, origin: torch.Tensor, grid_cells: int) -> torch.Tensor:
+        """``forward`` of a (G, G, G) grid evaluated only on ``PATCH_CELLS``-wide cubes of it.
+
+        ``patches`` (P, in_channels, 10, 10, 10): the input grid's cells ``origin + 0..9`` per
+        axis (zeros where that lies outside the grid); ``origin`` (P, 3) int64, odd, so that
+        the pooling windows of the patch are those of the grid. Returns (P, channels[0], 2, 2, 2):
+        ``forward(grid)`` at the cells ``origin + 4`` and ``origin + 5`` per axis, the same function
+        up to float rounding.
+
+        Why 10 cells: the output at a cell reads skip and up at +-1 (decode), up reads the coarse
+        cell above it, which reads pooled cells +-1 (encode_coarse), i.e. fine cells of a 4-block
+        span, which read the input at +-1 (encode_fine). Each stage is a "valid" convolution here
+        (no padding); the grid's zero padding is restored by zeroing every intermediate at cells
+        outside the grid (``_inside``), which is what ``padding=1`` feeds the next layer there.
+        """
+        skip = torch.relu(nn.functional.conv3d(patches, self.encode_fine.weight, self.encode_fine.bias))  # cells origin+1..8
+        skip = skip * _inside(origin + 1, 8, grid_cells, skip.dtype)
+        coarse = torch.relu(nn.functional.conv3d(nn.functional.max_pool3d(skip, 2), self.encode_coarse.weight,
+                                                 self.encode_coarse.bias))  # coarse cells (origin+1)/2 + 1..2
+        up = torch.relu(self.up(coarse)) * _inside(origin + 3, 4, grid_cells, skip.dtype)  # cells origin+3..6
+        joined = torch.cat([skip[:, :, 2:6, 2:6, 2:6], up], dim=1)
+        return torch.relu(nn.functional.conv3d(joined, self.decode.weight, self.decode.bias))  # cells origin+4..5
+
+
+#: Cells per axis of the input cube ``UNet3d.forward_patches`` needs for a 2-cell output cube.
+PATCH_CELLS = 10
+
+
+def _inside(start: torch.Tensor, size: int, grid_cells: int, dtype: torch.dtype) -> torch.Tensor:
+    """(P, 1, size, size, size) 1 where the cell ``start + (i, j, k)`` lies in the grid, else 0;
+    ``start`` (P, 3) int64."""
+    cells = start[:, :, None] + torch.arange(size, device=start.device)  # (P, 3, size)
+    axis = ((cells >= 0) & (cells < grid_cells)).to(dtype)
+    return (axis[:, 0, :, None, None] * axis[:, 1, None, :, None] * axis[:, 2, None, None, :]).unsqueeze(1)
+
 
 class VoxelBranch(nn.Module):
-    """Per-voxel MLP on (velocity, strain), pooled onto bones; ``output_width`` features per bone."""
+    """Per-voxel MLP on (velocity, strain), pooled onto bones; ``output_width`` features per bone.
+
+    The "unet" pooling's output is read at one cell per bone, so by default
+    (``unet_evaluation = "receptive"``) the U-Net runs only on the 10^3 cells that cell depends
+    on (``UNet3d.forward_patches``): the same function as the dense grid, for about
+    bones x 512 / G^3 of its work (1/50 at 64^3 with ten bones). ``unet_evaluation = "dense"``
+    builds the whole (R, C, G, G, G) grid: the reference the tests compare against.
+    """
+
+    unet_evaluation: str = "receptive"
 
     def __init__(self, config: GraphEncoderConfig):
         super().__init__()
@@ -77,7 +121,10 @@ class VoxelBranch(nn.Module):
                 linear = self.voxel_mlp[0]
                 return linear_relu_segment_max(inputs, linear.weight, linear.bias, batch.voxel_bone, batch.total_bone_count)
             return segment_max(self.voxel_mlp(inputs), batch.voxel_bone, batch.total_bone_count)
-        return self._dense(batch, self.voxel_mlp(batch.voxel_inputs(position=False)))
+        features = self.voxel_mlp(batch.voxel_inputs(position=False))
+        if self.unet_evaluation == "dense":
+            return self._dense(batch, features)
+        return self._at_bones(batch, features)
 
     def _cell(self, position: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Integer cell (N, 3) of positions [m] relative to the robot COM, and whether it is inside."""
@@ -101,3 +148,46 @@ class VoxelBranch(nn.Module):
         bone_ijk = bone_ijk.clamp(0, cells - 1)
         bone_flat = ((batch.bone_robot * cells + bone_ijk[:, 0]) * cells + bone_ijk[:, 1]) * cells + bone_ijk[:, 2]
         return out[bone_flat]
+
+    def _at_bones(self, batch: GraphBatch, features: torch.Tensor) -> torch.Tensor:
+        """``_dense`` evaluated only where it is read: per bone, the U-Net on the ``PATCH_CELLS``^3
+        cube of cells its COM cell depends on; (B, output_width).
+
+        The cube is filled without building the grid and without host synchronisation (fixed
+        shapes only): the voxels are sorted by cell, each run of one cell max-reduced (the grid
+        cell's value), and every cube cell finds its run by binary search (empty cells stay 0)."""
+        cells = self.config.grid_cells
+        voxel_count, width, bones = features.shape[0], features.shape[1], batch.total_bone_count
+        if bones == 0:
+            return features.new_zeros((0, self.output_width))
+        if voxel_count == 0:  # an empty grid: the cubes are zeros (the U-Net's biases still act)
+            features, voxel_count = features.new_zeros((1, width)), 1
+            batch_position, batch_robot = features.new_full((1, 3), 1e6), batch.bone_robot[:1]  # far outside
+        else:
+            batch_position, batch_robot = batch.voxel_position, batch.voxel_robot
+        ijk, inside = self._cell(batch_position)
+        flat = ((batch_robot * cells + ijk[:, 0]) * cells + ijk[:, 1]) * cells + ijk[:, 2]
+        outside = batch.robot_count * cells**3  # sorts after every cell and matches no query
+        key, order = torch.sort(torch.where(inside, flat, torch.full_like(flat, outside)))
+        starts = torch.ones_like(key, dtype=torch.bool)
+        starts[1:] = key[1:] != key[:-1]
+        run = torch.cumsum(starts, 0) - 1  # (V,) run (= cell) of each sorted voxel
+        cell_features = segment_max(features[order], run, voxel_count)  # (V, C): rows past the last run stay 0
+        bone_ijk, _ = self._cell(batch.bone_features[:, BONE_COM])
+        bone_ijk = bone_ijk.clamp(0, cells - 1)
+        # odd origin: the cube's pooling windows are the grid's; the bone's cell is origin + 4 or 5
+        origin = 2 * torch.div(bone_ijk - 1, 2, rounding_mode="floor") - 3  # (B, 3)
+        offsets = torch.arange(PATCH_CELLS, device=origin.device)
+        cube = torch.stack(torch.meshgrid(offsets, offsets, offsets, indexing="ij"), dim=-1).view(1, -1, 3)
+        cube_ijk = origin[:, None, :] + cube  # (B, 1000, 3)
+        in_grid = ((cube_ijk >= 0) & (cube_ijk < cells)).all(dim=2)
+        query = ((batch.bone_robot[:, None] * cells + cube_ijk[..., 0]) * cells + cube_ijk[..., 1]) * cells + cube_ijk[..., 2]
+        query = torch.where(in_grid, query, torch.full_like(query, -1)).view(-1)
+        position = torch.searchsorted(key, query).clamp(max=voxel_count - 1)
+        found = ((key[position] == query) & (query >= 0)).to(features.dtype).unsqueeze(1)
+        patches = broadcast(cell_features, run[position]) * found  # (B * 1000, C)
+        patches = patches.view(bones, PATCH_CELLS, PATCH_CELLS, PATCH_CELLS, width).permute(0, 4, 1, 2, 3)
+        out = self.unet.forward_patches(patches, origin, cells)  # (B, F, 2, 2, 2)
+        pick = bone_ijk - origin - 4  # (B, 3) in {0, 1}
+        corner = (pick[:, 0] * 2 + pick[:, 1]) * 2 + pick[:, 2]
+        return out.flatten(2).gather(2, corner.view(-1, 1, 1).expand(-1, out.shape[1], 1)).squeeze(2)

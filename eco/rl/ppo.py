@@ -68,7 +68,10 @@ class PPO:
         self.policy = policy
         self.critic = critic
         self.config = config
-        self.generator = torch.Generator(device="cpu").manual_seed(config.seed)
+        # on the networks' device: sampling and minibatch draws then never wait for the device
+        # (a CPU generator would copy the probabilities to the host every control step)
+        self.device = next(policy.parameters()).device
+        self.generator = torch.Generator(device=self.device).manual_seed(config.seed)
         self._build_optimizers()
         self.update_count = 0
 
@@ -117,10 +120,11 @@ class PPO:
         """
         count = len(pool)
         size = min(self.config.batch_size, count)
-        order, cursor = torch.randperm(count, generator=self.generator), 0
+        device = self.generator.device
+        order, cursor = torch.randperm(count, generator=self.generator, device=device), 0
         for _ in range(self.config.steps_per_epoch):
             if cursor + size > count:
-                order, cursor = torch.randperm(count, generator=self.generator), 0
+                order, cursor = torch.randperm(count, generator=self.generator, device=device), 0
             yield pool[order[cursor : cursor + size].to(pool.device)]
             cursor += size
 
@@ -138,7 +142,7 @@ class PPO:
         pool = samples.valid_index
         valid_advantages = samples.advantages[pool]
         samples = dataclasses.replace(samples, advantages=learning_advantages(samples, config.normalize_advantages))
-        sums: dict[str, float] = {}
+        sums: dict[str, torch.Tensor] = {}  # kept on the device, read once after the last step
         logs: dict[str, Any] = {
             "valid_fraction": len(pool) / max(1, samples.sample_count),
             # raw advantage statistics over the valid samples (before any standardisation)
@@ -153,8 +157,9 @@ class PPO:
                 logs["gate_entropy"], logs["expert_usage"] = gate_statistics(self.policy.gate_weights(samples.latent))
             return logs
 
-        def log(name: str, value: torch.Tensor | float) -> None:  # summed here, averaged over steps below
-            sums[name] = sums.get(name, 0.0) + float(value)
+        def log(name: str, value: torch.Tensor) -> None:  # summed here, averaged over steps below
+            value = value.detach().double()
+            sums[name] = sums[name] + value if name in sums else value
 
         self.policy.train()
         self.critic.train()
@@ -192,7 +197,8 @@ class PPO:
             self.actor_optimizer.step()
             self.critic_optimizer.step()
         self.update_count += 1
-        logs.update({name: total / config.steps_per_epoch for name, total in sums.items()})
+        totals = torch.stack(list(sums.values())).cpu().tolist()  # one host copy for every statistic
+        logs.update({name: total / config.steps_per_epoch for name, total in zip(sums, totals)})
         logs["explained_variance"] = explained_variance(samples.values[pool], samples.returns[pool])
         with torch.no_grad():
             logs["gate_entropy"], logs["expert_usage"] = gate_statistics(self.policy.gate_weights(samples.latent))
@@ -207,6 +213,7 @@ class PPO:
             "actor_optimizer": self.actor_optimizer.state_dict(),
             "critic_optimizer": self.critic_optimizer.state_dict(),
             "generator": self.generator.get_state(),
+            "generator_device": self.generator.device.type,
             "update_count": self.update_count,
             "config": to_dict(self.config),
         }
@@ -221,6 +228,11 @@ class PPO:
         self._build_optimizers()  # the trainable set may have changed with the frozen flags
         self.actor_optimizer.load_state_dict(state["actor_optimizer"])
         self.critic_optimizer.load_state_dict(state["critic_optimizer"])
+        saved_device = state.get("generator_device", "cpu")  # checkpoints before it was recorded: CPU generators
+        if saved_device != self.generator.device.type:
+            raise ValueError(f"the checkpoint's sampling generator ran on {saved_device}, this learner's on "
+                             f"{self.generator.device.type}: their random streams cannot continue one another; resume "
+                             f"on the device the run started on (--device {saved_device})")
         self.generator.set_state(state["generator"])
         self.update_count = int(state["update_count"])
 

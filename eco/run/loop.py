@@ -80,7 +80,7 @@ class Run:
         if expert is not None:
             self.policy.load_expert(0, expert, freeze=True)
         self.learner = PPO(self.policy, self.critic, config.ppo)  # its generator: seeds.ppo
-        mean, std = np.asarray(self.vae.latent_mean, np.float64), np.asarray(self.vae.latent_std, np.float64)
+        mean, std = self.vae.latent_prior()
         if config.demo.predesign:
             labels = demo_design(config.demo.name, config.grid)
             mean, std = demo_prior(self.vae, labels, count=config.demo.prior_count, seed=self.seeds.demo_prior)

@@ -258,7 +258,7 @@ class Pretraining:
 
         v = self.config.validation
         saved = self.learner.generator
-        self.learner.generator = torch.Generator().manual_seed(self.validation_action_seed)
+        self.learner.generator = torch.Generator(device=saved.device).manual_seed(self.validation_action_seed)
         try:
             trajectory = run_episode(self.val_sim, self.learner, self.val_sample, self.val_latent,
                                      self.config.validation_steps, self.config, v.deterministic,

@@ -54,15 +54,20 @@ def test_the_embedded_default_runs_on_cuda(cuda_run):
 
 
 def test_a_cuda_run_directory_is_read_by_view_export_and_analysis(cuda_run, tmp_path):
-    eco("export", cuda_run, "--out", tmp_path / "best.usda")
-    assert (tmp_path / "best.usda").stat().st_size > 0
     eco("export", cuda_run, "--out", tmp_path / "best.stl", "--format", "stl")
+    assert (tmp_path / "best.stl").stat().st_size > 0
     eco("analysis", cuda_run, "--out", tmp_path / "report", "--no-gif")
     assert (tmp_path / "report" / "report.md").is_file()
     from eco.viewer.rundata import RunView  # the viewer's reader (no server)
 
     view = RunView(cuda_run)
     assert view.generations == [0, 1] and len(view.history) == 2
+
+
+def test_a_cuda_run_directory_exports_to_usd(cuda_run, tmp_path):
+    pytest.importorskip("pxr", reason="usd-core is not installed on this GPU machine (it is on every CPU install)")
+    eco("export", cuda_run, "--out", tmp_path / "best.usda")
+    assert "def " in (tmp_path / "best.usda").read_text()
 
 
 def test_a_killed_cuda_run_resumes_to_the_end(tmp_path):

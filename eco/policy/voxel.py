@@ -6,6 +6,8 @@ Both variants turn the voxel samples of a ``GraphBatch`` into one feature vector
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 from torch import nn
 
@@ -128,11 +130,7 @@ class VoxelBranch(nn.Module):
 
     def _cell(self, position: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Integer cell (N, 3) of positions [m] relative to the robot COM, and whether it is inside."""
-        cells = self.config.grid_cells
-        cell_size = 2.0 * self.config.grid_half_width / cells
-        ijk = torch.floor((position + self.config.grid_half_width) / cell_size).long()
-        inside = ((ijk >= 0) & (ijk < cells)).all(dim=1)
-        return ijk, inside
+        return grid_cells_of(position, self.config.grid_cells, self.config.grid_half_width)
 
     def _dense(self, batch: GraphBatch, features: torch.Tensor) -> torch.Tensor:
         cells = self.config.grid_cells
@@ -151,43 +149,79 @@ class VoxelBranch(nn.Module):
 
     def _at_bones(self, batch: GraphBatch, features: torch.Tensor) -> torch.Tensor:
         """``_dense`` evaluated only where it is read: per bone, the U-Net on the ``PATCH_CELLS``^3
-        cube of cells its COM cell depends on; (B, output_width).
-
-        The cube is filled without building the grid and without host synchronisation (fixed
-        shapes only): the voxels are sorted by cell, each run of one cell max-reduced (the grid
-        cell's value), and every cube cell finds its run by binary search (empty cells stay 0)."""
-        cells = self.config.grid_cells
-        voxel_count, width, bones = features.shape[0], features.shape[1], batch.total_bone_count
+        cube of cells its COM cell depends on (``BoneCubes``); (B, output_width)."""
+        bones, width = batch.total_bone_count, features.shape[1]
         if bones == 0:
             return features.new_zeros((0, self.output_width))
-        if voxel_count == 0:  # an empty grid: the cubes are zeros (the U-Net's biases still act)
-            features, voxel_count = features.new_zeros((1, width)), 1
-            batch_position, batch_robot = features.new_full((1, 3), 1e6), batch.bone_robot[:1]  # far outside
-        else:
-            batch_position, batch_robot = batch.voxel_position, batch.voxel_robot
-        ijk, inside = self._cell(batch_position)
-        flat = ((batch_robot * cells + ijk[:, 0]) * cells + ijk[:, 1]) * cells + ijk[:, 2]
-        outside = batch.robot_count * cells**3  # sorts after every cell and matches no query
-        key, order = torch.sort(torch.where(inside, flat, torch.full_like(flat, outside)))
-        starts = torch.ones_like(key, dtype=torch.bool)
-        starts[1:] = key[1:] != key[:-1]
-        run = torch.cumsum(starts, 0) - 1  # (V,) run (= cell) of each sorted voxel
-        cell_features = segment_max(features[order], run, voxel_count)  # (V, C): rows past the last run stay 0
-        bone_ijk, _ = self._cell(batch.bone_features[:, BONE_COM])
-        bone_ijk = bone_ijk.clamp(0, cells - 1)
-        # odd origin: the cube's pooling windows are the grid's; the bone's cell is origin + 4 or 5
-        origin = 2 * torch.div(bone_ijk - 1, 2, rounding_mode="floor") - 3  # (B, 3)
-        offsets = torch.arange(PATCH_CELLS, device=origin.device)
-        cube = torch.stack(torch.meshgrid(offsets, offsets, offsets, indexing="ij"), dim=-1).view(1, -1, 3)
-        cube_ijk = origin[:, None, :] + cube  # (B, 1000, 3)
-        in_grid = ((cube_ijk >= 0) & (cube_ijk < cells)).all(dim=2)
-        query = ((batch.bone_robot[:, None] * cells + cube_ijk[..., 0]) * cells + cube_ijk[..., 1]) * cells + cube_ijk[..., 2]
-        query = torch.where(in_grid, query, torch.full_like(query, -1)).view(-1)
-        position = torch.searchsorted(key, query).clamp(max=voxel_count - 1)
-        found = ((key[position] == query) & (query >= 0)).to(features.dtype).unsqueeze(1)
-        patches = broadcast(cell_features, run[position]) * found  # (B * 1000, C)
+        cubes = bone_cubes(batch, self.config.grid_cells, self.config.grid_half_width)
+        if features.shape[0] == 0:
+            features = features.new_zeros((1, width))  # an empty grid: zero cubes (the U-Net's biases still act)
+        cell_features = segment_max(features[cubes.order], cubes.run, features.shape[0])  # (V, C): rows past the last run stay 0
+        patches = broadcast(cell_features, cubes.cube_run) * cubes.found.to(features.dtype)  # (B * 1000, C)
         patches = patches.view(bones, PATCH_CELLS, PATCH_CELLS, PATCH_CELLS, width).permute(0, 4, 1, 2, 3)
-        out = self.unet.forward_patches(patches, origin, cells)  # (B, F, 2, 2, 2)
-        pick = bone_ijk - origin - 4  # (B, 3) in {0, 1}
-        corner = (pick[:, 0] * 2 + pick[:, 1]) * 2 + pick[:, 2]
-        return out.flatten(2).gather(2, corner.view(-1, 1, 1).expand(-1, out.shape[1], 1)).squeeze(2)
+        out = self.unet.forward_patches(patches, cubes.origin, self.config.grid_cells)  # (B, F, 2, 2, 2)
+        return out.flatten(2).gather(2, cubes.corner.view(-1, 1, 1).expand(-1, out.shape[1], 1)).squeeze(2)
+
+
+@dataclasses.dataclass(frozen=True)
+class BoneCubes:
+    """Where each bone's cube of U-Net input cells (``PATCH_CELLS``^3 around its COM cell) finds
+    its voxels: index tensors only, the same for every encoder of a controller with this grid, so
+    built once per batch (``bone_cubes``). No grid and no host synchronisation (fixed shapes): the
+    voxels are sorted by cell, each run of one cell is that grid cell (its value the run's max),
+    and every cube cell finds its run by binary search (empty cells stay 0).
+
+    ``order`` (V,) the voxels sorted by cell; ``run`` (V,) the cell run of each sorted voxel;
+    ``cube_run`` (B * 1000,) the run each cube cell reads and ``found`` (B * 1000, 1) bool whether
+    it holds any voxel; ``origin`` (B, 3) int64 the cube's first cell (odd: the cube's pooling
+    windows are the grid's); ``corner`` (B,) which of the 2^3 output cells (origin + 4 or 5 per
+    axis) is the bone's.
+    """
+
+    order: torch.Tensor
+    run: torch.Tensor
+    cube_run: torch.Tensor
+    found: torch.Tensor
+    origin: torch.Tensor
+    corner: torch.Tensor
+
+
+def grid_cells_of(position: torch.Tensor, grid_cells: int, half_width: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Integer cell (N, 3) of positions (N, 3) [m] relative to the robot COM in the dense grid of
+    ``grid_cells`` per side and half-side ``half_width`` [m], and whether it lies inside (N,)."""
+    cell_size = 2.0 * half_width / grid_cells
+    ijk = torch.floor((position + half_width) / cell_size).long()
+    return ijk, ((ijk >= 0) & (ijk < grid_cells)).all(dim=1)
+
+
+def bone_cubes(batch: GraphBatch, grid_cells: int, half_width: float) -> BoneCubes:
+    """The ``BoneCubes`` of ``batch`` for this grid (kept for the batch's lifetime)."""
+    return batch._derived(f"bone_cubes_{grid_cells}_{half_width!r}", lambda: _build_bone_cubes(batch, grid_cells, half_width))
+
+
+def _build_bone_cubes(batch: GraphBatch, cells: int, half_width: float) -> BoneCubes:
+    position, robot = batch.voxel_position, batch.voxel_robot
+    if position.shape[0] == 0:  # one voxel far outside the grid stands in for none
+        position, robot = position.new_full((1, 3), 1e6), batch.bone_robot[:1]
+    voxel_count = position.shape[0]
+    ijk, inside = grid_cells_of(position, cells, half_width)
+    flat = ((robot * cells + ijk[:, 0]) * cells + ijk[:, 1]) * cells + ijk[:, 2]
+    outside = batch.robot_count * cells**3  # sorts after every cell and matches no query
+    key, order = torch.sort(torch.where(inside, flat, torch.full_like(flat, outside)))
+    starts = torch.ones_like(key, dtype=torch.bool)
+    starts[1:] = key[1:] != key[:-1]
+    run = torch.cumsum(starts, 0) - 1
+    bone_ijk, _ = grid_cells_of(batch.bone_features[:, BONE_COM], cells, half_width)
+    bone_ijk = bone_ijk.clamp(0, cells - 1)  # a bone outside the grid reads its border cell
+    origin = 2 * torch.div(bone_ijk - 1, 2, rounding_mode="floor") - 3  # the bone's cell is origin + 4 or 5
+    offsets = torch.arange(PATCH_CELLS, device=origin.device)
+    cube = torch.stack(torch.meshgrid(offsets, offsets, offsets, indexing="ij"), dim=-1).view(1, -1, 3)
+    cube_ijk = origin[:, None, :] + cube  # (B, 1000, 3)
+    in_grid = ((cube_ijk >= 0) & (cube_ijk < cells)).all(dim=2)
+    query = ((batch.bone_robot[:, None] * cells + cube_ijk[..., 0]) * cells + cube_ijk[..., 1]) * cells + cube_ijk[..., 2]
+    query = torch.where(in_grid, query, torch.full_like(query, -1)).view(-1)
+    at = torch.searchsorted(key, query).clamp(max=voxel_count - 1)
+    found = ((key[at] == query) & (query >= 0)).unsqueeze(1)
+    pick = bone_ijk - origin - 4  # (B, 3) in {0, 1}
+    return BoneCubes(order=order, run=run, cube_run=run[at], found=found, origin=origin,
+                     corner=(pick[:, 0] * 2 + pick[:, 1]) * 2 + pick[:, 2])

@@ -31,7 +31,7 @@ def outputs_and_gradients(branch: VoxelBranch, batch, mode: str):
     branch.unet_evaluation = mode
     velocity = batch.voxel_velocity.clone().requires_grad_(True)
     out = branch(dataclasses.replace(batch, voxel_velocity=velocity))
-    weights = torch.randn(out.shape, generator=torch.Generator().manual_seed(7), dtype=out.dtype)
+    weights = torch.randn(out.shape, generator=torch.Generator().manual_seed(7), dtype=out.dtype).to(out.device)
     (out * weights).sum().backward()
     return out.detach(), {name: p.grad.clone() for name, p in branch.named_parameters()}, velocity.grad.clone()
 

@@ -16,5 +16,4 @@ ppo:
   learning_epochs: 5
   batch_size: 128
   steps_per_epoch: 40
-  micro_batch_size: 16
   diversity_weight: 0.0

@@ -19,7 +19,6 @@ ppo:
   learning_epochs: 5
   batch_size: 128
   steps_per_epoch: 40
-  micro_batch_size: 16
 
 demo:
   name: quadruped-bilateral-4dof

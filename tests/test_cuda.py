@@ -126,8 +126,9 @@ def test_the_benchmarks_run_on_cuda():
                  "ppo.learning_epochs=1", "ppo.steps_per_epoch=2", "ppo.batch_size=8")
     record = json.loads(result.stdout.strip().splitlines()[-1])
     assert record["device"] == "cuda" and record["valid"] > 0 and record["peak_memory_kind"] == "device"
+    # our stack only: Newton's VBD kernels take minutes to compile for CUDA (the CPU suite runs both)
     result = eco("bench", "sim", "--device", "cuda", "--robots", "2", "--grid", "16", "--seconds", "0.1",
-                 "--vbd-seconds", "0.05", "--vbd-dt", "2.5e-3")
+                 "--stacks", "ours", "--profile")
     summary = json.loads(result.stdout.strip().splitlines()[-1])
     assert summary["stacks"]["ours"]["node_substeps_per_s"] > 0
 

@@ -60,7 +60,7 @@ def results(sweep_dir):
 
 
 def test_verdicts_follow_the_constructed_truth(results):
-    assert results[1].verdict == "reproduced (no significant difference)"
+    assert results[1].verdict == "reproduced (equivalent within the margin)"
     assert results[2].verdict == "reproduced"
     assert results[3].verdict == "not reproduced (the opposite, significant)"
     # near one-hot gates per design: top-1 share ~1, and 6 designs a generation leave the usage lumpy (fewer in use)

@@ -25,13 +25,17 @@ Per-trial quantities (the unit of every statistic is the trial):
 The routing and morphology quantities are averaged over the last ``LATE`` generations the compared
 conditions share (the paper reads its routing figures late in evolution; one generation is noisy).
 
-Verdicts, in the issue's words: *reproduced* (a difference in the paper's direction with p < 0.05;
-for claim 1, a claim of no difference, p >= 0.05: with 5 trials a side that is weak evidence, and the
-CI says how large a difference the data cannot exclude), *not reproduced* (a significant difference
-against the paper), *inconclusive at this scale* (p >= 0.05 where the paper claims a difference),
-*too few trials* (a compared condition has fewer than 2 finished trials), *not run* (a condition is
-missing). Differences: bootstrap CI of the difference of means and the two-sided permutation test
-of ``eco.analysis.stats.compare``.
+Verdicts (the rules of docs/reproduction.md, "Verdict rules"): *reproduced* (a difference in the
+paper's direction with p < 0.05; for claim 1, a claim of no difference, equivalence within
+``EQUIVALENCE_MARGIN`` of the comparison condition's mean by two one-sided permutation tests,
+TOST p < 0.05), *not reproduced* (a significant difference against the paper; for claim 1, any
+significant difference), *inconclusive at this scale* (neither), *too few trials* (a compared
+condition has fewer than 2 finished trials), *not run* (a condition is missing). Differences: the
+two-sided permutation test of ``eco.analysis.stats.compare`` and the CI that inverts it (so the CI
+and p never disagree). Beside the planned p: the Holm-adjusted p over the directional fitness claims
+(``HOLM_FAMILY``), and each two-condition claim's smallest difference detectable with 80% power
+(``eco.analysis.stats.detectable_difference``, the trials' pooled SD). ``sensitivity`` redoes every
+fitness claim under the readings the paper leaves open (``READINGS``).
 """
 
 from __future__ import annotations
@@ -44,11 +48,18 @@ from pathlib import Path
 import numpy as np
 
 from eco.analysis.load import Condition, Sweep, load_sweeps
-from eco.analysis.stats import BootstrapSettings, Difference, compare, cumulative_max, expert_usage, rank_sorted
+from eco.analysis.stats import (BootstrapSettings, Difference, compare, cumulative_max, detectable_difference,
+                                expert_usage, holm, permutation_ci, pooled_sd, rank_sorted, tost)
 
 LATE = 10
 """Generations at the end of the shared range over which routing and morphology are averaged."""
 ALPHA = 0.05
+POWER = 0.8
+"""Power at which the smallest detectable difference is stated (two-sided, level ``ALPHA``)."""
+EQUIVALENCE_MARGIN = 0.10
+"""Claim 1's equivalence margin, a fraction of the comparison (second) condition's mean, fixed in advance."""
+HOLM_FAMILY = (2, 3, 6, "6c", "6d", 7)
+"""The directional fitness claims over which the Holm-adjusted p is given beside the planned p."""
 
 BEGIN, END = "<!-- claims:begin (python -m eco.analysis.claims) -->", "<!-- claims:end -->"
 """Markers of the generated block in docs/reproduction.md (the regeneration test compares it)."""
@@ -159,12 +170,28 @@ def _diff(d: Difference) -> str:
     return f"{_f(d.difference)} [{_f(d.low)}, {_f(d.high)}], p {_p(d.p_value)}{' (exact)' if d.exact else ''}"
 
 
+def _mdd(a: np.ndarray, b: np.ndarray, reference: float | None = None) -> tuple[float, str]:
+    """The smallest difference detectable at ``POWER`` (two-sided ``ALPHA``) with these trials' pooled SD."""
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    m = detectable_difference(pooled_sd(a, b), a.size, b.size, ALPHA, POWER)
+    text = _f(m)
+    if reference is not None and np.isfinite(m) and np.isfinite(reference) and reference != 0:
+        text += f" ({abs(m / reference):.0%} of {_f(reference)})"
+    return m, text
+
+
 # ---- the claims ------------------------------------------------------------------------------------------
 @dataclasses.dataclass
 class ClaimResult:
     claim: Claim
     evidence: str
     verdict: str
+    p_value: float = float("nan")
+    """The planned test's two-sided p (directional fitness claims; NaN otherwise)."""
+    holm: float = float("nan")
+    """Holm-adjusted p over ``HOLM_FAMILY`` (NaN outside it)."""
+    detectable: str = "n/a"
+    """The smallest difference detectable with 80% power, as text."""
 
 
 def evaluate(sweep: Sweep, settings: BootstrapSettings) -> list[ClaimResult]:
@@ -180,6 +207,12 @@ def evaluate(sweep: Sweep, settings: BootstrapSettings) -> list[ClaimResult]:
             conditions = sweep.conditions_of(conditions[0].task)
         length = min(t.length for c in conditions for t in c.trials)
         results.append(_evaluate_one(claim, [by_name[n] for n in claim.conditions], conditions, length, settings))
+    family = [r for r in results if r.claim.number in HOLM_FAMILY and np.isfinite(r.p_value)]
+    for r, adjusted in zip(family, holm([r.p_value for r in family])):
+        r.holm = adjusted
+        significant = r.verdict == "reproduced" or r.verdict.startswith("not reproduced (the opposite")
+        if significant and adjusted >= ALPHA:
+            r.verdict += f" (not after Holm over the {len(family)} directional claims)"
     return results
 
 
@@ -206,6 +239,34 @@ def _directional(toward: bool, p: float) -> str:
     return "reproduced" if toward else "not reproduced (the opposite, significant)"
 
 
+def fitness_verdict(kind: str, fa: np.ndarray, fb: np.ndarray, settings: BootstrapSettings, names: tuple[str, str],
+                    few: bool = False) -> tuple[Difference, str, str]:
+    """The planned test of a two-condition fitness claim (``more``: a above b; ``same``: no difference) and its
+    verdict by the rules: ``(difference, verdict, extra evidence)``."""
+    d = compare(fa, fb, settings, names)
+    extra = ""
+    n_a, n_b = int(np.isfinite(fa).sum()), int(np.isfinite(fb).sum())
+    if few or not np.isfinite(d.p_value):
+        return d, TOO_FEW, extra
+    if kind == "same":
+        margin = EQUIVALENCE_MARGIN * abs(d.mean_b)
+        p_eq = tost(fa[np.isfinite(fa)], fb[np.isfinite(fb)], margin, settings)
+        low, high = permutation_ci(fa[np.isfinite(fa)], fb[np.isfinite(fb)], settings, 1.0 - 2.0 * ALPHA)
+        extra = (f"; equivalence margin +-{_f(margin)} ({EQUIVALENCE_MARGIN:.0%} of {names[1]}'s mean): "
+                 f"{1.0 - 2.0 * ALPHA:.0%} CI [{_f(low)}, {_f(high)}], TOST p {_p(p_eq)}")
+        if p_eq < ALPHA:
+            return d, "reproduced (equivalent within the margin)", extra
+        if d.p_value < ALPHA:
+            return d, "not reproduced (significant difference)", extra
+        if smallest_p(n_a, n_b) >= ALPHA:
+            return d, _unreachable(n_a, n_b), extra
+        return d, "inconclusive at this scale (neither equivalent within the margin nor significantly different)", extra
+    if smallest_p(n_a, n_b) >= ALPHA:
+        # no difference could have come out significant: neither its absence nor its sign says much
+        return d, _unreachable(n_a, n_b), extra
+    return d, _directional(d.difference > 0, d.p_value), extra
+
+
 def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Condition], length: int,
                   settings: BootstrapSettings) -> ClaimResult:
     at = f"generation {length - 1}"
@@ -213,33 +274,26 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
     if claim.kind in ("more", "same"):
         a, b = named
         fa, fb = final_fitness(a, length), final_fitness(b, length)
-        d = compare(fa, fb, settings, (a.name, b.name))
+        d, verdict, extra = fitness_verdict(claim.kind, fa, fb, settings, (a.name, b.name), few)
         evidence = (f"fitness at {at}: {a.name} {_mean_ci(fa, settings)}, {b.name} {_mean_ci(fb, settings)}; "
-                    f"difference {_diff(d)}")
-        if few or not np.isfinite(d.p_value):
-            verdict = TOO_FEW
-        elif smallest_p(len(a.trials), len(b.trials)) >= ALPHA:
-            # no difference could have come out significant: neither its absence nor its sign says much
-            verdict = _unreachable(len(a.trials), len(b.trials))
-        elif claim.kind == "same":
-            verdict = "reproduced (no significant difference)" if d.p_value >= ALPHA else "not reproduced (significant difference)"
-        else:
-            verdict = _directional(d.difference > 0, d.p_value)
-        return ClaimResult(claim, evidence, verdict)
+                    f"difference {_diff(d)}{extra}")
+        return ClaimResult(claim, evidence, verdict, d.p_value if claim.kind == "more" else float("nan"),
+                           detectable=_mdd(fa, fb, d.mean_b)[1])
     if claim.kind == "collapse":
         a, b = named
-        parts, significant, against = [], [], []
+        parts, significant, against, detectable = [], [], [], []
         for label, fn, collapsed_when in (("top-1 share", top1_share, "higher"), ("experts in use", experts_in_use, "lower")):
             va, vb = _late_mean(fn, a, length), _late_mean(fn, b, length)
             d = compare(vb, va, settings, (b.name, a.name))
             parts.append(f"{label} (last {LATE} generations to {at}): {a.name} {_mean_ci(va, settings)}, "
                          f"{b.name} {_mean_ci(vb, settings)}; {b.name} - {a.name} {_diff(d)}")
+            detectable.append(f"{label} {_mdd(vb, va)[1]}")
             toward = d.difference > 0 if collapsed_when == "higher" else d.difference < 0
             significant.append(bool(toward and np.isfinite(d.p_value) and d.p_value < ALPHA))
             against.append(bool(not toward and np.isfinite(d.p_value) and d.p_value < ALPHA))
         verdict = (TOO_FEW if few else "reproduced" if all(significant) else "partly reproduced (one measure)"
                    if any(significant) else "not reproduced (the opposite, significant)" if any(against) else INCONCLUSIVE)
-        return ClaimResult(claim, "; ".join(parts), verdict)
+        return ClaimResult(claim, "; ".join(parts), verdict, detectable="; ".join(detectable))
     if claim.kind == "spread":
         parts, fractions = [], []
         for c in named:
@@ -270,15 +324,10 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
         if absent:
             evidence += f". {' and '.join(absent)}: not in this sweep"
         few = few or len(best_other.trials) < 2
-        if few or not np.isfinite(d.p_value):
-            verdict = TOO_FEW
-        elif smallest_p(len(demo.trials), len(best_other.trials)) >= ALPHA:
-            verdict = _unreachable(len(demo.trials), len(best_other.trials))
-        else:
-            verdict = _directional(d.difference > 0, d.p_value)
+        _, verdict, _ = fitness_verdict("more", fd, fo, settings, (demo.name, best_other.name), few)
         if verdict == "reproduced" and absent:
             verdict = f"reproduced for PredesignOnly ({' and '.join(absent)} not run)"
-        return ClaimResult(claim, evidence, verdict)
+        return ClaimResult(claim, evidence, verdict, d.p_value, detectable=_mdd(fd, fo, d.mean_b)[1])
     if claim.kind == "form":
         return _evaluate_form(claim, named[0], task_conditions, length, settings, few)
     raise ValueError(f"unknown claim kind {claim.kind!r}")
@@ -311,6 +360,7 @@ def _evaluate_form(claim: Claim, steered: Condition, task_conditions: list[Condi
              f"{_f(reference[1], 2)} voxels; per-trial distances from it over the last {LATE} generations to {at}: "
              f"{steered.name} ({steered.demo_variant}) " + ", ".join(f"{k} {_mean_ci(v, settings)}" for k, v in mine.items())]
     toward, against, reachable = [], [], []
+    detectable: dict[str, list[float]] = {measure: [] for measure in mine}
     for other in others:
         theirs = _form_distances(other, reference, length)
         few = few or len(other.trials) < 2
@@ -318,6 +368,7 @@ def _evaluate_form(claim: Claim, steered: Condition, task_conditions: list[Condi
         for measure in mine:
             d = compare(theirs[measure], mine[measure], settings, (other.name, steered.name))
             parts.append(f"{other.name} - {steered.name} {measure} {_diff(d)}")
+            detectable[measure].append(_mdd(theirs[measure], mine[measure])[0])
             significant = np.isfinite(d.p_value) and d.p_value < ALPHA
             toward.append(bool(significant and d.difference > 0))
             against.append(bool(significant and d.difference < 0))
@@ -333,20 +384,189 @@ def _evaluate_form(claim: Claim, steered: Condition, task_conditions: list[Condi
         verdict = f"inconclusive at this scale (too few trials a side to reach p < {ALPHA})"
     else:
         verdict = INCONCLUSIVE
-    return ClaimResult(claim, "; ".join(parts), verdict)
+    spans = [f"{measure} {_f(np.nanmin(v))}-{_f(np.nanmax(v))}" for measure, v in detectable.items()
+             if np.any(np.isfinite(v))]
+    return ClaimResult(claim, "; ".join(parts), verdict,
+                       detectable=(f"over the {len(others)} comparisons: " + "; ".join(spans)) if spans else "n/a")
+
+
+# ---- sensitivity to the readings the paper leaves open ----------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Reading:
+    """How a trial's fitness value is read from its per-design records."""
+
+    label: str
+    invalid: str = "omit"
+    """``omit``: invalid designs are left out of the population mean; ``worst``: counted as 0, the worst
+    fitness (a distance)."""
+    elites: str = "in"
+    """``in``: the re-evaluated elites count in the population mean; ``out``: only the new samples."""
+    field: str = "peak_fitness"
+    """``peak_fitness`` (a design's best rollout) or ``fitness`` (the evaluation rollout's)."""
+    summary: str = "cummax"
+    """``cummax``: the cumulative max of the population mean at the last generation; ``late``: the mean of
+    the population means of the last ``LATE`` generations."""
+
+
+READINGS = (
+    Reading("planned (invalid out, elites in, peak, cumulative max)"),
+    Reading("invalid designs as 0", invalid="worst"),
+    Reading("elites out", elites="out"),
+    Reading("evaluation fitness", field="fitness"),
+    Reading(f"mean of the last {LATE} generations", summary="late"),
+)
+
+UPRIGHT_REFERENCE_NOTE = (
+    "An Upright fitness whose pull toward clearance matches the reference's (d_T / f below f = 0.25, made "
+    "continuous and bounded) cannot be recomputed from these trials: the histories hold each design's fitness "
+    "F = d_T c / (f + c) per rollout, not d_T and the low-voxel fraction f apart, so F cannot be re-weighted "
+    "(it needs new trials that record both).")
+
+
+def _record_array(record: dict, key: str, n: int | None = None) -> np.ndarray | None:
+    value = record.get(key)
+    if not isinstance(value, list):
+        return None
+    try:
+        arr = np.array([np.nan if v is None else v for v in value], dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    return arr if arr.ndim == 1 and (n is None or arr.shape[0] == n) else None
+
+
+def reading_fitness(condition: Condition, length: int, reading: Reading) -> np.ndarray:
+    """Each trial's fitness value under ``reading`` at generation ``length - 1``, shape (trials,), from the
+    history records (NaN for a trial whose records lack the reading's field)."""
+    out = []
+    for trial in condition.trials:
+        means = np.full(length, np.nan)
+        for g in range(length):
+            record = trial.history.get(g)
+            if record is None:
+                continue
+            f = _record_array(record, reading.field)
+            if f is None:
+                continue
+            valid = _record_array(record, "valid", f.size)
+            valid = np.isfinite(f) if valid is None else valid.astype(bool) & np.isfinite(f)
+            f = np.where(valid, f, 0.0 if reading.invalid == "worst" else np.nan)
+            if reading.elites == "out":
+                elite = _record_array(record, "is_elite", f.size)
+                if elite is not None:
+                    f = f[~elite.astype(bool)]
+            if np.any(np.isfinite(f)):
+                means[g] = float(np.nanmean(f))
+        if reading.summary == "late":
+            late = means[max(0, length - LATE):]
+            out.append(float(np.nanmean(late)) if np.any(np.isfinite(late)) else np.nan)
+        else:
+            out.append(float(cumulative_max(means)[length - 1]))
+    return np.array(out)
+
+
+_SHORT = {"reproduced": "reproduced", "not reproduced (the opposite, significant)": "opposite (significant)",
+          "not reproduced (significant difference)": "not reproduced (different)", TOO_FEW: "too few"}
+
+
+def _short_verdict(verdict: str) -> str:
+    if verdict.startswith("reproduced (equivalent"):
+        return "reproduced (equivalent)"
+    return _SHORT.get(verdict, "inconclusive" if verdict.startswith("inconclusive") else verdict)
+
+
+def sensitivity(sweep: Sweep, settings: BootstrapSettings) -> list[tuple[Claim, list[tuple[Reading, Difference, str, str]]]]:
+    """Every fitness claim's planned test under each of ``READINGS``: per claim, (reading, difference,
+    verdict, what the equivalence test adds) in ``READINGS``' order (the first is the planned reading)."""
+    by_name = {c.name: c for c in sweep.conditions}
+    out = []
+    for claim in CLAIMS:
+        if claim.kind not in ("more", "same", "demo") or any(n not in by_name for n in claim.conditions):
+            continue
+        named = [by_name[n] for n in claim.conditions]
+        task_conditions = sweep.conditions_of(named[0].task) if claim.kind == "demo" else named
+        length = min(t.length for c in task_conditions for t in c.trials)
+        rows = []
+        for reading in READINGS:
+            if claim.kind == "demo":
+                values = {c.name: reading_fitness(c, length, reading) for c in task_conditions}
+                others = [c for c in task_conditions if c.name != named[0].name]
+                best = max(others, key=lambda c: float(np.nanmean(values[c.name])))
+                pair, kind = (named[0], best), "more"
+            else:
+                pair, kind = tuple(named), claim.kind
+                values = {c.name: reading_fitness(c, length, reading) for c in pair}
+            few = min(len(c.trials) for c in pair) < 2
+            d, verdict, extra = fitness_verdict(kind, values[pair[0].name], values[pair[1].name], settings,
+                                                (pair[0].name, pair[1].name), few)
+            rows.append((reading, d, verdict, extra))
+        out.append((claim, rows))
+    return out
+
+
+def _changes(table) -> list[tuple[Claim, list[str]]]:
+    """Per claim of a ``sensitivity`` table, the readings (as "label -> short verdict") that change its verdict."""
+    out = []
+    for claim, cells in table:
+        verdicts = [_short_verdict(v) for _, _, v, _ in cells]
+        out.append((claim, [f"{reading.label} -> {v}" for (reading, _, _, _), v in zip(cells[1:], verdicts[1:])
+                            if v != verdicts[0]]))
+    return out
+
+
+def sensitivity_markdown(sweep: Sweep, settings: BootstrapSettings, table=None) -> str:
+    """The sensitivity table (markdown) of ``sensitivity(sweep, settings)`` (or of ``table``, its result)."""
+    table = sensitivity(sweep, settings) if table is None else table
+    if not table:
+        return ""
+    head = ["### Sensitivity to the readings the paper leaves open", "",
+            "Each fitness claim's planned test (the same rules) with one reading changed at a time: invalid designs "
+            "counted as 0 (the worst fitness) instead of left out of the population mean; the re-evaluated elites "
+            "left out; the evaluation rollout's fitness instead of the peak over a design's rollouts; the mean of the "
+            f"last {LATE} generations' population means instead of the cumulative max at the last generation. Cells: "
+            "difference [95% CI], two-sided permutation p (claim 1 also TOST p), short verdict; claim 6: against the "
+            "best other Upright condition under that reading. Survives: every reading gives the planned verdict (no "
+            "Holm correction here). " + UPRIGHT_REFERENCE_NOTE, "",
+            "| claim | " + " | ".join(r.label for r in READINGS) + " | survives |",
+            "| --- | " + " | ".join("---" for _ in READINGS) + " | --- |"]
+    rows = []
+    for claim, cells in table:
+        texts = []
+        for reading, d, verdict, extra in cells:
+            cell = f"{_f(d.difference)} [{_f(d.low)}, {_f(d.high)}], p {_p(d.p_value)}"
+            if "TOST p" in extra:
+                cell += ", TOST " + extra[extra.index("TOST p") + 5:]
+            if claim.kind == "demo":
+                cell += f" vs {d.b}"
+            texts.append(f"{cell}: {_short_verdict(verdict)}")
+        changed = dict(_changes([(claim, cells)]))[claim]
+        survives = "yes" if not changed else "no: " + ", ".join(changed)
+        rows.append(f"| {claim.number} | " + " | ".join(texts) + f" | {survives} |")
+    tail = ["", "Claims 4, 5 and 6b measure routing and form, not fitness: these readings do not apply to them."]
+    return "\n".join(head + rows + tail + [""])
 
 
 def claims_markdown(roots: list[str | Path], settings: BootstrapSettings | None = None) -> str:
     """The generated block of docs/reproduction.md, markers included."""
     settings = settings or BootstrapSettings()
     sweep = load_sweeps(roots)
-    rows = [f"| {r.claim.number} | {r.claim.text} | {r.evidence} | **{r.verdict}** |" for r in evaluate(sweep, settings)]
+    results = evaluate(sweep, settings)
+    table = sensitivity(sweep, settings)
+    robust = {claim.number: changed for claim, changed in _changes(table)}
+    rows = [f"| {r.claim.number} | {r.claim.text} | {r.evidence} | {_p(r.p_value) if np.isfinite(r.p_value) else '-'} | "
+            f"{_p(r.holm) if np.isfinite(r.holm) else '-'} | {r.detectable} | **{r.verdict}**"
+            + ("" if r.claim.number not in robust else "; survives every reading" if not robust[r.claim.number]
+               else "; changes under: " + ", ".join(robust[r.claim.number])) + " |" for r in results]
     trials = sum(len(c.trials) for c in sweep.conditions)
     head = [BEGIN, "",
             f"{trials} trials in {len(sweep.conditions)} conditions; values: mean over trials with the "
-            f"{settings.short()}; p: two-sided permutation test; level {ALPHA}.", "",
-            "| claim | the paper says | evidence | verdict |", "| --- | --- | --- | --- |"]
-    return "\n".join(head + rows + ["", END])
+            f"{settings.short()} (descriptive); differences: [the {settings.confidence:.0%} CI that inverts the "
+            f"permutation test], p: two-sided permutation test; level {ALPHA}. Planned p and Holm p (over claims "
+            f"{', '.join(str(n) for n in HOLM_FAMILY)}): the directional fitness claims. Detectable: the smallest "
+            f"difference a two-sided {ALPHA:.0%} test detects with {POWER:.0%} power at these trial counts and the "
+            "trials' pooled SD (noncentral t), as a share of the comparison condition's mean.", "",
+            "| claim | the paper says | evidence | planned p | Holm p | detectable (80% power) | verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- |"]
+    return "\n".join(head + rows + ["", sensitivity_markdown(sweep, settings, table), END])
 
 
 def main(argv: list[str] | None = None) -> int:

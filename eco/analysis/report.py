@@ -102,10 +102,11 @@ class _Builder:
             text.append(self.figure_block(result))
         text += ["### Final values and differences between conditions", "",
                  "Each trial's value is the cumulative max of its population-mean fitness at the last common generation "
-                 f"of the task. CIs: {self.settings.describe()}; for a difference, each condition's trials are resampled "
-                 "independently. p: two-sided permutation test of the difference of means (scipy.stats.permutation_test, "
-                 f"independent samples, {self.settings.n_resamples} resamples or exact when fewer partitions exist, "
-                 f"seed {self.settings.seed}); Holm: Holm-Bonferroni adjusted over the task's comparisons.", ""]
+                 f"of the task. CIs of a condition's mean: {self.settings.describe()}. p: two-sided permutation test of "
+                 f"the difference of means (independent samples, {self.settings.n_resamples} random partitions, seed "
+                 f"{self.settings.seed}, or exact when fewer partitions exist); the CI of a difference inverts that same "
+                 f"test (the shifts it does not reject at {1 - self.settings.confidence:.0%}), so it excludes 0 exactly "
+                 "when p < 0.05; Holm: Holm-Bonferroni adjusted over the task's comparisons.", ""]
         text += ["| task | condition | trials | generation | fitness field | mean | 95% CI |", "| --- | --- | --- | --- | --- | --- | --- |"]
         for p in panels:
             for c in p.conditions:
@@ -131,7 +132,7 @@ class _Builder:
             against = f" (each against the baseline {self.baseline})" if self.baseline and any(
                 self.baseline == c.name for c in self.sweep.conditions) else " (every pair within a task)"
             text += [f"Differences at the last common generation{against}:", "",
-                     "| task | A - B | trials | generation | difference of means | 95% CI | p (permutation) | p (Holm) |",
+                     "| task | A - B | trials | generation | difference of means | 95% CI (test inversion) | p (permutation) | p (Holm) |",
                      "| --- | --- | --- | --- | --- | --- | --- | --- |"] + rows + [""]
         if self.baseline and not any(self.baseline == c.name for c in self.sweep.conditions):
             text.append(f"The baseline {self.baseline!r} is not a condition of this sweep: every pair is compared.")

@@ -2,9 +2,11 @@
 
 The unit of replication is the trial (one evolutionary run): a condition's curve is the mean over
 its trials, its band a bootstrap CI of that mean (``scipy.stats.bootstrap``); two conditions are
-compared at a generation by the difference of their trial means, with a bootstrap CI of the
-difference and a two-sided permutation test (``scipy.stats.permutation_test``, independent
-samples: trials are exchangeable between conditions under the null).
+compared at a generation by the difference of their trial means with a two-sided permutation test
+(independent samples: trials are exchangeable between conditions under the null) and the CI that
+inverts that same test (``permutation_ci``: the shifts not rejected), so that 0 is outside the CI
+exactly when p < the level. ``tost`` is the equivalence test by two one-sided permutation tests,
+``detectable_difference`` the smallest difference a two-sample t test detects with a given power.
 """
 
 from __future__ import annotations
@@ -23,11 +25,15 @@ __all__ = [
     "ScatterAccumulator",
     "compare",
     "cumulative_max",
+    "detectable_difference",
     "expert_usage",
     "holm",
     "mean_ci",
     "pairs",
+    "permutation_ci",
+    "permutation_p",
     "rank_sorted",
+    "tost",
 ]
 
 
@@ -137,6 +143,135 @@ def _difference(a, b, axis=-1):
     return _mean(a, axis=axis) - _mean(b, axis=axis)
 
 
+class _Partitions:
+    """The permutation distribution of the difference of means of ``a`` and ``b``, as a function of a shift.
+
+    Every partition S of the pooled trials into groups of sizes n_a and n_b (all of them when there are
+    at most ``settings.n_resamples``, the test is then exact; else the observed partition and
+    ``n_resamples`` random ones drawn with ``settings.seed``) has, for the samples (a - d, b), the
+    difference D_S(d) = D_S(0) - d c_S, c_S = k_S / n_a - (n_a - k_S) / n_b with k_S the number of a's
+    trials it puts in group A (c = 1 for the observed partition only). So D_S(d) >= D_obs(d) exactly
+    when d >= t_S = (D_obs(0) - D_S(0)) / (1 - c_S): the one-sided p-values are step functions of d with
+    steps at the t_S, and the interval of shifts the test does not reject is two order statistics of them.
+    """
+
+    def __init__(self, a: np.ndarray, b: np.ndarray, settings: BootstrapSettings):
+        a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+        n_a, n_b = a.size, b.size
+        n = n_a + n_b
+        pooled = np.concatenate([a, b])
+        self.exact = comb(n, n_a) <= settings.n_resamples
+        if self.exact:
+            masks = np.zeros((comb(n, n_a), n), dtype=bool)
+            for row, chosen in enumerate(itertools.combinations(range(n), n_a)):
+                masks[row, list(chosen)] = True  # row 0 is the observed partition
+        else:
+            rng = settings.rng()
+            order = np.argsort(rng.random((settings.n_resamples, n)), axis=1)
+            masks = np.zeros((settings.n_resamples + 1, n), dtype=bool)
+            masks[0, :n_a] = True
+            np.put_along_axis(masks[1:], order[:, :n_a], True, axis=1)
+        k = masks[:, :n_a].sum(axis=1)
+        sums = masks.astype(np.float64) @ pooled
+        d0 = sums / n_a - (pooled.sum() - sums) / n_b
+        c = k / n_a - (n_a - k) / n_b
+        self.count = masks.shape[0]
+        self.observed = float(_difference(a, b))
+        self.null = d0[1:]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            self.thresholds = np.sort((self.observed - d0[1:]) / (1.0 - c[1:]))
+        self._gamma = abs(self.observed) * 100 * np.finfo(np.float64).eps  # ties, as scipy's permutation_test
+
+    def greater(self, shift: float = 0.0) -> float:
+        """One-sided p of the test of (a - shift) against b, alternative: a's mean exceeds b's by more than shift."""
+        if shift == 0.0:
+            hits = np.count_nonzero(self.null >= self.observed - self._gamma)
+        else:
+            hits = np.count_nonzero(self.thresholds <= shift)
+        return (1 + hits) / self.count
+
+    def less(self, shift: float = 0.0) -> float:
+        """One-sided p, alternative: a's mean exceeds b's by less than ``shift``."""
+        if shift == 0.0:
+            hits = np.count_nonzero(self.null <= self.observed + self._gamma)
+        else:
+            hits = np.count_nonzero(self.thresholds >= shift)
+        return (1 + hits) / self.count
+
+    def two_sided(self, shift: float = 0.0) -> float:
+        return min(1.0, 2.0 * min(self.greater(shift), self.less(shift)))
+
+    def interval(self, confidence: float) -> tuple[float, float]:
+        """The shifts the two-sided test at level 1 - confidence does not reject (closed interval)."""
+        need = int(np.ceil((1.0 - confidence) * self.count / 2.0 - 1e-9)) - 1  # steps needed on each side
+        if need <= 0:
+            return -np.inf, np.inf
+        t = self.thresholds
+        return float(t[need - 1]), float(t[t.size - need])
+
+
+def permutation_p(a: np.ndarray, b: np.ndarray, settings: BootstrapSettings, shift: float = 0.0,
+                  alternative: str = "two-sided") -> float:
+    """Permutation p-value of the difference of means of (a - shift) and b (``two-sided``, ``greater``, ``less``)."""
+    part = _Partitions(a, b, settings)
+    return {"two-sided": part.two_sided, "greater": part.greater, "less": part.less}[alternative](shift)
+
+
+def permutation_ci(a: np.ndarray, b: np.ndarray, settings: BootstrapSettings,
+                   confidence: float | None = None) -> tuple[float, float]:
+    """CI of mean(a) - mean(b) that inverts the two-sided permutation test: every shift d for which the test
+    of (a - d) against b has p >= 1 - confidence (``settings.confidence`` by default)."""
+    return _Partitions(a, b, settings).interval(settings.confidence if confidence is None else confidence)
+
+
+def tost(a: np.ndarray, b: np.ndarray, margin: float, settings: BootstrapSettings) -> float:
+    """Equivalence p-value of |mean(a) - mean(b)| < ``margin`` by two one-sided permutation tests.
+
+    The larger of the p of H0 "difference <= -margin" (alternative greater) and of H0 "difference >=
+    margin" (alternative less): below alpha exactly when the (1 - 2 alpha) test-inversion CI lies inside
+    (-margin, margin).
+    """
+    part = _Partitions(a, b, settings)
+    return max(part.greater(-abs(margin)), part.less(abs(margin)))
+
+
+def detectable_difference(sd: float, n_a: int, n_b: int, alpha: float = 0.05, power: float = 0.8) -> float:
+    """The smallest true difference of means that a two-sided two-sample t test at level ``alpha`` detects
+    with probability ``power``, for normal trials of standard deviation ``sd`` (noncentral t, exact under
+    normality and equal variances). NaN when it cannot be computed (fewer than 2 trials a side, sd not finite)."""
+    if not (np.isfinite(sd) and sd >= 0) or n_a < 2 or n_b < 2:
+        return float("nan")
+    if sd == 0:
+        return 0.0
+    from scipy.optimize import brentq
+
+    df = n_a + n_b - 2
+    se = sd * np.sqrt(1.0 / n_a + 1.0 / n_b)
+    crit = stats.t.ppf(1.0 - alpha / 2.0, df)
+
+    def shortfall(delta):
+        ncp = delta / se
+        return stats.nct.sf(crit, df, ncp) + stats.nct.cdf(-crit, df, ncp) - power
+
+    high = (crit + 3.0) * se
+    while shortfall(high) < 0:  # scipy's nct is NaN far out: widen the bracket only as far as needed
+        high *= 1.5
+    if not np.isfinite(shortfall(high)):
+        return float("nan")
+    return float(brentq(shortfall, 0.0, high, xtol=1e-12 * se))
+
+
+def pooled_sd(a: np.ndarray, b: np.ndarray) -> float:
+    """Pooled standard deviation of two samples (finite values; NaN with fewer than 3 in all)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    a, b = a[np.isfinite(a)], b[np.isfinite(b)]
+    df = a.size + b.size - 2
+    if df < 1 or a.size < 1 or b.size < 1:
+        return float("nan")
+    ss = ((a - a.mean()) ** 2).sum() + ((b - b.mean()) ** 2).sum()
+    return float(np.sqrt(ss / df))
+
+
 @dataclasses.dataclass(frozen=True)
 class Difference:
     """Condition A minus condition B at one generation (trial means)."""
@@ -150,6 +285,7 @@ class Difference:
     difference: float
     low: float
     high: float
+    """The CI that inverts the permutation test (``permutation_ci``): 0 is outside it exactly when p < 1 - confidence."""
     p_value: float
     """Two-sided permutation p-value of the difference of means (NaN with fewer than 2 trials a side)."""
     exact: bool
@@ -157,7 +293,8 @@ class Difference:
 
 
 def compare(a: np.ndarray, b: np.ndarray, settings: BootstrapSettings, names: tuple[str, str] = ("A", "B")) -> Difference:
-    """Difference of means of two independent samples (trial values), its bootstrap CI and permutation p-value."""
+    """Difference of means of two independent samples (trial values), its permutation p-value and the CI that
+    inverts the same test."""
     a = np.asarray(a, dtype=np.float64)
     b = np.asarray(b, dtype=np.float64)
     a, b = a[np.isfinite(a)], b[np.isfinite(b)]
@@ -173,22 +310,10 @@ def compare(a: np.ndarray, b: np.ndarray, settings: BootstrapSettings, names: tu
             p = 1.0
             exact = True
         else:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                ci = stats.bootstrap((a, b), _difference, vectorized=True, n_resamples=settings.n_resamples,
-                                     confidence_level=settings.confidence, method=settings.method,
-                                     rng=settings.rng()).confidence_interval
-                low, high = float(ci.low), float(ci.high)
-                if not (np.isfinite(low) and np.isfinite(high)):
-                    ci = stats.bootstrap((a, b), _difference, vectorized=True, n_resamples=settings.n_resamples,
-                                         confidence_level=settings.confidence, method="percentile",
-                                         rng=settings.rng()).confidence_interval
-                    low, high = float(ci.low), float(ci.high)
-                test = stats.permutation_test((a, b), _difference, permutation_type="independent", vectorized=True,
-                                              alternative="two-sided", n_resamples=settings.n_resamples,
-                                              rng=settings.rng())
-            p = float(test.pvalue)
-            exact = comb(a.size + b.size, a.size) <= settings.n_resamples
+            part = _Partitions(a, b, settings)
+            p = float(part.two_sided())
+            low, high = part.interval(settings.confidence)
+            exact = part.exact
     return Difference(names[0], names[1], int(a.size), int(b.size), mean_a, mean_b, diff, low, high, p, exact)
 
 

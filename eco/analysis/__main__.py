@@ -46,6 +46,8 @@ def main(argv: list[str] | None = None) -> int:
           f"in {report.seconds:.1f} s")
     for line in report.skipped:
         print(f"skipped: {line}")
+    for line in report.warnings:
+        print(f"warning: {line}", file=sys.stderr)
     if report.notes:
         print(f"{len(report.notes)} note(s) on unreadable or incomplete files: see report.md")
     return 0

@@ -545,6 +545,20 @@ def sensitivity_markdown(sweep: Sweep, settings: BootstrapSettings, table=None) 
     return "\n".join(head + rows + tail + [""])
 
 
+def _code_line(sweep: Sweep) -> str:
+    """Which code made the trials, in one line (run.json's ``provenance``)."""
+    versions: dict[str, int] = {}
+    for c in sweep.conditions:
+        for line, trials in c.code_versions().items():
+            versions[line] = versions.get(line, 0) + len(trials)
+    text = "Code and library versions of the trials: " + "; ".join(
+        f"{line} ({n} trial{'s' if n != 1 else ''})" for line, n in versions.items()) + "."
+    warnings = sweep.code_warnings()
+    if warnings:
+        text += f" **Warning**: {len(warnings)} condition(s) mix code versions (the report lists them)."
+    return text
+
+
 def claims_markdown(roots: list[str | Path], settings: BootstrapSettings | None = None) -> str:
     """The generated block of docs/reproduction.md, markers included."""
     settings = settings or BootstrapSettings()
@@ -564,6 +578,7 @@ def claims_markdown(roots: list[str | Path], settings: BootstrapSettings | None 
             f"{', '.join(str(n) for n in HOLM_FAMILY)}): the directional fitness claims. Detectable: the smallest "
             f"difference a two-sided {ALPHA:.0%} test detects with {POWER:.0%} power at these trial counts and the "
             "trials' pooled SD (noncentral t), as a share of the comparison condition's mean.", "",
+            _code_line(sweep), "",
             "| claim | the paper says | evidence | planned p | Holm p | detectable (80% power) | verdict |",
             "| --- | --- | --- | --- | --- | --- | --- |"]
     return "\n".join(head + rows + ["", sensitivity_markdown(sweep, settings, table), END])

@@ -249,6 +249,15 @@ class Trial:
                 continue
         return sorted(out)
 
+    @property
+    def provenance(self) -> list[dict[str, Any]]:
+        """The code records of run.json (``eco.provenance``): the start's, then one per resume; [] when the run
+        recorded none (runs made before 2026-12-25)."""
+        records = [self.status.get("provenance")]
+        resumed = self.status.get("provenance_resumed")
+        records += resumed if isinstance(resumed, list) else []
+        return [r for r in records if isinstance(r, dict)]
+
     # ---- reading -------------------------------------------------------------------------------------
     def _rel(self, path: Path) -> str:
         return str(path)
@@ -429,6 +438,33 @@ class Condition:
     def fitness_fields(self) -> set[str]:
         return set().union(*(t.fitness_fields for t in self.trials)) if self.trials else set()
 
+    def code_versions(self) -> dict[str, list[str]]:
+        """``eco.provenance.describe`` of every code record of the condition's trials -> the trials (names)
+        that ran it (a resumed trial under each of its records; "not recorded" for a trial without one)."""
+        from eco.provenance import describe
+
+        out: dict[str, list[str]] = {}
+        for trial in self.trials:
+            records = trial.provenance or [None]
+            for line in dict.fromkeys(describe(r) for r in records):
+                out.setdefault(line, []).append(trial.name)
+        return out
+
+    def code_warning(self) -> str | None:
+        """A warning when the condition's trials (or one trial's start and resumes) come from different code
+        (commit, modification, sources or torch / warp / newton versions); None when one version made them all
+        or none recorded it."""
+        from eco.provenance import code_key, describe
+
+        keys: dict[Any, str] = {}
+        for trial in self.trials:
+            for record in trial.provenance or [None]:
+                keys.setdefault(code_key(record), describe(record))
+        if len(keys) < 2 or set(keys) == {None}:
+            return None
+        return (f"condition {self.name}: its trials come from {len(keys)} different code versions: "
+                + "; ".join(sorted(keys.values())))
+
 
 @dataclasses.dataclass
 class Sweep:
@@ -451,6 +487,10 @@ class Sweep:
 
     def conditions_of(self, task: str) -> list[Condition]:
         return [c for c in self.conditions if c.task == task]
+
+    def code_warnings(self) -> list[str]:
+        """``Condition.code_warning`` of every condition that has one."""
+        return [w for w in (c.code_warning() for c in self.conditions) if w]
 
     def all_notes(self) -> list[str]:
         out = list(self.notes)

@@ -33,6 +33,8 @@ class Report:
     notes: list[str]
     markdown: Path
     seconds: float
+    warnings: list[str] = dataclasses.field(default_factory=list)
+    """Conditions whose trials come from different code (``Sweep.code_warnings``)."""
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -88,6 +90,22 @@ class _Builder:
             lines.append(f"| {c.name} | {c.describe()} | {task_title(c.task)} | {len(c.trials)} ({seeds}) | {span} | "
                          f"{fields} | {', '.join(statuses)} |"
                          + (f" {c.sweep_description or ''} |" if described else ""))
+        return "\n".join(lines) + "\n"
+
+    def provenance_section(self) -> str:
+        """Which code made the trials (run.json's ``provenance``, ``eco.provenance``), per condition."""
+        lines = ["## Code and library versions", "",
+                 "From each trial's run.json (`provenance`: the eco checkout's git commit, whether its tree was "
+                 "modified, a hash of the eco sources when it was, and the torch, warp and newton versions; a resumed "
+                 "trial also lists what each resume ran). \"not recorded\": the run predates the record.", "",
+                 "| condition | code and versions | trials |", "| --- | --- | --- |"]
+        for c in self.sweep.conditions:
+            for line, trials in c.code_versions().items():
+                seeds = ", ".join(t.split("/", 1)[-1] for t in trials)
+                lines.append(f"| {c.name} | {line} | {len(trials)} ({seeds}) |")
+        warnings = self.sweep.code_warnings()
+        if warnings:
+            lines += ["", "**Warning: trials of one condition come from different code.**", ""] + [f"- {w}" for w in warnings]
         return "\n".join(lines) + "\n"
 
     def fitness_section(self) -> None:
@@ -246,6 +264,7 @@ class _Builder:
             f"designs with a finite value (valid designs, elites included). Fitness is the per-design peak_fitness "
             f"where the run wrote it, else the evaluation fitness; every table and figure says which.", "",
             self.trials_section(),
+            self.provenance_section(),
         ]
         tail = []
         if self.skipped:
@@ -277,4 +296,5 @@ def write_report(roots: list[str | Path], out: str | Path, settings: BootstrapSe
     seconds = time.perf_counter() - start
     path = out / "report.md"
     path.write_text(builder.markdown(seconds))
-    return Report(out, builder.figures, builder.skipped, sweep.all_notes() + builder.notes, path, seconds)
+    return Report(out, builder.figures, builder.skipped, sweep.all_notes() + builder.notes, path, seconds,
+                  sweep.code_warnings())

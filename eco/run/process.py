@@ -9,7 +9,8 @@ writer's side of a run directory (atomic creation, the one-writer lock, resume r
   (plain values and tensors, so an ``eco.statefile`` can hold them).
 - ``create_run_directory(out, config, **status)``: a new run directory, made atomically
   (``RunDirectory.create``) with ``config.yaml`` (the resolved config) and ``run.json``, its writer
-  lock held.
+  lock held; run.json's ``provenance`` says which code made it (``eco.provenance``), and each resume
+  adds one to ``provenance_resumed``.
 - ``resume_run_directory(path, device, make, counted)``: the lock first (a second writer is
   refused in one line naming the holder), then the run and its checkpoint, then the repairs:
   temporary files of killed writes removed, history lines the checkpoint does not count dropped,
@@ -29,6 +30,7 @@ import numpy as np
 import torch
 import yaml
 
+from eco import provenance
 from eco.config import ConfigError, to_dict
 from eco.files import atomic_write_text, sweep_temporaries
 from eco.run.config import RunSeeds, run_seeds
@@ -96,7 +98,8 @@ def create_run_directory(out: str | Path, config: Any, **status: Any) -> RunDire
 
     def populate(run_dir: RunDirectory) -> None:
         atomic_write_text(run_dir.config_path, yaml.safe_dump(to_dict(config), sort_keys=False))
-        run_dir.write_status(status="running", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"), **status)
+        run_dir.write_status(status="running", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                             provenance=provenance.capture(), **status)
 
     return RunDirectory.create(out, populate, keep_lock=True)
 
@@ -134,7 +137,10 @@ def resume_run_directory(path: str | Path, device: str | None, make: Callable[[d
     notes += run_dir.truncate_history(counted(run))
     for note in notes:
         print(f"eco: {note}", file=sys.stderr, flush=True)
-    run_dir.write_status(status="running", drop=("stopped", "reason", "resume"))
+    resumed = run_dir.read_status().get("provenance_resumed")
+    resumed = (resumed if isinstance(resumed, list) else []) + [
+        dict(provenance.capture(), resumed=time.strftime("%Y-%m-%dT%H:%M:%S%z"))]  # a resume may run newer code
+    run_dir.write_status(status="running", drop=("stopped", "reason", "resume"), provenance_resumed=resumed)
     run.notes = notes  # type: ignore[attr-defined]
     return run
 

@@ -144,3 +144,22 @@ def test_the_planned_reading_is_the_claims_table_value(tmp_path):
     (condition,) = load_sweeps([root]).conditions
     np.testing.assert_allclose(claims.reading_fitness(condition, 4, claims.READINGS[0]),
                                claims.final_fitness(condition, 4), rtol=1e-12)
+
+
+def test_search_spread_reads_sigma_per_generation(tmp_path):
+    """The latent-spread figure's data: each trial's recorded CMA-ES sigma per generation; none recorded, a line."""
+    import json as _json
+
+    from eco.analysis.figures.latent import plot_search_spread, search_spread
+    from eco.analysis.load import load_sweeps
+    from eco.analysis.synthetic import write_sweep
+
+    root = write_sweep(tmp_path / "s", {"flat-moe4": dict(generations=3, population=4)}, seeds=2)
+    assert isinstance(plot_search_spread(load_sweeps([root]), BootstrapSettings(n_resamples=199), {}, tmp_path), str)
+    for seed in (0, 1):
+        path = root / "flat-moe4" / f"seed-{seed}" / "history.jsonl"
+        records = [_json.loads(line) for line in path.read_text().splitlines()]
+        path.write_text("".join(_json.dumps(dict(r, sigma=1.0 + 0.1 * r["generation"] + seed)) + "\n" for r in records))
+    _, length, values = search_spread(load_sweeps([root]), "flat")
+    assert length == 3
+    np.testing.assert_allclose(values["flat-moe4"], [[1.0, 1.1, 1.2], [2.0, 2.1, 2.2]])

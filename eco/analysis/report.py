@@ -17,7 +17,8 @@ from eco.analysis.figures.common import FigureResult, condition_colors, task_tit
 from eco.analysis.figures.demo import demo_groups, plot_demo
 from eco.analysis.figures.designs import pick_trial, plot_top_designs, write_rollout_gif
 from eco.analysis.figures.fitness import difference_rows, field_phrase, plot_fitness, task_panels
-from eco.analysis.figures.latent import latent_panel, plot_latent
+from eco.analysis.figures.latent import latent_panel, plot_latent, plot_search_spread
+from eco.analysis.figures.prior import plot_prior
 from eco.analysis.figures.routing import plot_expert_usage, plot_routing_bars, routing_conditions
 from eco.analysis.load import Sweep, load_sweeps
 from eco.analysis.stats import BootstrapSettings
@@ -170,6 +171,14 @@ class _Builder:
                 self.figures.append(result)
                 text.append(self.figure_block(result))
                 any_written = True
+        spread = self.attempt("latent spread figure", lambda: plot_search_spread(self.sweep, self.settings, self.colors,
+                                                                                 self.out))
+        if isinstance(spread, str):
+            self.skipped.append(spread)
+        elif spread:
+            self.figures.append(spread)
+            text.append(self.figure_block(spread))
+            any_written = True
         if any_written:
             self.sections.append("\n".join(text))
 
@@ -192,6 +201,12 @@ class _Builder:
             self.skipped.append("evo-by-demo figure: no condition's config sets demo.name")
             return
         text = ["## 4. Evolution by demonstration", ""]
+        prior = self.attempt("demo prior figure", lambda: plot_prior(self.sweep, self.out))
+        if isinstance(prior, str):
+            self.skipped.append(prior)
+        elif prior:
+            self.figures.append(prior)
+            text.append(self.figure_block(prior))
         for group in groups:
             result = self.attempt(f"evo-by-demo figure ({group.demo}, {group.task})",
                                   lambda: plot_demo(group, self.settings, self.colors, self.out, self.notes))

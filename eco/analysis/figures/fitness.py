@@ -70,31 +70,51 @@ def task_panels(sweep: Sweep, settings: BootstrapSettings) -> list[TaskPanel]:
     return panels
 
 
+def _legend_layout(panel: TaskPanel) -> tuple[int, list[str]]:
+    """Columns and wrapped labels of a panel's legend (two columns when there are many conditions)."""
+    columns = 1 if len(panel.conditions) <= 4 else 2
+    width = 48 if columns == 1 else 30
+    # short: the name says the condition (the report's trials table describes each); the evo-by-demo variant added
+    return columns, [wrap(f"{c.name}" + (f", {c.demo_variant}" if c.demo_variant else "") + f" (n={len(c.trials)})", width)
+                     for c in panel.conditions]
+
+
 def plot_fitness(panels: list[TaskPanel], settings: BootstrapSettings, colors: dict[str, str], out: Path,
                  name: str = "fitness") -> FigureResult:
     count = len(panels)
-    fig = new_figure(max(6.5, 4.2 * count + 0.4), 3.9)
-    axes = fig.subplots(1, count, squeeze=False)[0]
+    layouts = [_legend_layout(p) for p in panels]
+    # the legends sit in a row of their own below the panels (their x labels stay clear): its height is the
+    # tallest legend's, in lines
+    lines = max(-(-sum(label.count("\n") + 1 for label in labels) // columns) + 1 for columns, labels in layouts)
+    legend_height = 0.19 * lines
+    fig = new_figure(max(6.5, 4.2 * count + 0.4), 3.3 + legend_height)
+    grid = fig.add_gridspec(2, count, height_ratios=[3.3 - 0.8, legend_height])
+    axes = [fig.add_subplot(grid[0, i]) for i in range(count)]
     fields = set().union(*(p.fields for p in panels))
     letters = string.ascii_uppercase[3:]  # the paper's D, E, F
     for i, (ax, panel) in enumerate(zip(axes, panels)):
         x = np.arange(panel.length)
-        for c in panel.conditions:
+        columns, labels = layouts[i]
+        for c, label in zip(panel.conditions, labels):
             curve = panel.curves[c.name]
-            band(ax, x, curve.mean, curve.low, curve.high, colors[c.name],
-                 wrap(f"{c.name} ({c.describe()}; n={len(c.trials)})", 60))
+            band(ax, x, curve.mean, curve.low, curve.high, colors[c.name], label)
         ax.set_title(f"{letters[i % len(letters)]}  {task_title(panel.task)}", loc="left", fontweight="bold")
         generation_axis(ax)
         if i == 0:
             ax.set_ylabel(f"cumulative max of\npopulation-mean {('peak fitness' if fields == {'peak_fitness'} else 'fitness')}")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.22), frameon=False)  # below the x label
         ax.text(0.01, 0.99, panel.range_note, transform=ax.transAxes, fontsize=7, va="top", color="0.35")
+        holder = fig.add_subplot(grid[1, i])
+        holder.axis("off")
+        handles, names = ax.get_legend_handles_labels()
+        holder.legend(handles, names, fontsize=8, loc="upper center", ncol=columns, frameon=False,
+                      borderaxespad=0.0, handlelength=1.6, columnspacing=1.0)
     fig.suptitle(wrap(f"Cumulative max of the population-mean {field_phrase(fields)}", int(11 * fig.get_figwidth()))
                  + "\n" + wrap(f"mean over trials; bands: {settings.short()}", int(11 * fig.get_figwidth())), fontsize=10)
     files = save(fig, out, name)
     caption = (f"Cumulative max over generations of the population-mean {field_phrase(fields)} (valid designs; "
-               f"elites included), mean over each condition's trials; shaded: {settings.describe()}. "
+               f"elites included), mean over each condition's trials; shaded: {settings.describe()}. Conditions as "
+               "in the trials table (experts, diversity loss, evo-by-demo variant). "
                + " ".join(f"{task_title(p.task)}: {p.range_note}, trials "
                           + ", ".join(f"{c.name} n={len(c.trials)}" for c in p.conditions) + "."
                           for p in panels))

@@ -16,10 +16,11 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Ellipse
 
-from eco.analysis.figures.common import START_COLOR, FigureResult, common_length, new_figure, range_note, save, task_title, wrap
+from eco.analysis.figures.common import (START_COLOR, FigureResult, band, common_length, generation_axis, new_figure,
+                                         range_note, save, task_title, wrap)
 from eco.analysis.figures.fitness import field_phrase
 from eco.analysis.load import Condition, Sweep, Trial
-from eco.analysis.stats import ScatterAccumulator
+from eco.analysis.stats import BootstrapSettings, ScatterAccumulator, mean_ci
 
 
 @dataclasses.dataclass
@@ -139,10 +140,10 @@ def plot_latent(panel: LatentPanel, colors: dict[str, str], out: Path) -> Figure
                 Line2D([], [], marker="X", color="0.4", mec="k", ls="none", label="last generation"),
                 Ellipse((0, 0), 1, 1, facecolor=START_COLOR, alpha=0.25, label="population 1-sd (first/last)")]
     ax_key.legend(handles=handles, loc="center", fontsize=7.5, frameon=False)
-    ax_key.text(0.5, 0.02, f"{panel.range_note}\nPCA over all designs' latents (d={panel.dimension})\n"
-                f"fitness: {field_phrase(panel.fields)}", transform=ax_key.transAxes, ha="center", va="bottom",
-                fontsize=7, color="0.35")
-    fig.suptitle(f"Evolution in latent design space: {task_title(panel.task)}", fontsize=11)
+    # the notes go under the title, not under the legend (a tall legend covered them)
+    fig.suptitle(f"Evolution in latent design space: {task_title(panel.task)}\n"
+                 f"{panel.range_note}; PCA over all designs' latents (d={panel.dimension}); fitness: "
+                 f"{field_phrase(panel.fields)}", fontsize=9)
     name = f"latent_paths_{panel.task}"
     files = save(fig, out, name)
     caption = (f"{task_title(panel.task)}: population-mean latent per generation projected on the first two principal "
@@ -154,3 +155,68 @@ def plot_latent(panel: LatentPanel, colors: dict[str, str], out: Path) -> Figure
                f"generation; fitness: population mean of the {field_phrase(panel.fields)} per generation (no CI: "
                f"each line is one trial).")
     return FigureResult(name, f"Latent design space: {task_title(panel.task)} (paper: latent path figure)", files, caption)
+
+
+def search_spread(sweep: Sweep, task: str) -> tuple[list[Condition], int, dict[str, np.ndarray]] | None:
+    """Per condition of ``task``, each trial's CMA-ES step size sigma per generation, shape (trials, length);
+    None when no trial recorded it (history ``sigma``)."""
+    conditions = sweep.conditions_of(task)
+    length = common_length([t for c in conditions for t in c.trials])
+    values = {}
+    for c in conditions:
+        rows = np.array([[float(t.history.get(g, {}).get("sigma", np.nan)) if isinstance(
+            t.history.get(g, {}).get("sigma"), (int, float)) else np.nan for g in range(length)] for t in c.trials])
+        if np.isfinite(rows).any():
+            values[c.name] = rows
+    return (conditions, length, values) if values else None
+
+
+def plot_search_spread(sweep: Sweep, settings: BootstrapSettings, colors: dict[str, str], out: Path,
+                       name: str = "latent_spread") -> FigureResult | str:
+    """The latent paths' per-generation spread as the search distribution's: CMA-ES's step size sigma per
+    generation, one panel per task, mean over trials with its bootstrap band.
+
+    The compact copies keep each generation's population-mean latent only (every design's latent at four
+    generations of one trial per task), so the designs' own spread cannot be measured for most trials; sigma
+    is recorded for every generation. It is in units of the initial per-dimension std (the VAE's latent std,
+    or the demo prior's sigma^P): the designs' spread along latent dimension i is sigma * std0_i * sqrt(C_ii),
+    C the covariance CMA-ES adapts (not recorded)."""
+    panels = [(task, found) for task in sweep.tasks() if (found := search_spread(sweep, task)) is not None]
+    if not panels:
+        return "latent spread figure: no trial's history records CMA-ES's sigma"
+    count = len(panels)
+    legends = [len(found[0]) for _, found in panels]
+    lines = max(-(-n // (1 if n <= 4 else 2)) for n in legends) + 1
+    fig = new_figure(max(6.5, 4.2 * count + 0.4), 3.0 + 0.19 * lines)
+    grid = fig.add_gridspec(2, count, height_ratios=[2.5, 0.19 * lines])
+    for i, (task, (conditions, length, values)) in enumerate(panels):
+        ax = fig.add_subplot(grid[0, i])
+        x = np.arange(length)
+        for c in conditions:
+            if c.name not in values:
+                continue
+            mean, low, high = mean_ci(values[c.name], settings)
+            label = c.name + (f", {c.demo_variant}" if c.demo_variant else "") + f" (n={len(c.trials)})"
+            band(ax, x, mean, low, high, colors[c.name], label)
+        ax.set_title(f"{task_title(task)}", loc="left", fontweight="bold")
+        generation_axis(ax)
+        if i == 0:
+            ax.set_ylabel("CMA-ES step size sigma\n(units of the initial std)")
+        ax.grid(alpha=0.3)
+        holder = fig.add_subplot(grid[1, i])
+        holder.axis("off")
+        handles, labels = ax.get_legend_handles_labels()
+        holder.legend(handles, labels, fontsize=8, loc="upper center", ncol=1 if len(labels) <= 4 else 2,
+                      frameon=False, borderaxespad=0.0, handlelength=1.6, columnspacing=1.0)
+    fig.suptitle("Spread of the latent search per generation: CMA-ES step size sigma\n"
+                 f"mean over trials; bands: {settings.short()}", fontsize=10)
+    files = save(fig, out, name)
+    caption = ("The latent paths' per-generation spread, as the search distribution's: CMA-ES's step size sigma "
+               "per generation (history `sigma`), mean over each condition's trials with "
+               f"{settings.describe()}. sigma is in units of the initial per-dimension std (the VAE's latent std; "
+               "for PredesignOnly and CoSteering the demo prior's sigma^P), so the "
+               "designs' spread along latent dimension i is sigma std0_i sqrt(C_ii), C the adapted covariance, which "
+               "the runs do not record. The compact copies keep only each generation's population-mean latent "
+               "(every design's at four generations of one trial per task): the designs' measured spread, the "
+               "latent figures' ellipses, needs the full run directories.")
+    return FigureResult(name, "Latent search spread per generation (CMA-ES sigma)", files, caption)

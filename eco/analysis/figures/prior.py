@@ -69,8 +69,8 @@ def plot_prior(sweep: Sweep, out: Path, name: str = "demo_prior") -> FigureResul
     from matplotlib.figure import Figure
 
     rows = len(demos)
-    fig = Figure(figsize=(10.0, 2.3 * rows + 0.6), layout="constrained", dpi=150)
-    grid_spec = fig.add_gridspec(rows, 5, width_ratios=(1, 1, 1, 2.2, 1))
+    fig = Figure(figsize=(10.0, 2.4 * rows + 0.6), layout="constrained", dpi=150)
+    grid_spec = fig.add_gridspec(rows, 5, width_ratios=(1, 1, 1, 2.0, 1.1))
     notes = []
     for r, demo in enumerate(demos):
         labels = demo_design(demo, grid)
@@ -87,22 +87,24 @@ def plot_prior(sweep: Sweep, out: Path, name: str = "demo_prior") -> FigureResul
             ax = fig.add_subplot(grid_spec[r, j], projection="3d")
             draw_design(ax, part_grid(design, voxel))
             head = f"{letter[0 if j == 0 else 1]}  " if letter and j < 2 else ""
-            ax.set_title(f"{head}{title}" + (f"\n{demo}" if j == 0 else ""), fontsize=8, loc="left",
-                         fontweight="bold" if head else "normal")
+            ax.set_title(f"{head}{title}", fontsize=9, loc="left", fontweight="bold" if head else "normal")
+            if j == 0:
+                ax.text2D(0.5, 0.0, demo, transform=ax.transAxes, ha="center", va="top", fontsize=8)
         ax = fig.add_subplot(grid_spec[r, 3])
         block = latents[:, :SHOWN_DIMENSIONS].T
         limit = float(np.nanmax(np.abs(block))) or 1.0
         image = ax.imshow(block, aspect="auto", cmap="PiYG", vmin=-limit, vmax=limit, interpolation="nearest")
-        ax.set_xlabel(f"revoxelisation (of {count})", fontsize=8)
+        ax.set_xlabel(f"revoxelisation (of {count}); prior, means over the {mean.size} dims: |mu| "
+                      f"{np.abs(mean).mean():.2f}, sigma {std.mean():.2f}", fontsize=8)
         ax.set_ylabel(f"latent dim (first {SHOWN_DIMENSIONS})", fontsize=8)
         ax.tick_params(labelsize=7)
-        ax.set_title(("C  " if letter else "") + f"latent genotypes (prior over all {mean.size} dims: mean |mu| "
-                     f"{np.abs(mean).mean():.2f}, mean sigma {std.mean():.2f})", fontsize=8, loc="left",
+        ax.set_title(("C  " if letter else "") + "latent genotypes", fontsize=9, loc="left",
                      fontweight="bold" if letter else "normal")
+
         fig.colorbar(image, ax=ax, shrink=0.8, pad=0.01).ax.tick_params(labelsize=6)
         ax = fig.add_subplot(grid_spec[r, 4], projection="3d")
         draw_design(ax, part_grid(decoded, voxel))
-        ax.set_title(("D  " if letter else "") + f"decoded mean\noccupancy IoU {iou:.2f}", fontsize=8, loc="left",
+        ax.set_title(("D  " if letter else "") + f"decoded mean\noccupancy IoU {iou:.2f}", fontsize=9, loc="left",
                      fontweight="bold" if letter else "normal")
         notes.append(f"{demo}: occupancy IoU of the decoded mean with the demo {iou:.2f}")
     fig.suptitle(f"Converting a predesigned demo into a latent prior ({grid}³, VAE {path.name})", fontsize=10)

@@ -210,7 +210,7 @@ def test_sweep_layout_is_read(sweep_dir):
 
 def test_every_figure_is_written_and_not_blank(report):
     names = {f.name for f in report.figures}
-    expected = {"fitness", "latent_paths_flat", "routing_bars", "expert_usage",
+    expected = {"fitness", "latent_paths_flat", "latent_spread", "routing_bars", "expert_usage",
                 "evo_by_demo_flat_quadruped-radial-8dof", "top_designs_flat", "best_rollout_flat"}
     assert expected <= names, (expected - names, report.skipped)
     assert not report.skipped and not report.notes
@@ -222,7 +222,7 @@ def test_every_figure_is_written_and_not_blank(report):
                 colours, spread = _distinct_colours(path)
                 assert colours > 50 and spread > 10, (file, colours, spread)
     svgs = [f for fig in report.figures for f in fig.files if f.endswith(".svg")]
-    assert len(svgs) == len(expected) - 1  # every figure but the GIF
+    assert len(svgs) == len(names) - 1  # every figure but the GIF
     from PIL import Image
 
     gif = Image.open(report.out / "best_rollout_flat.gif")
@@ -231,7 +231,8 @@ def test_every_figure_is_written_and_not_blank(report):
 
 def test_report_has_the_tables_and_states_methods(report):
     text = report.markdown.read_text()
-    assert "| task | A - B | trials | generation | difference of means | 95% CI | p (permutation) | p (Holm) |" in text
+    assert ("| task | A - B | trials | generation | difference of means | 95% CI (test inversion) | p (permutation) | "
+            "p (Holm) |") in text
     pairs = [line for line in text.splitlines() if line.startswith("| Flat Ground |") and " - " in line.split("|")[2]]
     assert len(pairs) == 6  # every pair of the four conditions
     moe_vs_base = next(line for line in pairs if "moe - baseline" in line)

@@ -135,6 +135,7 @@ def write_trial(
             "mean_fitness": float(np.nanmean(fit)),
             "effective_limb_count": float(np.nanmean(elc)),
             "mass_bias": float(np.nanmean(mass)),
+            "sigma": float(0.98 ** g),  # CMA-ES's step size, shrinking
         }
         if peak:
             peak_fit = fit + 0.05  # the peak over an episode is at least its final value

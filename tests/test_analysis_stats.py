@@ -155,11 +155,13 @@ def test_search_spread_reads_sigma_per_generation(tmp_path):
     from eco.analysis.synthetic import write_sweep
 
     root = write_sweep(tmp_path / "s", {"flat-moe4": dict(generations=3, population=4)}, seeds=2)
+    paths = [root / "flat-moe4" / f"seed-{seed}" / "history.jsonl" for seed in (0, 1)]
+    records = [[_json.loads(line) for line in path.read_text().splitlines()] for path in paths]
+    for path, rows in zip(paths, records):
+        path.write_text("".join(_json.dumps({k: v for k, v in r.items() if k != "sigma"}) + "\n" for r in rows))
     assert isinstance(plot_search_spread(load_sweeps([root]), BootstrapSettings(n_resamples=199), {}, tmp_path), str)
-    for seed in (0, 1):
-        path = root / "flat-moe4" / f"seed-{seed}" / "history.jsonl"
-        records = [_json.loads(line) for line in path.read_text().splitlines()]
-        path.write_text("".join(_json.dumps(dict(r, sigma=1.0 + 0.1 * r["generation"] + seed)) + "\n" for r in records))
+    for seed, (path, rows) in enumerate(zip(paths, records)):
+        path.write_text("".join(_json.dumps(dict(r, sigma=1.0 + 0.1 * r["generation"] + seed)) + "\n" for r in rows))
     _, length, values = search_spread(load_sweeps([root]), "flat")
     assert length == 3
     np.testing.assert_allclose(values["flat-moe4"], [[1.0, 1.1, 1.2], [2.0, 2.1, 2.2]])

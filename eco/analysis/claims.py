@@ -192,6 +192,8 @@ class ClaimResult:
     """Holm-adjusted p over ``HOLM_FAMILY`` (NaN outside it)."""
     detectable: str = "n/a"
     """The smallest difference detectable with 80% power, as text."""
+    planned: str = ""
+    """The planned test's p as the table prints it when it is not ``p_value`` (claim 1: the TOST p)."""
 
 
 def evaluate(sweep: Sweep, settings: BootstrapSettings) -> list[ClaimResult]:
@@ -277,8 +279,9 @@ def _evaluate_one(claim: Claim, named: list[Condition], task_conditions: list[Co
         d, verdict, extra = fitness_verdict(claim.kind, fa, fb, settings, (a.name, b.name), few)
         evidence = (f"fitness at {at}: {a.name} {_mean_ci(fa, settings)}, {b.name} {_mean_ci(fb, settings)}; "
                     f"difference {_diff(d)}{extra}")
+        planned = f"TOST {extra[extra.index('TOST p') + 7:]}" if "TOST p" in extra else ""
         return ClaimResult(claim, evidence, verdict, d.p_value if claim.kind == "more" else float("nan"),
-                           detectable=_mdd(fa, fb, d.mean_b)[1])
+                           detectable=_mdd(fa, fb, d.mean_b)[1], planned=planned)
     if claim.kind == "collapse":
         a, b = named
         parts, significant, against, detectable = [], [], [], []
@@ -566,7 +569,8 @@ def claims_markdown(roots: list[str | Path], settings: BootstrapSettings | None 
     results = evaluate(sweep, settings)
     table = sensitivity(sweep, settings)
     robust = {claim.number: changed for claim, changed in _changes(table)}
-    rows = [f"| {r.claim.number} | {r.claim.text} | {r.evidence} | {_p(r.p_value) if np.isfinite(r.p_value) else '-'} | "
+    rows = [f"| {r.claim.number} | {r.claim.text} | {r.evidence} | "
+            f"{_p(r.p_value) if np.isfinite(r.p_value) else r.planned or '-'} | "
             f"{_p(r.holm) if np.isfinite(r.holm) else '-'} | {r.detectable} | **{r.verdict}**"
             + ("" if r.claim.number not in robust else "; survives every reading" if not robust[r.claim.number]
                else "; changes under: " + ", ".join(robust[r.claim.number])) + " |" for r in results]
@@ -574,10 +578,11 @@ def claims_markdown(roots: list[str | Path], settings: BootstrapSettings | None 
     head = [BEGIN, "",
             f"{trials} trials in {len(sweep.conditions)} conditions; values: mean over trials with the "
             f"{settings.short()} (descriptive); differences: [the {settings.confidence:.0%} CI that inverts the "
-            f"permutation test], p: two-sided permutation test; level {ALPHA}. Planned p and Holm p (over claims "
-            f"{', '.join(str(n) for n in HOLM_FAMILY)}): the directional fitness claims. Detectable: the smallest "
-            f"difference a two-sided {ALPHA:.0%} test detects with {POWER:.0%} power at these trial counts and the "
-            "trials' pooled SD (noncentral t), as a share of the comparison condition's mean.", "",
+            f"permutation test], p: two-sided permutation test; level {ALPHA}. Planned p: the planned test's "
+            f"(claim 1: its TOST p); Holm p: adjusted over the directional fitness claims "
+            f"{', '.join(str(n) for n in HOLM_FAMILY)}. Detectable: the smallest difference a two-sided {ALPHA:.0%} "
+            f"test detects with {POWER:.0%} power at these trial counts and the trials' pooled SD (noncentral t), as "
+            "a share of the comparison condition's mean.", "",
             _code_line(sweep), "",
             "| claim | the paper says | evidence | planned p | Holm p | detectable (80% power) | verdict |",
             "| --- | --- | --- | --- | --- | --- | --- |"]

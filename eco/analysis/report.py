@@ -17,7 +17,8 @@ from eco.analysis.figures.common import FigureResult, condition_colors, task_tit
 from eco.analysis.figures.demo import demo_groups, plot_demo
 from eco.analysis.figures.designs import pick_trial, plot_top_designs, write_rollout_gif
 from eco.analysis.figures.fitness import difference_rows, field_phrase, plot_fitness, task_panels
-from eco.analysis.figures.latent import latent_panel, plot_latent
+from eco.analysis.figures.latent import latent_panel, plot_latent, plot_search_spread
+from eco.analysis.figures.prior import plot_prior
 from eco.analysis.figures.routing import plot_expert_usage, plot_routing_bars, routing_conditions
 from eco.analysis.load import Sweep, load_sweeps
 from eco.analysis.stats import BootstrapSettings
@@ -33,6 +34,8 @@ class Report:
     notes: list[str]
     markdown: Path
     seconds: float
+    warnings: list[str] = dataclasses.field(default_factory=list)
+    """Conditions whose trials come from different code (``Sweep.code_warnings``)."""
 
 
 def _fmt(x: float, digits: int = 3) -> str:
@@ -90,6 +93,22 @@ class _Builder:
                          + (f" {c.sweep_description or ''} |" if described else ""))
         return "\n".join(lines) + "\n"
 
+    def provenance_section(self) -> str:
+        """Which code made the trials (run.json's ``provenance``, ``eco.provenance``), per condition."""
+        lines = ["## Code and library versions", "",
+                 "From each trial's run.json (`provenance`: the eco checkout's git commit, whether its tree was "
+                 "modified, a hash of the eco sources when it was, and the torch, warp and newton versions; a resumed "
+                 "trial also lists what each resume ran). \"not recorded\": the run predates the record.", "",
+                 "| condition | code and versions | trials |", "| --- | --- | --- |"]
+        for c in self.sweep.conditions:
+            for line, trials in c.code_versions().items():
+                seeds = ", ".join(t.split("/", 1)[-1] for t in trials)
+                lines.append(f"| {c.name} | {line} | {len(trials)} ({seeds}) |")
+        warnings = self.sweep.code_warnings()
+        if warnings:
+            lines += ["", "**Warning: trials of one condition come from different code.**", ""] + [f"- {w}" for w in warnings]
+        return "\n".join(lines) + "\n"
+
     def fitness_section(self) -> None:
         panels = task_panels(self.sweep, self.settings)
         if not panels:
@@ -102,10 +121,11 @@ class _Builder:
             text.append(self.figure_block(result))
         text += ["### Final values and differences between conditions", "",
                  "Each trial's value is the cumulative max of its population-mean fitness at the last common generation "
-                 f"of the task. CIs: {self.settings.describe()}; for a difference, each condition's trials are resampled "
-                 "independently. p: two-sided permutation test of the difference of means (scipy.stats.permutation_test, "
-                 f"independent samples, {self.settings.n_resamples} resamples or exact when fewer partitions exist, "
-                 f"seed {self.settings.seed}); Holm: Holm-Bonferroni adjusted over the task's comparisons.", ""]
+                 f"of the task. CIs of a condition's mean: {self.settings.describe()}. p: two-sided permutation test of "
+                 f"the difference of means (independent samples, {self.settings.n_resamples} random partitions, seed "
+                 f"{self.settings.seed}, or exact when fewer partitions exist); the CI of a difference inverts that same "
+                 f"test (the shifts it does not reject at {1 - self.settings.confidence:.0%}), so it excludes 0 exactly "
+                 "when p < 0.05; Holm: Holm-Bonferroni adjusted over the task's comparisons.", ""]
         text += ["| task | condition | trials | generation | fitness field | mean | 95% CI |", "| --- | --- | --- | --- | --- | --- | --- |"]
         for p in panels:
             for c in p.conditions:
@@ -131,7 +151,7 @@ class _Builder:
             against = f" (each against the baseline {self.baseline})" if self.baseline and any(
                 self.baseline == c.name for c in self.sweep.conditions) else " (every pair within a task)"
             text += [f"Differences at the last common generation{against}:", "",
-                     "| task | A - B | trials | generation | difference of means | 95% CI | p (permutation) | p (Holm) |",
+                     "| task | A - B | trials | generation | difference of means | 95% CI (test inversion) | p (permutation) | p (Holm) |",
                      "| --- | --- | --- | --- | --- | --- | --- | --- |"] + rows + [""]
         if self.baseline and not any(self.baseline == c.name for c in self.sweep.conditions):
             text.append(f"The baseline {self.baseline!r} is not a condition of this sweep: every pair is compared.")
@@ -151,6 +171,14 @@ class _Builder:
                 self.figures.append(result)
                 text.append(self.figure_block(result))
                 any_written = True
+        spread = self.attempt("latent spread figure", lambda: plot_search_spread(self.sweep, self.settings, self.colors,
+                                                                                 self.out))
+        if isinstance(spread, str):
+            self.skipped.append(spread)
+        elif spread:
+            self.figures.append(spread)
+            text.append(self.figure_block(spread))
+            any_written = True
         if any_written:
             self.sections.append("\n".join(text))
 
@@ -173,6 +201,12 @@ class _Builder:
             self.skipped.append("evo-by-demo figure: no condition's config sets demo.name")
             return
         text = ["## 4. Evolution by demonstration", ""]
+        prior = self.attempt("demo prior figure", lambda: plot_prior(self.sweep, self.out))
+        if isinstance(prior, str):
+            self.skipped.append(prior)
+        elif prior:
+            self.figures.append(prior)
+            text.append(self.figure_block(prior))
         for group in groups:
             result = self.attempt(f"evo-by-demo figure ({group.demo}, {group.task})",
                                   lambda: plot_demo(group, self.settings, self.colors, self.out, self.notes))
@@ -245,6 +279,7 @@ class _Builder:
             f"designs with a finite value (valid designs, elites included). Fitness is the per-design peak_fitness "
             f"where the run wrote it, else the evaluation fitness; every table and figure says which.", "",
             self.trials_section(),
+            self.provenance_section(),
         ]
         tail = []
         if self.skipped:
@@ -276,4 +311,5 @@ def write_report(roots: list[str | Path], out: str | Path, settings: BootstrapSe
     seconds = time.perf_counter() - start
     path = out / "report.md"
     path.write_text(builder.markdown(seconds))
-    return Report(out, builder.figures, builder.skipped, sweep.all_notes() + builder.notes, path, seconds)
+    return Report(out, builder.figures, builder.skipped, sweep.all_notes() + builder.notes, path, seconds,
+                  sweep.code_warnings())

@@ -361,12 +361,11 @@ def test_a_damaged_history_line_loses_no_intact_record(tmp_path, config, referen
     cut = lines[1][: len(lines[1]) // 2]
     (out / "history.jsonl").write_text("\n".join([lines[0], cut] + lines[2:]) + "\n")
     run = loop.Run.resume(out)
-    kept = [json.loads(x) for x in (out / "history.jsonl").read_text().splitlines()]
-    assert [r["generation"] for r in kept] == [0, 2, 3, 4, 5]
-    assert (out / "history.jsonl").read_text().splitlines() == [lines[0]] + lines[2:]  # verbatim
+    # every intact line verbatim, and the damaged one's record rebuilt exactly from gen_00001.npz
+    assert (out / "history.jsonl").read_text().splitlines() == lines
     assert (out / "history.removed.jsonl").read_text() == cut + "\n"
     err = capsys.readouterr().err
-    assert "line 2" in err and "no record of generation(s) 1" in err
+    assert "line 2" in err and "no record of generation(s) 1" in err and "rebuilt" in err
     assert run.run()[-1]["generation"] == 5 and len(full) == 6
 
 
@@ -378,11 +377,67 @@ def test_a_history_line_is_synced_before_the_checkpoint_that_counts_it(tmp_path,
     assert names == ["history", "checkpoint"] * GENERATIONS
 
 
-def test_a_checkpoint_without_its_history_line_is_reported(finished, capsys):
+def test_a_checkpoint_without_its_history_line_gets_the_record_back(finished, capsys):
     lines = (finished / "history.jsonl").read_text().splitlines()
     (finished / "history.jsonl").write_text("\n".join(lines[:-1]) + "\n")  # a power cut lost the last line
     loop.Run.resume(finished)
-    assert f"no record of generation(s) {GENERATIONS - 1}" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"no record of generation(s) {GENERATIONS - 1}" in err and "rebuilt" in err
+    assert (finished / "history.jsonl").read_text().splitlines() == lines
+
+
+def test_a_cut_off_last_history_line_is_moved_aside_and_its_record_rebuilt(finished, reference, capsys):
+    lines = (finished / "history.jsonl").read_text().splitlines()
+    cut = lines[-1][: len(lines[-1]) // 3]
+    (finished / "history.jsonl").write_text("\n".join(lines[:-1] + [cut]))  # no newline: cut off mid-write
+    run = loop.Run.resume(finished)
+    assert (finished / "history.jsonl").read_text().splitlines() == lines
+    assert (finished / "history.removed.jsonl").read_text() == cut + "\n"
+    assert scientific(run.run()) == reference[0]  # nothing left to run; the whole history is there
+
+
+def test_a_history_record_of_the_wrong_type_is_moved_aside_and_rebuilt(finished, capsys):
+    from eco.run.__main__ import summary
+
+    lines = (finished / "history.jsonl").read_text().splitlines()
+    record = json.loads(lines[1])
+    record["best_fitness"] = "high"  # an edited line: summary() formatted it with :.4f (ValueError)
+    edited = json.dumps(record)
+    (finished / "history.jsonl").write_text("\n".join([lines[0], edited] + lines[2:]) + "\n")
+    run = loop.Run.resume(finished)
+    assert (finished / "history.jsonl").read_text().splitlines() == lines
+    assert (finished / "history.removed.jsonl").read_text() == edited + "\n"
+    assert "run directory" in summary(run.run(), finished)
+
+
+def test_a_record_of_an_older_run_is_rebuilt_from_its_arrays(finished, capsys):
+    from eco.run.__main__ import summary
+
+    lines = (finished / "history.jsonl").read_text().splitlines()
+    path = finished / "generations" / "gen_00001.npz"
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files if k != "record"}  # an npz written before the record was kept
+    np.savez(path, **arrays)
+    (finished / "history.jsonl").write_text("\n".join([lines[0]] + lines[2:]) + "\n")
+    run = loop.Run.resume(finished)
+    assert "no PPO statistics" in capsys.readouterr().err
+    history = run.run()
+    assert [r["generation"] for r in history] == list(range(GENERATIONS))
+    old, new = json.loads(lines[1]), history[1]
+    for key in ("fitness", "told_fitness", "peak_fitness", "valid", "reason", "is_elite", "routing", "best_fitness",
+                "mean_fitness", "mean_peak_fitness", "best_index", "valid_fraction", "diverged", "effective_limb_count"):
+        assert new[key] == old[key], key
+    assert new["sigma"] is None and "rebuilt" in new
+    assert "run directory" in summary(history, finished)  # a record without sigma prints too
+
+
+def test_a_lost_record_whose_arrays_are_gone_too_is_named(finished, capsys):
+    lines = (finished / "history.jsonl").read_text().splitlines()
+    (finished / "history.jsonl").write_text("\n".join([lines[0]] + lines[2:]) + "\n")
+    (finished / "generations" / "gen_00001.npz").unlink()
+    loop.Run.resume(finished)
+    err = capsys.readouterr().err
+    assert "generation 1" in err and "cannot be rebuilt" in err and "gen_00001.npz is missing" in err
 
 
 # ---- one writer -----------------------------------------------------------------------------------------------

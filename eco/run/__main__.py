@@ -34,22 +34,38 @@ def build_parser():
     return parser
 
 
+def _number(value) -> float | None:
+    """``value`` if it is a finite number, else None (a record rebuilt without it, or a damaged one)."""
+    import math
+
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return None
+    return float(value)
+
+
+def _shown(value, spec: str) -> str:
+    number = _number(value)
+    return "-" if number is None else format(number, spec)
+
+
 def summary(history: list[dict], run_dir: Path) -> str:
     # best and mean of the evaluation rollout's fitness; peak: the population mean of each design's
-    # peak fitness over the generation's rollouts (the paper's curves)
+    # peak fitness over the generation's rollouts (the paper's curves). A field that is missing or
+    # not a number (a record rebuilt from an older run's arrays has no sigma) shows as "-".
     lines = [f"{'gen':>4} {'best [m]':>9} {'mean [m]':>9} {'peak [m]':>9} {'valid':>6} {'sigma':>6}"]
     for r in history:
-        best = "-" if r["best_fitness"] is None else f"{r['best_fitness']:.4f}"
-        mean = "-" if r["mean_fitness"] is None else f"{r['mean_fitness']:.4f}"
-        peak = "-" if r.get("mean_peak_fitness") is None else f"{r['mean_peak_fitness']:.4f}"
-        lines.append(f"{r['generation']:4d} {best:>9} {mean:>9} {peak:>9} {r['valid_fraction']:6.2f} {r['sigma']:6.3f}")
-    if len(history) >= 2 and history[0]["best_fitness"] is not None and history[-1]["best_fitness"] is not None:
-        b0, b1 = history[0]["best_fitness"], max(r["best_fitness"] or float("-inf") for r in history)
-        m0, m1 = history[0]["mean_fitness"], history[-1]["mean_fitness"]
-        lines.append(
-            f"best fitness {'improved' if b1 > b0 else 'did not improve'} over generation 0 ({b0:.4f} -> {b1:.4f} m); "
-            f"mean fitness {'improved' if m1 > m0 else 'did not improve'} ({m0:.4f} -> {m1:.4f} m)"
-        )
+        lines.append(f"{r['generation']:4d} {_shown(r.get('best_fitness'), '.4f'):>9} "
+                     f"{_shown(r.get('mean_fitness'), '.4f'):>9} {_shown(r.get('mean_peak_fitness'), '.4f'):>9} "
+                     f"{_shown(r.get('valid_fraction'), '.2f'):>6} {_shown(r.get('sigma'), '.3f'):>6}")
+    bests = [b for b in (_number(r.get("best_fitness")) for r in history) if b is not None]
+    b0, m0 = (_number(history[0].get(k)) for k in ("best_fitness", "mean_fitness")) if history else (None, None)
+    m1 = _number(history[-1].get("mean_fitness")) if history else None
+    if len(history) >= 2 and b0 is not None and _number(history[-1].get("best_fitness")) is not None:
+        b1 = max(bests)
+        mean = (f"mean fitness {'improved' if m1 > m0 else 'did not improve'} ({m0:.4f} -> {m1:.4f} m)"
+                if m0 is not None and m1 is not None else "mean fitness not recorded")
+        lines.append(f"best fitness {'improved' if b1 > b0 else 'did not improve'} over generation 0 "
+                     f"({b0:.4f} -> {b1:.4f} m); {mean}")
     lines.append(f"run directory: {run_dir}")
     lines.append(f"view it:       eco view {run_dir}")
     last = history[-1]["generation"] if history else 0

@@ -23,6 +23,7 @@ import torch
 from eco import statefile
 from eco.config import ConfigError
 from eco.evo import LatentSearch
+from eco.files import to_json_line
 from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
 from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
@@ -235,6 +236,7 @@ class Run:
             mass_bias=result.mass_bias,
             **{k: getattr(result, k) for k in ("mass_bias_m", "mass_bias_fraction") if getattr(result, k) is not None},
             joint_count=result.joint_count,
+            record=np.asarray(to_json_line(record)),  # the history line, so that a lost one is rebuilt exactly
         )
         if result.rollout is not None:
             self.dir.save_rollout(g, index=np.int64(result.best), **result.rollout)

@@ -6,7 +6,8 @@ Layout (``G`` generation number, five digits)::
       config.yaml            the resolved config (every field, defaults included)
       run.json               status: "running" | "finished", eco version, start time, command
       history.jsonl          one JSON object per completed generation
-      generations/gen_G.npz  latents, label grids, fitness, validity, reasons, routing, metrics
+      generations/gen_G.npz  latents, label grids, fitness, validity, reasons, routing, metrics, and
+                             ``record``: a copy of the generation's history line (JSON text)
       rollouts/gen_G.npz     recorded rollout of the generation's best design (viewer playback)
       checkpoints/last.pt    policy, optimisers, CMA-ES state, RNG states, generation (atomic;
                              an ``eco.statefile``: plain values and tensors, SHA-256 checked)
@@ -42,7 +43,10 @@ designs, the quantity of the paper's fitness curves; also in TensorBoard as
 A generation is complete once its checkpoint is written; the order of writes is arrays, rollout,
 history line (appended and fsynced), checkpoint (atomic, fsynced), so a run killed at any moment,
 or cut off by a power failure, resumes from the last checkpoint and drops any history line
-written after it; a history line is on disk before the checkpoint that counts it.
+written after it; a history line is on disk before the checkpoint that counts it. A counted
+generation whose line is lost or damaged (cut off, edited into a wrong type) gets its record back
+on resume from the copy in ``generations/gen_G.npz`` (``RunDirectory.rebuild_record``): a record
+is never skipped.
 
 One writer per run: ``Run.start`` and ``Run.resume`` hold an OS lock on ``.lock`` (released
 when the process ends, however it ends); a second writer is refused with the holder's pid and
@@ -222,7 +226,12 @@ class RunDirectory:
         """Refuse a path that holds something already (resume it instead). A directory an
         interrupted creation left (no config, no files) counts as empty."""
         path = Path(path)
-        if path.exists() and (not path.is_dir() or any(path.iterdir())) and not _is_interrupted_creation(path):
+        if path.exists() and not path.is_dir():
+            raise RunDirectoryError(
+                f"--out {path} is a file, not a directory: a run directory is a folder that eco run creates; "
+                "choose another --out (a path that does not exist yet, or an empty folder)"
+            )
+        if path.exists() and any(path.iterdir()) and not _is_interrupted_creation(path):
             raise RunDirectoryError(
                 f"run directory {path} already exists; pass --resume {path} to continue it, or choose another --out"
             )
@@ -323,20 +332,38 @@ class RunDirectory:
             try:
                 self.write_status(status="stopped", stopped=time.strftime("%Y-%m-%dT%H:%M:%S%z"), reason=reason,
                                   resume=resume)
-            except OSError:
+            except (OSError, RunDirectoryError):
                 pass
         return full
 
     def read_status(self) -> dict[str, Any]:
+        """run.json as a dict; {} when there is none. A run.json that is not a JSON object (garbage
+        bytes, a list, a number, cut off) is refused (``RunDirectoryError``) with what to do."""
         try:
-            return json.loads(self.status_path.read_text())
-        except (FileNotFoundError, json.JSONDecodeError):
+            raw = self.status_path.read_bytes()
+        except FileNotFoundError:
             return {}
+        except OSError as err:
+            raise RunDirectoryError(f"{self.status_path} cannot be read: {err.strerror or err}") from None
+        try:
+            status = json.loads(raw.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError, RecursionError):
+            status, what = None, f"is not JSON text ({len(raw)} bytes)"
+        else:
+            what = f"holds a JSON {_json_kind(status)}, not an object"
+        if not isinstance(status, dict):
+            raise RunDirectoryError(
+                f"{self.status_path} {what}: it is the run's status file (status, start time, eco version), "
+                f"damaged or replaced; restore it from a copy, or delete it and run the command again (a resume "
+                f"writes a new one)"
+            )
+        return status
 
     # ---- history -----------------------------------------------------------------------------
     def scan_history(self) -> tuple[list[tuple[int, str, dict[str, Any]]], list[tuple[int, str]]]:
         """Every line of ``history.jsonl``: ``(intact, damaged)``, intact ``(line number, text, record)``
-        (a JSON object with an integer ``generation``), damaged ``(line number, text)``; lines from 1."""
+        (a JSON object with an integer ``generation`` whose ``NUMBER_FIELDS`` are numbers or null and
+        ``LIST_FIELDS`` lists), damaged ``(line number, text)``; lines from 1."""
         if not self.history_path.is_file():
             return [], []
         intact, damaged = [], []
@@ -349,7 +376,8 @@ class RunDirectory:
             except (json.JSONDecodeError, RecursionError):
                 record = None
             generation = record.get("generation") if isinstance(record, dict) else None
-            if isinstance(generation, int) and not isinstance(generation, bool) and generation >= 0:
+            if isinstance(generation, int) and not isinstance(generation, bool) and generation >= 0 \
+                    and _well_typed(record):
                 intact.append((number, line, record))
             else:
                 damaged.append((number, line))
@@ -370,8 +398,9 @@ class RunDirectory:
         Every intact line of those generations is kept verbatim, in order. Damaged lines and
         repeated records of one generation are moved, verbatim, to ``history.removed.jsonl``;
         lines of generations >= ``generations`` (not counted by the checkpoint; the resumed run
-        writes them again) are dropped. The notes say what was moved and which generations have
-        no record."""
+        writes them again) are dropped. A counted generation left without a record is rebuilt
+        (``rebuild_record``) and put in its place. The notes say what was moved, what was rebuilt
+        and which generations (their file missing or damaged too) could not be."""
         intact, damaged = self.scan_history()
         kept, seen, repeated = [], set(), []
         for number, line, record in intact:
@@ -382,7 +411,7 @@ class RunDirectory:
                 repeated.append((number, line))
                 continue
             seen.add(g)
-            kept.append(line)
+            kept.append((g, line))
         notes = []
         removed = sorted(damaged + repeated)
         if removed:
@@ -393,11 +422,54 @@ class RunDirectory:
             notes.append(f"{self.history_path}: moved {' and '.join(what)} line(s) (line {lines}) to {REMOVED_FILE}; "
                          "every intact record is kept")
         missing = sorted(set(range(generations)) - seen)
-        if missing:
-            notes.append(f"{self.history_path} has no record of generation(s) {_ranges(missing)} although the checkpoint "
-                         f"counts {generations}; their arrays are in {self.path / 'generations'}")
-        atomic_write_text(self.history_path, "".join(line + "\n" for line in kept))
+        exact, partial, lost = [], [], []
+        for g in missing:  # a record the checkpoint counts is never skipped: rebuild it from the generation's file
+            record, how = self.rebuild_record(g)
+            if record is None:
+                lost.append((g, how))
+                continue
+            (exact if how == "exact" else partial).append(g)
+            line = to_json_line(record)
+            at = next((i for i, (h, _) in enumerate(kept) if h > g), len(kept))
+            kept.insert(at, (g, line))
+        if exact:
+            notes.append(f"{self.history_path} had no record of generation(s) {_ranges(exact)} although the checkpoint "
+                         f"counts {generations}: rebuilt from the record kept in generations/gen_G.npz (exact)")
+        if partial:
+            notes.append(f"{self.history_path} had no record of generation(s) {_ranges(partial)} although the checkpoint "
+                         f"counts {generations}: rebuilt from the arrays of generations/gen_G.npz (written by an older "
+                         "eco: fitness, validity, routing and metrics; no PPO statistics, sigma or wall times)")
+        for g, why in lost:
+            notes.append(f"{self.history_path} has no record of generation {g} although the checkpoint counts "
+                         f"{generations}, and it cannot be rebuilt: {why}; the run goes on, that generation stays "
+                         f"without a record (restore {self.generation_path(g)} from a copy and resume again to rebuild it)")
+        atomic_write_text(self.history_path, "".join(line + "\n" for _, line in kept))
         return notes
+
+    def rebuild_record(self, generation: int) -> tuple[dict[str, Any] | None, str]:
+        """The history record of ``generation`` from ``generations/gen_G.npz``: ``(record, "exact")``
+        from the copy of its record the loop stores there (``record``, one JSON line), else
+        ``(record, "partial")`` from its arrays (a file of an older eco: no ``ppo``, ``seconds`` or
+        ``sigma``; ``rebuilt`` says so), else ``(None, why)``."""
+        path = self.generation_path(generation)
+        if not path.is_file():
+            return None, f"{path} is missing"
+        try:
+            arrays = self.load_generation(generation)
+        except Exception as err:  # noqa: BLE001 (a damaged npz: zip, header or value errors of any kind)
+            return None, f"{path} cannot be read ({type(err).__name__})"
+        text = arrays.get("record")
+        if text is not None and text.dtype.kind == "U" and text.ndim == 0:
+            try:
+                record = json.loads(str(text))
+            except (json.JSONDecodeError, RecursionError):
+                record = None
+            if isinstance(record, dict) and record.get("generation") == generation and _well_typed(record):
+                return record, "exact"
+        try:
+            return _record_from_arrays(generation, arrays), "partial"
+        except (KeyError, ValueError, TypeError, IndexError) as err:
+            return None, f"{path} lacks what a record needs ({type(err).__name__}: {str(err)[:120]})"
 
     # ---- per-generation arrays -----------------------------------------------------------------
     def save_generation(self, generation: int, **arrays: np.ndarray) -> None:
@@ -426,6 +498,67 @@ class RunDirectory:
             except (IndexError, ValueError):
                 continue
         return sorted(out)
+
+
+#: History fields that must be a number or null, and fields that must be a list, where present: a
+#: record with another value there is damaged (``scan_history``).
+NUMBER_FIELDS = ("best_fitness", "mean_fitness", "mean_peak_fitness", "valid_fraction", "sigma",
+                 "effective_limb_count", "mass_bias", "mass_bias_m", "mass_bias_fraction")
+LIST_FIELDS = ("fitness", "told_fitness", "peak_fitness", "valid", "reason", "routing", "is_elite")
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _well_typed(record: dict[str, Any]) -> bool:
+    return (all(record.get(k) is None or _is_number(record[k]) for k in NUMBER_FIELDS)
+            and all(k not in record or isinstance(record[k], list) for k in LIST_FIELDS))
+
+
+def _mean(values: np.ndarray) -> float | None:
+    values = np.asarray(values, np.float64)
+    return float(np.mean(values[np.isfinite(values)])) if np.any(np.isfinite(values)) else None
+
+
+def _record_from_arrays(generation: int, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    """What a history record says that a generation's arrays tell (``rebuild_record``'s partial form)."""
+    fitness = np.asarray(arrays["fitness"], np.float64)
+    valid = np.asarray(arrays["valid"], bool)
+    if fitness.ndim != 1 or valid.shape != fitness.shape:
+        raise ValueError(f"fitness {fitness.shape} and valid {valid.shape} are not one vector per design")
+    finite = fitness[np.isfinite(fitness)]
+    peak = np.asarray(arrays.get("peak_fitness", fitness), np.float64)
+    reason = [str(r) for r in arrays["reason"]] if "reason" in arrays else [""] * len(fitness)
+    record: dict[str, Any] = {
+        "generation": generation,
+        "rebuilt": "from generations/" + generation_name(generation) + " (no ppo, sigma or seconds)",
+        "fitness": fitness,
+        "told_fitness": arrays.get("told_fitness", fitness),
+        "peak_fitness": peak,
+        "valid": valid,
+        "reason": reason,
+        "best_fitness": float(finite.max()) if finite.size else None,
+        "mean_fitness": float(finite.mean()) if finite.size else None,
+        "mean_peak_fitness": _mean(peak[valid]),
+        "best_index": int(np.nanargmax(fitness)) if finite.size else -1,
+        "valid_fraction": float(np.mean(valid)) if valid.size else 0.0,
+        "diverged": int(sum(r == "diverged" for r in reason)),
+        "sigma": None,
+        "ppo": [],
+        "seconds": {},
+    }
+    for key in ("rollout_fitness", "is_elite", "routing"):
+        if key in arrays:
+            record[key] = arrays[key]
+    for key in ("effective_limb_count", "mass_bias", "mass_bias_m", "mass_bias_fraction"):
+        if key in arrays:
+            record[key] = _mean(arrays[key])
+    return record
+
+
+def _json_kind(value: Any) -> str:
+    return {list: "list", str: "string", bool: "boolean", type(None): "null"}.get(type(value), "number")
 
 
 def _ranges(numbers: list[int]) -> str:

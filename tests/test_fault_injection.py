@@ -431,6 +431,27 @@ def test_a_record_of_an_older_run_is_rebuilt_from_its_arrays(finished, capsys):
     assert "run directory" in summary(history, finished)  # a record without sigma prints too
 
 
+@pytest.mark.parametrize("content", [b"[1, 2, 3]", b"\xff\xfe\x00garbage", b"{\"status\": ", b"42"])
+def test_a_damaged_run_json_is_refused_in_one_line_and_changes_nothing(finished, content):
+    (finished / "run.json").write_bytes(content)
+    before = files(finished)
+    with pytest.raises(RunDirectoryError) as err:
+        loop.Run.resume(finished)
+    text = str(err.value)
+    assert "run.json" in text and "status file" in text and ("object" in text or "not JSON" in text)
+    assert "attribute" not in text and "codec" not in text
+    assert files(finished) == before
+
+
+def test_out_naming_a_file_is_not_told_to_resume(tmp_path, config):
+    out = tmp_path / "notes.txt"
+    out.write_text("mine")
+    with pytest.raises(RunDirectoryError) as err:
+        loop.Run.start(config, out)
+    assert "is a file, not a directory" in str(err.value) and "--resume" not in str(err.value)
+    assert out.read_text() == "mine"
+
+
 def test_a_lost_record_whose_arrays_are_gone_too_is_named(finished, capsys):
     lines = (finished / "history.jsonl").read_text().splitlines()
     (finished / "history.jsonl").write_text("\n".join([lines[0]] + lines[2:]) + "\n")

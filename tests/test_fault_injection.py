@@ -657,3 +657,75 @@ def test_a_trusted_version_1_checkpoint_is_upgraded_and_continues_exactly(tmp_pa
     assert upgrade_main([str(out), "--trust"]) == 0
     assert (out / "checkpoints" / "last.v1.pt").is_file()
     assert scientific(loop.Run.resume(out).run()) == history
+
+
+# ---- an edited config.yaml on resume ----------------------------------------------------------------------------
+def _edit_config(run: Path, change) -> None:
+    import yaml
+
+    data = yaml.safe_load((run / "config.yaml").read_text())
+    change(data)
+    (run / "config.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+@pytest.mark.parametrize("key, value", [("evo.population_size", 8), ("episode_seconds", 2.0), ("task", "upright"),
+                                        ("policy.expert.head_widths", [32]), ("sim.youngs_modulus", 5.0e4)])
+def test_a_resume_refuses_an_edit_of_a_key_that_defines_the_experiment(finished, key, value, capsys):
+    from eco.run.__main__ import main
+    from eco.run.config import load_run_config
+
+    def change(data):
+        *path, name = key.split(".")
+        node = data
+        for part in path:
+            node = node[part]
+        node[name] = value
+
+    _edit_config(finished, change)
+    before = files(finished)
+    capsys.readouterr()
+    assert main(["--resume", str(finished)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("eco run: error:")
+    assert f"{key}:" in err and "when the run started" in err and "eco run --config" in err and "--out NEW_DIR" in err
+    if key == "task":
+        assert "fitness.task" not in err and "sim.terrain" not in err  # the key the user wrote, not what it derives
+    assert files(finished) == before
+    # the advice works: a new run from the edited config.yaml with the change on the command line
+    command = err.split("eco run --config ", 1)[1].split()
+    overrides = dict(item.split("=", 1) for item in command[3:])
+    from eco.config import parse_overrides
+
+    resolved = load_run_config(command[0], parse_overrides([f"{k}={v}" for k, v in overrides.items()]))
+    section, _, name = key.rpartition(".")
+    got = resolved
+    for part in key.split("."):
+        got = got[part] if isinstance(got, dict) else getattr(got, part)
+    assert list(got) == value if isinstance(value, list) else got == value
+
+
+def test_a_resume_takes_an_edit_of_generations(finished, config, capsys):
+    _edit_config(finished, lambda data: data.update(generations=GENERATIONS + 1))
+    history = loop.Run.resume(finished).run()
+    assert [r["generation"] for r in history] == list(range(GENERATIONS + 1))
+
+
+def test_a_checkpoint_without_a_copy_of_the_config_is_checked_against_run_json(finished):
+    from eco import statefile
+
+    path = finished / "checkpoints" / "last.pt"
+    state = statefile.read(path, loop.CHECKPOINT_FORMAT)
+    del state["config"]  # written by an eco from before the copy was kept
+    statefile.write(path, state, loop.CHECKPOINT_FORMAT)
+    _edit_config(finished, lambda data: data.update(task="upright"))
+    with pytest.raises(ConfigError, match=r"task: 'flat' when the run started, 'upright' now"):
+        loop.Run.resume(finished)
+
+
+def test_a_deciding_key_on_the_command_line_rederives_what_it_decides(finished):
+    from eco.run.config import derived_values, load_run_config
+
+    config = load_run_config(finished / "config.yaml", {"task": "upright", "seed": 9})
+    assert config.fitness.task == "upright" and config.sim.terrain == "flat" and config.ppo.seed == derived_values(config)["ppo.seed"]
+    with pytest.raises(ConfigError, match="fitness.task"):  # set against its decider on the command line: still refused
+        load_run_config(finished / "config.yaml", {"task": "upright", "fitness": {"task": "flat"}})

@@ -3,7 +3,8 @@
 Resolution order: the dataclass defaults <- the YAML file (``--config``, else the embedded
 ``configs/default.yaml``) <- command-line ``key=value`` overrides <- ``--seed``/``--device``.
 Unknown keys and wrong types fail before any work, naming the key. The resolved config is
-written to the run directory and is all a resume needs.
+written to the run directory and is all a resume needs; its checkpoint keeps a copy, and a resume
+refuses an edit of config.yaml to any key but ``RESUME_MAY_CHANGE`` (``check_resume_config``).
 
 One number, ``seed``, decides every random stream of a run; ``run_seeds`` derives them all (the
 mapping is documented there). The one stream with a seed of its own in a sub-config, ``ppo.seed``,
@@ -133,7 +134,9 @@ class RunConfig:
     task: Literal["flat", "upright", "potholes"] = "flat"
     """Flat Ground, Upright Locomotion or Potholes; ``sim.terrain`` and ``fitness.task`` follow it."""
     generations: int = 10
-    """Generations to run (a resumed run continues up to this number)."""
+    """Generations to run (a resumed run continues up to this number). Safe to change on a resume
+    (edit the run's config.yaml), as are ``device`` and ``torch_threads`` (``RESUME_MAY_CHANGE``);
+    a resume refuses an edit of any other key: they define the experiment."""
     grid: int = 16
     """Voxel grid of the designs; must equal the VAE's."""
     voxel_size: float | None = None
@@ -340,12 +343,90 @@ def _from_data(data: Mapping[str, Any]) -> RunConfig:
     return finalize(config)
 
 
+def _rederive(data: dict[str, Any], overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """``data`` (a YAML file's mapping) without the derived keys (``DERIVED_KEYS``) whose deciding
+    key ``overrides`` sets and that ``overrides`` does not set itself: a deciding key given on the
+    command line re-derives what it decides (a run directory's config.yaml holds every derived
+    value, so ``--config RUN/config.yaml task=upright`` or ``--seed 4`` would otherwise be refused
+    for ``fitness.task`` or ``ppo.seed``, keys the user never wrote)."""
+    out = dict(data)
+    for key, decider in DERIVED_KEYS.items():
+        section, name = key.split(".")
+        given = overrides.get(section)
+        if decider in overrides and not (isinstance(given, Mapping) and name in given) \
+                and isinstance(out.get(section), Mapping) and name in out[section]:
+            out[section] = {k: v for k, v in out[section].items() if k != name}
+    return out
+
+
 def load_run_config(path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> RunConfig:
-    """Defaults <- YAML (``path`` or the embedded default) <- overrides; finalized."""
+    """Defaults <- YAML (``path`` or the embedded default) <- overrides; finalized. A deciding key
+    among the overrides re-derives the keys it decides (``_rederive``)."""
     data = load_yaml(config_path(path) if path is not None else DEFAULT_CONFIG)
     if overrides:
-        data = merge(data, overrides)
+        data = merge(_rederive(data, overrides), overrides)
     return _from_data(data)
+
+
+#: Keys of a run's config.yaml that a resume takes when they were edited: how far the run goes and
+#: where it computes, not what it computes. Every other key defines the experiment (the CMA-ES
+#: state, the controller and the history were made under it) and a resume refuses a change to it.
+RESUME_MAY_CHANGE = ("generations", "device", "torch_threads")
+
+#: run.json fields that ``Run.start`` records and the config keys they are (the record a resume
+#: checks against when the checkpoint has no copy of the config: written by an older eco, or none yet).
+STATUS_KEYS = {"task": "task", "grid": "grid", "voxel_size": "voxel_size"}
+
+
+def _leaves(data: Mapping[str, Any], prefix: str = ""):
+    for key, value in data.items():
+        if isinstance(value, Mapping):
+            yield from _leaves(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", list(value) if isinstance(value, tuple) else value
+
+
+def _override_text(key: str, value: Any) -> str:
+    import json
+
+    shown = value if isinstance(value, str) and value and value.strip() == value and ":" not in value \
+        else json.dumps(value)
+    return f"{key}={shown}"
+
+
+def check_resume_config(data: Mapping[str, Any], started: Mapping[str, Any] | None, status: Mapping[str, Any],
+                        run_path: Path) -> None:
+    """Refuse a resume whose config.yaml (``data``, as read) changes a key that defines the
+    experiment: any key but ``RESUME_MAY_CHANGE``. ``started`` is the resolved config the run was
+    started with (the copy in its checkpoint), or None: then the ``STATUS_KEYS`` that run.json
+    (``status``) recorded are checked. The ``ConfigError`` names each key as the user wrote it (a
+    derived key such as ``fitness.task`` only when it was edited itself), its value then and now,
+    and how to start a new run with the change."""
+    config = from_dict(RunConfig, data)  # unknown keys and wrong types: refused here, naming the key
+    now = dict(_leaves(to_dict(config)))
+    if started is not None:
+        then = dict(_leaves(started))
+        keys = list(dict.fromkeys([*then, *now]))
+    else:
+        then = {STATUS_KEYS[k]: v for k, v in status.items() if k in STATUS_KEYS}
+        keys = list(then)
+        if "voxel_size" in then and now.get("voxel_size") is None:
+            now["voxel_size"] = config.resolved_voxel_size
+    missing = object()
+    changed = [k for k in keys if k not in RESUME_MAY_CHANGE and now.get(k, missing) != then.get(k, missing)]
+    changed = [k for k in changed if not (k in DERIVED_KEYS and DERIVED_KEYS[k] in changed)]
+    if not changed:
+        return
+    absent = "(absent)"
+    what = "; ".join(f"{k}: {then.get(k, absent)!r} when the run started, {now.get(k, absent)!r} now" for k in changed)
+    settings = " ".join(_override_text(k, now[k]) for k in changed if k in now)
+    config_file = run_path / "config.yaml"
+    raise ConfigError(
+        f"{config_file} was edited since the run started ({what}); a resume continues the experiment as it was "
+        f"started, and {'this key defines' if len(changed) == 1 else 'these keys define'} it (only "
+        f"{', '.join(RESUME_MAY_CHANGE)} may change on a resume). Put the old value back to resume, or start a new "
+        f"run with the change: eco run --config {config_file} --out NEW_DIR {settings}".rstrip()
+    )
 
 
 def config_from_dict(data: dict[str, Any]) -> RunConfig:

@@ -21,14 +21,15 @@ import numpy as np
 import torch
 
 from eco import statefile
-from eco.config import ConfigError
+from eco.config import ConfigError, to_dict
 from eco.evo import LatentSearch
 from eco.files import to_json_line
 from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
 from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
 from eco.rl import PPO
-from eco.run.config import RunConfig, config_from_dict, policy_config, pretrained_expert_path
+from eco.run.config import (RunConfig, check_resume_config, config_from_dict, policy_config,
+                            pretrained_expert_path)
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.process import (check_device, create_run_directory, prepare_process, resume_run_directory,  # noqa: F401
                              rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
@@ -59,6 +60,20 @@ def _nanmean(values: np.ndarray | None) -> float | None:
     if values is None or not np.any(np.isfinite(values)):
         return None
     return float(np.nanmean(values))
+
+
+def started_config(run_dir: RunDirectory) -> dict[str, Any] | None:
+    """The resolved config kept in the run's checkpoint (the one it was started with); None when
+    there is no checkpoint, it cannot be read (``_load_checkpoint`` then says why) or it has no copy
+    (written by an older eco)."""
+    if not run_dir.checkpoint_path.is_file():
+        return None
+    try:
+        state = statefile.read(run_dir.checkpoint_path, CHECKPOINT_FORMAT)
+    except statefile.StateFileError:
+        return None
+    config = state.get("config") if isinstance(state, dict) else None
+    return config if isinstance(config, dict) else None
 
 
 class Run:
@@ -112,8 +127,12 @@ class Run:
         Takes the run's writer lock first (a second writer is refused), then removes temporary
         files of killed writes, loads and checks the checkpoint (digest, generation), and keeps
         every intact history line of the generations it counts; what it repaired is printed."""
-        return resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
-                                    lambda run: run.generation)
+        def make(data, run_dir: RunDirectory) -> "Run":
+            # an edited config.yaml may change only RESUME_MAY_CHANGE keys (generations, device, ...)
+            check_resume_config(data, started_config(run_dir), run_dir.read_status(), run_dir.path)
+            return cls(config_from_dict(data), run_dir)
+
+        return resume_run_directory(path, device, make, lambda run: run.generation)
 
     # ---- checkpoints -----------------------------------------------------------------------------
     def _save_checkpoint(self) -> None:
@@ -125,6 +144,7 @@ class Run:
             "loop_rng": self.rng.bit_generator.state,
             "rng": _rng_states(),
             "vae_sha256": self.vae.digest,
+            "config": to_dict(self.config),  # what the run was started with: a resume refuses edits to it
         }
         # plain values and tensors only, digest-checked (eco.statefile): a checkpoint cannot carry code
         statefile.write(self.dir.checkpoint_path, state, CHECKPOINT_FORMAT)

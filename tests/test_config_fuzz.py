@@ -102,6 +102,11 @@ OVERRIDE_CASES = [
     ("evo.population_size=1000000000", "GiB (1000000004 robots x 40 control steps x 512 voxels x 44 bytes)"),
     ("episode_seconds=1e9", "rollout storage needs about"),
     ("voxel_samples=0", "voxel_samples = 0 must be at least 1"),
+    # impossible runs: refused with the estimate that makes them so (the first hung in the build)
+    ("sim.youngs_modulus=1e15", "gives a stable substep of 1.05e-08 s, below the shortest substep a run accepts (1e-05 s)"),
+    ("sim.dt=1e-7", "sim.dt = 1e-07 s, below the shortest substep a run accepts"),
+    ("sim.dt_safety=1e-6", "gives a stable substep of"),
+    ("evo.elite_count=100", "evo.elite_count = 100 is more than evo.population_size = 16"),
     # malformed overrides
     ("evo.sigma0=[1", "override 'evo.sigma0=[1': not valid YAML"),
     ("evo.sigma0=!!python/object:os.system x", "not valid YAML"),

@@ -3,7 +3,8 @@ misread) is refused here with a ``ConfigError`` naming its key path, before anyt
 
 ``check_ranges(config)`` walks the whole ``RunConfig`` tree: every float must be finite, and the
 keys in ``RULES`` must satisfy their bound. ``check_memory(config)`` refuses a population or an
-episode whose rollout storage cannot fit the machine, with the estimate.
+episode whose rollout storage cannot fit the machine, with the estimate; ``check_feasible(config)``
+refuses more elites than samples and a substep below ``MIN_SUBSTEP``, with the estimate.
 """
 
 from __future__ import annotations
@@ -82,6 +83,47 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "sim.fault_max_speed": POSITIVE,
     "sim.fault_max_distance": POSITIVE,
 }
+
+#: Shortest substep a run accepts [s]. The explicit integrator's stable substep (``SimConfig.stable_dt``)
+#: falls as 1 / sqrt(Young's modulus / density) x voxel size: at the defaults it is ~2 ms at 4 cm
+#: voxels and ~0.5 ms at 1 cm; below 1e-5 s a 10 Hz control period takes over 10,000 substeps (a
+#: 10 s episode over a million per robot), and the build and capture of one control period grow
+#: with it without bound (``sim.youngs_modulus=1e15`` hung there).
+MIN_SUBSTEP = 1e-5
+
+
+def check_feasible(config: Any) -> None:
+    """Refuse values that make a run impossible, with the estimate that makes them so:
+    ``evo.elite_count`` above ``evo.population_size``, and a substep (``sim.dt``, or the stable
+    substep the stiffness, densities, voxel size and ``sim.dt_safety`` give) below ``MIN_SUBSTEP``.
+    ``config`` must have its voxel size resolved (``finalize`` calls this)."""
+    evo = config.evo
+    if evo.elite_count > evo.population_size:
+        raise ConfigError(
+            f"evo.elite_count = {evo.elite_count} is more than evo.population_size = {evo.population_size}: the elites "
+            f"are the best designs kept from one generation to the next, re-evaluated beside its {evo.population_size} "
+            "new samples, and cannot outnumber them; set evo.elite_count to at most evo.population_size"
+        )
+    sim = config.sim
+    dt = sim.dt if sim.dt is not None else sim.stable_dt()
+    if not dt >= MIN_SUBSTEP:
+        per_period = 1.0 / sim.control_hz / dt
+        per_episode = per_period * config.control_steps
+        if sim.dt is not None:
+            cause = f"sim.dt = {sim.dt:.3g} s"
+            fix = "raise sim.dt, or leave it unset (the stable substep of the material)"
+        else:
+            fix = "lower sim.youngs_modulus (the default is 3e4 Pa) or raise the voxel size"
+            cause = (f"sim.youngs_modulus = {sim.youngs_modulus:.3g} Pa (soft density {sim.soft_density:.3g}, bone "
+                     f"density {sim.bone_density:.3g} kg/m^3, voxel size {sim.voxel_size:.3g} m, contact stiffness "
+                     f"factor {sim.contact_stiffness_factor:.3g}, dt_safety {sim.dt_safety:.3g}) gives a stable substep "
+                     f"of {dt:.3g} s")
+        raise ConfigError(
+            f"{cause}, below the shortest substep a run accepts ({MIN_SUBSTEP:g} s): a control period at "
+            f"{sim.control_hz:g} Hz would take about {per_period:.3g} substeps and an episode of "
+            f"{config.episode_seconds:g} s about {per_episode:.3g} per robot; {fix}"
+        )
+
 
 #: Bytes one sampled voxel adds to the rollout storage per control step: robot and bone index
 #: (int64 each) + position and velocity (3 float32 each) + strain (1 float32) = 8 + 8 + 12 + 12 + 4.

@@ -21,7 +21,7 @@ from typing import Any, Literal, Mapping
 import numpy as np
 
 from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
-from eco.run.checks import check_memory, check_ranges
+from eco.run.checks import check_feasible, check_memory, check_ranges
 from eco.evo import FitnessConfig, LatentSearchConfig
 from eco.policy import PolicyConfig, paper_policy_config, reduced_policy_config, tiny_policy_config
 from eco.rl import PPOConfig
@@ -314,6 +314,7 @@ def finalize(config: RunConfig) -> RunConfig:
     check_memory(config)
     derived = derived_values(config)
     a = derived["sim.voxel_size"]
+    check_feasible(dataclasses.replace(config, sim=dataclasses.replace(config.sim, voxel_size=a)))
     return dataclasses.replace(
         config,
         voxel_size=a,

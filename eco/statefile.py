@@ -244,3 +244,30 @@ def read(path: str | Path, format: str) -> Any:
     except OSError as err:
         raise StateFileError(f"{path} cannot be read ({err.strerror or err})") from None
     return loads(raw, format, name=str(path))
+
+
+def first_non_finite(value: Any, prefix: str = "") -> str | None:
+    """The path (``a.b[2]``) of the first float array, tensor or number in ``value`` that holds a
+    NaN or an infinity, depth first; None when all are finite. For weights and optimiser states,
+    where such a value means a damaged or diverged file (a state file stores NaN faithfully)."""
+    if isinstance(value, float):
+        return None if math.isfinite(value) else prefix or "(the value)"
+    if isinstance(value, np.ndarray) and value.dtype.kind == "f":
+        return None if np.isfinite(value).all() else prefix or "(the value)"
+    if type(value).__module__.startswith("torch") and hasattr(value, "is_floating_point"):
+        import torch
+
+        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            return prefix or "(the value)"
+        return None
+    if isinstance(value, dict):
+        items = [(f"{prefix}.{k}" if prefix else str(k), v) for k, v in value.items()]
+    elif isinstance(value, (list, tuple)):
+        items = [(f"{prefix}[{i}]", v) for i, v in enumerate(value)]
+    else:
+        return None
+    for path, item in items:
+        found = first_non_finite(item, path)
+        if found is not None:
+            return found
+    return None

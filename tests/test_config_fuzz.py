@@ -23,6 +23,7 @@ from eco.run.checks import VOXEL_STEP_BYTES, rollout_bytes
 from eco.run.config import DEFAULT_CONFIG, load_run_config
 
 REPO = Path(__file__).resolve().parents[1]
+ROOT = REPO
 SMOKE = REPO / "configs" / "smoke.yaml"
 
 
@@ -234,10 +235,40 @@ def _vae_cases(folder: Path) -> list[tuple[Path, str]]:
         (_write(folder / "other-format.pt", framed({"format": "something/9"})), "expected 'eco.genome.vae/1'"),
         (_write(folder / "bad-config.pt", framed({"format": FORMAT, "config": {"nonsense": 1}, "state_dict": {}})), "unreadable config"),
     ]
+    # sealed (the digest matches) but holding the wrong kinds of values: ints for weights
+    # ('int' object has no attribute 'is_floating_point'), NaN weights, a step that is text
+    from eco.genome.checkpoint import read_checkpoint
+
+    payload = read_checkpoint(shipped_checkpoint(16))
+    ints = {**payload, "state_dict": {k: 3 for k in payload["state_dict"]}}
+    nan = {**payload, "state_dict": dict(payload["state_dict"])}
+    first = next(k for k, v in nan["state_dict"].items() if v.is_floating_point())
+    nan["state_dict"][first] = torch.full_like(nan["state_dict"][first], float("nan"))
+    cases += [
+        (_write(folder / "int-weights.pt", framed(ints)), "is a int, not a tensor"),
+        (_write(folder / "nan-weights.pt", framed(nan)), "holds NaN or infinite values"),
+        (_write(folder / "text-step.pt", framed({**payload, "step": "ten"})), "its step is 'ten', not an integer"),
+    ]
     directory = folder / "a-directory.pt"
     directory.mkdir()
     cases.append((directory, "is a directory"))
     return cases
+
+
+def test_genome_train_init_from_a_file_without_weights_is_one_line_and_writes_nothing(tmp_path, capsys):
+    from eco.genome.train import main as train_main
+
+    for path, expected in _vae_cases(tmp_path / "vae"):
+        if path.is_dir():
+            continue
+        out = tmp_path / "never"
+        capsys.readouterr()
+        code = train_main(["--config", str(ROOT / "configs" / "vae" / "grid16.yaml"), "--init", str(path),
+                           "--out", str(out), "train.steps=1"])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and len(err.splitlines()) == 1 and err.startswith("eco genome train: error:"), (path.name, err)
+        assert expected in err and str(path) in err, (path.name, err)
+        assert not out.exists(), path.name
 
 
 def test_bad_vae_files_are_one_line_naming_the_file(tmp_path, capsys):

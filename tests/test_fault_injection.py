@@ -315,7 +315,8 @@ def _add_raw_key(checkpoint: Path, key: str, value) -> None:
 
 
 @pytest.mark.parametrize("craft", ["pickle-file", "pickle-in-key", "reduce-key", "forged-cma-fields", "generation--3",
-                                   "generation-10**6", "generation-true", "cma-generation-mismatch"])
+                                   "generation-10**6", "generation-true", "cma-generation-mismatch", "cma-alias-ask",
+                                   "cma-view-ask", "nan-weights", "inf-optimiser-state"])
 def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft):
     import pickle
 
@@ -340,6 +341,26 @@ def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft):
     elif craft == "generation-true":
         _rewrite(checkpoint, lambda s: s.__setitem__("generation", True))
         message = "outside 0..3"
+    elif craft == "cma-alias-ask":  # an alias naming a method replaced it by an array: 'numpy.float64' object is not callable
+        _rewrite(checkpoint, lambda s: s["search"]["es"]["aliases"].append(["mean", "ask"]))
+        message = "does not name two CMA-ES state fields"
+    elif craft == "cma-view-ask":
+        _rewrite(checkpoint, lambda s: s["search"]["es"]["views"].append(["C", "tell", 0, [2], [8], True]))
+        message = "does not name two CMA-ES state fields"
+    elif craft == "nan-weights":  # the policy sampled from NaN probabilities: a RuntimeError deep in torch
+        def poison(s):
+            weights = s["learner"]["policy"]
+            key = next(k for k, v in weights.items() if v.is_floating_point() and v.numel() > 1)
+            weights[key][0] = float("nan")
+        _rewrite(checkpoint, poison)
+        message = r"holds NaN or infinite values in learner\.policy\."
+    elif craft == "inf-optimiser-state":
+        def poison(s):
+            state = s["learner"]["actor_optimizer"]["state"]
+            first = next(iter(state.values()))
+            first["exp_avg"].view(-1)[0] = float("inf")
+        _rewrite(checkpoint, poison)
+        message = r"holds NaN or infinite values in learner\.actor_optimizer\.state"
     else:
         _rewrite(checkpoint, lambda s: s.__setitem__("generation", 2))
         message = "holds a CMA-ES state of 3 generations"

@@ -143,11 +143,30 @@ def rebuild(es, state: dict[str, Any]):
     if not isinstance(state, dict) or state.get("version") != FORMAT_VERSION:
         raise ValueError(f"CMA-ES state of version {state.get('version') if isinstance(state, dict) else '?'}, expected {FORMAT_VERSION}")
     fields, allowed = state["fields"], set(FIELDS) | {p + "[:]" for p in LISTS}
-    for path in list(fields) + list(state["absent"]):
+
+    def field(path: Any) -> bool:
+        if not isinstance(path, str):
+            return False
         head, _, rest = path.rpartition(".")
-        if path not in allowed and not (head in WHOLE and rest.isidentifier() and not rest.startswith("__")
-                                        and rest not in SKIPPED.get(head, ())):
+        return path in allowed or (head in WHOLE and rest.isidentifier() and not rest.startswith("__")
+                                   and rest not in SKIPPED.get(head, ()))
+
+    for path in list(fields) + list(state["absent"]):
+        if not field(path):
             raise ValueError(f"CMA-ES state names {path!r}, which is not a CMA-ES state field")
+    # aliases and views name two fields each, and the first must be an array stored in the state:
+    # one naming a method (``ask``) would replace it by an array (a crafted or damaged file)
+    links = [("aliases", entry, 2) for entry in state["aliases"]] + [("views", entry, 6) for entry in state["views"]]
+    for kind, entry, size in links:
+        if not isinstance(entry, (list, tuple)) or len(entry) != size or not all(field(p) for p in entry[:2]) \
+                or any(str(p).endswith("[:]") for p in entry[:2]) or entry[0] == entry[1]:
+            raise ValueError(f"CMA-ES state {kind} entry {str(entry)[:120]} does not name two CMA-ES state fields")
+        if entry[1] in fields:
+            raise ValueError(f"CMA-ES state {kind} entry names {entry[1]!r}, which the state also stores as a field")
+    targets = {entry[1] for _, entry, _ in links}
+    for _, entry, _ in links:
+        if not isinstance(fields.get(entry[0]), np.ndarray) and entry[0] not in targets:
+            raise ValueError(f"CMA-ES state links {entry[1]!r} to {entry[0]!r}, which holds no stored array")
     d = np.asarray(es.mean).shape
     for path, shape in (("mean", d), ("C", d * 2), ("B", d * 2), ("D", d)):
         if path in fields and np.shape(fields[path]) != shape:

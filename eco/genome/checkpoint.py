@@ -96,12 +96,44 @@ def _read_with_digest(path: str | Path) -> tuple[dict[str, Any], str]:
                               "objects other than tensors and plain values); retrain or restore the file") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{path} holds format {payload.get('format') if isinstance(payload, dict) else '?'!r}, expected {FORMAT!r}")
+    _check_payload(path, payload)
     return payload, digest.hex()
+
+
+def _check_payload(path: Path, payload: dict[str, Any]) -> None:
+    """Refuse a payload whose parts are not what every eco VAE checkpoint holds: ``config`` and
+    ``state_dict`` mappings, the weights tensors with finite values, ``step`` an integer and
+    ``metrics`` a mapping (where present); a digest only proves the file is whole, not that its
+    writer put the right kinds of values in it."""
+    missing = [key for key in ("config", "state_dict") if not isinstance(payload.get(key), dict)]
+    if missing:
+        raise CheckpointError(f"VAE checkpoint {path} lacks {' and '.join(missing)} (a damaged or foreign payload); retrain or restore it")
+    for name, value in payload["state_dict"].items():
+        if not isinstance(value, torch.Tensor):
+            raise CheckpointError(f"VAE checkpoint {path}: its weight {name!r} is a {type(value).__name__}, not a tensor "
+                                  "(a damaged or foreign payload); retrain or restore it")
+        if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+            raise CheckpointError(f"VAE checkpoint {path}: its weight {name!r} holds NaN or infinite values (the file is "
+                                  "damaged, or its training diverged); retrain or restore it")
+    step = payload.get("step", 0)
+    if isinstance(step, bool) or not isinstance(step, int):
+        raise CheckpointError(f"VAE checkpoint {path}: its step is {step!r}, not an integer (a damaged or foreign payload)")
+    if not isinstance(payload.get("metrics", {}), dict):
+        raise CheckpointError(f"VAE checkpoint {path}: its metrics are a {type(payload['metrics']).__name__}, not a "
+                              "mapping (a damaged or foreign payload)")
 
 
 def checkpoint_config(payload: dict[str, Any]) -> GenomeConfig:
     """The GenomeConfig stored in a checkpoint payload."""
     return from_dict(GenomeConfig, payload["config"])
+
+
+def payload_config(path: str | Path, payload: dict[str, Any]) -> GenomeConfig:
+    """``checkpoint_config(payload)`` of the file ``path``; an unreadable config is a CheckpointError naming it."""
+    try:
+        return checkpoint_config(payload)
+    except ValueError as err:
+        raise CheckpointError(f"VAE checkpoint {path} has an unreadable config: {err}") from None
 
 
 def _check_expected(path: Path, config: GenomeConfig, expect: dict[str, int | None]) -> None:
@@ -132,13 +164,7 @@ def load_vae(
     """
     path = Path(path)
     payload, digest = _read_with_digest(path)
-    missing = [key for key in ("config", "state_dict") if not isinstance(payload.get(key), dict)]
-    if missing:
-        raise CheckpointError(f"VAE checkpoint {path} lacks {' and '.join(missing)} (a damaged or foreign payload); retrain or restore it")
-    try:
-        config = checkpoint_config(payload)
-    except ValueError as err:
-        raise CheckpointError(f"VAE checkpoint {path} has an unreadable config: {err}") from None
+    config = payload_config(path, payload)
     _check_expected(
         path, config, {"grid": expect_grid, "label_count": expect_label_count, "latent_size": expect_latent_size}
     )

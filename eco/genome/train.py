@@ -49,7 +49,7 @@ import torch
 
 from eco.config import ConfigError, parse_overrides, to_dict
 from eco.genome.checkpoint import (
-    CheckpointError, checkpoint_config, load_weights, read_checkpoint, save_checkpoint, stored_digest, training_payload,
+    CheckpointError, checkpoint_config, load_weights, payload_config, read_checkpoint, save_checkpoint, stored_digest, training_payload,
 )
 from eco.genome.config import GenomeConfig, TrainConfig, load_genome_config
 from eco.genome.data import batch_stream, heldout_designs, latent_stats_designs, step_seed
@@ -103,7 +103,6 @@ class Trainer:
         export: str | Path | None = None,
     ):
         self.config, self.out, self.device, self.log = config, Path(out), torch.device(device), log
-        self.out.mkdir(parents=True, exist_ok=True)
         torch.manual_seed(config.train.seed)
         if self.device.type == "cuda":
             torch.backends.cudnn.benchmark = True
@@ -131,7 +130,7 @@ class Trainer:
             self.log(f"resumed {path} at step {self.step}")
         elif grow is not None:
             payload = read_checkpoint(grow)
-            small = checkpoint_config(payload)
+            small = payload_config(grow, payload)
             copied = grow_into(self.vae, payload["state_dict"], small.model)
             total = sum(v.numel() for v in self.vae.state_dict().values())
             self.log(
@@ -140,7 +139,7 @@ class Trainer:
             )
         elif init is not None:
             payload = self._load_weights(Path(init), "start from", same_network=True)
-            if checkpoint_config(payload).train.seed == config.train.seed:
+            if payload_config(init, payload).train.seed == config.train.seed:
                 # the data stream is a function of (seed, step): the same seed replays the designs the
                 # initial run was trained on, in the same order
                 self.log(f"--init: {init} was trained with train.seed {config.train.seed} too; set another train.seed to see new designs")
@@ -150,6 +149,9 @@ class Trainer:
         t = self.config.train
         self.heldout = heldout_designs(config.model.grid, t.eval_count, t.heldout_seed)
         self.stats_designs = latent_stats_designs(config, workers=t.data_workers)
+        # the run folder is made once the starting weights are read and accepted: a refused --init,
+        # --grow or --resume writes nothing
+        self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "config.yaml").write_text(_yaml(to_dict(self.config)))
         self.metrics_file = open(self.out / "metrics.jsonl", "a")
         self.writer = _tensorboard(self.out / "tb")
@@ -160,7 +162,7 @@ class Trainer:
         ``same_network``: its network need only be the run's (``VAEConfig.network``), e.g. a
         trained 32³ model starting a coarse 64³ one (``model.grid: 64, resample: 2``)."""
         payload = read_checkpoint(path)
-        stored = checkpoint_config(payload)
+        stored = payload_config(path, payload)
         fits = stored.model.network() == self.config.model.network() if same_network else stored.model == self.config.model
         if not fits:
             what = "network (model config but grid and resample)" if same_network else "model config"
@@ -464,8 +466,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.init and args.grow:
             raise ConfigError("--init and --grow both choose the starting weights: pass one of them")
         trainer = Trainer(config, args.out, args.device, bool(args.resume), args.init, grow=args.grow, export=args.export)
-    except (ConfigError, CheckpointError) as err:
-        parser.error(str(err))
+    except (ConfigError, CheckpointError) as err:  # a refused starting file: one line, exit 2, nothing written
+        return cli.fail("genome train", err)
     metrics = trainer.run(args.max_minutes, fit_steps=args.fit_steps)
     print(json.dumps({k: v for k, v in metrics.items() if isinstance(v, (int, float))}, indent=1))
     return 0

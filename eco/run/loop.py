@@ -95,6 +95,10 @@ class Run:
         expert = pretrained_expert_path(config)
         if expert is not None:
             self.policy.load_expert(0, expert, freeze=True)
+            bad = statefile.first_non_finite(dict(self.policy.experts[0].state_dict()))
+            if bad is not None:
+                raise ConfigError(f"demo.pretrained_expert {expert} holds NaN or infinite values in {bad}: the file is "
+                                  "damaged or its training diverged; retrain it (python -m eco.run.pretrain) or restore it")
         self.learner = PPO(self.policy, self.critic, config.ppo)  # its generator: seeds.ppo
         mean, std = np.asarray(self.vae.latent_mean, np.float64), np.asarray(self.vae.latent_std, np.float64)
         if config.demo.predesign:
@@ -166,6 +170,12 @@ class Run:
         if not isinstance(generation, int) or isinstance(generation, bool) or not 0 <= generation <= self.config.generations:
             raise ConfigError(f"checkpoint {path} counts generation {generation!r}, outside 0..{self.config.generations} "
                               f"(generations in {self.dir.config_path}); the file is not this run's")
+        bad = statefile.first_non_finite(state.get("learner"))
+        if bad is not None:  # NaN weights would only fail later, deep in action sampling
+            raise ConfigError(f"checkpoint {path} holds NaN or infinite values in learner.{bad} (the controller's "
+                              "weights or optimiser state): it is damaged, or the run diverged before it was written; "
+                              "nothing was loaded or changed. Restore the file from a copy, or start the run again "
+                              f"(python -m eco.run --config {self.dir.config_path} --out NEW_DIR)")
         started = state.get("vae_sha256")  # absent in checkpoints written before it was recorded
         if started is not None and started != self.vae.digest:
             raise ConfigError(

@@ -181,3 +181,27 @@ def test_cli_refuses_a_non_run_directory(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "eco.export", str(tmp_path), "--out", str(tmp_path / "x.usd")],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and "not a run directory" in proc.stderr
+
+
+@pytest.mark.parametrize("out, message", [
+    ("/proc/x.usda", "cannot write a file in /proc"),  # was pxr.Tf.ErrorException, a C++ report
+    ("/proc/x.stl", "cannot write a file in /proc"),
+    ("{run}/config.yaml/x.usda", "config.yaml is a file, not a folder"),
+    ("{tmp}/a-folder.usd", "is a folder; name the file to write"),
+])
+def test_an_output_path_that_cannot_be_written_is_one_line_and_nothing_is_written(run_dir, tmp_path, capsys, out, message):
+    from eco.viewer.export_cli import main
+
+    (tmp_path / "a-folder.usd").mkdir()
+    out = out.format(run=run_dir, tmp=tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    capsys.readouterr()
+    assert main([str(run_dir), "--out", out]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("eco export: error:") and message in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_a_usd_save_failure_is_an_os_error_naming_the_file(spec):
+    with pytest.raises(OSError, match=r"cannot write /proc/x.usda: .*(No such file|Unable)"):
+        design_to_usd(spec, "/proc/x.usda")

@@ -27,6 +27,28 @@ def format_of(out: str, given: str | None) -> str:
     return by_suffix
 
 
+def check_out(out: str | Path) -> None:
+    """Refuse an output path that cannot be written, before any work (ValueError saying why): a
+    folder, a path under a file, or a folder that does not take a new file (read-only, /proc)."""
+    import os
+    import tempfile
+
+    path = Path(out)
+    if path.is_dir():
+        raise ValueError(f"--out {out} is a folder; name the file to write (e.g. {path / 'design'}{path.suffix or '.usd'})")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent  # the folders up to --out are made; the nearest existing one must take files
+    if not folder.is_dir():
+        raise ValueError(f"--out {out}: {folder} is a file, not a folder; choose another path")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".eco-export-", dir=folder)
+    except OSError as err:
+        raise ValueError(f"--out {out}: cannot write a file in {folder} ({err.strerror or err}); choose another path") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
 def export_design(run_dir: str, generation: int | None, rank: int, out: str, animate: bool = False,
                   collision: bool = True, fmt: str | None = None) -> str:
     """Export one design of a run (USD, or a glb/obj/stl mesh file); returns a one-line summary.
@@ -34,6 +56,7 @@ def export_design(run_dir: str, generation: int | None, rank: int, out: str, ani
     from eco.viewer.usd import design_to_usd
 
     fmt = format_of(out, fmt)
+    check_out(out)
     if animate and fmt != "usd":
         raise ValueError(f"--animate needs a USD file (--format usd); {fmt} files hold the design at rest")
     view = RunView(run_dir)

@@ -159,7 +159,14 @@ def design_to_usd(spec, path: str | Path, rollout: dict[str, np.ndarray] | None 
     # over ``path`` only once complete: a failed export leaves an existing file as it was
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.{secrets.token_hex(4)}{path.suffix}")
     try:
-        _write_stage(Usd, Gf, Sdf, UsdGeom, UsdPhysics, spec, tmp, rollout, collision=collision, name=name)
+        try:
+            _write_stage(Usd, Gf, Sdf, UsdGeom, UsdPhysics, spec, tmp, rollout, collision=collision, name=name)
+        except Exception as err:  # noqa: BLE001 (pxr raises its own Tf.ErrorException, a multi-line C++ report)
+            if not type(err).__module__.startswith("pxr"):
+                raise
+            lines = [line.strip() for line in str(err).splitlines() if line.strip()]
+            why = next((line.rsplit(" : ", 1)[-1].strip("'") for line in lines if " : " in line), "USD could not save it")
+            raise OSError(f"cannot write {path}: {why}") from None
         with open(tmp, "rb") as f:
             os.fsync(f.fileno())
         os.replace(tmp, path)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+import time
 import http.client
 
 import numpy as np
@@ -113,6 +114,51 @@ def test_client_gui_updates_change_values_only(served):
     target = 1 if slider.value != 1 else 0
     send({"value": target, "visible": False})
     assert slider.value == target and slider.visible
+
+
+def test_client_values_of_the_wrong_type_are_dropped_and_numbers_clamped(served):
+    """A client's slider value "abc", None, [1] or NaN raised in viser's cast (three tracebacks in
+    the viewer's log); 1e9, -1 and 1e308 were stored as they came."""
+    from viser import _messages
+
+    server, viewer = served
+    interface = server.gui._websock_interface
+    loop = server._websock_server._background_event_loop
+
+    def send(handle, value):
+        message = _messages.GuiUpdateMessage(handle._impl.uuid, {"value": value})
+        asyncio.run_coroutine_threadsafe(interface._handle_incoming_message(0, message), loop).result(timeout=20)
+
+    viewer.play.value = False  # the playback thread moves the frame slider
+    time.sleep(0.5)
+    for slider in (viewer.gen_slider, viewer.design_slider, viewer.frame_slider):
+        before = slider.value
+        for bad in ("abc", None, [1], {"a": 1}, True, float("nan"), float("inf")):
+            send(slider, bad)  # raised (ValueError / TypeError) in viser's handler before
+            assert slider.value == before and isinstance(slider.value, int)
+        for far, end in ((1e9, slider.max), (-1, slider.min), (1e308, slider.max), (-1e308, slider.min)):
+            send(slider, far)
+            assert slider.value == end and isinstance(slider.value, int), (slider.label, far, slider.value)
+        send(slider, slider.min + 0.4)  # the step grid: integer sliders get integers
+        assert slider.value == slider.min
+    checkbox = viewer.follow
+    state = checkbox.value
+    for bad in ("yes", 1, None, [True]):
+        send(checkbox, bad)
+        assert checkbox.value is state
+
+
+def test_checked_value_unit_cases():
+    from types import SimpleNamespace as NS
+
+    from eco.viewer.guard import _DROP, checked_value
+
+    slider = NS(value=0.5, props=NS(min=0.0, max=2.0, step=0.25))
+    assert checked_value(slider, 1.3) == 1.25 and checked_value(slider, 9) == 2.0 and checked_value(slider, -3) == 0.0
+    assert checked_value(slider, "1") is _DROP and checked_value(slider, float("nan")) is _DROP
+    vector = NS(value=(1, 2), props=NS(min=(0, 0), max=(3, 4), step=1))
+    assert checked_value(vector, [9, -9]) == (3, 0) and checked_value(vector, [1]) is _DROP
+    assert checked_value(NS(value="x", props=None), 3) is _DROP and checked_value(NS(value="x", props=None), "y") == "y"
 
 
 # ---- bounded resources ---------------------------------------------------------------------------------------

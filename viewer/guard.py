@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import hmac
+import math
 import ipaddress
 import secrets
 import threading
@@ -153,21 +154,79 @@ def guarded_server(host: str, port: int, **kwargs):
     return server, token
 
 
+def _number(value: Any, like: Any, props: Any, index: int | None = None) -> Any:
+    """``value`` as a number of ``like``'s type, clamped to the input's ``min``/``max`` and put on
+    its ``step`` grid; ``_DROP`` when it is not a finite number (a string, a bool, None, NaN)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return _DROP
+
+    def bound(name: str) -> float | None:
+        b = getattr(props, name, None)
+        if isinstance(b, (tuple, list)):
+            b = b[index] if index is not None and index < len(b) else None
+        return float(b) if isinstance(b, (int, float)) and not isinstance(b, bool) and math.isfinite(b) else None
+
+    lo, hi, step = bound("min"), bound("max"), bound("step")
+    value = float(value)
+    if lo is not None:
+        value = max(lo, value)
+    if hi is not None:
+        value = min(hi, value)
+    if step is not None and step > 0 and lo is not None:
+        value = lo + round((value - lo) / step) * step
+        value = min(hi, value) if hi is not None else value
+    return int(round(value)) if isinstance(like, int) else value
+
+
+_DROP = object()
+
+
+def checked_value(state: Any, value: Any) -> Any:
+    """What a client's ``value`` for the GUI input ``state`` (a viser handle's ``_impl``) may be
+    stored as: a bool for a checkbox or button, a finite number clamped to a slider's or number
+    field's range (and step), a string for a text input, a tuple of such of the same length;
+    ``_DROP`` for anything else (the update is ignored, as if never sent)."""
+    current = state.value
+    props = getattr(state, "props", None)
+    if isinstance(current, bool):
+        return value if isinstance(value, bool) else _DROP
+    if isinstance(current, (int, float)):
+        return _number(value, current, props)
+    if isinstance(current, str):
+        return value if isinstance(value, str) and len(value) <= 10_000 else _DROP
+    if isinstance(current, tuple):
+        if not isinstance(value, (list, tuple)) or len(value) != len(current):
+            return _DROP
+        items = tuple(_number(v, c, props, i) if isinstance(c, (int, float)) and not isinstance(c, bool)
+                      else (v if type(v) is type(c) else _DROP) for i, (v, c) in enumerate(zip(value, current)))
+        return _DROP if any(item is _DROP for item in items) else items
+    return _DROP
+
+
 def values_only(server) -> None:
-    """Client GUI updates may change a handle's ``value`` only (not its callbacks, label, disabled...)."""
+    """Client GUI updates may change a handle's ``value`` only (not its callbacks, label, disabled...),
+    and only to a value of the input's type within its range (``checked_value``: a wrong type is
+    dropped, an out-of-range number clamped), so that no client value reaches viser's casts (which
+    raised in its log) or the viewer's callbacks unchecked."""
     from viser import _messages
 
     interface = server.gui._websock_interface
+    inputs = server.gui._gui_input_handle_from_uuid
     handlers = interface._incoming_handlers.get(_messages.GuiUpdateMessage, [])
     for i, handler in enumerate(list(handlers)):
         if getattr(handler, "_eco_values_only", False):
             continue
 
         async def filtered(client_id, message, _handler=handler):
-            updates = {k: v for k, v in message.updates.items() if k == "value"}
-            if not updates:
+            if not isinstance(message.updates, dict) or "value" not in message.updates:
                 return
-            message = _messages.GuiUpdateMessage(message.uuid, updates)
+            handle = inputs.get(message.uuid)
+            if handle is None:
+                return
+            value = checked_value(handle._impl, message.updates["value"])
+            if value is _DROP:
+                return
+            message = _messages.GuiUpdateMessage(message.uuid, {"value": value})
             return await _handler(client_id, message)
 
         filtered._eco_values_only = True

@@ -12,7 +12,8 @@ centred there), repeated until no point is ambiguous. Then every edge has two fa
 vertex one fan: a closed 2-manifold, whose volume is the voxels' plus the bridges' (``added``).
 
 - STL (no parts): one surface of the whole body (all parts as one solid, cavities filled: the
-  outer surface only), one piece when the body is 26-connected (the compiler's rule).
+  outer surface only), one piece (the compiler keeps one face-connected body; edge and corner
+  contacts inside it made the surface non-manifold all the same).
 - glb / obj: one closed mesh per part (soft tissue, one per bone), with its colour (soft tissue
   translucent in glb); a part's bridges may reach into a neighbouring part's cells.
 """

@@ -255,6 +255,22 @@ def _vae_cases(folder: Path) -> list[tuple[Path, str]]:
     return cases
 
 
+def test_a_pretrained_expert_with_nan_weights_is_one_line(tmp_path, capsys):
+    from eco.genome import load_vae, shipped_checkpoint
+    from eco.policy import GraphTransformerExpert
+    from eco.run.config import load_run_config, policy_config
+
+    config = load_run_config(SMOKE)
+    latent = int(load_vae(shipped_checkpoint(16)).latent_mean.shape[0])
+    expert = GraphTransformerExpert(policy_config(config, latent).expert)
+    with torch.no_grad():
+        next(p for p in expert.parameters() if p.numel() > 1).view(-1)[0] = float("nan")
+    path = tmp_path / "nan-expert.pt"
+    expert.save(path)
+    line = refused(tmp_path, capsys, ["--config", str(SMOKE), f"demo.pretrained_expert={path}"])
+    assert "holds NaN or infinite values" in line and str(path) in line, line
+
+
 def test_genome_train_init_from_a_file_without_weights_is_one_line_and_writes_nothing(tmp_path, capsys):
     from eco.genome.train import main as train_main
 

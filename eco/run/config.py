@@ -406,8 +406,9 @@ def check_resume_config(data: Mapping[str, Any], started: Mapping[str, Any] | No
     config = from_dict(RunConfig, data)  # unknown keys and wrong types: refused here, naming the key
     now = dict(_leaves(to_dict(config)))
     if started is not None:
+        # keys the record lacks (added to RunConfig by a later eco, their defaults in force) are not compared
         then = dict(_leaves(started))
-        keys = list(dict.fromkeys([*then, *now]))
+        keys = list(then)
     else:
         then = {STATUS_KEYS[k]: v for k, v in status.items() if k in STATUS_KEYS}
         keys = list(then)

@@ -359,3 +359,11 @@ def test_memory_estimate_is_the_product_it_states():
     config = load_run_config(DEFAULT_CONFIG)
     # 16 + 4 robots, 4 s at 10 Hz = 40 steps, 512 sampled voxels, 44 bytes each
     assert rollout_bytes(config) == 20 * 40 * 512 * VOXEL_STEP_BYTES == 20 * 40 * 512 * 44
+
+
+def test_a_pretraining_with_an_impossible_substep_is_refused_with_the_estimate():
+    from eco.run.pretrain.config import load_pretrain_config
+
+    with pytest.raises(ConfigError, match=r"sim.youngs_modulus = 1e\+15 Pa .* gives a stable substep of .* below the shortest"):
+        load_pretrain_config(None, {"sim": {"youngs_modulus": 1e15}})
+    load_pretrain_config(None, {"sim": {"youngs_modulus": 1e6}})  # a stiff but possible material

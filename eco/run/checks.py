@@ -104,6 +104,13 @@ def check_feasible(config: Any) -> None:
             f"are the best designs kept from one generation to the next, re-evaluated beside its {evo.population_size} "
             "new samples, and cannot outnumber them; set evo.elite_count to at most evo.population_size"
         )
+    check_substep(config)
+
+
+def check_substep(config: Any) -> None:
+    """Refuse a substep below ``MIN_SUBSTEP`` (``check_feasible``); ``config`` is any config with a
+    ``sim`` (its voxel size resolved), ``episode_seconds`` and ``control_steps`` (a run's or a
+    pretraining's)."""
     sim = config.sim
     dt = sim.dt if sim.dt is not None else sim.stable_dt()
     if not dt >= MIN_SUBSTEP:

@@ -213,6 +213,7 @@ def validation_seeds(seed: int, count: int) -> list[int]:
 def finalize(config: PretrainConfig) -> PretrainConfig:
     """Check ranges and fill the derived fields (voxel size, ``ppo.seed`` from ``seed``)."""
     from eco.morph import demo_names
+    from eco.run.checks import check_substep
     from eco.run.config import POLICY_PRESETS, run_seeds
 
     if config.demo not in demo_names():
@@ -233,8 +234,10 @@ def finalize(config: PretrainConfig) -> PretrainConfig:
         raise ConfigError(f"ppo.seed = {config.ppo.seed} is set, but seed decides it (seed = {config.seed} gives "
                           f"{ppo_seed}); drop ppo.seed and choose the trial with seed")
     a = config.resolved_voxel_size
-    return dataclasses.replace(config, voxel_size=a, ppo=dataclasses.replace(config.ppo, seed=ppo_seed),
-                               sim=dataclasses.replace(config.sim, terrain="flat", voxel_size=a))
+    config = dataclasses.replace(config, voxel_size=a, ppo=dataclasses.replace(config.ppo, seed=ppo_seed),
+                                 sim=dataclasses.replace(config.sim, terrain="flat", voxel_size=a))
+    check_substep(config)  # a stiffness whose stable substep is below the bound: refused with the estimate
+    return config
 
 
 def config_from_dict(data: dict[str, Any]) -> PretrainConfig:

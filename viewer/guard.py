@@ -223,11 +223,14 @@ def values_only(server) -> None:
             handle = inputs.get(message.uuid)
             if handle is None:
                 return
-            value = checked_value(handle._impl, message.updates["value"])
+            sent = message.updates["value"]
+            value = checked_value(handle._impl, sent)
             if value is _DROP:
                 return
-            message = _messages.GuiUpdateMessage(message.uuid, {"value": value})
-            return await _handler(client_id, message)
+            result = await _handler(client_id, _messages.GuiUpdateMessage(message.uuid, {"value": value}))
+            if type(value) is not type(sent) or value != sent:  # clamped: the sender's page shows what is stored
+                interface.queue_message(_messages.GuiUpdateMessage(message.uuid, {"value": handle._impl.value}))
+            return result
 
         filtered._eco_values_only = True
         handlers[i] = filtered

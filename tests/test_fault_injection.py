@@ -462,6 +462,7 @@ def test_a_damaged_run_json_is_refused_in_one_line_and_changes_nothing(finished,
     assert "run.json" in text and "status file" in text and ("object" in text or "not JSON" in text)
     assert "attribute" not in text and "codec" not in text
     assert files(finished) == before
+    assert RunDirectory(finished).read_status() == {}  # the lenient reader (sweep, analysis) reads no status
 
 
 def test_out_naming_a_file_is_not_told_to_resume(tmp_path, config):

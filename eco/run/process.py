@@ -114,7 +114,7 @@ def resume_run_directory(path: str | Path, device: str | None, make: Callable[[d
     to ``history.removed.jsonl``), each repair is printed to stderr as ``eco: NOTE`` and kept in
     ``run.notes``, and ``run.json`` says ``running`` again."""
     run_dir = RunDirectory.open(path)
-    run_dir.read_status()  # a damaged run.json is refused before anything is touched
+    run_dir.read_status(strict=True)  # a damaged run.json is refused before anything is touched
     run_dir.lock(announce=False)  # the holder's name is written once the checkpoint is accepted
     try:
         data = yaml.safe_load(run_dir.config_path.read_text())

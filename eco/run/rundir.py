@@ -336,14 +336,17 @@ class RunDirectory:
                 pass
         return full
 
-    def read_status(self) -> dict[str, Any]:
+    def read_status(self, strict: bool = False) -> dict[str, Any]:
         """run.json as a dict; {} when there is none. A run.json that is not a JSON object (garbage
-        bytes, a list, a number, cut off) is refused (``RunDirectoryError``) with what to do."""
+        bytes, a list, a number, cut off) reads as {}, or with ``strict`` (a resume, before it takes
+        the run) is refused (``RunDirectoryError``) with what to do."""
         try:
             raw = self.status_path.read_bytes()
         except FileNotFoundError:
             return {}
         except OSError as err:
+            if not strict:
+                return {}
             raise RunDirectoryError(f"{self.status_path} cannot be read: {err.strerror or err}") from None
         try:
             status = json.loads(raw.decode("utf-8"))
@@ -352,6 +355,8 @@ class RunDirectory:
         else:
             what = f"holds a JSON {_json_kind(status)}, not an object"
         if not isinstance(status, dict):
+            if not strict:
+                return {}
             raise RunDirectoryError(
                 f"{self.status_path} {what}: it is the run's status file (status, start time, eco version), "
                 f"damaged or replaced; restore it from a copy, or delete it and run the command again (a resume "

@@ -23,6 +23,7 @@ from eco.run.checks import VOXEL_STEP_BYTES, rollout_bytes
 from eco.run.config import DEFAULT_CONFIG, load_run_config
 
 REPO = Path(__file__).resolve().parents[1]
+ROOT = REPO
 SMOKE = REPO / "configs" / "smoke.yaml"
 
 
@@ -102,6 +103,11 @@ OVERRIDE_CASES = [
     ("evo.population_size=1000000000", "GiB (1000000004 robots x 40 control steps x 512 voxels x 44 bytes)"),
     ("episode_seconds=1e9", "rollout storage needs about"),
     ("voxel_samples=0", "voxel_samples = 0 must be at least 1"),
+    # impossible runs: refused with the estimate that makes them so (the first hung in the build)
+    ("sim.youngs_modulus=1e15", "gives a stable substep of 1.05e-08 s, below the shortest substep a run accepts (1e-05 s)"),
+    ("sim.dt=1e-7", "sim.dt = 1e-07 s, below the shortest substep a run accepts"),
+    ("sim.dt_safety=1e-6", "gives a stable substep of"),
+    ("evo.elite_count=100", "evo.elite_count = 100 is more than evo.population_size = 16"),
     # malformed overrides
     ("evo.sigma0=[1", "override 'evo.sigma0=[1': not valid YAML"),
     ("evo.sigma0=!!python/object:os.system x", "not valid YAML"),
@@ -229,10 +235,56 @@ def _vae_cases(folder: Path) -> list[tuple[Path, str]]:
         (_write(folder / "other-format.pt", framed({"format": "something/9"})), "expected 'eco.genome.vae/1'"),
         (_write(folder / "bad-config.pt", framed({"format": FORMAT, "config": {"nonsense": 1}, "state_dict": {}})), "unreadable config"),
     ]
+    # sealed (the digest matches) but holding the wrong kinds of values: ints for weights
+    # ('int' object has no attribute 'is_floating_point'), NaN weights, a step that is text
+    from eco.genome.checkpoint import read_checkpoint
+
+    payload = read_checkpoint(shipped_checkpoint(16))
+    ints = {**payload, "state_dict": {k: 3 for k in payload["state_dict"]}}
+    nan = {**payload, "state_dict": dict(payload["state_dict"])}
+    first = next(k for k, v in nan["state_dict"].items() if v.is_floating_point())
+    nan["state_dict"][first] = torch.full_like(nan["state_dict"][first], float("nan"))
+    cases += [
+        (_write(folder / "int-weights.pt", framed(ints)), "is a int, not a tensor"),
+        (_write(folder / "nan-weights.pt", framed(nan)), "holds NaN or infinite values"),
+        (_write(folder / "text-step.pt", framed({**payload, "step": "ten"})), "its step is 'ten', not an integer"),
+    ]
     directory = folder / "a-directory.pt"
     directory.mkdir()
     cases.append((directory, "is a directory"))
     return cases
+
+
+def test_a_pretrained_expert_with_nan_weights_is_one_line(tmp_path, capsys):
+    from eco.genome import load_vae, shipped_checkpoint
+    from eco.policy import GraphTransformerExpert
+    from eco.run.config import load_run_config, policy_config
+
+    config = load_run_config(SMOKE)
+    latent = int(load_vae(shipped_checkpoint(16)).latent_mean.shape[0])
+    expert = GraphTransformerExpert(policy_config(config, latent).expert)
+    with torch.no_grad():
+        next(p for p in expert.parameters() if p.numel() > 1).view(-1)[0] = float("nan")
+    path = tmp_path / "nan-expert.pt"
+    expert.save(path)
+    line = refused(tmp_path, capsys, ["--config", str(SMOKE), f"demo.pretrained_expert={path}"])
+    assert "holds NaN or infinite values" in line and str(path) in line, line
+
+
+def test_genome_train_init_from_a_file_without_weights_is_one_line_and_writes_nothing(tmp_path, capsys):
+    from eco.genome.train import main as train_main
+
+    for path, expected in _vae_cases(tmp_path / "vae"):
+        if path.is_dir():
+            continue
+        out = tmp_path / "never"
+        capsys.readouterr()
+        code = train_main(["--config", str(ROOT / "configs" / "vae" / "grid16.yaml"), "--init", str(path),
+                           "--out", str(out), "train.steps=1"])
+        err = capsys.readouterr().err.strip()
+        assert code == 2 and len(err.splitlines()) == 1 and err.startswith("eco genome train: error:"), (path.name, err)
+        assert expected in err and str(path) in err, (path.name, err)
+        assert not out.exists(), path.name
 
 
 def test_bad_vae_files_are_one_line_naming_the_file(tmp_path, capsys):
@@ -307,3 +359,11 @@ def test_memory_estimate_is_the_product_it_states():
     config = load_run_config(DEFAULT_CONFIG)
     # 16 + 4 robots, 4 s at 10 Hz = 40 steps, 512 sampled voxels, 44 bytes each
     assert rollout_bytes(config) == 20 * 40 * 512 * VOXEL_STEP_BYTES == 20 * 40 * 512 * 44
+
+
+def test_a_pretraining_with_an_impossible_substep_is_refused_with_the_estimate():
+    from eco.run.pretrain.config import load_pretrain_config
+
+    with pytest.raises(ConfigError, match=r"sim.youngs_modulus = 1e\+15 Pa .* gives a stable substep of .* below the shortest"):
+        load_pretrain_config(None, {"sim": {"youngs_modulus": 1e15}})
+    load_pretrain_config(None, {"sim": {"youngs_modulus": 1e6}})  # a stiff but possible material

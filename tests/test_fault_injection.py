@@ -315,7 +315,8 @@ def _add_raw_key(checkpoint: Path, key: str, value) -> None:
 
 
 @pytest.mark.parametrize("craft", ["pickle-file", "pickle-in-key", "reduce-key", "forged-cma-fields", "generation--3",
-                                   "generation-10**6", "generation-true", "cma-generation-mismatch"])
+                                   "generation-10**6", "generation-true", "cma-generation-mismatch", "cma-alias-ask",
+                                   "cma-view-ask", "nan-weights", "inf-optimiser-state"])
 def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft):
     import pickle
 
@@ -340,6 +341,26 @@ def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft):
     elif craft == "generation-true":
         _rewrite(checkpoint, lambda s: s.__setitem__("generation", True))
         message = "outside 0..3"
+    elif craft == "cma-alias-ask":  # an alias naming a method replaced it by an array: 'numpy.float64' object is not callable
+        _rewrite(checkpoint, lambda s: s["search"]["es"]["aliases"].append(["mean", "ask"]))
+        message = "does not name two CMA-ES state fields"
+    elif craft == "cma-view-ask":
+        _rewrite(checkpoint, lambda s: s["search"]["es"]["views"].append(["C", "tell", 0, [2], [8], True]))
+        message = "does not name two CMA-ES state fields"
+    elif craft == "nan-weights":  # the policy sampled from NaN probabilities: a RuntimeError deep in torch
+        def poison(s):
+            weights = s["learner"]["policy"]
+            key = next(k for k, v in weights.items() if v.is_floating_point() and v.numel() > 1)
+            weights[key][0] = float("nan")
+        _rewrite(checkpoint, poison)
+        message = r"holds NaN or infinite values in learner\.policy\."
+    elif craft == "inf-optimiser-state":
+        def poison(s):
+            state = s["learner"]["actor_optimizer"]["state"]
+            first = next(iter(state.values()))
+            first["exp_avg"].view(-1)[0] = float("inf")
+        _rewrite(checkpoint, poison)
+        message = r"holds NaN or infinite values in learner\.actor_optimizer\.state"
     else:
         _rewrite(checkpoint, lambda s: s.__setitem__("generation", 2))
         message = "holds a CMA-ES state of 3 generations"
@@ -361,12 +382,11 @@ def test_a_damaged_history_line_loses_no_intact_record(tmp_path, config, referen
     cut = lines[1][: len(lines[1]) // 2]
     (out / "history.jsonl").write_text("\n".join([lines[0], cut] + lines[2:]) + "\n")
     run = loop.Run.resume(out)
-    kept = [json.loads(x) for x in (out / "history.jsonl").read_text().splitlines()]
-    assert [r["generation"] for r in kept] == [0, 2, 3, 4, 5]
-    assert (out / "history.jsonl").read_text().splitlines() == [lines[0]] + lines[2:]  # verbatim
+    # every intact line verbatim, and the damaged one's record rebuilt exactly from gen_00001.npz
+    assert (out / "history.jsonl").read_text().splitlines() == lines
     assert (out / "history.removed.jsonl").read_text() == cut + "\n"
     err = capsys.readouterr().err
-    assert "line 2" in err and "no record of generation(s) 1" in err
+    assert "line 2" in err and "no record of generation(s) 1" in err and "rebuilt" in err
     assert run.run()[-1]["generation"] == 5 and len(full) == 6
 
 
@@ -378,11 +398,89 @@ def test_a_history_line_is_synced_before_the_checkpoint_that_counts_it(tmp_path,
     assert names == ["history", "checkpoint"] * GENERATIONS
 
 
-def test_a_checkpoint_without_its_history_line_is_reported(finished, capsys):
+def test_a_checkpoint_without_its_history_line_gets_the_record_back(finished, capsys):
     lines = (finished / "history.jsonl").read_text().splitlines()
     (finished / "history.jsonl").write_text("\n".join(lines[:-1]) + "\n")  # a power cut lost the last line
     loop.Run.resume(finished)
-    assert f"no record of generation(s) {GENERATIONS - 1}" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert f"no record of generation(s) {GENERATIONS - 1}" in err and "rebuilt" in err
+    assert (finished / "history.jsonl").read_text().splitlines() == lines
+
+
+def test_a_cut_off_last_history_line_is_moved_aside_and_its_record_rebuilt(finished, reference, capsys):
+    lines = (finished / "history.jsonl").read_text().splitlines()
+    cut = lines[-1][: len(lines[-1]) // 3]
+    (finished / "history.jsonl").write_text("\n".join(lines[:-1] + [cut]))  # no newline: cut off mid-write
+    run = loop.Run.resume(finished)
+    assert (finished / "history.jsonl").read_text().splitlines() == lines
+    assert (finished / "history.removed.jsonl").read_text() == cut + "\n"
+    assert scientific(run.run()) == reference[0]  # nothing left to run; the whole history is there
+
+
+def test_a_history_record_of_the_wrong_type_is_moved_aside_and_rebuilt(finished, capsys):
+    from eco.run.__main__ import summary
+
+    lines = (finished / "history.jsonl").read_text().splitlines()
+    record = json.loads(lines[1])
+    record["best_fitness"] = "high"  # an edited line: summary() formatted it with :.4f (ValueError)
+    edited = json.dumps(record)
+    (finished / "history.jsonl").write_text("\n".join([lines[0], edited] + lines[2:]) + "\n")
+    run = loop.Run.resume(finished)
+    assert (finished / "history.jsonl").read_text().splitlines() == lines
+    assert (finished / "history.removed.jsonl").read_text() == edited + "\n"
+    assert "run directory" in summary(run.run(), finished)
+
+
+def test_a_record_of_an_older_run_is_rebuilt_from_its_arrays(finished, capsys):
+    from eco.run.__main__ import summary
+
+    lines = (finished / "history.jsonl").read_text().splitlines()
+    path = finished / "generations" / "gen_00001.npz"
+    with np.load(path) as data:
+        arrays = {k: data[k] for k in data.files if k != "record"}  # an npz written before the record was kept
+    np.savez(path, **arrays)
+    (finished / "history.jsonl").write_text("\n".join([lines[0]] + lines[2:]) + "\n")
+    run = loop.Run.resume(finished)
+    assert "no PPO statistics" in capsys.readouterr().err
+    history = run.run()
+    assert [r["generation"] for r in history] == list(range(GENERATIONS))
+    old, new = json.loads(lines[1]), history[1]
+    for key in ("fitness", "told_fitness", "peak_fitness", "valid", "reason", "is_elite", "routing", "best_fitness",
+                "mean_fitness", "mean_peak_fitness", "best_index", "valid_fraction", "diverged", "effective_limb_count"):
+        assert new[key] == old[key], key
+    assert new["sigma"] is None and "rebuilt" in new
+    assert "run directory" in summary(history, finished)  # a record without sigma prints too
+
+
+@pytest.mark.parametrize("content", [b"[1, 2, 3]", b"\xff\xfe\x00garbage", b"{\"status\": ", b"42"])
+def test_a_damaged_run_json_is_refused_in_one_line_and_changes_nothing(finished, content):
+    (finished / "run.json").write_bytes(content)
+    before = files(finished)
+    with pytest.raises(RunDirectoryError) as err:
+        loop.Run.resume(finished)
+    text = str(err.value)
+    assert "run.json" in text and "status file" in text and ("object" in text or "not JSON" in text)
+    assert "attribute" not in text and "codec" not in text
+    assert files(finished) == before
+    assert RunDirectory(finished).read_status() == {}  # the lenient reader (sweep, analysis) reads no status
+
+
+def test_out_naming_a_file_is_not_told_to_resume(tmp_path, config):
+    out = tmp_path / "notes.txt"
+    out.write_text("mine")
+    with pytest.raises(RunDirectoryError) as err:
+        loop.Run.start(config, out)
+    assert "is a file, not a directory" in str(err.value) and "--resume" not in str(err.value)
+    assert out.read_text() == "mine"
+
+
+def test_a_lost_record_whose_arrays_are_gone_too_is_named(finished, capsys):
+    lines = (finished / "history.jsonl").read_text().splitlines()
+    (finished / "history.jsonl").write_text("\n".join([lines[0]] + lines[2:]) + "\n")
+    (finished / "generations" / "gen_00001.npz").unlink()
+    loop.Run.resume(finished)
+    err = capsys.readouterr().err
+    assert "generation 1" in err and "cannot be rebuilt" in err and "gen_00001.npz is missing" in err
 
 
 # ---- one writer -----------------------------------------------------------------------------------------------
@@ -581,3 +679,75 @@ def test_a_trusted_version_1_checkpoint_is_upgraded_and_continues_exactly(tmp_pa
     assert upgrade_main([str(out), "--trust"]) == 0
     assert (out / "checkpoints" / "last.v1.pt").is_file()
     assert scientific(loop.Run.resume(out).run()) == history
+
+
+# ---- an edited config.yaml on resume ----------------------------------------------------------------------------
+def _edit_config(run: Path, change) -> None:
+    import yaml
+
+    data = yaml.safe_load((run / "config.yaml").read_text())
+    change(data)
+    (run / "config.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+@pytest.mark.parametrize("key, value", [("evo.population_size", 8), ("episode_seconds", 2.0), ("task", "upright"),
+                                        ("policy.expert.head_widths", [32]), ("sim.youngs_modulus", 5.0e4)])
+def test_a_resume_refuses_an_edit_of_a_key_that_defines_the_experiment(finished, key, value, capsys):
+    from eco.run.__main__ import main
+    from eco.run.config import load_run_config
+
+    def change(data):
+        *path, name = key.split(".")
+        node = data
+        for part in path:
+            node = node[part]
+        node[name] = value
+
+    _edit_config(finished, change)
+    before = files(finished)
+    capsys.readouterr()
+    assert main(["--resume", str(finished)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("eco run: error:")
+    assert f"{key}:" in err and "when the run started" in err and "eco run --config" in err and "--out NEW_DIR" in err
+    if key == "task":
+        assert "fitness.task" not in err and "sim.terrain" not in err  # the key the user wrote, not what it derives
+    assert files(finished) == before
+    # the advice works: a new run from the edited config.yaml with the change on the command line
+    command = err.split("eco run --config ", 1)[1].split()
+    overrides = dict(item.split("=", 1) for item in command[3:])
+    from eco.config import parse_overrides
+
+    resolved = load_run_config(command[0], parse_overrides([f"{k}={v}" for k, v in overrides.items()]))
+    section, _, name = key.rpartition(".")
+    got = resolved
+    for part in key.split("."):
+        got = got[part] if isinstance(got, dict) else getattr(got, part)
+    assert list(got) == value if isinstance(value, list) else got == value
+
+
+def test_a_resume_takes_an_edit_of_generations(finished, config, capsys):
+    _edit_config(finished, lambda data: data.update(generations=GENERATIONS + 1))
+    history = loop.Run.resume(finished).run()
+    assert [r["generation"] for r in history] == list(range(GENERATIONS + 1))
+
+
+def test_a_checkpoint_without_a_copy_of_the_config_is_checked_against_run_json(finished):
+    from eco import statefile
+
+    path = finished / "checkpoints" / "last.pt"
+    state = statefile.read(path, loop.CHECKPOINT_FORMAT)
+    del state["config"]  # written by an eco from before the copy was kept
+    statefile.write(path, state, loop.CHECKPOINT_FORMAT)
+    _edit_config(finished, lambda data: data.update(task="upright"))
+    with pytest.raises(ConfigError, match=r"task: 'flat' when the run started, 'upright' now"):
+        loop.Run.resume(finished)
+
+
+def test_a_deciding_key_on_the_command_line_rederives_what_it_decides(finished):
+    from eco.run.config import derived_values, load_run_config
+
+    config = load_run_config(finished / "config.yaml", {"task": "upright", "seed": 9})
+    assert config.fitness.task == "upright" and config.sim.terrain == "flat" and config.ppo.seed == derived_values(config)["ppo.seed"]
+    with pytest.raises(ConfigError, match="fitness.task"):  # set against its decider on the command line: still refused
+        load_run_config(finished / "config.yaml", {"task": "upright", "fitness": {"task": "flat"}})

@@ -21,13 +21,15 @@ import numpy as np
 import torch
 
 from eco import statefile
-from eco.config import ConfigError
+from eco.config import ConfigError, to_dict
 from eco.evo import LatentSearch
+from eco.files import to_json_line
 from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
 from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
 from eco.rl import PPO
-from eco.run.config import RunConfig, config_from_dict, policy_config, pretrained_expert_path
+from eco.run.config import (RunConfig, check_resume_config, config_from_dict, policy_config,
+                            pretrained_expert_path)
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.process import (check_device, create_run_directory, prepare_process, resume_run_directory,  # noqa: F401
                              rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
@@ -60,6 +62,20 @@ def _nanmean(values: np.ndarray | None) -> float | None:
     return float(np.nanmean(values))
 
 
+def started_config(run_dir: RunDirectory) -> dict[str, Any] | None:
+    """The resolved config kept in the run's checkpoint (the one it was started with); None when
+    there is no checkpoint, it cannot be read (``_load_checkpoint`` then says why) or it has no copy
+    (written by an older eco)."""
+    if not run_dir.checkpoint_path.is_file():
+        return None
+    try:
+        state = statefile.read(run_dir.checkpoint_path, CHECKPOINT_FORMAT)
+    except statefile.StateFileError:
+        return None
+    config = state.get("config") if isinstance(state, dict) else None
+    return config if isinstance(config, dict) else None
+
+
 class Run:
     """A run in a run directory; build with ``Run.start`` or ``Run.resume``."""
 
@@ -79,6 +95,10 @@ class Run:
         expert = pretrained_expert_path(config)
         if expert is not None:
             self.policy.load_expert(0, expert, freeze=True)
+            bad = statefile.first_non_finite(dict(self.policy.experts[0].state_dict()))
+            if bad is not None:
+                raise ConfigError(f"demo.pretrained_expert {expert} holds NaN or infinite values in {bad}: the file is "
+                                  "damaged or its training diverged; retrain it (python -m eco.run.pretrain) or restore it")
         self.learner = PPO(self.policy, self.critic, config.ppo)  # its generator: seeds.ppo
         mean, std = self.vae.latent_prior()
         if config.demo.predesign:
@@ -111,8 +131,12 @@ class Run:
         Takes the run's writer lock first (a second writer is refused), then removes temporary
         files of killed writes, loads and checks the checkpoint (digest, generation), and keeps
         every intact history line of the generations it counts; what it repaired is printed."""
-        return resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
-                                    lambda run: run.generation)
+        def make(data, run_dir: RunDirectory) -> "Run":
+            # an edited config.yaml may change only RESUME_MAY_CHANGE keys (generations, device, ...)
+            check_resume_config(data, started_config(run_dir), run_dir.read_status(), run_dir.path)
+            return cls(config_from_dict(data), run_dir)
+
+        return resume_run_directory(path, device, make, lambda run: run.generation)
 
     # ---- checkpoints -----------------------------------------------------------------------------
     def _save_checkpoint(self) -> None:
@@ -124,6 +148,7 @@ class Run:
             "loop_rng": self.rng.bit_generator.state,
             "rng": _rng_states(),
             "vae_sha256": self.vae.digest,
+            "config": to_dict(self.config),  # what the run was started with: a resume refuses edits to it
         }
         # plain values and tensors only, digest-checked (eco.statefile): a checkpoint cannot carry code
         statefile.write(self.dir.checkpoint_path, state, CHECKPOINT_FORMAT)
@@ -145,6 +170,12 @@ class Run:
         if not isinstance(generation, int) or isinstance(generation, bool) or not 0 <= generation <= self.config.generations:
             raise ConfigError(f"checkpoint {path} counts generation {generation!r}, outside 0..{self.config.generations} "
                               f"(generations in {self.dir.config_path}); the file is not this run's")
+        bad = statefile.first_non_finite(state.get("learner"))
+        if bad is not None:  # NaN weights would only fail later, deep in action sampling
+            raise ConfigError(f"checkpoint {path} holds NaN or infinite values in learner.{bad} (the controller's "
+                              "weights or optimiser state): it is damaged, or the run diverged before it was written; "
+                              "nothing was loaded or changed. Restore the file from a copy, or start the run again "
+                              f"(python -m eco.run --config {self.dir.config_path} --out NEW_DIR)")
         started = state.get("vae_sha256")  # absent in checkpoints written before it was recorded
         if started is not None and started != self.vae.digest:
             raise ConfigError(
@@ -235,6 +266,7 @@ class Run:
             mass_bias=result.mass_bias,
             **{k: getattr(result, k) for k in ("mass_bias_m", "mass_bias_fraction") if getattr(result, k) is not None},
             joint_count=result.joint_count,
+            record=np.asarray(to_json_line(record)),  # the history line, so that a lost one is rebuilt exactly
         )
         if result.rollout is not None:
             self.dir.save_rollout(g, index=np.int64(result.best), **result.rollout)

@@ -21,6 +21,8 @@ def test_sim_benchmark_runs_both_stacks_and_ends_with_json(capsys):
         assert figures["nodes"] > 0 and figures["robots"] == 2
         for key in ("build_s", "sim_s_per_s", "node_substeps_per_s", "peak_memory_mb"):
             assert figures[key] > 0, (stack, key)
+    # our build is timed apart from the kernels' compilation and loading (a one-robot build first)
+    assert summary["stacks"]["ours"]["kernel_load_s"] > 0
         assert figures["diverged"] is False
     assert summary["stacks"]["ours"]["nodes"] == summary["stacks"]["vbd"]["nodes"]
     assert summary["stacks"]["ours"]["graph"] is True

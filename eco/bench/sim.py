@@ -133,8 +133,16 @@ def _run_ours(args) -> dict:
     from eco.sim import SimConfig, build_simulation
 
     specs, device = _worker_setup(args)
-    t0 = time.perf_counter()
     config = SimConfig(spring_evaluation=args.spring_evaluation)
+    # a one-robot build and period first: every kernel compiled (or read from Warp's cache) and
+    # loaded, so that build_s is the population's own build, not kernel compilation
+    t0 = time.perf_counter()
+    warm = build_simulation(specs[:1], config, device=str(device), capture=not args.no_capture)
+    warm.step(wp.zeros(warm.joint_count, dtype=wp.float32, device=device))
+    wp.synchronize_device(device)
+    kernel_load_s = time.perf_counter() - t0
+    del warm
+    t0 = time.perf_counter()
     sim = build_simulation(specs, config, device=str(device), capture=not args.no_capture)
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0
@@ -164,6 +172,7 @@ def _run_ours(args) -> dict:
         "substeps_per_period": sim.substeps,
         "graph": sim.graph is not None,
         "spring_evaluation": sim.spring_evaluation,
+        "kernel_load_s": kernel_load_s,
         "build_s": build_s,
         **_throughput(sim.node_count, sim.substeps, periods, sim.config.control_hz, wall, cpu, device),
         "torch_views": sim.obs is not None,
@@ -414,6 +423,7 @@ def main(argv: list[str] | None = None) -> int:
         ("substep dt [s]", "dt", "{:.3g}"),
         ("substeps / control period", "substeps_per_period", "{:.0f}"),
         ("graph replay", "graph", "{}"),
+        ("kernel compile/load [s]", "kernel_load_s", "{:.2f}"),
         ("build [s]", "build_s", "{:.2f}"),
         ("simulated s / wall s", "sim_s_per_s", "{:.4g}"),
         ("node-substeps / s", "node_substeps_per_s", "{:.3e}"),

@@ -62,11 +62,16 @@ class UNet3d(nn.Module):
         (no padding); the grid's zero padding is restored by zeroing every intermediate at cells
         outside the grid (``_inside``), which is what ``padding=1`` feeds the next layer there.
         """
+        return self.forward_masked(patches, *patch_masks(origin, grid_cells))
+
+    def forward_masked(self, patches: torch.Tensor, skip_inside: torch.Tensor, up_inside: torch.Tensor) -> torch.Tensor:
+        """``forward_patches`` with its two masks given (``patch_masks``: the same for every
+        U-Net that reads these cubes)."""
         skip = torch.relu(nn.functional.conv3d(patches, self.encode_fine.weight, self.encode_fine.bias))  # cells origin+1..8
-        skip = skip * _inside(origin + 1, 8, grid_cells, skip.dtype)
+        skip = skip * skip_inside
         coarse = torch.relu(nn.functional.conv3d(nn.functional.max_pool3d(skip, 2), self.encode_coarse.weight,
                                                  self.encode_coarse.bias))  # coarse cells (origin+1)/2 + 1..2
-        up = torch.relu(self.up(coarse)) * _inside(origin + 3, 4, grid_cells, skip.dtype)  # cells origin+3..6
+        up = torch.relu(self.up(coarse)) * up_inside  # cells origin+3..6
         joined = torch.cat([skip[:, :, 2:6, 2:6, 2:6], up], dim=1)
         return torch.relu(nn.functional.conv3d(joined, self.decode.weight, self.decode.bias))  # cells origin+4..5
 
@@ -75,12 +80,18 @@ class UNet3d(nn.Module):
 PATCH_CELLS = 10
 
 
-def _inside(start: torch.Tensor, size: int, grid_cells: int, dtype: torch.dtype) -> torch.Tensor:
-    """(P, 1, size, size, size) 1 where the cell ``start + (i, j, k)`` lies in the grid, else 0;
+def _inside(start: torch.Tensor, size: int, grid_cells: int) -> torch.Tensor:
+    """(P, 1, size, size, size) bool: whether the cell ``start + (i, j, k)`` lies in the grid;
     ``start`` (P, 3) int64."""
     cells = start[:, :, None] + torch.arange(size, device=start.device)  # (P, 3, size)
-    axis = ((cells >= 0) & (cells < grid_cells)).to(dtype)
-    return (axis[:, 0, :, None, None] * axis[:, 1, None, :, None] * axis[:, 2, None, None, :]).unsqueeze(1)
+    axis = (cells >= 0) & (cells < grid_cells)
+    return (axis[:, 0, :, None, None] & axis[:, 1, None, :, None] & axis[:, 2, None, None, :]).unsqueeze(1)
+
+
+def patch_masks(origin: torch.Tensor, grid_cells: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """The masks of ``UNet3d.forward_patches`` for cubes at ``origin`` (P, 3): the skip features'
+    cells (origin + 1..8) and the upsampled features' (origin + 3..6) inside the grid, bool."""
+    return _inside(origin + 1, 8, grid_cells), _inside(origin + 3, 4, grid_cells)
 
 
 class VoxelBranch(nn.Module):
@@ -159,7 +170,7 @@ class VoxelBranch(nn.Module):
         cell_features = segment_max(features[cubes.order], cubes.run, features.shape[0])  # (V, C): rows past the last run stay 0
         patches = broadcast(cell_features, cubes.cube_run) * cubes.found.to(features.dtype)  # (B * 1000, C)
         patches = patches.view(bones, PATCH_CELLS, PATCH_CELLS, PATCH_CELLS, width).permute(0, 4, 1, 2, 3)
-        out = self.unet.forward_patches(patches, cubes.origin, self.config.grid_cells)  # (B, F, 2, 2, 2)
+        out = self.unet.forward_masked(patches, cubes.skip_inside, cubes.up_inside)  # (B, F, 2, 2, 2)
         return out.flatten(2).gather(2, cubes.corner.view(-1, 1, 1).expand(-1, out.shape[1], 1)).squeeze(2)
 
 
@@ -175,7 +186,7 @@ class BoneCubes:
     ``cube_run`` (B * 1000,) the run each cube cell reads and ``found`` (B * 1000, 1) bool whether
     it holds any voxel; ``origin`` (B, 3) int64 the cube's first cell (odd: the cube's pooling
     windows are the grid's); ``corner`` (B,) which of the 2^3 output cells (origin + 4 or 5 per
-    axis) is the bone's.
+    axis) is the bone's; ``skip_inside``, ``up_inside`` the U-Net's masks (``patch_masks``).
     """
 
     order: torch.Tensor
@@ -184,6 +195,8 @@ class BoneCubes:
     found: torch.Tensor
     origin: torch.Tensor
     corner: torch.Tensor
+    skip_inside: torch.Tensor
+    up_inside: torch.Tensor
 
 
 def grid_cells_of(position: torch.Tensor, grid_cells: int, half_width: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -223,5 +236,6 @@ def _build_bone_cubes(batch: GraphBatch, cells: int, half_width: float) -> BoneC
     at = torch.searchsorted(key, query).clamp(max=voxel_count - 1)
     found = ((key[at] == query) & (query >= 0)).unsqueeze(1)
     pick = bone_ijk - origin - 4  # (B, 3) in {0, 1}
+    skip_inside, up_inside = patch_masks(origin, cells)
     return BoneCubes(order=order, run=run, cube_run=run[at], found=found, origin=origin,
-                     corner=(pick[:, 0] * 2 + pick[:, 1]) * 2 + pick[:, 2])
+                     corner=(pick[:, 0] * 2 + pick[:, 1]) * 2 + pick[:, 2], skip_inside=skip_inside, up_inside=up_inside)

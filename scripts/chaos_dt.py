@@ -9,13 +9,16 @@ at the end, eco.evo.fitness) is recorded. At the factors of --perturb-at (defaul
 nodes' initial velocities perturbed by 1e-9 m/s (random directions): the COM separation over time
 and |d_T - d_T'| measure the sensitivity to the initial state.
 """
-import argparse, sys, time
+import argparse
+import sys
+import time
+
 import numpy as np
 import torch
-import warp as wp
 
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from energy_audit import vae_designs  # noqa: E402
+
 from eco.sim import SimConfig, build_simulation  # noqa: E402
 
 A = 0.04
@@ -80,7 +83,8 @@ def main():
         print(f"k {k} dt {sim.dt:.3e} {time.time() - t0:.0f} s", flush=True)
         for name in seqs:
             d = results[f"d_{name}_k{k}"]
-            print(f"  {name}: d_T mean {d.mean():.3f} median {np.median(d):.3f} max {d.max():.3f} m; frozen {results[f'frozen_{name}_k{k}'].sum()}", flush=True)
+            frozen = results[f"frozen_{name}_k{k}"].sum()
+            print(f"  {name}: d_T mean {d.mean():.3f} median {np.median(d):.3f} max {d.max():.3f} m; frozen {frozen}", flush=True)
             if f"dp_{name}_k{k}" in results:
                 dd = np.abs(results[f"dp_{name}_k{k}"] - d)
                 print(f"  {name}: |d_T - d_T(1e-9 perturbed)| median {np.median(dd):.3g} max {dd.max():.3g} m", flush=True)

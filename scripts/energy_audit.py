@@ -3,7 +3,11 @@
 python scripts/energy_audit.py --designs 8 --seconds 2 --mode passive|random|square [--terrain flat]
 Prints per design: max excess E(t)-E(0)-W(t) [J], W at end, E(0), max COM rise, max voxel height.
 """
-import argparse, dataclasses, json, sys, time
+import argparse
+import json
+import sys
+import time
+
 import numpy as np
 import torch
 
@@ -43,7 +47,7 @@ def evolved_designs(pattern="/work/main/runs/repro-16/*/seed-*/generations/gen_*
                 if key not in found or found[key][0] < fit:
                     found[key] = (float(fit), lab)
     specs = []
-    for fit, lab in sorted(found.values(), key=lambda t: -t[0]):
+    for _fit, lab in sorted(found.values(), key=lambda t: -t[0]):
         s = compile_robot(lab, voxel_size=A)
         if not isinstance(s, InvalidDesign):
             specs.append(s)

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
 import torch
 
 from eco.genome.calibrate import calibration_designs
@@ -58,7 +57,8 @@ def main() -> None:
     print(f"{args.checkpoint}: {args.count} calibration designs of grid {vae.config.grid}")
     base = vae.logit_bias.clone()
     random_z = random_latents(vae, args.random, 0) if args.random else None
-    print("  empty    bone   occupied_iou  bone_iou  bone_id_accuracy" + ("  random_valid  rigid_ratio  too_few_joints" if args.random else ""))
+    print("  empty    bone   occupied_iou  bone_iou  bone_id_accuracy"
+          + ("  random_valid  rigid_ratio  too_few_joints" if args.random else ""))
     for e in args.empty:
         for b in args.bone:
             offset = torch.zeros(logits.shape[1])

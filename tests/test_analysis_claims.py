@@ -133,8 +133,7 @@ def test_the_committed_claims_block_is_what_the_committed_results_give(tmp_path)
     from eco.analysis.__main__ import main as analysis_main
 
     doc, results = ROOT / "docs" / "reproduction.md", ROOT / "docs" / "reproduction"
-    if not any(results.glob("*/*/seed-*/run.json")):
-        pytest.skip("no committed repro-16 results yet (docs/reproduction/repro-16)")
+    assert any(results.glob("*/*/seed-*/run.json")), "the committed results (docs/reproduction/*/*/seed-*) are missing"
     text = doc.read_text()
     assert claims.BEGIN in text and claims.END in text, "docs/reproduction.md has no generated claims block"
     committed = text[text.index(claims.BEGIN):text.index(claims.END) + len(claims.END)]

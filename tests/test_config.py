@@ -69,7 +69,8 @@ def test_fixed_length_tuples_are_checked_per_position():
 
 def test_exponent_without_a_dot_reads_as_a_float(tmp_path):
     # PyYAML (YAML 1.1) reads "1e-3" as a string; a learning rate typed that way must be a number
-    assert parse_overrides(["inner.rate=1e-3", "a=-2E+4", "b=1.5", "c=1e3x"]) == {"inner": {"rate": 0.001}, "a": -20000.0, "b": 1.5, "c": "1e3x"}
+    assert parse_overrides(["inner.rate=1e-3", "a=-2E+4", "b=1.5", "c=1e3x"]) == {
+        "inner": {"rate": 0.001}, "a": -20000.0, "b": 1.5, "c": "1e3x"}
     path = tmp_path / "c.yaml"
     path.write_text("inner:\n  rate: 5e-4\n")
     assert from_dict(Outer, load_yaml(path)).inner.rate == 0.0005

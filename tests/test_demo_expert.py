@@ -1,8 +1,9 @@
 """The shipped Demo 1 expert walks (CPU, 10 s): eco.run.pretrain.walk against zero action and random.
 
-Threshold (``WalkCriterion``): over a 10 s episode the whole-body COM moves forward at least 2 body
-lengths (Demo 1 at 16^3: 0.36 m along x, so 0.72 m, 7.2 cm/s) more than the better of the
-zero-action and uniformly random policies, with the torso upright (<u_body, z> >= 0.9, the
+Threshold (written below as MARGIN_BODY_LENGTHS, UPRIGHT_FRACTION and ETA_COS, not read from
+``WalkCriterion``, whose defaults a test checks against them): over a 10 s episode the whole-body
+COM moves forward at least 2 body lengths (Demo 1 at 16^3: 0.36 m along x, so 0.72 m, 7.2 cm/s)
+more than the better of the zero-action and uniformly random policies, with the torso upright (<u_body, z> >= 0.9, the
 pretraining reward's test) at least 80% of the control steps. Why these numbers, measured on the
 CPU (8 copies, 10 s, 2026-12-17): zero action stands still (COM +0.0000 m, upright 100%); the random
 policy moves the COM +0.10 to +0.16 m on average with a spread of 0.24 m across copies (max 0.56 m)
@@ -27,15 +28,20 @@ DEMO = "quadruped-radial-8dof"
 EXPERT = EXPERTS_DIR / f"{DEMO}-16.pt"
 
 
+#: The walking bar (see the module docstring): forward COM margin over the better reference [body
+#: lengths], least upright fraction of the control steps, and the uprightness cosine threshold.
+MARGIN_BODY_LENGTHS, UPRIGHT_FRACTION, ETA_COS = 2.0, 0.8, 0.9
+
 MISSING = (f"{EXPERT} is missing: train it (scripts/gpu/pretrain22.sh, then scripts/gpu/unpack22.sh) or with "
-           "python -m eco.run.pretrain --config configs/pretrain/demo1-16.yaml, and copy RUN/expert.pt and RUN/expert.json to that name and its .json")
+           "python -m eco.run.pretrain --config configs/pretrain/demo1-16.yaml, and copy RUN/expert.pt and RUN/expert.json "
+           "to that name and its .json")
 
 
 # The three 16^3 experts ship (eco/assets/experts/, issue 22): a missing one is a failure, not a skip.
 @pytest.fixture(scope="module")
 def report():
     assert EXPERT.is_file(), MISSING
-    return walk_report(EXPERT, DEMO, grid=16, robots=4, seconds=10.0)
+    return walk_report(EXPERT, DEMO, grid=16, robots=4, seconds=10.0, eta_cos=ETA_COS)
 
 
 def test_the_demo1_expert_ships_with_its_sidecar():
@@ -47,12 +53,17 @@ def test_the_demo1_expert_ships_with_its_sidecar():
 
 
 def test_the_demo1_expert_walks(report):
-    criterion = WalkCriterion()
     assert report["zero"]["com_forward"] == pytest.approx(0.0, abs=0.01)  # the reference stands still
     assert report["expert"]["frozen"] == 0
-    assert report["margin_body_lengths"] >= criterion.margin_body_lengths, report
-    assert report["expert"]["upright_fraction"] >= criterion.upright_fraction, report
-    assert walks(report, criterion)
+    assert report["margin_body_lengths"] >= MARGIN_BODY_LENGTHS, report
+    assert report["expert"]["upright_fraction"] >= UPRIGHT_FRACTION, report
+    assert walks(report, WalkCriterion(MARGIN_BODY_LENGTHS, UPRIGHT_FRACTION, ETA_COS))
+
+
+def test_walk_criterion_defaults_are_the_bar():
+    """``walks(report)`` and ``python -m eco.run.pretrain.walk`` judge by the defaults: the bar above."""
+    assert WalkCriterion() == WalkCriterion(margin_body_lengths=MARGIN_BODY_LENGTHS, upright_fraction=UPRIGHT_FRACTION,
+                                            eta_cos=ETA_COS)
 
 
 def test_walk_criterion_refuses_a_standing_or_tumbling_body(report):

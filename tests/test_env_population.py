@@ -5,6 +5,7 @@ same PPO samples, bit for bit on the CPU)."""
 from __future__ import annotations
 
 import dataclasses
+import zlib
 
 import numpy as np
 import pytest
@@ -57,7 +58,7 @@ def random_walk(rng, robots, steps):
 @pytest.mark.parametrize("task", ["flat", "upright", "potholes"])
 @pytest.mark.parametrize("measure", ["displacement", "progress"])
 def test_task_reward_equals_numpy_step_rewards_bit_for_bit(task, measure):
-    rng = np.random.default_rng(hash((task, measure)) % 2**32)
+    rng = np.random.default_rng(zlib.crc32(f"{task}/{measure}".encode()))  # the same data in every process
     config = FitnessConfig(task=task, still_measure=measure, voxel_size=0.03)
     com, low = random_walk(rng, 64, 50)
     ours = torch_rewards(TaskReward(config), com, low)

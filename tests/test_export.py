@@ -3,19 +3,19 @@ the usdchecker validators, Newton's USD importer, and the ``python -m eco.export
 
 from __future__ import annotations
 
-import importlib.util
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-pxr = pytest.importorskip("pxr")
+from eco.morph import compile_robot, demo_design
+from eco.viewer.demo_run import write_demo_run
+from eco.viewer.rundata import RunView
+from eco.viewer.usd import check_compliance, design_to_usd, quat_to_matrix
 
-from eco.morph import compile_robot, demo_design  # noqa: E402
-from eco.viewer.demo_run import write_demo_run  # noqa: E402
-from eco.viewer.rundata import RunView  # noqa: E402
-from eco.viewer.usd import check_compliance, design_to_usd, quat_to_matrix  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -109,7 +109,7 @@ def test_cli_animated_export(run_dir, tmp_path):
 
     out = tmp_path / "best.usd"
     proc = subprocess.run([sys.executable, "-m", "eco.export", str(run_dir), "--generation", "1", "--rank", "0",
-                           "--out", str(out), "--animate"], capture_output=True, text=True, timeout=120)
+                           "--out", str(out), "--animate"], capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr
     assert "animated frames" in proc.stdout
     view = RunView(run_dir)
@@ -141,12 +141,9 @@ def test_cli_animated_export(run_dir, tmp_path):
 
 
 def test_newton_imports_the_stage(spec, tmp_path):
-    if importlib.util.find_spec("newton") is None:
-        pytest.skip("newton is not installed")
-    if importlib.util.find_spec("newton_usd_schemas") is None:
-        pytest.skip("Newton's USD importer needs the newton-usd-schemas package (pip install newton-usd-schemas); "
-                    "it is not a declared dependency of eco yet")
+    """Newton's USD importer needs the newton-usd-schemas package, which the dev extra installs."""
     import newton
+    import newton_usd_schemas  # noqa: F401  (pip install -e ".[dev]")
 
     path = design_to_usd(spec, tmp_path / "robot.usd")
     builder = newton.ModelBuilder()
@@ -173,11 +170,11 @@ def test_newton_imports_the_stage(spec, tmp_path):
 ])
 def test_cli_refuses_bad_requests(run_dir, tmp_path, args, message):
     proc = subprocess.run([sys.executable, "-m", "eco.export", str(run_dir), "--out", str(tmp_path / "x.usd"), *args],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 2 and message in proc.stderr, proc.stderr
 
 
 def test_cli_refuses_a_non_run_directory(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "eco.export", str(tmp_path), "--out", str(tmp_path / "x.usd")],
-                          capture_output=True, text=True, timeout=120)
+                          capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 2 and "not a run directory" in proc.stderr

@@ -17,6 +17,7 @@ import errno
 import json
 import os
 import random
+import shlex
 import shutil
 import subprocess
 import sys
@@ -221,7 +222,7 @@ def _fd_path(fd: int) -> str:
 def kill_points(log) -> list[int]:
     """Every event of generation 1 and of creation, plus the last events (finish)."""
     picked = []
-    for i, (kind, path) in enumerate(log):
+    for i, (_kind, path) in enumerate(log):
         if "gen_00001" in path or "creating" in path or i >= len(log) - 2:
             picked.append(i)
     # the history append and checkpoint of generation 1: the ones after its rollout
@@ -283,11 +284,13 @@ def test_every_bit_flip_and_truncation_of_the_checkpoint_is_refused_and_changes_
 
 
 class _Payload:
+    """Pickles to a call of ``os.system("touch MARKER")``: unpickling it creates ``marker``."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
     def __reduce__(self):
-        return (os.system, (f"touch {MARKER}",))
-
-
-MARKER = Path("/tmp/eco-fault-injection-marker")
+        return (os.system, (f"touch {shlex.quote(str(self.marker))}",))
 
 
 def _rewrite(checkpoint: Path, change) -> None:
@@ -316,19 +319,19 @@ def _add_raw_key(checkpoint: Path, key: str, value) -> None:
 
 @pytest.mark.parametrize("craft", ["pickle-file", "pickle-in-key", "reduce-key", "forged-cma-fields", "generation--3",
                                    "generation-10**6", "generation-true", "cma-generation-mismatch"])
-def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft):
+def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft, tmp_path):
     import pickle
 
     checkpoint = finished / "checkpoints" / "last.pt"
-    MARKER.unlink(missing_ok=True)
+    marker = tmp_path / "code-ran"  # what the crafted code would create (outside the run directory)
     if craft == "pickle-file":  # the version-1 format, a torch pickle, with code in it
-        torch.save({"version": 2, "generation": 1, "x": _Payload()}, checkpoint)
+        torch.save({"version": 2, "generation": 1, "x": _Payload(marker)}, checkpoint)
         message = "pickle"
     elif craft == "pickle-in-key":  # a state file cannot hold bytes at all: forge them as an array of uint8
-        _rewrite(checkpoint, lambda s: s["search"].__setitem__("es", np.frombuffer(pickle.dumps(_Payload()), np.uint8)))
+        _rewrite(checkpoint, lambda s: s["search"].__setitem__("es", np.frombuffer(pickle.dumps(_Payload(marker)), np.uint8)))
         message = "does not fit|malformed"
     elif craft == "reduce-key":  # one key added to a sealed file, naming a callable the way pickle does
-        _add_raw_key(checkpoint, "x", {"__reduce__": ["os.system", [f"touch {MARKER}"]]})
+        _add_raw_key(checkpoint, "x", {"__reduce__": ["os.system", [f"touch {shlex.quote(str(marker))}"]]})
         message = "unknown tag"
     elif craft == "forged-cma-fields":
         _rewrite(checkpoint, lambda s: s["search"]["es"]["fields"].__setitem__("opts", {"randn": "os.system"}))
@@ -346,7 +349,7 @@ def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft):
     before = files(finished)
     with pytest.raises(ConfigError, match=message):
         loop.Run.resume(finished)
-    assert not MARKER.exists(), "the crafted checkpoint ran code"
+    assert not marker.exists(), "the crafted checkpoint ran code"
     assert files(finished) == before
 
 
@@ -530,7 +533,6 @@ EOF
 
 # ---- eco.export -------------------------------------------------------------------------------------------
 def test_a_failed_export_leaves_the_existing_file_as_it_was(tmp_path, monkeypatch):
-    pytest.importorskip("pxr")
     from eco.morph import compile_robot, demo_design
     from eco.viewer import usd
 

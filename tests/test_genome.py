@@ -6,13 +6,14 @@ import dataclasses
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
 from eco.config import ConfigError
-from eco.genome import CheckpointError, VAE, VAEConfig, demo_prior, load_genome_config, load_vae
+from eco.genome import VAE, CheckpointError, VAEConfig, demo_prior, load_genome_config, load_vae
 from eco.genome.checkpoint import MAGIC, save_checkpoint, training_payload
 from eco.genome.config import GenomeConfig, TrainConfig
 from eco.genome.data import SyntheticBatches, heldout_designs, step_seed
@@ -22,6 +23,8 @@ from eco.genome.train import Trainer
 from eco.morph import demo_design, generate_body_plans
 
 torch.set_num_threads(1)
+
+ROOT = Path(__file__).resolve().parents[1]
 
 TINY = VAEConfig(grid=8, latent_size=8, width=4, levels=1, groups=2)
 
@@ -64,9 +67,9 @@ def test_config_unknown_key_and_bad_grid_are_errors(tmp_path):
         load_genome_config(path)
     with pytest.raises(ConfigError, match="divisible"):
         VAEConfig(grid=20, levels=3)
-    assert load_genome_config("configs/vae/grid16.yaml").model.grid == 16
-    assert load_genome_config("configs/vae/grid32.yaml").model.grid == 32
-    assert load_genome_config("configs/vae/grid64.yaml").model.width == 32
+    assert load_genome_config(ROOT / "configs/vae/grid16.yaml").model.grid == 16
+    assert load_genome_config(ROOT / "configs/vae/grid32.yaml").model.grid == 32
+    assert load_genome_config(ROOT / "configs/vae/grid64.yaml").model.width == 32
 
 
 def test_loss_terms_closed_forms():
@@ -364,10 +367,11 @@ def test_demo_prior_is_finite_of_latent_size():
 def test_genome_imports_no_higher_layer():
     code = (
         "import sys, eco.genome, eco.genome.train, eco.genome.evaluate, eco.genome.export;"
-        "bad = [m for m in sys.modules if m.startswith(('eco.sim', 'eco.policy', 'eco.rl', 'eco.evo', 'eco.run', 'eco.kernels', 'warp', 'newton'))];"
+        "bad = [m for m in sys.modules if m.startswith(('eco.sim', 'eco.policy', 'eco.rl', 'eco.evo', 'eco.run', 'eco.kernels', "
+        "'warp', 'newton'))];"
         "print(bad); sys.exit(1 if bad else 0)"
     )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)
     assert result.returncode == 0, result.stdout + result.stderr
 
 
@@ -378,11 +382,11 @@ def test_train_cli_smoke(tmp_path):
         "model.grid=8", "model.levels=1", "model.width=4", "model.latent_size=8", "model.groups=2",
         "train.steps=3", "train.batch_size=2", "train.eval_count=4", "train.stats_count=4", "train.eval_every=3",
     ]
-    result = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    result = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert result.returncode == 0, result.stderr
     assert (out / "checkpoint.pt").is_file() and (out / "config.yaml").is_file()
     assert '"occupied_iou"' in result.stdout
-    bad = subprocess.run(cmd[:5] + ["--set", "model.gird=8"], capture_output=True, text=True, timeout=60)
+    bad = subprocess.run(cmd[:5] + ["--set", "model.gird=8"], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert bad.returncode != 0 and "gird" in bad.stderr
 
 
@@ -474,7 +478,8 @@ def test_export_keeps_the_lineage_of_staged_training(tmp_path):
     save_checkpoint(source, training_payload(VAE(config.model), config, step=5, metrics={}))
 
     def export(name: str, *extra: str) -> dict:
-        export_main([str(source), str(tmp_path / f"{name}.pt"), "--count", "4", "--train-command", f"train {name}", "--note", f"stage {name}", *extra])
+        export_main([str(source), str(tmp_path / f"{name}.pt"), "--count", "4", "--train-command", f"train {name}",
+                     "--note", f"stage {name}", *extra])
         return json.loads((tmp_path / f"{name}.json").read_text())
 
     assert "lineage" not in export("a")

@@ -3,20 +3,24 @@ symmetries (eco.genome.pool): shapes, exact weight transfer, invariants, bit-ide
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
 
-from eco.genome import CheckpointError, VAE, VAEConfig, load_vae, shipped_checkpoint
+from eco.config import ConfigError
+from eco.genome import VAE, CheckpointError, VAEConfig, load_vae, shipped_checkpoint
 from eco.genome.config import GenomeConfig, TrainConfig
 from eco.genome.grow import grow_into, grown_state
 from eco.genome.model import ResBlock3d
 from eco.genome.pool import SYMMETRIES, ReusePool, numpy_symmetry, symmetry_maps
 from eco.genome.train import Trainer
-from eco.config import ConfigError
 from eco.morph import compile_robot, generate_body_plans
 
 torch.set_num_threads(1)
+
+ROOT = Path(__file__).resolve().parents[1]
 
 COMPACT64 = VAEConfig(grid=64, channels=(8, 12, 16, 32, 64), levels=4, top_blocks=0, coordinates=True)  # grown from grid32-grow
 
@@ -213,8 +217,8 @@ def test_trainer_grow_starts_from_the_smaller_model_and_the_32_recipe_grows_into
     trainer.run()
     assert load_vae(tmp_path / "grown" / "checkpoint.pt").step == 2
     # the shipped recipes chain: 16^3 shipped -> grid32-grow -> grid64-grow
-    g32 = load_genome_config("configs/vae/grid32-grow.yaml").model
-    g64 = load_genome_config("configs/vae/grid64-grow.yaml").model
+    g32 = load_genome_config(ROOT / "configs/vae/grid32-grow.yaml").model
+    g64 = load_genome_config(ROOT / "configs/vae/grid64-grow.yaml").model
     assert g32.widths[1:] == load_vae(shipped_checkpoint(16)).config.widths
     assert g64.widths[1:] == g32.widths and g64.full_res_blocks == 0
     grown_state(VAE(g32).state_dict(), g32, g64)  # no error: the 64^3 recipe grows from the 32^3 one

@@ -6,6 +6,7 @@ import dataclasses
 import itertools
 import json
 import shlex
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -16,6 +17,17 @@ from eco.genome.config import load_genome_config
 from eco.morph import compile_robot, demo_design, generate_body_plans
 
 torch.set_num_threads(1)
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: The bar a shipped model of each grid must meet on held-out designs (issue 19: occupied IoU, bone
+#: IoU, valid fraction of random latents; 64^3 at least 0.85 / 0.65 / 0.4). Written here, not read
+#: from eco.genome.evaluate (whose QUALITY_BARS a test checks against it).
+BARS = {
+    16: {"occupied_iou": 0.90, "bone_iou": 0.75, "valid_fraction_random": 0.5},
+    32: {"occupied_iou": 0.90, "bone_iou": 0.75, "valid_fraction_random": 0.5},
+    64: {"occupied_iou": 0.85, "bone_iou": 0.65, "valid_fraction_random": 0.4},
+}
 
 
 def test_shipped_checkpoint_is_small_and_has_its_sidecar():
@@ -44,7 +56,7 @@ def test_shipped_checkpoint_config_is_configs_vae_grid16_yaml_with_its_commands_
     assert lineage[-1]["train_command"] == sidecar["train_command"]
     assert all("--config configs/vae/grid16.yaml" in stage["train_command"] for stage in lineage)
     assert all(stage["metrics"]["occupied_iou"] > 0 for stage in lineage)
-    documented = load_genome_config("configs/vae/grid16.yaml", parse_overrides(_set_overrides(sidecar["train_command"])))
+    documented = load_genome_config(ROOT / "configs/vae/grid16.yaml", parse_overrides(_set_overrides(sidecar["train_command"])))
     shipped = dataclasses.asdict(vae.genome_config)
     expected = dataclasses.asdict(documented)
     if "--fit-steps" in sidecar["train_command"]:  # train.steps was fitted to the wall time
@@ -88,18 +100,23 @@ def test_shipped_checkpoint_meets_the_quality_bar_on_a_subsample():
     # the first 400 of the sidecar's 1000 random latents: catches a regression in encode/decode or
     # in the genome basis that the sidecar, written once, would not
     from eco.genome.data import heldout_designs
-    from eco.genome.evaluate import QUALITY_BAR
     from eco.genome.metrics import evaluate_vae
 
     vae = load_vae(shipped_checkpoint())
     metrics = evaluate_vae(vae, heldout_designs(SHIPPED_GRID, 300, vae.genome_config.train.heldout_seed), random_count=400, seed=0)
-    for key, bar in QUALITY_BAR.items():
+    for key, bar in BARS[SHIPPED_GRID].items():
         assert metrics[key] >= bar, (key, metrics[key], bar)
 
 
+def test_the_evaluator_judges_by_the_same_bars():
+    """``eco genome evaluate`` and the sidecars' verdicts use eco.genome.evaluate's bars: the ones above."""
+    from eco.genome.evaluate import quality_bar
+
+    assert {grid: quality_bar(grid) for grid in BARS} == BARS
+
+
 # ---------------------------------------------------------------- every shipped grid (16, 32, 64)
-# grid16.pt ships: its tests always run. grid32.pt and grid64.pt are tested once they ship (issue
-# 19); until then their tests skip, saying so.
+# grid16.pt, grid32.pt and grid64.pt are committed: their tests always run (a missing file fails).
 import pytest  # noqa: E402
 
 from eco.genome import shipped_grids  # noqa: E402
@@ -107,8 +124,7 @@ from eco.genome.checkpoint import CheckpointError  # noqa: E402
 
 
 def _shipped(grid: int):
-    if grid != 16 and grid not in shipped_grids():
-        pytest.skip(f"eco/assets/vae/grid{grid}.pt is not shipped yet (issue 19)")
+    assert grid in shipped_grids(), f"eco/assets/vae/grid{grid}.pt is committed and must be there"
     return shipped_checkpoint(grid)
 
 
@@ -143,14 +159,14 @@ def test_every_shipped_model_decodes_valid_designs_and_meets_its_bar_on_a_subsam
     # sidecar's seed (fewer at 64^3, where each costs 8x); the pooled figures of a few hundred designs
     # scatter by about 0.01 around the 1000-design ones
     from eco.genome.data import heldout_designs
-    from eco.genome.evaluate import quality_bar
     from eco.genome.metrics import evaluate_vae
 
     vae = load_vae(_shipped(grid))
     held, random_count = {16: (300, 400), 32: (200, 300), 64: (100, 200)}[grid]
     metrics = evaluate_vae(vae, heldout_designs(grid, held, vae.genome_config.train.heldout_seed), random_count=random_count, seed=0)
-    margin = {"occupied_iou": 0.0, "bone_iou": 0.0, "valid_fraction_random": 0.0} if grid == 16 else {"occupied_iou": 0.01, "bone_iou": 0.015, "valid_fraction_random": 0.04}
-    for key, bar in quality_bar(grid).items():
+    margin = ({"occupied_iou": 0.0, "bone_iou": 0.0, "valid_fraction_random": 0.0} if grid == 16
+              else {"occupied_iou": 0.01, "bone_iou": 0.015, "valid_fraction_random": 0.04})
+    for key, bar in BARS[grid].items():
         assert metrics[key] >= bar - margin[key], (key, metrics[key], bar)
     assert metrics["valid_fraction_random"] * random_count >= 1  # some random latents decode to robots
 
@@ -159,24 +175,16 @@ def test_a_paper_config_resolves_its_shipped_vae_by_grid():
     from eco.run.config import load_run_config
     from eco.run.loop import vae_path
 
-    config = load_run_config("configs/paper/upright-moe.yaml")
+    config = load_run_config(ROOT / "configs/paper/upright-moe.yaml")
     assert config.grid == 64 and config.vae_checkpoint == "shipped"
-    if 64 in shipped_grids():
-        vae = load_vae(vae_path(config), expect_grid=64)
-        assert vae.config.grid == 64 and vae.config.latent_size == 512
-    else:  # until grid64.pt ships: one clear line naming the file and how to get it
-        with pytest.raises(CheckpointError) as err:
-            vae_path(config)
-        message = str(err.value)
-        assert "\n" not in message and "grid64.pt is missing" in message and "scripts/gpu/vae64.sh" in message
+    vae = load_vae(vae_path(config), expect_grid=64)  # grid64.pt is committed
+    assert vae.config.grid == 64 and vae.config.latent_size == 512
 
 
 def test_a_grid_without_a_shipped_vae_is_refused_in_one_line_naming_only_jobs_that_exist():
-    from pathlib import Path
-
     from eco.genome import GPU_JOB_GRIDS
 
-    root = Path(__file__).resolve().parents[1]
+    root = ROOT
     with pytest.raises(CheckpointError) as err:
         shipped_checkpoint(48)
     message = str(err.value)

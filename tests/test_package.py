@@ -48,11 +48,22 @@ def test_wheel_install_runs_eco_outside_the_checkout(tmp_path):
     embedded default config and the shipped VAE from the package, in a folder that is not the
     checkout. (One build and one install serve every check: a second install into another venv
     would repeat the same build.)"""
+    import shutil
     import sysconfig
 
+    # setuptools writes build/ and eco.egg-info/ beside the sources: build from a copy in tmp_path
+    # (what the wheel packs: pyproject.toml, README.md and the package folders; the symlinks
+    # eco/kernels, eco/viewer and eco/configs copied as symlinks)
+    source = tmp_path / "source"
+    source.mkdir()
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy2(ROOT / name, source / name)
+    for name in ("eco", "kernels", "viewer", "configs"):
+        shutil.copytree(ROOT / name, source / name, symlinks=True,
+                        ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"))
     wheels = tmp_path / "wheels"
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "--no-index",
-                            "-w", str(wheels), str(ROOT)], capture_output=True, text=True, timeout=600)
+                            "-w", str(wheels), str(source)], capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, build.stderr[-2000:]
     wheel = next(wheels.glob("eco-*.whl"))
     venv = tmp_path / "venv"

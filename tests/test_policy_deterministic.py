@@ -8,8 +8,7 @@ import math
 import pytest
 import torch
 
-from eco.policy import MixturePolicy, tiny_policy_config
-from eco.policy import segment
+from eco.policy import MixturePolicy, segment, tiny_policy_config
 from eco.policy.segment import (
     deterministic_segments,
     is_deterministic,
@@ -162,9 +161,10 @@ def test_controller_gives_the_same_actions_and_gradients_in_both_forms():
 
 
 def test_run_config_switches_the_form(tmp_path):
+    from pathlib import Path
+
     from eco.run.config import load_run_config
     from eco.run.loop import Run
-    from pathlib import Path
 
     smoke = Path(__file__).resolve().parents[1] / "configs" / "smoke.yaml"
     config = load_run_config(smoke, {"deterministic": True})

@@ -94,8 +94,10 @@ def test_policy_and_rl_do_not_import_physics_or_the_loop():
     import json
     import subprocess
     import sys
+    from pathlib import Path
 
     code = "import json, sys; import eco.policy, eco.rl, eco.rl.toy, eco.policy.observe; print(json.dumps(sorted(sys.modules)))"
-    loaded = set(json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout))
+    root = Path(__file__).resolve().parents[1]
+    loaded = set(json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=root).stdout))
     for name in ("eco.sim", "eco.evo", "eco.run", "eco.morph", "eco.genome", "warp", "newton"):
         assert not any(m == name or m.startswith(name + ".") for m in loaded), name

@@ -4,13 +4,23 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 import torch
 
 from eco.policy import Critic, GraphTransformerExpert, MixturePolicy, paper_policy_config
-from eco.policy.config import PAPER_CRITIC, PAPER_CRITIC_PARAMETERS, PAPER_EXPERT_PARAMETERS, PAPER_EXPERTS
-from eco.policy.sizes import TOLERANCE, expert_parameter_count, parameter_count, size_rows
+from eco.policy.config import PAPER_CRITIC, PAPER_EXPERTS
+from eco.policy.sizes import expert_parameter_count, parameter_count, size_rows
+
+#: The bar: each count within 5% of Table 3's (written here, not read from eco.policy.sizes).
+TOLERANCE = 0.05
+#: Table 3 of the paper: one expert's parameters for K experts, the critic's, and the policy's total
+#: (as printed; 8 x 0.304M rounds to 2.432M, the table says 2.439M).
+PAPER_EXPERT_PARAMETERS = {1: 2_563_000, 2: 1_168_000, 4: 597_000, 8: 304_000}
+PAPER_CRITIC_PARAMETERS = 2_038_000
+PAPER_POLICY_PARAMETERS = {1: 2_563_000, 2: 2_337_000, 4: 2_388_000, 8: 2_439_000}
+ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("expert_count", [1, 2, 4, 8])
@@ -20,7 +30,7 @@ def test_expert_sizes_match_the_paper(expert_count):
 
 
 def test_critic_size_matches_the_paper_for_every_variant():
-    counts = {k: parameter_count(_meta(lambda: MixturePolicy(paper_policy_config(k)))) for k in PAPER_EXPERTS}
+    counts = {k: parameter_count(_meta(lambda k=k: MixturePolicy(paper_policy_config(k)))) for k in PAPER_EXPERTS}
     critic = parameter_count(_meta(lambda: Critic(PAPER_CRITIC)))
     assert abs(critic / PAPER_CRITIC_PARAMETERS - 1) <= TOLERANCE, critic
     for k, total in counts.items():
@@ -29,13 +39,21 @@ def test_critic_size_matches_the_paper_for_every_variant():
         assert paper_policy_config(k).critic == PAPER_CRITIC
 
 
+def test_the_size_command_gates_on_the_same_bar_and_table():
+    from eco.policy import config, sizes
+
+    assert sizes.TOLERANCE == TOLERANCE
+    assert config.PAPER_EXPERT_PARAMETERS == PAPER_EXPERT_PARAMETERS and config.PAPER_CRITIC_PARAMETERS == PAPER_CRITIC_PARAMETERS
+    assert config.PAPER_POLICY_PARAMETERS == PAPER_POLICY_PARAMETERS
+
+
 def test_meta_count_equals_a_real_module():
     config = PAPER_EXPERTS[8]
     assert expert_parameter_count(config) == parameter_count(GraphTransformerExpert(config))
 
 
 def test_size_table_command_prints_every_variant():
-    out = subprocess.run([sys.executable, "-m", "eco.policy.sizes"], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run([sys.executable, "-m", "eco.policy.sizes"], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     for k in (1, 2, 4, 8):
         assert any(line.split()[:1] == [str(k)] for line in out.splitlines())
     assert "2.038M" in out
@@ -49,7 +67,7 @@ def _meta(build):
 
 # ---- the reduced presets (issue 17): the paper's proportions at a CPU-sized scale -----------------------
 def test_reduced_presets_keep_the_papers_proportions():
-    from eco.policy.config import PAPER_POLICY_PARAMETERS, REDUCED_CRITIC, REDUCED_EXPERTS, reduced_policy_config
+    from eco.policy.config import REDUCED_CRITIC, REDUCED_EXPERTS, reduced_policy_config
     from eco.policy.sizes import critic_parameter_count
 
     totals = {k: k * expert_parameter_count(REDUCED_EXPERTS[k]) for k in REDUCED_EXPERTS}
@@ -61,7 +79,7 @@ def test_reduced_presets_keep_the_papers_proportions():
         assert abs(total / totals[1] - 1) <= 0.1, (k, total)
         config = reduced_policy_config(k)
         assert config.expert_count == k and config.critic == REDUCED_CRITIC
-        assert parameter_count(_meta(lambda: MixturePolicy(config))) == total + 513 * k
+        assert parameter_count(_meta(lambda config=config: MixturePolicy(config))) == total + 513 * k
     # the critic is the same for every K, in about the paper's proportion to the 1-expert policy (2.038/2.563)
     assert abs(critic_parameter_count(REDUCED_CRITIC) / totals[1] / (PAPER_CRITIC_PARAMETERS / PAPER_EXPERT_PARAMETERS[1]) - 1) <= 0.05
     assert totals[1] < PAPER_EXPERT_PARAMETERS[1] / 10  # a CPU-sized controller
@@ -74,5 +92,6 @@ def test_reduced_presets_are_run_presets():
         assert f"reduced-{k}" in POLICY_PRESETS
         config = policy_config(RunConfig(policy_preset=f"reduced-{k}"), latent_dim=512)
         assert config.expert_count == k and config.expert.encoder.voxel_pooling == "sparse"
-    out = subprocess.run([sys.executable, "-m", "eco.policy.sizes", "--reduced"], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run([sys.executable, "-m", "eco.policy.sizes", "--reduced"], capture_output=True, text=True, check=True,
+                         cwd=ROOT).stdout
     assert "0.127M" in out and "0.105M" in out

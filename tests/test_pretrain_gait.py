@@ -10,7 +10,7 @@ import pytest
 from eco.run.pretrain import load_pretrain_config
 from eco.run.pretrain.gait import OpenLoopGait, draw_gaits, nearest_action, score_gaits, search_gait, warm_start_seeds
 from eco.run.pretrain.trainer import Pretraining
-from tests.test_pretrain_run import TINY, expert_tensors, read_checkpoint, scientific
+from pretrain_helpers import TINY, expert_tensors, read_checkpoint, scientific
 
 #: TINY with a warm start: 4 candidate gaits of 0.5 s, imitation on 0.5 s, 80 Adam steps
 WARM = dict(TINY, iterations=2, warm_start={"candidates": 4, "search_copies": 2, "search_seconds": 0.5,

@@ -15,50 +15,30 @@ from eco.config import ConfigError
 from eco.run.pretrain import load_pretrain_config, validation_seeds
 from eco.run.pretrain.trainer import Pretraining
 from eco.run.rundir import RunDirectoryError
+from pretrain_helpers import TINY, expert_tensors, files, read_checkpoint, scientific
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: Tiny sizes: two copies of Demo 2 (4 hinges), 0.3 s episodes, a 32-wide expert, 2 PPO steps.
-TINY = {
-    "demo": "quadruped-bilateral-4dof", "policy_preset": "small-1", "robots": 2, "episode_seconds": 0.3,
-    "voxel_samples": 24, "iterations": 4, "ppo": {"batch_size": 3, "steps_per_epoch": 2, "actor_lr": 1e-3},
-    "validation": {"every": 2, "robots": 2, "deterministic": False},
-}
-
-
-def scientific(history):
-    """History records without wall and CPU times (the only parts that may differ between runs)."""
-    return [{k: v for k, v in r.items() if k not in ("seconds", "cpu_seconds", "wall_seconds")} for r in history]
-
-
-def expert_tensors(path):
-    """The parameters an expert file holds, read as an eco.statefile (no pickle)."""
-    from eco import statefile
-    from eco.policy.expert import EXPERT_FILE_FORMAT
-
-    return statefile.read(path, EXPERT_FILE_FORMAT)["state_dict"]
-
-
-def files(folder):
-    """{relative path: bytes} of every file below ``folder``."""
-    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(Path(folder).rglob("*")) if p.is_file()}
+#: {iteration: expert 0's parameters right after that iteration's validation} of the ``straight`` run
+VALIDATED_WEIGHTS: dict[int, dict[str, torch.Tensor]] = {}
 
 
 @pytest.fixture(scope="module")
 def straight(tmp_path_factory):
-    """A run of 4 iterations never interrupted."""
+    """A run of 4 iterations never interrupted; the weights each validation saw go to VALIDATED_WEIGHTS."""
     out = tmp_path_factory.mktemp("pretrain") / "straight"
     run = Pretraining.start(load_pretrain_config(None, TINY), out)
+    step = run.step
+
+    def step_and_keep_weights():
+        record = step()
+        if record["validation"] is not None:
+            VALIDATED_WEIGHTS[record["iteration"]] = {k: v.detach().clone() for k, v in run.policy.experts[0].state_dict().items()}
+        return record
+
+    run.step = step_and_keep_weights  # run() calls self.step(); what it computes and writes is unchanged
     history = run.run()
     return out, history
-
-
-def read_checkpoint(path):
-    """A pretraining checkpoint (an eco.statefile: plain values and tensors, no pickle)."""
-    from eco import statefile
-    from eco.run.pretrain.trainer import CHECKPOINT_FORMAT
-
-    return statefile.read(path, CHECKPOINT_FORMAT)
 
 
 def test_run_directory_holds_config_history_checkpoint_and_expert(straight):
@@ -95,11 +75,20 @@ def test_kept_expert_is_the_best_validation_checkpoint(straight):
     sidecar = json.loads((out / "expert.json").read_text())
     assert sidecar["iteration"] == best["iteration"]
     assert sidecar["validation"]["episode_return"] == max(returns) == history[-1]["best_validation_return"]
-    # the file loads as expert 0 of a run's mixture of the same preset
+    # the weights: expert.pt holds the parameters the best validation ran with, and those differ
+    # from every other validated iteration's (so the comparison tells the checkpoints apart)
+    assert sorted(VALIDATED_WEIGHTS) == [r["iteration"] for r in validated]
+    kept = expert_tensors(out / "expert.pt")
+    for iteration, weights in VALIDATED_WEIGHTS.items():
+        assert set(kept) == set(weights)
+        same = all(torch.equal(torch.as_tensor(kept[k]), weights[k]) for k in weights)
+        assert same == (iteration == best["iteration"]), iteration
+    # the file loads as expert 0 of a run's mixture of the same preset, with those weights
     from eco.policy import GraphTransformerExpert
 
     expert = GraphTransformerExpert.load(out / "expert.pt")
-    assert sum(p.numel() for p in expert.parameters()) > 0
+    loaded = expert.state_dict()
+    assert all(torch.equal(loaded[k], VALIDATED_WEIGHTS[best["iteration"]][k]) for k in loaded)
 
 
 def test_resume_continues_bit_identically(straight, tmp_path, capsys):

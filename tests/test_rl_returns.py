@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import torch
 
-from eco.rl import RolloutStorage, advantages_and_returns, discounted_returns, generalized_advantages
 from eco.policy.synthetic import random_batch
+from eco.rl import RolloutStorage, advantages_and_returns, discounted_returns, generalized_advantages
 
 REWARDS = torch.tensor([[1.0], [2.0], [3.0]])
 VALUES = torch.tensor([[0.5], [1.0], [2.0]])
@@ -64,7 +64,8 @@ def test_storage_flattens_step_major_and_slices_per_joint_actions():
     batches = [random_batch(g, 3, 4) for _ in range(2)]
     for t, batch in enumerate(batches):
         actions = torch.arange(batch.total_joint_count) + 100 * t
-        storage.add(batch, actions, torch.zeros(3), torch.tensor([0.0, 1.0, 2.0]), torch.tensor([1.0, 2.0, 3.0]) * 10**t, torch.full((3,), float(t == 1)))
+        storage.add(batch, actions, torch.zeros(3), torch.tensor([0.0, 1.0, 2.0]), torch.tensor([1.0, 2.0, 3.0]) * 10**t,
+                    torch.full((3,), float(t == 1)))
     samples = storage.finish(None, 0.5, None)
     assert samples.sample_count == 6
     # Sample n = t * R + r: robot 1 at step 0 has return 2 + 0.5 * 20 = 12 and advantage 12 - 1 = 11.

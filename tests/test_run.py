@@ -101,8 +101,13 @@ def test_killed_run_resumes_to_the_same_history(tmp_path, smoke_run, capsys):
         if history.is_file() and history.read_text().count("\n") >= 1:
             break
         time.sleep(0.05)
+    assert proc.poll() is None, f"the run ended (exit {proc.returncode}) before the kill: nothing would be resumed"
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
+    # the kill landed: the process died of it (not of its own end), inside generation 1, unfinished
+    assert proc.returncode == -signal.SIGKILL, proc.returncode
+    assert history.read_text().count("\n") == 1, "the kill must land inside generation 1 (after generation 0 is on disk)"
+    assert json.loads((out / "run.json").read_text())["status"] != "finished"
     code, _, err = run_cli(capsys, "--resume", out)  # the killed process is gone; its resume may run here
     assert code == 0, err[-3000:]
     assert scientific(read_history(out)) == scientific(read_history(reference))

@@ -37,13 +37,13 @@ def test_builder_batches_equal_observation_batch_at_every_step():
     latent = torch.randn(3, 5, generator=torch.Generator().manual_seed(1))
     builder = ObservationBuilder(sim, sample, latent)
     rng = np.random.default_rng(2)
-    moved = False
+    moved, first = False, None
     for step in range(3):
         built, reference = builder(), _per_step_batch(sim, sample, latent)
         for field in dataclasses.fields(reference):
             a, b = getattr(built, field.name), getattr(reference, field.name)
             assert a.dtype == b.dtype and torch.equal(a, b), (step, field.name)
-        if step:
+        if first is not None:
             moved = moved or not torch.equal(built.voxel_velocity, first.voxel_velocity)
         else:
             first = built

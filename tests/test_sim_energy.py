@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from eco.sim import SimConfig, build_simulation
-from eco.sim.energy import EnergyAudit, run_audit
+from eco.sim.energy import run_audit
 from eco.sim.examples import a_frame_robot, chain_robot, column_robot
 from eco.sim.hinge_inertia import skeleton_hinge_inertia
 from eco.sim.layout import build_layout
@@ -99,7 +99,7 @@ def test_default_physics_creates_no_energy_and_flipped_damping_is_caught(terrain
         config = SimConfig(voxel_size=A, terrain=terrain, damping_ratio=ratio)
         sim = build_simulation(designs(), config, device="cpu", capture=False)
         seq = random_targets(sim.joint_count, 15, seed=3)
-        res = run_audit(sim, lambda p: seq[p], periods=15, record_every=2)
+        res = run_audit(sim, lambda p, seq=seq: seq[p], periods=15, record_every=2)
         worst = np.nanmax(res.excess)  # a blown-up robot turns non-finite before it freezes
         if should_pass:
             assert worst <= tol, worst

@@ -7,7 +7,6 @@ import numpy as np
 
 from eco.morph.compiler import CompilerThresholds, peeled_body
 from eco.morph.spec import FIRST_BONE, SOFT
-
 from test_morph_compiler import G, three_bone_chain, wrapped
 
 _PATH = Path(__file__).resolve().parents[1] / "scripts" / "vae_skeleton_probe.py"

@@ -10,8 +10,7 @@ import pytest
 import torch
 
 from eco import statefile
-from eco.evo import LatentSearch, LatentSearchConfig
-from eco.evo import cma_state
+from eco.evo import LatentSearch, LatentSearchConfig, cma_state
 
 
 def fitness(x, g):
@@ -90,10 +89,14 @@ def _forge(header: dict, blob: bytes = b"") -> bytes:
 
 @pytest.mark.parametrize("header, message", [
     ({"format": "t", "tree": {"__array__": 3}, "arrays": []}, "not in its table"),
-    ({"format": "t", "tree": {"__array__": 0}, "arrays": [{"library": "numpy", "dtype": "object", "shape": [1], "offset": 0, "nbytes": 8}]}, "not allowed"),
-    ({"format": "t", "tree": {"__array__": 0}, "arrays": [{"library": "pickle", "dtype": "float64", "shape": [1], "offset": 0, "nbytes": 8}]}, "not allowed"),
-    ({"format": "t", "tree": {"__array__": 0}, "arrays": [{"library": "numpy", "dtype": "float64", "shape": [10**6], "offset": 0, "nbytes": 8 * 10**6}]}, "outside"),
-    ({"format": "t", "tree": {"__array__": 0}, "arrays": [{"library": "numpy", "dtype": "float64", "shape": [2], "offset": 0, "nbytes": 8}]}, "needs 16 bytes"),
+    ({"format": "t", "tree": {"__array__": 0},
+     "arrays": [{"library": "numpy", "dtype": "object", "shape": [1], "offset": 0, "nbytes": 8}]}, "not allowed"),
+    ({"format": "t", "tree": {"__array__": 0},
+     "arrays": [{"library": "pickle", "dtype": "float64", "shape": [1], "offset": 0, "nbytes": 8}]}, "not allowed"),
+    ({"format": "t", "tree": {"__array__": 0},
+     "arrays": [{"library": "numpy", "dtype": "float64", "shape": [10**6], "offset": 0, "nbytes": 8 * 10**6}]}, "outside"),
+    ({"format": "t", "tree": {"__array__": 0},
+     "arrays": [{"library": "numpy", "dtype": "float64", "shape": [2], "offset": 0, "nbytes": 8}]}, "needs 16 bytes"),
     ({"format": "t", "tree": {"__reduce__": ["os.system", "echo"]}, "arrays": []}, "unknown tag"),
     ({"format": "t", "tree": {"__float__": "1e999"}, "arrays": []}, "non-finite"),
 ], ids=["reference", "object-dtype", "library", "outside", "size", "reduce-tag", "float"])

@@ -71,7 +71,8 @@ def scientific(run_dir: Path) -> list[dict]:
 
 
 def snapshot(folder: Path) -> dict[Path, tuple[bytes, int]]:
-    return {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in folder.rglob("*") if p.is_file() and p.name != "status.json" and p.name != ".lock"}
+    return {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in folder.rglob("*")
+            if p.is_file() and p.name != "status.json" and p.name != ".lock"}
 
 
 @pytest.fixture(scope="module")
@@ -165,10 +166,7 @@ def test_rerun_into_the_directory_of_another_sweep_is_refused(local_sweep, tmp_p
 
 @pytest.mark.slow
 def test_ray_cluster_runs_the_same_trials(local_sweep, tiny, tmp_path):
-    try:
-        import ray  # noqa: F401
-    except ImportError:
-        pytest.skip("ray is not installed (pip install 'eco[ray]'); CI installs it with the dev extra")
+    import ray  # noqa: F401  (a test dependency: the dev extra installs it)
     reference, _ = local_sweep
     # both conditions at seed 1 (not the default seed): two trials on two Ray workers at once, each
     # equal to the local pool's; the other two trials would only repeat the same check
@@ -328,7 +326,8 @@ _DROP = object()
         (_with(**{"conditions/baseline/overrides": {"ppo.batchsize": 8}}), "conditions.baseline: unknown config key ppo.batchsize"),
         (_with(**{"conditions/baseline/overrides": {"generations": "two"}}), "conditions.baseline: generations: expected an integer"),
         (_with(**{"conditions/baseline/overrides": {"policy_preset": "small-3"}}), "conditions.baseline: policy_preset 'small-3'"),
-        (_with(**{"conditions/baseline/overrides": {"demo.name": "tripod", "demo.predesign": True}}), "conditions.baseline: demo.name 'tripod'"),
+        (_with(**{"conditions/baseline/overrides": {"demo.name": "tripod", "demo.predesign": True}}),
+         "conditions.baseline: demo.name 'tripod'"),
         (_with(**{"conditions/baseline/overrides": {"ppo.seed": 5}}), "conditions.baseline"),
     ],
 )

@@ -1,8 +1,11 @@
 """The web viewer in real headless Chromium: ``python -m eco.view`` on synthetic run directories.
 
-The server runs as a subprocess on a free loopback port; Chromium (Debian's package, installed
-here by the ``chromium`` fixture when missing) loads the page and the test reads the page's DOM
-over the DevTools protocol. A screenshot is kept under ``test-artifacts/``.
+The server runs as a subprocess on a free loopback port; Chromium (Debian's package: ``.ci/run``
+installs it with ``.ci/setup-browser``; the tests never install anything) loads the page and the
+test reads the page's DOM over the DevTools protocol. The screenshot is written to the test's
+``tmp_path`` (pytest keeps the last three runs' folders under its base temporary directory).
+Without chromium the browser tests are skipped, unless ``ECO_REQUIRE_CHROMIUM`` is set (CI sets
+it, so that there a missing browser fails instead).
 """
 
 from __future__ import annotations
@@ -24,28 +27,20 @@ from eco.viewer.browser import BrowserError, Chromium, find_chromium
 from eco.viewer.demo_run import write_demo_run
 
 ROOT = Path(__file__).resolve().parents[1]
-ARTIFACTS = ROOT / "test-artifacts"
 
 POPULATION = "(() => { const e = document.querySelector('#eco-population'); return e ? Object.assign({}, e.dataset) : null; })()"
 
 
 @pytest.fixture(scope="session")
 def chromium() -> str:
-    """Debian's chromium; installed with apt-get when missing (skip only if that is impossible)."""
+    """Debian's chromium, found on this machine (never installed by a test)."""
     found = find_chromium()
     if found:
         return found
-    setup = ROOT / ".ci" / "setup-browser"
-    if not shutil.which("apt-get") or os.geteuid() != 0:
-        pytest.skip("chromium is not installed and cannot be installed here (needs root and apt-get): "
-                    "apt-get install -y chromium")
-    proc = subprocess.run(["bash", str(setup)] if setup.is_file() else
-                          ["bash", "-c", "apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium"],
-                          capture_output=True, text=True, timeout=900)
-    found = find_chromium()
-    if not found:
-        pytest.skip(f"installing chromium failed: {proc.stderr[-500:]}")
-    return found
+    hint = "install it first, as root: bash .ci/setup-browser (apt-get install -y chromium)"
+    if os.environ.get("ECO_REQUIRE_CHROMIUM"):
+        pytest.fail(f"chromium is not installed and ECO_REQUIRE_CHROMIUM is set: {hint}")
+    pytest.skip(f"chromium is not installed: {hint}")
 
 
 class Server:
@@ -54,7 +49,7 @@ class Server:
     def __init__(self, run_dir: Path, *args: str, timeout: float = 60.0):
         self.proc = subprocess.Popen(
             [sys.executable, "-m", "eco.view", str(run_dir), "--port", "0", "--poll", "0.3", "--exit-after", "240", *args],
-            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
         self.lines: list[str] = []
         deadline = time.monotonic() + timeout
         while True:
@@ -104,8 +99,14 @@ def run_dir(tmp_path_factory) -> Path:
     return path
 
 
+def scene_drawn(image: np.ndarray) -> bool:
+    """Whether the 3D view (left of the panel) of a screenshot shows a drawn scene, not a blank one."""
+    scene = image[:, : int(image.shape[1] * 0.6)]
+    return bool(scene.std() > 10 and len(np.unique(scene.reshape(-1, 3).astype(np.uint8), axis=0)) > 50)
+
+
 @pytest.mark.slow
-def test_page_shows_population_routing_and_curves(chromium, run_dir):
+def test_page_shows_population_routing_and_curves(chromium, run_dir, tmp_path):
     server = Server(run_dir)
     try:
         addresses = _listening(server.port)
@@ -131,16 +132,20 @@ def test_page_shows_population_routing_and_curves(chromium, run_dir):
             text = browser.evaluate("document.body.innerText")
             assert "Fitness" in text and "Effective limb count" in text and "10 designs" in text
             assert browser.evaluate("document.querySelectorAll('canvas').length") >= 1
-            time.sleep(8)  # let the software renderer draw (and fade in) the meshes
-            browser.evaluate("document.querySelectorAll('.mantine-Notification-root').forEach(n => n.remove()); 1")
-            shot = browser.screenshot(ARTIFACTS / "viewer.png")
-        from PIL import Image
+            # the software renderer draws (and fades in) the meshes: screenshots until the 3D view
+            # shows them, for at most 120 s
+            from PIL import Image
 
-        image = np.asarray(Image.open(shot).convert("RGB"), dtype=np.float64)
+            deadline = time.monotonic() + 120
+            while True:
+                browser.evaluate("document.querySelectorAll('.mantine-Notification-root').forEach(n => n.remove()); 1")
+                shot = browser.screenshot(tmp_path / "viewer.png")
+                image = np.asarray(Image.open(shot).convert("RGB"), dtype=np.float64)
+                if scene_drawn(image) or time.monotonic() > deadline:
+                    break
+                time.sleep(0.5)
         assert image.shape[:2] == (820, 1280)
-        scene = image[:, : int(image.shape[1] * 0.6)]  # the 3D view, left of the panel
-        assert scene.std() > 10, "the 3D view is blank"
-        assert len(np.unique(scene.reshape(-1, 3).astype(np.uint8), axis=0)) > 50
+        assert scene_drawn(image), f"the 3D view is blank after 120 s (screenshot: {shot})"
     finally:
         server.close()
     assert server.proc.returncode == 0, server.proc.stderr.read()
@@ -200,18 +205,18 @@ def test_empty_run_directory_gets_a_note(chromium, tmp_path):
 
 def test_non_run_directory_is_refused(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "eco.view", str(tmp_path), "--port", "0"],
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert proc.returncode == 2
     assert "not a run directory" in proc.stderr
     proc = subprocess.run([sys.executable, "-m", "eco.view", str(tmp_path / "missing"), "--port", "0"],
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert proc.returncode == 2 and "not a directory" in proc.stderr
 
 
 def test_other_host_warns_about_authentication(tmp_path):
     # the warning comes before anything else; a non-run directory then ends the command at once
     proc = subprocess.run([sys.executable, "-m", "eco.view", str(tmp_path), "--host", "0.0.0.0", "--port", "0"],
-                          capture_output=True, text=True, timeout=60)
+                          capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert "needs the token" in proc.stderr and proc.returncode == 2
 
 

@@ -100,7 +100,8 @@ DAMAGES = [
     ("generation-bad-per-design", lambda r: _edit_npz(
         r / G0, fitness=np.array(["a", "b"]), valid=np.ones(7, bool), routing=np.full((4, 2), np.nan),
         latents=np.zeros(3), reason=np.zeros(4), is_elite=np.zeros((4, 2))), None),
-    ("rollout-zero-frames", lambda r: _edit_npz(r / R0, com=np.zeros((0, 3)), offset=np.zeros((0, _load(r / R0)["voxel_coords"].shape[0], 3))),
+    ("rollout-zero-frames",
+     lambda r: _edit_npz(r / R0, com=np.zeros((0, 3)), offset=np.zeros((0, _load(r / R0)["voxel_coords"].shape[0], 3))),
      "com has shape (0, 3)"),
     ("rollout-coords-out-of-range", lambda r: _edit_npz(r / R0, voxel_coords=_load(r / R0)["voxel_coords"] + 100), "outside the grid"),
     ("rollout-offset-mismatch", lambda r: _edit_npz(r / R0, offset=np.zeros((2, 3, 3))), "offset has shape (2, 3, 3)"),

@@ -8,8 +8,8 @@ import http.client
 import numpy as np
 import pytest
 
-from eco.viewer.guard import COOKIE, Policy, is_loopback
 from eco.viewer.demo_run import write_demo_run
+from eco.viewer.guard import COOKIE, Policy, is_loopback
 from eco.viewer.rundata import MAX_DESIGNS, RunView
 
 
@@ -46,7 +46,6 @@ def test_beyond_loopback_a_token_is_needed_by_url_or_cookie():
 # ---- a real server -----------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
-    pytest.importorskip("viser")
     from eco.viewer.app import serve
 
     run = tmp_path_factory.mktemp("guard") / "run"
@@ -154,7 +153,6 @@ def test_the_generation_cache_is_bounded(tmp_path):
 
 
 def test_the_viewer_compiles_at_most_the_designs_it_shows(tmp_path):
-    pytest.importorskip("viser")
     from eco.viewer.app import serve
 
     run = tmp_path / "run"

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -95,7 +96,6 @@ def test_run_view_reads_a_run_and_refuses_other_paths(tmp_path):
 
 @pytest.mark.parametrize("grid", [16, 24, 32])
 def test_page_in_process_for_any_grid(tmp_path, grid):
-    pytest.importorskip("viser")
     from eco.viewer.app import serve
 
     run = tmp_path / f"run{grid}"
@@ -129,5 +129,6 @@ def test_viewer_and_exporter_do_not_import_learning_layers():
         "print(json.dumps(sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'warp', 'newton', 'viser', 'pxr', 'trimesh') "
         "or m.startswith(('eco.rl', 'eco.evo', 'eco.policy', 'eco.sim', 'eco.genome')))))"
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True,
+                         cwd=Path(__file__).resolve().parents[1])
     assert json.loads(out.stdout) == []

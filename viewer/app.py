@@ -16,7 +16,6 @@ from __future__ import annotations
 import html
 import math
 import threading
-import time
 from typing import Any
 
 import numpy as np

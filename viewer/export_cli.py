@@ -6,8 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from eco.viewer.rundata import RunDirectoryError, RunView
-
+from eco.viewer.rundata import RunView
 
 #: ``--format`` -> the suffixes its output file may have.
 FORMATS = {"usd": (".usd", ".usda", ".usdc"), "glb": (".glb",), "obj": (".obj",), "stl": (".stl",)}

@@ -372,7 +372,7 @@ def probe_dt(specs, device, seconds: float, seed: int, series=DT_SERIES, control
         periods = max(1, round(seconds * stack.control_hz))
         health = None
         rng = np.random.default_rng(seed)
-        for k in range(periods):
+        for k in range(periods):  # noqa: B007 (k is read after the loop)
             _timed_periods(stack.gen.model, stack.control, stack.period, None, 1, rng, device)
             health = _particle_health(stack.gen.layout, stack.states[0])
             if health["diverged"]:

@@ -6,13 +6,13 @@ capped at 1 before numpy loads). Prints a table and, last, one JSON object with 
 
 from __future__ import annotations
 
-from eco import cli
-
 import collections
 import json
 import os
 import platform
 import time
+
+from eco import cli
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -29,8 +29,6 @@ a halving series found on these robots first (the record keeps the probe).
 
 from __future__ import annotations
 
-from eco import cli
-
 import argparse
 import json
 import os
@@ -40,6 +38,8 @@ import sys
 import time
 
 import numpy as np
+
+from eco import cli
 
 #: the stacks ``--stacks`` can name
 STACKS = ("ours", "vbd", "generic", "generic_xpbd")

@@ -13,14 +13,13 @@ Timing only: nothing here is asserted in tests.
 
 from __future__ import annotations
 
-from eco import cli
-
 import json
 import sys
 import time
 
 import torch
 
+from eco import cli
 from eco.genome.config import load_genome_config
 from eco.genome.data import SyntheticBatches, batch_stream
 from eco.genome.loss import vae_loss

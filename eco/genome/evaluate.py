@@ -13,7 +13,6 @@ the fraction of each set that each compiler rule (``eco.morph.spec.InvalidReason
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time

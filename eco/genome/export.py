@@ -106,7 +106,7 @@ def previous_lineage(path: str | Path) -> list[dict]:
     try:
         sidecar = json.loads(Path(path).read_text())
     except (OSError, json.JSONDecodeError) as err:
-        raise SystemExit(f"--lineage {path}: cannot read it as a JSON sidecar ({err}); pass the .json next to the --init checkpoint")
+        raise SystemExit(f"--lineage {path}: cannot read it as a JSON sidecar ({err}); pass the .json next to the --init checkpoint") from err
     if "lineage" in sidecar:
         return list(sidecar["lineage"])
     return [lineage_stage(Path(sidecar.get("checkpoint", path)).stem, sidecar.get("note", ""), None,

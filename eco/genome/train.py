@@ -36,7 +36,6 @@ a pool of reused designs in random cube symmetries (``eco.genome.pool``); the po
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -44,18 +43,23 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 from eco.config import ConfigError, parse_overrides, to_dict
 from eco.genome.checkpoint import (
-    CheckpointError, checkpoint_config, load_weights, read_checkpoint, save_checkpoint, stored_digest, training_payload,
+    CheckpointError,
+    checkpoint_config,
+    load_weights,
+    read_checkpoint,
+    save_checkpoint,
+    stored_digest,
+    training_payload,
 )
 from eco.genome.config import GenomeConfig, TrainConfig, load_genome_config
 from eco.genome.data import batch_stream, heldout_designs, latent_stats_designs, step_seed
+from eco.genome.grow import grow_into
 from eco.genome.loss import vae_loss
 from eco.genome.metrics import evaluate_vae, latent_stats
-from eco.genome.grow import grow_into
 from eco.genome.model import VAE, training_forward
 from eco.genome.pool import ReusePool, fresh_per_step, pool_capacity
 

@@ -10,7 +10,6 @@ total and its ratio to the 1-expert total next to Table 3's ratio.
 
 from __future__ import annotations
 
-import dataclasses
 import sys
 
 import torch

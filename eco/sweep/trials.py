@@ -87,8 +87,8 @@ def plan(trial: Trial, expected: dict[str, Any]) -> None:
     import yaml
 
     from eco.run.rundir import RunDirectory
-    from eco.sweep.sweepdir import normal
     from eco.sweep.spec import first_difference
+    from eco.sweep.sweepdir import normal
 
     trial.generation, trial.best_fitness = 0, None
     if not trial.path.exists() or (trial.path.is_dir() and not any(trial.path.iterdir())):

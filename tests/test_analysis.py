@@ -193,6 +193,7 @@ def _distinct_colours(png: Path) -> tuple[int, float]:
     return len(np.unique(image.reshape(-1, 3), axis=0)), float(image.std())
 
 
+@pytest.mark.slow
 def test_sweep_layout_is_read(sweep_dir):
     sweep = load_sweeps([sweep_dir])
     assert [c.name for c in sweep.conditions] == list(CONDITIONS)  # sweep.yaml's order
@@ -208,6 +209,7 @@ def test_sweep_layout_is_read(sweep_dir):
     np.testing.assert_allclose(gen.fitness, np.where(data["valid"], data["fitness"] + 0.05, np.nan))
 
 
+@pytest.mark.slow
 def test_every_figure_is_written_and_not_blank(report):
     names = {f.name for f in report.figures}
     expected = {"fitness", "latent_paths_flat", "routing_bars", "expert_usage",
@@ -229,6 +231,7 @@ def test_every_figure_is_written_and_not_blank(report):
     assert gif.n_frames == 12
 
 
+@pytest.mark.slow
 def test_report_has_the_tables_and_states_methods(report):
     text = report.markdown.read_text()
     assert "| task | A - B | trials | generation | difference of means | 95% CI | p (permutation) | p (Holm) |" in text
@@ -247,6 +250,7 @@ def test_report_has_the_tables_and_states_methods(report):
     assert "generations 0-4" in text
 
 
+@pytest.mark.slow
 def test_damaged_and_incomplete_trials_give_notes_not_tracebacks(sweep_dir, tmp_path, capsys):
     from eco.analysis.__main__ import main
 
@@ -290,6 +294,7 @@ def test_damaged_and_incomplete_trials_give_notes_not_tracebacks(sweep_dir, tmp_
     assert "Traceback" not in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_figures_that_do_not_apply_are_skipped_with_a_reason(tmp_path):
     from eco.analysis.report import write_report
 

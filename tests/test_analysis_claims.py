@@ -59,6 +59,7 @@ def results(sweep_dir):
     return {r.claim.number: r for r in claims.evaluate(load_sweeps([sweep_dir]), FAST)}
 
 
+@pytest.mark.slow
 def test_verdicts_follow_the_constructed_truth(results):
     assert results[1].verdict == "reproduced (no significant difference)"
     assert results[2].verdict == "reproduced"
@@ -95,6 +96,7 @@ def test_one_trial_a_side_gives_no_verdict(tmp_path):
     assert {r.claim.number: r.verdict for r in results} == {n: "too few trials" for n in (1, 2, 3, 4, 5, 6, "6b", "6c", "6d", 7)}
 
 
+@pytest.mark.slow
 def test_final_fitness_is_the_cumulative_max_of_the_recorded_population_means(sweep_dir):
     """Against the history records directly: mean of each generation's finite peak fitness, running max."""
     condition = next(c for c in load_sweeps([sweep_dir]).conditions if c.name == "upright-moe4")
@@ -125,6 +127,7 @@ def test_missing_conditions_are_not_run(tmp_path):
     assert set(verdicts.values()) == {"not run"}
 
 
+@pytest.mark.slow
 def test_the_committed_claims_block_is_what_the_committed_results_give(tmp_path):
     """``python -m eco.analysis docs/reproduction --out DIR`` runs on the committed results and its
     claims table (DIR/claims.md, also a section of DIR/report.md) is docs/reproduction.md's generated

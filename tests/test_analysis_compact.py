@@ -15,6 +15,9 @@ from eco.analysis.load import load_sweeps
 from eco.analysis.stats import BootstrapSettings
 from eco.analysis.synthetic import write_sweep
 
+# every test reads the module's sweep and its compact copy (about a minute to write and report on)
+pytestmark = pytest.mark.slow
+
 FAST = BootstrapSettings(n_resamples=199, seed=0)
 CONDITIONS = {
     "moe": dict(expert_count=4, fitness_mean=lambda g: 0.30 + 0.05 * g),

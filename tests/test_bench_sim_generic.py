@@ -143,6 +143,7 @@ def test_generic_xpbd_stack_stays_stable_at_its_default_dt_and_diverges_at_4x_it
     assert trials[1]["periods"] == 2 and trials[1]["max_speed"] < 10.0
 
 
+@pytest.mark.slow
 def test_sim_benchmark_probes_the_generic_xpbd_dt_and_records_the_probe(capsys):
     import json
 

@@ -139,6 +139,7 @@ def _tiny_genome_config(steps: int) -> GenomeConfig:
     )
 
 
+@pytest.mark.slow
 def test_training_lowers_heldout_loss(tmp_path):
     from eco.genome.metrics import heldout_loss
 
@@ -180,6 +181,7 @@ def test_resume_continues_identically(tmp_path):
         assert torch.equal(x, y), name
 
 
+@pytest.mark.slow
 def test_compiled_training_takes_the_eager_steps(tmp_path):
     """train.compile runs the encoder and decoder torch.compile'd, the eps draw eager: the same
     seeded steps, so the same weights up to floating-point rounding, in the same checkpoint keys."""
@@ -375,6 +377,7 @@ def test_genome_imports_no_higher_layer():
     assert result.returncode == 0, result.stdout + result.stderr
 
 
+@pytest.mark.slow
 def test_train_cli_smoke(tmp_path):
     out = tmp_path / "cli"
     cmd = [
@@ -400,6 +403,7 @@ def test_weights_of_another_architecture_are_refused_with_a_checkpoint_error(tmp
         load_vae(path)
 
 
+@pytest.mark.slow
 def test_probe_fits_a_fixed_set():
     from eco.genome.probe import probe
 
@@ -625,6 +629,7 @@ def test_valid_body_plans_in_worker_processes_are_the_same_designs():
         valid_body_plans(1000, 8, seed=3, max_draws=1, workers=2)
 
 
+@pytest.mark.slow
 def test_export_stats_count_measures_on_that_many_designs_and_records_it(tmp_path, capsys):
     from eco.genome.data import latent_stats_designs
     from eco.genome.export import main as export_main

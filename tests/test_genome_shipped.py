@@ -9,6 +9,7 @@ import shlex
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
 
 from eco.config import parse_overrides
@@ -95,6 +96,7 @@ def test_shipped_demo_prior_decodes_to_the_demo_shape():
     assert iou > 0.5, iou  # measured 0.67 (radial quadruped: 0.48, biped: 0.76)
 
 
+@pytest.mark.slow
 def test_shipped_checkpoint_meets_the_quality_bar_on_a_subsample():
     # the bar, re-measured (not read from the sidecar) on the first 300 held-out designs and
     # the first 400 of the sidecar's 1000 random latents: catches a regression in encode/decode or
@@ -117,7 +119,6 @@ def test_the_evaluator_judges_by_the_same_bars():
 
 # ---------------------------------------------------------------- every shipped grid (16, 32, 64)
 # grid16.pt, grid32.pt and grid64.pt are committed: their tests always run (a missing file fails).
-import pytest  # noqa: E402
 
 from eco.genome import shipped_grids  # noqa: E402
 from eco.genome.checkpoint import CheckpointError  # noqa: E402
@@ -153,6 +154,7 @@ def test_every_shipped_model_is_small_with_a_sidecar_that_gives_its_stages(grid)
     assert shipped == expected
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("grid", GRIDS)
 def test_every_shipped_model_decodes_valid_designs_and_meets_its_bar_on_a_subsample(grid):
     # re-measured, not read from the sidecar: the first held-out designs and random latents of the

@@ -270,6 +270,7 @@ def test_the_form_is_a_config_choice_reachable_from_run_configs():
         PolicyConfig(mixture_form="per_robot")
 
 
+@pytest.mark.slow
 def test_ppo_acts_and_learns_with_the_whole_action_form():
     from eco.rl.toy import toy_configs, train_toy
 

@@ -175,6 +175,7 @@ def test_save_load_round_trip(tmp_path):
         _learner(batch_size=16).load(path)
 
 
+@pytest.mark.slow
 def test_ppo_learns_a_task_that_depends_on_z_and_routes_clusters_apart():
     policy_config, ppo_config = toy_configs(expert_count=4, diversity_weight=0.05)
     result, _ = train_toy(policy_config, ppo_config, updates=40, robot_count=32, seed=0)

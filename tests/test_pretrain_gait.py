@@ -95,6 +95,7 @@ def warm(tmp_path_factory):
     return out, history
 
 
+@pytest.mark.slow
 def test_the_warm_start_imitates_the_gait_and_is_recorded(warm):
     out, history = warm
     record = json.loads((out / "warm_start.json").read_text())
@@ -110,6 +111,7 @@ def test_the_warm_start_imitates_the_gait_and_is_recorded(warm):
     assert sidecar["config"]["warm_start"]["candidates"] == 4
 
 
+@pytest.mark.slow
 def test_a_run_resumed_after_its_warm_start_does_not_repeat_it_and_matches(warm, tmp_path):
     out, history = warm
     part = tmp_path / "part"

@@ -41,6 +41,7 @@ def straight(tmp_path_factory):
     return out, history
 
 
+@pytest.mark.slow
 def test_run_directory_holds_config_history_checkpoint_and_expert(straight):
     out, history = straight
     assert [r["iteration"] for r in history] == [1, 2, 3, 4]
@@ -67,6 +68,7 @@ def test_run_directory_holds_config_history_checkpoint_and_expert(straight):
     assert any((out / "tensorboard").iterdir())
 
 
+@pytest.mark.slow
 def test_kept_expert_is_the_best_validation_checkpoint(straight):
     out, history = straight
     validated = [r for r in history if r["validation"] is not None]
@@ -91,6 +93,7 @@ def test_kept_expert_is_the_best_validation_checkpoint(straight):
     assert all(torch.equal(loaded[k], VALIDATED_WEIGHTS[best["iteration"]][k]) for k in loaded)
 
 
+@pytest.mark.slow
 def test_resume_continues_bit_identically(straight, tmp_path, capsys):
     out, history = straight
     cut = tmp_path / "cut"
@@ -160,6 +163,7 @@ def pretrain_cli(capsys, *argv) -> tuple[int, list[str]]:
     return code, capsys.readouterr().err.strip().splitlines()
 
 
+@pytest.mark.slow
 def test_cli_refuses_a_used_directory_and_mixed_resume(straight, capsys):
     out, _ = straight
     before = files(out)
@@ -170,6 +174,7 @@ def test_cli_refuses_a_used_directory_and_mixed_resume(straight, capsys):
     assert files(out) == before
 
 
+@pytest.mark.slow
 def test_a_pretraining_sweep_runs_through_eco_sweep(tmp_path, capsys, monkeypatch):
     from eco.sweep.__main__ import main as sweep_main
 
@@ -294,6 +299,7 @@ def test_a_second_pretraining_writer_is_refused_in_one_line_naming_the_holder(tm
     assert again.iteration == 1 and [r["iteration"] for r in again.dir.read_history()] == [1]
 
 
+@pytest.mark.slow
 def test_a_full_disk_stops_the_pretraining_in_one_line_and_resume_finishes_it(straight, tmp_path, capsys, monkeypatch):
     """ENOSPC while writing iteration 3's history line: run.json says stopped (why, and how to resume), the
     command exits 3 with one line, and once space is back --resume ends where the uninterrupted run did."""

@@ -48,6 +48,7 @@ def smoke_run(tmp_path_factory):
     return out, result
 
 
+@pytest.mark.slow
 def test_smoke_run_writes_a_complete_run_directory(smoke_run):
     out, result = smoke_run
     history = read_history(out)
@@ -76,6 +77,7 @@ def test_smoke_run_writes_a_complete_run_directory(smoke_run):
     assert policy["expert"]["encoder"]["voxel_pooling"] == "sparse" and "latent_dim" not in policy
 
 
+@pytest.mark.slow
 def test_best_rollout_is_recorded(smoke_run):
     out, _ = smoke_run
     history = read_history(out)
@@ -89,6 +91,7 @@ def test_best_rollout_is_recorded(smoke_run):
         assert rollout["labels"].shape == (voxels,) and int(rollout["index"]) == record["best_index"]
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_to_the_same_history(tmp_path, smoke_run, capsys):
     reference, _ = smoke_run
     out = tmp_path / "killed"
@@ -138,12 +141,14 @@ def test_vae_with_another_grid_is_refused(tmp_path, capsys):
     assert "grid 16" in err and "grid 32" in err
 
 
+@pytest.mark.slow
 def test_existing_run_directory_needs_resume(smoke_run, capsys):
     out, _ = smoke_run
     code, _, err = run_cli(capsys, "--config", SMOKE, "--out", out)
     assert code == 2 and "--resume" in err
 
 
+@pytest.mark.slow
 def test_resume_with_another_vae_file_is_refused_and_changes_nothing(tmp_path, capsys):
     import shutil
 

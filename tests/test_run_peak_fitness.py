@@ -205,6 +205,7 @@ def test_under_evo_by_demo_the_peak_is_augmented(tmp_path, scripted):
     assert np.allclose(told[0][0], peak * c**2, equal_nan=True, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_resume_gives_the_same_history_and_arrays(tmp_path):
     config = load_run_config(SMOKE, {**SETTINGS, "generations": 2})
     whole = Run.start(config, tmp_path / "whole")

@@ -9,6 +9,7 @@ import pytest
 from eco.bench import sim as bench
 
 
+@pytest.mark.slow
 def test_sim_benchmark_runs_both_stacks_and_ends_with_json(capsys):
     code = bench.main(["--device", "cpu", "--robots", "2", "--grid", "16", "--seconds", "0.1",
                        "--vbd-seconds", "0.1", "--vbd-dt", "2.5e-3"])
@@ -27,6 +28,7 @@ def test_sim_benchmark_runs_both_stacks_and_ends_with_json(capsys):
     assert summary["speedup_sim_s_per_s"] > 0
 
 
+@pytest.mark.slow
 def test_sim_benchmark_profile_counts_every_kernel_of_a_period(capsys):
     code = bench.main(["--device", "cpu", "--robots", "2", "--grid", "16", "--seconds", "0.1", "--stacks", "ours", "--profile"])
     out = capsys.readouterr().out.strip().splitlines()

@@ -93,6 +93,7 @@ def random_rollout():
     return sim, torch.stack(angles), finite, torch.stack(frozen)
 
 
+@pytest.mark.slow  # with the next test, 5 s of 16 random robots
 def test_random_synthetic_robots_stay_finite_for_5_seconds(random_rollout):
     sim, angles, finite, frozen = random_rollout
     assert all(finite)
@@ -102,6 +103,7 @@ def test_random_synthetic_robots_stay_finite_for_5_seconds(random_rollout):
     assert (angles.max(dim=0).values - angles.min(dim=0).values).max() > 0.5
 
 
+@pytest.mark.slow  # the same 5 s rollout (module fixture)
 def test_joint_angles_stay_within_limits(random_rollout):
     sim, angles, _, _ = random_rollout
     lower, upper = sim.obs.joint_lower, sim.obs.joint_upper

@@ -61,9 +61,11 @@ def test_wheel_install_runs_eco_outside_the_checkout(tmp_path):
     for name in ("eco", "kernels", "viewer", "configs"):
         shutil.copytree(ROOT / name, source / name, symlinks=True,
                         ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"))
+    # pip offline, without its cache and version check (nothing written outside tmp_path)
+    pip_env = {**os.environ, "PIP_NO_CACHE_DIR": "1", "PIP_DISABLE_PIP_VERSION_CHECK": "1"}
     wheels = tmp_path / "wheels"
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "--no-index",
-                            "-w", str(wheels), str(source)], capture_output=True, text=True, timeout=600)
+                            "-w", str(wheels), str(source)], capture_output=True, text=True, timeout=600, env=pip_env)
     assert build.returncode == 0, build.stderr[-2000:]
     wheel = next(wheels.glob("eco-*.whl"))
     venv = tmp_path / "venv"
@@ -74,7 +76,7 @@ def test_wheel_install_runs_eco_outside_the_checkout(tmp_path):
     # the dependencies: this environment's site-packages, after the venv's own (the wheel's eco wins)
     Path(site, "deps.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
     install = subprocess.run([sys.executable, "-m", "pip", "--python", str(python), "install", "-q", "--no-deps", "--no-index",
-                              str(wheel)], capture_output=True, text=True, timeout=600)
+                              str(wheel)], capture_output=True, text=True, timeout=600, env=pip_env)
     assert install.returncode == 0, install.stderr[-2000:]
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()

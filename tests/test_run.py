@@ -148,7 +148,6 @@ def test_existing_run_directory_needs_resume(smoke_run, capsys):
     assert code == 2 and "--resume" in err
 
 
-@pytest.mark.slow
 def test_resume_with_another_vae_file_is_refused_and_changes_nothing(tmp_path, capsys):
     import shutil
 

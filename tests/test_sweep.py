@@ -190,9 +190,11 @@ def test_killed_trial_is_resumed_to_the_uninterrupted_history(local_sweep, tmp_p
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None and not checkpoint.is_file():
         time.sleep(0.02)
+    assert proc.poll() is None, f"the sweep ended (exit {proc.returncode}) before the kill: nothing would be resumed"
+    assert checkpoint.is_file(), "generation 0 did not finish within 300 s"
     # generation 0 is complete: kill the trial's eco.run inside generation 1
     pid = json.loads((out / "logs" / "moe" / "seed-1.json").read_text())["pid"]
-    os.kill(pid, signal.SIGKILL)
+    os.kill(pid, signal.SIGKILL)  # raises ProcessLookupError if the trial had already ended
     stdout, stderr = proc.communicate(timeout=300)
     assert proc.returncode == 1, stdout[-3000:] + stderr[-3000:]
     log = out / "logs" / "moe" / "seed-1.log"

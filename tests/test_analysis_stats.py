@@ -11,8 +11,7 @@ import pytest
 from scipy import stats as sps
 
 from eco.analysis import claims
-from eco.analysis.stats import (BootstrapSettings, compare, detectable_difference, holm, permutation_ci, permutation_p,
-                                pooled_sd, tost)
+from eco.analysis.stats import BootstrapSettings, compare, detectable_difference, holm, permutation_ci, permutation_p, pooled_sd, tost
 
 SETTINGS = BootstrapSettings()
 

@@ -10,7 +10,7 @@ import pytest
 from eco.run.pretrain import load_pretrain_config
 from eco.run.pretrain.gait import OpenLoopGait, draw_gaits, nearest_action, score_gaits, search_gait, warm_start_seeds
 from eco.run.pretrain.trainer import Pretraining
-from tests.test_pretrain_run import TINY, expert_tensors, read_checkpoint, scientific
+from pretrain_helpers import TINY, expert_tensors, read_checkpoint, scientific
 
 #: TINY with a warm start: 4 candidate gaits of 0.5 s, imitation on 0.5 s, 80 Adam steps
 WARM = dict(TINY, iterations=2, warm_start={"candidates": 4, "search_copies": 2, "search_seconds": 0.5,
@@ -95,6 +95,7 @@ def warm(tmp_path_factory):
     return out, history
 
 
+@pytest.mark.slow
 def test_the_warm_start_imitates_the_gait_and_is_recorded(warm):
     out, history = warm
     record = json.loads((out / "warm_start.json").read_text())
@@ -110,6 +111,7 @@ def test_the_warm_start_imitates_the_gait_and_is_recorded(warm):
     assert sidecar["config"]["warm_start"]["candidates"] == 4
 
 
+@pytest.mark.slow
 def test_a_run_resumed_after_its_warm_start_does_not_repeat_it_and_matches(warm, tmp_path):
     out, history = warm
     part = tmp_path / "part"

@@ -9,6 +9,7 @@ import pytest
 from eco.bench import sim as bench
 
 
+@pytest.mark.slow
 def test_sim_benchmark_runs_both_stacks_and_ends_with_json(capsys):
     code = bench.main(["--device", "cpu", "--robots", "2", "--grid", "16", "--seconds", "0.1",
                        "--vbd-seconds", "0.1", "--vbd-dt", "2.5e-3"])
@@ -21,14 +22,15 @@ def test_sim_benchmark_runs_both_stacks_and_ends_with_json(capsys):
         assert figures["nodes"] > 0 and figures["robots"] == 2
         for key in ("build_s", "sim_s_per_s", "node_substeps_per_s", "peak_memory_mb"):
             assert figures[key] > 0, (stack, key)
+        assert figures["diverged"] is False
     # our build is timed apart from the kernels' compilation and loading (a one-robot build first)
     assert summary["stacks"]["ours"]["kernel_load_s"] > 0
-        assert figures["diverged"] is False
     assert summary["stacks"]["ours"]["nodes"] == summary["stacks"]["vbd"]["nodes"]
     assert summary["stacks"]["ours"]["graph"] is True
     assert summary["speedup_sim_s_per_s"] > 0
 
 
+@pytest.mark.slow
 def test_sim_benchmark_profile_counts_every_kernel_of_a_period(capsys):
     code = bench.main(["--device", "cpu", "--robots", "2", "--grid", "16", "--seconds", "0.1", "--stacks", "ours", "--profile"])
     out = capsys.readouterr().out.strip().splitlines()

@@ -3,14 +3,14 @@
 from __future__ import annotations
 
 import asyncio
-import time
 import http.client
+import time
 
 import numpy as np
 import pytest
 
-from eco.viewer.guard import COOKIE, Policy, is_loopback
 from eco.viewer.demo_run import write_demo_run
+from eco.viewer.guard import COOKIE, Policy, is_loopback
 from eco.viewer.rundata import MAX_DESIGNS, RunView
 
 
@@ -47,7 +47,6 @@ def test_beyond_loopback_a_token_is_needed_by_url_or_cookie():
 # ---- a real server -----------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def served(tmp_path_factory):
-    pytest.importorskip("viser")
     from eco.viewer.app import serve
 
     run = tmp_path_factory.mktemp("guard") / "run"
@@ -200,7 +199,6 @@ def test_the_generation_cache_is_bounded(tmp_path):
 
 
 def test_the_viewer_compiles_at_most_the_designs_it_shows(tmp_path):
-    pytest.importorskip("viser")
     from eco.viewer.app import serve
 
     run = tmp_path / "run"

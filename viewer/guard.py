@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import contextlib
 import hmac
-import math
 import ipaddress
+import math
 import secrets
 import threading
 import urllib.parse

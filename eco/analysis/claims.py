@@ -48,8 +48,19 @@ from pathlib import Path
 import numpy as np
 
 from eco.analysis.load import Condition, Sweep, load_sweeps
-from eco.analysis.stats import (BootstrapSettings, Difference, compare, cumulative_max, detectable_difference,
-                                expert_usage, holm, permutation_ci, pooled_sd, rank_sorted, tost)
+from eco.analysis.stats import (
+    BootstrapSettings,
+    Difference,
+    compare,
+    cumulative_max,
+    detectable_difference,
+    expert_usage,
+    holm,
+    permutation_ci,
+    pooled_sd,
+    rank_sorted,
+    tost,
+)
 
 LATE = 10
 """Generations at the end of the shared range over which routing and morphology are averaged."""
@@ -534,7 +545,7 @@ def sensitivity_markdown(sweep: Sweep, settings: BootstrapSettings, table=None) 
     rows = []
     for claim, cells in table:
         texts = []
-        for reading, d, verdict, extra in cells:
+        for _reading, d, verdict, extra in cells:
             cell = f"{_f(d.difference)} [{_f(d.low)}, {_f(d.high)}], p {_p(d.p_value)}"
             if "TOST p" in extra:
                 cell += ", TOST " + extra[extra.index("TOST p") + 5:]

@@ -16,8 +16,18 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Ellipse
 
-from eco.analysis.figures.common import (START_COLOR, FigureResult, band, common_length, generation_axis, new_figure,
-                                         range_note, save, task_title, wrap)
+from eco.analysis.figures.common import (
+    START_COLOR,
+    FigureResult,
+    band,
+    common_length,
+    generation_axis,
+    new_figure,
+    range_note,
+    save,
+    task_title,
+    wrap,
+)
 from eco.analysis.figures.fitness import field_phrase
 from eco.analysis.load import Condition, Sweep, Trial
 from eco.analysis.stats import BootstrapSettings, ScatterAccumulator, mean_ci

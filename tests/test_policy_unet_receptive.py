@@ -26,6 +26,14 @@ def spread_batch(seed: int, robot_count: int, extent: float, voxel_range=(150, 6
     )
 
 
+def small_branch(voxel_width: int, channels: tuple[int, int], cells: int, half_width: float, seed: int) -> VoxelBranch:
+    """A float64 dense-grid voxel branch of the given widths, initialised from ``seed``."""
+    config = GraphEncoderConfig(voxel_mlp_widths=(voxel_width,), voxel_pooling="unet", unet_channels=channels,
+                                grid_cells=cells, grid_half_width=half_width)
+    torch.manual_seed(seed)
+    return VoxelBranch(config).double()
+
+
 def outputs_and_gradients(branch: VoxelBranch, batch, mode: str):
     branch.zero_grad(set_to_none=True)
     branch.unet_evaluation = mode
@@ -51,18 +59,12 @@ def assert_same_function(branch: VoxelBranch, batch, rtol: float, atol: float) -
 def test_receptive_unet_is_the_dense_unet_in_float64(cells, half_width, extent):
     """Small grids, voxels and bones spread past the grid (extent > half width), so that cubes
     cross every face of the grid and bone cells get clamped."""
-    config = GraphEncoderConfig(voxel_mlp_widths=(6,), voxel_pooling="unet", unet_channels=(5, 7),
-                                grid_cells=cells, grid_half_width=half_width)
-    torch.manual_seed(cells)
-    branch = VoxelBranch(config).double()
+    branch = small_branch(6, (5, 7), cells, half_width, seed=cells)
     assert_same_function(branch, spread_batch(cells, 4, extent), rtol=1e-10, atol=1e-12)
 
 
 def test_a_bone_outside_the_grid_reads_the_clamped_border_cell():
-    config = GraphEncoderConfig(voxel_mlp_widths=(4,), voxel_pooling="unet", unet_channels=(4, 6), grid_cells=8,
-                                grid_half_width=0.1)
-    torch.manual_seed(3)
-    branch = VoxelBranch(config).double()
+    branch = small_branch(4, (4, 6), 8, 0.1, seed=3)
     batch = spread_batch(5, 2, 0.1)
     bones = batch.bone_features.clone()
     bones[0, :3] = torch.tensor([1.0, -1.0, 0.05], dtype=bones.dtype)  # far outside on two axes
@@ -114,10 +116,7 @@ def test_receptive_unet_is_the_dense_unet_at_the_papers_widths_on_cuda(which):
 
 @pytest.mark.cuda
 def test_receptive_unet_on_cuda_matches_the_cpu():
-    config = GraphEncoderConfig(voxel_mlp_widths=(8,), voxel_pooling="unet", unet_channels=(6, 10), grid_cells=16,
-                                grid_half_width=0.2)
-    torch.manual_seed(4)
-    branch = VoxelBranch(config).double()
+    branch = small_branch(8, (6, 10), 16, 0.2, seed=4)
     batch = spread_batch(9, 5, 0.25)
     cpu = outputs_and_gradients(branch, batch, "receptive")
     branch.cuda()

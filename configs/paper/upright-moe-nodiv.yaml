@@ -6,4 +6,4 @@ generations: 120
 vae_checkpoint: shipped  # eco/assets/vae/grid64.pt, the VAE shipped for grid 64 (configs/vae/grid64-coarse.yaml; scripts/gpu/vae64.sh trains a finer one)
 policy_preset: paper-4
 evo: {population_size: 64, elite_count: 4}
-ppo: {learning_epochs: 5, batch_size: 128, steps_per_epoch: 40, micro_batch_size: 16, diversity_weight: 0.0}
+ppo: {learning_epochs: 5, batch_size: 128, steps_per_epoch: 40, diversity_weight: 0.0}

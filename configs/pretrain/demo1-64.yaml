@@ -8,12 +8,12 @@
 demo: quadruped-radial-8dof
 grid: 64
 voxel_size: 0.01
-vae_checkpoint: vae/grid64.pt
+vae_checkpoint: shipped  # eco/assets/vae/grid64.pt, the VAE shipped for grid 64 (as configs/paper/*.yaml)
 policy_preset: paper-4
 robots: 64
 episode_seconds: 10.0
 voxel_samples: 5000
 iterations: 600
 reward: {move: 1.0, stand: 0.005, height: 0.005, act: 1.0e-4, eta_cos: 0.9, h_min: 0.15}
-ppo: {gamma: 0.99, gae_lambda: 0.95, entropy_weight: 0.01, actor_lr: 6.0e-5, critic_lr: 6.0e-5, batch_size: 128, steps_per_epoch: 40, micro_batch_size: 16}
+ppo: {gamma: 0.99, gae_lambda: 0.95, entropy_weight: 0.01, actor_lr: 6.0e-5, critic_lr: 6.0e-5, batch_size: 128, steps_per_epoch: 40}
 validation: {every: 10, robots: 8, deterministic: true, seconds: 10.0}

@@ -17,26 +17,26 @@
 #   python -m eco.run --config configs/repro/base16.yaml --device cuda --out /tmp/g1 task=upright
 #     policy_preset=paper-4 ppo.diversity_weight=0.01 episode_seconds=10.0 voxel_samples=1024
 #     evo.population_size=64 evo.elite_count=4 ppo.learning_epochs=5 ppo.batch_size=128
-#     ppo.steps_per_epoch=40 ppo.micro_batch_size=16 generations=1
+#     ppo.steps_per_epoch=40 generations=1
 description: claims 1-3 at the paper's population, episode, PPO and controller sizes (16^3)
 base: ../repro/base16.yaml
 seeds: 5
 conditions:
   flat-moe4:
     description: Flat Ground, ECo-MoE, 4 experts (paper-4), diversity loss, the paper's sizes at 16^3
-    overrides: {task: flat, policy_preset: paper-4, ppo.diversity_weight: 0.01, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40, ppo.micro_batch_size: 16}
+    overrides: {task: flat, policy_preset: paper-4, ppo.diversity_weight: 0.01, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40}
   flat-baseline:
     description: Flat Ground, non-modular baseline, 1 expert (paper-1), the paper's sizes at 16^3
-    overrides: {task: flat, policy_preset: paper-1, ppo.diversity_weight: 0.0, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40, ppo.micro_batch_size: 16}
+    overrides: {task: flat, policy_preset: paper-1, ppo.diversity_weight: 0.0, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40}
   upright-moe4:
     description: Upright Locomotion, ECo-MoE, 4 experts (paper-4), diversity loss, the paper's sizes at 16^3
-    overrides: {task: upright, policy_preset: paper-4, ppo.diversity_weight: 0.01, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40, ppo.micro_batch_size: 16}
+    overrides: {task: upright, policy_preset: paper-4, ppo.diversity_weight: 0.01, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40}
   upright-baseline:
     description: Upright Locomotion, non-modular baseline, 1 expert (paper-1), the paper's sizes at 16^3
-    overrides: {task: upright, policy_preset: paper-1, ppo.diversity_weight: 0.0, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40, ppo.micro_batch_size: 16}
+    overrides: {task: upright, policy_preset: paper-1, ppo.diversity_weight: 0.0, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40}
   potholes-moe4:
     description: Potholes, ECo-MoE, 4 experts (paper-4), diversity loss, the paper's sizes at 16^3
-    overrides: {task: potholes, policy_preset: paper-4, ppo.diversity_weight: 0.01, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40, ppo.micro_batch_size: 16}
+    overrides: {task: potholes, policy_preset: paper-4, ppo.diversity_weight: 0.01, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40}
   potholes-baseline:
     description: Potholes, non-modular baseline, 1 expert (paper-1), the paper's sizes at 16^3
-    overrides: {task: potholes, policy_preset: paper-1, ppo.diversity_weight: 0.0, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40, ppo.micro_batch_size: 16}
+    overrides: {task: potholes, policy_preset: paper-1, ppo.diversity_weight: 0.0, episode_seconds: 10.0, voxel_samples: 1024, evo.population_size: 64, evo.elite_count: 4, ppo.learning_epochs: 5, ppo.batch_size: 128, ppo.steps_per_epoch: 40}

@@ -29,7 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sweep": ("eco.sweep.__main__", "every condition x seed of a sweep file, each a run directory"),
     "analysis": ("eco.analysis.__main__", "the paper's figures and report.md from sweep trials"),
     "bench": ("eco.bench.__main__", "run one benchmark and print its figures"),
-    "genome": ("eco.genome.__main__", "the VAE genome: train, export or evaluate a checkpoint"),
+    "genome": ("eco.genome.__main__", "the VAE genome: train, export, evaluate a checkpoint or measure its latent usage"),
     "pretrain": ("eco.run.pretrain.__main__", "pretrain an expert on a demo body (evo by demo)"),
     "sizes": ("eco.policy.sizes", "parameter counts of the paper's controllers (Table 3)"),
     "toy": ("eco.rl.toy", "PPO on the mixture on a toy task (a smoke test of learning)"),

@@ -1,6 +1,6 @@
-"""``eco genome train|export|evaluate`` (``python -m eco.genome ...``): the VAE genome's tools.
+"""``eco genome train|export|evaluate|usage`` (``python -m eco.genome ...``): the VAE genome's tools.
 
-Each subcommand is also its own module: ``python -m eco.genome.train``, ``.export``, ``.evaluate``.
+Each subcommand is also its own module: ``python -m eco.genome.train``, ``.export``, ``.evaluate``, ``.usage``.
 """
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ TOOLS = {
     "train": ("eco.genome.train", "train the VAE on synthetic body plans (checkpoints, resume)"),
     "export": ("eco.genome.export", "export a training checkpoint for shipping (fp16 weights + JSON sidecar)"),
     "evaluate": ("eco.genome.evaluate", "quality metrics of a VAE checkpoint on held-out designs"),
+    "usage": ("eco.genome.usage", "how much of its latent space a VAE uses: spread per dimension, active dimensions"),
 }
 
 

@@ -33,6 +33,7 @@ HELP = {
     ("genome", "train"): "--max-minutes",
     ("genome", "export"): "--fp32",
     ("genome", "evaluate"): "--random-count",
+    ("genome", "usage"): "--write-sidecar",
     ("pretrain",): "--resume",
     ("sizes",): "--reduced",
     ("toy",): "updates",

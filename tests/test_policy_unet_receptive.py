@@ -124,3 +124,13 @@ def test_receptive_unet_on_cuda_matches_the_cpu():
     torch.testing.assert_close(gpu[0].cpu(), cpu[0], rtol=1e-10, atol=1e-12)
     for name, grad in cpu[1].items():
         torch.testing.assert_close(gpu[1][name].cpu(), grad, rtol=1e-9, atol=1e-12)
+
+
+def test_receptive_unet_is_the_dense_unet_with_deterministic_segments():
+    """The run config's ``deterministic`` (sorted segment reductions, no atomics) changes neither
+    evaluation's function."""
+    from eco.policy.segment import deterministic_segments
+
+    branch = small_branch(6, (5, 7), 12, 0.2, seed=21)
+    with deterministic_segments(True):
+        assert_same_function(branch, spread_batch(21, 3, 0.3), rtol=1e-10, atol=1e-12)

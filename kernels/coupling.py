@@ -2,6 +2,32 @@
 
 Each bone's body frame has its origin at the bone's centre of mass, so ``body_q`` translation is
 the COM and ``body_qd`` = (COM linear velocity, angular velocity), both in world frame.
+
+Tissue damping (rate c [1/s]) is the one term that ties every soft node to a bone: each soft node i
+is damped toward the rigid motion of its attached bone b, u_i = v_i - (v_b + w_b x r_i),
+r_i = x_i - com_b, and b takes the reaction. Explicit, it is unstable once the damped soft mass
+and its second moment are large against the bone's mass and inertia (a 2-voxel bone under a 360-
+voxel column exploded in 7 substeps): the bone's relative-velocity mode is multiplied by
+1 - c dt (1 + m_soft / M_b) (and likewise for rotation), whose magnitude passes 1 for small bones.
+Here it is backward Euler on the group (bone b + its soft nodes) with the bone's own spatial
+inertia M_b (6x6 about its COM) and the nodes' masses, every other force explicit: with
+v*_i the node velocities after the other forces and xi_b the bone's twist, the implicit twist
+xi^_b solves
+
+    (M_b + alpha S_b) xi^_b = M_b xi_b + alpha P_b,   alpha = c dt / (1 + c dt),
+
+S_b = sum m_i G_i^T G_i the soft nodes' spatial inertia about com_b and P_b = sum m_i G_i^T v*_i
+their spatial momentum (G_i xi = v + w x r_i); each node gets v_i = v*_i - alpha (v*_i - G_i xi^_b)
+and the bone the opposite wrench, W_b = M_b (xi^_b - xi_b) / dt (equal and opposite to the nodes'
+momentum change: momentum and angular momentum are conserved).
+
+Stability (by construction, for every c, dt and mass ratio): as a force this is F = -K y on the
+group's velocities y, K = (M - M (M + dt D)^-1 M) / dt with M the group's mass matrix and D >= 0
+the damping matrix, so every eigenvalue of dt M^-1 K is dt lambda / (1 + dt lambda) in [0, 1):
+one substep multiplies every damped mode by a factor in (0, 1], never overshooting. Featherstone
+applies W_b to the articulated skeleton, whose joint-space mass matrix J^T blockdiag(M_b) J +
+armature is at least the bones' own (a body's effective inertia only grows when joints tie it to
+others), so by the Rayleigh quotient the factor stays in (0, 1] for the joined bones too.
 """
 
 import warp as wp
@@ -34,16 +60,24 @@ def bone_wrench_partial(
     chunk_start: wp.array(dtype=wp.int32),
     wrench_node: wp.array(dtype=wp.int32),
     node_body: wp.array(dtype=wp.int32),
+    node_mass: wp.array(dtype=float),
     x: wp.array(dtype=wp.vec3),
+    v_free: wp.array(dtype=wp.vec3),
     f: wp.array(dtype=wp.vec3),
     anchor: wp.array(dtype=wp.vec4),
     body_q: wp.array(dtype=wp.transform),
     partial: wp.array(dtype=wp.spatial_vector),
     partial_contacts: wp.array(dtype=wp.int32),
+    partial_soft_mass: wp.array(dtype=wp.vec4),
+    partial_soft_second: wp.array(dtype=wp.mat33),
+    partial_soft_momentum: wp.array(dtype=wp.spatial_vector),
 ):
-    """Wrench (sum f, sum (x - com) x f) of the nodes ``wrench_node[chunk_start[c]:chunk_start[c+1]]``
-    (a bone's own nodes, and the soft nodes attached to it when tissue damping is on), and how
-    many of its own nodes touch the terrain (contact state ``anchor[i][3]`` > 0, ``kernels.contact``).
+    """Over the nodes ``wrench_node[chunk_start[c]:chunk_start[c+1]]`` (a bone's own nodes, and
+    the soft nodes attached to it when tissue damping is on): the wrench (sum f, sum (x - com) x f)
+    of its own nodes, how many of them touch the terrain (contact state ``anchor[i][3]`` > 0,
+    ``kernels.contact``), and the soft nodes' moments about the bone's COM for the implicit tissue
+    damping: (sum m r, sum m) as a vec4, sum m (|r|^2 I - r r^T), and the spatial momentum
+    (sum m v*, sum m r x v*), r = x - com, v* = ``v_free`` (their velocity before the damping).
 
     Nodes are sorted by bone and chunks never straddle two bones; summing in a fixed order makes
     the reduction deterministic (no float atomics).
@@ -53,18 +87,37 @@ def bone_wrench_partial(
     force = wp.vec3(0.0)
     torque = wp.vec3(0.0)
     touching = int(0)
+    mass = float(0.0)
+    first = wp.vec3(0.0)
+    second = wp.mat33(0.0)
+    linear = wp.vec3(0.0)
+    angular = wp.vec3(0.0)
+    eye = wp.identity(n=3, dtype=float)
     t = chunk_start[c]
     end = chunk_start[c + 1]
     while t < end:  # a while loop: Warp's runtime ``range`` costs more per iteration on CPUs
         i = wrench_node[t]
-        fi = f[i]
-        force += fi
-        torque += wp.cross(x[i] - com, fi)
-        if node_body[i] >= 0 and anchor[i][3] > 0.5:
-            touching += 1
+        r = x[i] - com
+        if node_body[i] >= 0:
+            fi = f[i]
+            force += fi
+            torque += wp.cross(r, fi)
+            if anchor[i][3] > 0.5:
+                touching += 1
+        else:
+            m = node_mass[i]
+            mv = m * v_free[i]
+            mass += m
+            first += m * r
+            second += m * (wp.dot(r, r) * eye - wp.outer(r, r))
+            linear += mv
+            angular += wp.cross(r, mv)
         t += 1
     partial[c] = wp.spatial_vector(force, torque)
     partial_contacts[c] = touching
+    partial_soft_mass[c] = wp.vec4(first[0], first[1], first[2], mass)
+    partial_soft_second[c] = second
+    partial_soft_momentum[c] = wp.spatial_vector(linear, angular)
 
 
 @wp.kernel
@@ -72,18 +125,100 @@ def bone_wrench_sum(
     body_chunk_start: wp.array(dtype=wp.int32),
     partial: wp.array(dtype=wp.spatial_vector),
     partial_contacts: wp.array(dtype=wp.int32),
+    partial_soft_mass: wp.array(dtype=wp.vec4),
+    partial_soft_second: wp.array(dtype=wp.mat33),
+    partial_soft_momentum: wp.array(dtype=wp.spatial_vector),
     body_mass: wp.array(dtype=float),
+    body_inertia: wp.array(dtype=wp.mat33),
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    tissue_damping: float,
+    dt: float,
     body_f: wp.array(dtype=wp.spatial_vector),
     body_contact_mass: wp.array(dtype=float),
+    body_damped_twist: wp.array(dtype=wp.spatial_vector),
 ):
-    """body_f[b] = sum of the partial wrenches of bone b's chunks (fixed order) [N, N m], and the
-    mass each of its touching nodes carries in the next substep's contact damping:
-    M_b / (touching nodes) [kg] (the whole M_b while none touches: the first node to land)."""
+    """body_f[b] = sum of the partial wrenches of bone b's chunks (fixed order) plus the reaction
+    of its soft nodes' tissue damping [N, N m]; the mass each of its touching nodes carries in the
+    next substep's contact damping: M_b / (touching nodes) [kg] (the whole M_b while none touches:
+    the first node to land); and the bone's implicit twist xi^_b that the damping drives its soft
+    nodes toward (module docstring).
+
+    The 6x6 system (M_b + alpha S) xi^ = M_b xi + alpha P, with M_b = diag(M I, I_w) and
+    S = [[m I, -[s]x], [[s]x, J]] (s = sum m r, J = sum m (|r|^2 I - r r^T)), is solved by its
+    Schur complement on the angular part: with a = M + alpha m,
+    (I_w + alpha J + alpha^2 / a [s]x [s]x) w^ = L - alpha / a s x p,  v^ = (p + alpha s x w^) / a,
+    (p, L) the right-hand side's linear and angular parts. The complement is symmetric positive
+    definite (I_w > 0, and J + alpha / a [s]x[s]x >= 0 since a >= alpha m), so the solve is defined
+    for every body, tissue or none.
+    """
     b = wp.tid()
     total = wp.spatial_vector()
     touching = int(0)
+    soft = wp.vec4(0.0)
+    second = wp.mat33(0.0)
+    momentum = wp.spatial_vector()
     for c in range(body_chunk_start[b], body_chunk_start[b + 1]):
         total += partial[c]
         touching += partial_contacts[c]
+        soft += partial_soft_mass[c]
+        second += partial_soft_second[c]
+        momentum += partial_soft_momentum[c]
+    twist = body_qd[b]
+    damped = twist
+    if tissue_damping > 0.0:
+        h = tissue_damping * dt
+        alpha = h / (1.0 + h)
+        M = body_mass[b]
+        R = wp.quat_to_matrix(wp.transform_get_rotation(body_q[b]))
+        inertia = R * body_inertia[b] * wp.transpose(R)  # about the COM, world axes
+        s = wp.vec3(soft[0], soft[1], soft[2])
+        a = M + alpha * soft[3]
+        p = M * wp.spatial_top(twist) + alpha * wp.spatial_top(momentum)
+        L = inertia * wp.spatial_bottom(twist) + alpha * wp.spatial_bottom(momentum)
+        eye = wp.identity(n=3, dtype=float)
+        ss = wp.outer(s, s) - wp.dot(s, s) * eye  # [s]x [s]x
+        schur = inertia + alpha * second + (alpha * alpha / a) * ss
+        w_hat = wp.inverse(schur) * (L - (alpha / a) * wp.cross(s, p))
+        v_hat = (p + alpha * wp.cross(s, w_hat)) / a
+        damped = wp.spatial_vector(v_hat, w_hat)
+        # the reaction of the nodes' damping: M_b (xi^ - xi) / dt
+        total += wp.spatial_vector(M * (v_hat - wp.spatial_top(twist)),
+                                   inertia * (w_hat - wp.spatial_bottom(twist))) / dt
     body_f[b] = total
     body_contact_mass[b] = body_mass[b] / float(wp.max(touching, 1))
+    body_damped_twist[b] = damped
+
+
+@wp.kernel
+def tissue_damping_apply(
+    node_body: wp.array(dtype=wp.int32),
+    node_attached: wp.array(dtype=wp.int32),
+    node_robot: wp.array(dtype=wp.int32),
+    robot_frozen: wp.array(dtype=wp.int32),
+    x: wp.array(dtype=wp.vec3),
+    body_q: wp.array(dtype=wp.transform),
+    body_damped_twist: wp.array(dtype=wp.spatial_vector),
+    tissue_damping: float,
+    dt: float,
+    x_out: wp.array(dtype=wp.vec3),
+    v_out: wp.array(dtype=wp.vec3),
+):
+    """The implicit tissue damping of soft node i (module docstring): with xi^ the implicit twist
+    of its attached bone (``bone_wrench_sum``) and u = v* - (v^ + w^ x r) its velocity relative to
+    that motion, v' = v* - alpha u and x' = x* - dt alpha u (alpha = c dt / (1 + c dt)), so that
+    the relative velocity is divided by 1 + c dt (backward Euler). ``x_out``, ``v_out`` hold the
+    node's x*, v* from the lattice step and are updated in place; bone nodes and frozen robots'
+    nodes are left alone."""
+    i = wp.tid()
+    if node_body[i] >= 0 or robot_frozen[node_robot[i]] != 0:
+        return
+    b = node_attached[i]
+    h = tissue_damping * dt
+    alpha = h / (1.0 + h)
+    twist = body_damped_twist[b]
+    r = x[i] - wp.transform_get_translation(body_q[b])
+    vi = v_out[i]
+    delta = -alpha * (vi - (wp.spatial_top(twist) + wp.cross(wp.spatial_bottom(twist), r)))
+    v_out[i] = vi + delta
+    x_out[i] = x_out[i] + dt * delta

@@ -1,5 +1,8 @@
 """Soft lattice: spring forces, gathered per node, terrain contact, symplectic Euler (``@wp.kernel`` only).
 
+The tissue damping, which couples soft nodes to bones, is applied after this update, implicitly
+(``kernels/coupling.py``).
+
 Every occupied voxel is a node; every 26-neighbour pair (except bone-bone pairs) is a spring.
 Two equivalent update paths, both gathers (no atomics, fixed summation order, deterministic):
 
@@ -77,11 +80,7 @@ def contact_and_integrate(
     f_springs: wp.vec3,
     m: float,
     bone: int,
-    attached: int,
-    body_q: wp.array(dtype=wp.transform),
-    body_qd: wp.array(dtype=wp.spatial_vector),
     body_contact_mass: wp.array(dtype=float),
-    tissue_damping: float,
     gravity: wp.vec3,
     dt: float,
     contact: ContactParams,
@@ -90,25 +89,19 @@ def contact_and_integrate(
     v_out: wp.array(dtype=wp.vec3),
     f_out: wp.array(dtype=wp.vec3),
 ):
-    """Add gravity and tissue damping (soft nodes) and terrain contact (``kernels.contact``) to
-    the spring force; integrate soft nodes (``bone`` < 0) with symplectic Euler (v' = v + dt f / m,
-    x' = x + dt v'); bone nodes keep x, v (their motion comes from their bone).
+    """Add gravity (soft nodes) and terrain contact (``kernels.contact``) to the spring force;
+    integrate soft nodes (``bone`` < 0) with symplectic Euler (v' = v + dt f / m, x' = x + dt v');
+    bone nodes keep x, v (their motion comes from their bone).
 
-    ``f_out[i]`` is the force the node passes to a bone [N]: a bone node's total force; a soft
-    node's reaction to its tissue damping, which acts on its ``attached`` bone."""
+    The tissue damping is not here: it is implicit in the velocity this writes, and applied after
+    the bones' reduction (``kernels.coupling.tissue_damping_apply``).
+
+    ``f_out[i]`` is the force the node passes to a bone [N]: a bone node's total force; 0 for a
+    soft node."""
     f = f_springs
     carried = m
-    reaction = wp.vec3(0.0)
     if bone < 0:
         f = f + m * gravity
-        if tissue_damping > 0.0:
-            # -c m (v - v_b(x)): damp the node's motion relative to its bone's rigid motion
-            X = body_q[attached]
-            twist = body_qd[attached]
-            v_bone = wp.spatial_top(twist) + wp.cross(wp.spatial_bottom(twist), xi - wp.transform_get_translation(X))
-            f_tissue = (-tissue_damping * m) * (vi - v_bone)
-            f = f + f_tissue
-            reaction = -f_tissue
     else:
         carried = body_contact_mass[bone]
     f = f + terrain_contact_force(i, xi, vi, m, carried, dt, contact, anchor)
@@ -116,7 +109,7 @@ def contact_and_integrate(
         v_new = vi + dt / m * f
         v_out[i] = v_new
         x_out[i] = xi + dt * v_new
-        f_out[i] = reaction
+        f_out[i] = wp.vec3(0.0)
     else:
         v_out[i] = vi
         x_out[i] = xi
@@ -139,13 +132,9 @@ def lattice_step(
     v: wp.array(dtype=wp.vec3),
     node_mass: wp.array(dtype=float),
     node_body: wp.array(dtype=wp.int32),
-    node_attached: wp.array(dtype=wp.int32),
     node_robot: wp.array(dtype=wp.int32),
     robot_frozen: wp.array(dtype=wp.int32),
-    body_q: wp.array(dtype=wp.transform),
-    body_qd: wp.array(dtype=wp.spatial_vector),
     body_contact_mass: wp.array(dtype=float),
-    tissue_damping: float,
     node_link_start: wp.array(dtype=wp.int32),
     node_link: wp.array(dtype=wp.int32),
     spring_force: wp.array(dtype=wp.vec3),
@@ -158,7 +147,7 @@ def lattice_step(
     f_out: wp.array(dtype=wp.vec3),
 ):
     """One substep for node i from the per-spring forces of ``lattice_link_forces``:
-    f = sum of +-spring forces + gravity + tissue damping + contact; soft nodes integrate, bone
+    f = sum of +-spring forces + gravity + contact; soft nodes integrate, bone
     nodes only report f (their motion comes from the bone). Shapes: nodes (V,), springs (S,).
     f_out [N]: what each node passes to a bone (``contact_and_integrate``); it excludes gravity
     on bone nodes (Newton applies it to the bone's mass).
@@ -185,8 +174,8 @@ def lattice_step(
     if l < end:
         p0 = node_link[l]
         f_even = f_even + (1.0 - 2.0 * float(p0 & 1)) * spring_force[p0 >> 1]
-    contact_and_integrate(i, xi, vi, f_even + f_odd, node_mass[i], node_body[i], node_attached[i], body_q, body_qd,
-                          body_contact_mass, tissue_damping, gravity, dt, contact, anchor, x_out, v_out, f_out)
+    contact_and_integrate(i, xi, vi, f_even + f_odd, node_mass[i], node_body[i], body_contact_mass, gravity, dt,
+                          contact, anchor, x_out, v_out, f_out)
 
 
 @wp.kernel
@@ -195,13 +184,9 @@ def lattice_step_gather(
     v: wp.array(dtype=wp.vec3),
     node_mass: wp.array(dtype=float),
     node_body: wp.array(dtype=wp.int32),
-    node_attached: wp.array(dtype=wp.int32),
     node_robot: wp.array(dtype=wp.int32),
     robot_frozen: wp.array(dtype=wp.int32),
-    body_q: wp.array(dtype=wp.transform),
-    body_qd: wp.array(dtype=wp.spatial_vector),
     body_contact_mass: wp.array(dtype=float),
-    tissue_damping: float,
     link_start: wp.array(dtype=wp.int32),
     link_packed: wp.array(dtype=wp.int32),
     link_rest: wp.vec3,
@@ -235,8 +220,8 @@ def lattice_step_gather(
         kind = packed & 3
         f = f + spring_force_on(xi, vi, x[j], v[j], link_rest[kind], link_stiffness[kind], link_damping[kind])
         l += 1
-    contact_and_integrate(i, xi, vi, f, node_mass[i], node_body[i], node_attached[i], body_q, body_qd,
-                          body_contact_mass, tissue_damping, gravity, dt, contact, anchor, x_out, v_out, f_out)
+    contact_and_integrate(i, xi, vi, f, node_mass[i], node_body[i], body_contact_mass, gravity, dt, contact, anchor,
+                          x_out, v_out, f_out)
 
 
 @wp.kernel

@@ -163,6 +163,22 @@ def column_robot(height: int = 20, width: int = 4, voxel_size: float = 0.01) -> 
     return _one_hinge_robot(coords, bone[tuple(coords.T)], anchor, 2 * width, voxel_size)
 
 
+def soft_column_robot(width: int = 6, height: int = 10, voxel_size: float = 0.02) -> RobotSpec:
+    """A free-standing soft column of ``width`` x ``width`` x ``height`` voxels whose only bones
+    are two of two voxels each, side by side in the middle of its top layer, joined by a hinge
+    about y: a small skeleton under a large soft mass (issue 43). Standing on the ground it sags
+    under its own weight by the elastic closed form rho g a^2 n (n - 1) / (2 E) (n = height).
+    """
+    coords = np.argwhere(np.ones((width, width, height), bool)).astype(np.int32)
+    bone = np.full(len(coords), -1, np.int32)
+    lo, top = width // 2 - 1, height - 1
+    at = lambda i, j: np.flatnonzero((coords[:, 0] == i) & (coords[:, 1] == j) & (coords[:, 2] == top))[0]  # noqa: E731
+    for b in (0, 1):
+        bone[[at(lo + b, lo), at(lo + b, lo + 1)]] = b
+    anchor = np.array([lo + 1.0, lo + 1.0, top + 0.5]) * voxel_size
+    return _one_hinge_robot(coords, bone, anchor, 2, voxel_size)
+
+
 def _one_hinge_robot(coords: np.ndarray, voxel_bone: np.ndarray, anchor: np.ndarray, contact: int,
                      voxel_size: float) -> RobotSpec:
     """Two bones (0 the root, 1) joined by one hinge about y at ``anchor`` [m]; ``coords`` (N, 3)

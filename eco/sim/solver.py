@@ -3,12 +3,16 @@
 A substep (``SimSolver.step``), every launch on the model's device:
 
 1. bone nodes follow their bones (``bone_node_kinematics``; writes ``state_in``'s bone nodes),
-2. every node gathers its springs', gravity, tissue-damping and terrain-contact forces (stick-slip
-   friction anchors, ``kernels/contact.py``) and soft nodes integrate into ``state_out``; springs
-   are evaluated once into a buffer (``lattice_link_forces`` + ``lattice_step``, CPU default) or
-   at both ends inside the node kernel (``lattice_step_gather``, CUDA default),
-3. forces on bone nodes, and the reactions of the tissue damping on the soft nodes attached to a
-   bone, are reduced into that bone's ``body_f`` (``bone_wrench_*``, chunked, no atomics),
+2. every node gathers its springs', gravity and terrain-contact forces (stick-slip friction
+   anchors, ``kernels/contact.py``) and soft nodes integrate into ``state_out``; springs are
+   evaluated once into a buffer (``lattice_link_forces`` + ``lattice_step``, CPU default) or at
+   both ends inside the node kernel (``lattice_step_gather``, CUDA default),
+3. forces on bone nodes are reduced into that bone's ``body_f`` (``bone_wrench_*``, chunked, no
+   atomics), with the reaction of the tissue damping of the soft nodes attached to it: the
+   damping is implicit (backward Euler of the bone and its soft nodes with the bone's own mass
+   and inertia, ``kernels/coupling.py``, stable for every mass ratio), and
+   ``tissue_damping_apply`` then damps the soft nodes of ``state_out`` toward their bone's
+   implicit motion,
 4. PD torques toward ``control.target``, clamped to the torque limit, go into ``joint_f``,
 5. Newton's ``SolverFeatherstone`` advances the articulations from ``state_in`` to ``state_out``
    (its dense mass-matrix products replaced by structure-aware ones, ``_featherstone_step``);
@@ -61,6 +65,14 @@ class SimSolver:
         """(C,) partial bone wrenches of the chunked reduction."""
         self.partial_contacts = wp.zeros(len(lay.chunk_body), wp.int32, device=dev)
         """(C,) touching nodes per chunk."""
+        self.partial_soft_mass = wp.zeros(len(lay.chunk_body), wp.vec4, device=dev)
+        """(C,) per chunk, its soft nodes' (sum m r, sum m) about the bone's COM [kg m, kg]."""
+        self.partial_soft_second = wp.zeros(len(lay.chunk_body), wp.mat33, device=dev)
+        """(C,) per chunk, its soft nodes' sum m (|r|^2 I - r r^T) [kg m^2]."""
+        self.partial_soft_momentum = wp.zeros(len(lay.chunk_body), wp.spatial_vector, device=dev)
+        """(C,) per chunk, its soft nodes' (sum m v, sum m r x v) before the tissue damping."""
+        self.damped_twist = wp.zeros(model.body_count, wp.spatial_vector, device=dev)
+        """(B,) each bone's implicit twist of the tissue damping (``bone_wrench_sum``) [m/s, rad/s]."""
         self.momentum_predicted = wp.zeros(model.robot_count, wp.vec3, device=dev)
         """(R,) the bones' linear momentum after the step that the forces predict [kg m/s]."""
         fs = self.featherstone
@@ -84,8 +96,7 @@ class SimSolver:
                   inputs=[m.bone_node, m.node_body, m.node_local, s_in.body_q, s_in.body_qd],
                   outputs=[x, v])
         contact_inputs = [dt, m.contact, contact.anchor]
-        node_inputs = [x, v, m.node_mass, m.node_body, m.node_attached, m.node_robot, health.frozen,
-                       s_in.body_q, s_in.body_qd, contact.carried_mass, m.tissue_damping]
+        node_inputs = [x, v, m.node_mass, m.node_body, m.node_robot, health.frozen, contact.carried_mass]
         if m.spring_evaluation == "once":
             wp.launch(lattice.lattice_link_forces, dim=m.node_count, device=dev,
                       inputs=[x, v, m.spring_start, m.spring_packed, m.link_rest, m.link_stiffness, m.link_damping],
@@ -99,12 +110,20 @@ class SimSolver:
                               m.link_damping, m.gravity, *contact_inputs],
                       outputs=[state_out.x, state_out.v, self.node_force])
         wp.launch(coupling.bone_wrench_partial, dim=m.chunk_body.shape[0], device=dev,
-                  inputs=[m.chunk_body, m.chunk_start, m.wrench_node, m.node_body, x, self.node_force,
-                          contact.anchor, s_in.body_q],
-                  outputs=[self.wrench_partial, self.partial_contacts])
+                  inputs=[m.chunk_body, m.chunk_start, m.wrench_node, m.node_body, m.node_mass, x, state_out.v,
+                          self.node_force, contact.anchor, s_in.body_q],
+                  outputs=[self.wrench_partial, self.partial_contacts, self.partial_soft_mass,
+                           self.partial_soft_second, self.partial_soft_momentum])
         wp.launch(coupling.bone_wrench_sum, dim=m.body_count, device=dev,
-                  inputs=[m.body_chunk_start, self.wrench_partial, self.partial_contacts, m.newton.body_mass],
-                  outputs=[s_in.body_f, contact.carried_mass])
+                  inputs=[m.body_chunk_start, self.wrench_partial, self.partial_contacts, self.partial_soft_mass,
+                          self.partial_soft_second, self.partial_soft_momentum, m.newton.body_mass,
+                          m.newton.body_inertia, s_in.body_q, s_in.body_qd, m.tissue_damping, dt],
+                  outputs=[s_in.body_f, contact.carried_mass, self.damped_twist])
+        if m.tissue_damping > 0.0:
+            wp.launch(coupling.tissue_damping_apply, dim=m.node_count, device=dev,
+                      inputs=[m.node_body, m.node_attached, m.node_robot, health.frozen, x, s_in.body_q,
+                              self.damped_twist, m.tissue_damping, dt],
+                      outputs=[state_out.x, state_out.v])
         wp.launch(joints.joint_pd_torque, dim=m.joint_count, device=dev,
                   inputs=[control.target, m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper,
                           m.joint_robot, health.frozen, s_in.joint_q, s_in.joint_qd,

@@ -11,14 +11,14 @@ voxel column exploded in 7 substeps): the bone's relative-velocity mode is multi
 1 - c dt (1 + m_soft / M_b) (and likewise for rotation), whose magnitude passes 1 for small bones.
 Here it is backward Euler on the group (bone b + its soft nodes) with the bone's own spatial
 inertia M_b (6x6 about its COM) and the nodes' masses, every other force explicit: with
-v*_i the node velocities after the other forces and xi_b the bone's twist, the implicit twist
-xi^_b solves
+v*_i the node velocities after the other forces and xi*_b the bone's twist after its nodes'
+forces and gravity (its joints' are Featherstone's), the implicit twist xi^_b solves
 
-    (M_b + alpha S_b) xi^_b = M_b xi_b + alpha P_b,   alpha = c dt / (1 + c dt),
+    (M_b + alpha S_b) xi^_b = M_b xi*_b + alpha P_b,   alpha = c dt / (1 + c dt),
 
 S_b = sum m_i G_i^T G_i the soft nodes' spatial inertia about com_b and P_b = sum m_i G_i^T v*_i
 their spatial momentum (G_i xi = v + w x r_i); each node gets v_i = v*_i - alpha (v*_i - G_i xi^_b)
-and the bone the opposite wrench, W_b = M_b (xi^_b - xi_b) / dt (equal and opposite to the nodes'
+and the bone the opposite wrench, W_b = M_b (xi^_b - xi*_b) / dt (equal and opposite to the nodes'
 momentum change: momentum and angular momentum are conserved).
 
 Stability (by construction, for every c, dt and mass ratio): as a force this is F = -K y on the
@@ -133,6 +133,7 @@ def bone_wrench_sum(
     body_q: wp.array(dtype=wp.transform),
     body_qd: wp.array(dtype=wp.spatial_vector),
     tissue_damping: float,
+    gravity: wp.vec3,
     dt: float,
     body_f: wp.array(dtype=wp.spatial_vector),
     body_contact_mass: wp.array(dtype=float),
@@ -144,7 +145,9 @@ def bone_wrench_sum(
     the first node to land); and the bone's implicit twist xi^_b that the damping drives its soft
     nodes toward (module docstring).
 
-    The 6x6 system (M_b + alpha S) xi^ = M_b xi + alpha P, with M_b = diag(M I, I_w) and
+    The 6x6 system (M_b + alpha S) xi^ = M_b xi* + alpha P (xi* the bone's twist after its
+    nodes' forces and gravity, as if it were free: a body falling with its tissue is not damped),
+    with M_b = diag(M I, I_w) and
     S = [[m I, -[s]x], [[s]x, J]] (s = sum m r, J = sum m (|r|^2 I - r r^T)), is solved by its
     Schur complement on the angular part: with a = M + alpha m,
     (I_w + alpha J + alpha^2 / a [s]x [s]x) w^ = L - alpha / a s x p,  v^ = (p + alpha s x w^) / a,
@@ -174,17 +177,20 @@ def bone_wrench_sum(
         inertia = R * body_inertia[b] * wp.transpose(R)  # about the COM, world axes
         s = wp.vec3(soft[0], soft[1], soft[2])
         a = M + alpha * soft[3]
-        p = M * wp.spatial_top(twist) + alpha * wp.spatial_top(momentum)
-        L = inertia * wp.spatial_bottom(twist) + alpha * wp.spatial_bottom(momentum)
+        # the bone's momentum after this substep's other forces on it (its nodes' and gravity;
+        # the joints' are left to Featherstone): M_b xi* = M_b xi + dt (f + M g, tau)
+        p_star = M * wp.spatial_top(twist) + dt * (wp.spatial_top(total) + M * gravity)
+        L_star = inertia * wp.spatial_bottom(twist) + dt * wp.spatial_bottom(total)
+        p = p_star + alpha * wp.spatial_top(momentum)
+        L = L_star + alpha * wp.spatial_bottom(momentum)
         eye = wp.identity(n=3, dtype=float)
         ss = wp.outer(s, s) - wp.dot(s, s) * eye  # [s]x [s]x
         schur = inertia + alpha * second + (alpha * alpha / a) * ss
         w_hat = wp.inverse(schur) * (L - (alpha / a) * wp.cross(s, p))
         v_hat = (p + alpha * wp.cross(s, w_hat)) / a
         damped = wp.spatial_vector(v_hat, w_hat)
-        # the reaction of the nodes' damping: M_b (xi^ - xi) / dt
-        total += wp.spatial_vector(M * (v_hat - wp.spatial_top(twist)),
-                                   inertia * (w_hat - wp.spatial_bottom(twist))) / dt
+        # the reaction of the nodes' damping: M_b (xi^ - xi*) / dt
+        total += wp.spatial_vector(M * v_hat - p_star, inertia * w_hat - L_star) / dt
     body_f[b] = total
     body_contact_mass[b] = body_mass[b] / float(wp.max(touching, 1))
     body_damped_twist[b] = damped

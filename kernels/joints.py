@@ -59,3 +59,34 @@ def joint_observe(
     angle[j] = joint_q[joint_coord[j]]
     anchor[j] = wp.transform_point(X, joint_anchor_local[j])
     axis[j] = wp.transform_vector(X, joint_axis_local[j])
+
+
+@wp.kernel
+def hinge_limit_stop(
+    joint_coord: wp.array(dtype=wp.int32),
+    joint_dof: wp.array(dtype=wp.int32),
+    joint_lower: wp.array(dtype=float),
+    joint_upper: wp.array(dtype=float),
+    joint_robot: wp.array(dtype=wp.int32),
+    robot_frozen: wp.array(dtype=wp.int32),
+    joint_q: wp.array(dtype=float),
+    joint_qd: wp.array(dtype=float),
+):
+    """Hard stop of hinge j after the articulation step: an angle past a limit is put back on it
+    and a rate still going outward is zeroed (a perfectly inelastic stop; the forward kinematics
+    and the momentum projection follow in ``SimSolver.step``). The limit spring alone cannot hold:
+    an explicit spring is stable only up to k = I / dt^2 with I the bones' own hinge inertia, and
+    the tissue carried by a bone, which that bound leaves out, pushed 16^3 hinges 0.16 rad past
+    their limits under bang-bang targets."""
+    j = wp.tid()
+    if robot_frozen[joint_robot[j]] != 0:
+        return
+    c = joint_coord[j]
+    d = joint_dof[j]
+    q = joint_q[c]
+    if q > joint_upper[j]:
+        joint_q[c] = joint_upper[j]
+        joint_qd[d] = wp.min(joint_qd[d], 0.0)
+    elif q < joint_lower[j]:
+        joint_q[c] = joint_lower[j]
+        joint_qd[d] = wp.max(joint_qd[d], 0.0)

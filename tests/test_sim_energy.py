@@ -69,12 +69,13 @@ def test_energy_balance_is_tight_for_a_hinge_inside_its_limits():
 def test_a_hinge_limit_impact_returns_no_more_energy_than_it_took():
     # the bare pair slams into its +1.5 rad limit at ~31 rad/s with undamped limit springs. With the
     # old inertia bound the limit ran at omega dt 1.8 and the pair left the limit with +1.03 J that
-    # no motor supplied (restitution 1.19); at omega dt <= 1 the excess is the bookkeeping's own
+    # no motor supplied (restitution 1.19). Since issue 43 a hinge past its limit is put back on it
+    # with its outward rate zeroed after every substep (kernels/joints.py, hinge_limit_stop): a
+    # perfectly inelastic stop, which takes the impact's energy and leaves no limit spring stretched
     sim = build_simulation([bare_pair()], SimConfig(voxel_size=A, **FREE_CONSERVATIVE), device="cpu", capture=False)
     res = run_audit(sim, np.array([1.4]), periods=3)
-    assert res.parts[-1].limit[0] >= 0.0
-    hit = max(p.limit[0] for p in res.parts)
-    assert hit > 0.1, "the pair should have hit its limit"
+    assert max(p.limit[0] for p in res.parts) == 0.0
+    assert res.excess.min() < -0.1, "the pair should have hit its limit (and the stop taken energy)"
     assert res.excess.max() < 0.25, res.excess.max()
 
 

@@ -78,7 +78,9 @@ class SimConfig:
     """PD derivative gain on the joint velocity [N m s / rad]; capped at 0.25 I / dt."""
     joint_limit_ke: float = 2000.0
     """Penalty stiffness of the hinge limits [N m / rad] (Featherstone limit spring); capped at
-    I / dt^2 (omega dt <= 1)."""
+    I / dt^2 (omega dt <= 1). Behind it, every substep puts a hinge that is still past its limit
+    back on it and zeroes its outward rate (``kernels/joints.py: hinge_limit_stop``): the capped
+    spring alone let the tissue of 16^3 limbs push hinges 0.16 rad past their limits."""
     joint_limit_kd: float = 0.05
     """Penalty damping of the hinge limits [N m s / rad]; capped at 0.25 I / dt."""
     joint_armature: float = 1.0e-4

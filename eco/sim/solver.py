@@ -17,7 +17,11 @@ A substep (``SimSolver.step``), every launch on the model's device:
 5. Newton's ``SolverFeatherstone`` advances the articulations from ``state_in`` to ``state_out``
    (its dense mass-matrix products replaced by structure-aware ones, ``_featherstone_step``);
    its O(dt^2)-per-step error in the bones' linear momentum is projected out
-   (``kernels/momentum.py``, ``SimConfig.momentum_projection``),
+   (``kernels/momentum.py``, ``SimConfig.momentum_projection``); before that projection, a hinge
+   past its limit is put back on it with its outward rate zeroed (``hinge_limit_stop``, a hard
+   stop behind Featherstone's limit spring, which the explicit bound k <= I / dt^2 keeps too soft
+   to hold the tissue a bone carries) and the bones' poses and twists follow from the joints
+   (Newton's ``eval_fk``),
 6. frozen robots are held at their last healthy state.
 
 The solver owns what only a substep needs: the contact history (``ContactState``, updated in
@@ -117,7 +121,7 @@ class SimSolver:
         wp.launch(coupling.bone_wrench_sum, dim=m.body_count, device=dev,
                   inputs=[m.body_chunk_start, self.wrench_partial, self.partial_contacts, self.partial_soft_mass,
                           self.partial_soft_second, self.partial_soft_momentum, m.newton.body_mass,
-                          m.newton.body_inertia, s_in.body_q, s_in.body_qd, m.tissue_damping, dt],
+                          m.newton.body_inertia, s_in.body_q, s_in.body_qd, m.tissue_damping, m.gravity, dt],
                   outputs=[s_in.body_f, contact.carried_mass, self.damped_twist])
         if m.tissue_damping > 0.0:
             wp.launch(coupling.tissue_damping_apply, dim=m.node_count, device=dev,
@@ -134,6 +138,10 @@ class SimSolver:
                       inputs=[m.bone_start, m.newton.body_mass, s_in.body_qd, s_in.body_f, m.gravity, dt],
                       outputs=[self.momentum_predicted])
         self._featherstone_step(s_in, s_out, dt)
+        wp.launch(joints.hinge_limit_stop, dim=m.joint_count, device=dev,
+                  inputs=[m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper, m.joint_robot, health.frozen],
+                  outputs=[s_out.joint_q, s_out.joint_qd])
+        newton.eval_fk(m.newton, s_out.joint_q, s_out.joint_qd, s_out)
         if m.config.momentum_projection:
             wp.launch(momentum.project_bone_momentum, dim=m.robot_count, device=dev,
                       inputs=[m.bone_start, m.root_dof, m.newton.body_mass, self.momentum_predicted],

@@ -13,6 +13,7 @@ BENCHMARKS = {
     "generation": ("eco.bench.generation", "one generation of a run config, wall and CPU time per phase"),
     "morph": ("eco.bench.morph", "body-plan generator and compiler throughput, validity rate per grid size"),
     "sim": ("eco.bench.sim", "batched soft-robot physics: ours vs Newton's VBD and generic stacks"),
+    "census": ("eco.bench.census", "diverged fraction of random decoded designs under random targets"),
     "policy": ("eco.policy.bench", "forward / forward+backward time of the paper controllers"),
     "vae": ("eco.genome.bench", "VAE training throughput (designs/s)"),
 }

@@ -44,7 +44,11 @@ class SimConfig:
     dampers (stiffness-proportional, ``damping_ratio``) leave ringing for seconds: a 20-layer
     column's axial mode (~7 Hz) decays at 0.4 /s with the links alone. 10 /s gives that mode a
     damping ratio of about 0.1 (loss factor 0.2, the order of soft silicone elastomers) and takes
-    its amplitude down by e every 0.2 s; 0 turns it off (and drops soft nodes from the reduction)."""
+    its amplitude down by e every 0.2 s; 0 turns it off (and drops soft nodes from the reduction).
+    It is applied implicitly (backward Euler of each bone with its soft nodes, using the bone's own
+    mass and inertia; ``kernels/coupling.py``): each substep divides a node's velocity relative to
+    its bone by about 1 + tissue_damping * dt, stable for every value and every ratio of soft to
+    bone mass (explicit, a 2-voxel bone under a 360-voxel column diverged in 7 substeps)."""
     gravity: float = -9.81
     """Gravity along z [m/s^2]."""
     terrain: Literal["flat", "potholes", "none"] = "flat"

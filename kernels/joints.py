@@ -71,15 +71,17 @@ def hinge_limit_stop(
     robot_frozen: wp.array(dtype=wp.int32),
     joint_q: wp.array(dtype=float),
     joint_qd: wp.array(dtype=float),
+    robot_stopped: wp.array(dtype=wp.int32),
 ):
     """Hard stop of hinge j after the articulation step: an angle past a limit is put back on it
-    and a rate still going outward is zeroed (a perfectly inelastic stop; the forward kinematics
-    and the momentum projection follow in ``SimSolver.step``). The limit spring alone cannot hold:
-    an explicit spring is stable only up to k = I / dt^2 with I the bones' own hinge inertia, and
-    the tissue carried by a bone, which that bound leaves out, pushed 16^3 hinges 0.16 rad past
-    their limits under bang-bang targets."""
+    and a rate still going outward is zeroed (a perfectly inelastic stop), and its robot is marked
+    in ``robot_stopped`` (the forward kinematics and ``restore_skeleton_angular_momentum`` follow
+    in ``SimSolver.step``). The limit spring alone cannot hold: an explicit spring is stable only
+    up to k = I / dt^2 with I the bones' own hinge inertia, and the tissue carried by a bone, which
+    that bound leaves out, pushed 16^3 hinges 0.16 rad past their limits under bang-bang targets."""
     j = wp.tid()
-    if robot_frozen[joint_robot[j]] != 0:
+    r = joint_robot[j]
+    if robot_frozen[r] != 0:
         return
     c = joint_coord[j]
     d = joint_dof[j]
@@ -87,6 +89,92 @@ def hinge_limit_stop(
     if q > joint_upper[j]:
         joint_q[c] = joint_upper[j]
         joint_qd[d] = wp.min(joint_qd[d], 0.0)
+        robot_stopped[r] = 1
     elif q < joint_lower[j]:
         joint_q[c] = joint_lower[j]
         joint_qd[d] = wp.max(joint_qd[d], 0.0)
+        robot_stopped[r] = 1
+
+
+@wp.func
+def skeleton_com(r: int, bone_start: wp.array(dtype=wp.int32), body_mass: wp.array(dtype=float),
+                 body_q: wp.array(dtype=wp.transform)):
+    """Centre of mass of robot r's bones [m]."""
+    total = float(0.0)
+    moment = wp.vec3(0.0)
+    for b in range(bone_start[r], bone_start[r + 1]):
+        total += body_mass[b]
+        moment += body_mass[b] * wp.transform_get_translation(body_q[b])
+    return moment / total
+
+
+@wp.kernel
+def skeleton_angular_momentum(
+    bone_start: wp.array(dtype=wp.int32),
+    body_mass: wp.array(dtype=float),
+    body_inertia: wp.array(dtype=wp.mat33),
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    momentum: wp.array(dtype=wp.vec3),
+):
+    """Angular momentum of robot r's bones about their centre of mass [kg m^2/s]:
+    sum M_b (c_b - c) x v_b + R_b I_b R_b^T w_b."""
+    r = wp.tid()
+    com = skeleton_com(r, bone_start, body_mass, body_q)
+    total = wp.vec3(0.0)
+    for b in range(bone_start[r], bone_start[r + 1]):
+        X = body_q[b]
+        R = wp.quat_to_matrix(wp.transform_get_rotation(X))
+        twist = body_qd[b]
+        total += body_mass[b] * wp.cross(wp.transform_get_translation(X) - com, wp.spatial_top(twist))
+        total += R * body_inertia[b] * wp.transpose(R) * wp.spatial_bottom(twist)
+    momentum[r] = total
+
+
+@wp.kernel
+def restore_skeleton_angular_momentum(
+    bone_start: wp.array(dtype=wp.int32),
+    root_bone: wp.array(dtype=wp.int32),
+    root_dof: wp.array(dtype=wp.int32),
+    body_mass: wp.array(dtype=float),
+    body_inertia: wp.array(dtype=wp.mat33),
+    body_q: wp.array(dtype=wp.transform),
+    momentum_before: wp.array(dtype=wp.vec3),
+    robot_stopped: wp.array(dtype=wp.int32),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    joint_qd: wp.array(dtype=float),
+):
+    """After a hinge stop of robot r (``robot_stopped[r]``, cleared here): give its skeleton the
+    common rotation rate dw = I_c^-1 (L_before - L_now) about the bones' centre of mass c, so that
+    the stop is internal, as a real one is (it zeroed a hinge rate with the root's velocity
+    unchanged, which alone spun free robots up to |L| ~ sum m |r| |v|). I_c is the bones'
+    inertia about c; each bone gets v_b += dw x (c_b - c), w_b += dw, and the free root's joint
+    velocity (world COM velocity, world angular velocity) the same, so the hinge rates and the
+    linear momentum (sum M_b dw x (c_b - c) = 0) are unchanged. With one hinge this is exactly the
+    mass-weighted inelastic stop (one zero rate, six momenta: one solution)."""
+    r = wp.tid()
+    if robot_stopped[r] == 0:
+        return
+    robot_stopped[r] = 0
+    com = skeleton_com(r, bone_start, body_mass, body_q)
+    eye = wp.identity(n=3, dtype=float)
+    inertia = wp.mat33(0.0)
+    now = wp.vec3(0.0)
+    for b in range(bone_start[r], bone_start[r + 1]):
+        X = body_q[b]
+        R = wp.quat_to_matrix(wp.transform_get_rotation(X))
+        I_w = R * body_inertia[b] * wp.transpose(R)
+        d = wp.transform_get_translation(X) - com
+        twist = body_qd[b]
+        inertia += I_w + body_mass[b] * (wp.dot(d, d) * eye - wp.outer(d, d))
+        now += body_mass[b] * wp.cross(d, wp.spatial_top(twist)) + I_w * wp.spatial_bottom(twist)
+    dw = wp.inverse(inertia) * (momentum_before[r] - now)
+    for b in range(bone_start[r], bone_start[r + 1]):
+        d = wp.transform_get_translation(body_q[b]) - com
+        twist = body_qd[b]
+        body_qd[b] = wp.spatial_vector(wp.spatial_top(twist) + wp.cross(dw, d), wp.spatial_bottom(twist) + dw)
+    dv = wp.cross(dw, wp.transform_get_translation(body_q[root_bone[r]]) - com)
+    k = root_dof[r]
+    for i in range(3):
+        joint_qd[k + i] = joint_qd[k + i] + dv[i]
+        joint_qd[k + 3 + i] = joint_qd[k + 3 + i] + dw[i]

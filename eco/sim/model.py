@@ -123,6 +123,8 @@ class SimModel:
         """(R,) first dof of each robot's free root joint."""
         self.bone_start = arr(lay.bone_offset, wp.int32)
         """(R+1,) first bone of each robot."""
+        self.root_bone = arr(lay.root_bone, wp.int32)
+        """(R,) root bone of each robot (global index)."""
         # robot of every generalized coordinate / dof (articulation = world = robot)
         joint_world = model.joint_world.numpy()
         coord_robot = np.zeros(model.joint_coord_count, np.int32)

@@ -20,8 +20,9 @@ A substep (``SimSolver.step``), every launch on the model's device:
    (``kernels/momentum.py``, ``SimConfig.momentum_projection``); before that projection, a hinge
    past its limit is put back on it with its outward rate zeroed (``hinge_limit_stop``, a hard
    stop behind Featherstone's limit spring, which the explicit bound k <= I / dt^2 keeps too soft
-   to hold the tissue a bone carries) and the bones' poses and twists follow from the joints
-   (Newton's ``eval_fk``),
+   to hold the tissue a bone carries), the bones' poses and twists follow from the joints
+   (Newton's ``eval_fk``) and the skeleton gets back its angular momentum from before the stops
+   (a common rotation rate: the stop is internal),
 6. frozen robots are held at their last healthy state.
 
 The solver owns what only a substep needs: the contact history (``ContactState``, updated in
@@ -75,6 +76,10 @@ class SimSolver:
         """(C,) per chunk, its soft nodes' sum m (|r|^2 I - r r^T) [kg m^2]."""
         self.partial_soft_momentum = wp.zeros(len(lay.chunk_body), wp.spatial_vector, device=dev)
         """(C,) per chunk, its soft nodes' (sum m v, sum m r x v) before the tissue damping."""
+        self.angular_before_stop = wp.zeros(model.robot_count, wp.vec3, device=dev)
+        """(R,) each skeleton's angular momentum before the hinge stops [kg m^2/s]."""
+        self.robot_stopped = wp.zeros(model.robot_count, wp.int32, device=dev)
+        """(R,) 1 while a hinge stop of this substep has not been made internal yet."""
         self.damped_twist = wp.zeros(model.body_count, wp.spatial_vector, device=dev)
         """(B,) each bone's implicit twist of the tissue damping (``bone_wrench_sum``) [m/s, rad/s]."""
         self.momentum_predicted = wp.zeros(model.robot_count, wp.vec3, device=dev)
@@ -138,10 +143,20 @@ class SimSolver:
                       inputs=[m.bone_start, m.newton.body_mass, s_in.body_qd, s_in.body_f, m.gravity, dt],
                       outputs=[self.momentum_predicted])
         self._featherstone_step(s_in, s_out, dt)
+        # hinge stops: angles back on their limits, outward rates zeroed, the bones' poses and
+        # twists from the joints, and the skeleton's angular momentum as it was (an internal stop)
+        body_mass, body_inertia = m.newton.body_mass, m.newton.body_inertia
+        wp.launch(joints.skeleton_angular_momentum, dim=m.robot_count, device=dev,
+                  inputs=[m.bone_start, body_mass, body_inertia, s_out.body_q, s_out.body_qd],
+                  outputs=[self.angular_before_stop])
         wp.launch(joints.hinge_limit_stop, dim=m.joint_count, device=dev,
                   inputs=[m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper, m.joint_robot, health.frozen],
-                  outputs=[s_out.joint_q, s_out.joint_qd])
+                  outputs=[s_out.joint_q, s_out.joint_qd, self.robot_stopped])
         newton.eval_fk(m.newton, s_out.joint_q, s_out.joint_qd, s_out)
+        wp.launch(joints.restore_skeleton_angular_momentum, dim=m.robot_count, device=dev,
+                  inputs=[m.bone_start, m.root_bone, m.root_dof, body_mass, body_inertia, s_out.body_q,
+                          self.angular_before_stop, self.robot_stopped],
+                  outputs=[s_out.body_qd, s_out.joint_qd])
         if m.config.momentum_projection:
             wp.launch(momentum.project_bone_momentum, dim=m.robot_count, device=dev,
                       inputs=[m.bone_start, m.root_dof, m.newton.body_mass, self.momentum_predicted],

@@ -174,3 +174,41 @@ def test_hinges_hold_their_limits_under_bang_bang_and_saturated_motors(grid, hz,
     worst, reached = worst_limit_excess(grid, hz, seconds)
     assert reached > 1.3, "the hinges should swing to their limits: the test would be vacuous"
     assert worst <= 0.05, worst
+
+
+def skeleton_and_tissue_angular_momentum(sim) -> tuple[float, float]:
+    """|total angular momentum| of robot 0 about the origin (soft nodes + bones) [kg m^2/s], and
+    the scale sum m |r - mean| |v| of its soft nodes."""
+    lay = sim.layout_np
+    soft = lay.voxel_bone < 0
+    m = lay.voxel_mass[soft, None]
+    x, v = sim.x[0].numpy().astype(np.float64)[soft], sim.v[0].numpy().astype(np.float64)[soft]
+    total = (m * np.cross(x, v)).sum(axis=0)
+    q, qd = sim.states[0].body_q.numpy().astype(np.float64), sim.states[0].body_qd.numpy().astype(np.float64)
+    mass, inertia = sim.model.body_mass.numpy(), sim.model.body_inertia.numpy().astype(np.float64)
+    for b in range(len(mass)):
+        qx, qy, qz, qw = q[b, 3:7]
+        R = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
+                      [2 * (qx * qy + qz * qw), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qx * qw)],
+                      [2 * (qx * qz - qy * qw), 2 * (qy * qz + qx * qw), 1 - 2 * (qx * qx + qy * qy)]])
+        total += mass[b] * np.cross(q[b, :3], qd[b, :3]) + R @ inertia[b] @ R.T @ qd[b, 3:]
+    scale = float((m[:, 0] * np.linalg.norm(x - x.mean(axis=0), axis=1) * np.linalg.norm(v, axis=1)).sum())
+    return float(np.linalg.norm(total)), scale
+
+
+def test_hinge_stops_keep_a_free_robots_angular_momentum():
+    """A stop is internal: a 3-bone chain in free space (no gravity, no terrain) slammed into its
+    limits by saturated targets keeps its angular momentum at the integrator's level (about 6% of
+    sum m |r| |v|, as without stops); zeroing a hinge rate alone, with the root's velocity left
+    as it was, spun it up to 1.2 times that scale."""
+    spec = chain_robot(bone_count=3, bone_width=2, soft_shell=1, axes=("y", "z"), voxel_size=0.02)
+    sim = build_simulation([spec], SimConfig(voxel_size=None, gravity=0.0, terrain="none"), device="cpu")
+    rng = np.random.default_rng(0)
+    worst, scale, reached = 0.0, 0.0, 0.0
+    for _ in range(30):
+        sim.step(rng.choice([-10.0, 10.0], size=sim.joint_count).astype(np.float32))
+        momentum, s = skeleton_and_tissue_angular_momentum(sim)
+        worst, scale = max(worst, momentum), max(scale, s)
+        reached = max(reached, float(sim.obs.joint_angle.abs().max()))
+    assert reached > 1.4, "the hinges should reach their limits"
+    assert worst < 0.1 * scale, (worst, scale)

@@ -112,6 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         "diverged_designs": [i for i, d in enumerate(diverged) if d],
         "peak_node_speed_max": max(peak) if peak else 0.0,
         "peak_node_speed_median": sorted(peak)[len(peak) // 2] if peak else 0.0,
+        "fastest_designs": [[i, round(peak[i], 2)] for i in sorted(range(len(peak)), key=lambda i: -peak[i])[:5]],
         "wall_seconds": time.perf_counter() - start,
     }
     print(json.dumps(figures))

@@ -30,6 +30,7 @@ HELP = {
     ("bench", "sim"): "--robots",
     ("bench", "policy"): "--voxels",
     ("bench", "vae"): "--seconds",
+    ("bench", "census"): "--designs",
     ("genome", "train"): "--max-minutes",
     ("genome", "export"): "--fp32",
     ("genome", "evaluate"): "--random-count",

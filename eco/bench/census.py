@@ -89,7 +89,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per design (default 10)")
     parser.add_argument("--batch", type=int, default=50, help="robots per simulation (default 50)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--device", default="cpu", help="simulation device: cpu or cuda (default cpu)")
+    parser.add_argument("--device", default="cpu", type=cli.device, metavar="cpu|cuda|cuda:N",
+                        help="simulation and decoding device (default cpu)")
     parser.add_argument("--vae", default=None, help="VAE checkpoint (default: the shipped one of the grid)")
     args = parser.parse_args(argv)
 

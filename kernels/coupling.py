@@ -120,9 +120,61 @@ def bone_wrench_partial(
     partial_soft_momentum[c] = wp.spatial_vector(linear, angular)
 
 
+@wp.func
+def sum_partials(
+    start: int,
+    end: int,
+    partial: wp.array(dtype=wp.spatial_vector),
+    partial_contacts: wp.array(dtype=wp.int32),
+    partial_soft_mass: wp.array(dtype=wp.vec4),
+    partial_soft_second: wp.array(dtype=wp.mat33),
+    partial_soft_momentum: wp.array(dtype=wp.spatial_vector),
+):
+    """The five partial sums of the bone-wrench reduction added up over rows ``start:end``, in order."""
+    total = wp.spatial_vector()
+    touching = int(0)
+    soft = wp.vec4(0.0)
+    second = wp.mat33(0.0)
+    momentum = wp.spatial_vector()
+    for c in range(start, end):
+        total += partial[c]
+        touching += partial_contacts[c]
+        soft += partial_soft_mass[c]
+        second += partial_soft_second[c]
+        momentum += partial_soft_momentum[c]
+    return total, touching, soft, second, momentum
+
+
+@wp.kernel
+def bone_wrench_group(
+    group_start: wp.array(dtype=wp.int32),
+    partial: wp.array(dtype=wp.spatial_vector),
+    partial_contacts: wp.array(dtype=wp.int32),
+    partial_soft_mass: wp.array(dtype=wp.vec4),
+    partial_soft_second: wp.array(dtype=wp.mat33),
+    partial_soft_momentum: wp.array(dtype=wp.spatial_vector),
+    group_wrench: wp.array(dtype=wp.spatial_vector),
+    group_contacts: wp.array(dtype=wp.int32),
+    group_soft_mass: wp.array(dtype=wp.vec4),
+    group_soft_second: wp.array(dtype=wp.mat33),
+    group_soft_momentum: wp.array(dtype=wp.spatial_vector),
+):
+    """The middle level of the bone-wrench reduction: each of ``bone_wrench_partial``'s five sums
+    added up over the chunks ``group_start[g]:group_start[g+1]`` (one bone's, in a fixed order)."""
+    g = wp.tid()
+    total, touching, soft, second, momentum = sum_partials(
+        group_start[g], group_start[g + 1], partial, partial_contacts, partial_soft_mass, partial_soft_second,
+        partial_soft_momentum)
+    group_wrench[g] = total
+    group_contacts[g] = touching
+    group_soft_mass[g] = soft
+    group_soft_second[g] = second
+    group_soft_momentum[g] = momentum
+
+
 @wp.kernel
 def bone_wrench_sum(
-    body_chunk_start: wp.array(dtype=wp.int32),
+    body_group_start: wp.array(dtype=wp.int32),
     partial: wp.array(dtype=wp.spatial_vector),
     partial_contacts: wp.array(dtype=wp.int32),
     partial_soft_mass: wp.array(dtype=wp.vec4),
@@ -139,7 +191,8 @@ def bone_wrench_sum(
     body_contact_mass: wp.array(dtype=float),
     body_damped_twist: wp.array(dtype=wp.spatial_vector),
 ):
-    """body_f[b] = sum of the partial wrenches of bone b's chunks (fixed order) plus the reaction
+    """body_f[b] = sum of the wrenches of bone b's groups of chunks (``bone_wrench_group``; the
+    inputs named ``partial*`` are those group sums, in a fixed order) plus the reaction
     of its soft nodes' tissue damping [N, N m]; the mass each of its touching nodes carries in the
     next substep's contact damping: M_b / (touching nodes) [kg] (the whole M_b while none touches:
     the first node to land); and the bone's implicit twist xi^_b that the damping drives its soft
@@ -156,17 +209,9 @@ def bone_wrench_sum(
     for every body, tissue or none.
     """
     b = wp.tid()
-    total = wp.spatial_vector()
-    touching = int(0)
-    soft = wp.vec4(0.0)
-    second = wp.mat33(0.0)
-    momentum = wp.spatial_vector()
-    for c in range(body_chunk_start[b], body_chunk_start[b + 1]):
-        total += partial[c]
-        touching += partial_contacts[c]
-        soft += partial_soft_mass[c]
-        second += partial_soft_second[c]
-        momentum += partial_soft_momentum[c]
+    total, touching, soft, second, momentum = sum_partials(
+        body_group_start[b], body_group_start[b + 1], partial, partial_contacts, partial_soft_mass,
+        partial_soft_second, partial_soft_momentum)
     twist = body_qd[b]
     damped = twist
     if tissue_damping > 0.0:

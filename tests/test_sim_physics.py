@@ -179,3 +179,36 @@ def test_sim_config_loads_strictly_from_a_mapping():
         from_dict(SimConfig, {"youngs_modlus": 1.0})
     with pytest.raises(ConfigError):
         from_dict(SimConfig, {"terrain": "mountain"})
+
+
+def test_the_grouped_bone_wrench_reduction_is_the_serial_sum(monkeypatch):
+    """A 64^3 robot whose bones carry their tissue owns up to about a thousand wrench chunks per
+    bone; the reduction adds them in groups of ``WRENCH_GROUP`` first. The layout's groups cover
+    every bone's chunks without straddling bones, and one period with groups of 32 lands where
+    one group per bone (the serial sum per bone) does, up to float32 rounding."""
+    from eco.sim import layout
+
+    spec = synthetic_robots(1, 64, seed=0)[0]
+    config = SimConfig()
+    lay = layout.build_layout([spec], config)
+    groups = np.diff(lay.body_group_start)
+    chunks = np.diff(lay.body_chunk_start)
+    assert chunks.max() > layout.WRENCH_GROUP, "the test needs a bone of more than one group"
+    np.testing.assert_array_equal(groups, -(-chunks // layout.WRENCH_GROUP))  # ceil(chunks / group)
+    starts = lay.group_start
+    assert starts[0] == 0 and starts[-1] == lay.body_chunk_start[-1] and np.all(np.diff(starts) <= layout.WRENCH_GROUP)
+    assert set(lay.body_chunk_start.tolist()) <= set(starts.tolist())  # no group straddles two bones
+
+    targets = torch.from_numpy(np.random.default_rng(3).uniform(-1.4, 1.4, spec.joint_count).astype(np.float32))
+
+    def one_period():
+        sim = build_simulation([spec], config, device="cpu")
+        sim.reset()
+        sim.step(targets)
+        return sim.obs.voxel_position.clone(), sim.obs.bone_pose.clone()
+
+    grouped = one_period()
+    monkeypatch.setattr(layout, "WRENCH_GROUP", 10**9)  # one group per bone
+    serial = one_period()
+    torch.testing.assert_close(grouped[0], serial[0], rtol=0, atol=2e-6)
+    torch.testing.assert_close(grouped[1], serial[1], rtol=0, atol=2e-6)

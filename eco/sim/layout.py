@@ -28,6 +28,11 @@ NEIGHBOUR_KIND = (np.abs(NEIGHBOUR_OFFSETS).sum(axis=1) - 1).astype(np.int32)
 
 #: Nodes per chunk of the deterministic two-level reductions (bone wrenches, per-robot sums).
 WRENCH_CHUNK = 64
+#: Chunks per group of the bone-wrench reduction's middle level: a bone's chunks are summed in
+#: groups first, so that no thread sums more than this many items in a row (one 64³ bone with its
+#: tissue owns up to about 1000 chunks, and a thread per bone summing them serially was the
+#: slowest kernel of a substep on the GPU).
+WRENCH_GROUP = 32
 
 
 @dataclasses.dataclass
@@ -69,6 +74,8 @@ class PopulationLayout:
     chunk_body: np.ndarray  # (C,) int32
     chunk_start: np.ndarray  # (C+1,) int32 into wrench_node
     body_chunk_start: np.ndarray  # (B+1,) int32 into chunks
+    group_start: np.ndarray  # (G+1,) int32 into chunks: groups of at most WRENCH_GROUP chunks, never straddling two bones
+    body_group_start: np.ndarray  # (B+1,) int32 into groups
     node_chunk_start: np.ndarray  # (K+1,) int32 node chunks, never straddling two robots
     robot_chunk_start: np.ndarray  # (R+1,) int32 first node chunk of each robot
     joint_robot: np.ndarray  # (J,) int32
@@ -233,6 +240,11 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         cursor += int(per_bone[b])
         body_chunk_start.append(len(chunk_body))
     chunk_start.append(cursor)
+    group_start, body_group_start = [], [0]
+    for b in range(bone_count):
+        group_start.extend(range(body_chunk_start[b], body_chunk_start[b + 1], WRENCH_GROUP))
+        body_group_start.append(len(group_start))
+    group_start.append(body_chunk_start[-1])
     # node chunks per robot for the per-robot reductions
     node_chunk_start, robot_chunk_start = [], [0]
     for r in range(len(specs)):
@@ -290,6 +302,8 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         chunk_body=i32(chunk_body),
         chunk_start=i32(chunk_start),
         body_chunk_start=i32(body_chunk_start),
+        group_start=i32(group_start),
+        body_group_start=i32(body_group_start),
         node_chunk_start=i32(node_chunk_start),
         robot_chunk_start=i32(robot_chunk_start),
         joint_robot=cat["joint_robot"],

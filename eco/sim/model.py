@@ -188,6 +188,10 @@ class SimModel:
         """(C+1,) first wrench node of each chunk."""
         self.body_chunk_start = arr(lay.body_chunk_start, wp.int32)
         """(B+1,) first chunk of each bone."""
+        self.group_start = arr(lay.group_start, wp.int32)
+        """(G+1,) first chunk of each group of the bone-wrench reduction."""
+        self.body_group_start = arr(lay.body_group_start, wp.int32)
+        """(B+1,) first group of each bone."""
         self.body_robot = arr(lay.bone_robot, wp.int32)
         """(B,) robot of each bone."""
         self.voxel_start = arr(lay.voxel_offset, wp.int32)

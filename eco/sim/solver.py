@@ -76,6 +76,14 @@ class SimSolver:
         """(C,) per chunk, its soft nodes' sum m (|r|^2 I - r r^T) [kg m^2]."""
         self.partial_soft_momentum = wp.zeros(len(lay.chunk_body), wp.spatial_vector, device=dev)
         """(C,) per chunk, its soft nodes' (sum m v, sum m r x v) before the tissue damping."""
+        groups = len(lay.group_start) - 1
+        self.group_wrench = wp.zeros(groups, wp.spatial_vector, device=dev)
+        """(G,) the partial sums above added up per group of chunks (``WRENCH_GROUP``), likewise
+        ``group_contacts``, ``group_soft_mass``, ``group_soft_second``, ``group_soft_momentum``."""
+        self.group_contacts = wp.zeros(groups, wp.int32, device=dev)
+        self.group_soft_mass = wp.zeros(groups, wp.vec4, device=dev)
+        self.group_soft_second = wp.zeros(groups, wp.mat33, device=dev)
+        self.group_soft_momentum = wp.zeros(groups, wp.spatial_vector, device=dev)
         self.angular_before_stop = wp.zeros(model.robot_count, wp.vec3, device=dev)
         """(R,) each skeleton's angular momentum before the hinge stops [kg m^2/s]."""
         self.robot_stopped = wp.zeros(model.robot_count, wp.int32, device=dev)
@@ -123,9 +131,14 @@ class SimSolver:
                           self.node_force, contact.anchor, s_in.body_q],
                   outputs=[self.wrench_partial, self.partial_contacts, self.partial_soft_mass,
                            self.partial_soft_second, self.partial_soft_momentum])
+        group_sums = [self.group_wrench, self.group_contacts, self.group_soft_mass, self.group_soft_second,
+                      self.group_soft_momentum]
+        wp.launch(coupling.bone_wrench_group, dim=m.group_start.shape[0] - 1, device=dev,
+                  inputs=[m.group_start, self.wrench_partial, self.partial_contacts, self.partial_soft_mass,
+                          self.partial_soft_second, self.partial_soft_momentum],
+                  outputs=group_sums)
         wp.launch(coupling.bone_wrench_sum, dim=m.body_count, device=dev,
-                  inputs=[m.body_chunk_start, self.wrench_partial, self.partial_contacts, self.partial_soft_mass,
-                          self.partial_soft_second, self.partial_soft_momentum, m.newton.body_mass,
+                  inputs=[m.body_group_start, *group_sums, m.newton.body_mass,
                           m.newton.body_inertia, s_in.body_q, s_in.body_qd, m.tissue_damping, m.gravity, dt],
                   outputs=[s_in.body_f, contact.carried_mass, self.damped_twist])
         if m.tissue_damping > 0.0:

@@ -13,6 +13,7 @@
 #                     (the shipped 64^3 VAE decoding, 10 s episodes, no overrides) -> generation.log
 #   bench-sim         eco bench sim --device cuda --robots 64 --grid 64 --seconds 1 --profile -> sim.log
 #   tests-slow        pytest -m "cuda and slow" (every paper config for two generations) -> tests-slow.log
+#   census            (not in the default) eco bench census at 32^3 and 64^3, 500 designs x 10 s -> census.log
 # Files in RESULTS (at most 8 come back from a device call): check.log (the timeline), the
 # logs above, DONE. The last line of each benchmark log is its JSON record.
 set -u
@@ -39,8 +40,13 @@ for step in $steps; do
     bench-sim)
       timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
         --profile --stacks ours > "$results/sim.log" 2>&1 ;;
+    census)
+      for grid in 32 64; do
+        timeout "${CENSUS_TIMEOUT:-900}" $python -m eco.cli bench census --grid $grid --designs 500 --seconds 10 \
+          --batch 100 --device cuda >> "$results/census.log" 2>&1
+      done ;;
     *)
-      say "unknown step $step (tests, bench-generation, bench-sim, tests-slow)"; continue ;;
+      say "unknown step $step (tests, bench-generation, bench-sim, tests-slow, census)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

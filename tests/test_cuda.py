@@ -142,12 +142,12 @@ def test_learning_and_evaluation_rollouts_never_synchronise_with_the_host():
     import torch
 
     from eco.bench.generation import synthetic_labels
+    from eco.env.observe import fixed_voxel_sample
     from eco.morph import compile_robot
     from eco.policy import Critic, MixturePolicy
     from eco.rl import PPO, RolloutStorage
     from eco.run.config import load_run_config, policy_config
     from eco.run.generation import population_env, voxel_sample_generator
-    from eco.run.observe import fixed_voxel_sample
     from eco.sim import build_simulation
 
     config = load_run_config(ROOT / "configs" / "paper" / "upright-moe.yaml",

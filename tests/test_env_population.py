@@ -11,16 +11,17 @@ import numpy as np
 import pytest
 import torch
 
-from eco.env import DemoReward, PopulationEnv, StepView, TaskReward
-from eco.evo import FitnessConfig, step_rewards
+from eco.env import DemoReward, PopulationEnv, StepView, TaskReward, Trajectory
+from eco.env.observe import ObservationBuilder, fixed_voxel_sample
+from eco.evo import step_rewards
 from eco.policy import Critic, MixturePolicy, action_angles, tiny_policy_config
 from eco.rl import PPO, PPOConfig, RolloutStorage
-from eco.run.generation import Trajectory, population_env, run_episode, store_rollout
-from eco.run.observe import ObservationBuilder, fixed_voxel_sample
+from eco.run.generation import population_env, run_episode, store_rollout
 from eco.run.pretrain.config import DemoReward as DemoWeights
 from eco.run.pretrain.reward import demo_rewards
 from eco.sim import SimConfig, build_simulation
 from eco.sim.examples import synthetic_robots
+from eco.tasks import FitnessConfig
 
 torch.set_num_threads(1)
 

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from eco.evo import FitnessConfig, LatentSearch, LatentSearchConfig, augmented_fitness, episode_fitness, step_rewards
+from eco.evo import LatentSearch, LatentSearchConfig, augmented_fitness, episode_fitness, step_rewards
+from eco.tasks import FitnessConfig
 
 
 def sphere_fitness(x, centre):

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from eco.config import ConfigError, from_dict
-from eco.evo import FitnessConfig, step_rewards
+from eco.evo import step_rewards
+from eco.tasks import FitnessConfig
 
 A = 0.01  # voxel size [m]
 DISPLACEMENT = FitnessConfig(task="flat", voxel_size=A)

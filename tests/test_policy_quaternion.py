@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 import torch
 
+from eco.env.observe import VoxelSample, observation_batch
 from eco.policy.batch import BONE_ORIENTATION
-from eco.run.observe import VoxelSample, observation_batch
 from eco.run.pretrain import rotate_up
 
 

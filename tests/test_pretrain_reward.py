@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from eco.run.generation import Trajectory
+from eco.env import Trajectory
 from eco.run.pretrain import DemoReward, demo_rewards, rotate_up
 
 

@@ -232,9 +232,9 @@ def test_shipped_pretraining_sweeps_are_the_papers_grids():
 
 
 def test_time_limit_bootstrap_ends_the_returns_with_the_value_of_the_last_state(tmp_path):
+    from eco.env.observe import observation_batch
     from eco.rl import RolloutStorage
     from eco.run.generation import run_episode
-    from eco.run.observe import observation_batch
 
     config = load_pretrain_config(None, dict(TINY, bootstrap_time_limit=True, ppo={"gae_lambda": None}))
     run = Pretraining.start(config, tmp_path / "run")

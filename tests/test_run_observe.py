@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import torch
 
+from eco.env.observe import ObservationBuilder, fixed_voxel_sample
 from eco.policy.observe import graph_batch_from_population
-from eco.run.observe import ObservationBuilder, fixed_voxel_sample
 from eco.sim import SimConfig, build_simulation
 from eco.sim.examples import synthetic_robots
 

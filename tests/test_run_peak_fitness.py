@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 
 from eco.config import ConfigError
+from eco.env import Trajectory
 from eco.evo import peak_fitness
 from eco.run import generation
 from eco.run.config import load_run_config
-from eco.run.generation import Trajectory, rollout_fitness, told_fitness
+from eco.run.generation import rollout_fitness, told_fitness
 from eco.run.loop import Run
 from eco.run.rundir import RunDirectory
 

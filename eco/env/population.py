@@ -2,7 +2,7 @@
 
 ``env.reset() -> observations`` and ``env.step(actions) -> (observations, rewards, dones, info)``
 over R robots simulated together (one ``eco.sim`` Simulation built once per generation from the
-population's specs). Observations are the controller's ``GraphBatch`` (``eco.run.observe.
+population's specs). Observations are the controller's ``GraphBatch`` (``eco.env.observe.
 ObservationBuilder``: the graph structure, i.e. edge index and rows per robot, built once when the
 environment is made, only the features refreshed per step). ``actions`` are the controller's raw
 action indices (``ActStep.actions``, (J,) int64); the environment turns them into target angles
@@ -18,13 +18,36 @@ the device; ``trajectory()`` copies it to the host once, after the episode. Insi
 
 from __future__ import annotations
 
+import dataclasses
+
+import numpy as np
 import torch
 
+from eco.env.observe import ObservationBuilder, VoxelSample
 from eco.env.rewards import F64, RewardFn, StepView
 from eco.policy import action_angles
-from eco.policy.mixture import ACTION_ANGLES
 from eco.policy.batch import GraphBatch
-from eco.run.observe import ObservationBuilder, VoxelSample
+from eco.policy.mixture import ACTION_ANGLES
+
+
+@dataclasses.dataclass
+class Trajectory:
+    """What a rollout leaves behind (host arrays): ``com`` (R, T+1, 3) [m] whole-body COM,
+    ``root_pose`` (R, T+1, 7) the root bone's COM [m] and xyzw quaternion, ``low_fraction``
+    (R, T), ``actions`` (T, J) target angles [rad], ``frozen`` (R,) bool."""
+
+    com: np.ndarray
+    root_pose: np.ndarray
+    low_fraction: np.ndarray
+    actions: np.ndarray
+    frozen: np.ndarray
+    rewards: np.ndarray | None = None
+    """(R, T) float64 per-step rewards of the rollout (``PopulationEnv``'s reward function), None
+    where the trajectory was not made by an environment."""
+    voxel_frames: list | None = None
+    """Only when asked (``PopulationEnv(keep_frames=k)``, ``eco.run.generation.run_episode(keep_frames=k)``):
+    the voxel positions (V, 3) [m] of every robot (torch tensors on the simulation's device) at
+    steps 0, k, 2k, ..., in ``eco.run.generation.record_replay``'s frame order."""
 
 
 class PopulationEnv:
@@ -153,10 +176,8 @@ class PopulationEnv:
         return self.sim.obs.robot_frozen.to(torch.bool)
 
     def trajectory(self):
-        """The finished episode on the host, one copy per buffer (an ``eco.run.generation.Trajectory``
-        with ``rewards`` (R, T) float64)."""
-        from eco.run.generation import Trajectory
-
+        """The finished episode on the host, one copy per buffer (a ``Trajectory`` with ``rewards``
+        (R, T) float64)."""
         if self.t != self.steps:
             raise RuntimeError(f"the episode is not finished ({self.t} of {self.steps} steps)")
         # copies, never views: on the CPU .cpu().numpy() shares the buffers the next episode overwrites

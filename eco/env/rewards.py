@@ -27,7 +27,7 @@ from typing import Callable
 
 import torch
 
-from eco.evo import FitnessConfig
+from eco.tasks import FitnessConfig
 
 F64 = torch.float64
 

@@ -2,7 +2,6 @@
 
 from eco.evo.cmaes import LatentSearch, LatentSearchConfig
 from eco.evo.fitness import (
-    FitnessConfig,
     augmented_fitness,
     episode_fitness,
     peak_fitness,
@@ -10,7 +9,6 @@ from eco.evo.fitness import (
 )
 
 __all__ = [
-    "FitnessConfig",
     "LatentSearch",
     "LatentSearchConfig",
     "augmented_fitness",

@@ -10,7 +10,7 @@ stored robot by robot (robot 0's bones, then robot 1's, ...); ``bone_count``, ``
 Feature layouts (all lengths in metres in the robot's frame, relative to its whole-body COM):
 
 - bone (node) features, shape (B, 14): COM (3) [m], orientation quaternion (4, scalar first:
-  w x y z; Newton's ``body_q`` stores x y z w and ``eco.run.observe.observation_batch`` reorders
+  w x y z; Newton's ``body_q`` stores x y z w and ``eco.env.observe.observation_batch`` reorders
   it), linear velocity (3) [m/s], angular velocity (3) [rad/s], mass (1) [kg];
 - directed edge features, shape (2J, 9): row e < J is joint e from its parent bone to its child
   bone, row J + e the same joint from child to parent. Columns: joint anchor minus the *source*

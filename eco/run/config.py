@@ -22,10 +22,11 @@ import numpy as np
 
 from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from eco.run.checks import check_feasible, check_memory, check_ranges
-from eco.evo import FitnessConfig, LatentSearchConfig
+from eco.evo import LatentSearchConfig
 from eco.policy import PolicyConfig, paper_policy_config, reduced_policy_config, tiny_policy_config
 from eco.rl import PPOConfig
 from eco.sim import SimConfig
+from eco.tasks import FitnessConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 #: The configs that ship with eco: ``configs/`` of the checkout, installed as package data

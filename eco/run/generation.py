@@ -23,36 +23,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from eco.env import PopulationEnv, RewardFn, TaskReward
+from eco.env import PopulationEnv, RewardFn, TaskReward, Trajectory
+from eco.env.observe import VoxelSample, fixed_voxel_sample
 from eco.evo import augmented_fitness, episode_fitness, peak_fitness
 from eco.morph import compile_robot, effective_limb_count, mass_bias_fraction, mass_bias_magnitude, mass_bias_metres
 from eco.rl import PPO, RolloutStorage, gate_statistics
 from eco.run.clock import PhaseClock
 from eco.run.config import RunConfig
-from eco.run.observe import VoxelSample, fixed_voxel_sample
 from eco.sim import build_simulation
 
 DIVERGED = "diverged"
-
-
-@dataclasses.dataclass
-class Trajectory:
-    """What a rollout leaves behind (host arrays): ``com`` (R, T+1, 3) [m] whole-body COM,
-    ``root_pose`` (R, T+1, 7) the root bone's COM [m] and xyzw quaternion, ``low_fraction``
-    (R, T), ``actions`` (T, J) target angles [rad], ``frozen`` (R,) bool."""
-
-    com: np.ndarray
-    root_pose: np.ndarray
-    low_fraction: np.ndarray
-    actions: np.ndarray
-    frozen: np.ndarray
-    rewards: np.ndarray | None = None
-    """(R, T) float64 per-step rewards of the rollout (``PopulationEnv``'s reward function), None
-    where the trajectory was not made by an environment."""
-    voxel_frames: list | None = None
-    """Only when asked (``run_episode(keep_frames=k)``): the voxel positions (V, 3) [m] of every
-    robot (torch tensors on the simulation's device) at steps 0, k, 2k, ..., in ``record_replay``'s
-    frame order."""
 
 
 def rollout_fitness(trajectory: Trajectory, config: RunConfig) -> np.ndarray:

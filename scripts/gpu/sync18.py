@@ -33,11 +33,11 @@ def main() -> int:
     import numpy as np
     import torch
 
+    from eco.env.observe import fixed_voxel_sample
     from eco.policy import Critic, MixturePolicy
     from eco.rl import PPO, RolloutStorage
     from eco.run.config import load_run_config, policy_config
     from eco.run.generation import run_episode, voxel_sample_generator
-    from eco.run.observe import fixed_voxel_sample
     from eco.run.progress import quiet_warp
     from eco.sim import build_simulation
     from eco.sim.examples import synthetic_robots

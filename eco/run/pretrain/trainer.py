@@ -120,7 +120,7 @@ class Pretraining:
         from eco.run.config import policy_config
         from eco.run.generation import voxel_sample_generator
         from eco.run.loop import load_run_vae
-        from eco.run.observe import fixed_voxel_sample
+        from eco.env.observe import fixed_voxel_sample
         from eco.sim import build_simulation
 
         self.config = config
@@ -243,7 +243,7 @@ class Pretraining:
         """V(s_T) (R,) of the state the rollout ended in, with the last step's ``done`` cleared so
         that the returns use it (``bootstrap_time_limit``); 0 for robots that froze (their samples
         are invalid, and a diverged state's value may not be finite)."""
-        from eco.run.observe import observation_batch
+        from eco.env.observe import observation_batch
 
         values = self.learner.values(observation_batch(self.sim, self.sample, self.latent))
         frozen = torch.as_tensor(np.asarray(trajectory.frozen, dtype=bool), device=values.device)

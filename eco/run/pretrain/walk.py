@@ -57,9 +57,9 @@ def _rollout(sim, steps: int, choose) -> tuple[np.ndarray, np.ndarray]:
 def walk_report(expert_path: str | Path, demo: str, grid: int = 16, robots: int = 2, seconds: float = 10.0,
                 seed: int = 0, eta_cos: float = 0.9, voxel_samples: int = 512, device: str = "cpu") -> dict[str, Any]:
     """Roll out the expert, zero action and a random policy; see the module docstring."""
+    from eco.env.observe import fixed_voxel_sample, observation_batch
     from eco.morph import compile_robot, demo_design
     from eco.policy import GraphTransformerExpert, action_angles
-    from eco.run.observe import fixed_voxel_sample, observation_batch
     from eco.sim import SimConfig, build_simulation
 
     voxel_size = 0.64 / grid

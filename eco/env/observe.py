@@ -1,7 +1,7 @@
 """Glue between the physics and the controller: simulator views -> a flat ``GraphBatch``.
 
-The simulator (``eco.sim``) and the controller (``eco.policy``) do not know each other; the loop
-owns the translation, built on ``eco.policy.observe``. The voxel sample and the bone each soft
+The simulator (``eco.sim``) and the controller (``eco.policy``) do not know each other; the
+environment (``PopulationEnv``) owns the translation, built on ``eco.policy.observe``. The voxel sample and the bone each soft
 voxel pools onto (the nearest bone at the start pose) are fixed once per generation.
 """
 

@@ -71,6 +71,8 @@ from dataclasses import dataclass
 import numpy as np
 import warp as wp
 
+from eco.bench.measure import capture_period, particle_health, period_substeps, throughput, timed_periods, worker_setup
+
 #: ``--generic-dt`` default [s]: the largest dt of ``DT_SERIES`` at which the generic stack kept
 #: 2 synthetic 16^3 robots (seed 0) stable over 0.2 simulated s under random targets (1.5625e-5
 #: and every larger one diverged; ``--generic-probe``, CPU, 2026-12-17). Smaller bones need less:
@@ -313,9 +315,7 @@ class GenericStack:
     def set_dt(self, dt: float) -> None:
         """Substep ``dt`` [s] (rounded so that an even number of substeps fills a period), the
         hinge gains capped for it, contacts collided about every ``COLLIDE_SECONDS``."""
-        from eco.bench.sim import _substeps
-
-        self.substeps, self.dt = _substeps(dt, self.control_hz)
+        self.substeps, self.dt = period_substeps(dt, self.control_hz)
         self.gen.set_hinge_gains(self.dt if self.solver_name == "semi_implicit" else None)
         self.collide_interval = max(1, int(round(COLLIDE_SECONDS / self.dt)))
 
@@ -362,8 +362,6 @@ def probe_dt(specs, device, seconds: float, seed: int, series=DT_SERIES, control
     1 / ``control_hz`` s), checking divergence after every period; stop at the first dt that
     stays stable. Returns one record per dt tried: {dt, diverged, periods (run before stopping),
     max_speed}."""
-    from eco.bench.sim import _particle_health, _timed_periods
-
     stack = specs if isinstance(specs, GenericStack) else GenericStack(specs, device, series[0], control_hz)
     trials = []
     for dt in series:
@@ -373,8 +371,8 @@ def probe_dt(specs, device, seconds: float, seed: int, series=DT_SERIES, control
         health = None
         rng = np.random.default_rng(seed)
         for k in range(periods):  # noqa: B007 (k is read after the loop)
-            _timed_periods(stack.gen.model, stack.control, stack.period, None, 1, rng, device)
-            health = _particle_health(stack.gen.layout, stack.states[0])
+            timed_periods(stack.gen.model, stack.control, stack.period, None, 1, rng, device)
+            health = particle_health(stack.gen.layout, stack.states[0])
             if health["diverged"]:
                 break
         trials.append({"dt": stack.dt, "diverged": health["diverged"], "periods": k + 1, "max_speed": health["max_speed"]})
@@ -390,9 +388,7 @@ def run_generic(args, solver: str = "semi_implicit") -> dict:
 
     import warp as wp
 
-    from eco.bench.sim import _capture, _particle_health, _throughput, _timed_periods, _worker_setup
-
-    specs, device = _worker_setup(args)
+    specs, device = worker_setup(args)
     t0 = time.perf_counter()
     xpbd = solver == "xpbd"
     dt = args.generic_xpbd_dt if xpbd else args.generic_dt
@@ -409,12 +405,12 @@ def run_generic(args, solver: str = "semi_implicit") -> dict:
                                "pass a smaller --generic-dt")
         stack.set_dt(probe[-1]["dt"])
         stack.reset()
-    graph = _capture(stack.period, device, args.no_capture, "generic")
+    graph = capture_period(stack.period, device, args.no_capture, "generic")
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0 - probe_s
     periods = max(1, round(args.seconds * stack.control_hz))
     model = stack.gen.model
-    wall, cpu = _timed_periods(model, stack.control, stack.period, graph, periods, np.random.default_rng(args.seed), device)
+    wall, cpu = timed_periods(model, stack.control, stack.period, graph, periods, np.random.default_rng(args.seed), device)
     return {
         "stack": "generic_xpbd" if xpbd else "generic",
         "solver": type(stack.solver).__name__,
@@ -438,7 +434,7 @@ def run_generic(args, solver: str = "semi_implicit") -> dict:
         "joint_attach_kd": None if xpbd else JOINT_ATTACH_KD,
         "graph": graph is not None,
         "build_s": build_s,
-        **_throughput(model.particle_count, stack.substeps, periods, stack.control_hz, wall, cpu, device),
-        **_particle_health(stack.gen.layout, stack.states[0]),
+        **throughput(model.particle_count, stack.substeps, periods, stack.control_hz, wall, cpu, device),
+        **particle_health(stack.gen.layout, stack.states[0]),
         "max_attachment_stretch_m": stack.attachment_stretch(),
     }

@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -40,13 +39,18 @@ import time
 import numpy as np
 
 from eco import cli
+from eco.bench.measure import (
+    TARGET_ANGLES,
+    capture_period,
+    particle_health,
+    period_substeps,
+    throughput,
+    timed_periods,
+    worker_setup,
+)
 
 #: the stacks ``--stacks`` can name
 STACKS = ("ours", "vbd", "generic", "generic_xpbd")
-
-#: hinge target angles [rad] drawn at random every control period, for both stacks
-TARGET_ANGLES = np.array([-1.4, -0.7, 0.0, 0.7, 1.4], np.float32)
-
 
 def _parser() -> argparse.ArgumentParser:
     p = cli.parser("bench sim", __doc__.split("\n\n")[0])
@@ -86,53 +90,12 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def _peak_memory_bytes(device) -> tuple[str, int]:
-    import warp as wp
-
-    if device.is_cuda:
-        try:
-            return "device", int(wp.get_mempool_used_mem_high(device))
-        except Exception:  # no mempool: fall back to what the driver reports in use
-            return "device (total - free)", int(device.total_memory - device.free_memory)
-    return "rss", int(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss) * 1024
-
-
-def _worker_setup(args):
-    """Quiet Warp, one torch thread; the benchmark's robots and the Warp device."""
-    import torch
-    import warp as wp
-
-    from eco.sim.examples import synthetic_robots
-
-    wp.config.quiet = True
-    torch.set_num_threads(1)
-    return synthetic_robots(args.robots, args.grid, seed=args.seed), wp.get_device(args.device)
-
-
-def _throughput(nodes: int, substeps: int, periods: int, control_hz: float, wall: float, cpu: float, device) -> dict:
-    """The timed figures both stacks report: ``periods`` control periods of ``substeps`` substeps
-    over ``nodes`` lattice nodes took ``wall`` s and ``cpu`` s of process CPU time."""
-    kind, peak = _peak_memory_bytes(device)
-    simulated = periods / control_hz
-    work = nodes * substeps * periods
-    return {
-        "simulated_s": simulated,
-        "wall_s": wall,
-        "sim_s_per_s": simulated / wall,
-        "node_substeps_per_s": work / wall,
-        "process_cpu_s": cpu,
-        "node_substeps_per_cpu_s": work / cpu if device.is_cpu else None,
-        "peak_memory_kind": kind,
-        "peak_memory_mb": peak / 2**20,
-    }
-
-
 def _run_ours(args) -> dict:
     import warp as wp
 
     from eco.sim import SimConfig, build_simulation
 
-    specs, device = _worker_setup(args)
+    specs, device = worker_setup(args)
     config = SimConfig(spring_evaluation=args.spring_evaluation)
     # a one-robot build and period first: every kernel compiled (or read from Warp's cache) and
     # loaded, so that build_s is the population's own build, not kernel compilation
@@ -174,7 +137,7 @@ def _run_ours(args) -> dict:
         "spring_evaluation": sim.spring_evaluation,
         "kernel_load_s": kernel_load_s,
         "build_s": build_s,
-        **_throughput(sim.node_count, sim.substeps, periods, sim.config.control_hz, wall, cpu, device),
+        **throughput(sim.node_count, sim.substeps, periods, sim.config.control_hz, wall, cpu, device),
         "torch_views": sim.obs is not None,
         "diverged": bool(frozen.any()) or not finite,
         "diverged_robots": int(frozen.sum()),
@@ -240,86 +203,11 @@ def _build_vbd(specs, device):
     return model, lay
 
 
-def _substeps(dt: float, control_hz: float) -> tuple[int, float]:
-    """Substeps per control period (even: the double-buffered states return home) for a
-    requested substep ``dt`` [s], and the substep that fits them exactly."""
-    substeps = max(2, round(1.0 / control_hz / dt))
-    substeps += substeps % 2
-    return substeps, 1.0 / control_hz / substeps
-
-
-def _capture(period, device, no_capture: bool, stack: str):
-    """Run ``period`` once (loads kernels, allocates solver buffers), then capture it as a graph
-    unless ``no_capture``; None when capture is off or failed (the caller launches directly)."""
-    import warp as wp
-
-    period()
-    if no_capture:
-        return None
-    try:
-        with wp.ScopedCapture(device=device) as cap:
-            period()
-        return cap.graph
-    except Exception as err:  # a Newton solver or the collision pipeline may not capture everywhere
-        print(f"{stack}: graph capture failed, launching directly ({err!r})", file=sys.stderr)
-        return None
-
-
-def _revolute_dofs(model) -> np.ndarray:
-    """The dof of every revolute joint of a Newton ``model`` (its ``joint_target_q`` index too:
-    one coordinate per hinge)."""
-    import newton
-
-    return model.joint_qd_start.numpy()[:-1][model.joint_type.numpy() == int(newton.JointType.REVOLUTE)]
-
-
-def _timed_periods(model, control, period, graph, periods: int, rng, device) -> tuple[float, float]:
-    """``periods`` control periods with random hinge targets (``TARGET_ANGLES``, drawn per period
-    from the numpy Generator ``rng``; host -> device once per period, like ours), graph replay
-    when ``graph``. Returns (wall s, process CPU s)."""
-    import warp as wp
-
-    dof_index = _revolute_dofs(model)
-    target_q = np.zeros(model.joint_dof_count, np.float32)
-    t0, c0 = time.perf_counter(), time.process_time()
-    for _ in range(periods):
-        target_q[dof_index] = TARGET_ANGLES[rng.integers(0, len(TARGET_ANGLES), dof_index.shape[0])]
-        control.joint_target_q.assign(target_q)
-        if graph is not None:
-            wp.capture_launch(graph)
-        else:
-            period()
-    wp.synchronize_device(device)
-    return time.perf_counter() - t0, time.process_time() - c0
-
-
-def _particle_health(lay, state, bound: float = 50.0) -> dict:
-    """Divergence figures of a Newton ``state`` whose particles are ``lay``'s voxels: a robot
-    diverged when a particle is non-finite, further than ``bound`` [m] from the origin or faster
-    than ``bound`` [m/s], or a body pose is non-finite."""
-    x = state.particle_q.numpy()
-    v = state.particle_qd.numpy()
-    ok = np.isfinite(x).all(axis=1) & np.isfinite(v).all(axis=1)
-    with np.errstate(invalid="ignore", over="ignore"):
-        ok &= (np.linalg.norm(x, axis=1) < bound) & (np.linalg.norm(v, axis=1) < bound)
-    bad = set(np.unique(lay.voxel_robot[~ok]).tolist())
-    if state.body_count:
-        body_ok = np.isfinite(state.body_q.numpy()).all(axis=1) & np.isfinite(state.body_qd.numpy()).all(axis=1)
-        bad |= set(np.searchsorted(lay.bone_offset, np.flatnonzero(~body_ok), side="right") - 1)
-    speed = np.linalg.norm(v, axis=1)
-    return {
-        "diverged": bool(bad),
-        "diverged_robots": len(bad),
-        "max_speed": float(np.nanmax(speed)) if np.isfinite(speed).any() else float("nan"),
-        "non_finite_nodes": int((~np.isfinite(x).all(axis=1)).sum()),
-    }
-
-
 def _run_vbd(args) -> dict:
     import newton
     import warp as wp
 
-    specs, device = _worker_setup(args)
+    specs, device = worker_setup(args)
     t0 = time.perf_counter()
     model, lay = _build_vbd(specs, str(device))
     solver = newton.solvers.SolverVBD(model, iterations=args.vbd_iterations)
@@ -329,7 +217,7 @@ def _run_vbd(args) -> dict:
     control = model.control()
     newton.eval_fk(model, model.joint_q, model.joint_qd, states[0])
     control_hz = 10.0
-    substeps, dt = _substeps(args.vbd_dt, control_hz)
+    substeps, dt = period_substeps(args.vbd_dt, control_hz)
 
     def period():
         for k in range(substeps):
@@ -338,12 +226,12 @@ def _run_vbd(args) -> dict:
             pipeline.collide(s_in, contacts)
             solver.step(s_in, s_out, control, contacts, dt)
 
-    graph = _capture(period, device, args.no_capture, "vbd")
+    graph = capture_period(period, device, args.no_capture, "vbd")
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0
     seconds = args.vbd_seconds if args.vbd_seconds is not None else args.seconds
     periods = max(1, round(seconds * control_hz))
-    wall, cpu = _timed_periods(model, control, period, graph, periods, np.random.default_rng(args.seed), device)
+    wall, cpu = timed_periods(model, control, period, graph, periods, np.random.default_rng(args.seed), device)
     return {
         "stack": "vbd",
         "robots": len(specs),
@@ -356,8 +244,8 @@ def _run_vbd(args) -> dict:
         "substeps_per_period": substeps,
         "graph": graph is not None,
         "build_s": build_s,
-        **_throughput(model.particle_count, substeps, periods, control_hz, wall, cpu, device),
-        **_particle_health(lay, states[0]),
+        **throughput(model.particle_count, substeps, periods, control_hz, wall, cpu, device),
+        **particle_health(lay, states[0]),
     }
 
 

@@ -34,7 +34,9 @@ no circle among modules, which implies none among units
 (``test_the_module_import_graph_has_no_circle``); and at run time, each unit's modules imported
 together in a fresh interpreter, no module of a higher or sibling unit in ``sys.modules``
 (``test_importing_a_unit_loads_nothing_of_a_higher_layer``; this also sees what the static check
-cannot, imports through ``importlib`` at import time).
+cannot, imports through ``importlib`` at import time). The first two take under a second and are
+in the fast subset; the third starts 22 interpreters, several of which import torch, Warp and
+Newton (about 50 s on the shared 2-core machine), and is marked slow.
 """
 
 from __future__ import annotations
@@ -235,6 +237,7 @@ def loaded() -> dict[str, tuple[set[str], str]]:
         return dict(zip(UNITS, pool.map(loaded_after_importing, UNITS)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("unit", UNITS)
 def test_importing_a_unit_loads_nothing_of_a_higher_layer(unit, loaded):
     modules_loaded, error = loaded[unit]

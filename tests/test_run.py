@@ -168,3 +168,13 @@ def test_resume_with_another_vae_file_is_refused_and_changes_nothing(tmp_path, c
     assert code == 2
     assert "was started with a VAE checkpoint of SHA-256" in err and str(vae) in err
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    # the same weights converted from a version-1 file (python -m eco.run.upgrade FILE --trust) carry
+    # the old file's digest as upgraded_from: the run that recorded it resumes
+    from eco import statefile
+    from eco.run.loop import CHECKPOINT_FORMAT
+
+    recorded = statefile.read(out / "checkpoints" / "last.pt", CHECKPOINT_FORMAT)["vae_sha256"]
+    payload["upgraded_from"] = {"format": "eco.genome.vae/1", "sha256": recorded}
+    save_checkpoint(vae, payload)
+    code, _, err = run_cli(capsys, "--resume", out)
+    assert code == 0, err[-3000:]

@@ -1,31 +1,36 @@
-"""VAE checkpoints: one file, written atomically, checked by a SHA-256 before it is unpickled.
+"""VAE checkpoints: one ``eco.statefile`` (plain values and tensors, SHA-256 checked), written atomically.
 
-Layout: ``MAGIC`` (8 bytes) + SHA-256 of the payload (32 bytes) + payload, where the payload is a
-``torch.save`` of a dict of plain values and tensors (loaded with ``weights_only=True``):
-``format``, ``config`` (the full GenomeConfig as a dict: grid, latent size, label count, ...),
-``step``, ``metrics``, ``state_dict`` (weights; latent_mean, latent_std, latent_basis buffers) and, in
-training checkpoints, ``optimizer``. A truncated or corrupted file fails the hash check with a
-message saying so, instead of an obscure unpickling error.
+Format ``FORMAT`` (``eco.genome.vae/2``): the state file holds a dict of ``config`` (the full
+GenomeConfig as a dict: grid, latent size, label count, ...), ``step``, ``metrics``,
+``state_dict`` (weights; latent_mean, latent_std, latent_basis buffers), in training checkpoints
+``optimizer``, and, in a file converted from version 1, ``upgraded_from`` (``{"format",
+"sha256"}``: the old file's stored digest, which run checkpoints may have recorded). Opening one
+only parses JSON and copies bytes into arrays, so it runs no code; a truncated or bit-flipped file
+fails the digest with a message saying so.
+
+Version 1 (``MAGIC_V1`` + SHA-256 + a ``torch.save`` pickle) is refused in one line naming the
+command that converts a file you trust: ``python -m eco.run.upgrade FILE --trust``
+(``eco.run.upgrade.upgrade_vae``; the only place a version-1 file is unpickled).
 """
 
 from __future__ import annotations
 
-import hashlib
-import io
-import warnings
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from eco import statefile
 from eco.config import from_dict, to_dict
-from eco.files import atomic_write_bytes
 from eco.genome.config import GenomeConfig
 from eco.genome.model import VAE
 
-MAGIC = b"ECOVAE1\n"
-FORMAT = "eco.genome.vae/1"
-#: Bytes before the payload: MAGIC, then the payload's SHA-256 (32 bytes).
+MAGIC = statefile.MAGIC
+FORMAT = "eco.genome.vae/2"
+#: The header of version 1 (then the payload's SHA-256 and a ``torch.save`` pickle): refused.
+MAGIC_V1 = b"ECOVAE1\n"
+FORMAT_V1 = "eco.genome.vae/1"
+#: Bytes before the body: MAGIC, then the body's SHA-256 (32 bytes), in either version.
 HEADER = len(MAGIC) + 32
 
 
@@ -33,12 +38,19 @@ class CheckpointError(ValueError):
     """A VAE checkpoint is missing, damaged, or does not match the expected configuration."""
 
 
+def upgrade_command(path: str | Path) -> str:
+    """The command that converts the version-1 VAE checkpoint ``path`` (a file you trust)."""
+    return f"python -m eco.run.upgrade {path} --trust"
+
+
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:
-    """Write ``payload`` to ``path`` atomically (temporary file in the same folder, then os.replace)."""
-    buffer = io.BytesIO()
-    torch.save({"format": FORMAT, **payload}, buffer)
-    data = buffer.getvalue()
-    atomic_write_bytes(path, MAGIC + hashlib.sha256(data).digest() + data)
+    """Write ``payload`` to ``path`` as an ``eco.statefile`` of format ``FORMAT``, atomically
+    (temporary file in the same folder, then os.replace). Refuses (``CheckpointError``) a payload
+    holding anything but plain values and tensors, before anything is written."""
+    try:
+        statefile.write(path, {key: value for key, value in payload.items() if key != "format"}, FORMAT)
+    except statefile.StateFileError as err:
+        raise CheckpointError(f"VAE checkpoint {path} cannot be written: {err}") from None
 
 
 def read_checkpoint(path: str | Path) -> dict[str, Any]:
@@ -47,8 +59,8 @@ def read_checkpoint(path: str | Path) -> dict[str, Any]:
 
 
 def stored_digest(path: str | Path) -> str | None:
-    """The SHA-256 (hex) that a checkpoint file stores for its payload, read from its header alone
-    (``read_checkpoint`` checks it against the payload); None when ``path`` is no readable eco
+    """The SHA-256 (hex) that a checkpoint file stores for its body, read from its header alone
+    (``read_checkpoint`` checks it against the body); None when ``path`` is no readable eco
     checkpoint file. It identifies the weights wherever the file is copied to."""
     try:
         with open(path, "rb") as f:
@@ -60,44 +72,56 @@ def stored_digest(path: str | Path) -> str | None:
 
 def _header_digest(raw: bytes) -> bytes | None:
     """The stored SHA-256 of a checkpoint file's bytes ``raw`` (at least its header), or None when
-    they do not start with an eco checkpoint header."""
-    return raw[len(MAGIC) : HEADER] if len(raw) >= HEADER and raw.startswith(MAGIC) else None
+    they do not start with an eco checkpoint header (either version)."""
+    ok = len(raw) >= HEADER and (raw.startswith(MAGIC) or raw.startswith(MAGIC_V1))
+    return raw[len(MAGIC) : HEADER] if ok else None
 
 
-def _read_with_digest(path: str | Path) -> tuple[dict[str, Any], str]:
-    """``read_checkpoint`` and the file's stored (and checked) SHA-256, hex."""
+def is_version_1(raw: bytes) -> bool:
+    """Whether ``raw`` is (the start of) a version-1 VAE checkpoint (a digest, then a pickle)."""
+    return raw.startswith(MAGIC_V1)
+
+
+def read_bytes(path: str | Path) -> bytes:
+    """The bytes of the checkpoint file ``path``; CheckpointError when it is missing, a directory or unreadable."""
     path = Path(path)
     if path.is_dir():
         raise CheckpointError(f"VAE checkpoint {path} is a directory; give the path of a .pt file")
     if not path.is_file():
         raise CheckpointError(f"VAE checkpoint {path} does not exist")
     try:
-        raw = path.read_bytes()
+        return path.read_bytes()
     except OSError as err:
         raise CheckpointError(f"VAE checkpoint {path} cannot be read: {err.strerror or err}") from None
-    digest = _header_digest(raw)
-    if digest is None:
+
+
+def _read_with_digest(path: str | Path) -> tuple[dict[str, Any], str]:
+    """``read_checkpoint`` and the file's stored (and checked) SHA-256, hex."""
+    path = Path(path)
+    raw = read_bytes(path)
+    if is_version_1(raw):
+        raise CheckpointError(
+            f"VAE checkpoint {path} is a version-1 file (format {FORMAT_V1}: a torch pickle, which could run code, "
+            f"so it is not loaded); if the file is yours, convert it once: {upgrade_command(path)}"
+        )
+    if _header_digest(raw) is None:
         raise CheckpointError(
             f"{path} is not an eco VAE checkpoint (it does not start with {MAGIC!r}; {len(raw)} bytes); "
             "it may be truncated, corrupted or another kind of file"
         )
-    data = raw[HEADER:]
-    if hashlib.sha256(data).digest() != digest:
-        raise CheckpointError(
-            f"VAE checkpoint {path} is corrupted or truncated: its SHA-256 does not match the stored one "
-            f"({len(data)} payload bytes); retrain or restore the file"
-        )
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # torch's note on the pickle protocol of a foreign file
-            payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
-    except Exception as err:  # noqa: BLE001 (a foreign pickle: any unpickling failure)
-        raise CheckpointError(f"VAE checkpoint {path} holds no readable eco payload ({type(err).__name__}: a pickle of "
-                              "objects other than tensors and plain values); retrain or restore the file") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(f"{path} holds format {payload.get('format') if isinstance(payload, dict) else '?'!r}, expected {FORMAT!r}")
+        payload = statefile.loads(raw, FORMAT, name=f"VAE checkpoint {path}")
+    except statefile.StateFileError as err:
+        if "SHA-256" in str(err):
+            raise CheckpointError(
+                f"VAE checkpoint {path} is corrupted or truncated: its SHA-256 does not match the stored one "
+                f"({len(raw)} bytes); retrain or restore the file"
+            ) from None
+        raise CheckpointError(f"{err}; retrain or restore the file") from None
+    if not isinstance(payload, dict):
+        raise CheckpointError(f"VAE checkpoint {path} holds a {type(payload).__name__}, not a checkpoint dict; retrain or restore it")
     _check_payload(path, payload)
-    return payload, digest.hex()
+    return payload, raw[len(MAGIC) : HEADER].hex()
 
 
 def _check_payload(path: Path, payload: dict[str, Any]) -> None:
@@ -121,6 +145,15 @@ def _check_payload(path: Path, payload: dict[str, Any]) -> None:
     if not isinstance(payload.get("metrics", {}), dict):
         raise CheckpointError(f"VAE checkpoint {path}: its metrics are a {type(payload['metrics']).__name__}, not a "
                               "mapping (a damaged or foreign payload)")
+
+
+def identities(payload: dict[str, Any], digest: str) -> frozenset[str]:
+    """The SHA-256 digests (hex) that name a checkpoint's weights: its own ``digest`` and, for a file
+    converted from version 1 (``upgraded_from``), the old file's, so that a run or training record
+    made with the old file still matches the converted one."""
+    upgraded = payload.get("upgraded_from")
+    old = upgraded.get("sha256") if isinstance(upgraded, dict) else None
+    return frozenset([digest] + ([old] if isinstance(old, str) else []))
 
 
 def checkpoint_config(payload: dict[str, Any]) -> GenomeConfig:
@@ -160,7 +193,8 @@ def load_vae(
 
     ``expect_*``: values the caller's config requires; a checkpoint that differs is refused with a
     CheckpointError naming both values. The returned module carries ``step``, ``metrics``,
-    ``genome_config`` and ``digest`` (the file's stored SHA-256, hex) attributes; ``vae.latent_mean`` / ``vae.latent_std`` (d,) are its buffers.
+    ``genome_config``, ``digest`` (the file's stored SHA-256, hex) and ``digests`` (``identities``: that
+    digest and, for a converted version-1 file, the old file's) attributes; ``vae.latent_mean`` / ``vae.latent_std`` (d,) are its buffers.
     """
     path = Path(path)
     payload, digest = _read_with_digest(path)
@@ -181,6 +215,7 @@ def load_vae(
         ) from err
     vae.to(device).eval()
     vae.digest = digest
+    vae.digests = identities(payload, digest)
     vae.step = int(payload.get("step", 0))
     vae.metrics = dict(payload.get("metrics", {}))
     vae.genome_config = config

@@ -49,6 +49,7 @@ from eco.config import ConfigError, parse_overrides, to_dict
 from eco.genome.checkpoint import (
     CheckpointError,
     checkpoint_config,
+    identities,
     load_weights,
     payload_config,
     read_checkpoint,
@@ -404,7 +405,14 @@ def _start_of(path: str | Path | None, how: str) -> dict | None:
     starting weights, or None for a run from random weights. The digest, not the path, identifies
     them: a run folder may be resumed from another checkout or machine."""
     digest = None if path is None else stored_digest(path)  # a missing or foreign file is reported where it is loaded
-    return None if digest is None else {"how": how, "name": Path(path).name, "sha256": digest}
+    if digest is None:
+        return None
+    start = {"how": how, "name": Path(path).name, "sha256": digest}
+    try:  # a file converted from version 1 (eco.run.upgrade) is still the weights a run recorded by the old digest
+        aliases = sorted(identities(read_checkpoint(path), digest) - {digest})
+    except CheckpointError:
+        aliases = []
+    return start | ({"aliases": aliases} if aliases else {})
 
 
 def _check_resumable(path: Path, payload: dict, train: TrainConfig, start: dict | None) -> None:
@@ -420,7 +428,7 @@ def _check_resumable(path: Path, payload: dict, train: TrainConfig, start: dict 
         if f.name not in RESUME_MAY_CHANGE and getattr(stored, f.name) != getattr(train, f.name)
     ]
     before = payload.get("start")
-    if start is not None and before is not None and start["sha256"] != before["sha256"]:
+    if start is not None and before is not None and before["sha256"] not in {start["sha256"], *start.get("aliases", ())}:
         changed.append(f"--{start['how']} {start['name']} (the run started from {before['name']}, other weights)")
     if changed:
         raise ConfigError(

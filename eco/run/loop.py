@@ -177,7 +177,7 @@ class Run:
                               "nothing was loaded or changed. Restore the file from a copy, or start the run again "
                               f"(python -m eco.run --config {self.dir.config_path} --out NEW_DIR)")
         started = state.get("vae_sha256")  # absent in checkpoints written before it was recorded
-        if started is not None and started != self.vae.digest:
+        if started is not None and started not in getattr(self.vae, "digests", {self.vae.digest}):  # a converted file keeps its old digest
             raise ConfigError(
                 f"run {self.dir.path} was started with a VAE checkpoint of SHA-256 {started[:16]}..., but "
                 f"{vae_path(self.config)} now has SHA-256 {self.vae.digest[:16]}... (retrained, re-exported, or a "

@@ -1,4 +1,4 @@
-"""``python -m eco.run.upgrade RUN_DIR|EXPERT_FILE --trust``: convert a version-1 run checkpoint or expert file (a torch pickle) to version 2.
+"""``python -m eco.run.upgrade RUN_DIR|FILE --trust``: convert a version-1 run checkpoint, expert file or VAE checkpoint (a torch pickle) to version 2.
 
 Version 1 of ``checkpoints/last.pt`` was a ``torch.save`` pickle holding a pickled pycma object;
 loading it runs whatever code the file names, so ``--resume`` refuses it. For a run directory
@@ -12,6 +12,12 @@ of an older eco: a pretraining run's ``expert.pt``, a ``demo.pretrained_expert``
 loaded once with ``torch.load(weights_only=True)``, checked by building the expert it describes,
 written back as an ``eco.statefile`` (format ``eco.policy.expert/2``); the old file is kept beside
 it as ``NAME.v1``.
+
+Given a VAE checkpoint of ``eco.genome.checkpoint`` version 1 (``ECOVAE1`` header, a SHA-256, then
+a ``torch.save`` pickle: any ``eco.genome.train`` checkpoint or export of an older eco), it checks
+the digest, loads the payload once with ``torch.load(weights_only=True)`` and writes the same
+payload as an ``eco.statefile`` (format ``eco.genome.vae/2``), recording the old digest as
+``upgraded_from`` so that runs started with the old file still resume; the old file is kept as ``NAME.v1``.
 """
 
 from __future__ import annotations
@@ -101,19 +107,87 @@ def upgrade_expert(path: str | Path) -> str:
     return f"{path}: torch expert file -> {EXPERT_FILE_FORMAT}; the old file is {backup}"
 
 
+def upgrade_vae(path: str | Path) -> str:
+    """Convert the version-1 VAE checkpoint at ``path`` (``eco.genome.checkpoint`` format
+    ``eco.genome.vae/1``: a SHA-256, then a ``torch.save`` pickle; trusted files only) to an
+    ``eco.statefile`` of format ``eco.genome.vae/2`` holding the same payload, bit for bit, and
+    ``upgraded_from`` (the old digest, so that runs that recorded it still resume); the old file is
+    kept beside it as ``NAME.v1``. Returns a one-line summary; ValueError when there is nothing to convert."""
+    import hashlib
+    import io
+    import warnings
+
+    import torch
+
+    from eco.genome.checkpoint import (
+        FORMAT,
+        FORMAT_V1,
+        HEADER,
+        CheckpointError,
+        _check_payload,
+        is_version_1,
+        read_bytes,
+        read_checkpoint,
+        save_checkpoint,
+    )
+
+    path = Path(path)
+    raw = read_bytes(path)
+    if not is_version_1(raw):
+        read_checkpoint(path)  # a readable new-format file passes; anything else raises its own one line
+        raise ValueError(f"{path} is already a VAE checkpoint of format {FORMAT}")
+    digest, data = raw[HEADER - 32 : HEADER], raw[HEADER:]
+    if len(raw) < HEADER or hashlib.sha256(data).digest() != digest:
+        raise CheckpointError(f"VAE checkpoint {path} is corrupted or truncated: its SHA-256 does not match the stored "
+                              f"one ({len(data)} payload bytes); nothing converted: restore the file")
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # torch's note on the pickle protocol of an old file
+            payload = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)  # trusted by the caller
+    except Exception as err:  # noqa: BLE001 (any unpickling failure)
+        raise ValueError(f"{path} cannot be read as a version-1 VAE checkpoint ({type(err).__name__}: {str(err)[:200]})") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT_V1:
+        raise ValueError(f"{path} holds format {payload.get('format') if isinstance(payload, dict) else '?'!r}, expected {FORMAT_V1!r}")
+    payload = {key: value for key, value in payload.items() if key != "format"}
+    _check_payload(path, payload)  # config and weights of the right kinds, finite
+    payload["upgraded_from"] = {"format": FORMAT_V1, "sha256": digest.hex()}
+    backup = path.with_name(path.name + ".v1")
+    temporary = path.with_name(path.name + ".v2")
+    save_checkpoint(temporary, payload)
+    read_checkpoint(temporary)  # what was written reads back before the old file is moved aside
+    os.replace(path, backup)
+    os.replace(temporary, path)
+    return f"{path}: VAE checkpoint {FORMAT_V1} -> {FORMAT}; the old file is {backup}"
+
+
+def upgrade_file(path: str | Path) -> str:
+    """``upgrade_vae`` for a version-1 VAE checkpoint, else ``upgrade_expert``."""
+    from eco.genome.checkpoint import FORMAT, MAGIC_V1, CheckpointError, read_checkpoint
+
+    with open(path, "rb") as f:
+        head = f.read(len(MAGIC_V1))
+    if head == MAGIC_V1:
+        return upgrade_vae(path)
+    try:
+        read_checkpoint(path)
+    except CheckpointError:
+        return upgrade_expert(path)  # not a VAE checkpoint of this eco: an expert file, or refused as one
+    raise ValueError(f"{path} is already a VAE checkpoint of format {FORMAT}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m eco.run.upgrade", description=__doc__.splitlines()[0])
-    parser.add_argument("run_dir", metavar="RUN_DIR|EXPERT_FILE",
-                        help="a run directory (its checkpoints/last.pt) or an expert file (expert.pt)")
+    parser.add_argument("run_dir", metavar="RUN_DIR|FILE",
+                        help="a run directory (its checkpoints/last.pt), an expert file (expert.pt) or a VAE checkpoint")
     parser.add_argument("--trust", action="store_true",
                         help="load the old checkpoint with pickle (it can run code: only for files you trust)")
     args = parser.parse_args(argv)
     if not args.trust:
-        print("error: a version-1 checkpoint or expert file is a pickle and loading it can run code; pass --trust if "
+        print("error: a version-1 checkpoint, expert file or VAE checkpoint is a pickle and loading it can run code; pass --trust if "
               "the file is yours", file=sys.stderr)
         return 2
     try:
-        print(upgrade_expert(args.run_dir) if Path(args.run_dir).is_file() else upgrade(args.run_dir))
+        print(upgrade_file(args.run_dir) if Path(args.run_dir).is_file() else upgrade(args.run_dir))
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

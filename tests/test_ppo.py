@@ -155,24 +155,28 @@ def test_same_seed_gives_identical_training():
     assert not all(torch.equal(x, y) for x, y in zip(_parameters(a), _parameters(other)))
 
 
-def test_save_load_round_trip(tmp_path):
+def test_state_dict_round_trip_through_a_state_file(tmp_path):
+    """The learner's state as the run and pretraining checkpoints store it (an ``eco.statefile``,
+    no pickle: PPO has no file format of its own)."""
+    from eco import statefile
+
     learner = _learner()
     samples = _rollout(learner)
     learner.update(samples)
     path = tmp_path / "ppo.pt"
-    learner.save(path)
+    statefile.write(path, learner.state_dict(), "test.ppo")
     learner.update(samples)
     expected = _parameters(learner)
     expected_actions = learner.act(samples.observations).actions
 
     restored = _learner(seed=99)  # different initial parameters
-    restored.load(path)
+    restored.load_state_dict(statefile.read(path, "test.ppo"))
     restored.update(samples)
     assert restored.update_count == 2
     assert all(torch.equal(x, y) for x, y in zip(expected, _parameters(restored)))
     assert torch.equal(restored.act(samples.observations).actions, expected_actions)
     with pytest.raises(ValueError, match="PPO config"):
-        _learner(batch_size=16).load(path)
+        _learner(batch_size=16).load_state_dict(statefile.read(path, "test.ppo"))
 
 
 @pytest.mark.slow

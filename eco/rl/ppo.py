@@ -17,7 +17,6 @@ diverged design's genotype still takes part in it.
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 from typing import Any
 
 import torch
@@ -236,8 +235,3 @@ class PPO:
         self.generator.set_state(state["generator"])
         self.update_count = int(state["update_count"])
 
-    def save(self, path: str | Path) -> None:
-        torch.save(self.state_dict(), Path(path))
-
-    def load(self, path: str | Path) -> None:
-        self.load_state_dict(torch.load(Path(path), map_location="cpu", weights_only=True))

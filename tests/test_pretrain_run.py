@@ -331,3 +331,28 @@ def test_a_full_disk_stops_the_pretraining_in_one_line_and_resume_finishes_it(st
     monkeypatch.setattr(RunDirectory, "append_history", real)  # space freed
     assert main(["--resume", str(full)]) == 0
     assert scientific(RunDirectory(full).read_history()) == scientific(history)
+
+
+def test_a_damaged_counted_history_line_is_kept_apart_and_its_record_rebuilt(tmp_path, capsys):
+    """Lines of iterations the checkpoint counts, damaged (a bit flip in line 2, the last line cut
+    off): each is moved verbatim to history.removed.jsonl and its record rebuilt from the copy the
+    run keeps in records/ (as eco.run rebuilds from generations/gen_G.npz): no record is lost."""
+    out = tmp_path / "damaged"
+    run = Pretraining.start(load_pretrain_config(None, dict(TINY, iterations=3)), out)
+    run.run()
+    lines = (out / "history.jsonl").read_text().splitlines()
+    assert len(lines) == 3 and sorted(p.name for p in (out / "records").iterdir()) == [
+        "iteration_000001.json", "iteration_000002.json", "iteration_000003.json"]
+    flipped = lines[1].replace('"train"', '"tr\x01in', 1).replace("{", "[", 1)  # no longer a JSON object
+    cut = lines[2][: len(lines[2]) // 3]
+    (out / "history.jsonl").write_text(lines[0] + "\n" + flipped + "\n" + cut)
+    capsys.readouterr()
+    resumed = Pretraining.resume(out)
+    resumed.dir.release()
+    assert resumed.iteration == 3
+    assert (out / "history.jsonl").read_text().splitlines() == lines  # every record, verbatim
+    assert (out / "history.removed.jsonl").read_text().splitlines() == [flipped, cut]
+    err = capsys.readouterr().err
+    assert "moved 2 damaged line(s) (line 2, 3) to history.removed.jsonl" in err
+    assert "rebuilt from the record kept in records/iteration_N.json (exact)" in err
+    assert "cannot be rebuilt" not in err

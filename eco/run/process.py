@@ -14,7 +14,8 @@ writer's side of a run directory (atomic creation, the one-writer lock, resume r
 - ``resume_run_directory(path, device, make, counted)``: the lock first (a second writer is
   refused in one line naming the holder), then the run and its checkpoint, then the repairs:
   temporary files of killed writes removed, history lines the checkpoint does not count dropped,
-  damaged or repeated ones moved verbatim to ``history.removed.jsonl``; each repair printed.
+  damaged or repeated ones moved verbatim to ``history.removed.jsonl``, a counted record without an
+  intact line rebuilt from the copy the run keeps; each repair printed.
 - ``tensorboard_writer(path, purge_step)``: a ``SummaryWriter``, or None without tensorboard.
 """
 
@@ -114,7 +115,9 @@ def resume_run_directory(path: str | Path, device: str | None, make: Callable[[d
     calls its ``_load_checkpoint()``; if either raises, the lock is released and nothing is changed. Then: temporary files of killed writes
     are removed, the history keeps the records of the ``counted(run)`` steps the checkpoint counts
     (``RunDirectory.truncate_history``: every intact line verbatim, damaged or repeated ones moved
-    to ``history.removed.jsonl``), each repair is printed to stderr as ``eco: NOTE`` and kept in
+    to ``history.removed.jsonl``, a counted record left without a line rebuilt from its copy:
+    ``run.rebuild_record(generation)`` where the run has one, else ``generations/gen_G.npz``), each
+    repair is printed to stderr as ``eco: NOTE`` and kept in
     ``run.notes``, and ``run.json`` says ``running`` again."""
     run_dir = RunDirectory.open(path)
     run_dir.read_status(strict=True)  # a damaged run.json is refused before anything is touched
@@ -135,7 +138,10 @@ def resume_run_directory(path: str | Path, device: str | None, make: Callable[[d
     if swept:
         names = ", ".join(str(p.relative_to(run_dir.path)) for p in swept[:4]) + (" ..." if len(swept) > 4 else "")
         notes.append(f"removed {len(swept)} temporary file(s) of interrupted writes: {names}")
-    notes += run_dir.truncate_history(counted(run))
+    # a run that keeps its records' copies elsewhere than generations/gen_G.npz (the pretraining's
+    # records/) names them: rebuild_record(generation) and records_kept_in
+    notes += run_dir.truncate_history(counted(run), getattr(run, "rebuild_record", None),
+                                      getattr(run, "records_kept_in", "generations/gen_G.npz"))
     for note in notes:
         print(f"eco: {note}", file=sys.stderr, flush=True)
     resumed = run_dir.read_status().get("provenance_resumed")

@@ -382,7 +382,7 @@ class RunDirectory:
                 record = None
             generation = record.get("generation") if isinstance(record, dict) else None
             if isinstance(generation, int) and not isinstance(generation, bool) and generation >= 0 \
-                    and _well_typed(record):
+                    and well_typed(record):
                 intact.append((number, line, record))
             else:
                 damaged.append((number, line))
@@ -397,15 +397,19 @@ class RunDirectory:
         """Append one record and fsync it (before the checkpoint that counts it is written)."""
         append_line(self.history_path, to_json_line(record))
 
-    def truncate_history(self, generations: int) -> list[str]:
+    def truncate_history(self, generations: int,
+                         rebuild: Callable[[int], tuple[dict[str, Any] | None, str]] | None = None,
+                         kept_in: str = "generations/gen_G.npz") -> list[str]:
         """Keep the records of generations < ``generations`` (after a resume); returns notes for the user.
 
         Every intact line of those generations is kept verbatim, in order. Damaged lines and
         repeated records of one generation are moved, verbatim, to ``history.removed.jsonl``;
         lines of generations >= ``generations`` (not counted by the checkpoint; the resumed run
         writes them again) are dropped. A counted generation left without a record is rebuilt
-        (``rebuild_record``) and put in its place. The notes say what was moved, what was rebuilt
-        and which generations (their file missing or damaged too) could not be."""
+        (``rebuild(g)``, by default ``rebuild_record``; ``kept_in`` names where it keeps its copies)
+        and put in its place. The notes say what was moved, what was rebuilt and which generations
+        (their file missing or damaged too) could not be."""
+        rebuild = rebuild or self.rebuild_record
         intact, damaged = self.scan_history()
         kept, seen, repeated = [], set(), []
         for number, line, record in intact:
@@ -429,7 +433,7 @@ class RunDirectory:
         missing = sorted(set(range(generations)) - seen)
         exact, partial, lost = [], [], []
         for g in missing:  # a record the checkpoint counts is never skipped: rebuild it from the generation's file
-            record, how = self.rebuild_record(g)
+            record, how = rebuild(g)
             if record is None:
                 lost.append((g, how))
                 continue
@@ -439,7 +443,7 @@ class RunDirectory:
             kept.insert(at, (g, line))
         if exact:
             notes.append(f"{self.history_path} had no record of generation(s) {_ranges(exact)} although the checkpoint "
-                         f"counts {generations}: rebuilt from the record kept in generations/gen_G.npz (exact)")
+                         f"counts {generations}: rebuilt from the record kept in {kept_in} (exact)")
         if partial:
             notes.append(f"{self.history_path} had no record of generation(s) {_ranges(partial)} although the checkpoint "
                          f"counts {generations}: rebuilt from the arrays of generations/gen_G.npz (written by an older "
@@ -447,7 +451,7 @@ class RunDirectory:
         for g, why in lost:
             notes.append(f"{self.history_path} has no record of generation {g} although the checkpoint counts "
                          f"{generations}, and it cannot be rebuilt: {why}; the run goes on, that generation stays "
-                         f"without a record (restore {self.generation_path(g)} from a copy and resume again to rebuild it)")
+                         f"without a record (restore the file from a copy and resume again to rebuild it)")
         atomic_write_text(self.history_path, "".join(line + "\n" for _, line in kept))
         return notes
 
@@ -469,7 +473,7 @@ class RunDirectory:
                 record = json.loads(str(text))
             except (json.JSONDecodeError, RecursionError):
                 record = None
-            if isinstance(record, dict) and record.get("generation") == generation and _well_typed(record):
+            if isinstance(record, dict) and record.get("generation") == generation and well_typed(record):
                 return record, "exact"
         try:
             return _record_from_arrays(generation, arrays), "partial"
@@ -516,7 +520,8 @@ def _is_number(value: Any) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _well_typed(record: dict[str, Any]) -> bool:
+def well_typed(record: dict[str, Any]) -> bool:
+    """Whether a history record's ``NUMBER_FIELDS`` are numbers or null and its ``LIST_FIELDS`` lists."""
     return (all(record.get(k) is None or _is_number(record[k]) for k in NUMBER_FIELDS)
             and all(k not in record or isinstance(record[k], list) for k in LIST_FIELDS))
 

@@ -11,6 +11,8 @@ Layout of the run directory::
                            fraction), ``ppo`` diagnostics, best validation so far, CPU and wall
                            seconds; ``generation`` (= iteration - 1) and ``best_fitness`` (= best
                            validation return) are what ``eco.sweep`` reads
+      records/iteration_N.json  a copy of iteration N's history line, written before it: a resume
+                           rebuilds a counted record whose line is damaged or lost from it
       checkpoints/last.pt  learner (actor, critic, both AdamW optimisers, PPO's generator), RNG
                            states, iteration, best validation so far, CPU seconds spent (atomic)
       expert.pt            the kept expert: best validation return so far (GraphTransformerExpert.save:
@@ -22,11 +24,12 @@ Each iteration: one training rollout of ``robots`` copies (sampled actions, PPO'
 PPO update (``ppo.steps_per_epoch`` minibatches of ``ppo.batch_size``), then, every
 ``validation.every`` iterations and after the last, a validation rollout on held-out seeds; a
 better validation return than any before replaces ``expert.pt``. The order of writes is expert,
-history line, TensorBoard, checkpoint: an iteration counts once its checkpoint exists. As with
+the record's copy, history line, TensorBoard, checkpoint: an iteration counts once its checkpoint exists. As with
 ``eco.run`` (``eco.run.process``), the directory is created atomically and has one writer (an OS
 lock on ``.lock``; a second ``start`` or ``resume`` is refused naming the holder), and a resume
 drops history lines written after the checkpoint and moves damaged ones, verbatim, to
-``history.removed.jsonl``, keeping every intact record. Every random stream is restored on resume, and
+``history.removed.jsonl``, keeping every intact record and rebuilding, from ``records/``, each
+counted one whose line was damaged or lost. Every random stream is restored on resume, and
 the simulation is reset before each rollout, so on the CPU a resumed run writes the same history
 and the same expert as one never interrupted.
 """
@@ -34,6 +37,7 @@ and the same expert as one never interrupted.
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -43,17 +47,20 @@ import torch
 
 from eco import statefile
 from eco.config import ConfigError, to_dict
-from eco.files import atomic_write_json
+from eco.files import atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
 from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
 from eco.run.process import (create_run_directory, prepare_process, resume_run_directory, rng_states, set_rng_states,
                              tensorboard_writer)
-from eco.run.rundir import RunDirectory
+from eco.run.rundir import RunDirectory, well_typed
 
 CHECKPOINT_VERSION = 2
 CHECKPOINT_FORMAT = "eco.pretrain.checkpoint/2"
 """``checkpoints/last.pt`` is an ``eco.statefile`` of this format (version 1 was a torch pickle)."""
 EXPERT_FILE = "expert.pt"
+RECORDS_FOLDER = "records"
+"""``RUN/records/iteration_N.json``: a copy of iteration N's history line (written before the line),
+from which a resume rebuilds a counted record whose line is damaged or lost."""
 SIDECAR_FILE = "expert.json"
 WARM_START_FILE = "warm_start.json"
 
@@ -230,6 +237,33 @@ class Pretraining:
             self._writer = tensorboard_writer(self.dir.tensorboard_path, self.iteration + 1)
         return self._writer or None
 
+    # ---- history records' copies ---------------------------------------------------------------
+    records_kept_in = f"{RECORDS_FOLDER}/iteration_N.json"
+    """Where ``rebuild_record`` reads (named in the resume's note)."""
+
+    def record_path(self, iteration: int) -> Path:
+        return self.dir.path / RECORDS_FOLDER / f"iteration_{iteration:06d}.json"
+
+    def rebuild_record(self, generation: int) -> tuple[dict[str, Any] | None, str]:
+        """The history record of iteration ``generation + 1`` from its copy: ``(record, "exact")``,
+        else ``(None, why)`` (``eco.run.process.resume_run_directory`` calls it for every counted
+        record without an intact history line)."""
+        path = self.record_path(generation + 1)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            return None, f"{path} is missing"
+        except (OSError, UnicodeDecodeError) as err:
+            return None, f"{path} cannot be read ({type(err).__name__})"
+        try:
+            record = json.loads(text)
+        except (json.JSONDecodeError, RecursionError):
+            record = None
+        if not (isinstance(record, dict) and record.get("generation") == generation
+                and record.get("iteration") == generation + 1 and well_typed(record)):
+            return None, f"{path} is damaged (not the JSON record of iteration {generation + 1})"
+        return record, "exact"
+
     # ---- rollouts ------------------------------------------------------------------------------
     def _reward_fn(self, joint_robot):
         """The per-step pretraining reward (Eq. 10) in torch for a population whose joints belong
@@ -359,6 +393,8 @@ class Pretraining:
     def _write(self, record: dict[str, Any], last: bool) -> None:
         if record["validation"] is not None and record["validation"].get("kept"):
             self._write_expert(record["validation"])
+        line = to_json_line(record)
+        atomic_write_text(self.record_path(self.iteration), line + "\n")  # the copy a resume rebuilds a lost line from
         self.dir.append_history(record)
         writer = self._writer_()
         if writer is not None:

@@ -356,3 +356,23 @@ def test_a_damaged_counted_history_line_is_kept_apart_and_its_record_rebuilt(tmp
     assert "moved 2 damaged line(s) (line 2, 3) to history.removed.jsonl" in err
     assert "rebuilt from the record kept in records/iteration_N.json (exact)" in err
     assert "cannot be rebuilt" not in err
+
+
+def test_a_resume_refuses_an_edited_key_that_defines_the_pretraining(tmp_path, capsys):
+    """As ``eco run --resume`` (the same check_resume_config): config.yaml may change only the
+    pretraining's RESUME_MAY_CHANGE keys; any other edit is refused in one line naming the key, its
+    value then and now, and the command that starts a new run with it; nothing changed."""
+    out = tmp_path / "edited"
+    Pretraining.start(load_pretrain_config(None, dict(TINY, iterations=1)), out).run()
+    config_path = out / "config.yaml"
+    original = yaml.safe_load(config_path.read_text())
+    config_path.write_text(yaml.safe_dump(dict(original, robots=3), sort_keys=False))
+    before = files(out)
+    code, err = pretrain_cli(capsys, "--resume", out)
+    assert code == 2 and len(err) == 1, err
+    assert "robots: 2 when the run started, 3 now" in err[0] and "python -m eco.run.pretrain --config" in err[0]
+    assert files(out) == before
+    config_path.write_text(yaml.safe_dump(dict(original, iterations=2), sort_keys=False))  # a longer run: allowed
+    resumed = Pretraining.resume(out)
+    resumed.run()
+    assert [r["iteration"] for r in resumed.dir.read_history()] == [1, 2]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, Literal, Mapping
+from typing import Any, Callable, Literal, Mapping
 
 import numpy as np
 
@@ -396,27 +396,34 @@ def _override_text(key: str, value: Any) -> str:
 
 
 def check_resume_config(data: Mapping[str, Any], started: Mapping[str, Any] | None, status: Mapping[str, Any],
-                        run_path: Path) -> None:
+                        run_path: Path, *, parse: Callable[[Any], Any] | None = None,
+                        may_change: tuple[str, ...] = RESUME_MAY_CHANGE, status_keys: Mapping[str, str] = STATUS_KEYS,
+                        derived: Mapping[str, str] = DERIVED_KEYS, command: str = "eco run") -> None:
     """Refuse a resume whose config.yaml (``data``, as read) changes a key that defines the
     experiment: any key but ``RESUME_MAY_CHANGE``. ``started`` is the resolved config the run was
     started with (the copy in its checkpoint), or None: then the ``STATUS_KEYS`` that run.json
     (``status``) recorded are checked. The ``ConfigError`` names each key as the user wrote it (a
     derived key such as ``fitness.task`` only when it was edited itself), its value then and now,
-    and how to start a new run with the change."""
-    config = from_dict(RunConfig, data)  # unknown keys and wrong types: refused here, naming the key
+    and how to start a new run with the change.
+
+    The keywords fit it to another kind of run (the pretraining: ``eco.run.pretrain.trainer``):
+    ``parse`` builds its config from ``data`` (default: ``from_dict(RunConfig, data)``), and
+    ``may_change``, ``status_keys``, ``derived`` and ``command`` replace ``RESUME_MAY_CHANGE``,
+    ``STATUS_KEYS``, ``DERIVED_KEYS`` and the command that starts a new run."""
+    config = parse(data) if parse is not None else from_dict(RunConfig, data)  # unknown keys, wrong types: refused, naming the key
     now = dict(_leaves(to_dict(config)))
     if started is not None:
         # keys the record lacks (added to RunConfig by a later eco, their defaults in force) are not compared
         then = dict(_leaves(started))
         keys = list(then)
     else:
-        then = {STATUS_KEYS[k]: v for k, v in status.items() if k in STATUS_KEYS}
+        then = {status_keys[k]: v for k, v in status.items() if k in status_keys}
         keys = list(then)
         if "voxel_size" in then and now.get("voxel_size") is None:
             now["voxel_size"] = config.resolved_voxel_size
     missing = object()
-    changed = [k for k in keys if k not in RESUME_MAY_CHANGE and now.get(k, missing) != then.get(k, missing)]
-    changed = [k for k in changed if not (k in DERIVED_KEYS and DERIVED_KEYS[k] in changed)]
+    changed = [k for k in keys if k not in may_change and now.get(k, missing) != then.get(k, missing)]
+    changed = [k for k in changed if not (k in derived and derived[k] in changed)]
     if not changed:
         return
     absent = "(absent)"
@@ -426,8 +433,8 @@ def check_resume_config(data: Mapping[str, Any], started: Mapping[str, Any] | No
     raise ConfigError(
         f"{config_file} was edited since the run started ({what}); a resume continues the experiment as it was "
         f"started, and {'this key defines' if len(changed) == 1 else 'these keys define'} it (only "
-        f"{', '.join(RESUME_MAY_CHANGE)} may change on a resume). Put the old value back to resume, or start a new "
-        f"run with the change: eco run --config {config_file} --out NEW_DIR {settings}".rstrip()
+        f"{', '.join(may_change)} may change on a resume). Put the old value back to resume, or start a new "
+        f"run with the change: {command} --config {config_file} --out NEW_DIR {settings}".rstrip()
     )
 
 

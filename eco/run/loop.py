@@ -62,14 +62,14 @@ def _nanmean(values: np.ndarray | None) -> float | None:
     return float(np.nanmean(values))
 
 
-def started_config(run_dir: RunDirectory) -> dict[str, Any] | None:
-    """The resolved config kept in the run's checkpoint (the one it was started with); None when
-    there is no checkpoint, it cannot be read (``_load_checkpoint`` then says why) or it has no copy
-    (written by an older eco)."""
+def started_config(run_dir: RunDirectory, format: str = CHECKPOINT_FORMAT) -> dict[str, Any] | None:
+    """The resolved config kept in the run's checkpoint (the one it was started with; ``format``:
+    the checkpoint's, the pretraining's too); None when there is no checkpoint, it cannot be read
+    (``_load_checkpoint`` then says why) or it has no copy (written by an older eco)."""
     if not run_dir.checkpoint_path.is_file():
         return None
     try:
-        state = statefile.read(run_dir.checkpoint_path, CHECKPOINT_FORMAT)
+        state = statefile.read(run_dir.checkpoint_path, format)
     except statefile.StateFileError:
         return None
     config = state.get("config") if isinstance(state, dict) else None

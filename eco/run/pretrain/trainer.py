@@ -63,6 +63,12 @@ RECORDS_FOLDER = "records"
 from which a resume rebuilds a counted record whose line is damaged or lost."""
 SIDECAR_FILE = "expert.json"
 WARM_START_FILE = "warm_start.json"
+RESUME_MAY_CHANGE = ("iterations", "device", "torch_threads", "time_limit_minutes", "checkpoint_every")
+"""The config keys a resume may find edited in config.yaml (the run's length, where and how fast it
+runs, how often it checkpoints); any other change is refused (``eco.run.config.check_resume_config``)."""
+STATUS_KEYS = {"demo": "demo", "grid": "grid", "voxel_size": "voxel_size"}
+"""run.json fields ``Pretraining.start`` records and the config keys they are (checked when the
+checkpoint holds no copy of the config: written by an older eco, or none yet)."""
 
 
 def better_validation(candidate: dict[str, Any], best: dict[str, Any] | None, min_upright_fraction: float) -> bool:
@@ -192,15 +198,29 @@ class Pretraining:
         second writer is refused, naming the holder), then the checkpoint; temporary files of
         killed writes are removed, and the history keeps every intact line of the iterations the
         checkpoint counts, damaged or repeated lines moved verbatim to ``history.removed.jsonl``
-        (each repair printed). The history's ``generation`` is ``iteration - 1``."""
-        return resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
-                                    lambda run: run.iteration)
+        (each repair printed), a counted record without an intact line rebuilt from
+        ``records/``. An edited config.yaml may change only ``RESUME_MAY_CHANGE`` keys (any other
+        edit is refused naming the key, as ``Run.resume`` does). The history's ``generation`` is
+        ``iteration - 1``."""
+        from eco.run.config import check_resume_config
+        from eco.run.loop import started_config
+
+        def make(data, run_dir: RunDirectory) -> "Pretraining":
+            # as Run.resume: an edited config.yaml may change only RESUME_MAY_CHANGE keys
+            check_resume_config(data, started_config(run_dir, CHECKPOINT_FORMAT), run_dir.read_status(), run_dir.path,
+                                parse=config_from_dict, may_change=RESUME_MAY_CHANGE, status_keys=STATUS_KEYS,
+                                derived={"ppo.seed": "seed", "sim.voxel_size": "voxel_size"},
+                                command="python -m eco.run.pretrain")
+            return cls(config_from_dict(data), run_dir)
+
+        return resume_run_directory(path, device, make, lambda run: run.iteration)
 
     # ---- checkpoints ---------------------------------------------------------------------------
     def _save_checkpoint(self) -> None:
         state = {
             "version": CHECKPOINT_VERSION,
             "kind": "pretrain",
+            "config": to_dict(self.config),  # what the run was started with: a resume refuses edits (check_resume_config)
             "iteration": self.iteration,
             "learner": self.learner.state_dict(),
             "rng": rng_states(),

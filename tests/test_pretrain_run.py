@@ -376,3 +376,29 @@ def test_a_resume_refuses_an_edited_key_that_defines_the_pretraining(tmp_path, c
     resumed = Pretraining.resume(out)
     resumed.run()
     assert [r["iteration"] for r in resumed.dir.read_history()] == [1, 2]
+
+
+def test_ctrl_c_marks_the_pretraining_stopped_and_resume_finishes_it(tmp_path):
+    """As eco.run's: an interruption in an iteration marks run.json stopped (why, and the resume
+    command), releases the writer lock and keeps what was written; --resume carries on from the
+    last checkpoint."""
+    out = tmp_path / "interrupted"
+    run = Pretraining.start(load_pretrain_config(None, dict(TINY, iterations=2)), out)
+    step = run.step
+
+    def interrupted_second():
+        if run.iteration == 1:
+            raise KeyboardInterrupt
+        return step()
+
+    run.step = interrupted_second
+    with pytest.raises(KeyboardInterrupt):
+        run.run()
+    status = json.loads((out / "run.json").read_text())
+    assert status["status"] == "stopped" and status["reason"] == "interrupted"
+    assert status["resume"] == f"python -m eco.run.pretrain --resume {out}"
+    resumed = Pretraining.resume(out)  # the lock went with the interrupted run
+    assert resumed.iteration == 1
+    resumed.run()
+    assert [r["iteration"] for r in resumed.dir.read_history()] == [1, 2]
+    assert json.loads((out / "run.json").read_text())["status"] == "finished"

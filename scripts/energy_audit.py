@@ -40,7 +40,7 @@ def evolved_designs(pattern="/work/main/runs/repro-16/*/seed-*/generations/gen_*
     import glob
     found = {}
     for f in sorted(glob.glob(pattern)):
-        d = np.load(f, allow_pickle=True)
+        d = np.load(f, allow_pickle=False)  # a run's generation files hold no objects: nothing unpickled
         for lab, ok, fit in zip(d["labels"], d["valid"], d["fitness"]):
             if ok and np.isfinite(fit):
                 key = lab.tobytes()

@@ -68,7 +68,7 @@ def compare(a: str, b: str) -> bool:
         raise SystemExit(f"{a} holds no .npy files: run `save` first")
     ok = True
     for f in files:
-        x, y = np.load(f), np.load(os.path.join(b, os.path.basename(f)))
+        x, y = np.load(f, allow_pickle=False), np.load(os.path.join(b, os.path.basename(f)), allow_pickle=False)
         same = x.shape == y.shape and np.array_equal(x, y, equal_nan=True)
         ok &= same
         print(os.path.basename(f), x.shape, "identical" if same else "DIFFERENT")

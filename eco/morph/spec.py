@@ -177,7 +177,7 @@ class RobotSpec:
     @classmethod
     def load(cls, path: str | Path) -> "RobotSpec":
         """Read a spec written by ``save``."""
-        with np.load(path) as data:
+        with np.load(path, allow_pickle=False) as data:  # numeric arrays only: nothing unpickled
             return cls.from_arrays({k: data[k] for k in data.files})
 
 

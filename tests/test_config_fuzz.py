@@ -214,26 +214,28 @@ def test_override_parser_unit_cases():
 def _vae_cases(folder: Path) -> list[tuple[Path, str]]:
     import hashlib
 
-    from eco.genome.checkpoint import FORMAT, MAGIC
+    from eco import statefile
+    from eco.genome.checkpoint import FORMAT, MAGIC_V1
 
     shipped = shipped_checkpoint(16).read_bytes()
 
-    def framed(payload: object, raw: bytes | None = None) -> bytes:
-        if raw is None:
-            buffer = io.BytesIO()
-            torch.save(payload, buffer)
-            raw = buffer.getvalue()
-        return MAGIC + hashlib.sha256(raw).digest() + raw
+    def framed(payload: object) -> bytes:
+        """A sealed eco.statefile of the VAE format (its digest matches) holding ``payload``."""
+        return statefile.dumps(payload, FORMAT)
+
+    def version_1(raw: bytes) -> bytes:
+        """A version-1 VAE file (its digest matches): ``raw`` is never unpickled."""
+        return MAGIC_V1 + hashlib.sha256(raw).digest() + raw
 
     folder.mkdir()
     cases = [
         (_write(folder / "truncated.pt", shipped[: len(shipped) // 2]), "is corrupted or truncated"),
         (_write(folder / "short.pt", shipped[:20]), "is not an eco VAE checkpoint"),
         (_write(folder / "garbage.pt", b"not a checkpoint at all"), "is not an eco VAE checkpoint"),
-        (_write(folder / "foreign-pickle.pt", framed(None, pickle.dumps({"x": Path("foreign")}))), "holds no readable eco payload"),
-        (_write(folder / "missing-keys.pt", framed({"format": FORMAT})), "lacks config and state_dict"),
-        (_write(folder / "other-format.pt", framed({"format": "something/9"})), "expected 'eco.genome.vae/1'"),
-        (_write(folder / "bad-config.pt", framed({"format": FORMAT, "config": {"nonsense": 1}, "state_dict": {}})), "unreadable config"),
+        (_write(folder / "foreign-pickle.pt", version_1(pickle.dumps({"x": Path("foreign")}))), "python -m eco.run.upgrade"),
+        (_write(folder / "missing-keys.pt", framed({})), "lacks config and state_dict"),
+        (_write(folder / "other-format.pt", statefile.dumps({"a": 1}, "something/9")), f"expected {FORMAT!r}"),
+        (_write(folder / "bad-config.pt", framed({"config": {"nonsense": 1}, "state_dict": {}})), "unreadable config"),
     ]
     # sealed (the digest matches) but holding the wrong kinds of values: ints for weights
     # ('int' object has no attribute 'is_floating_point'), NaN weights, a step that is text
@@ -244,10 +246,13 @@ def _vae_cases(folder: Path) -> list[tuple[Path, str]]:
     nan = {**payload, "state_dict": dict(payload["state_dict"])}
     first = next(k for k, v in nan["state_dict"].items() if v.is_floating_point())
     nan["state_dict"][first] = torch.full_like(nan["state_dict"][first], float("nan"))
+    old = io.BytesIO()
+    torch.save({"format": "eco.genome.vae/1", **payload}, old)
     cases += [
         (_write(folder / "int-weights.pt", framed(ints)), "is a int, not a tensor"),
         (_write(folder / "nan-weights.pt", framed(nan)), "holds NaN or infinite values"),
         (_write(folder / "text-step.pt", framed({**payload, "step": "ten"})), "its step is 'ten', not an integer"),
+        (_write(folder / "version-1.pt", version_1(old.getvalue())), "is a version-1 file"),
     ]
     directory = folder / "a-directory.pt"
     directory.mkdir()

@@ -32,6 +32,7 @@ from eco.run.config import (RunConfig, check_resume_config, config_from_dict, po
                             pretrained_expert_path)
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.process import (check_device, create_run_directory, prepare_process, resume_run_directory,  # noqa: F401
+                             start_run_directory,
                              rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
                              tensorboard_writer)
 from eco.run.progress import Progress
@@ -115,14 +116,11 @@ class Run:
     @classmethod
     def start(cls, config: RunConfig, out: str | Path) -> "Run":
         """A new run in ``out`` (refused if it exists and is not empty), created atomically and locked."""
-        RunDirectory.check_new(out)
         # everything that can refuse the config (device, VAE grid, controller) runs before the
         # directory is created
-        run = cls(config, RunDirectory(out))
-        run.dir = create_run_directory(out, config, latent_dim=run.latent_dim,
-                                       expert_count=run.policy_config.expert_count, grid=config.grid,
-                                       voxel_size=config.resolved_voxel_size, task=config.task)
-        return run
+        return start_run_directory(out, lambda run_dir: cls(config, run_dir), lambda run: dict(
+            latent_dim=run.latent_dim, expert_count=run.policy_config.expert_count, grid=config.grid,
+            voxel_size=config.resolved_voxel_size, task=config.task))
 
     @classmethod
     def resume(cls, path: str | Path, device: str | None = None) -> "Run":

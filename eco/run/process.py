@@ -11,6 +11,8 @@ writer's side of a run directory (atomic creation, the one-writer lock, resume r
   (``RunDirectory.create``) with ``config.yaml`` (the resolved config) and ``run.json``, its writer
   lock held; run.json's ``provenance`` says which code made it (``eco.provenance``), and each resume
   adds one to ``provenance_resumed``.
+- ``start_run_directory(out, make, status)``: the run made first (what can refuse its config), then
+  its directory created as above; ``Run.start`` and ``Pretraining.start`` both use it.
 - ``resume_run_directory(path, device, make, counted)``: the lock first (a second writer is
   refused in one line naming the holder), then the run and its checkpoint, then the repairs:
   temporary files of killed writes removed, history lines the checkpoint does not count dropped,
@@ -103,6 +105,18 @@ def create_run_directory(out: str | Path, config: Any, **status: Any) -> RunDire
                              provenance=provenance.capture(), **status)
 
     return RunDirectory.create(out, populate, keep_lock=True)
+
+
+def start_run_directory(out: str | Path, make: Callable[[RunDirectory], T], status: Callable[[T], dict[str, Any]]) -> T:
+    """A new run in ``out``: refused (``RunDirectoryError``) if ``out`` is not empty, then the run is
+    made with ``make(RunDirectory(out))`` (everything that can refuse its config, the device, the
+    VAE, the body, runs before anything is written), then its directory is created
+    (``create_run_directory`` with ``run.config`` and ``status(run)``: atomically, its writer lock
+    held) and set as ``run.dir``. ``Run.start`` and ``Pretraining.start`` both start here."""
+    RunDirectory.check_new(out)
+    run = make(RunDirectory(out))
+    run.dir = create_run_directory(out, run.config, **status(run))  # type: ignore[attr-defined]
+    return run
 
 
 def resume_run_directory(path: str | Path, device: str | None, make: Callable[[dict[str, Any], RunDirectory], T],

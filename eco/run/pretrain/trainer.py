@@ -50,7 +50,7 @@ from eco.config import ConfigError, to_dict
 from eco.files import atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
 from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
-from eco.run.process import (create_run_directory, prepare_process, resume_run_directory, rng_states, set_rng_states,
+from eco.run.process import (prepare_process, resume_run_directory, rng_states, set_rng_states, start_run_directory,
                              tensorboard_writer)
 from eco.run.rundir import RunDirectory, well_typed
 
@@ -182,13 +182,11 @@ class Pretraining:
     @classmethod
     def start(cls, config: PretrainConfig, out: str | Path, command: str = "") -> "Pretraining":
         """A new run in ``out`` (refused if it exists and is not empty), created atomically and
-        locked as ``eco.run``'s (``eco.run.process.create_run_directory``)."""
-        RunDirectory.check_new(out)
-        run = cls(config, RunDirectory(out))  # everything that can refuse the config runs first
-        run.dir = create_run_directory(out, config, kind="pretrain", command=command, demo=config.demo,
-                                       joint_count=int(run.spec.joint_count), grid=config.grid,
-                                       voxel_size=config.resolved_voxel_size)
-        return run
+        locked as ``eco.run``'s (``eco.run.process.start_run_directory``)."""
+        # everything that can refuse the config (device, demo body, VAE) runs before the directory is created
+        return start_run_directory(out, lambda run_dir: cls(config, run_dir), lambda run: dict(
+            kind="pretrain", command=command, demo=config.demo, joint_count=int(run.spec.joint_count), grid=config.grid,
+            voxel_size=config.resolved_voxel_size))
 
     @classmethod
     def resume(cls, path: str | Path, device: str | None = None) -> "Pretraining":

@@ -403,7 +403,8 @@ RESUME_MAY_CHANGE = frozenset({"steps", "data_workers", "compile", "channels_las
 def _start_of(path: str | Path | None, how: str) -> dict | None:
     """``{"how": "init"|"grow", "name": file name, "sha256": the checkpoint's stored digest}`` of the
     starting weights, or None for a run from random weights. The digest, not the path, identifies
-    them: a run folder may be resumed from another checkout or machine."""
+    them: a run folder may be resumed from another checkout or machine. A file converted from
+    version 1 adds ``aliases``: the old file's digest, which a run started from it recorded."""
     digest = None if path is None else stored_digest(path)  # a missing or foreign file is reported where it is loaded
     if digest is None:
         return None

@@ -331,3 +331,74 @@ def test_a_full_disk_stops_the_pretraining_in_one_line_and_resume_finishes_it(st
     monkeypatch.setattr(RunDirectory, "append_history", real)  # space freed
     assert main(["--resume", str(full)]) == 0
     assert scientific(RunDirectory(full).read_history()) == scientific(history)
+
+
+def test_a_damaged_counted_history_line_is_kept_apart_and_its_record_rebuilt(tmp_path, capsys):
+    """Lines of iterations the checkpoint counts, damaged (a bit flip in line 2, the last line cut
+    off): each is moved verbatim to history.removed.jsonl and its record rebuilt from the copy the
+    run keeps in records/ (as eco.run rebuilds from generations/gen_G.npz): no record is lost."""
+    out = tmp_path / "damaged"
+    run = Pretraining.start(load_pretrain_config(None, dict(TINY, iterations=3)), out)
+    run.run()
+    lines = (out / "history.jsonl").read_text().splitlines()
+    assert len(lines) == 3 and sorted(p.name for p in (out / "records").iterdir()) == [
+        "iteration_000001.json", "iteration_000002.json", "iteration_000003.json"]
+    flipped = lines[1].replace('"train"', '"tr\x01in', 1).replace("{", "[", 1)  # no longer a JSON object
+    cut = lines[2][: len(lines[2]) // 3]
+    (out / "history.jsonl").write_text(lines[0] + "\n" + flipped + "\n" + cut)
+    capsys.readouterr()
+    resumed = Pretraining.resume(out)
+    resumed.dir.release()
+    assert resumed.iteration == 3
+    assert (out / "history.jsonl").read_text().splitlines() == lines  # every record, verbatim
+    assert (out / "history.removed.jsonl").read_text().splitlines() == [flipped, cut]
+    err = capsys.readouterr().err
+    assert "moved 2 damaged line(s) (line 2, 3) to history.removed.jsonl" in err
+    assert "rebuilt from the record kept in records/iteration_N.json (exact)" in err
+    assert "cannot be rebuilt" not in err
+
+
+def test_a_resume_refuses_an_edited_key_that_defines_the_pretraining(tmp_path, capsys):
+    """As ``eco run --resume`` (the same check_resume_config): config.yaml may change only the
+    pretraining's RESUME_MAY_CHANGE keys; any other edit is refused in one line naming the key, its
+    value then and now, and the command that starts a new run with it; nothing changed."""
+    out = tmp_path / "edited"
+    Pretraining.start(load_pretrain_config(None, dict(TINY, iterations=1)), out).run()
+    config_path = out / "config.yaml"
+    original = yaml.safe_load(config_path.read_text())
+    config_path.write_text(yaml.safe_dump(dict(original, robots=3), sort_keys=False))
+    before = files(out)
+    code, err = pretrain_cli(capsys, "--resume", out)
+    assert code == 2 and len(err) == 1, err
+    assert "robots: 2 when the run started, 3 now" in err[0] and "python -m eco.run.pretrain --config" in err[0]
+    assert files(out) == before
+    config_path.write_text(yaml.safe_dump(dict(original, iterations=2), sort_keys=False))  # a longer run: allowed
+    resumed = Pretraining.resume(out)
+    resumed.run()
+    assert [r["iteration"] for r in resumed.dir.read_history()] == [1, 2]
+
+
+def test_ctrl_c_marks_the_pretraining_stopped_and_resume_finishes_it(tmp_path):
+    """As eco.run's: an interruption in an iteration marks run.json stopped (why, and the resume
+    command), releases the writer lock and keeps what was written; --resume carries on from the
+    last checkpoint."""
+    out = tmp_path / "interrupted"
+    run = Pretraining.start(load_pretrain_config(None, dict(TINY, iterations=2)), out)
+    step = run.step
+
+    def interrupted_second():
+        if run.iteration == 1:
+            raise KeyboardInterrupt
+        return step()
+
+    run.step = interrupted_second
+    with pytest.raises(KeyboardInterrupt):
+        run.run()
+    status = json.loads((out / "run.json").read_text())
+    assert status["status"] == "stopped" and status["reason"] == "interrupted"
+    assert status["resume"] == f"python -m eco.run.pretrain --resume {out}"
+    resumed = Pretraining.resume(out)  # the lock went with the interrupted run
+    assert resumed.iteration == 1
+    resumed.run()
+    assert [r["iteration"] for r in resumed.dir.read_history()] == [1, 2]
+    assert json.loads((out / "run.json").read_text())["status"] == "finished"

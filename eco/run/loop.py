@@ -32,6 +32,7 @@ from eco.run.config import (RunConfig, check_resume_config, config_from_dict, po
                             pretrained_expert_path)
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.process import (check_device, create_run_directory, prepare_process, resume_run_directory,  # noqa: F401
+                             start_run_directory,
                              rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
                              tensorboard_writer)
 from eco.run.progress import Progress
@@ -62,14 +63,14 @@ def _nanmean(values: np.ndarray | None) -> float | None:
     return float(np.nanmean(values))
 
 
-def started_config(run_dir: RunDirectory) -> dict[str, Any] | None:
-    """The resolved config kept in the run's checkpoint (the one it was started with); None when
-    there is no checkpoint, it cannot be read (``_load_checkpoint`` then says why) or it has no copy
-    (written by an older eco)."""
+def started_config(run_dir: RunDirectory, format: str = CHECKPOINT_FORMAT) -> dict[str, Any] | None:
+    """The resolved config kept in the run's checkpoint (the one it was started with; ``format``:
+    the checkpoint's, the pretraining's too); None when there is no checkpoint, it cannot be read
+    (``_load_checkpoint`` then says why) or it has no copy (written by an older eco)."""
     if not run_dir.checkpoint_path.is_file():
         return None
     try:
-        state = statefile.read(run_dir.checkpoint_path, CHECKPOINT_FORMAT)
+        state = statefile.read(run_dir.checkpoint_path, format)
     except statefile.StateFileError:
         return None
     config = state.get("config") if isinstance(state, dict) else None
@@ -115,14 +116,11 @@ class Run:
     @classmethod
     def start(cls, config: RunConfig, out: str | Path) -> "Run":
         """A new run in ``out`` (refused if it exists and is not empty), created atomically and locked."""
-        RunDirectory.check_new(out)
         # everything that can refuse the config (device, VAE grid, controller) runs before the
         # directory is created
-        run = cls(config, RunDirectory(out))
-        run.dir = create_run_directory(out, config, latent_dim=run.latent_dim,
-                                       expert_count=run.policy_config.expert_count, grid=config.grid,
-                                       voxel_size=config.resolved_voxel_size, task=config.task)
-        return run
+        return start_run_directory(out, lambda run_dir: cls(config, run_dir), lambda run: dict(
+            latent_dim=run.latent_dim, expert_count=run.policy_config.expert_count, grid=config.grid,
+            voxel_size=config.resolved_voxel_size, task=config.task))
 
     @classmethod
     def resume(cls, path: str | Path, device: str | None = None) -> "Run":
@@ -177,7 +175,7 @@ class Run:
                               "nothing was loaded or changed. Restore the file from a copy, or start the run again "
                               f"(python -m eco.run --config {self.dir.config_path} --out NEW_DIR)")
         started = state.get("vae_sha256")  # absent in checkpoints written before it was recorded
-        if started is not None and started != self.vae.digest:
+        if started is not None and started not in getattr(self.vae, "digests", {self.vae.digest}):  # a converted file keeps its old digest
             raise ConfigError(
                 f"run {self.dir.path} was started with a VAE checkpoint of SHA-256 {started[:16]}..., but "
                 f"{vae_path(self.config)} now has SHA-256 {self.vae.digest[:16]}... (retrained, re-exported, or a "

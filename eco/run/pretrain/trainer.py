@@ -11,6 +11,8 @@ Layout of the run directory::
                            fraction), ``ppo`` diagnostics, best validation so far, CPU and wall
                            seconds; ``generation`` (= iteration - 1) and ``best_fitness`` (= best
                            validation return) are what ``eco.sweep`` reads
+      records/iteration_N.json  a copy of iteration N's history line, written before it: a resume
+                           rebuilds a counted record whose line is damaged or lost from it
       checkpoints/last.pt  learner (actor, critic, both AdamW optimisers, PPO's generator), RNG
                            states, iteration, best validation so far, CPU seconds spent (atomic)
       expert.pt            the kept expert: best validation return so far (GraphTransformerExpert.save:
@@ -22,11 +24,12 @@ Each iteration: one training rollout of ``robots`` copies (sampled actions, PPO'
 PPO update (``ppo.steps_per_epoch`` minibatches of ``ppo.batch_size``), then, every
 ``validation.every`` iterations and after the last, a validation rollout on held-out seeds; a
 better validation return than any before replaces ``expert.pt``. The order of writes is expert,
-history line, TensorBoard, checkpoint: an iteration counts once its checkpoint exists. As with
+the record's copy, history line, TensorBoard, checkpoint: an iteration counts once its checkpoint exists. As with
 ``eco.run`` (``eco.run.process``), the directory is created atomically and has one writer (an OS
 lock on ``.lock``; a second ``start`` or ``resume`` is refused naming the holder), and a resume
 drops history lines written after the checkpoint and moves damaged ones, verbatim, to
-``history.removed.jsonl``, keeping every intact record. Every random stream is restored on resume, and
+``history.removed.jsonl``, keeping every intact record and rebuilding, from ``records/``, each
+counted one whose line was damaged or lost. Every random stream is restored on resume, and
 the simulation is reset before each rollout, so on the CPU a resumed run writes the same history
 and the same expert as one never interrupted.
 """
@@ -34,6 +37,7 @@ and the same expert as one never interrupted.
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -43,19 +47,28 @@ import torch
 
 from eco import statefile
 from eco.config import ConfigError, to_dict
-from eco.files import atomic_write_json
+from eco.files import atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
 from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
-from eco.run.process import (create_run_directory, prepare_process, resume_run_directory, rng_states, set_rng_states,
+from eco.run.process import (prepare_process, resume_run_directory, rng_states, set_rng_states, start_run_directory,
                              tensorboard_writer)
-from eco.run.rundir import RunDirectory
+from eco.run.rundir import RunDirectory, well_typed
 
 CHECKPOINT_VERSION = 2
 CHECKPOINT_FORMAT = "eco.pretrain.checkpoint/2"
 """``checkpoints/last.pt`` is an ``eco.statefile`` of this format (version 1 was a torch pickle)."""
 EXPERT_FILE = "expert.pt"
+RECORDS_FOLDER = "records"
+"""``RUN/records/iteration_N.json``: a copy of iteration N's history line (written before the line),
+from which a resume rebuilds a counted record whose line is damaged or lost."""
 SIDECAR_FILE = "expert.json"
 WARM_START_FILE = "warm_start.json"
+RESUME_MAY_CHANGE = ("iterations", "device", "torch_threads", "time_limit_minutes", "checkpoint_every")
+"""The config keys a resume may find edited in config.yaml (the run's length, where and how fast it
+runs, how often it checkpoints); any other change is refused (``eco.run.config.check_resume_config``)."""
+STATUS_KEYS = {"demo": "demo", "grid": "grid", "voxel_size": "voxel_size"}
+"""run.json fields ``Pretraining.start`` records and the config keys they are (checked when the
+checkpoint holds no copy of the config: written by an older eco, or none yet)."""
 
 
 def better_validation(candidate: dict[str, Any], best: dict[str, Any] | None, min_upright_fraction: float) -> bool:
@@ -169,13 +182,11 @@ class Pretraining:
     @classmethod
     def start(cls, config: PretrainConfig, out: str | Path, command: str = "") -> "Pretraining":
         """A new run in ``out`` (refused if it exists and is not empty), created atomically and
-        locked as ``eco.run``'s (``eco.run.process.create_run_directory``)."""
-        RunDirectory.check_new(out)
-        run = cls(config, RunDirectory(out))  # everything that can refuse the config runs first
-        run.dir = create_run_directory(out, config, kind="pretrain", command=command, demo=config.demo,
-                                       joint_count=int(run.spec.joint_count), grid=config.grid,
-                                       voxel_size=config.resolved_voxel_size)
-        return run
+        locked as ``eco.run``'s (``eco.run.process.start_run_directory``)."""
+        # everything that can refuse the config (device, demo body, VAE) runs before the directory is created
+        return start_run_directory(out, lambda run_dir: cls(config, run_dir), lambda run: dict(
+            kind="pretrain", command=command, demo=config.demo, joint_count=int(run.spec.joint_count), grid=config.grid,
+            voxel_size=config.resolved_voxel_size))
 
     @classmethod
     def resume(cls, path: str | Path, device: str | None = None) -> "Pretraining":
@@ -185,15 +196,29 @@ class Pretraining:
         second writer is refused, naming the holder), then the checkpoint; temporary files of
         killed writes are removed, and the history keeps every intact line of the iterations the
         checkpoint counts, damaged or repeated lines moved verbatim to ``history.removed.jsonl``
-        (each repair printed). The history's ``generation`` is ``iteration - 1``."""
-        return resume_run_directory(path, device, lambda data, run_dir: cls(config_from_dict(data), run_dir),
-                                    lambda run: run.iteration)
+        (each repair printed), a counted record without an intact line rebuilt from
+        ``records/``. An edited config.yaml may change only ``RESUME_MAY_CHANGE`` keys (any other
+        edit is refused naming the key, as ``Run.resume`` does). The history's ``generation`` is
+        ``iteration - 1``."""
+        from eco.run.config import check_resume_config
+        from eco.run.loop import started_config
+
+        def make(data, run_dir: RunDirectory) -> "Pretraining":
+            # as Run.resume: an edited config.yaml may change only RESUME_MAY_CHANGE keys
+            check_resume_config(data, started_config(run_dir, CHECKPOINT_FORMAT), run_dir.read_status(), run_dir.path,
+                                parse=config_from_dict, may_change=RESUME_MAY_CHANGE, status_keys=STATUS_KEYS,
+                                derived={"ppo.seed": "seed", "sim.voxel_size": "voxel_size"},
+                                command="python -m eco.run.pretrain")
+            return cls(config_from_dict(data), run_dir)
+
+        return resume_run_directory(path, device, make, lambda run: run.iteration)
 
     # ---- checkpoints ---------------------------------------------------------------------------
     def _save_checkpoint(self) -> None:
         state = {
             "version": CHECKPOINT_VERSION,
             "kind": "pretrain",
+            "config": to_dict(self.config),  # what the run was started with: a resume refuses edits (check_resume_config)
             "iteration": self.iteration,
             "learner": self.learner.state_dict(),
             "rng": rng_states(),
@@ -229,6 +254,33 @@ class Pretraining:
         if self._writer is None:
             self._writer = tensorboard_writer(self.dir.tensorboard_path, self.iteration + 1)
         return self._writer or None
+
+    # ---- history records' copies ---------------------------------------------------------------
+    records_kept_in = f"{RECORDS_FOLDER}/iteration_N.json"
+    """Where ``rebuild_record`` reads (named in the resume's note)."""
+
+    def record_path(self, iteration: int) -> Path:
+        return self.dir.path / RECORDS_FOLDER / f"iteration_{iteration:06d}.json"
+
+    def rebuild_record(self, generation: int) -> tuple[dict[str, Any] | None, str]:
+        """The history record of iteration ``generation + 1`` from its copy: ``(record, "exact")``,
+        else ``(None, why)`` (``eco.run.process.resume_run_directory`` calls it for every counted
+        record without an intact history line)."""
+        path = self.record_path(generation + 1)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            return None, f"{path} is missing"
+        except (OSError, UnicodeDecodeError) as err:
+            return None, f"{path} cannot be read ({type(err).__name__})"
+        try:
+            record = json.loads(text)
+        except (json.JSONDecodeError, RecursionError):
+            record = None
+        if not (isinstance(record, dict) and record.get("generation") == generation
+                and record.get("iteration") == generation + 1 and well_typed(record)):
+            return None, f"{path} is damaged (not the JSON record of iteration {generation + 1})"
+        return record, "exact"
 
     # ---- rollouts ------------------------------------------------------------------------------
     def _reward_fn(self, joint_robot):
@@ -359,6 +411,8 @@ class Pretraining:
     def _write(self, record: dict[str, Any], last: bool) -> None:
         if record["validation"] is not None and record["validation"].get("kept"):
             self._write_expert(record["validation"])
+        line = to_json_line(record)
+        atomic_write_text(self.record_path(self.iteration), line + "\n")  # the copy a resume rebuilds a lost line from
         self.dir.append_history(record)
         writer = self._writer_()
         if writer is not None:

@@ -144,6 +144,10 @@ def expert_state(source: "GraphTransformerExpert | Mapping[str, Any] | str | Pat
     else:
         raise ValueError(f"{what}: not an expert checkpoint (GraphTransformerExpert.save) nor a state dict of tensors")
     check_fits(target, state, what)
+    bad = statefile.first_non_finite(dict(state))
+    if bad is not None:  # NaN weights would only fail later, deep in action sampling
+        raise ValueError(f"{what} holds NaN or infinite values in {bad}: the file is damaged or its training diverged; "
+                         "retrain it (python -m eco.run.pretrain) or restore it")
     if config is not None:
         mine, theirs = _flatten(to_dict(target.config)), _flatten(config)
         for key in sorted(set(mine) | set(theirs)):

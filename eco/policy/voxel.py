@@ -148,14 +148,14 @@ class VoxelBranch(nn.Module):
         robots, width = batch.robot_count, features.shape[1]
         ijk, inside = self._cell(batch.voxel_position)
         # Flat cell id: robot-major, then x, y, z. Voxels outside the grid are dropped.
-        flat = ((batch.voxel_robot * cells + ijk[:, 0]) * cells + ijk[:, 1]) * cells + ijk[:, 2]
+        flat = flat_cell(batch.voxel_robot, ijk, cells)
         grid = segment_max(features[inside], flat[inside], robots * cells**3)  # empty cells stay 0
         grid = grid.view(robots, cells, cells, cells, width).permute(0, 4, 1, 2, 3)
         out = self.unet(grid).permute(0, 2, 3, 4, 1).reshape(robots * cells**3, -1)
         # Each bone reads the cell containing its COM (clamped into the grid).
         bone_ijk, _ = self._cell(batch.bone_features[:, BONE_COM])
         bone_ijk = bone_ijk.clamp(0, cells - 1)
-        bone_flat = ((batch.bone_robot * cells + bone_ijk[:, 0]) * cells + bone_ijk[:, 1]) * cells + bone_ijk[:, 2]
+        bone_flat = flat_cell(batch.bone_robot, bone_ijk, cells)
         return out[bone_flat]
 
     def _at_bones(self, batch: GraphBatch, features: torch.Tensor) -> torch.Tensor:
@@ -207,6 +207,12 @@ def grid_cells_of(position: torch.Tensor, grid_cells: int, half_width: float) ->
     return ijk, ((ijk >= 0) & (ijk < grid_cells)).all(dim=1)
 
 
+def flat_cell(robot: torch.Tensor, ijk: torch.Tensor, grid_cells: int) -> torch.Tensor:
+    """Flat index of cell ``ijk`` (..., 3) of robot ``robot`` (...) in the robots' stacked grids:
+    robot-major, then x, y, z (the row of ``(R * G^3, C)``)."""
+    return ((robot * grid_cells + ijk[..., 0]) * grid_cells + ijk[..., 1]) * grid_cells + ijk[..., 2]
+
+
 def bone_cubes(batch: GraphBatch, grid_cells: int, half_width: float) -> BoneCubes:
     """The ``BoneCubes`` of ``batch`` for this grid (kept for the batch's lifetime)."""
     return batch._derived(f"bone_cubes_{grid_cells}_{half_width!r}", lambda: _build_bone_cubes(batch, grid_cells, half_width))
@@ -218,7 +224,7 @@ def _build_bone_cubes(batch: GraphBatch, cells: int, half_width: float) -> BoneC
         position, robot = position.new_full((1, 3), 1e6), batch.bone_robot[:1]
     voxel_count = position.shape[0]
     ijk, inside = grid_cells_of(position, cells, half_width)
-    flat = ((robot * cells + ijk[:, 0]) * cells + ijk[:, 1]) * cells + ijk[:, 2]
+    flat = flat_cell(robot, ijk, cells)
     outside = batch.robot_count * cells**3  # sorts after every cell and matches no query
     key, order = torch.sort(torch.where(inside, flat, torch.full_like(flat, outside)))
     starts = torch.ones_like(key, dtype=torch.bool)
@@ -231,7 +237,7 @@ def _build_bone_cubes(batch: GraphBatch, cells: int, half_width: float) -> BoneC
     cube = torch.stack(torch.meshgrid(offsets, offsets, offsets, indexing="ij"), dim=-1).view(1, -1, 3)
     cube_ijk = origin[:, None, :] + cube  # (B, 1000, 3)
     in_grid = ((cube_ijk >= 0) & (cube_ijk < cells)).all(dim=2)
-    query = ((batch.bone_robot[:, None] * cells + cube_ijk[..., 0]) * cells + cube_ijk[..., 1]) * cells + cube_ijk[..., 2]
+    query = flat_cell(batch.bone_robot[:, None], cube_ijk, cells)
     query = torch.where(in_grid, query, torch.full_like(query, -1)).view(-1)
     at = torch.searchsorted(key, query).clamp(max=voxel_count - 1)
     found = ((key[at] == query) & (query >= 0)).unsqueeze(1)

@@ -69,8 +69,7 @@ class PPO:
         self.config = config
         # on the networks' device: sampling and minibatch draws then never wait for the device
         # (a CPU generator would copy the probabilities to the host every control step)
-        self.device = next(policy.parameters()).device
-        self.generator = torch.Generator(device=self.device).manual_seed(config.seed)
+        self.generator = torch.Generator(device=next(policy.parameters()).device).manual_seed(config.seed)
         self._build_optimizers()
         self.update_count = 0
 

@@ -95,11 +95,7 @@ class Run:
         self.critic = Critic(self.policy_config.critic).to(device)
         expert = pretrained_expert_path(config)
         if expert is not None:
-            self.policy.load_expert(0, expert, freeze=True)
-            bad = statefile.first_non_finite(dict(self.policy.experts[0].state_dict()))
-            if bad is not None:
-                raise ConfigError(f"demo.pretrained_expert {expert} holds NaN or infinite values in {bad}: the file is "
-                                  "damaged or its training diverged; retrain it (python -m eco.run.pretrain) or restore it")
+            self.policy.load_expert(0, expert, freeze=True)  # refuses a file of NaN or infinite weights
         self.learner = PPO(self.policy, self.critic, config.ppo)  # its generator: seeds.ppo
         mean, std = self.vae.latent_prior()
         if config.demo.predesign:
@@ -175,7 +171,7 @@ class Run:
                               "nothing was loaded or changed. Restore the file from a copy, or start the run again "
                               f"(python -m eco.run --config {self.dir.config_path} --out NEW_DIR)")
         started = state.get("vae_sha256")  # absent in checkpoints written before it was recorded
-        if started is not None and started not in getattr(self.vae, "digests", {self.vae.digest}):  # a converted file keeps its old digest
+        if started is not None and started not in self.vae.digests:  # a converted file keeps its old digest
             raise ConfigError(
                 f"run {self.dir.path} was started with a VAE checkpoint of SHA-256 {started[:16]}..., but "
                 f"{vae_path(self.config)} now has SHA-256 {self.vae.digest[:16]}... (retrained, re-exported, or a "

@@ -48,6 +48,15 @@ except ImportError:  # pragma: no cover - another Newton layout: its launches ru
     _DENSE_GEMM = None
 
 
+#: Warp types of the bone-wrench reduction's five sums, in the kernels' argument order.
+WRENCH_SUM_TYPES = (wp.spatial_vector, wp.int32, wp.vec4, wp.mat33, wp.spatial_vector)
+
+
+def _wrench_sums(count: int, device) -> list:
+    """Zeroed arrays (count,) of the bone-wrench reduction's five sums (``WRENCH_SUM_TYPES``)."""
+    return [wp.zeros(count, dtype, device=device) for dtype in WRENCH_SUM_TYPES]
+
+
 class SimSolver:
     """Advances a ``SimState`` by one substep (see the module docstring)."""
 
@@ -66,24 +75,14 @@ class SimSolver:
         """(S,) force of each spring on its first node [N] (the ``once`` path only)."""
         self.node_force = wp.zeros(model.node_count, wp.vec3, device=dev)
         """(V,) force each node passes to a bone [N]."""
-        self.wrench_partial = wp.zeros(len(lay.chunk_body), wp.spatial_vector, device=dev)
-        """(C,) partial bone wrenches of the chunked reduction."""
-        self.partial_contacts = wp.zeros(len(lay.chunk_body), wp.int32, device=dev)
-        """(C,) touching nodes per chunk."""
-        self.partial_soft_mass = wp.zeros(len(lay.chunk_body), wp.vec4, device=dev)
-        """(C,) per chunk, its soft nodes' (sum m r, sum m) about the bone's COM [kg m, kg]."""
-        self.partial_soft_second = wp.zeros(len(lay.chunk_body), wp.mat33, device=dev)
-        """(C,) per chunk, its soft nodes' sum m (|r|^2 I - r r^T) [kg m^2]."""
-        self.partial_soft_momentum = wp.zeros(len(lay.chunk_body), wp.spatial_vector, device=dev)
-        """(C,) per chunk, its soft nodes' (sum m v, sum m r x v) before the tissue damping."""
-        groups = len(lay.group_start) - 1
-        self.group_wrench = wp.zeros(groups, wp.spatial_vector, device=dev)
-        """(G,) the partial sums above added up per group of chunks (``WRENCH_GROUP``), likewise
-        ``group_contacts``, ``group_soft_mass``, ``group_soft_second``, ``group_soft_momentum``."""
-        self.group_contacts = wp.zeros(groups, wp.int32, device=dev)
-        self.group_soft_mass = wp.zeros(groups, wp.vec4, device=dev)
-        self.group_soft_second = wp.zeros(groups, wp.mat33, device=dev)
-        self.group_soft_momentum = wp.zeros(groups, wp.spatial_vector, device=dev)
+        self.chunk_sums = _wrench_sums(len(lay.chunk_body), dev)
+        """The bone-wrench reduction's five sums per chunk (C,) (``bone_wrench_partial``): the bone
+        nodes' wrench (sum f, sum r x f) [N, N m], their touching nodes, and the soft nodes'
+        (sum m r, sum m) [kg m, kg], sum m (|r|^2 I - r r^T) [kg m^2] and (sum m v, sum m r x v)
+        before the tissue damping."""
+        self.wrench_partial, self.partial_contacts = self.chunk_sums[:2]
+        self.group_sums = _wrench_sums(len(lay.group_start) - 1, dev)
+        """The same five added up per group of chunks (G,) (``bone_wrench_group``, ``WRENCH_GROUP``)."""
         self.angular_before_stop = wp.zeros(model.robot_count, wp.vec3, device=dev)
         """(R,) each skeleton's angular momentum before the hinge stops [kg m^2/s]."""
         self.robot_stopped = wp.zeros(model.robot_count, wp.int32, device=dev)
@@ -129,16 +128,11 @@ class SimSolver:
         wp.launch(coupling.bone_wrench_partial, dim=m.chunk_body.shape[0], device=dev,
                   inputs=[m.chunk_body, m.chunk_start, m.wrench_node, m.node_body, m.node_mass, x, state_out.v,
                           self.node_force, contact.anchor, s_in.body_q],
-                  outputs=[self.wrench_partial, self.partial_contacts, self.partial_soft_mass,
-                           self.partial_soft_second, self.partial_soft_momentum])
-        group_sums = [self.group_wrench, self.group_contacts, self.group_soft_mass, self.group_soft_second,
-                      self.group_soft_momentum]
+                  outputs=self.chunk_sums)
         wp.launch(coupling.bone_wrench_group, dim=m.group_start.shape[0] - 1, device=dev,
-                  inputs=[m.group_start, self.wrench_partial, self.partial_contacts, self.partial_soft_mass,
-                          self.partial_soft_second, self.partial_soft_momentum],
-                  outputs=group_sums)
+                  inputs=[m.group_start, *self.chunk_sums], outputs=self.group_sums)
         wp.launch(coupling.bone_wrench_sum, dim=m.body_count, device=dev,
-                  inputs=[m.body_group_start, *group_sums, m.newton.body_mass,
+                  inputs=[m.body_group_start, *self.group_sums, m.newton.body_mass,
                           m.newton.body_inertia, s_in.body_q, s_in.body_qd, m.tissue_damping, m.gravity, dt],
                   outputs=[s_in.body_f, contact.carried_mass, self.damped_twist])
         if m.tissue_damping > 0.0:

@@ -176,7 +176,76 @@ def test_learning_and_evaluation_rollouts_never_synchronise_with_the_host():
         finally:
             torch.cuda.set_sync_debug_mode(0)
 
-    steps(False, RolloutStorage(capacity=env.steps), strict=False)  # warm-up
+    # warm-up: allocations, cuDNN's choices and the acting steps' CUDA graphs (a capture synchronises)
+    steps(False, RolloutStorage(capacity=env.steps), strict=False)
+    steps(True, None, strict=False)
     steps(False, RolloutStorage(capacity=env.steps))
     steps(True, None)
     assert env.trajectory().com.shape == (3, env.steps + 1, 3)
+
+
+def test_a_replayed_acting_step_is_the_eager_step_bit_for_bit():
+    """``eco.rl.act_graphs``: two learners with the same weights and seed, one launching each
+    acting step eagerly and one replaying CUDA graphs, see the same observations; every step's
+    actions, log-probabilities, values and gate weights are equal bit for bit (the deterministic
+    segment ops: the default ones add with float atomics, whose order no two launches share),
+    so are their generators' states afterwards (a checkpoint continues either way), and an
+    in-place change of the weights (what the optimisers do) reaches the replays. A population of
+    another structure gets its own graph."""
+    import copy
+
+    import numpy as np
+    import torch
+
+    from eco.bench.generation import synthetic_labels
+    from eco.env.observe import fixed_voxel_sample
+    from eco.morph import compile_robot
+    from eco.policy import Critic, MixturePolicy
+    from eco.policy.segment import deterministic_segments
+    from eco.rl import PPO
+    from eco.run.config import load_run_config, policy_config
+    from eco.run.generation import population_env, voxel_sample_generator
+    from eco.sim import build_simulation
+
+    config = load_run_config(ROOT / "configs" / "paper" / "upright-moe.yaml",
+                             {"grid": 16, "device": "cuda", "episode_seconds": 0.4, "voxel_samples": 512})
+    controller = policy_config(config, 512)
+    torch.manual_seed(0)
+    policy, critic = MixturePolicy(controller).cuda(), Critic(controller.critic).cuda()
+    eager = PPO(policy, critic, config.ppo, cuda_graphs=False)
+    graphed = PPO(copy.deepcopy(policy), copy.deepcopy(critic), config.ppo, cuda_graphs=True)
+    labels = synthetic_labels(4, 16, config.resolved_voxel_size, seed=0)
+
+    def env_of(count: int):
+        specs = [compile_robot(grid, voxel_size=config.resolved_voxel_size) for grid in labels[:count]]
+        sim = build_simulation(specs, config.sim, device="cuda")
+        sim.reset()
+        sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(np.random.default_rng(count)))
+        return population_env(sim, sample, torch.randn(count, 512, device="cuda"), config.control_steps, config)
+
+    def episode(env, deterministic: bool, values: bool) -> None:
+        batch = env.reset()
+        for _ in range(env.steps):
+            a, b = eager.act(batch, deterministic, values), graphed.act(batch, deterministic, values)
+            for name in ("actions", "log_probs", "values", "gate_weights"):
+                x, y = getattr(a, name), getattr(b, name)
+                assert (x is None) == (y is None), name
+                if x is not None:
+                    assert torch.equal(x, y), f"{name} differ at step {env.step_index}"
+            batch = env.step(a.actions)[0]
+
+    with deterministic_segments(True):
+        three = env_of(3)
+        episode(three, False, True)
+        episode(three, True, False)
+        assert graphed.act_graphs.failed is None and graphed.act_graphs.captures == 2
+        assert torch.equal(eager.generator.get_state(), graphed.generator.get_state())
+        with torch.no_grad():
+            for learner in (eager, graphed):
+                for p in list(learner.policy.parameters()) + list(learner.critic.parameters()):
+                    p.mul_(0.9)
+        episode(three, False, True)
+        assert graphed.act_graphs.captures == 2  # the same graphs, the new weights
+        episode(env_of(2), False, True)
+        assert graphed.act_graphs.captures == 3
+        assert torch.equal(eager.generator.get_state(), graphed.generator.get_state())

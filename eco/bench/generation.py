@@ -157,7 +157,7 @@ class GenerationBench:
         self.policy_config = policy_config(config, size)
         self.policy = MixturePolicy(self.policy_config).to(device)
         self.critic = Critic(self.policy_config.critic).to(device)
-        self.learner = PPO(self.policy, self.critic, config.ppo)
+        self.learner = PPO(self.policy, self.critic, config.ppo, cuda_graphs=config.cuda_graphs)
         self.rng = np.random.default_rng(self.seeds.voxel_samples)
         self.latent_rng = np.random.default_rng(self.seeds.cmaes)
         self.mean, self.std = mean, std

@@ -26,6 +26,7 @@ from eco.config import from_dict, to_dict
 from eco.policy.batch import GraphBatch
 from eco.policy.critic import Critic
 from eco.policy.mixture import MixturePolicy
+from eco.rl.act_graphs import ActGraphs
 from eco.rl.config import PPOConfig
 from eco.rl.losses import approx_kl, clip_fraction, clipped_surrogate_loss, explained_variance, normalize
 from eco.rl.storage import RolloutSamples
@@ -61,15 +62,23 @@ def learning_advantages(samples: RolloutSamples, standardize: bool) -> torch.Ten
 
 
 class PPO:
-    """The learner: owns the optimisers and the generator for sampling and minibatching."""
+    """The learner: owns the optimisers and the generator for sampling and minibatching.
 
-    def __init__(self, policy: MixturePolicy, critic: Critic, config: PPOConfig = PPOConfig()):
+    ``cuda_graphs``: on CUDA, each acting step replays a CUDA graph captured once per population
+    structure (``eco.rl.act_graphs``; the same actions, log-probabilities and values, bit for
+    bit, for a fraction of the host's launch cost); False, or networks on the CPU: eager."""
+
+    def __init__(self, policy: MixturePolicy, critic: Critic, config: PPOConfig = PPOConfig(),
+                 cuda_graphs: bool = True):
         self.policy = policy
         self.critic = critic
         self.config = config
+        device = next(policy.parameters()).device
         # on the networks' device: sampling and minibatch draws then never wait for the device
         # (a CPU generator would copy the probabilities to the host every control step)
-        self.generator = torch.Generator(device=next(policy.parameters()).device).manual_seed(config.seed)
+        self.generator = torch.Generator(device=device).manual_seed(config.seed)
+        self.act_graphs = ActGraphs(self._act, self.generator) if cuda_graphs and device.type == "cuda" else None
+        """The captured acting steps (None: every step eager)."""
         self._build_optimizers()
         self.update_count = 0
 
@@ -97,6 +106,12 @@ class PPO:
         than ``no_grad``): the returned tensors are inference tensors, which can be read, copied
         and concatenated anywhere but not modified in place or saved for a backward pass
         (``RolloutStorage`` copies them)."""
+        if self.act_graphs is not None and batch.device.type == "cuda":
+            return self.act_graphs.act(batch, deterministic, values)
+        return self._act(batch, deterministic, values)
+
+    def _act(self, batch: GraphBatch, deterministic: bool, values: bool) -> ActStep:
+        """``act``'s step, launched operation by operation (what ``act_graphs`` captures)."""
         distribution = self.policy(batch)
         actions = distribution.mode() if deterministic else distribution.sample(self.generator)
         return ActStep(actions, distribution.log_prob(actions), self.critic(batch) if values else None,
@@ -221,6 +236,8 @@ class PPO:
         saved_config = from_dict(PPOConfig, state["config"])
         if saved_config != self.config:
             raise ValueError(f"the checkpoint's PPO config {saved_config} differs from this learner's {self.config}")
+        if self.act_graphs is not None:
+            self.act_graphs.clear()
         self.policy.load_state_dict(state["policy"])  # also restores which experts are frozen
         self.critic.load_state_dict(state["critic"])
         self._build_optimizers()  # the trainable set may have changed with the frozen flags

@@ -136,7 +136,7 @@ class RunConfig:
     """Flat Ground, Upright Locomotion or Potholes; ``sim.terrain`` and ``fitness.task`` follow it."""
     generations: int = 10
     """Generations to run (a resumed run continues up to this number). Safe to change on a resume
-    (edit the run's config.yaml), as are ``device`` and ``torch_threads`` (``RESUME_MAY_CHANGE``);
+    (edit the run's config.yaml), as are ``device``, ``torch_threads`` and ``cuda_graphs`` (``RESUME_MAY_CHANGE``);
     a resume refuses an edit of any other key: they define the experiment."""
     grid: int = 16
     """Voxel grid of the designs; must equal the VAE's."""
@@ -172,6 +172,10 @@ class RunConfig:
     """CPU threads of torch; 0 keeps torch's default. One is fastest for this controller's many
     small segment operations (measured: 20x faster per scatter than two threads on a busy
     2-core machine), and it leaves the other cores to the simulation."""
+    cuda_graphs: bool = True
+    """CUDA: the controller's acting step replays a CUDA graph captured once per population
+    (``eco.rl.act_graphs``): the same actions, bit for bit, without launching its ~2,700 operations
+    one by one every control step. False: eager. No effect on the CPU."""
     deterministic: bool = False
     """Reproducible controller on CUDA: the segment sums, maxima and softmaxes of the graph
     transformer and the pooling (``eco.policy.segment``) reduce sorted segments with
@@ -373,7 +377,7 @@ def load_run_config(path: str | Path | None = None, overrides: dict[str, Any] | 
 #: Keys of a run's config.yaml that a resume takes when they were edited: how far the run goes and
 #: where it computes, not what it computes. Every other key defines the experiment (the CMA-ES
 #: state, the controller and the history were made under it) and a resume refuses a change to it.
-RESUME_MAY_CHANGE = ("generations", "device", "torch_threads")
+RESUME_MAY_CHANGE = ("generations", "device", "torch_threads", "cuda_graphs")
 
 #: run.json fields that ``Run.start`` records and the config keys they are (the record a resume
 #: checks against when the checkpoint has no copy of the config: written by an older eco, or none yet).

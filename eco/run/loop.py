@@ -96,7 +96,7 @@ class Run:
         expert = pretrained_expert_path(config)
         if expert is not None:
             self.policy.load_expert(0, expert, freeze=True)  # refuses a file of NaN or infinite weights
-        self.learner = PPO(self.policy, self.critic, config.ppo)  # its generator: seeds.ppo
+        self.learner = PPO(self.policy, self.critic, config.ppo, cuda_graphs=config.cuda_graphs)  # its generator: seeds.ppo
         mean, std = self.vae.latent_prior()
         if config.demo.predesign:
             labels = demo_design(config.demo.name, config.grid)

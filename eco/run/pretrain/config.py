@@ -134,6 +134,8 @@ class PretrainConfig:
     """cpu or cuda (or cuda:N)."""
     torch_threads: int = 1
     """CPU threads of torch; 0 keeps torch's default."""
+    cuda_graphs: bool = True
+    """CUDA: acting steps replay CUDA graphs (``eco.run.config.RunConfig.cuda_graphs``)."""
     demo: str = "quadruped-radial-8dof"
     """The demo body (``eco.morph.demo_names()``)."""
     grid: int = 16

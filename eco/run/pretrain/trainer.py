@@ -63,7 +63,7 @@ RECORDS_FOLDER = "records"
 from which a resume rebuilds a counted record whose line is damaged or lost."""
 SIDECAR_FILE = "expert.json"
 WARM_START_FILE = "warm_start.json"
-RESUME_MAY_CHANGE = ("iterations", "device", "torch_threads", "time_limit_minutes", "checkpoint_every")
+RESUME_MAY_CHANGE = ("iterations", "device", "torch_threads", "cuda_graphs", "time_limit_minutes", "checkpoint_every")
 """The config keys a resume may find edited in config.yaml (the run's length, where and how fast it
 runs, how often it checkpoints); any other change is refused (``eco.run.config.check_resume_config``)."""
 STATUS_KEYS = {"demo": "demo", "grid": "grid", "voxel_size": "voxel_size"}
@@ -147,7 +147,7 @@ class Pretraining:
         device = torch.device(config.device)
         self.policy = MixturePolicy(single).to(device)
         self.critic = Critic(single.critic).to(device)
-        self.learner = PPO(self.policy, self.critic, config.ppo)
+        self.learner = PPO(self.policy, self.critic, config.ppo, cuda_graphs=config.cuda_graphs)
         self.sim = build_simulation([self.spec] * config.robots, config.sim, device=config.device)
         self.sim.reset()
         self.sample = fixed_voxel_sample(self.sim, config.voxel_samples,

@@ -185,7 +185,7 @@ def test_learning_and_evaluation_rollouts_never_synchronise_with_the_host():
 
 
 def test_a_replayed_acting_step_is_the_eager_step_bit_for_bit():
-    """``eco.rl.act_graphs``: two learners with the same weights and seed, one launching each
+    """``eco.rl.graphs``: two learners with the same weights and seed, one launching each
     acting step eagerly and one replaying CUDA graphs, see the same observations; every step's
     actions, log-probabilities, values and gate weights are equal bit for bit (the deterministic
     segment ops: the default ones add with float atomics, whose order no two launches share),
@@ -249,3 +249,51 @@ def test_a_replayed_acting_step_is_the_eager_step_bit_for_bit():
         episode(env_of(2), False, True)
         assert graphed.act_graphs.captures == 3
         assert torch.equal(eager.generator.get_state(), graphed.generator.get_state())
+
+
+def test_a_replayed_minibatch_step_is_the_eager_update():
+    """``eco.rl.graphs.UpdateGraphs``: one PPO update of the paper's 4-expert controller on a CUDA
+    rollout, eager against captured and replayed (each minibatch padded to one shape with a
+    filler robot; capturable AdamW): the parameters after it and the logs agree up to float
+    rounding, one capture serves every minibatch of both updates, and the second update (new
+    advantages, same shapes) replays the same graph."""
+    import copy
+
+    import numpy as np
+    import torch
+
+    from eco.bench.generation import synthetic_labels
+    from eco.env.observe import fixed_voxel_sample
+    from eco.morph import compile_robot
+    from eco.policy import Critic, MixturePolicy
+    from eco.rl import PPO, RolloutStorage
+    from eco.run.config import load_run_config, policy_config
+    from eco.run.generation import population_env, roll_out, voxel_sample_generator
+    from eco.sim import build_simulation
+
+    config = load_run_config(ROOT / "configs" / "paper" / "upright-moe.yaml",
+                             {"grid": 16, "device": "cuda", "episode_seconds": 0.5, "voxel_samples": 512,
+                              "ppo.batch_size": 8, "ppo.steps_per_epoch": 4})
+    controller = policy_config(config, 512)
+    torch.manual_seed(0)
+    policy, critic = MixturePolicy(controller).cuda(), Critic(controller.critic).cuda()
+    eager = PPO(policy, critic, config.ppo, cuda_graphs=False)
+    graphed = PPO(copy.deepcopy(policy), copy.deepcopy(critic), config.ppo, cuda_graphs=True)
+    labels = synthetic_labels(4, 16, config.resolved_voxel_size, seed=0)
+    specs = [compile_robot(grid, voxel_size=config.resolved_voxel_size) for grid in labels]
+    sim = build_simulation(specs, config.sim, device="cuda")
+    sim.reset()
+    sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(np.random.default_rng(0)))
+    env = population_env(sim, sample, torch.randn(4, 512, device="cuda"), config.control_steps, config)
+    for _ in range(2):
+        storage = RolloutStorage(capacity=env.steps)
+        roll_out(env, eager, deterministic=False, storage=storage)
+        samples = storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda)
+        logs_eager, logs_graphed = eager.update(samples), graphed.update(samples)
+        assert graphed.update_graphs.failed is None and graphed.update_graphs.captures == 1
+        for key in ("policy_loss", "value_loss", "entropy", "approx_kl", "diversity_loss", "actor_grad_norm"):
+            assert logs_graphed[key] == pytest.approx(logs_eager[key], rel=1e-3, abs=1e-5), key
+        pairs = zip(list(eager.policy.parameters()) + list(eager.critic.parameters()),
+                    list(graphed.policy.parameters()) + list(graphed.critic.parameters()))
+        for a, b in pairs:
+            assert torch.allclose(a, b, atol=1e-5, rtol=1e-4)

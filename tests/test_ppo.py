@@ -213,3 +213,56 @@ def test_acting_without_the_critic_draws_the_same_actions(deterministic):
         assert torch.equal(a.actions, b.actions) and torch.equal(a.log_probs, b.log_probs)
         assert torch.equal(a.gate_weights, b.gate_weights)
     assert torch.equal(with_critic.generator.get_state(), without.generator.get_state())
+
+
+def test_a_padded_batch_leaves_every_real_robot_as_it_was():
+    """``GraphBatch.padded``: the filler robot's rows are copies, linked only among themselves, so
+    the policy's per-joint probabilities, gate weights and the critic's values of the real robots
+    are those of the batch alone (float rounding aside), and the shapes are exactly the asked."""
+    learner = _learner()
+    batch = random_batch(torch.Generator().manual_seed(3), 5, 4)
+    b, j, v = batch.total_bone_count, batch.total_joint_count, int(batch.voxel_robot.shape[0])
+    padded = batch.padded(b + 4, j + 3, v + 7)
+    padded.validate()
+    assert (padded.robot_count, padded.total_bone_count, padded.total_joint_count) == (6, b + 4, j + 3)
+    assert padded.voxel_robot.shape[0] == v + 7
+    with torch.no_grad():
+        alone, filled = learner.policy(batch), learner.policy(padded)
+        assert torch.allclose(filled.joint_log_probs[:j], alone.joint_log_probs, atol=1e-6)
+        assert torch.allclose(filled.gate_weights[:5], alone.gate_weights, atol=1e-7)
+        assert torch.allclose(learner.critic(padded)[:5], learner.critic(batch), atol=1e-6)
+    with pytest.raises(ValueError, match="at least one bone"):
+        batch.padded(b, j, v)
+
+
+def test_the_padded_minibatch_step_is_the_minibatch_step():
+    """What ``UpdateGraphs`` captures (``PPO._gradient_step`` on a padded minibatch, only its real
+    robots counting) moves the parameters as the eager minibatch step does, and logs the same;
+    ``UpdateGraphs.padding`` holds any minibatch of the pool (the largest samples together)."""
+    from eco.rl.graphs import UpdateGraphs
+
+    samples = _rollout(_learner(), robots=6)
+    pool = samples.valid_index
+    size = 5
+    bones, joints, voxels = UpdateGraphs.padding(samples, pool, size)
+    obs = samples.observations
+    assert bones == int(obs.bone_count[pool].sort(descending=True).values[:size].sum()) + 1
+    assert joints == int(obs.joint_count[pool].sort(descending=True).values[:size].sum())
+    index = pool[torch.tensor([0, 3, 5, 7, 11])]
+    eager, padded_learner = _learner(), _learner()
+    before = [p.detach().clone() for p in _parameters(eager)]
+    minibatch = samples.select(index)
+    for learner in (eager, padded_learner):
+        learner.actor_optimizer.zero_grad(set_to_none=True)
+        learner.critic_optimizer.zero_grad(set_to_none=True)
+    diversity = eager.policy.diversity_loss(minibatch.latent)
+    (eager.config.diversity_weight * diversity).backward()
+    logs = {"diversity_loss": diversity.detach(), **eager._chunk_step(minibatch, 1.0), **eager._clip_and_step()}
+    padded = padded_learner._padded(minibatch, (bones, joints, voxels))
+    padded_logs = padded_learner._gradient_step(padded, len(index))
+    assert not all(torch.equal(a, b) for a, b in zip(before, _parameters(eager)))
+    for a, b in zip(_parameters(eager), _parameters(padded_learner)):
+        assert torch.allclose(a, b, atol=1e-6)
+    assert logs.keys() == padded_logs.keys()
+    for key in logs:
+        assert float(padded_logs[key]) == pytest.approx(float(logs[key]), rel=1e-5, abs=1e-7), key

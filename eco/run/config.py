@@ -174,7 +174,7 @@ class RunConfig:
     2-core machine), and it leaves the other cores to the simulation."""
     cuda_graphs: bool = True
     """CUDA: the controller's acting step replays a CUDA graph captured once per population
-    (``eco.rl.act_graphs``): the same actions, bit for bit, without launching its ~2,700 operations
+    (``eco.rl.graphs``): the same actions, bit for bit, without launching its ~2,700 operations
     one by one every control step. False: eager. No effect on the CPU."""
     deterministic: bool = False
     """Reproducible controller on CUDA: the segment sums, maxima and softmaxes of the graph

@@ -57,6 +57,9 @@ class PopulationLayout:
     voxel_mass: np.ndarray  # (V,) [kg]
     link_start: np.ndarray  # (V+1,) int32
     link_packed: np.ndarray  # (L,) int32 neighbour * 4 + kind
+    cell_node: np.ndarray  # (cells,) int32 each robot's box of cells: node * 2 + (1 if bone), -1 empty (``cell_grid``)
+    node_cell: np.ndarray  # (V,) int32 the cell of each node in cell_node
+    robot_neighbour_offset: np.ndarray  # (R, 26) int32 cell offset of each NEIGHBOUR_OFFSETS entry in the robot's box
     spring_a: np.ndarray  # (S,) int32 first node of each spring (S = L / 2, a < b)
     spring_b: np.ndarray  # (S,) int32 second node
     spring_kind: np.ndarray  # (S,) int32 0 face, 1 edge, 2 corner
@@ -119,6 +122,23 @@ def _links(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
     return start, neighbour[keep], kind[keep]
 
 
+def cell_grid(spec: RobotSpec, node_offset: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """One robot's voxels in a box of cells one cell larger than its bounding box on every side,
+    so that every 26-neighbour of a voxel is a cell of the box: (cells (X*Y*Z,) int32 with
+    ``(node_offset + voxel) * 2 + (1 if a bone voxel)`` or -1 where empty, the cell of each voxel
+    (n,) int64 (into ``cells``), and the cell offset of each ``NEIGHBOUR_OFFSETS`` entry (26,)
+    int64). A node's neighbours found through it come in the CSR's order (``_links``), so the
+    gather over cells sums each node's springs in the same order as over ``link_packed``."""
+    coords = spec.voxel_coords.astype(np.int64)
+    low = coords.min(axis=0)
+    shape = coords.max(axis=0) - low + 3
+    strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
+    node_cell = (coords - low + 1) @ strides
+    cells = np.full(int(np.prod(shape)), -1, dtype=np.int64)
+    cells[node_cell] = (node_offset + np.arange(len(coords))) * 2 + (spec.voxel_bone >= 0)
+    return cells, node_cell, NEIGHBOUR_OFFSETS @ strides
+
+
 VOXEL_SIZE_RTOL = 1e-6
 """Relative tolerance between the specs' voxel sizes and a set ``SimConfig.voxel_size``."""
 
@@ -151,11 +171,11 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     joint_offset = [0]
     parts: dict[str, list[np.ndarray]] = {k: [] for k in (
         "voxel_robot", "voxel_bone", "voxel_attached", "voxel_coords", "voxel_position", "voxel_mass", "link_start",
-        "link_packed", "bone_robot", "bone_spec_index", "bone_mass", "bone_com", "bone_inertia", "joint_robot",
+        "link_packed", "cell_node", "node_cell", "robot_neighbour_offset", "bone_robot", "bone_spec_index", "bone_mass", "bone_com", "bone_inertia", "joint_robot",
         "joint_parent", "joint_child", "joint_anchor", "joint_axis", "joint_lower", "joint_upper")}
     roots = []
     placements = []
-    link_total = 0
+    link_total = cell_total = 0
     for r, spec in enumerate(specs):
         if spec.joint_count < 1:
             raise ValueError(f"robot {r} has no joints; eco.sim needs at least one hinge")
@@ -184,6 +204,11 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         parts["link_start"].append((start[:-1] + link_total).astype(np.int64))
         parts["link_packed"].append(((neighbour + v0) * 4 + kind).astype(np.int64))
         link_total += int(start[-1])
+        cells, node_cell, neighbour_offset = cell_grid(spec, v0)
+        parts["cell_node"].append(cells)
+        parts["node_cell"].append(node_cell + cell_total)
+        parts["robot_neighbour_offset"].append(neighbour_offset[None, :])
+        cell_total += len(cells)
         scale = config.bone_density / spec.bone_density
         parts["bone_robot"].append(np.full(spec.bone_count, r, np.int32))
         parts["bone_spec_index"].append(order.astype(np.int32))
@@ -204,7 +229,7 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         joint_offset.append(joint_offset[-1] + spec.joint_count)
     cat = {k: np.concatenate(v) for k, v in parts.items()}
     link_start = np.concatenate([cat["link_start"], [link_total]])
-    if link_total * 4 >= 2**31 or voxel_offset[-1] * 4 >= 2**31:
+    if link_total * 4 >= 2**31 or voxel_offset[-1] * 4 >= 2**31 or cell_total >= 2**31:
         raise ValueError("population too large for int32 packed links")
 
     # every link (i, j) of the CSR once as a spring (a, b) = (min, max); node i's incident springs
@@ -285,6 +310,9 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         voxel_mass=cat["voxel_mass"],
         link_start=i32(link_start),
         link_packed=i32(cat["link_packed"]),
+        cell_node=i32(cat["cell_node"]),
+        node_cell=i32(cat["node_cell"]),
+        robot_neighbour_offset=i32(cat["robot_neighbour_offset"]),
         spring_a=i32(spring_a),
         spring_b=i32(spring_b),
         spring_kind=i32(spring_kind),

@@ -6,6 +6,11 @@ kernel times from CUDA events, ``wp.timing_begin``); kernels inside a captured g
 there, so profile with graph capture off. On the CPU, where Warp launches run synchronously on
 the calling thread, each ``wp.launch`` is timed on the host instead (Newton's kernels included:
 they go through ``wp.launch`` too).
+
+``launch_counts(work)`` counts the kernel launches of ``work()`` by kernel name on any device (no
+timing), and ``substep_launches(sim)`` those of the simulation's substeps: what one substep adds
+to the captured graph, each launch a node that costs a few microseconds of GPU time on replay
+however little it computes.
 """
 
 from __future__ import annotations
@@ -46,6 +51,41 @@ def kernel_times(work: Callable[[], None], device) -> dict[str, dict[str, float]
     finally:
         wp.launch = launch
     return dict(totals)
+
+
+def launch_counts(work: Callable[[], None]) -> dict[str, int]:
+    """``{kernel name: launches}`` of one call of ``work``: every ``wp.launch`` and
+    ``wp.launch_tiled`` (Newton's included), counted on the host. Memsets and copies are not
+    kernels and are not counted."""
+    counts: dict[str, int] = defaultdict(int)
+    launch, launch_tiled = wp.launch, wp.launch_tiled
+
+    def counted(original):
+        def wrapper(kernel, *args, **kwargs):
+            counts[getattr(kernel, "key", str(kernel))] += 1
+            return original(kernel, *args, **kwargs)
+        return wrapper
+
+    wp.launch, wp.launch_tiled = counted(launch), counted(launch_tiled)
+    try:
+        work()
+    finally:
+        wp.launch, wp.launch_tiled = launch, launch_tiled
+    return dict(counts)
+
+
+def substep_launches(sim) -> dict[str, float]:
+    """``{kernel name: launches per substep}`` of an ``eco.sim.Simulation``'s ``SimSolver.step``,
+    averaged over one captured block (``sim.capture_substeps`` substeps, the phase of the
+    mass-matrix rebuilds included), launched directly. The substeps are real: they advance the
+    simulation's buffers, contact history and faults (measure after the work that counts)."""
+    solver, buffers, block = sim.sim_solver, sim.buffers, sim.capture_substeps
+
+    def steps():
+        for k in range(block):
+            solver.step(buffers[k % 2], buffers[1 - k % 2], sim.sim_control, sim.dt)
+
+    return {name: n / block for name, n in launch_counts(steps).items()}
 
 
 def profile_rows(totals: dict[str, dict[str, float]], substeps: int) -> list[dict]:

@@ -10,50 +10,52 @@ P_pred = sum M_b v_b + dt sum (f_b + M_b g) (``body_f`` is everything the lattic
 contact, tissue damping reactions), after it shifts every bone of the robot by the same velocity
 -(P - P_pred) / sum M_b: the root's free-joint linear velocity (which carries the whole tree) and
 every bone's ``body_qd``. The shift leaves hinge rates, angular velocities and positions alone.
+Both are per-robot ``@wp.func``; the launches that run them are in ``substep.py``.
 """
 
 import warp as wp
 
 
-@wp.kernel
+@wp.func
 def predict_bone_momentum(
+    r: int,
     bone_start: wp.array(dtype=wp.int32),
     body_mass: wp.array(dtype=float),
     body_qd: wp.array(dtype=wp.spatial_vector),
     body_f: wp.array(dtype=wp.spatial_vector),
     gravity: wp.vec3,
     dt: float,
-    predicted: wp.array(dtype=wp.vec3),
 ):
-    """predicted[r] = sum over robot r's bones of M v + dt (f + M g) [kg m/s]; ``bone_start`` (R+1,)."""
-    r = wp.tid()
+    """Sum over robot r's bones of M v + dt (f + M g) [kg m/s]: their linear momentum after the
+    step that the forces predict; ``bone_start`` (R+1,)."""
     p = wp.vec3(0.0)
     for b in range(bone_start[r], bone_start[r + 1]):
         m = body_mass[b]
         p += m * wp.spatial_top(body_qd[b]) + dt * (wp.spatial_top(body_f[b]) + m * gravity)
-    predicted[r] = p
+    return p
 
 
-@wp.kernel
+@wp.func
 def project_bone_momentum(
+    r: int,
     bone_start: wp.array(dtype=wp.int32),
     root_dof: wp.array(dtype=wp.int32),
     body_mass: wp.array(dtype=float),
-    predicted: wp.array(dtype=wp.vec3),
+    predicted: wp.vec3,
     body_qd: wp.array(dtype=wp.spatial_vector),
     joint_qd: wp.array(dtype=float),
 ):
-    """Shift robot r's bones by -(P - predicted[r]) / M (P their momentum after the step): the
-    free root's linear joint velocity (``joint_qd[root_dof[r] : + 3]``, world COM velocity) and the
-    linear part of every bone's ``body_qd``."""
-    r = wp.tid()
+    """Shift robot r's bones by -(P - predicted) / M, P their momentum after the step and
+    ``predicted`` [kg m/s] ``predict_bone_momentum``'s: the free root's linear joint velocity
+    (``joint_qd[root_dof[r] : + 3]``, world COM velocity) and the linear part of every bone's
+    ``body_qd``."""
     p = wp.vec3(0.0)
     total = float(0.0)
     for b in range(bone_start[r], bone_start[r + 1]):
         m = body_mass[b]
         p += m * wp.spatial_top(body_qd[b])
         total += m
-    shift = (p - predicted[r]) / total
+    shift = (p - predicted) / total
     for b in range(bone_start[r], bone_start[r + 1]):
         twist = body_qd[b]
         body_qd[b] = wp.spatial_vector(wp.spatial_top(twist) - shift, wp.spatial_bottom(twist))

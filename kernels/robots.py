@@ -1,4 +1,4 @@
-"""Per-robot reductions, fault detection and freezing (``@wp.kernel`` only).
+"""Per-robot reductions, fault detection and freezing (``@wp.kernel`` / ``@wp.func`` only).
 
 Fault flags are written with plain stores of the value 1 (every writer writes the same value), so
 the result is deterministic without atomics.
@@ -136,19 +136,6 @@ def snapshot_or_restore_coords(
 
 
 @wp.kernel
-def hold_frozen_coords(
-    coord_robot: wp.array(dtype=wp.int32),
-    robot_frozen: wp.array(dtype=wp.int32),
-    q_saved: wp.array(dtype=float),
-    q: wp.array(dtype=float),
-):
-    """Frozen robot: put its generalized coordinates back to the saved ones."""
-    c = wp.tid()
-    if robot_frozen[coord_robot[c]] != 0:
-        q[c] = q_saved[c]
-
-
-@wp.kernel
 def hold_frozen_dofs(
     dof_robot: wp.array(dtype=wp.int32),
     robot_frozen: wp.array(dtype=wp.int32),
@@ -167,12 +154,35 @@ def snapshot_or_restore_bodies(
     body_q: wp.array(dtype=wp.transform),
     body_qd: wp.array(dtype=wp.spatial_vector),
     body_q_saved: wp.array(dtype=wp.transform),
-    restore_only: int,
 ):
-    """Healthy robot: save the bone pose (unless restore_only). Frozen: restore it, zero twist."""
+    """Healthy robot: save the bone pose. Frozen: restore it, zero twist."""
     b = wp.tid()
     if robot_frozen[body_robot[b]] != 0:
         body_q[b] = body_q_saved[b]
         body_qd[b] = wp.spatial_vector()
-    elif restore_only == 0:
+    else:
         body_q_saved[b] = body_q[b]
+
+
+@wp.func
+def hold_frozen_robot(
+    r: int,
+    coord_start: wp.array(dtype=wp.int32),
+    dof_start: wp.array(dtype=wp.int32),
+    bone_start: wp.array(dtype=wp.int32),
+    joint_q_saved: wp.array(dtype=float),
+    body_q_saved: wp.array(dtype=wp.transform),
+    joint_q: wp.array(dtype=float),
+    joint_qd: wp.array(dtype=float),
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+):
+    """Frozen robot r back at its last healthy state: generalized coordinates and bone poses the
+    saved ones, generalized velocities and bone twists zero (``*_start`` (R+1,): robot r's rows)."""
+    for c in range(coord_start[r], coord_start[r + 1]):
+        joint_q[c] = joint_q_saved[c]
+    for d in range(dof_start[r], dof_start[r + 1]):
+        joint_qd[d] = 0.0
+    for b in range(bone_start[r], bone_start[r + 1]):
+        body_q[b] = body_q_saved[b]
+        body_qd[b] = wp.spatial_vector()

@@ -4,8 +4,9 @@ Each stack runs in its own subprocess (clean peak-memory figures, no shared cach
 kernel cache) on the same synthetic robots (``generate_body_plans`` + ``compile_robot``, the first
 N valid designs). Printed per stack: build time, simulated seconds per wall second for the whole
 population, node-substeps per second (lattice nodes x substeps / wall second), peak memory (RSS
-on CPU, Warp's device memory high-water mark on CUDA) and whether any robot diverged. The last
-line is one JSON object with every figure.
+on CPU, Warp's device memory high-water mark on CUDA) and whether any robot diverged; for ours
+also the kernel launches per substep (``eco.bench.profile.substep_launches``: what the captured
+graph replays per substep). The last line is one JSON object with every figure.
 
 ``--profile`` (ours): after the timed run, one more period is launched kernel by kernel and each
 kernel's time is printed per substep (``eco.bench.profile``: device-side times on CUDA; on the
@@ -93,6 +94,7 @@ def _parser() -> argparse.ArgumentParser:
 def _run_ours(args) -> dict:
     import warp as wp
 
+    from eco.bench.profile import substep_launches
     from eco.sim import SimConfig, build_simulation
 
     specs, device = worker_setup(args)
@@ -124,6 +126,7 @@ def _run_ours(args) -> dict:
     profile = _profile(sim, actions[0], device) if args.profile else None
     frozen = sim.robot_frozen.numpy()
     finite = bool(np.isfinite(sim.x[0].numpy()).all())
+    launches = sum(substep_launches(sim).values())  # after the readings: these substeps run for real
     return {
         "stack": "ours",
         "robots": sim.robot_count,
@@ -135,6 +138,7 @@ def _run_ours(args) -> dict:
         "substeps_per_period": sim.substeps,
         "graph": sim.graph is not None,
         "spring_evaluation": sim.spring_evaluation,
+        "launches_per_substep": launches,
         "kernel_load_s": kernel_load_s,
         "build_s": build_s,
         **throughput(sim.node_count, sim.substeps, periods, sim.config.control_hz, wall, cpu, device),
@@ -311,6 +315,7 @@ def main(argv: list[str] | None = None) -> int:
         ("substep dt [s]", "dt", "{:.3g}"),
         ("substeps / control period", "substeps_per_period", "{:.0f}"),
         ("graph replay", "graph", "{}"),
+        ("kernel launches / substep", "launches_per_substep", "{:.1f}"),
         ("kernel compile/load [s]", "kernel_load_s", "{:.2f}"),
         ("build [s]", "build_s", "{:.2f}"),
         ("simulated s / wall s", "sim_s_per_s", "{:.4g}"),

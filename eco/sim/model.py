@@ -32,6 +32,14 @@ from .config import SimConfig
 from .layout import PopulationLayout, build_layout, spec_voxel_size
 from .terrain import contact_params
 
+
+def _robot_start(row_robot: np.ndarray, robot_count: int, what: str) -> np.ndarray:
+    """(R+1,) first row of each robot, from the robot of each row (rows grouped by robot, in order)."""
+    if np.any(np.diff(row_robot) < 0):
+        raise RuntimeError(f"Newton's {what}s are not grouped by robot")
+    return np.searchsorted(row_robot, np.arange(robot_count + 1)).astype(np.int32)
+
+
 def resolve_config(specs: list[RobotSpec], config: SimConfig) -> SimConfig:
     """``config`` with ``voxel_size`` set to the specs' (``spec_voxel_size``)."""
     return dataclasses.replace(config, voxel_size=spec_voxel_size(specs, config))
@@ -136,6 +144,12 @@ class SimModel:
         """(coords,) robot of each generalized coordinate."""
         self.dof_robot = arr(dof_robot, wp.int32)
         """(dofs,) robot of each dof."""
+        self.coord_start = arr(_robot_start(coord_robot, self.robot_count, "coordinate"), wp.int32)
+        """(R+1,) first generalized coordinate of each robot."""
+        self.dof_start = arr(_robot_start(dof_robot, self.robot_count, "dof"), wp.int32)
+        """(R+1,) first dof of each robot."""
+        self.joint_start = arr(lay.joint_offset, wp.int32)
+        """(R+1,) first hinge of each robot."""
 
         # lattice
         self.node_count = int(lay.voxel_robot.shape[0])

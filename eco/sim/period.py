@@ -61,7 +61,7 @@ class PeriodEnd:
         wp.launch(robots.hold_frozen_dofs, dim=newton_model.joint_dof_count, device=dev,
                   inputs=[m.dof_robot, health.frozen], outputs=[s.joint_qd])
         wp.launch(robots.snapshot_or_restore_bodies, dim=m.body_count, device=dev,
-                  inputs=[m.body_robot, health.frozen, s.body_q, s.body_qd, health.body_q_saved, 0])
+                  inputs=[m.body_robot, health.frozen, s.body_q, s.body_qd, health.body_q_saved])
         # observations
         wp.launch(lattice.lattice_strain, dim=m.node_count, device=dev,
                   inputs=[x, m.link_start, m.link_packed, m.link_rest], outputs=[self.voxel_strain])

@@ -13,17 +13,21 @@ A substep (``SimSolver.step``), every launch on the model's device:
    and inertia, ``kernels/coupling.py``, stable for every mass ratio), and
    ``tissue_damping_apply`` then damps the soft nodes of ``state_out`` toward their bone's
    implicit motion,
-4. PD torques toward ``control.target``, clamped to the torque limit, go into ``joint_f``,
+4. one thread per robot (``pd_torques_and_predicted_momentum``, ``kernels/substep.py``): PD
+   torques toward ``control.target``, clamped to the torque limit, go into ``joint_f``, and the
+   bones' linear momentum after the step is predicted from their forces (``kernels/momentum.py``,
+   ``SimConfig.momentum_projection``),
 5. Newton's ``SolverFeatherstone`` advances the articulations from ``state_in`` to ``state_out``
-   (its dense mass-matrix products replaced by structure-aware ones, ``_featherstone_step``);
-   its O(dt^2)-per-step error in the bones' linear momentum is projected out
-   (``kernels/momentum.py``, ``SimConfig.momentum_projection``); before that projection, a hinge
-   past its limit is put back on it with its outward rate zeroed (``hinge_limit_stop``, a hard
-   stop behind Featherstone's limit spring, which the explicit bound k <= I / dt^2 keeps too soft
-   to hold the tissue a bone carries), the bones' poses and twists follow from the joints
-   (Newton's ``eval_fk``) and the skeleton gets back its angular momentum from before the stops
-   (a common rotation rate: the stop is internal),
-6. frozen robots are held at their last healthy state.
+   (its dense mass-matrix products replaced by structure-aware ones, ``_featherstone_step``),
+6. one thread per robot (``hinge_stops``): the skeleton's angular momentum is kept, then a hinge
+   past its limit is put back on it with its outward rate zeroed (a hard stop behind
+   Featherstone's limit spring, which the explicit bound k <= I / dt^2 keeps too soft to hold the
+   tissue a bone carries); the bones' poses and twists follow from the joints (Newton's
+   ``eval_fk``),
+7. one thread per robot (``correct_momenta_and_hold_frozen``): after a stop the skeleton gets
+   back its angular momentum from before it (a common rotation rate: the stop is internal), then
+   Featherstone's O(dt^2)-per-step error in the bones' linear momentum is projected out (onto the
+   prediction of 4); a frozen robot instead is held at its last healthy state.
 
 The solver owns what only a substep needs: the contact history (``ContactState``, updated in
 place), Newton's Featherstone solver and its ``Control`` (``joint_f`` (dofs,) [N m], written by
@@ -36,7 +40,7 @@ from __future__ import annotations
 import newton
 import warp as wp
 
-from eco.kernels import articulation, coupling, joints, lattice, momentum, robots
+from eco.kernels import articulation, coupling, lattice, substep
 
 from .mass_matrix import MassMatrixStructure
 from .model import SimModel
@@ -86,7 +90,7 @@ class SimSolver:
         self.angular_before_stop = wp.zeros(model.robot_count, wp.vec3, device=dev)
         """(R,) each skeleton's angular momentum before the hinge stops [kg m^2/s]."""
         self.robot_stopped = wp.zeros(model.robot_count, wp.int32, device=dev)
-        """(R,) 1 while a hinge stop of this substep has not been made internal yet."""
+        """(R,) 1 when a hinge of the robot was stopped in this substep (``hinge_stops``)."""
         self.damped_twist = wp.zeros(model.body_count, wp.spatial_vector, device=dev)
         """(B,) each bone's implicit twist of the tissue damping (``bone_wrench_sum``) [m/s, rad/s]."""
         self.momentum_predicted = wp.zeros(model.robot_count, wp.vec3, device=dev)
@@ -140,42 +144,27 @@ class SimSolver:
                       inputs=[m.node_body, m.node_attached, m.node_robot, health.frozen, x, s_in.body_q,
                               self.damped_twist, m.tissue_damping, dt],
                       outputs=[state_out.x, state_out.v])
-        wp.launch(joints.joint_pd_torque, dim=m.joint_count, device=dev,
-                  inputs=[control.target, m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper,
-                          m.joint_robot, health.frozen, s_in.joint_q, s_in.joint_qd,
-                          m.joint_ke, m.joint_kd, m.torque_limit],
-                  outputs=[health.fault, self.control.joint_f])
-        if m.config.momentum_projection:
-            wp.launch(momentum.predict_bone_momentum, dim=m.robot_count, device=dev,
-                      inputs=[m.bone_start, m.newton.body_mass, s_in.body_qd, s_in.body_f, m.gravity, dt],
-                      outputs=[self.momentum_predicted])
+        project = int(m.config.momentum_projection)
+        body_mass, body_inertia = m.newton.body_mass, m.newton.body_inertia
+        wp.launch(substep.pd_torques_and_predicted_momentum, dim=m.robot_count, device=dev,
+                  inputs=[m.joint_start, control.target, m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper,
+                          health.frozen, s_in.joint_q, s_in.joint_qd, m.joint_ke, m.joint_kd, m.torque_limit,
+                          project, m.bone_start, body_mass, s_in.body_qd, s_in.body_f, m.gravity, dt],
+                  outputs=[health.fault, self.control.joint_f, self.momentum_predicted])
         self._featherstone_step(s_in, s_out, dt)
         # hinge stops: angles back on their limits, outward rates zeroed, the bones' poses and
         # twists from the joints, and the skeleton's angular momentum as it was (an internal stop)
-        body_mass, body_inertia = m.newton.body_mass, m.newton.body_inertia
-        wp.launch(joints.skeleton_angular_momentum, dim=m.robot_count, device=dev,
-                  inputs=[m.bone_start, body_mass, body_inertia, s_out.body_q, s_out.body_qd],
-                  outputs=[self.angular_before_stop])
-        wp.launch(joints.hinge_limit_stop, dim=m.joint_count, device=dev,
-                  inputs=[m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper, m.joint_robot, health.frozen],
-                  outputs=[s_out.joint_q, s_out.joint_qd, self.robot_stopped])
+        wp.launch(substep.hinge_stops, dim=m.robot_count, device=dev,
+                  inputs=[m.bone_start, m.joint_start, body_mass, body_inertia, s_out.body_q, s_out.body_qd,
+                          m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper, health.frozen],
+                  outputs=[self.angular_before_stop, s_out.joint_q, s_out.joint_qd, self.robot_stopped])
         newton.eval_fk(m.newton, s_out.joint_q, s_out.joint_qd, s_out)
-        wp.launch(joints.restore_skeleton_angular_momentum, dim=m.robot_count, device=dev,
-                  inputs=[m.bone_start, m.root_bone, m.root_dof, body_mass, body_inertia, s_out.body_q,
-                          self.angular_before_stop, self.robot_stopped],
-                  outputs=[s_out.body_qd, s_out.joint_qd])
-        if m.config.momentum_projection:
-            wp.launch(momentum.project_bone_momentum, dim=m.robot_count, device=dev,
-                      inputs=[m.bone_start, m.root_dof, m.newton.body_mass, self.momentum_predicted],
-                      outputs=[s_out.body_qd, s_out.joint_qd])
-        # frozen robots stay where they were
-        newton_model = m.newton
-        wp.launch(robots.hold_frozen_coords, dim=newton_model.joint_coord_count, device=dev,
-                  inputs=[m.coord_robot, health.frozen, health.joint_q_saved], outputs=[s_out.joint_q])
-        wp.launch(robots.hold_frozen_dofs, dim=newton_model.joint_dof_count, device=dev,
-                  inputs=[m.dof_robot, health.frozen], outputs=[s_out.joint_qd])
-        wp.launch(robots.snapshot_or_restore_bodies, dim=m.body_count, device=dev,
-                  inputs=[m.body_robot, health.frozen, s_out.body_q, s_out.body_qd, health.body_q_saved, 1])
+        # then the momentum corrections, and frozen robots stay where they were
+        wp.launch(substep.correct_momenta_and_hold_frozen, dim=m.robot_count, device=dev,
+                  inputs=[m.bone_start, m.coord_start, m.dof_start, m.root_bone, m.root_dof, body_mass, body_inertia,
+                          self.angular_before_stop, self.robot_stopped, project, self.momentum_predicted,
+                          health.frozen, health.joint_q_saved, health.body_q_saved],
+                  outputs=[s_out.body_q, s_out.body_qd, s_out.joint_q, s_out.joint_qd])
 
     def _featherstone_step(self, s_in, s_out, dt: float) -> None:
         """Newton's Featherstone step, with its two dense mass-matrix products, P = M J and

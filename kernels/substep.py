@@ -1,0 +1,129 @@
+"""The per-robot launches of a substep (``SimSolver.step``), one thread per robot (``@wp.kernel`` only).
+
+Each kernel runs, for robot r, several per-robot and per-hinge pieces of the substep in one
+launch: the hinges, bones, coordinates and dofs of robot r are rows ``*_start[r]:*_start[r+1]``
+(every ``*_start`` has shape (R+1,)), and every piece touches only its own robot's rows, so one
+thread per robot going through them in order computes what one launch per piece did. The pieces
+are the ``@wp.func`` of ``joints.py`` (PD torques, hard stops, the skeleton's angular momentum),
+``momentum.py`` (the linear-momentum projection) and ``robots.py`` (frozen robots).
+"""
+
+import warp as wp
+
+from .joints import hinge_limit_stop, hinge_pd_torque, restore_skeleton_angular_momentum, skeleton_angular_momentum
+from .momentum import predict_bone_momentum, project_bone_momentum
+from .robots import hold_frozen_robot
+
+
+@wp.kernel
+def pd_torques_and_predicted_momentum(
+    joint_start: wp.array(dtype=wp.int32),
+    target: wp.array(dtype=float),
+    joint_coord: wp.array(dtype=wp.int32),
+    joint_dof: wp.array(dtype=wp.int32),
+    joint_lower: wp.array(dtype=float),
+    joint_upper: wp.array(dtype=float),
+    robot_frozen: wp.array(dtype=wp.int32),
+    joint_q: wp.array(dtype=float),
+    joint_qd: wp.array(dtype=float),
+    joint_ke: wp.array(dtype=float),
+    joint_kd: wp.array(dtype=float),
+    torque_limit: float,
+    predict: int,
+    bone_start: wp.array(dtype=wp.int32),
+    body_mass: wp.array(dtype=float),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    body_f: wp.array(dtype=wp.spatial_vector),
+    gravity: wp.vec3,
+    dt: float,
+    robot_fault: wp.array(dtype=wp.int32),
+    joint_f: wp.array(dtype=float),
+    predicted: wp.array(dtype=wp.vec3),
+):
+    """Before the articulation step, robot r: the PD torque of each of its hinges into
+    ``joint_f`` (dofs,) [N m] (``hinge_pd_torque``; a non-finite target sets ``robot_fault[r]``),
+    and, when ``predict`` is nonzero, its bones' linear momentum after the step that the forces
+    predict into ``predicted[r]`` [kg m/s] (``predict_bone_momentum``; ``body_f`` complete)."""
+    r = wp.tid()
+    frozen = robot_frozen[r]
+    fault = int(0)
+    for j in range(joint_start[r], joint_start[r + 1]):
+        if hinge_pd_torque(j, frozen, target, joint_coord, joint_dof, joint_lower, joint_upper, joint_q, joint_qd,
+                           joint_ke, joint_kd, torque_limit, joint_f) != 0:
+            fault = 1
+    if fault != 0:
+        robot_fault[r] = 1
+    if predict != 0:
+        predicted[r] = predict_bone_momentum(r, bone_start, body_mass, body_qd, body_f, gravity, dt)
+
+
+@wp.kernel
+def hinge_stops(
+    bone_start: wp.array(dtype=wp.int32),
+    joint_start: wp.array(dtype=wp.int32),
+    body_mass: wp.array(dtype=float),
+    body_inertia: wp.array(dtype=wp.mat33),
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    joint_coord: wp.array(dtype=wp.int32),
+    joint_dof: wp.array(dtype=wp.int32),
+    joint_lower: wp.array(dtype=float),
+    joint_upper: wp.array(dtype=float),
+    robot_frozen: wp.array(dtype=wp.int32),
+    momentum_before: wp.array(dtype=wp.vec3),
+    joint_q: wp.array(dtype=float),
+    joint_qd: wp.array(dtype=float),
+    robot_stopped: wp.array(dtype=wp.int32),
+):
+    """After the articulation step, robot r: its skeleton's angular momentum from the step's
+    ``body_q`` / ``body_qd`` into ``momentum_before[r]`` [kg m^2/s], then the hard stop of each of
+    its hinges on ``joint_q`` / ``joint_qd`` (``hinge_limit_stop``; none for a frozen robot);
+    ``robot_stopped[r]`` is 1 when one stopped, else 0. The bones' poses and twists still are the
+    step's: the forward kinematics of the stopped joints follows."""
+    r = wp.tid()
+    momentum_before[r] = skeleton_angular_momentum(r, bone_start, body_mass, body_inertia, body_q, body_qd)
+    stopped = int(0)
+    if robot_frozen[r] == 0:
+        for j in range(joint_start[r], joint_start[r + 1]):
+            if hinge_limit_stop(j, joint_coord, joint_dof, joint_lower, joint_upper, joint_q, joint_qd) != 0:
+                stopped = 1
+    robot_stopped[r] = stopped
+
+
+@wp.kernel
+def correct_momenta_and_hold_frozen(
+    bone_start: wp.array(dtype=wp.int32),
+    coord_start: wp.array(dtype=wp.int32),
+    dof_start: wp.array(dtype=wp.int32),
+    root_bone: wp.array(dtype=wp.int32),
+    root_dof: wp.array(dtype=wp.int32),
+    body_mass: wp.array(dtype=float),
+    body_inertia: wp.array(dtype=wp.mat33),
+    momentum_before: wp.array(dtype=wp.vec3),
+    robot_stopped: wp.array(dtype=wp.int32),
+    project: int,
+    predicted: wp.array(dtype=wp.vec3),
+    robot_frozen: wp.array(dtype=wp.int32),
+    joint_q_saved: wp.array(dtype=float),
+    body_q_saved: wp.array(dtype=wp.transform),
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+    joint_q: wp.array(dtype=float),
+    joint_qd: wp.array(dtype=float),
+):
+    """After the forward kinematics of the hinge stops, robot r: a frozen robot is held at its
+    last healthy state (``hold_frozen_robot``); any other gets back its skeleton's angular momentum
+    from before the stops when one stopped (``restore_skeleton_angular_momentum``, from
+    ``momentum_before[r]``), then, when ``project`` is nonzero, its bones' linear momentum shifted
+    onto ``predicted[r]`` (``project_bone_momentum``), both on ``body_qd`` and the root's
+    ``joint_qd``."""
+    r = wp.tid()
+    if robot_frozen[r] != 0:
+        hold_frozen_robot(r, coord_start, dof_start, bone_start, joint_q_saved, body_q_saved, joint_q, joint_qd,
+                          body_q, body_qd)
+    else:
+        if robot_stopped[r] != 0:
+            restore_skeleton_angular_momentum(r, bone_start, root_bone, root_dof, body_mass, body_inertia, body_q,
+                                              momentum_before[r], body_qd, joint_qd)
+        if project != 0:
+            project_bone_momentum(r, bone_start, root_dof, body_mass, predicted[r], body_qd, joint_qd)

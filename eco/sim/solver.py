@@ -19,7 +19,7 @@ A substep (``SimSolver.step``), every launch on the model's device:
    ``SimConfig.momentum_projection``),
 5. Newton's ``SolverFeatherstone`` advances the articulations from ``state_in`` to ``state_out``
    (its dense mass-matrix products replaced by structure-aware ones, ``_featherstone_step``),
-6. one thread per robot (``hinge_stops``): the skeleton's angular momentum is kept, then a hinge
+6. one thread per robot (``hinge_stops``): the skeleton's angular momentum is recorded, then a hinge
    past its limit is put back on it with its outward rate zeroed (a hard stop behind
    Featherstone's limit spring, which the explicit bound k <= I / dt^2 keeps too soft to hold the
    tissue a bone carries); the bones' poses and twists follow from the joints (Newton's
@@ -30,8 +30,8 @@ A substep (``SimSolver.step``), every launch on the model's device:
    prediction of 4); a frozen robot instead is held at its last healthy state.
 
 The solver owns what only a substep needs: the contact history (``ContactState``, updated in
-place), Newton's Featherstone solver and its ``Control`` (``joint_f`` (dofs,) [N m], written by
-the PD kernel), and scratch buffers. It reads the robots' health (``RobotHealth``) and writes
+place), Newton's Featherstone solver and its ``Control`` (``joint_f`` (dofs,) [N m], the PD torques
+of 4), and scratch buffers. It reads the robots' health (``RobotHealth``) and writes
 their faults.
 """
 

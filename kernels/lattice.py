@@ -13,6 +13,11 @@ Two equivalent update paths, both gathers (no atomics, fixed summation order, de
 - ``lattice_step_gather``: each node evaluates its own springs from its neighbours' states, so
   every spring is computed at both ends. No per-spring buffer through memory: the faster path on
   GPUs.
+- ``lattice_step_cells``: the same gather, with each node's neighbours looked up in its robot's
+  box of cells (``eco.sim.layout.cell_grid``) instead of read from the link list: 4 bytes per
+  node streamed (its cell) instead of 4 per link (26 for an inner node), and neighbouring nodes
+  read overlapping cells. The neighbours come in the link list's order, so the sums are the same,
+  bit for bit.
 
 In both, the two ends of a spring get exactly opposite forces (the formula is antisymmetric in
 floating point), so the lattice conserves momentum to the last bit.
@@ -221,6 +226,58 @@ def lattice_step_gather(
         f = f + spring_force_on(xi, vi, x[j], v[j], link_rest[kind], link_stiffness[kind], link_damping[kind])
         l += 1
     contact_and_integrate(i, xi, vi, f, node_mass[i], node_body[i], body_contact_mass, gravity, dt, contact, anchor,
+                          x_out, v_out, f_out)
+
+
+@wp.kernel
+def lattice_step_cells(
+    x: wp.array(dtype=wp.vec3),
+    v: wp.array(dtype=wp.vec3),
+    node_mass: wp.array(dtype=float),
+    node_body: wp.array(dtype=wp.int32),
+    node_robot: wp.array(dtype=wp.int32),
+    robot_frozen: wp.array(dtype=wp.int32),
+    body_contact_mass: wp.array(dtype=float),
+    node_cell: wp.array(dtype=wp.int32),
+    cell_node: wp.array(dtype=wp.int32),
+    robot_neighbour_offset: wp.array(dtype=wp.int32),
+    neighbour_kind: wp.array(dtype=wp.int32),
+    link_rest: wp.vec3,
+    link_stiffness: wp.vec3,
+    link_damping: wp.vec3,
+    gravity: wp.vec3,
+    dt: float,
+    contact: ContactParams,
+    anchor: wp.array(dtype=wp.vec4),
+    x_out: wp.array(dtype=wp.vec3),
+    v_out: wp.array(dtype=wp.vec3),
+    f_out: wp.array(dtype=wp.vec3),
+):
+    """Same substep as ``lattice_step_gather``, node i's neighbours found in its robot's box of
+    cells: ``cell_node[node_cell[i] + robot_neighbour_offset[26 r + k]]`` is neighbour k of
+    ``NEIGHBOUR_OFFSETS`` (node * 2 + 1 for a bone node, -1 for an empty cell; kind
+    ``neighbour_kind[k]``), and a bone node skips its bone neighbours (no bone-bone springs), as
+    the link list does. Shapes: nodes (V,), cells (all robots' boxes,), offsets (R * 26,)."""
+    i = wp.tid()
+    xi = x[i]
+    vi = v[i]
+    r = node_robot[i]
+    if robot_frozen[r] != 0:
+        hold_frozen_node(i, xi, anchor, x_out, v_out, f_out)
+        return
+    bone = node_body[i]
+    cell = node_cell[i]
+    base = r * 26
+    f = wp.vec3(0.0)
+    k = int(0)
+    while k < 26:
+        packed = cell_node[cell + robot_neighbour_offset[base + k]]
+        if packed >= 0 and (bone < 0 or (packed & 1) == 0):
+            j = packed >> 1
+            kind = neighbour_kind[k]
+            f = f + spring_force_on(xi, vi, x[j], v[j], link_rest[kind], link_stiffness[kind], link_damping[kind])
+        k += 1
+    contact_and_integrate(i, xi, vi, f, node_mass[i], bone, body_contact_mass, gravity, dt, contact, anchor,
                           x_out, v_out, f_out)
 
 

@@ -201,8 +201,17 @@ class GenerationBench:
             "designs_per_s": len(latents) / wall,
             "node_substeps": int(node_substeps),
             "node_substeps_per_s": node_substeps / physics if physics > 0 else None,
+            "cuda_graphs": self.graph_figures(),
             **_peak_memory(self.config.device),
         }
+
+    def graph_figures(self) -> dict | None:
+        """Captures so far and any capture failure of the learner's CUDA graphs (None: eager)."""
+        act, update = self.learner.act_graphs, self.learner.update_graphs
+        if act is None:
+            return None
+        return {"act_captures": act.captures, "act_failed": act.failed,
+                "update_captures": update.captures, "update_failed": update.failed}
 
 
 PHASE_ORDER = ("decode", "compile", "build", "learn_rollout", "learn_rollout_physics", "learn_rollout_controller",

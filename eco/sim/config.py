@@ -122,11 +122,14 @@ class SimConfig:
     """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
     low_height: float = 0.05
     """Height under which a voxel counts as "low" for the low-voxel fraction [m]."""
-    spring_evaluation: Literal["auto", "once", "both_ends"] = "auto"
+    spring_evaluation: Literal["auto", "once", "both_ends", "cells"] = "auto"
     """Lattice update path: ``once`` evaluates each spring once into a buffer and gathers it per
     node (half the arithmetic: faster on CPUs); ``both_ends`` lets every node evaluate its own
-    springs (no per-spring buffer through memory: faster on GPUs); ``auto`` picks ``once`` on CPU
-    and ``both_ends`` on CUDA. Same physics; results differ only by floating-point summation order."""
+    springs from its link list (no per-spring buffer through memory: faster on GPUs); ``cells``
+    is ``both_ends`` with the neighbours looked up in each robot's box of cells instead of a link
+    list (less memory traffic; the same results as ``both_ends``, bit for bit); ``auto`` picks
+    ``once`` on CPU and ``both_ends`` on CUDA. Same physics; ``once`` differs from the others only
+    by floating-point summation order."""
     fault_max_speed: float = 50.0
     """A robot whose node or bone moves faster than this [m/s] is flagged as exploded."""
     fault_max_distance: float = 50.0

@@ -171,7 +171,8 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     joint_offset = [0]
     parts: dict[str, list[np.ndarray]] = {k: [] for k in (
         "voxel_robot", "voxel_bone", "voxel_attached", "voxel_coords", "voxel_position", "voxel_mass", "link_start",
-        "link_packed", "cell_node", "node_cell", "robot_neighbour_offset", "bone_robot", "bone_spec_index", "bone_mass", "bone_com", "bone_inertia", "joint_robot",
+        "link_packed", "cell_node", "node_cell", "robot_neighbour_offset", "bone_robot", "bone_spec_index", "bone_mass",
+        "bone_com", "bone_inertia", "joint_robot",
         "joint_parent", "joint_child", "joint_anchor", "joint_axis", "joint_lower", "joint_upper")}
     roots = []
     placements = []

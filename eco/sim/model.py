@@ -29,7 +29,7 @@ from eco.morph.spec import RobotSpec
 
 from .articulation import HingeGains, add_robot_articulation, capped_hinge_gains
 from .config import SimConfig
-from .layout import PopulationLayout, build_layout, spec_voxel_size
+from .layout import NEIGHBOUR_KIND, PopulationLayout, build_layout, spec_voxel_size
 from .terrain import contact_params
 
 
@@ -118,6 +118,7 @@ class SimModel:
     def _allocate(self) -> None:
         lay, cfg, dev = self.layout, self.config, self.device
         arr = lambda x, dtype: wp.array(np.ascontiguousarray(x), dtype=dtype, device=dev)  # noqa: E731
+        empty_i32 = lambda: np.zeros(0, np.int32)  # noqa: E731
         model = self.newton
         q_start = model.joint_q_start.numpy()
         qd_start = model.joint_qd_start.numpy()
@@ -172,6 +173,15 @@ class SimModel:
         mode = cfg.spring_evaluation
         self.spring_evaluation: str = ("both_ends" if dev.is_cuda else "once") if mode == "auto" else mode
         """``once`` (springs into a buffer, then gathered) or ``both_ends`` (every node its own)."""
+        cells = self.spring_evaluation == "cells"
+        self.node_cell = arr(lay.node_cell if cells else empty_i32(), wp.int32)
+        """(V,) each node's cell in ``cell_node`` (the ``cells`` path only)."""
+        self.cell_node = arr(lay.cell_node if cells else empty_i32(), wp.int32)
+        """(cells,) each robot's box of cells: node * 2 + (1 if bone), -1 empty (the ``cells`` path only)."""
+        self.robot_neighbour_offset = arr(lay.robot_neighbour_offset.reshape(-1) if cells else empty_i32(), wp.int32)
+        """(R * 26,) cell offset of each of a robot's 26 neighbour directions (the ``cells`` path only)."""
+        self.neighbour_kind = arr(NEIGHBOUR_KIND, wp.int32)
+        """(26,) spring kind of each neighbour direction (0 face, 1 edge, 2 corner)."""
         self.spring_count = int(lay.spring_a.shape[0])
         # the once-per-spring path needs the spring list and its incidences
         keep = self.spring_evaluation == "once"

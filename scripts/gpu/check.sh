@@ -13,7 +13,15 @@
 #                     (the shipped 64^3 VAE decoding, 10 s episodes, no overrides) -> generation.log
 #   bench-sim         eco bench sim --device cuda --robots 64 --grid 64 --seconds 1 --profile -> sim.log
 #   tests-slow        pytest -m "cuda and slow" (every paper config for two generations) -> tests-slow.log
+#   tests-graphs      (not in the default) the learner's CUDA-graph tests and the rollouts' sync check
+#                     alone (tests/test_cuda.py -k "replayed or never_synchronise") -> tests-graphs.log
+#   bench-sim-cells   (not in the default) bench-sim with --spring-evaluation cells -> sim-cells.log
+#   generation-eager  (not in the default) bench-generation with cuda_graphs=false: the learner's
+#                     CUDA graphs' share of it -> generation-eager.log
 #   census            (not in the default) eco bench census at 32^3 and 64^3, 500 designs x 10 s -> census.log
+#   share             (not in the default) SHARE_TRIALS (default "2 4") concurrent one-generation trials
+#                     of configs/paper/upright-moe.yaml through eco sweep --device cuda --workers N,
+#                     GPU memory sampled every second by nvidia-smi -> share.log, share-memory-N.csv
 # Files in RESULTS (at most 8 come back from a device call): check.log (the timeline), the
 # logs above, DONE. The last line of each benchmark log is its JSON record.
 set -u
@@ -40,13 +48,38 @@ for step in $steps; do
     bench-sim)
       timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
         --profile --stacks ours > "$results/sim.log" 2>&1 ;;
+    tests-graphs)
+      timeout "${TESTS_TIMEOUT:-900}" $python -m pytest -m cuda -q -rs tests/test_cuda.py -k "replayed or never_synchronise" \
+        > "$results/tests-graphs.log" 2>&1 ;;
+    bench-sim-cells)
+      timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
+        --profile --stacks ours --spring-evaluation cells > "$results/sim-cells.log" 2>&1 ;;
+    generation-eager)
+      timeout "${GENERATION_TIMEOUT:-900}" $python -m eco.cli bench generation --config configs/paper/upright-moe.yaml \
+        --device cuda cuda_graphs=false ${GENERATION_ARGS:-} > "$results/generation-eager.log" 2>&1 ;;
+    share)
+      for n in ${SHARE_TRIALS:-2 4}; do
+        spec="$results/share-$n.yaml"
+        printf 'description: %s concurrent paper trials of one generation\nbase: %s\nseeds: %s\nconditions:\n  paper:\n    description: configs/paper/upright-moe.yaml for one generation\n    overrides: {generations: 1}\n' \
+          "$n" "$PWD/configs/paper/upright-moe.yaml" "$n" > "$spec"
+        nvidia-smi --query-gpu=timestamp,memory.used,utilization.gpu --format=csv -l 1 > "$results/share-memory-$n.csv" 2>&1 &
+        smi=$!
+        start=$(date +%s)
+        timeout "${SHARE_TIMEOUT:-900}" $python -m eco.cli sweep "$spec" --out "/tmp/eco-share-$n" --device cuda --workers "$n" \
+          >> "$results/share.log" 2>&1
+        echo "share $n trials: exit $? after $(( $(date +%s) - start )) s" >> "$results/share.log"
+        kill $smi 2>/dev/null
+        for t in /tmp/eco-share-$n/paper/seed-*/; do
+          [ -f "$t/history.jsonl" ] && echo "$t $(tail -1 "$t/history.jsonl" | $python -c 'import json,sys; r=json.loads(sys.stdin.read()); print(json.dumps(r.get("seconds")))')" >> "$results/share.log"
+        done
+      done ;;
     census)
       for grid in 32 64; do
         timeout "${CENSUS_TIMEOUT:-900}" $python -m eco.cli bench census --grid $grid --designs 500 --seconds 10 \
           --batch 100 --device cuda >> "$results/census.log" 2>&1
       done ;;
     *)
-      say "unknown step $step (tests, bench-generation, bench-sim, tests-slow, census)"; continue ;;
+      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-cells, tests-slow, census, share)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

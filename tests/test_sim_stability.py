@@ -34,13 +34,13 @@ def column_sag_closed_form(config: SimConfig, voxel: float, height: int) -> floa
 def settled_sag(sim, periods: int = 30, settled_from: int = 20) -> float:
     """Mean over periods ``settled_from..periods`` of how much the column's top layer came down
     relative to its bottom layer [m] (the bottom's contact penetration taken out)."""
-    z0 = sim.obs.voxel_position[:, 2].numpy().copy()
+    z0 = sim.obs.voxel_position[:, 2].cpu().numpy().copy()
     top, bottom = z0 > z0.max() - 1e-6, z0 < z0.min() + 1e-6
     sags = []
     for _ in range(periods):
         sim.step()
         assert not sim.obs.robot_frozen.any(), "the column exploded"
-        z = sim.obs.voxel_position[:, 2].numpy()
+        z = sim.obs.voxel_position[:, 2].cpu().numpy()
         sags.append((z0[top].mean() - z0[bottom].mean()) - (z[top].mean() - z[bottom].mean()))
     return float(np.mean(sags[settled_from:]))
 

@@ -206,12 +206,9 @@ class GenerationBench:
         }
 
     def graph_figures(self) -> dict | None:
-        """Captures so far and any capture failure of the learner's CUDA graphs (None: eager)."""
-        act, update = self.learner.act_graphs, self.learner.update_graphs
-        if act is None:
-            return None
-        return {"act_captures": act.captures, "act_failed": act.failed,
-                "update_captures": update.captures, "update_failed": update.failed}
+        """Captures so far and any capture failure of the learner's acting CUDA graphs (None: eager)."""
+        act = self.learner.act_graphs
+        return None if act is None else {"act_captures": act.captures, "act_failed": act.failed}
 
 
 PHASE_ORDER = ("decode", "compile", "build", "learn_rollout", "learn_rollout_physics", "learn_rollout_controller",

@@ -303,50 +303,6 @@ class GraphBatch:
             voxel_count=self.voxel_count[robots],
         )
 
-    def padded(self, bones: int, joints: int, voxels: int) -> "GraphBatch":
-        """This batch with one filler robot appended so that it holds exactly ``bones``, ``joints``
-        and ``voxels`` rows (R + 1 robots): fixed shapes for a captured computation.
-
-        The filler's rows are copies of this batch's rows (finite, in-distribution values: a
-        filler that made a NaN in a forward would make NaN gradients for every robot, since
-        0 * NaN is NaN), its joints link its own bones and its voxels hang off its own bones, so
-        no row of robots 0..R-1 reads it: their outputs are theirs alone, up to float rounding.
-        Needs ``bones`` > this batch's bones (the filler has at least one) and at least this
-        batch's joints and voxels."""
-        b0, j0, v0 = self.total_bone_count, self.total_joint_count, int(self.voxel_robot.shape[0])
-        b, j, v = bones - b0, joints - j0, voxels - v0
-        if b < 1 or j < 0 or v < 0:
-            raise ValueError(f"cannot pad a batch of {b0} bones, {j0} joints and {v0} voxels to {bones}, {joints} "
-                             f"and {voxels}: the filler robot needs at least one bone and no negative row count")
-        dev, i64 = self.device, torch.int64
-
-        def copies(rows: torch.Tensor, count: int, width: int) -> torch.Tensor:
-            if len(rows) == 0:
-                return torch.zeros((count, width), dtype=rows.dtype, device=dev)
-            return rows[torch.arange(count, device=dev) % len(rows)]
-
-        joint_local = torch.arange(j, device=dev)
-        forward = copies(self.edge_features[:j0], j, EDGE_FEATURE_DIM)
-        reverse = copies(self.edge_features[j0:], j, EDGE_FEATURE_DIM)
-        filler = GraphBatch(
-            latent=self.latent[:1],
-            bone_robot=torch.zeros(b, dtype=i64, device=dev),
-            bone_features=copies(self.bone_features, b, BONE_FEATURE_DIM),
-            joint_parent=joint_local % b,
-            joint_child=(joint_local + 1) % b,
-            joint_robot=torch.zeros(j, dtype=i64, device=dev),
-            edge_features=torch.cat([forward, reverse]),
-            voxel_robot=torch.zeros(v, dtype=i64, device=dev),
-            voxel_bone=torch.arange(v, device=dev) % b,
-            voxel_position=copies(self.voxel_position, v, 3),
-            voxel_velocity=copies(self.voxel_velocity, v, 3),
-            voxel_strain=copies(self.voxel_strain, v, 1),
-            bone_count=torch.full((1,), b, dtype=i64, device=dev),
-            joint_count=torch.full((1,), j, dtype=i64, device=dev),
-            voxel_count=torch.full((1,), v, dtype=i64, device=dev),
-        )
-        return GraphBatch.concat([self, filler])
-
     def robot(self, index: int) -> "GraphBatch":
         """The batch of robot ``index`` alone."""
         return self.select([index])

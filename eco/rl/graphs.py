@@ -1,13 +1,17 @@
-"""CUDA graphs of the learner: its acting step (``ActGraphs``: one control step's forward of the
-mixture, the action draw and the critic) and its minibatch step (``UpdateGraphs``: forward,
-backward, gradient clipping and both optimisers' steps), replayed instead of launched operation by
-operation.
+"""CUDA graphs of the learner's acting step: one control step's forward of the mixture, the action
+draw and the critic, replayed instead of launched operation by operation.
 
 Why: the controller's forward is some 2,700 small torch operations per control step (four graph-
 transformer experts with their voxel branches, the gate, the critic), so on a GPU an acting step is
 bound by the host launching them (about 20 ms at the paper's sizes), not by the device running
 them. A population's observation structure is fixed for a whole generation (the same bones,
 joints and voxel sample every step), so the step is captured once per structure and replayed.
+
+The PPO update is not captured: its minibatches hold different robots, so one graph needs them
+padded to one shape (the largest samples' bones together, three times a typical minibatch's in a
+paper generation), and the update is bound by the voxel branch's convolutions, which grow with the
+bones: a captured, padded update took 266.7 s of a paper generation on an H200 against 17.9 s
+eager (2026-12-25, docs/benchmarks.md).
 
 A replay is the same computation as the eager step, bit for bit: the same kernels on the same
 inputs (copied into the graph's input buffers), and the same random numbers, since the learner's
@@ -31,7 +35,6 @@ What a replay assumes, and how it holds:
 from __future__ import annotations
 
 import collections
-import contextlib
 import dataclasses
 import warnings
 from typing import Callable
@@ -39,7 +42,6 @@ from typing import Callable
 import torch
 
 from eco.policy.batch import GraphBatch
-from eco.rl.storage import RolloutSamples
 
 #: Graphs kept per learner (least recently used dropped first): a generation's learning rollouts
 #: (sampled actions with values) and its evaluation rollout (modes, no critic) use one each.
@@ -134,116 +136,3 @@ class ActGraphs:
         return dataclasses.replace(out, **{f.name: (None if getattr(out, f.name) is None else getattr(out, f.name).clone())
                                            for f in dataclasses.fields(out)})
 
-
-# --------------------------------------------------------------------------------- the update
-
-
-def _sample_tensors(samples: RolloutSamples) -> dict[str, torch.Tensor]:
-    """Every tensor of a minibatch, its observations' fields included, by a flat name."""
-    out = {f"observations.{name}": t for name, t in _fields(samples.observations).items()}
-    out.update({f.name: getattr(samples, f.name) for f in dataclasses.fields(RolloutSamples) if f.name != "observations"})
-    return out
-
-
-def _clone_samples(samples: RolloutSamples) -> RolloutSamples:
-    """A copy of ``samples`` in new tensors, with a new ``GraphBatch`` (empty derived-tensor cache)."""
-    observations = GraphBatch(**{name: t.clone() for name, t in _fields(samples.observations).items()})
-    return RolloutSamples(observations=observations, **{f.name: getattr(samples, f.name).clone()
-                                                        for f in dataclasses.fields(RolloutSamples) if f.name != "observations"})
-
-
-class UpdateGraphs:
-    """The learner's minibatch step captured once per minibatch shape and replayed.
-
-    Minibatches of one rollout hold different robots, so their bone and joint counts differ; each
-    is padded to one shape with a filler robot (``GraphBatch.padded``: as many bones, joints and
-    voxels as the ``size`` largest samples of the pool together, plus one bone), which no real
-    robot's rows read and whose rows the losses leave out. The padded step computes the same
-    update as the minibatch alone up to float rounding (matrix products over more rows may sum in
-    another order), and one shape serves every minibatch of a generation's updates.
-
-    ``step(minibatch, rows)`` is the learner's whole minibatch step on a padded minibatch whose
-    first ``rows`` robots count, returning its logs (tensors); ``optimizers`` are made with
-    ``capturable=True`` (their step counts on the device). The first minibatch of a new shape
-    runs eagerly on the capture stream (the warm-up: lazy state, library workspaces), the next
-    ones replay. ``trainable`` is called for the parameters that learn: a change of that set (an
-    expert frozen) means another capture, since a graph steps every parameter it was captured with.
-    """
-
-    def __init__(self, step: Callable, optimizers: Callable, trainable: Callable, device: torch.device):
-        self.step = step
-        self.optimizers = optimizers
-        self.trainable = trainable
-        self.device = torch.device(device)
-        self.stream = torch.cuda.Stream(device=self.device)
-        self.graph: torch.cuda.CUDAGraph | None = None
-        self.inputs: RolloutSamples | None = None
-        self.outputs: dict[str, torch.Tensor] = {}
-        self.key: tuple | None = None
-        self.failed: str | None = None
-        """Why a capture failed (then every minibatch runs eagerly); None while graphs work."""
-        self.captures = 0
-
-    @staticmethod
-    def padding(samples: RolloutSamples, pool: torch.Tensor, size: int) -> tuple[int, int, int]:
-        """(bones, joints, voxels) of every padded minibatch of ``size`` samples drawn from ``pool``:
-        the row counts of the ``size`` largest samples of the pool added up (one more bone for
-        the filler). One host read per update."""
-        obs = samples.observations
-        counts = torch.stack([obs.bone_count[pool], obs.joint_count[pool], obs.voxel_count[pool]])
-        top = counts.topk(size, dim=1).values.sum(dim=1).tolist()
-        return int(top[0]) + 1, int(top[1]), int(top[2])
-
-    def _key(self, padded: RolloutSamples, rows: int) -> tuple:
-        shapes = tuple((name, tuple(t.shape), t.dtype) for name, t in _sample_tensors(padded).items())
-        return shapes, rows, tuple(id(p) for p in self.trainable())
-
-    def clear(self) -> None:
-        """Drop the graph (and its memory pool)."""
-        self.graph, self.inputs, self.outputs, self.key = None, None, {}, None
-
-    def ready(self, padded: RolloutSamples, rows: int) -> bool:
-        """Whether a replay can take this padded minibatch."""
-        return self.failed is None and self.graph is not None and self.key == self._key(padded, rows)
-
-    @contextlib.contextmanager
-    def warmup(self):
-        """Run the enclosed eager step on the capture stream (the warm-up before a capture)."""
-        current = torch.cuda.current_stream(self.device)
-        self.stream.wait_stream(current)
-        with torch.cuda.stream(self.stream):
-            yield
-        current.wait_stream(self.stream)
-
-    def capture(self, padded: RolloutSamples, rows: int) -> None:
-        """Capture the step on ``padded`` (recorded, not run: the optimisers do not move); on an
-        uncapturable operation, warn once and leave every later minibatch eager."""
-        if self.failed is not None:
-            return
-        self.clear()
-        key = self._key(padded, rows)
-        inputs = _clone_samples(padded)
-        for optimizer in self.optimizers():
-            optimizer.zero_grad(set_to_none=True)  # the captured backward allocates the gradients
-        graph = torch.cuda.CUDAGraph()
-        try:
-            with torch.cuda.graph(graph, stream=self.stream):
-                outputs = self.step(inputs, rows)
-        except RuntimeError as error:
-            self.failed = f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
-            warnings.warn(f"the PPO minibatch step could not be captured in a CUDA graph ({self.failed}); "
-                          "updating eagerly from now on", RuntimeWarning, stacklevel=3)
-            for optimizer in self.optimizers():
-                optimizer.zero_grad(set_to_none=True)
-            return
-        torch.cuda.current_stream(self.device).wait_stream(self.stream)
-        self.graph, self.inputs, self.outputs, self.key = graph, inputs, outputs, key
-        self.captures += 1
-
-    def replay(self, padded: RolloutSamples) -> dict[str, torch.Tensor]:
-        """One minibatch step on ``padded`` (same shapes as the captured one); its logs, copied."""
-        inputs = _sample_tensors(self.inputs)
-        for name, t in _sample_tensors(padded).items():
-            inputs[name].copy_(t)
-        self.graph.replay()
-        return {name: value.clone() for name, value in self.outputs.items()}

@@ -16,7 +16,6 @@ diverged design's genotype still takes part in it.
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 from typing import Any
 
@@ -28,7 +27,7 @@ from eco.policy.batch import GraphBatch
 from eco.policy.critic import Critic
 from eco.policy.mixture import MixturePolicy
 from eco.rl.config import PPOConfig
-from eco.rl.graphs import ActGraphs, UpdateGraphs
+from eco.rl.graphs import ActGraphs
 from eco.rl.losses import approx_kl, clip_fraction, clipped_surrogate_loss, explained_variance, normalize
 from eco.rl.storage import RolloutSamples
 
@@ -78,12 +77,8 @@ class PPO:
         # on the networks' device: sampling and minibatch draws then never wait for the device
         # (a CPU generator would copy the probabilities to the host every control step)
         self.generator = torch.Generator(device=device).manual_seed(config.seed)
-        graphed = cuda_graphs and device.type == "cuda"
-        self.act_graphs = ActGraphs(self._act, self.generator) if graphed else None
+        self.act_graphs = ActGraphs(self._act, self.generator) if cuda_graphs and device.type == "cuda" else None
         """The captured acting steps (None: every step eager)."""
-        self.update_graphs = UpdateGraphs(self._gradient_step, lambda: (self.actor_optimizer, self.critic_optimizer),
-                                          self.policy.trainable_parameters, device) if graphed else None
-        """The captured minibatch step (None: every minibatch eager)."""
         self._build_optimizers()
         self.update_count = 0
 
@@ -92,17 +87,12 @@ class PPO:
         # so neither gradients nor weight decay can move it.
         # foreach: torch's multi-tensor AdamW, the same arithmetic per element as the single-tensor
         # loop that is the CPU default (bit for bit) in one call per operation for all parameters
-        # capturable: step counts on the device, so that a CUDA graph can replay the step
-        capturable = self.update_graphs is not None
-        if capturable:
-            self.update_graphs.clear()  # a graph steps the optimisers it was captured with
         self.actor_optimizer = torch.optim.AdamW(
             self.policy.trainable_parameters(), lr=self.config.actor_lr, weight_decay=self.config.weight_decay,
-            foreach=True, capturable=capturable,
+            foreach=True,
         )
         self.critic_optimizer = torch.optim.AdamW(
-            self.critic.parameters(), lr=self.config.critic_lr, weight_decay=self.config.weight_decay, foreach=True,
-            capturable=capturable,
+            self.critic.parameters(), lr=self.config.critic_lr, weight_decay=self.config.weight_decay, foreach=True
         )
 
     # ----------------------------------------------------------------------------- acting
@@ -187,31 +177,20 @@ class PPO:
         self.policy.train()
         self.critic.train()
         micro = config.micro_batch_size
-        size = min(config.batch_size, len(pool))
-        graphs = self.update_graphs if micro is None or micro >= size else None
-        padding = graphs.padding(samples, pool, size) if graphs is not None else None
         for index in self._minibatches(pool):
-            padded = self._padded(samples.select(index), padding) if graphs is not None else None
-            if padded is not None and graphs.ready(padded, size):
-                for name, value in graphs.replay(padded).items():
+            self.actor_optimizer.zero_grad(set_to_none=True)
+            self.critic_optimizer.zero_grad(set_to_none=True)
+            # Eq. 5 over the whole generation's latents (not the minibatch's): the gate alone.
+            diversity = self.policy.diversity_loss(samples.latent)
+            (config.diversity_weight * diversity).backward()
+            log("diversity_loss", diversity.detach())
+            for chunk in index.split(micro or len(index)):
+                # Each chunk's mean loss weighted by its share: the accumulated gradient is the
+                # minibatch-mean gradient, whatever the micro-batch size.
+                for name, value in self._chunk_step(samples.select(chunk), len(chunk) / len(index)).items():
                     log(name, value)
-                continue
-            with graphs.warmup() if padded is not None else contextlib.nullcontext():
-                self.actor_optimizer.zero_grad(set_to_none=True)
-                self.critic_optimizer.zero_grad(set_to_none=True)
-                # Eq. 5 over the whole generation's latents (not the minibatch's): the gate alone.
-                diversity = self.policy.diversity_loss(samples.latent)
-                (config.diversity_weight * diversity).backward()
-                log("diversity_loss", diversity.detach())
-                for chunk in index.split(micro or len(index)):
-                    # Each chunk's mean loss weighted by its share: the accumulated gradient is the
-                    # minibatch-mean gradient, whatever the micro-batch size.
-                    for name, value in self._chunk_step(samples.select(chunk), len(chunk) / len(index)).items():
-                        log(name, value)
-                for name, value in self._clip_and_step().items():
-                    log(name, value)
-            if padded is not None:  # that eager step was the warm-up: the next minibatches replay
-                graphs.capture(padded, size)
+            for name, value in self._clip_and_step().items():
+                log(name, value)
         self.update_count += 1
         totals = torch.stack(list(sums.values())).cpu().tolist()  # one host copy for every statistic
         logs.update({name: total / config.steps_per_epoch for name, total in zip(sums, totals)})
@@ -220,21 +199,19 @@ class PPO:
             logs["gate_entropy"], logs["expert_usage"] = gate_statistics(self.policy.gate_weights(samples.latent))
         return logs
 
-    def _chunk_step(self, batch: RolloutSamples, share: float, rows: int | None = None) -> dict[str, torch.Tensor]:
+    def _chunk_step(self, batch: RolloutSamples, share: float) -> dict[str, torch.Tensor]:
         """Forward and backward of the policy and value losses on ``batch``, each loss weighted by
-        ``share`` (the chunk's part of its minibatch); ``rows``: only the first ``rows`` robots
-        count (the rest is a filler, ``GraphBatch.padded``). Returns the weighted logs."""
+        ``share`` (the chunk's part of its minibatch). Returns the weighted logs."""
         config = self.config
-        keep = slice(None) if rows is None else slice(0, rows)
         distribution = self.policy(batch.observations)
-        log_prob = distribution.log_prob(batch.actions)[keep]
-        entropy = distribution.entropy()[keep]
-        old_log_prob = batch.log_probs[keep]
-        policy_loss = clipped_surrogate_loss(log_prob, old_log_prob, batch.advantages[keep], config.clip_ratio)
+        log_prob = distribution.log_prob(batch.actions)
+        entropy = distribution.entropy()
+        old_log_prob = batch.log_probs
+        policy_loss = clipped_surrogate_loss(log_prob, old_log_prob, batch.advantages, config.clip_ratio)
         # The entropy bonus is subtracted: minimising the loss raises the entropy.
         (share * (policy_loss - config.entropy_weight * entropy.mean())).backward()
-        value = self.critic(batch.observations)[keep]
-        value_loss = config.value_weight * (value - batch.returns[keep]).pow(2).mean()
+        value = self.critic(batch.observations)
+        value_loss = config.value_weight * (value - batch.returns).pow(2).mean()
         (share * value_loss).backward()
         with torch.no_grad():
             return {
@@ -255,34 +232,6 @@ class PPO:
         self.critic_optimizer.step()
         return norms
 
-    def _gradient_step(self, minibatch: RolloutSamples, rows: int) -> dict[str, torch.Tensor]:
-        """One whole minibatch step on a padded minibatch (its first ``rows`` robots count): what
-        ``update_graphs`` captures. Gradients must be None on entry (they are allocated here)."""
-        diversity = self.policy.diversity_loss(minibatch.latent)
-        (self.config.diversity_weight * diversity).backward()
-        logs = {"diversity_loss": diversity.detach()}
-        logs.update(self._chunk_step(minibatch, 1.0, rows))
-        logs.update(self._clip_and_step())
-        return logs
-
-    @staticmethod
-    def _padded(minibatch: RolloutSamples, padding) -> RolloutSamples:
-        """``minibatch`` with the filler robot of ``padding`` (bones, joints, voxels) appended."""
-        bones, joints, voxels = padding
-        observations = minibatch.observations.padded(bones, joints, voxels)
-        extra = observations.total_joint_count - minibatch.observations.total_joint_count
-
-        def one_more(t: torch.Tensor) -> torch.Tensor:
-            return torch.cat([t, t[:1]])
-
-        return RolloutSamples(
-            observations=observations,
-            actions=torch.cat([minibatch.actions, minibatch.actions.new_zeros(extra)]),
-            log_probs=one_more(minibatch.log_probs), values=one_more(minibatch.values),
-            advantages=one_more(minibatch.advantages), returns=one_more(minibatch.returns),
-            valid=one_more(minibatch.valid), latent=minibatch.latent,
-        )
-
     # ----------------------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict[str, Any]:
         """Policy, critic, both optimisers, the generator state and the config."""
@@ -302,9 +251,8 @@ class PPO:
         saved_config = from_dict(PPOConfig, state["config"])
         if saved_config != self.config:
             raise ValueError(f"the checkpoint's PPO config {saved_config} differs from this learner's {self.config}")
-        for graphs in (self.act_graphs, self.update_graphs):
-            if graphs is not None:
-                graphs.clear()
+        if self.act_graphs is not None:
+            self.act_graphs.clear()
         self.policy.load_state_dict(state["policy"])  # also restores which experts are frozen
         self.critic.load_state_dict(state["critic"])
         self._build_optimizers()  # the trainable set may have changed with the frozen flags

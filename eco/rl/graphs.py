@@ -9,9 +9,11 @@ joints and voxel sample every step), so the step is captured once per structure 
 
 The PPO update is not captured: its minibatches hold different robots, so one graph needs them
 padded to one shape (the largest samples' bones together, three times a typical minibatch's in a
-paper generation), and the update is bound by the voxel branch's convolutions, which grow with the
-bones: a captured, padded update took 266.7 s of a paper generation on an H200 against 17.9 s
-eager (2026-12-25, docs/benchmarks.md).
+paper generation), and the update's device time grows with the bones (each bone's U-Net cube is
+convolved forward and backward; unlike the acting step, the update is not mostly launch cost): a
+captured, padded update took 266.7 s of a paper generation on an H200 against 17.9 s eager
+(2026-12-25, docs/benchmarks.md), a ratio the padding alone does not explain; not investigated
+further.
 
 A replay is the same computation as the eager step, bit for bit: the same kernels on the same
 inputs (copied into the graph's input buffers), and the same random numbers, since the learner's

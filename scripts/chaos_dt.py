@@ -5,7 +5,7 @@ PYTHONPATH=. python scripts/chaos_dt.py --designs 20 --out /tmp/audit/chaos.npz 
 For each substep factor k (dt = dt_default / k), every design runs 4 s with two open-loop target
 sequences (square wave +-1.4 rad, period 0.4 s, random phase per hinge; random targets from the
 policy's 5 angles every 0.1 s) and the fitness quantity d_T (horizontal COM distance from the start
-at the end, eco.evo.fitness) is recorded. At the factors of --perturb-at (default 1) the same runs are repeated with the soft
+at the end, eco.tasks.locomotion) is recorded. At the factors of --perturb-at (default 1) the same runs are repeated with the soft
 nodes' initial velocities perturbed by 1e-9 m/s (random directions): the COM separation over time
 and |d_T - d_T'| measure the sensitivity to the initial state.
 """

@@ -37,7 +37,8 @@ def save(out: str) -> None:
         "mixed": ([chain_robot(), chain_robot(bone_count=3, axes=("z", "y")), a_frame_robot(), column_robot()]
                   + synthetic_robots(3, 16, seed=5), SimConfig(), True),
         "potholes_direct": (synthetic_robots(2, 16, seed=2, voxel_size=0.04),
-                            SimConfig(terrain="potholes", voxel_size=0.04, mass_matrix_interval=3), False),
+                            SimConfig(terrain="potholes", voxel_size=0.04, mass_matrix_interval=3,
+                                      torque_limit=10.0), False),
         "both_ends_noproj": ([chain_robot(), column_robot()],
                              SimConfig(spring_evaluation="both_ends", momentum_projection=False,
                                        block_mass_product=False, tissue_damping=0.0), True),

@@ -1,6 +1,6 @@
 """The paper's three quadruped demos stand at zero action (CPU physics).
 
-The pretraining reward (eco.run.pretrain, the paper's Eq. 10) pays for a torso COM above
+The pretraining reward (eco.tasks.demo, the paper's Eq. 10) pays for a torso COM above
 h_min = 0.15 m and a torso up axis within eta_cos of the world's. A demo that sinks or tips over
 at zero action never earns those terms. Each demo starts at 0.20 m (0.22 m at 16^3), rests on
 soft-covered feet, and its joints hold a few kilograms against the 6 N m motors (PD gain 10 N m
@@ -18,8 +18,8 @@ import torch
 
 from eco.morph import QUADRUPED_DEMOS, compile_robot, demo_design
 from eco.run.config import load_run_config
-from eco.run.pretrain import DemoReward, rotate_up
 from eco.sim import build_simulation
+from eco.tasks.demo import DemoRewardConfig, up_z
 
 SECONDS = 3.0
 
@@ -32,14 +32,14 @@ def test_quadruped_demos_stand_at_zero_action(grid):
     sim = build_simulation(specs, config.sim, device="cpu")
     sim.reset()
     root = sim.layout.root_bone
-    weights = DemoReward()
+    weights = DemoRewardConfig()
     zero = torch.zeros(sim.joint_count)
     poses = [sim.obs.bone_pose[root].double().numpy().copy()]
     for _ in range(int(round(SECONDS * config.sim.control_hz))):
         sim.step(zero)
         poses.append(sim.obs.bone_pose[root].double().numpy().copy())
     poses = np.stack(poses)  # (T + 1, 3 robots, 7)
-    height, up = poses[:, :, 2], rotate_up(poses[:, :, 3:7])[..., 2]
+    height, up = poses[:, :, 2], up_z(torch.from_numpy(poses[:, :, 3:7])).numpy()
     start, end = height[0], height[-1]
     assert not sim.obs.robot_frozen.any()
     for r, name in enumerate(QUADRUPED_DEMOS):

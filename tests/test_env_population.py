@@ -1,6 +1,6 @@
-"""``eco.env``: the population environment's contract, its torch rewards against the numpy ones
-(bit for bit), and a rollout through it against the rollout loop it replaced (same trajectory,
-same PPO samples, bit for bit on the CPU)."""
+"""``eco.env``: the population environment's contract, the tasks' torch rewards (``eco.tasks``)
+against their numpy references (``reference_rewards``, bit for bit), and a rollout through it
+against the rollout loop it replaced (same trajectory, same PPO samples, bit for bit on the CPU)."""
 
 from __future__ import annotations
 
@@ -11,17 +11,18 @@ import numpy as np
 import pytest
 import torch
 
-from eco.env import DemoReward, PopulationEnv, StepView, TaskReward, Trajectory
+from eco import tasks
+from eco.env import PopulationEnv, StepView, Trajectory
 from eco.env.observe import ObservationBuilder, fixed_voxel_sample
-from eco.evo import step_rewards
 from eco.policy import Critic, MixturePolicy, action_angles, tiny_policy_config
 from eco.rl import PPO, PPOConfig, RolloutStorage
 from eco.run.generation import population_env, run_episode, store_rollout
-from eco.run.pretrain.config import DemoReward as DemoWeights
-from eco.run.pretrain.reward import demo_rewards
 from eco.sim import SimConfig, build_simulation
 from eco.sim.examples import synthetic_robots
 from eco.tasks import FitnessConfig
+from eco.tasks.demo import DemoReward
+from eco.tasks.demo import DemoRewardConfig as DemoWeights
+from reference_rewards import demo_rewards, step_rewards
 
 torch.set_num_threads(1)
 
@@ -43,6 +44,11 @@ def views(com, low, root=None, angles=None):
             low_fraction=low64[:, t], angles=None if angles is None else torch.as_tensor(angles[t]),
             previous_angles=None if angles is None or t == 0 else torch.as_tensor(angles[t - 1]), step=t,
         )
+
+
+def TaskReward(config):
+    """The registered task's per-step reward under ``config`` (these rewards read no simulation)."""
+    return tasks.get(config.task).reward(config, None)
 
 
 def torch_rewards(reward, *args):
@@ -71,7 +77,7 @@ def test_task_reward_equals_numpy_step_rewards_bit_for_bit(task, measure):
 
 
 def test_exact_sqrt_is_correctly_rounded():
-    from eco.env.rewards import exact_sqrt, norm_rows
+    from eco.tasks.exact import exact_sqrt, norm_rows
 
     rng = np.random.default_rng(0)
     x = rng.uniform(0, 1, 200_000) * 10.0 ** rng.integers(-60, 20, 200_000)

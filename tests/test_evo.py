@@ -1,10 +1,14 @@
 """CMA-ES wrapper and fitness functions against closed forms and hand-made trajectories."""
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
-from eco.evo import LatentSearch, LatentSearchConfig, augmented_fitness, episode_fitness, step_rewards
+from eco import tasks
+from eco.evo import LatentSearch, LatentSearchConfig, augmented_fitness
 from eco.tasks import FitnessConfig
+from reference_rewards import package_step_rewards as step_rewards
 
 
 def sphere_fitness(x, centre):
@@ -76,6 +80,11 @@ def test_state_round_trip_continues_identically():
     sa, _ = a.ask()
     sb, _ = b.ask()
     assert np.array_equal(sa, sb)
+
+
+def episode_fitness(com, config, low_fraction=None):
+    """The registered task's episode fitness of a COM trajectory (..., T+1, 3) [m]."""
+    return tasks.get(config.task).episode_fitness(SimpleNamespace(com=com, low_fraction=low_fraction, rewards=None), config)
 
 
 def line(steps, dx, z=0.2):

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from eco.config import ConfigError, from_dict
-from eco.evo import step_rewards
 from eco.tasks import FitnessConfig
+from reference_rewards import package_step_rewards as step_rewards
 
 A = 0.01  # voxel size [m]
 DISPLACEMENT = FitnessConfig(task="flat", voxel_size=A)

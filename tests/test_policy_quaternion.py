@@ -13,7 +13,7 @@ import torch
 
 from eco.env.observe import VoxelSample, observation_batch
 from eco.policy.batch import BONE_ORIENTATION
-from eco.run.pretrain import rotate_up
+from eco.tasks.demo import up_z
 
 
 def _rotation_wxyz(q):
@@ -87,6 +87,9 @@ def test_observation_holds_the_known_rotations_as_wxyz():
 def test_the_pretraining_reward_reads_the_simulators_xyzw():
     about_x = np.array(_warp_xyzw((1.0, 0.0, 0.0), math.pi / 2))
     tilted = np.array(_warp_xyzw((0.0, 1.0, 0.0), math.pi / 6))
-    assert rotate_up(about_x) == pytest.approx([0.0, -1.0, 0.0], abs=1e-6)
-    assert rotate_up(tilted) == pytest.approx([0.5, 0.0, math.cos(math.pi / 6)], abs=1e-6)
-    assert rotate_up(np.array([0.0, 0.0, 0.0, 1.0])) == pytest.approx([0.0, 0.0, 1.0])
+    # <u_body, z>: the z entry of the body's +z axis in the world (about x by 90 degrees: lying on its side)
+    assert float(up_z(torch.tensor(about_x))) == pytest.approx(0.0, abs=1e-6)
+    assert float(up_z(torch.tensor(tilted))) == pytest.approx(math.cos(math.pi / 6), abs=1e-6)
+    assert float(up_z(torch.tensor([0.0, 0.0, 0.0, 1.0]))) == 1.0
+    upside_down = np.array(_warp_xyzw((1.0, 0.0, 0.0), math.pi))
+    assert float(up_z(torch.tensor(upside_down))) == pytest.approx(-1.0, abs=1e-6)

@@ -97,7 +97,8 @@ def test_default_physics_creates_no_energy_and_flipped_damping_is_caught(terrain
     # freeze, the excess before that is what counts)
     tol = 0.05  # [J]; the default physics sits at <= 0 (it dissipates most of the motor work)
     for ratio, should_pass in ((0.1, True), (-0.1, False)):
-        config = SimConfig(voxel_size=A, terrain=terrain, damping_ratio=ratio)
+        # 10 N m motors on potholes, as the Potholes task has them (eco.tasks.potholes)
+        config = SimConfig(voxel_size=A, terrain=terrain, damping_ratio=ratio, torque_limit=10.0 if terrain == "potholes" else None)
         sim = build_simulation(designs(), config, device="cpu", capture=False)
         seq = random_targets(sim.joint_count, 15, seed=3)
         res = run_audit(sim, lambda p, seq=seq: seq[p], periods=15, record_every=2)

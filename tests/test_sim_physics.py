@@ -123,8 +123,7 @@ def test_targets_beyond_the_limits_are_held_at_the_limits():
 
 def test_potholes_terrain_keeps_the_robot_out_of_the_ground():
     spec = demo_robot("quadruped-bilateral-4dof", grid=16)
-    config = SimConfig(terrain="potholes")
-    assert config.effective_torque_limit() == 10.0
+    config = SimConfig(terrain="potholes", torque_limit=10.0)  # the Potholes task's motors (eco.tasks.potholes)
     sim = build_simulation([spec], config, device="cpu")
     generator = torch.Generator().manual_seed(2)
     for _ in range(10):
@@ -173,7 +172,7 @@ def test_sim_config_loads_strictly_from_a_mapping():
     from eco.config import ConfigError, from_dict
 
     config = from_dict(SimConfig, {"terrain": "potholes", "dt": 2e-4, "torque_limit": None})
-    assert config.terrain == "potholes" and config.effective_torque_limit() == 10.0
+    assert config.terrain == "potholes" and config.effective_torque_limit() == 6.0  # None: DEFAULT_TORQUE_LIMIT
     assert config.substeps_per_period() % config.effective_mass_matrix_interval() == 0 and config.substep_dt() <= 2e-4
     with pytest.raises(ConfigError, match="youngs_modlus"):
         from_dict(SimConfig, {"youngs_modlus": 1.0})

@@ -30,8 +30,7 @@ __all__ = ["Condition", "GenerationData", "Sweep", "Trial", "load_sweeps", "load
 #: The fitness fields a run may write per design, preferred first.
 FITNESS_FIELDS = ("peak_fitness", "fitness")
 
-#: Display names of the paper's tasks (the figures' panel titles).
-TASK_TITLES = {"flat": "Flat Ground", "upright": "Upright Locomotion", "potholes": "Potholes"}
+#: The paper's tasks in the order of its figures' panels (other tasks follow, sorted by name).
 TASK_ORDER = ("flat", "upright", "potholes")
 
 

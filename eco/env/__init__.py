@@ -1,6 +1,7 @@
-"""The population environment (rsl_rl's narrow ``VecEnv`` contract) and its per-step rewards in torch."""
+"""The population environment (rsl_rl's narrow ``VecEnv`` contract); its per-step rewards are the
+tasks' (``eco.tasks``: ``StepView`` -> (R,) float64, in torch on the simulation's device)."""
 
 from eco.env.population import PopulationEnv, Trajectory
-from eco.env.rewards import DemoReward, RewardFn, StepView, TaskReward
+from eco.tasks import RewardFn, StepView
 
-__all__ = ["DemoReward", "PopulationEnv", "RewardFn", "StepView", "TaskReward", "Trajectory"]
+__all__ = ["PopulationEnv", "RewardFn", "StepView", "Trajectory"]

@@ -10,7 +10,7 @@ action indices (``ActStep.actions``, (J,) int64); the environment turns them int
 
 Every episode is ``steps`` control periods long and all robots start and end together: ``dones``
 is True for every robot at the last step, False before. Rewards come from a reward function
-(``eco.env.rewards``) called once per step, in torch on the simulation's device. The trajectory
+(a task's, ``eco.tasks``) called once per step, in torch on the simulation's device. The trajectory
 (COM, root pose, low fraction, target angles, rewards) is accumulated in buffers preallocated on
 the device; ``trajectory()`` copies it to the host once, after the episode. Inside ``reset`` and
 ``step`` nothing waits for the device on CUDA (no ``.item()``, ``.cpu()`` or numpy).
@@ -24,10 +24,12 @@ import numpy as np
 import torch
 
 from eco.env.observe import ObservationBuilder, VoxelSample
-from eco.env.rewards import F64, RewardFn, StepView
 from eco.policy import action_angles
 from eco.policy.batch import GraphBatch
 from eco.policy.mixture import ACTION_ANGLES
+from eco.tasks import RewardFn, StepView
+
+F64 = torch.float64
 
 
 @dataclasses.dataclass

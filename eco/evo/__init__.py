@@ -1,18 +1,6 @@
-"""Evolution over latent genotypes: CMA-ES with elite re-evaluation, fitness, evo-by-demo scores."""
+"""Evolution over latent genotypes: CMA-ES with elite re-evaluation, peak and evo-by-demo fitness."""
 
 from eco.evo.cmaes import LatentSearch, LatentSearchConfig
-from eco.evo.fitness import (
-    augmented_fitness,
-    episode_fitness,
-    peak_fitness,
-    step_rewards,
-)
+from eco.evo.fitness import augmented_fitness, peak_fitness
 
-__all__ = [
-    "LatentSearch",
-    "LatentSearchConfig",
-    "augmented_fitness",
-    "episode_fitness",
-    "peak_fitness",
-    "step_rewards",
-]
+__all__ = ["LatentSearch", "LatentSearchConfig", "augmented_fitness", "peak_fitness"]

@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, Callable, Literal, Mapping
+from typing import Any, Callable, Mapping
 
 import numpy as np
 
@@ -26,6 +26,7 @@ from eco.evo import LatentSearchConfig
 from eco.policy import PolicyConfig, paper_policy_config, reduced_policy_config, tiny_policy_config
 from eco.rl import PPOConfig
 from eco.sim import SimConfig
+from eco import tasks
 from eco.tasks import FitnessConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -132,8 +133,10 @@ class RunConfig:
     the demo prior). ``ppo.seed`` follows it and may not be set otherwise."""
     device: str = "cpu"
     """cpu, cuda or cuda:N (N a GPU index)."""
-    task: Literal["flat", "upright", "potholes"] = "flat"
-    """Flat Ground, Upright Locomotion or Potholes; ``sim.terrain`` and ``fitness.task`` follow it."""
+    task: str = "flat"
+    """The task, by its registered name (``eco.tasks``: flat Flat Ground, upright Upright Locomotion,
+    potholes Potholes, demo the pretraining reward); ``sim.terrain`` and ``fitness.task`` follow it,
+    and the task's torque limit applies where ``sim.torque_limit`` is unset."""
     generations: int = 10
     """Generations to run (a resumed run continues up to this number). Safe to change on a resume
     (edit the run's config.yaml), as are ``device`` and ``torch_threads`` (``RESUME_MAY_CHANGE``);
@@ -241,6 +244,14 @@ def policy_config(config: RunConfig, latent_dim: int) -> PolicyConfig:
     return from_dict(PolicyConfig, merged, "policy")
 
 
+def run_task(config: RunConfig) -> tasks.Task:
+    """The registered task that ``config.task`` names; a ConfigError naming the registered ones if none."""
+    try:
+        return tasks.get(config.task)
+    except tasks.UnknownTaskError as error:
+        raise ConfigError(f"task: {error}") from None
+
+
 #: Keys that ``finalize`` derives, and the key that decides each (``derived_values``).
 DERIVED_KEYS = {
     "sim.terrain": "task",
@@ -255,7 +266,7 @@ def derived_values(config: RunConfig) -> dict[str, Any]:
     """The value of every ``DERIVED_KEYS`` key that ``config``'s deciding keys give."""
     a = config.resolved_voxel_size
     return {
-        "sim.terrain": "potholes" if config.task == "potholes" else "flat",
+        "sim.terrain": run_task(config).terrain,
         "sim.voxel_size": a,
         "fitness.task": config.task,
         "fitness.voxel_size": a,

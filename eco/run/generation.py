@@ -23,9 +23,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from eco.env import PopulationEnv, RewardFn, TaskReward, Trajectory
+from eco import tasks
+from eco.env import PopulationEnv, RewardFn, Trajectory
 from eco.env.observe import VoxelSample, fixed_voxel_sample
-from eco.evo import augmented_fitness, episode_fitness, peak_fitness
+from eco.evo import augmented_fitness, peak_fitness
 from eco.morph import compile_robot, effective_limb_count, mass_bias_fraction, mass_bias_magnitude, mass_bias_metres
 from eco.rl import PPO, RolloutStorage, gate_statistics
 from eco.run.clock import PhaseClock
@@ -36,10 +37,10 @@ DIVERGED = "diverged"
 
 
 def rollout_fitness(trajectory: Trajectory, config: RunConfig) -> np.ndarray:
-    """Task fitness (``eco.evo.episode_fitness``) of each robot of one rollout, shape (R,);
+    """Task fitness (the task's ``episode_fitness``, ``eco.tasks``) of each robot of one rollout, shape (R,);
     NaN where the robot froze (its simulation diverged) or the fitness is not finite."""
     with np.errstate(all="ignore"):
-        scores = np.asarray(episode_fitness(trajectory.com, config.fitness, trajectory.low_fraction), dtype=np.float64)
+        scores = np.asarray(tasks.get(config.fitness.task).episode_fitness(trajectory, config.fitness), dtype=np.float64)
     return np.where(np.asarray(trajectory.frozen, dtype=bool) | ~np.isfinite(scores), np.nan, scores)
 
 
@@ -128,8 +129,8 @@ def run_episode(sim, learner: PPO, sample: VoxelSample, latent: torch.Tensor, st
     """Reset and roll out ``steps`` control steps through a ``PopulationEnv``; fill ``storage``
     with PPO samples if given.
 
-    ``reward_fn`` the per-step reward (``eco.env.rewards``: ``StepView`` -> (R,) float64, in torch
-    on the simulation's device); None: the task's (``TaskReward(config.fitness)``). ``clock`` gets
+    ``reward_fn`` the per-step reward (``eco.tasks.RewardFn``: ``StepView`` -> (R,) float64, in torch
+    on the simulation's device); None: the task's (``eco.tasks``, ``Task.reward``). ``clock`` gets
     ``{phase}_physics`` (the simulator's steps) and ``{phase}_controller`` (observations and
     the controller's actions). ``keep_frames`` k > 0 keeps every robot's voxel positions at
     steps 0, k, 2k, ... (``Trajectory.voxel_frames``, on the device). The controller only acts
@@ -152,8 +153,9 @@ def population_env(sim, sample: VoxelSample, latent: torch.Tensor, steps: int, c
                    phase: str = "rollout") -> PopulationEnv:
     """The ``PopulationEnv`` of a generation's simulation; ``reward_fn`` None: the task's reward;
     ``phase`` the clock's phase of its making (the observation structure) and first episodes."""
-    return PopulationEnv(sim, sample, latent, steps, reward_fn if reward_fn is not None else TaskReward(config.fitness),
-                         clock=clock, phase=phase)
+    if reward_fn is None:
+        reward_fn = tasks.get(config.fitness.task).reward(config.fitness, sim)
+    return PopulationEnv(sim, sample, latent, steps, reward_fn, clock=clock, phase=phase)
 
 
 def roll_out(env: PopulationEnv, learner: PPO, deterministic: bool, storage: RolloutStorage | None = None,
@@ -232,7 +234,7 @@ def record_replay(spec, actions: np.ndarray, config: RunConfig, device: str) -> 
     Returns ``com`` (F, 3) float32 [m], ``offset`` (F, N, 3) float16 voxel position minus the
     frame's COM [m], ``labels`` (N,) uint8, ``voxel_coords`` (N, 3) int32, ``frame_dt`` [s].
     """
-    sim = build_simulation([spec], config.sim, device=device)
+    sim = build_simulation([spec], tasks.get(config.task).sim_config(config.sim), device=device)
     sim.reset()
     every = max(1, config.record.frame_every)
     frames = [sim.obs.voxel_position.cpu().numpy().copy()]
@@ -281,7 +283,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
     if valid_index:
         with phase("build"):
             valid_specs = [specs[i] for i in valid_index]
-            sim = build_simulation(valid_specs, config.sim, device=config.device)
+            sim = build_simulation(valid_specs, tasks.get(config.task).sim_config(config.sim), device=config.device)
             lay = sim.layout
             sim.reset()
             sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(rng))

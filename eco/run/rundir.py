@@ -19,9 +19,9 @@ Fitness fields, per design (n = samples + elites, E = ``ppo.learning_epochs``), 
 ``generations/gen_G.npz`` (float64 arrays, NaN where missing) and in the ``history.jsonl`` record
 (lists, null where missing):
 
-- ``fitness`` (n,): task fitness (``eco.evo.episode_fitness``) of the deterministic evaluation
-  rollout after the generation's learning; NaN where invalid (did not compile, or diverged in the
-  evaluation rollout).
+- ``fitness`` (n,): task fitness (the task's ``episode_fitness``, ``eco.tasks``) of the
+  deterministic evaluation rollout after the generation's learning; NaN where invalid (did not
+  compile, or diverged in the evaluation rollout).
 - ``rollout_fitness`` (n, E + 1): task fitness of every rollout of the generation, the E learning
   rollouts then the evaluation rollout (the last column equals ``fitness``); NaN where the design
   did not compile or froze in that rollout.

@@ -8,6 +8,10 @@ from typing import Literal
 
 from eco.morph.spec import BONE_DENSITY, SOFT_DENSITY
 
+DEFAULT_TORQUE_LIMIT = 6.0
+"""Motor torque limit [N m] of a simulation whose config leaves ``torque_limit`` None and that no
+task set (the reference's motors on flat ground; a task's own default comes from ``eco.tasks``)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class SimConfig:
@@ -74,7 +78,9 @@ class SimConfig:
     contact carries: a soft node's own mass, a bone node's share of its bone's mass among the
     bone's touching nodes (``kernels/contact.py``) [-]."""
     torque_limit: float | None = None
-    """Motor torque limit [N m]; None: 6 N m on flat ground, 10 N m on potholes (the reference)."""
+    """Motor torque limit [N m]; None: the task's (``eco.tasks``: 6 N m, 10 N m on Potholes, the
+    reference's), which a run fills in when it builds its simulations (``Task.sim_config``); a
+    simulation built from a ``SimConfig`` alone uses ``DEFAULT_TORQUE_LIMIT``."""
     joint_target_ke: float = 10.0
     """PD proportional gain toward the target angle [N m / rad]; capped per hinge at
     0.09 I / dt^2 (omega dt <= 0.3) with I the hinge's effective inertia (armature included)."""
@@ -139,10 +145,10 @@ class SimConfig:
         return self.voxel_size
 
     def effective_torque_limit(self) -> float:
-        """Motor torque limit [N m] after applying the terrain default."""
+        """Motor torque limit [N m]: ``torque_limit``, or ``DEFAULT_TORQUE_LIMIT`` where it is None."""
         if self.torque_limit is not None:
             return float(self.torque_limit)
-        return 10.0 if self.terrain == "potholes" else 6.0
+        return DEFAULT_TORQUE_LIMIT
 
     def lattice_constants(self) -> dict[str, tuple[float, float, float]]:
         """Rest length [m], stiffness [N/m] and damping [N s/m] of face, edge and corner links.

@@ -1,5 +1,19 @@
-"""Tasks: the names of the tasks and the settings of their reward and fitness (``FitnessConfig``)."""
+"""Tasks as plug-ins: each one a ``Task`` (terrain, default torque limit, per-step reward in torch,
+episode fitness) registered by name; ``get(name)`` is what the environment, the run and the
+analysis ask.
 
-from eco.tasks.config import TASKS, FitnessConfig
+Built in: ``flat`` (Flat Ground), ``upright`` (Upright Locomotion), ``potholes`` (Potholes), their
+shared progress reward in ``eco.tasks.locomotion``, and ``demo`` (the pretraining reward of evo by
+demo, Eq. 10). A new task is one module: a ``Task`` subclass and ``register(MyTask())``.
+``FitnessConfig`` holds the settings of the locomotion tasks' reward and fitness.
+"""
 
-__all__ = ["TASKS", "FitnessConfig"]
+from eco.tasks.base import RewardFn, StepView, Task, UnknownTaskError, get, names, register, unregister
+from eco.tasks.config import FitnessConfig
+
+# the built-in tasks register themselves on import
+from eco.tasks import demo, flat, potholes, upright  # noqa: E402,F401  (isort: skip)
+
+__all__ = [
+    "FitnessConfig", "RewardFn", "StepView", "Task", "UnknownTaskError", "get", "names", "register", "unregister",
+]

@@ -1,8 +1,8 @@
-"""The settings of a task's reward and fitness, shared by the environment and evolution.
+"""The settings of the locomotion tasks' reward and fitness (``FitnessConfig``).
 
-``FitnessConfig`` is read by ``eco.env.TaskReward`` (the per-step reward in torch, on the
-simulation's device) and by ``eco.evo.fitness`` (its numpy reference and the episode fitness), so
-it lives below both: neither layer imports the other. The formulas are in ``eco.evo.fitness``.
+``FitnessConfig`` is the ``fitness`` block of a run's config. ``task`` names the registered task
+(``eco.tasks.get``); the other fields are read by the locomotion tasks' reward and fitness
+(``eco.tasks.locomotion``, ``eco.tasks.upright``), where the formulas are.
 """
 
 from __future__ import annotations
@@ -10,15 +10,15 @@ from __future__ import annotations
 import dataclasses
 from typing import Literal
 
-TASKS = ("flat", "upright", "potholes")
-
 
 @dataclasses.dataclass(frozen=True)
 class FitnessConfig:
     """Reward and fitness of a task."""
 
-    task: Literal["flat", "upright", "potholes"] = "flat"
-    """Flat Ground, Upright Locomotion (flat ground, posture term) or Potholes."""
+    task: str = "flat"
+    """The registered task (``eco.tasks.names()``: flat Flat Ground, upright Upright Locomotion (flat
+    ground, posture term), potholes Potholes, demo the pretraining reward); a run sets it from its
+    ``task``."""
     voxel_size: float = 0.01
     """Progress is counted in voxels [m per voxel]."""
     reward_floor: float = -0.1
@@ -30,10 +30,10 @@ class FitnessConfig:
     still_measure: Literal["displacement", "progress"] = "displacement"
     """What is compared with ``still_threshold``: "displacement" the length of the COM's 3D step
     (the reference), "progress" the magnitude of the step's horizontal progress |d_{t+1} - d_t|
-    (bouncing in place counts as still); see ``eco.evo.fitness``."""
+    (bouncing in place counts as still); see ``eco.tasks.locomotion``."""
     low_height: float = 0.05
     """Voxels below this height [m] count as low (Upright)."""
     upright_fitness: Literal["continuous", "reference"] = "continuous"
-    """Upright fitness form (see ``eco.evo.fitness``)."""
+    """Upright fitness form (see ``eco.tasks.upright``)."""
     upright_scale: float = 0.25
     """c of the continuous Upright fitness d * c / (f + c)."""

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from eco.analysis.load import TASK_TITLES, Condition, Trial
+from eco import tasks
+from eco.analysis.load import Condition, Trial
 
 #: Per-bone colours (RGB 0..1), cycled; the viewer's palette (viewer/mesh.py), so designs look alike in both.
 BONE_COLORS = np.array([
@@ -67,7 +68,12 @@ def _task_colors(conditions: list[Condition]) -> dict[str, str]:
 
 
 def task_title(task: str) -> str:
-    return TASK_TITLES.get(task, task)
+    """The registered task's title (``Task.title``, "Flat Ground"), or the name itself for a task
+    that this eco does not know (a run directory written with a task of another version)."""
+    try:
+        return tasks.get(task).title
+    except tasks.UnknownTaskError:
+        return task
 
 
 def common_length(trials: list[Trial]) -> int:

@@ -22,36 +22,12 @@ import numpy as np
 from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from eco.rl import PPOConfig
 from eco.sim import SimConfig
+from eco.tasks.demo import DemoRewardConfig
 
 #: The PPO settings of the paper's selected pretraining (Table 6); batch size, steps per epoch
 #: and clipping as the base tasks' (``PPOConfig`` defaults).
 PRETRAIN_PPO = PPOConfig(gamma=0.99, gae_lambda=0.95, entropy_weight=0.01, diversity_weight=0.0,
                          actor_lr=6e-5, critic_lr=6e-5, learning_epochs=1)
-
-
-@dataclasses.dataclass(frozen=True)
-class DemoReward:
-    """Weights and thresholds of the pretraining reward (Eq. 10; see ``eco.run.pretrain.reward``)."""
-
-    move: float = 1.0
-    """w_move: weight of the torso's forward velocity [1 / (m/s)] (the paper fixes it at 1)."""
-    stand: float = 0.005
-    """w_stand: weight of the uprightness indicator (the paper's sweep: 0.005, 0.01, 0.02)."""
-    height: float = 0.005
-    """w_height: weight of the height indicator (the paper's sweep: 0.005, 0.01, 0.02)."""
-    act: float = 1e-4
-    """w_act: weight of the action-smoothness penalty -||a_t - a_{t-1}||^2 [1/rad^2] (the paper's
-    sweep: 1e-4, 5e-4)."""
-    eta_cos: float = 0.9
-    """cos of the largest torso tilt still counted as upright (0.9: about 26 degrees). The paper
-    gives no value."""
-    h_min: float = 0.15
-    """Lowest torso COM height still counted as standing [m] (the paper's default, 0.75 of the
-    demos' 0.20 m start). Used as given, whatever the voxel size."""
-
-    def __post_init__(self) -> None:
-        if not -1.0 <= self.eta_cos <= 1.0:
-            raise ValueError(f"reward.eta_cos must be a cosine in [-1, 1], got {self.eta_cos}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,7 +133,7 @@ class PretrainConfig:
     """Training episode length [s]."""
     voxel_samples: int = 512
     """Voxels per robot fed to the controller (fixed sample, as ``eco.run``'s)."""
-    reward: DemoReward = DemoReward()
+    reward: DemoRewardConfig = DemoRewardConfig()
     """Eq. 10's weights and thresholds."""
     ppo: PPOConfig = PRETRAIN_PPO
     """PPO (the paper's Table 6 values); ``learning_epochs`` is not used (one update per iteration)."""

@@ -38,7 +38,7 @@ import torch
 
 from eco.policy.config import ACTION_ANGLES
 from eco.run.pretrain.config import GaitWarmStart
-from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
+from eco.tasks.demo import TERMS, DemoReward, weighted_terms
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,10 +115,11 @@ def score_gaits(spec, gaits: list[OpenLoopGait], config, steps: int) -> list[dic
     com1 = obs.robot_com.double().cpu().numpy()
     frozen = obs.robot_frozen.cpu().numpy().astype(bool)
     trajectory = SimpleNamespace(root_pose=np.stack(poses, axis=1), actions=np.stack(angles))
-    terms = weighted_terms(reward_components(trajectory, config.reward, 1.0 / config.sim.control_hz, joint_robot),
-                           config.reward)
+    reward = DemoReward(config.reward, 1.0 / config.sim.control_hz, joint_robot)
+    components = reward.episode_components(trajectory.root_pose, trajectory.actions)
+    terms = weighted_terms(components, config.reward)
     total = sum(terms[name] for name in TERMS)
-    up = upright(trajectory.root_pose[:, 1:], config.reward.eta_cos).mean(axis=1)
+    up = components["stand"].mean(axis=1)  # the paper's uprightness test, per gait
     return [{"episode_return": None if frozen[i] else float(total[i].sum()),
              "terms": {name: float(terms[name][i].sum()) for name in TERMS},
              "torso_forward": float(trajectory.root_pose[i, -1, 0] - trajectory.root_pose[i, 0, 0]),

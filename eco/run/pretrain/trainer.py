@@ -49,7 +49,7 @@ from eco import statefile
 from eco.config import ConfigError, to_dict
 from eco.files import atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
-from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
+from eco.tasks.demo import TERMS, DemoReward, weighted_terms
 from eco.run.process import (prepare_process, resume_run_directory, rng_states, set_rng_states, start_run_directory,
                              tensorboard_writer)
 from eco.run.rundir import RunDirectory, well_typed
@@ -105,7 +105,7 @@ def _rollout_summary(trajectory, config: PretrainConfig, joint_robot: np.ndarray
     sum, each component's per-step mean, torso and whole-body forward displacement [m], upright
     fraction (the paper's test), torso height [m]."""
     period = 1.0 / config.sim.control_hz
-    components = reward_components(trajectory, config.reward, period, joint_robot)
+    components = DemoReward(config.reward, period, joint_robot).episode_components(trajectory.root_pose, trajectory.actions)
     terms = weighted_terms(components, config.reward)
     alive = ~np.asarray(trajectory.frozen, dtype=bool)
     out: dict[str, Any] = {"frozen": int((~alive).sum())}
@@ -118,7 +118,7 @@ def _rollout_summary(trajectory, config: PretrainConfig, joint_robot: np.ndarray
     root, com = trajectory.root_pose[alive], trajectory.com[alive]
     out["torso_forward"] = float(np.mean(root[:, -1, 0] - root[:, 0, 0]))
     out["com_forward"] = float(np.mean(com[:, -1, 0] - com[:, 0, 0]))
-    out["upright_fraction"] = float(upright(root[:, 1:], config.reward.eta_cos).mean())
+    out["upright_fraction"] = float(components["stand"][alive].mean())  # the paper's uprightness test
     out["torso_height"] = float(root[:, 1:, 2].mean())
     return out
 
@@ -285,10 +285,7 @@ class Pretraining:
     # ---- rollouts ------------------------------------------------------------------------------
     def _reward_fn(self, joint_robot):
         """The per-step pretraining reward (Eq. 10) in torch for a population whose joints belong
-        to robots ``joint_robot`` (J,): ``eco.env.DemoReward``, equal to the bit to
-        ``eco.run.pretrain.reward.demo_rewards`` of the finished trajectory."""
-        from eco.env import DemoReward
-
+        to robots ``joint_robot`` (J,): ``eco.tasks.demo.DemoReward``."""
         return DemoReward(self.config.reward, 1.0 / self.config.sim.control_hz, joint_robot)
 
     def _bootstrap(self, storage, trajectory) -> torch.Tensor:

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from eco.run.pretrain.reward import upright
+from eco.tasks.demo import upright
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,7 +90,7 @@ def walk_report(expert_path: str | Path, demo: str, grid: int = 16, robots: int 
         com, pose = _rollout(sim, steps, choose)
         report[name] = {
             "com_forward": float(np.mean(com[:, -1, 0] - com[:, 0, 0])),
-            "upright_fraction": float(upright(pose[:, 1:], eta_cos).mean()),
+            "upright_fraction": float(upright(torch.from_numpy(pose[:, 1:]), eta_cos).numpy().mean()),
             "frozen": int(sim.obs.robot_frozen.sum()),
         }
     reference = max(report["zero"]["com_forward"], report["random"]["com_forward"])

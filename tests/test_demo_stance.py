@@ -19,7 +19,8 @@ import torch
 from eco.morph import QUADRUPED_DEMOS, compile_robot, demo_design
 from eco.run.config import load_run_config
 from eco.sim import build_simulation
-from eco.tasks.demo import DemoRewardConfig, up_z
+from eco.tasks.config import DemoRewardConfig
+from eco.tasks.demo_reward import up_z
 
 SECONDS = 3.0
 

@@ -20,9 +20,9 @@ from eco.run.generation import population_env, run_episode, store_rollout
 from eco.sim import SimConfig, build_simulation
 from eco.sim.examples import synthetic_robots
 from eco.tasks import FitnessConfig
-from eco.tasks.demo import DemoReward
-from eco.tasks.demo import DemoRewardConfig as DemoWeights
-from reference_rewards import demo_rewards, step_rewards
+from eco.tasks.config import DemoRewardConfig as DemoWeights
+from eco.tasks.demo_reward import DemoReward
+from reference_rewards import demo_components, demo_rewards, step_rewards
 
 torch.set_num_threads(1)
 
@@ -139,6 +139,24 @@ def test_demo_reward_equals_numpy_demo_rewards_bit_for_bit():
     assert ours.shape == (robots, steps) and np.array_equal(ours, reference)
     stand = reference - weights.move * np.diff(root[:, :, 0].astype(np.float64), axis=1)
     assert len(np.unique(np.round(stand, 6))) > 2, "the indicator and smoothness terms vary"
+
+
+@pytest.mark.parametrize("angle_dtype", [np.float32, np.float64])
+def test_demo_reward_episode_components_equal_numpy_bit_for_bit(angle_dtype):
+    # the pretraining's summaries (float32 angles of the environment) and gait search (float64)
+    rng = np.random.default_rng(11)
+    steps, robots = 20, 4
+    joint_robot = np.array([0, 0, 0, 1, 3, 3], np.int32)  # robot 2 has no joints
+    root = np.concatenate([rng.normal(0, 0.1, (robots, steps + 1, 3)) + [0, 0, 0.15],
+                           random_quaternions(rng, (robots, steps + 1))], axis=-1).astype(np.float32).astype(np.float64)
+    angles = rng.uniform(-1, 1, (steps, joint_robot.size)).astype(np.float32).astype(angle_dtype)
+    weights = DemoWeights(act=5e-4)
+    trajectory = Trajectory(com=None, root_pose=root, low_fraction=None, actions=angles, frozen=None)
+    reference = demo_components(trajectory, weights, 0.1, joint_robot)
+    ours = DemoReward(weights, 0.1, joint_robot).episode_components(root, angles)
+    for name in reference:
+        assert ours[name].dtype == np.float64 and np.array_equal(ours[name], reference[name]), name
+    assert 0 < reference["stand"].mean() < 1 and (reference["act"] < 0).any()
 
 
 def test_demo_reward_hand_computed():

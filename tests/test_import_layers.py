@@ -14,9 +14,11 @@ from how data flows, which the order follows:
 - ``eco.morph`` sits below ``eco.genome``: the VAE's grids are compiled by the morphology
   compiler, but ``eco.genome`` imports ``eco.morph`` (its label vocabulary, the compiler and
   metrics for the VAE's quality figures) and ``eco.morph`` imports nothing of ``eco.genome``.
-- ``eco.tasks`` (the settings of a task's reward and fitness) sits below ``eco.env`` and
-  ``eco.evo``, which both read them; ``eco.env`` (the rsl_rl-style environment over the simulator)
-  sits between ``eco.policy`` and ``eco.rl``.
+- ``eco.tasks`` (the registered tasks: terrain, torque default, per-step reward in torch, episode
+  fitness) sits below ``eco.env``, whose environment calls a task's reward every step, and below
+  ``eco.evo``, ``eco.run`` and ``eco.analysis``, which ask the registry; ``eco.env`` (the
+  rsl_rl-style environment over the simulator) sits between ``eco.policy`` and ``eco.rl``, so it
+  imports neither ``eco.evo`` nor ``eco.run``.
 
 What counts as an import (``imports_of``): every ``import`` and ``from ... import`` statement in
 every module of ``eco/``, ``kernels/`` and ``viewer/``, wherever it stands: at module level, inside

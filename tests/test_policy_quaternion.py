@@ -13,7 +13,7 @@ import torch
 
 from eco.env.observe import VoxelSample, observation_batch
 from eco.policy.batch import BONE_ORIENTATION
-from eco.tasks.demo import up_z
+from eco.tasks.demo_reward import up_z
 
 
 def _rotation_wxyz(q):

@@ -6,7 +6,8 @@ import pytest
 import torch
 
 from eco.env import Trajectory
-from eco.tasks.demo import DemoReward, DemoRewardConfig, up_z
+from eco.tasks.config import DemoRewardConfig
+from eco.tasks.demo_reward import DemoReward, up_z
 from reference_rewards import demo_rewards, rotate_up
 
 

@@ -17,9 +17,10 @@ import dataclasses
 from typing import TYPE_CHECKING, Any, Callable, ClassVar
 
 import numpy as np
-import torch
 
-if TYPE_CHECKING:
+if TYPE_CHECKING:  # torch is loaded where a reward is made (the task modules stay light: see eco.tasks)
+    import torch
+
     from eco.sim.config import SimConfig
     from eco.tasks.config import FitnessConfig
 
@@ -48,7 +49,7 @@ class StepView:
     step: int
 
 
-RewardFn = Callable[[StepView], torch.Tensor]
+RewardFn = Callable[[StepView], "torch.Tensor"]
 """A per-step reward: ``StepView`` -> (R,) float64 rewards of the step."""
 
 

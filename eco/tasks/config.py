@@ -1,8 +1,9 @@
-"""The settings of the locomotion tasks' reward and fitness (``FitnessConfig``).
+"""The settings of the tasks' rewards and fitness: ``FitnessConfig`` and ``DemoRewardConfig``.
 
 ``FitnessConfig`` is the ``fitness`` block of a run's config. ``task`` names the registered task
 (``eco.tasks.get``); the other fields are read by the locomotion tasks' reward and fitness
-(``eco.tasks.locomotion``, ``eco.tasks.upright``), where the formulas are.
+(``eco.tasks.locomotion``, ``eco.tasks.upright``), where the formulas are. ``DemoRewardConfig``
+holds the demo reward's weights (``eco.tasks.demo``), the ``reward`` block of a pretraining config.
 """
 
 from __future__ import annotations
@@ -37,3 +38,29 @@ class FitnessConfig:
     """Upright fitness form (see ``eco.tasks.upright``)."""
     upright_scale: float = 0.25
     """c of the continuous Upright fitness d * c / (f + c)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class DemoRewardConfig:
+    """Weights and thresholds of the demo reward (Eq. 10; see ``eco.tasks.demo``): the ``reward`` block of a
+    pretraining config."""
+
+    move: float = 1.0
+    """w_move: weight of the torso's forward velocity [1 / (m/s)] (the paper fixes it at 1)."""
+    stand: float = 0.005
+    """w_stand: weight of the uprightness indicator (the paper's sweep: 0.005, 0.01, 0.02)."""
+    height: float = 0.005
+    """w_height: weight of the height indicator (the paper's sweep: 0.005, 0.01, 0.02)."""
+    act: float = 1e-4
+    """w_act: weight of the action-smoothness penalty -||a_t - a_{t-1}||^2 [1/rad^2] (the paper's
+    sweep: 1e-4, 5e-4)."""
+    eta_cos: float = 0.9
+    """cos of the largest torso tilt still counted as upright (0.9: about 26 degrees). The paper
+    gives no value."""
+    h_min: float = 0.15
+    """Lowest torso COM height still counted as standing [m] (the paper's default, 0.75 of the
+    demos' 0.20 m start). Used as given, whatever the voxel size."""
+
+    def __post_init__(self) -> None:
+        if not -1.0 <= self.eta_cos <= 1.0:
+            raise ValueError(f"reward.eta_cos must be a cosine in [-1, 1], got {self.eta_cos}")

@@ -10,7 +10,7 @@ import numpy as np
 
 from eco.tasks.base import RewardFn, Task, register
 from eco.tasks.config import FitnessConfig
-from eco.tasks.locomotion import ProgressReward, final_distance
+from eco.tasks.locomotion import final_distance
 
 
 class Flat(Task):
@@ -22,6 +22,8 @@ class Flat(Task):
     torque_limit = 6.0
 
     def reward(self, config: FitnessConfig, sim=None) -> RewardFn:
+        from eco.tasks.progress import ProgressReward  # torch, loaded where a reward is made
+
         return ProgressReward(config)
 
     def episode_fitness(self, trajectory, config: FitnessConfig) -> np.ndarray:

@@ -6,7 +6,7 @@ Inputs are trajectories sampled at the control rate: the whole-body voxel COM c_
 - reward_t = max(reward_floor, (d_{t+1} - d_t) / voxel_size) (progress in voxels per step, -0.1
   at the least), or ``still_penalty`` (-10) instead when the COM moved less than
   ``still_threshold`` (1 mm) in that step: a robot that stands still is punished
-  (``ProgressReward``). What "moved" measures is ``still_measure``. "displacement" (default): the
+  (``eco.tasks.progress.ProgressReward``). What "moved" measures is ``still_measure``. "displacement" (default): the
   length of the COM's 3D step, |c_{t+1} - c_t|, which is what the reference's code tests (the norm
   of the COM's step, z included): a robot bouncing in place moves, so it earns its (zero) progress
   rather than the penalty. "progress": the step's horizontal progress |d_{t+1} - d_t|, the
@@ -18,39 +18,13 @@ Inputs are trajectories sampled at the control rate: the whole-body voxel COM c_
   (``final_distance``) [m].
 
 Upright Locomotion changes both (``eco.tasks.upright``). The reward is computed step by step in
-torch on the simulation's device; the fitness once per rollout in numpy on the host.
+torch on the simulation's device (``eco.tasks.progress``); the fitness once per rollout in numpy
+on the host (here).
 """
 
 from __future__ import annotations
 
 import numpy as np
-import torch
-
-from eco.tasks.base import StepView
-from eco.tasks.config import FitnessConfig
-from eco.tasks.exact import horizontal_distance, norm_rows
-
-STILL_MEASURES = ("displacement", "progress")
-
-
-class ProgressReward:
-    """max(floor, (d_{t+1} - d_t) / voxel_size), the still penalty where the COM moved less than
-    the threshold (see the module docstring; settings from ``config``). Returns (R,) float64."""
-
-    def __init__(self, config: FitnessConfig):
-        if config.still_measure not in STILL_MEASURES:
-            raise ValueError(f"still_measure must be displacement or progress, got {config.still_measure!r}")
-        self.config = config
-
-    def __call__(self, view: StepView) -> torch.Tensor:
-        c = self.config
-        step_progress = horizontal_distance(view.com_after, view.com_start) - horizontal_distance(view.com_before, view.com_start)
-        progress = torch.clamp_min(step_progress / c.voxel_size, c.reward_floor)  # np.maximum, NaN kept
-        if c.still_measure == "progress":
-            moved = step_progress.abs()
-        else:
-            moved = norm_rows(view.com_after - view.com_before)
-        return torch.where(moved < c.still_threshold, c.still_penalty, progress)
 
 
 def final_distance(com: np.ndarray) -> np.ndarray:

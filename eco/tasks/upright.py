@@ -12,18 +12,10 @@ f_t is the fraction of the robot's voxels below ``SimConfig.low_height`` (5 cm) 
 from __future__ import annotations
 
 import numpy as np
-import torch
 
-from eco.tasks.base import RewardFn, StepView, Task, register
+from eco.tasks.base import RewardFn, Task, register
 from eco.tasks.config import FitnessConfig
-from eco.tasks.locomotion import ProgressReward, final_distance
-
-
-class UprightReward(ProgressReward):
-    """The progress reward minus the step's low-voxel fraction f_t. Returns (R,) float64."""
-
-    def __call__(self, view: StepView) -> torch.Tensor:
-        return super().__call__(view) - view.low_fraction
+from eco.tasks.locomotion import final_distance
 
 
 class Upright(Task):
@@ -35,6 +27,8 @@ class Upright(Task):
     torque_limit = 6.0
 
     def reward(self, config: FitnessConfig, sim=None) -> RewardFn:
+        from eco.tasks.progress import UprightReward  # torch, loaded where a reward is made
+
         return UprightReward(config)
 
     def episode_fitness(self, trajectory, config: FitnessConfig) -> np.ndarray:

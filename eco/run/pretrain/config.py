@@ -22,7 +22,7 @@ import numpy as np
 from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from eco.rl import PPOConfig
 from eco.sim import SimConfig
-from eco.tasks.demo import DemoRewardConfig
+from eco.tasks.config import DemoRewardConfig
 
 #: The PPO settings of the paper's selected pretraining (Table 6); batch size, steps per epoch
 #: and clipping as the base tasks' (``PPOConfig`` defaults).

@@ -38,7 +38,7 @@ import torch
 
 from eco.policy.config import ACTION_ANGLES
 from eco.run.pretrain.config import GaitWarmStart
-from eco.tasks.demo import TERMS, DemoReward, weighted_terms
+from eco.tasks.demo_reward import TERMS, DemoReward, weighted_terms
 
 
 @dataclasses.dataclass(frozen=True)

@@ -49,7 +49,7 @@ from eco import statefile
 from eco.config import ConfigError, to_dict
 from eco.files import atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
-from eco.tasks.demo import TERMS, DemoReward, weighted_terms
+from eco.tasks.demo_reward import TERMS, DemoReward, weighted_terms
 from eco.run.process import (prepare_process, resume_run_directory, rng_states, set_rng_states, start_run_directory,
                              tensorboard_writer)
 from eco.run.rundir import RunDirectory, well_typed
@@ -285,7 +285,7 @@ class Pretraining:
     # ---- rollouts ------------------------------------------------------------------------------
     def _reward_fn(self, joint_robot):
         """The per-step pretraining reward (Eq. 10) in torch for a population whose joints belong
-        to robots ``joint_robot`` (J,): ``eco.tasks.demo.DemoReward``."""
+        to robots ``joint_robot`` (J,): ``eco.tasks.demo_reward.DemoReward``."""
         return DemoReward(self.config.reward, 1.0 / self.config.sim.control_hz, joint_robot)
 
     def _bootstrap(self, storage, trajectory) -> torch.Tensor:

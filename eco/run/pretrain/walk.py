@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from eco.tasks.demo import upright
+from eco.tasks.demo_reward import upright
 
 
 @dataclasses.dataclass(frozen=True)

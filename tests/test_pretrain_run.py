@@ -240,7 +240,7 @@ def test_time_limit_bootstrap_ends_the_returns_with_the_value_of_the_last_state(
     run = Pretraining.start(config, tmp_path / "run")
     storage = RolloutStorage()
     trajectory = run_episode(run.sim, run.learner, run.sample, run.latent, config.control_steps, config, False, storage,
-                             run._reward_fn(run.joint_robot))
+                             config.task.reward(None, run.sim))
     value_after = run.learner.values(observation_batch(run.sim, run.sample, run.latent))
     last = run._bootstrap(storage, trajectory)
     samples = storage.finish(last, 0.99, None)
@@ -252,7 +252,7 @@ def test_time_limit_bootstrap_ends_the_returns_with_the_value_of_the_last_state(
     # without it, the last step's return is its reward alone
     terminal = RolloutStorage()
     run_episode(run.sim, run.learner, run.sample, run.latent, config.control_steps, config, False, terminal,
-                run._reward_fn(run.joint_robot))
+                config.task.reward(None, run.sim))
     ended = terminal.finish(None, 0.99, None)
     assert torch.allclose(ended.returns[-robots:], terminal.rewards[-1])
 

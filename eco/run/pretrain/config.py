@@ -23,6 +23,7 @@ from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
 from eco.rl import PPOConfig
 from eco.sim import SimConfig
 from eco.tasks.config import DemoRewardConfig
+from eco.tasks.demo import Demo
 
 #: The PPO settings of the paper's selected pretraining (Table 6); batch size, steps per epoch
 #: and clipping as the base tasks' (``PPOConfig`` defaults).
@@ -164,6 +165,12 @@ class PretrainConfig:
         return self.voxel_size if self.voxel_size is not None else 0.64 / self.grid
 
     @property
+    def task(self) -> Demo:
+        """The demo task (``eco.tasks.demo``) under this config's ``reward`` weights: the
+        pretraining's per-step reward, terrain and motors."""
+        return Demo(self.reward)
+
+    @property
     def generations(self) -> int:
         """``iterations``, under the name ``eco.sweep`` reads a trial's length by."""
         return self.iterations
@@ -211,7 +218,7 @@ def finalize(config: PretrainConfig) -> PretrainConfig:
                           f"{ppo_seed}); drop ppo.seed and choose the trial with seed")
     a = config.resolved_voxel_size
     config = dataclasses.replace(config, voxel_size=a, ppo=dataclasses.replace(config.ppo, seed=ppo_seed),
-                                 sim=dataclasses.replace(config.sim, terrain="flat", voxel_size=a))
+                                 sim=dataclasses.replace(config.sim, terrain=Demo.terrain, voxel_size=a))
     check_substep(config)  # a stiffness whose stable substep is below the bound: refused with the estimate
     return config
 

@@ -97,7 +97,7 @@ def score_gaits(spec, gaits: list[OpenLoopGait], config, steps: int) -> list[dic
     whole body's forward displacement [m], upright fraction and whether it froze."""
     from eco.sim import build_simulation
 
-    sim = build_simulation([spec] * len(gaits), config.sim, device=config.device)
+    sim = build_simulation([spec] * len(gaits), config.task.sim_config(config.sim), device=config.device)
     joint_robot = sim.layout.joint_robot.cpu().numpy()
     per = int(spec.joint_count)
     if np.any(np.diff(joint_robot) < 0) or len(joint_robot) != per * len(gaits):

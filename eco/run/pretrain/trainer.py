@@ -148,7 +148,7 @@ class Pretraining:
         self.policy = MixturePolicy(single).to(device)
         self.critic = Critic(single.critic).to(device)
         self.learner = PPO(self.policy, self.critic, config.ppo)
-        self.sim = build_simulation([self.spec] * config.robots, config.sim, device=config.device)
+        self.sim = build_simulation([self.spec] * config.robots, config.task.sim_config(config.sim), device=config.device)
         self.sim.reset()
         self.sample = fixed_voxel_sample(self.sim, config.voxel_samples,
                                          voxel_sample_generator(np.random.default_rng(self.seeds.voxel_samples)))
@@ -156,14 +156,15 @@ class Pretraining:
         self.joint_robot = self.sim.layout.joint_robot.cpu().numpy()
         v = config.validation
         self.validation_sample_seed, self.validation_action_seed = validation_seeds(config.seed, 2)
-        self.val_sim = build_simulation([self.spec] * v.robots, config.sim, device=config.device)
+        self.val_sim = build_simulation([self.spec] * v.robots, config.task.sim_config(config.sim), device=config.device)
         self.val_sim.reset()
         self.val_sample = fixed_voxel_sample(self.val_sim, config.voxel_samples,
                                              torch.Generator().manual_seed(self.validation_sample_seed))
         self.val_latent = torch.zeros(v.robots, self.latent_dim, device=device)
         self.val_joint_robot = self.val_sim.layout.joint_robot.cpu().numpy()
-        self._train_reward = self._reward_fn(self.sim.layout.joint_robot)
-        self._val_reward = self._reward_fn(self.val_sim.layout.joint_robot)
+        # the per-step reward (Eq. 10) in torch: the demo task's under this config's weights
+        self._train_reward = config.task.reward(None, self.sim)
+        self._val_reward = config.task.reward(None, self.val_sim)
         self.iteration = 0
         self.warm_started = False
         """Whether the gait warm start (``config.warm_start``) has run (it runs once, before iteration 1)."""
@@ -283,11 +284,6 @@ class Pretraining:
         return record, "exact"
 
     # ---- rollouts ------------------------------------------------------------------------------
-    def _reward_fn(self, joint_robot):
-        """The per-step pretraining reward (Eq. 10) in torch for a population whose joints belong
-        to robots ``joint_robot`` (J,): ``eco.tasks.demo_reward.DemoReward``."""
-        return DemoReward(self.config.reward, 1.0 / self.config.sim.control_hz, joint_robot)
-
     def _bootstrap(self, storage, trajectory) -> torch.Tensor:
         """V(s_T) (R,) of the state the rollout ended in, with the last step's ``done`` cleared so
         that the returns use it (``bootstrap_time_limit``); 0 for robots that froze (their samples

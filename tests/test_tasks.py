@@ -35,6 +35,9 @@ def test_the_built_in_tasks_are_registered_with_the_references_terrain_and_motor
         "demo": ("flat", 6.0, "Demo reward"),
     }
     assert all(tasks.get(name).name == name for name in tasks.names())
+    # fitness in metres (a distance), but the demo task's return, which has no unit
+    assert {name: tasks.get(name).fitness_unit for name in tasks.names()} == {
+        "flat": "m", "upright": "m", "potholes": "m", "demo": ""}
 
 
 def test_importing_the_registry_loads_no_torch_and_no_higher_layer():

@@ -48,11 +48,14 @@ def _shown(value, spec: str) -> str:
     return "-" if number is None else format(number, spec)
 
 
-def summary(history: list[dict], run_dir: Path) -> str:
+def summary(history: list[dict], run_dir: Path, unit: str = "m") -> str:
     # best and mean of the evaluation rollout's fitness; peak: the population mean of each design's
     # peak fitness over the generation's rollouts (the paper's curves). A field that is missing or
-    # not a number (a record rebuilt from an older run's arrays has no sigma) shows as "-".
-    lines = [f"{'gen':>4} {'best [m]':>9} {'mean [m]':>9} {'peak [m]':>9} {'valid':>6} {'sigma':>6}"]
+    # not a number (a record rebuilt from an older run's arrays has no sigma) shows as "-". ``unit``
+    # the task's fitness unit (``Task.fitness_unit``).
+    head = {name: f"{name} [{unit}]" if unit else name for name in ("best", "mean", "peak")}
+    after = f" {unit}" if unit else ""
+    lines = [f"{'gen':>4} {head['best']:>9} {head['mean']:>9} {head['peak']:>9} {'valid':>6} {'sigma':>6}"]
     for r in history:
         lines.append(f"{r['generation']:4d} {_shown(r.get('best_fitness'), '.4f'):>9} "
                      f"{_shown(r.get('mean_fitness'), '.4f'):>9} {_shown(r.get('mean_peak_fitness'), '.4f'):>9} "
@@ -62,10 +65,10 @@ def summary(history: list[dict], run_dir: Path) -> str:
     m1 = _number(history[-1].get("mean_fitness")) if history else None
     if len(history) >= 2 and b0 is not None and _number(history[-1].get("best_fitness")) is not None:
         b1 = max(bests)
-        mean = (f"mean fitness {'improved' if m1 > m0 else 'did not improve'} ({m0:.4f} -> {m1:.4f} m)"
+        mean = (f"mean fitness {'improved' if m1 > m0 else 'did not improve'} ({m0:.4f} -> {m1:.4f}{after})"
                 if m0 is not None and m1 is not None else "mean fitness not recorded")
         lines.append(f"best fitness {'improved' if b1 > b0 else 'did not improve'} over generation 0 "
-                     f"({b0:.4f} -> {b1:.4f} m); {mean}")
+                     f"({b0:.4f} -> {b1:.4f}{after}); {mean}")
     lines.append(f"run directory: {run_dir}")
     lines.append(f"view it:       eco view {run_dir}")
     last = history[-1]["generation"] if history else 0
@@ -103,6 +106,7 @@ def _flat(data, prefix=""):
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from eco import tasks
     from eco.files import DiskFullError
 
     started: list = []
@@ -129,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {err}; the run is stopped: free some space, then python -m eco.run --resume {run.dir.path}",
               file=sys.stderr)
         return 3
-    print(summary(history, run.dir.path))
+    print(summary(history, run.dir.path, tasks.get(run.config.task).fitness_unit))
     return 0
 
 

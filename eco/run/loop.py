@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from eco import statefile
+from eco import statefile, tasks
 from eco.config import ConfigError, to_dict
 from eco.evo import LatentSearch
 from eco.files import to_json_line
@@ -293,7 +293,8 @@ class Run:
             while self.generation < self.config.generations:
                 record = self.step(progress)
                 best = record["best_fitness"]
-                head = f"best {best:.4f} m" if best is not None else "no valid design"
+                unit = tasks.get(self.config.task).fitness_unit
+                head = f"best {best:.4f}{' ' + unit if unit else ''}" if best is not None else "no valid design"
                 progress.generation_done(f"{head}, valid {record['valid_fraction']:.2f}")
         except BaseException as err:
             full = self.dir.stop_for(err, resume=f"python -m eco.run --resume {self.dir.path}")

@@ -68,6 +68,8 @@ class Task(abc.ABC):
     """The ground the simulation builds (``SimConfig.terrain``: flat or potholes)."""
     torque_limit: ClassVar[float] = 6.0
     """Motor torque limit [N m] where the config leaves ``sim.torque_limit`` unset (None)."""
+    fitness_unit: ClassVar[str] = "m"
+    """The unit the episode fitness is printed in ("m"; "" for a dimensionless score)."""
 
     @abc.abstractmethod
     def reward(self, config: FitnessConfig, sim: Any) -> RewardFn:

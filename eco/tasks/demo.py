@@ -31,6 +31,7 @@ class Demo(Task):
     title = "Demo reward"
     terrain = "flat"
     torque_limit = 6.0
+    fitness_unit = ""  # a return: a sum of the weighted terms of Eq. 10
 
     def __init__(self, weights: DemoRewardConfig = DemoRewardConfig()):
         self.weights = weights

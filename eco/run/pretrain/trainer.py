@@ -49,7 +49,7 @@ from eco import statefile
 from eco.config import ConfigError, to_dict
 from eco.files import atomic_write_json, atomic_write_text, to_json_line
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
-from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
+from eco.tasks.demo_reward import TERMS, DemoReward, weighted_terms
 from eco.run.process import (prepare_process, resume_run_directory, rng_states, set_rng_states, start_run_directory,
                              tensorboard_writer)
 from eco.run.rundir import RunDirectory, well_typed
@@ -105,7 +105,7 @@ def _rollout_summary(trajectory, config: PretrainConfig, joint_robot: np.ndarray
     sum, each component's per-step mean, torso and whole-body forward displacement [m], upright
     fraction (the paper's test), torso height [m]."""
     period = 1.0 / config.sim.control_hz
-    components = reward_components(trajectory, config.reward, period, joint_robot)
+    components = DemoReward(config.reward, period, joint_robot).episode_components(trajectory.root_pose, trajectory.actions)
     terms = weighted_terms(components, config.reward)
     alive = ~np.asarray(trajectory.frozen, dtype=bool)
     out: dict[str, Any] = {"frozen": int((~alive).sum())}
@@ -118,7 +118,7 @@ def _rollout_summary(trajectory, config: PretrainConfig, joint_robot: np.ndarray
     root, com = trajectory.root_pose[alive], trajectory.com[alive]
     out["torso_forward"] = float(np.mean(root[:, -1, 0] - root[:, 0, 0]))
     out["com_forward"] = float(np.mean(com[:, -1, 0] - com[:, 0, 0]))
-    out["upright_fraction"] = float(upright(root[:, 1:], config.reward.eta_cos).mean())
+    out["upright_fraction"] = float(components["stand"][alive].mean())  # the paper's uprightness test
     out["torso_height"] = float(root[:, 1:, 2].mean())
     return out
 
@@ -148,7 +148,7 @@ class Pretraining:
         self.policy = MixturePolicy(single).to(device)
         self.critic = Critic(single.critic).to(device)
         self.learner = PPO(self.policy, self.critic, config.ppo, cuda_graphs=config.cuda_graphs)
-        self.sim = build_simulation([self.spec] * config.robots, config.sim, device=config.device)
+        self.sim = build_simulation([self.spec] * config.robots, config.task.sim_config(config.sim), device=config.device)
         self.sim.reset()
         self.sample = fixed_voxel_sample(self.sim, config.voxel_samples,
                                          voxel_sample_generator(np.random.default_rng(self.seeds.voxel_samples)))
@@ -156,14 +156,15 @@ class Pretraining:
         self.joint_robot = self.sim.layout.joint_robot.cpu().numpy()
         v = config.validation
         self.validation_sample_seed, self.validation_action_seed = validation_seeds(config.seed, 2)
-        self.val_sim = build_simulation([self.spec] * v.robots, config.sim, device=config.device)
+        self.val_sim = build_simulation([self.spec] * v.robots, config.task.sim_config(config.sim), device=config.device)
         self.val_sim.reset()
         self.val_sample = fixed_voxel_sample(self.val_sim, config.voxel_samples,
                                              torch.Generator().manual_seed(self.validation_sample_seed))
         self.val_latent = torch.zeros(v.robots, self.latent_dim, device=device)
         self.val_joint_robot = self.val_sim.layout.joint_robot.cpu().numpy()
-        self._train_reward = self._reward_fn(self.sim.layout.joint_robot)
-        self._val_reward = self._reward_fn(self.val_sim.layout.joint_robot)
+        # the per-step reward (Eq. 10) in torch: the demo task's under this config's weights
+        self._train_reward = config.task.reward(None, self.sim)
+        self._val_reward = config.task.reward(None, self.val_sim)
         self.iteration = 0
         self.warm_started = False
         """Whether the gait warm start (``config.warm_start``) has run (it runs once, before iteration 1)."""
@@ -283,14 +284,6 @@ class Pretraining:
         return record, "exact"
 
     # ---- rollouts ------------------------------------------------------------------------------
-    def _reward_fn(self, joint_robot):
-        """The per-step pretraining reward (Eq. 10) in torch for a population whose joints belong
-        to robots ``joint_robot`` (J,): ``eco.env.DemoReward``, equal to the bit to
-        ``eco.run.pretrain.reward.demo_rewards`` of the finished trajectory."""
-        from eco.env import DemoReward
-
-        return DemoReward(self.config.reward, 1.0 / self.config.sim.control_hz, joint_robot)
-
     def _bootstrap(self, storage, trajectory) -> torch.Tensor:
         """V(s_T) (R,) of the state the rollout ended in, with the last step's ``done`` cleared so
         that the returns use it (``bootstrap_time_limit``); 0 for robots that froze (their samples

@@ -180,11 +180,12 @@ def test_sim_config_loads_strictly_from_a_mapping():
         from_dict(SimConfig, {"terrain": "mountain"})
 
 
-def test_the_grouped_bone_wrench_reduction_is_the_serial_sum(monkeypatch):
+def test_the_grouped_bone_wrench_reduction_is_the_serial_sum():
     """A 64^3 robot whose bones carry their tissue owns up to about a thousand wrench chunks per
-    bone; the reduction adds them in groups of ``WRENCH_GROUP`` first. The layout's groups cover
-    every bone's chunks without straddling bones, and one period with groups of 32 lands where
-    one group per bone (the serial sum per bone) does, up to float32 rounding."""
+    bone; the reduction adds them in groups of ``SimConfig.wrench_group`` first. The layout's
+    chunks and groups cover every bone's nodes without straddling bones, and one period with the
+    default tiling (chunks of 64 nodes, groups of 32) lands where one group per bone (the serial
+    sum per bone) does, and where chunks of 16 in groups of 8 do, up to float32 rounding."""
     from eco.sim import layout
 
     spec = synthetic_robots(1, 64, seed=0)[0]
@@ -192,22 +193,24 @@ def test_the_grouped_bone_wrench_reduction_is_the_serial_sum(monkeypatch):
     lay = layout.build_layout([spec], config)
     groups = np.diff(lay.body_group_start)
     chunks = np.diff(lay.body_chunk_start)
-    assert chunks.max() > layout.WRENCH_GROUP, "the test needs a bone of more than one group"
-    np.testing.assert_array_equal(groups, -(-chunks // layout.WRENCH_GROUP))  # ceil(chunks / group)
+    assert chunks.max() > config.wrench_group, "the test needs a bone of more than one group"
+    np.testing.assert_array_equal(groups, -(-chunks // config.wrench_group))  # ceil(chunks / group)
     starts = lay.group_start
-    assert starts[0] == 0 and starts[-1] == lay.body_chunk_start[-1] and np.all(np.diff(starts) <= layout.WRENCH_GROUP)
+    assert starts[0] == 0 and starts[-1] == lay.body_chunk_start[-1] and np.all(np.diff(starts) <= config.wrench_group)
     assert set(lay.body_chunk_start.tolist()) <= set(starts.tolist())  # no group straddles two bones
+    nodes_per_bone = np.bincount(lay.voxel_attached[lay.wrench_node], minlength=len(chunks))
+    np.testing.assert_array_equal(chunks, -(-nodes_per_bone // config.wrench_chunk))
 
     targets = torch.from_numpy(np.random.default_rng(3).uniform(-1.4, 1.4, spec.joint_count).astype(np.float32))
 
-    def one_period():
-        sim = build_simulation([spec], config, device="cpu")
+    def one_period(tiling: SimConfig):
+        sim = build_simulation([spec], tiling, device="cpu")
         sim.reset()
         sim.step(targets)
         return sim.obs.voxel_position.clone(), sim.obs.bone_pose.clone()
 
-    grouped = one_period()
-    monkeypatch.setattr(layout, "WRENCH_GROUP", 10**9)  # one group per bone
-    serial = one_period()
-    torch.testing.assert_close(grouped[0], serial[0], rtol=0, atol=2e-6)
-    torch.testing.assert_close(grouped[1], serial[1], rtol=0, atol=2e-6)
+    grouped = one_period(config)
+    for tiling in (SimConfig(wrench_group=10**9), SimConfig(wrench_chunk=16, wrench_group=8)):  # serial per bone; finer
+        other = one_period(tiling)
+        torch.testing.assert_close(grouped[0], other[0], rtol=0, atol=2e-6)
+        torch.testing.assert_close(grouped[1], other[1], rtol=0, atol=2e-6)

@@ -84,6 +84,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="generic_xpbd: XPBD iterations per substep (default 2, Newton's)")
     p.add_argument("--spring-evaluation", default="auto", choices=["auto", "once", "both_ends", "cells"],
                    help="our lattice path (SimConfig.spring_evaluation; auto: once on CPU, both_ends on CUDA)")
+    p.add_argument("--wrench-chunk", type=int, default=None,
+                   help="nodes per chunk of the bone-wrench reduction (SimConfig.wrench_chunk; default the config's)")
+    p.add_argument("--wrench-group", type=int, default=None,
+                   help="chunks per group of the bone-wrench reduction (SimConfig.wrench_group; default the config's)")
     p.add_argument("--no-capture", action="store_true", help="launch kernels directly instead of graph replay")
     p.add_argument("--profile", action="store_true",
                    help="ours: after the timed run, one more period launched kernel by kernel, timed per kernel")
@@ -98,7 +102,9 @@ def _run_ours(args) -> dict:
     from eco.sim import SimConfig, build_simulation
 
     specs, device = worker_setup(args)
-    config = SimConfig(spring_evaluation=args.spring_evaluation)
+    tiling = {name: value for name, value in (("wrench_chunk", args.wrench_chunk), ("wrench_group", args.wrench_group))
+              if value is not None}
+    config = SimConfig(spring_evaluation=args.spring_evaluation, **tiling)
     # a one-robot build and period first: every kernel compiled (or read from Warp's cache) and
     # loaded, so that build_s is the population's own build, not kernel compilation
     t0 = time.perf_counter()
@@ -138,6 +144,8 @@ def _run_ours(args) -> dict:
         "substeps_per_period": sim.substeps,
         "graph": sim.graph is not None,
         "spring_evaluation": sim.spring_evaluation,
+        "wrench_chunk": config.wrench_chunk,
+        "wrench_group": config.wrench_group,
         "launches_per_substep": launches,
         "kernel_load_s": kernel_load_s,
         "build_s": build_s,

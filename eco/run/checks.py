@@ -80,6 +80,8 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "sim.mass_matrix_interval": AT_LEAST_1,
     "sim.mass_matrix_max_age": POSITIVE,
     "sim.start_gap": NON_NEGATIVE,
+    "sim.wrench_chunk": AT_LEAST_1,
+    "sim.wrench_group": AT_LEAST_1,
     "sim.fault_max_speed": POSITIVE,
     "sim.fault_max_distance": POSITIVE,
 }

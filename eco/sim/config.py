@@ -136,6 +136,12 @@ class SimConfig:
     list (less memory traffic; the same results as ``both_ends``, bit for bit); ``auto`` picks
     ``once`` on CPU and ``both_ends`` on CUDA. Same physics; ``once`` differs from the others only
     by floating-point summation order."""
+    wrench_chunk: int = 64
+    """Nodes per chunk of the bone-wrench reduction (its first level, one thread per chunk): a
+    tiling of the device's work; another value changes only the order of the float sums."""
+    wrench_group: int = 32
+    """Chunks per group of the reduction's middle level (one thread per group; a bone's groups are
+    then added by one thread per bone): a tiling, like ``wrench_chunk``."""
     fault_max_speed: float = 50.0
     """A robot whose node or bone moves faster than this [m/s] is flagged as exploded."""
     fault_max_distance: float = 50.0

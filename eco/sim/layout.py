@@ -26,13 +26,9 @@ NEIGHBOUR_OFFSETS = np.array(
 )
 NEIGHBOUR_KIND = (np.abs(NEIGHBOUR_OFFSETS).sum(axis=1) - 1).astype(np.int32)
 
-#: Nodes per chunk of the deterministic two-level reductions (bone wrenches, per-robot sums).
-WRENCH_CHUNK = 64
-#: Chunks per group of the bone-wrench reduction's middle level: a bone's chunks are summed in
-#: groups first, so that no thread sums more than this many items in a row (one 64³ bone with its
-#: tissue owns up to about 1000 chunks, and a thread per bone summing them serially was the
-#: slowest kernel of a substep on the GPU).
-WRENCH_GROUP = 32
+#: Nodes per chunk of the deterministic per-robot sums (``node_chunk_start``); the bone-wrench
+#: reduction's tiling is ``SimConfig.wrench_chunk`` and ``SimConfig.wrench_group``.
+NODE_CHUNK = 64
 
 
 @dataclasses.dataclass
@@ -77,7 +73,7 @@ class PopulationLayout:
     chunk_body: np.ndarray  # (C,) int32
     chunk_start: np.ndarray  # (C+1,) int32 into wrench_node
     body_chunk_start: np.ndarray  # (B+1,) int32 into chunks
-    group_start: np.ndarray  # (G+1,) int32 into chunks: groups of at most WRENCH_GROUP chunks, never straddling two bones
+    group_start: np.ndarray  # (G+1,) int32 into chunks: groups of at most wrench_group chunks, never straddling two bones
     body_group_start: np.ndarray  # (B+1,) int32 into groups
     node_chunk_start: np.ndarray  # (K+1,) int32 node chunks, never straddling two robots
     robot_chunk_start: np.ndarray  # (R+1,) int32 first node chunk of each robot
@@ -260,7 +256,7 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     chunk_body, chunk_start, body_chunk_start = [], [], [0]
     cursor = 0
     for b in range(bone_count):
-        for s in range(0, int(per_bone[b]), WRENCH_CHUNK):
+        for s in range(0, int(per_bone[b]), config.wrench_chunk):
             chunk_body.append(b)
             chunk_start.append(cursor + s)
         cursor += int(per_bone[b])
@@ -268,13 +264,13 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
     chunk_start.append(cursor)
     group_start, body_group_start = [], [0]
     for b in range(bone_count):
-        group_start.extend(range(body_chunk_start[b], body_chunk_start[b + 1], WRENCH_GROUP))
+        group_start.extend(range(body_chunk_start[b], body_chunk_start[b + 1], config.wrench_group))
         body_group_start.append(len(group_start))
     group_start.append(body_chunk_start[-1])
     # node chunks per robot for the per-robot reductions
     node_chunk_start, robot_chunk_start = [], [0]
     for r in range(len(specs)):
-        node_chunk_start.extend(range(voxel_offset[r], voxel_offset[r + 1], WRENCH_CHUNK))
+        node_chunk_start.extend(range(voxel_offset[r], voxel_offset[r + 1], NODE_CHUNK))
         robot_chunk_start.append(len(node_chunk_start))
     node_chunk_start.append(voxel_offset[-1])
     node_local = np.zeros_like(cat["voxel_position"])

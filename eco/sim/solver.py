@@ -87,7 +87,7 @@ class SimSolver:
         before the tissue damping."""
         self.wrench_partial, self.partial_contacts = self.chunk_sums[:2]
         self.group_sums = _wrench_sums(len(lay.group_start) - 1, dev)
-        """The same five added up per group of chunks (G,) (``bone_wrench_group``, ``WRENCH_GROUP``)."""
+        """The same five added up per group of chunks (G,) (``bone_wrench_group``, ``SimConfig.wrench_group``)."""
         self.angular_before_stop = wp.zeros(model.robot_count, wp.vec3, device=dev)
         """(R,) each skeleton's angular momentum before the hinge stops [kg m^2/s]."""
         self.robot_stopped = wp.zeros(model.robot_count, wp.int32, device=dev)

@@ -16,6 +16,8 @@
 #   tests-graphs      (not in the default) the learner's CUDA-graph tests and the rollouts' sync check
 #                     alone (tests/test_cuda.py -k "replayed or never_synchronise") -> tests-graphs.log
 #   bench-sim-cells   (not in the default) bench-sim with --spring-evaluation cells -> sim-cells.log
+#   bench-sim-tiling  (not in the default) bench-sim (no profile) for each "chunk/group" of TILINGS
+#                     (default "16/32 32/32 64/16 64/64 128/32") of the bone-wrench reduction -> tiling.log
 #   generation-eager  (not in the default) bench-generation with cuda_graphs=false: the learner's
 #                     CUDA graphs' share of it -> generation-eager.log
 #   census            (not in the default) eco bench census at 32^3 and 64^3, 500 designs x 10 s -> census.log
@@ -54,6 +56,12 @@ for step in $steps; do
     bench-sim-cells)
       timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
         --profile --stacks ours --spring-evaluation cells > "$results/sim-cells.log" 2>&1 ;;
+    bench-sim-tiling)
+      for tiling in ${TILINGS:-16/32 32/32 64/16 64/64 128/32}; do
+        echo "tiling $tiling" >> "$results/tiling.log"
+        timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
+          --stacks ours --wrench-chunk "${tiling%/*}" --wrench-group "${tiling#*/}" 2>&1 | tail -1 >> "$results/tiling.log"
+      done ;;
     generation-eager)
       timeout "${GENERATION_TIMEOUT:-900}" $python -m eco.cli bench generation --config configs/paper/upright-moe.yaml \
         --device cuda cuda_graphs=false ${GENERATION_ARGS:-} > "$results/generation-eager.log" 2>&1 ;;
@@ -79,7 +87,7 @@ for step in $steps; do
           --batch 100 --device cuda >> "$results/census.log" 2>&1
       done ;;
     *)
-      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-cells, tests-slow, census, share)"; continue ;;
+      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-cells, bench-sim-tiling, tests-slow, census, share)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

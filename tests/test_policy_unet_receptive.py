@@ -134,3 +134,38 @@ def test_receptive_unet_is_the_dense_unet_with_deterministic_segments():
     branch = small_branch(6, (5, 7), 12, 0.2, seed=21)
     with deterministic_segments(True):
         assert_same_function(branch, spread_batch(21, 3, 0.3), rtol=1e-10, atol=1e-12)
+
+
+def _bfloat16_against_float32(device: str) -> None:
+    """The U-Net under ``unet_dtype="bfloat16"`` against the same weights in float32 (float32
+    inputs and weights): outputs agree within 3% and every gradient within 10% of its largest
+    entry (bfloat16 keeps 8 mantissa bits; a weight's gradient sums thousands of rounded
+    products), yet are not bit-equal (autocast is really on), and the
+    output and the gradients stay float32."""
+    config = GraphEncoderConfig(voxel_mlp_widths=(8,), voxel_pooling="unet", unet_channels=(6, 10), grid_cells=16,
+                                grid_half_width=0.2)
+    torch.manual_seed(5)
+    exact = VoxelBranch(config).to(device)
+    rounded = VoxelBranch(dataclasses.replace(config, unet_dtype="bfloat16")).to(device)
+    rounded.load_state_dict(exact.state_dict())
+    batch = spread_batch(11, 4, 0.25, dtype=torch.float32).to(device)
+    reference, reference_grads, _ = outputs_and_gradients(exact, batch, "receptive")
+    out, grads, _ = outputs_and_gradients(rounded, batch, "receptive")
+    assert out.dtype == torch.float32 and all(g.dtype == torch.float32 for g in grads.values())
+    assert not torch.equal(out, reference)
+    scale = reference.abs().max()
+    assert scale > 0
+    assert (out - reference).abs().max() <= 0.03 * scale
+    for name, grad in reference_grads.items():
+        assert (grads[name] - grad).abs().max() <= 0.1 * grad.abs().max() + 1e-8, name
+    with pytest.raises(ValueError, match="unet_dtype"):
+        dataclasses.replace(config, unet_dtype="float16")
+
+
+def test_the_bfloat16_unet_is_the_float32_unet_to_bfloat16_rounding():
+    _bfloat16_against_float32("cpu")
+
+
+@pytest.mark.cuda
+def test_the_bfloat16_unet_is_the_float32_unet_to_bfloat16_rounding_on_cuda():
+    _bfloat16_against_float32("cuda")

@@ -34,6 +34,11 @@ class GraphEncoderConfig:
     """Cells per side of the dense voxel grid (even; "unet" only)."""
     grid_half_width: float = 0.384
     """Half the side of the dense grid [m], centred on the robot COM ("unet" only)."""
+    unet_dtype: Literal["float32", "bfloat16"] = "float32"
+    """"unet" only: the precision of the U-Net's convolutions. ``bfloat16`` runs them under
+    ``torch.autocast`` (weights and gradients stay float32, the output is cast back to float32):
+    on a GPU the convolutions use tensor cores; values agree with float32 to bfloat16's 8-bit
+    mantissa. A different function in the last bits, so it is part of the experiment."""
     sparse_position_input: bool = True
     """"sparse" only: also feed each voxel's position relative to its bone's COM to the voxel MLP
     (the dense grid encodes where a voxel is; segment pooling would otherwise lose it)."""
@@ -53,6 +58,8 @@ class GraphEncoderConfig:
             raise ValueError(f"grid_cells must be even and at least 2, got {self.grid_cells}")
         if not self.grid_half_width > 0:
             raise ValueError(f"grid_half_width must be positive [m], got {self.grid_half_width}")
+        if self.unet_dtype not in ("float32", "bfloat16"):
+            raise ValueError(f"unet_dtype must be float32 or bfloat16, got {self.unet_dtype!r}")
 
 
 def _check_widths(name: str, widths: tuple[int, ...]) -> None:

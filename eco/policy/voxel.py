@@ -139,6 +139,10 @@ class VoxelBranch(nn.Module):
             return self._dense(batch, features)
         return self._at_bones(batch, features)
 
+    def _unet_precision(self, inputs: torch.Tensor):
+        """Autocast to bfloat16 around the U-Net when ``unet_dtype`` asks for it (else a no-op)."""
+        return torch.autocast(inputs.device.type, dtype=torch.bfloat16, enabled=self.config.unet_dtype == "bfloat16")
+
     def _cell(self, position: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Integer cell (N, 3) of positions [m] relative to the robot COM, and whether it is inside."""
         return grid_cells_of(position, self.config.grid_cells, self.config.grid_half_width)
@@ -151,7 +155,9 @@ class VoxelBranch(nn.Module):
         flat = flat_cell(batch.voxel_robot, ijk, cells)
         grid = segment_max(features[inside], flat[inside], robots * cells**3)  # empty cells stay 0
         grid = grid.view(robots, cells, cells, cells, width).permute(0, 4, 1, 2, 3)
-        out = self.unet(grid).permute(0, 2, 3, 4, 1).reshape(robots * cells**3, -1)
+        with self._unet_precision(grid):
+            out = self.unet(grid).to(grid.dtype)
+        out = out.permute(0, 2, 3, 4, 1).reshape(robots * cells**3, -1)
         # Each bone reads the cell containing its COM (clamped into the grid).
         bone_ijk, _ = self._cell(batch.bone_features[:, BONE_COM])
         bone_ijk = bone_ijk.clamp(0, cells - 1)
@@ -170,7 +176,8 @@ class VoxelBranch(nn.Module):
         cell_features = segment_max(features[cubes.order], cubes.run, features.shape[0])  # (V, C): rows past the last run stay 0
         patches = broadcast(cell_features, cubes.cube_run) * cubes.found.to(features.dtype)  # (B * 1000, C)
         patches = patches.view(bones, PATCH_CELLS, PATCH_CELLS, PATCH_CELLS, width).permute(0, 4, 1, 2, 3)
-        out = self.unet.forward_masked(patches, cubes.skip_inside, cubes.up_inside)  # (B, F, 2, 2, 2)
+        with self._unet_precision(patches):
+            out = self.unet.forward_masked(patches, cubes.skip_inside, cubes.up_inside).to(patches.dtype)  # (B, F, 2, 2, 2)
         return out.flatten(2).gather(2, cubes.corner.view(-1, 1, 1).expand(-1, out.shape[1], 1)).squeeze(2)
 
 

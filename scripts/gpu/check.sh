@@ -18,6 +18,8 @@
 #   bench-sim-cells   (not in the default) bench-sim with --spring-evaluation cells -> sim-cells.log
 #   bench-sim-tiling  (not in the default) bench-sim (no profile) for each "chunk/group" of TILINGS
 #                     (default "16/32 32/32 64/16 64/64 128/32") of the bone-wrench reduction -> tiling.log
+#   generation-bf16   (not in the default) bench-generation with the experts' and the critic's U-Nets in
+#                     bfloat16 (policy.*.encoder.unet_dtype=bfloat16) -> generation-bf16.log
 #   generation-eager  (not in the default) bench-generation with cuda_graphs=false: the learner's
 #                     CUDA graphs' share of it -> generation-eager.log
 #   census            (not in the default) eco bench census at 32^3 and 64^3, 500 designs x 10 s -> census.log
@@ -62,6 +64,10 @@ for step in $steps; do
         timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
           --stacks ours --wrench-chunk "${tiling%/*}" --wrench-group "${tiling#*/}" 2>&1 | tail -1 >> "$results/tiling.log"
       done ;;
+    generation-bf16)
+      timeout "${GENERATION_TIMEOUT:-900}" $python -m eco.cli bench generation --config configs/paper/upright-moe.yaml \
+        --device cuda policy.expert.encoder.unet_dtype=bfloat16 policy.critic.encoder.unet_dtype=bfloat16 \
+        ${GENERATION_ARGS:-} > "$results/generation-bf16.log" 2>&1 ;;
     generation-eager)
       timeout "${GENERATION_TIMEOUT:-900}" $python -m eco.cli bench generation --config configs/paper/upright-moe.yaml \
         --device cuda cuda_graphs=false ${GENERATION_ARGS:-} > "$results/generation-eager.log" 2>&1 ;;
@@ -87,7 +93,7 @@ for step in $steps; do
           --batch 100 --device cuda >> "$results/census.log" 2>&1
       done ;;
     *)
-      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-cells, bench-sim-tiling, tests-slow, census, share)"; continue ;;
+      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-cells, bench-sim-tiling, generation-bf16, tests-slow, census, share)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

@@ -54,6 +54,46 @@ def bone_node_kinematics(
     v[i] = wp.spatial_top(twist) + wp.cross(wp.spatial_bottom(twist), p - com)
 
 
+@wp.func
+def add_wrench_node(
+    i: int,
+    com: wp.vec3,
+    node_body: wp.array(dtype=wp.int32),
+    node_mass: wp.array(dtype=float),
+    x: wp.array(dtype=wp.vec3),
+    v_free: wp.array(dtype=wp.vec3),
+    f: wp.array(dtype=wp.vec3),
+    anchor: wp.array(dtype=wp.vec4),
+    force: wp.vec3,
+    torque: wp.vec3,
+    touching: int,
+    mass: float,
+    first: wp.vec3,
+    second: wp.mat33,
+    linear: wp.vec3,
+    angular: wp.vec3,
+):
+    """Node i's share of the bone-wrench partial sums (``bone_wrench_partial``) added to them: a
+    bone node's force, torque about ``com`` and contact; a soft node's mass, first and second
+    moments about ``com`` and spatial momentum. Returns the eight sums in their argument order."""
+    r = x[i] - com
+    if node_body[i] >= 0:
+        fi = f[i]
+        force += fi
+        torque += wp.cross(r, fi)
+        if anchor[i][3] > 0.5:
+            touching += 1
+    else:
+        m = node_mass[i]
+        mv = m * v_free[i]
+        mass += m
+        first += m * r
+        second += m * (wp.dot(r, r) * wp.identity(n=3, dtype=float) - wp.outer(r, r))
+        linear += mv
+        angular += wp.cross(r, mv)
+    return force, torque, touching, mass, first, second, linear, angular
+
+
 @wp.kernel
 def bone_wrench_partial(
     chunk_body: wp.array(dtype=wp.int32),
@@ -78,46 +118,79 @@ def bone_wrench_partial(
     ``kernels.contact``), and the soft nodes' moments about the bone's COM for the implicit tissue
     damping: (sum m r, sum m) as a vec4, sum m (|r|^2 I - r r^T), and the spatial momentum
     (sum m v*, sum m r x v*), r = x - com, v* = ``v_free`` (their velocity before the damping).
+    One thread per chunk, in node order (``add_wrench_node``).
 
     Nodes are sorted by bone and chunks never straddle two bones; summing in a fixed order makes
     the reduction deterministic (no float atomics).
     """
     c = wp.tid()
     com = wp.transform_get_translation(body_q[chunk_body[c]])
-    force = wp.vec3(0.0)
-    torque = wp.vec3(0.0)
-    touching = int(0)
-    mass = float(0.0)
-    first = wp.vec3(0.0)
-    second = wp.mat33(0.0)
-    linear = wp.vec3(0.0)
-    angular = wp.vec3(0.0)
-    eye = wp.identity(n=3, dtype=float)
+    force, torque, touching = wp.vec3(0.0), wp.vec3(0.0), int(0)
+    mass, first, second = float(0.0), wp.vec3(0.0), wp.mat33(0.0)
+    linear, angular = wp.vec3(0.0), wp.vec3(0.0)
     t = chunk_start[c]
     end = chunk_start[c + 1]
     while t < end:  # a while loop: Warp's runtime ``range`` costs more per iteration on CPUs
-        i = wrench_node[t]
-        r = x[i] - com
-        if node_body[i] >= 0:
-            fi = f[i]
-            force += fi
-            torque += wp.cross(r, fi)
-            if anchor[i][3] > 0.5:
-                touching += 1
-        else:
-            m = node_mass[i]
-            mv = m * v_free[i]
-            mass += m
-            first += m * r
-            second += m * (wp.dot(r, r) * eye - wp.outer(r, r))
-            linear += mv
-            angular += wp.cross(r, mv)
+        force, torque, touching, mass, first, second, linear, angular = add_wrench_node(
+            wrench_node[t], com, node_body, node_mass, x, v_free, f, anchor,
+            force, torque, touching, mass, first, second, linear, angular)
         t += 1
     partial[c] = wp.spatial_vector(force, torque)
     partial_contacts[c] = touching
     partial_soft_mass[c] = wp.vec4(first[0], first[1], first[2], mass)
     partial_soft_second[c] = second
     partial_soft_momentum[c] = wp.spatial_vector(linear, angular)
+
+
+@wp.kernel
+def bone_wrench_partial_block(
+    chunk_body: wp.array(dtype=wp.int32),
+    chunk_start: wp.array(dtype=wp.int32),
+    wrench_node: wp.array(dtype=wp.int32),
+    node_body: wp.array(dtype=wp.int32),
+    node_mass: wp.array(dtype=float),
+    x: wp.array(dtype=wp.vec3),
+    v_free: wp.array(dtype=wp.vec3),
+    f: wp.array(dtype=wp.vec3),
+    anchor: wp.array(dtype=wp.vec4),
+    body_q: wp.array(dtype=wp.transform),
+    partial: wp.array(dtype=wp.spatial_vector),
+    partial_contacts: wp.array(dtype=wp.int32),
+    partial_soft_mass: wp.array(dtype=wp.vec4),
+    partial_soft_second: wp.array(dtype=wp.mat33),
+    partial_soft_momentum: wp.array(dtype=wp.spatial_vector),
+):
+    """``bone_wrench_partial`` with a block of threads per chunk (``wp.launch_tiled``): lane k
+    sums the chunk's nodes k, k + block, k + 2 block, ... and the block adds the lanes' sums
+    (``wp.tile_sum``, a tree in a fixed order for a given block size, no atomics). Adjacent lanes
+    read adjacent nodes, and a chunk can be long without one thread walking it alone. On the CPU
+    a block is one thread, so the sums are ``bone_wrench_partial``'s, bit for bit."""
+    c, lane = wp.tid()
+    com = wp.transform_get_translation(body_q[chunk_body[c]])
+    force, torque, touching = wp.vec3(0.0), wp.vec3(0.0), int(0)
+    mass, first, second = float(0.0), wp.vec3(0.0), wp.mat33(0.0)
+    linear, angular = wp.vec3(0.0), wp.vec3(0.0)
+    t = chunk_start[c] + lane
+    end = chunk_start[c + 1]
+    while t < end:
+        force, torque, touching, mass, first, second, linear, angular = add_wrench_node(
+            wrench_node[t], com, node_body, node_mass, x, v_free, f, anchor,
+            force, torque, touching, mass, first, second, linear, angular)
+        t += wp.block_dim()
+    force = wp.tile_sum(wp.tile(force, preserve_type=True))[0]
+    torque = wp.tile_sum(wp.tile(torque, preserve_type=True))[0]
+    touching = wp.tile_sum(wp.tile(touching))[0]
+    mass = wp.tile_sum(wp.tile(mass))[0]
+    first = wp.tile_sum(wp.tile(first, preserve_type=True))[0]
+    second = wp.tile_sum(wp.tile(second, preserve_type=True))[0]
+    linear = wp.tile_sum(wp.tile(linear, preserve_type=True))[0]
+    angular = wp.tile_sum(wp.tile(angular, preserve_type=True))[0]
+    if lane == 0:
+        partial[c] = wp.spatial_vector(force, torque)
+        partial_contacts[c] = touching
+        partial_soft_mass[c] = wp.vec4(first[0], first[1], first[2], mass)
+        partial_soft_second[c] = second
+        partial_soft_momentum[c] = wp.spatial_vector(linear, angular)
 
 
 @wp.func

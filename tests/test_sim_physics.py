@@ -214,3 +214,27 @@ def test_the_grouped_bone_wrench_reduction_is_the_serial_sum():
         other = one_period(tiling)
         torch.testing.assert_close(grouped[0], other[0], rtol=0, atol=2e-6)
         torch.testing.assert_close(grouped[1], other[1], rtol=0, atol=2e-6)
+
+
+def test_the_block_wrench_reduction_is_the_thread_reduction_on_the_cpu():
+    """``SimConfig.wrench_threads`` > 1 launches ``bone_wrench_partial_block`` (a block of threads
+    per chunk, a tree over the lanes' sums on a GPU); on the CPU a block is one thread, so two
+    periods of a 32^3 robot and two chains match the one-thread-per-chunk reduction bit for bit
+    (the two kernels share ``add_wrench_node``), and the block path really ran."""
+    from eco.bench.profile import launch_counts
+
+    specs = synthetic_robots(1, 32, seed=1) + [chain_robot(), chain_robot(bone_count=3, axes=("z", "y"))]
+    targets = [torch.from_numpy(np.random.default_rng(k).uniform(-1.4, 1.4, sum(s.joint_count for s in specs))
+                                .astype(np.float32)) for k in range(2)]
+
+    def two_periods(config: SimConfig):
+        sim = build_simulation(specs, config, device="cpu", capture=False)
+        sim.reset()
+        counts = launch_counts(lambda: [sim.step(t) for t in targets])
+        return sim.obs.voxel_position.clone(), sim.obs.bone_pose.clone(), counts
+
+    thread = two_periods(SimConfig())
+    block = two_periods(SimConfig(wrench_threads=64))
+    assert torch.equal(thread[0], block[0]) and torch.equal(thread[1], block[1])
+    assert any("bone_wrench_partial_block" in name for name in block[2])
+    assert not any("bone_wrench_partial_block" in name for name in thread[2])

@@ -88,6 +88,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="nodes per chunk of the bone-wrench reduction (SimConfig.wrench_chunk; default the config's)")
     p.add_argument("--wrench-group", type=int, default=None,
                    help="chunks per group of the bone-wrench reduction (SimConfig.wrench_group; default the config's)")
+    p.add_argument("--wrench-threads", type=int, default=None,
+                   help="threads per chunk of the bone-wrench reduction (SimConfig.wrench_threads; default the config's)")
     p.add_argument("--no-capture", action="store_true", help="launch kernels directly instead of graph replay")
     p.add_argument("--profile", action="store_true",
                    help="ours: after the timed run, one more period launched kernel by kernel, timed per kernel")
@@ -102,8 +104,8 @@ def _run_ours(args) -> dict:
     from eco.sim import SimConfig, build_simulation
 
     specs, device = worker_setup(args)
-    tiling = {name: value for name, value in (("wrench_chunk", args.wrench_chunk), ("wrench_group", args.wrench_group))
-              if value is not None}
+    tiling = {name: value for name, value in (("wrench_chunk", args.wrench_chunk), ("wrench_group", args.wrench_group),
+                                              ("wrench_threads", args.wrench_threads)) if value is not None}
     config = SimConfig(spring_evaluation=args.spring_evaluation, **tiling)
     # a one-robot build and period first: every kernel compiled (or read from Warp's cache) and
     # loaded, so that build_s is the population's own build, not kernel compilation
@@ -146,6 +148,7 @@ def _run_ours(args) -> dict:
         "spring_evaluation": sim.spring_evaluation,
         "wrench_chunk": config.wrench_chunk,
         "wrench_group": config.wrench_group,
+        "wrench_threads": config.wrench_threads,
         "launches_per_substep": launches,
         "kernel_load_s": kernel_load_s,
         "build_s": build_s,

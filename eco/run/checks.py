@@ -82,6 +82,7 @@ RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
     "sim.start_gap": NON_NEGATIVE,
     "sim.wrench_chunk": AT_LEAST_1,
     "sim.wrench_group": AT_LEAST_1,
+    "sim.wrench_threads": AT_LEAST_1,
     "sim.fault_max_speed": POSITIVE,
     "sim.fault_max_distance": POSITIVE,
 }

@@ -142,6 +142,11 @@ class SimConfig:
     wrench_group: int = 32
     """Chunks per group of the reduction's middle level (one thread per group; a bone's groups are
     then added by one thread per bone): a tiling, like ``wrench_chunk``."""
+    wrench_threads: int = 1
+    """Threads per chunk of the reduction's first level: 1, one thread sums a chunk's nodes in
+    order (``bone_wrench_partial``); more, a block of that many threads strides over the chunk
+    and adds its lanes' sums in a tree (``bone_wrench_partial_block``; on the CPU a block is one
+    thread, so the same bits as 1). Like the tiling, it changes only the order of the sums."""
     fault_max_speed: float = 50.0
     """A robot whose node or bone moves faster than this [m/s] is flagged as exploded."""
     fault_max_distance: float = 50.0

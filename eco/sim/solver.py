@@ -135,10 +135,15 @@ class SimSolver:
                       inputs=[*node_inputs, m.link_start, m.link_packed, m.link_rest, m.link_stiffness,
                               m.link_damping, m.gravity, *contact_inputs],
                       outputs=[state_out.x, state_out.v, self.node_force])
-        wp.launch(coupling.bone_wrench_partial, dim=m.chunk_body.shape[0], device=dev,
-                  inputs=[m.chunk_body, m.chunk_start, m.wrench_node, m.node_body, m.node_mass, x, state_out.v,
-                          self.node_force, contact.anchor, s_in.body_q],
-                  outputs=self.chunk_sums)
+        partial_inputs = [m.chunk_body, m.chunk_start, m.wrench_node, m.node_body, m.node_mass, x, state_out.v,
+                          self.node_force, contact.anchor, s_in.body_q]
+        threads = m.config.wrench_threads
+        if threads > 1:
+            wp.launch_tiled(coupling.bone_wrench_partial_block, dim=[m.chunk_body.shape[0]], block_dim=threads,
+                            device=dev, inputs=partial_inputs, outputs=self.chunk_sums)
+        else:
+            wp.launch(coupling.bone_wrench_partial, dim=m.chunk_body.shape[0], device=dev, inputs=partial_inputs,
+                      outputs=self.chunk_sums)
         wp.launch(coupling.bone_wrench_group, dim=m.group_start.shape[0] - 1, device=dev,
                   inputs=[m.group_start, *self.chunk_sums], outputs=self.group_sums)
         wp.launch(coupling.bone_wrench_sum, dim=m.body_count, device=dev,

@@ -16,8 +16,9 @@
 #   tests-graphs      (not in the default) the learner's CUDA-graph tests and the rollouts' sync check
 #                     alone (tests/test_cuda.py -k "replayed or never_synchronise") -> tests-graphs.log
 #   bench-sim-cells   (not in the default) bench-sim with --spring-evaluation cells -> sim-cells.log
-#   bench-sim-tiling  (not in the default) bench-sim (no profile) for each "chunk/group" of TILINGS
-#                     (default "16/32 32/32 64/16 64/64 128/32") of the bone-wrench reduction -> tiling.log
+#   bench-sim-tiling  (not in the default) bench-sim (no profile) for each "chunk/group/threads" of
+#                     TILINGS (SimConfig.wrench_chunk, wrench_group, wrench_threads; default below) of
+#                     the bone-wrench reduction -> tiling.log
 #   generation-bf16   (not in the default) bench-generation with the experts' and the critic's U-Nets in
 #                     bfloat16 (policy.*.encoder.unet_dtype=bfloat16) -> generation-bf16.log
 #   generation-eager  (not in the default) bench-generation with cuda_graphs=false: the learner's
@@ -59,10 +60,12 @@ for step in $steps; do
       timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
         --profile --stacks ours --spring-evaluation cells > "$results/sim-cells.log" 2>&1 ;;
     bench-sim-tiling)
-      for tiling in ${TILINGS:-16/32 32/32 64/16 64/64 128/32}; do
+      for tiling in ${TILINGS:-64/32/1 16/32/1 32/32/1 64/64/1 128/32/1 256/16/64 512/16/128 1024/8/128}; do
+        IFS=/ read -r chunk group threads <<< "$tiling"
         echo "tiling $tiling" >> "$results/tiling.log"
         timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
-          --stacks ours --wrench-chunk "${tiling%/*}" --wrench-group "${tiling#*/}" 2>&1 | tail -1 >> "$results/tiling.log"
+          --stacks ours --wrench-chunk "$chunk" --wrench-group "$group" --wrench-threads "$threads" 2>&1 | tail -1 \
+          >> "$results/tiling.log"
       done ;;
     generation-bf16)
       timeout "${GENERATION_TIMEOUT:-900}" $python -m eco.cli bench generation --config configs/paper/upright-moe.yaml \

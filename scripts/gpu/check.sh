@@ -23,7 +23,7 @@
 #                     bfloat16 (policy.*.encoder.unet_dtype=bfloat16) -> generation-bf16.log
 #   generation-eager  (not in the default) bench-generation with cuda_graphs=false: the learner's
 #                     CUDA graphs' share of it -> generation-eager.log
-#   census            (not in the default) eco bench census at 32^3 and 64^3, 500 designs x 10 s -> census.log
+#   census            (not in the default) eco bench census at CENSUS_GRIDS (default 16 32 64), 500 designs x 10 s -> census.log
 #   share             (not in the default) SHARE_TRIALS (default "2 4") concurrent one-generation trials
 #                     of configs/paper/upright-moe.yaml through eco sweep --device cuda --workers N,
 #                     GPU memory sampled every second by nvidia-smi -> share.log, share-memory-N.csv
@@ -91,7 +91,7 @@ for step in $steps; do
         done
       done ;;
     census)
-      for grid in 32 64; do
+      for grid in ${CENSUS_GRIDS:-16 32 64}; do
         timeout "${CENSUS_TIMEOUT:-900}" $python -m eco.cli bench census --grid $grid --designs 500 --seconds 10 \
           --batch 100 --device cuda >> "$results/census.log" 2>&1
       done ;;

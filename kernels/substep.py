@@ -73,13 +73,13 @@ def hinge_stops(
     momentum_before: wp.array(dtype=wp.vec3),
     joint_q: wp.array(dtype=float),
     joint_qd: wp.array(dtype=float),
-    robot_stopped: wp.array(dtype=wp.int32),
+    robot_stopped: wp.array(dtype=wp.bool),
 ):
     """After the articulation step, robot r: its skeleton's angular momentum from the step's
     ``body_q`` / ``body_qd`` into ``momentum_before[r]`` [kg m^2/s], then the hard stop of each of
     its hinges on ``joint_q`` / ``joint_qd`` (``hinge_limit_stop``; none for a frozen robot);
-    ``robot_stopped[r]`` is 1 when one stopped, else 0. The bones' poses and twists still are the
-    step's: the forward kinematics of the stopped joints follows."""
+    ``robot_stopped[r]`` is True when one stopped. The bones' poses and twists still are the
+    step's: the forward kinematics of the stopped robots follows (``robot_stopped`` is its mask)."""
     r = wp.tid()
     momentum_before[r] = skeleton_angular_momentum(r, bone_start, body_mass, body_inertia, body_q, body_qd)
     stopped = int(0)
@@ -87,7 +87,7 @@ def hinge_stops(
         for j in range(joint_start[r], joint_start[r + 1]):
             if hinge_limit_stop(j, joint_coord, joint_dof, joint_lower, joint_upper, joint_q, joint_qd) != 0:
                 stopped = 1
-    robot_stopped[r] = stopped
+    robot_stopped[r] = stopped != 0
 
 
 @wp.kernel
@@ -100,7 +100,7 @@ def correct_momenta_and_hold_frozen(
     body_mass: wp.array(dtype=float),
     body_inertia: wp.array(dtype=wp.mat33),
     momentum_before: wp.array(dtype=wp.vec3),
-    robot_stopped: wp.array(dtype=wp.int32),
+    robot_stopped: wp.array(dtype=wp.bool),
     project: int,
     predicted: wp.array(dtype=wp.vec3),
     robot_frozen: wp.array(dtype=wp.int32),
@@ -122,7 +122,7 @@ def correct_momenta_and_hold_frozen(
         hold_frozen_robot(r, coord_start, dof_start, bone_start, joint_q_saved, body_q_saved, joint_q, joint_qd,
                           body_q, body_qd)
     else:
-        if robot_stopped[r] != 0:
+        if robot_stopped[r]:
             restore_skeleton_angular_momentum(r, bone_start, root_bone, root_dof, body_mass, body_inertia, body_q,
                                               momentum_before[r], body_qd, joint_qd)
         if project != 0:

@@ -90,8 +90,9 @@ class SimSolver:
         """The same five added up per group of chunks (G,) (``bone_wrench_group``, ``SimConfig.wrench_group``)."""
         self.angular_before_stop = wp.zeros(model.robot_count, wp.vec3, device=dev)
         """(R,) each skeleton's angular momentum before the hinge stops [kg m^2/s]."""
-        self.robot_stopped = wp.zeros(model.robot_count, wp.int32, device=dev)
-        """(R,) 1 when a hinge of the robot was stopped in this substep (``hinge_stops``)."""
+        self.robot_stopped = wp.zeros(model.robot_count, wp.bool, device=dev)
+        """(R,) True when a hinge of the robot was stopped in this substep (``hinge_stops``): the mask of
+        the forward kinematics after the stops."""
         self.damped_twist = wp.zeros(model.body_count, wp.spatial_vector, device=dev)
         """(B,) each bone's implicit twist of the tissue damping (``bone_wrench_sum``) [m/s, rad/s]."""
         self.momentum_predicted = wp.zeros(model.robot_count, wp.vec3, device=dev)
@@ -169,7 +170,8 @@ class SimSolver:
                   inputs=[m.bone_start, m.joint_start, body_mass, body_inertia, s_out.body_q, s_out.body_qd,
                           m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper, health.frozen],
                   outputs=[self.angular_before_stop, s_out.joint_q, s_out.joint_qd, self.robot_stopped])
-        newton.eval_fk(m.newton, s_out.joint_q, s_out.joint_qd, s_out)
+        # only the robots a stop moved: the others' poses and twists are the step's own kinematics
+        newton.eval_fk(m.newton, s_out.joint_q, s_out.joint_qd, s_out, mask=self.robot_stopped)
         # then the momentum corrections, and frozen robots stay where they were
         wp.launch(substep.correct_momenta_and_hold_frozen, dim=m.robot_count, device=dev,
                   inputs=[m.bone_start, m.coord_start, m.dof_start, m.root_bone, m.root_dof, body_mass, body_inertia,

@@ -10,14 +10,12 @@ Two equivalent update paths, both gathers (no atomics, fixed summation order, de
   the thread of its first node, writing the spring's own slot), then every node sums its
   incident springs' forces.
   Half the arithmetic: the faster path on CPUs.
-- ``lattice_step_gather``: each node evaluates its own springs from its neighbours' states, so
+- ``lattice_step_cells``: each node evaluates its own springs from its neighbours' states, so
   every spring is computed at both ends. No per-spring buffer through memory: the faster path on
-  GPUs.
-- ``lattice_step_cells``: the same gather, with each node's neighbours looked up in its robot's
-  box of cells (``eco.sim.layout.cell_grid``) instead of read from the link list: 4 bytes per
-  node streamed (its cell) instead of 4 per link (26 for an inner node), and neighbouring nodes
-  read overlapping cells. The neighbours come in the link list's order, so the sums are the same,
-  bit for bit.
+  GPUs. The neighbours are looked up in the node's robot's box of cells
+  (``eco.sim.layout.cell_grid``), in the link list's order: 4 bytes per node streamed (its cell)
+  instead of 4 per link (26 for an inner node), and neighbouring nodes read overlapping cells (on
+  an H200, 4% faster than reading the link list, with the same sums bit for bit).
 
 In both, the two ends of a spring get exactly opposite forces (the formula is antisymmetric in
 floating point), so the lattice conserves momentum to the last bit.
@@ -184,52 +182,6 @@ def lattice_step(
 
 
 @wp.kernel
-def lattice_step_gather(
-    x: wp.array(dtype=wp.vec3),
-    v: wp.array(dtype=wp.vec3),
-    node_mass: wp.array(dtype=float),
-    node_body: wp.array(dtype=wp.int32),
-    node_robot: wp.array(dtype=wp.int32),
-    robot_frozen: wp.array(dtype=wp.int32),
-    body_contact_mass: wp.array(dtype=float),
-    link_start: wp.array(dtype=wp.int32),
-    link_packed: wp.array(dtype=wp.int32),
-    link_rest: wp.vec3,
-    link_stiffness: wp.vec3,
-    link_damping: wp.vec3,
-    gravity: wp.vec3,
-    dt: float,
-    contact: ContactParams,
-    anchor: wp.array(dtype=wp.vec4),
-    x_out: wp.array(dtype=wp.vec3),
-    v_out: wp.array(dtype=wp.vec3),
-    f_out: wp.array(dtype=wp.vec3),
-):
-    """Same substep as ``lattice_step``, but node i evaluates each of its springs itself from its
-    neighbours' x, v (``link_packed`` CSR): every spring is computed at both ends, with exactly
-    opposite results, and no per-spring buffer goes through memory. Memory-bound hardware (GPUs)
-    prefers this; compute-bound CPUs prefer ``lattice_link_forces`` + ``lattice_step``.
-    """
-    i = wp.tid()
-    xi = x[i]
-    vi = v[i]
-    if robot_frozen[node_robot[i]] != 0:
-        hold_frozen_node(i, xi, anchor, x_out, v_out, f_out)
-        return
-    f = wp.vec3(0.0)
-    l = link_start[i]
-    end = link_start[i + 1]
-    while l < end:  # a while loop: Warp's runtime ``range`` costs more per iteration on CPUs
-        packed = link_packed[l]
-        j = packed >> 2
-        kind = packed & 3
-        f = f + spring_force_on(xi, vi, x[j], v[j], link_rest[kind], link_stiffness[kind], link_damping[kind])
-        l += 1
-    contact_and_integrate(i, xi, vi, f, node_mass[i], node_body[i], body_contact_mass, gravity, dt, contact, anchor,
-                          x_out, v_out, f_out)
-
-
-@wp.kernel
 def lattice_step_cells(
     x: wp.array(dtype=wp.vec3),
     v: wp.array(dtype=wp.vec3),
@@ -253,8 +205,8 @@ def lattice_step_cells(
     v_out: wp.array(dtype=wp.vec3),
     f_out: wp.array(dtype=wp.vec3),
 ):
-    """Same substep as ``lattice_step_gather``, node i's neighbours found in its robot's box of
-    cells: ``cell_node[node_cell[i] + robot_neighbour_offset[26 r + k]]`` is neighbour k of
+    """Same substep as ``lattice_step``, every spring evaluated at both of its ends: node i's
+    neighbours are found in its robot's box of cells: ``cell_node[node_cell[i] + robot_neighbour_offset[26 r + k]]`` is neighbour k of
     ``NEIGHBOUR_OFFSETS`` (node * 2 + 1 for a bone node, -1 for an empty cell; kind
     ``neighbour_kind[k]``), and a bone node skips its bone neighbours (no bone-bone springs), as
     the link list does. Shapes: nodes (V,), cells (all robots' boxes,), offsets (R * 26,)."""

@@ -200,28 +200,21 @@ def test_both_spring_evaluation_paths_agree_and_are_deterministic():
         assert (a["voxel_position"] - b["voxel_position"]).abs().max() < 1e-4
 
 
-def test_the_cell_lookup_gives_the_link_list_gather_bit_for_bit():
-    """``spring_evaluation="cells"`` finds each node's neighbours in its robot's box of cells, in
-    the link list's order, so every node sums the same springs in the same order as
-    ``both_ends``: two periods of two chains and a synthetic robot under random targets agree
-    exactly; and on the layout, the links found through the cells, node by node, are the link
-    list itself (no link missed, none added, the same order)."""
+def test_the_cell_lookup_finds_each_nodes_links_in_their_order():
+    """The both-ends lattice kernel finds each node's neighbours in its robot's box of cells
+    (``eco.sim.layout.cell_grid``): node by node, the links found through the cells (bone-bone
+    pairs skipped, as the kernel skips them) are the link list itself: no link missed, none
+    added, the same order, so each node sums the same springs in the link list's order (the
+    once-per-spring path reads that list; ``test_both_spring_evaluation_paths_agree...``)."""
     import numpy as np
 
-    from eco.sim.layout import NEIGHBOUR_KIND
+    from eco.sim.layout import NEIGHBOUR_KIND, build_layout
 
-    specs = _specs()[:3]
-    both = build_simulation(specs, SimConfig(spring_evaluation="both_ends"), device="cpu")
-    cells = build_simulation(specs, SimConfig(spring_evaluation="cells"), device="cpu")
-    assert cells.spring_evaluation == "cells"
-    actions = _actions(both.joint_count, 2, seed=5)
-    for a, b in zip(_rollout(both, actions), _rollout(cells, actions)):
-        for name in a:
-            assert torch.equal(a[name], b[name]), name
-    lay = cells.sim_model.layout
+    lay = build_layout(_specs(), SimConfig())
     found = []
     for i in range(len(lay.voxel_robot)):
         packed = lay.cell_node[lay.node_cell[i] + lay.robot_neighbour_offset[lay.voxel_robot[i]]]
         keep = (packed >= 0) & ~((packed & 1).astype(bool) & (lay.voxel_bone[i] >= 0))
         found.append((packed[keep] >> 1) * 4 + NEIGHBOUR_KIND[keep])
     assert np.array_equal(np.concatenate(found), lay.link_packed)
+    assert lay.link_packed.size > 0

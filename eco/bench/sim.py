@@ -82,7 +82,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="generic_xpbd substep [s] (default eco.bench.generic.DEFAULT_XPBD_DT = 2.5e-4, found as --generic-dt's)")
     p.add_argument("--generic-xpbd-iterations", type=int, default=2,
                    help="generic_xpbd: XPBD iterations per substep (default 2, Newton's)")
-    p.add_argument("--spring-evaluation", default="auto", choices=["auto", "once", "both_ends", "cells"],
+    p.add_argument("--spring-evaluation", default="auto", choices=["auto", "once", "both_ends"],
                    help="our lattice path (SimConfig.spring_evaluation; auto: once on CPU, both_ends on CUDA)")
     p.add_argument("--wrench-chunk", type=int, default=None,
                    help="nodes per chunk of the bone-wrench reduction (SimConfig.wrench_chunk; default the config's)")

@@ -128,14 +128,12 @@ class SimConfig:
     """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
     low_height: float = 0.05
     """Height under which a voxel counts as "low" for the low-voxel fraction [m]."""
-    spring_evaluation: Literal["auto", "once", "both_ends", "cells"] = "auto"
+    spring_evaluation: Literal["auto", "once", "both_ends"] = "auto"
     """Lattice update path: ``once`` evaluates each spring once into a buffer and gathers it per
     node (half the arithmetic: faster on CPUs); ``both_ends`` lets every node evaluate its own
-    springs from its link list (no per-spring buffer through memory: faster on GPUs); ``cells``
-    is ``both_ends`` with the neighbours looked up in each robot's box of cells instead of a link
-    list (less memory traffic; the same results as ``both_ends``, bit for bit); ``auto`` picks
-    ``once`` on CPU and ``both_ends`` on CUDA. Same physics; ``once`` differs from the others only
-    by floating-point summation order."""
+    springs, its neighbours looked up in its robot's box of cells (no per-spring buffer through
+    memory: faster on GPUs); ``auto`` picks ``once`` on CPU and ``both_ends`` on CUDA. Same
+    physics; results differ only by floating-point summation order."""
     wrench_chunk: int = 64
     """Nodes per chunk of the bone-wrench reduction (its first level, one thread per chunk): a
     tiling of the device's work; another value changes only the order of the float sums."""

@@ -173,13 +173,13 @@ class SimModel:
         mode = cfg.spring_evaluation
         self.spring_evaluation: str = ("both_ends" if dev.is_cuda else "once") if mode == "auto" else mode
         """``once`` (springs into a buffer, then gathered) or ``both_ends`` (every node its own)."""
-        cells = self.spring_evaluation == "cells"
+        cells = self.spring_evaluation == "both_ends"
         self.node_cell = arr(lay.node_cell if cells else empty_i32(), wp.int32)
-        """(V,) each node's cell in ``cell_node`` (the ``cells`` path only)."""
+        """(V,) each node's cell in ``cell_node`` (the ``both_ends`` path only)."""
         self.cell_node = arr(lay.cell_node if cells else empty_i32(), wp.int32)
-        """(cells,) each robot's box of cells: node * 2 + (1 if bone), -1 empty (the ``cells`` path only)."""
+        """(cells,) each robot's box of cells: node * 2 + (1 if bone), -1 empty (the ``both_ends`` path only)."""
         self.robot_neighbour_offset = arr(lay.robot_neighbour_offset.reshape(-1) if cells else empty_i32(), wp.int32)
-        """(R * 26,) cell offset of each of a robot's 26 neighbour directions (the ``cells`` path only)."""
+        """(R * 26,) cell offset of each of a robot's 26 neighbour directions (the ``both_ends`` path only)."""
         self.neighbour_kind = arr(NEIGHBOUR_KIND, wp.int32)
         """(26,) spring kind of each neighbour direction (0 face, 1 edge, 2 corner)."""
         self.spring_count = int(lay.spring_a.shape[0])

@@ -6,8 +6,8 @@ A substep (``SimSolver.step``), every launch on the model's device:
 2. every node gathers its springs', gravity and terrain-contact forces (stick-slip friction
    anchors, ``kernels/contact.py``) and soft nodes integrate into ``state_out``; springs are
    evaluated once into a buffer (``lattice_link_forces`` + ``lattice_step``, CPU default) or at
-   both ends inside the node kernel (``lattice_step_gather``, CUDA default; ``lattice_step_cells``
-   finds the neighbours in each robot's box of cells),
+   both ends inside the node kernel (``lattice_step_cells``, CUDA default: each node finds its
+   neighbours in its robot's box of cells),
 3. forces on bone nodes are reduced into that bone's ``body_f`` (``bone_wrench_*``, chunked, no
    atomics), with the reaction of the tissue damping of the soft nodes attached to it: the
    damping is implicit (backward Euler of the bone and its soft nodes with the bone's own mass
@@ -126,15 +126,10 @@ class SimSolver:
             wp.launch(lattice.lattice_step, dim=m.node_count, device=dev,
                       inputs=[*node_inputs, m.link_start, m.node_link, self.spring_force, m.gravity, *contact_inputs],
                       outputs=[state_out.x, state_out.v, self.node_force])
-        elif m.spring_evaluation == "cells":
+        else:
             wp.launch(lattice.lattice_step_cells, dim=m.node_count, device=dev,
                       inputs=[*node_inputs, m.node_cell, m.cell_node, m.robot_neighbour_offset, m.neighbour_kind,
                               m.link_rest, m.link_stiffness, m.link_damping, m.gravity, *contact_inputs],
-                      outputs=[state_out.x, state_out.v, self.node_force])
-        else:
-            wp.launch(lattice.lattice_step_gather, dim=m.node_count, device=dev,
-                      inputs=[*node_inputs, m.link_start, m.link_packed, m.link_rest, m.link_stiffness,
-                              m.link_damping, m.gravity, *contact_inputs],
                       outputs=[state_out.x, state_out.v, self.node_force])
         partial_inputs = [m.chunk_body, m.chunk_start, m.wrench_node, m.node_body, m.node_mass, x, state_out.v,
                           self.node_force, contact.anchor, s_in.body_q]

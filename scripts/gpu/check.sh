@@ -15,7 +15,6 @@
 #   tests-slow        pytest -m "cuda and slow" (every paper config for two generations) -> tests-slow.log
 #   tests-graphs      (not in the default) the learner's CUDA-graph tests and the rollouts' sync check
 #                     alone (tests/test_cuda.py -k "replayed or never_synchronise") -> tests-graphs.log
-#   bench-sim-cells   (not in the default) bench-sim with --spring-evaluation cells -> sim-cells.log
 #   bench-sim-tiling  (not in the default) bench-sim (no profile) for each "chunk/group/threads" of
 #                     TILINGS (SimConfig.wrench_chunk, wrench_group, wrench_threads; default below) of
 #                     the bone-wrench reduction -> tiling.log
@@ -56,9 +55,6 @@ for step in $steps; do
     tests-graphs)
       timeout "${TESTS_TIMEOUT:-900}" $python -m pytest -m cuda -q -rs tests/test_cuda.py -k "replayed or never_synchronise" \
         > "$results/tests-graphs.log" 2>&1 ;;
-    bench-sim-cells)
-      timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
-        --profile --stacks ours --spring-evaluation cells > "$results/sim-cells.log" 2>&1 ;;
     bench-sim-tiling)
       for tiling in ${TILINGS:-64/32/1 16/32/1 32/32/1 64/64/1 128/32/1 256/16/64 512/16/128 1024/8/128}; do
         IFS=/ read -r chunk group threads <<< "$tiling"
@@ -96,7 +92,7 @@ for step in $steps; do
           --batch 100 --device cuda >> "$results/census.log" 2>&1
       done ;;
     *)
-      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-cells, bench-sim-tiling, generation-bf16, tests-slow, census, share)"; continue ;;
+      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-tiling, generation-bf16, tests-slow, census, share)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

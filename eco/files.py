@@ -13,6 +13,7 @@ A full disk (ENOSPC, EDQUOT) raises ``DiskFullError`` naming the file being writ
 from __future__ import annotations
 
 import errno
+import hashlib
 import io
 import json
 import os
@@ -186,3 +187,37 @@ def to_json_line(obj: Any) -> str:
         return value
 
     return json.dumps(clean(obj), sort_keys=True, allow_nan=False, default=_json_default)
+
+
+DIGEST_KEY = "digest"
+"""The key under which a JSON object written by eco carries its own digest (``with_digest``)."""
+
+
+def _digest(text: str) -> str:
+    return hashlib.sha256(text.encode("utf-8")).hexdigest()[:16]
+
+
+def with_digest(obj: dict[str, Any]) -> dict[str, Any]:
+    """``obj`` as plain JSON values (``to_json_line``'s: NaN and inf null) with its digest under
+    ``DIGEST_KEY``: the first 16 hex digits of the SHA-256 of ``to_json_line`` of the rest. A
+    reader (``strip_digest``) then tells a damaged file or line that is still JSON (a digit or a
+    letter of a key flipped) from an intact one, however the object was laid out on disk."""
+    text = to_json_line({k: v for k, v in obj.items() if k != DIGEST_KEY})
+    plain = json.loads(text)
+    plain[DIGEST_KEY] = _digest(text)
+    return plain
+
+
+def strip_digest(obj: Any) -> bool | None:
+    """Remove the digest from ``obj`` (a JSON object just parsed); True when it matches the rest,
+    False when it does not (damaged or edited) or when a key one character away from
+    ``DIGEST_KEY`` stands in its place (a flip in the key itself), None when there is none
+    (written before digests, or by hand) or ``obj`` is not an object."""
+    if not isinstance(obj, dict):
+        return None
+    if DIGEST_KEY not in obj:
+        near = any(isinstance(k, str) and len(k) == len(DIGEST_KEY) and sum(a != b for a, b in zip(k, DIGEST_KEY)) == 1
+                   for k in obj)
+        return False if near else None
+    stored = obj.pop(DIGEST_KEY)
+    return stored == _digest(to_json_line(obj))

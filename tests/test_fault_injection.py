@@ -8,7 +8,8 @@ that "resumed == uninterrupted" checks the whole checkpoint. A kill is simulated
 primitive of ``eco.files`` (the process dies there: no later write, no clean-up of temporary
 files, no truncation of a partial line); the disk-full test runs on a real 5 MB tmpfs in a user
 namespace where the machine allows it (``unshare -r -m``), else ENOSPC is injected at ``os.write``.
-Figures of what was tried: docs/reliability.md.
+The injection helpers are tests/faults.py's; every case is recorded under a row of its ``ROWS``, from
+which ``make fault-report`` regenerates the table of docs/reliability.md.
 """
 
 from __future__ import annotations
@@ -21,19 +22,18 @@ import shlex
 import shutil
 import subprocess
 import sys
-import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-import eco.files
 from eco.config import ConfigError
 from eco.files import DiskFullError
 from eco.run import loop
 from eco.run.generation import GenerationResult
 from eco.run.rundir import RunDirectory, RunDirectoryError
+from faults import FileEvents, SimulatedKill, bit_flips, cuts, damages, files, temporaries, zip_field_bits
 
 ROOT = Path(__file__).resolve().parents[1]
 GENERATIONS = 3
@@ -108,14 +108,6 @@ def scientific(history):
     return [{k: v for k, v in r.items() if k != "seconds"} for r in history]
 
 
-def files(path: Path) -> dict[str, bytes]:
-    return {str(p.relative_to(path)): p.read_bytes() for p in sorted(path.rglob("*")) if p.is_file() and p.name != ".lock"}
-
-
-def temporaries(path: Path) -> list[Path]:
-    return [p for p in path.rglob("*.tmp")] + [p for p in path.parent.glob(f".{path.name}.creating-*")]
-
-
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory, config):
     """The uninterrupted run: its history (without wall times)."""
@@ -132,93 +124,6 @@ def reference(tmp_path_factory, config):
 
 
 # ---- file events and kills -------------------------------------------------------------------------------
-class SimulatedKill(BaseException):
-    """The process died here (BaseException: no ``except Exception`` clean-up may catch it)."""
-
-
-class FileEvents:
-    """Replace ``eco.files.os`` with a proxy that logs the primitives a write is made of (fsync of
-    a temporary file or of an appended one, os.replace, os.write of an append) and can kill the
-    process at the ``kill_at``-th event, or fail the write/fsync of a path containing
-    ``fail[0]`` with errno ``fail[1]`` (how ENOSPC is injected without a full filesystem)."""
-
-    EVENTS = ("fsync", "replace", "write")
-
-    def __init__(self, kill_at: int | None = None, fail: tuple[str, int] | None = None):
-        self.kill_at, self.fail = kill_at, fail
-        self.log: list[tuple[str, str]] = []
-        self.dead = False
-        self._paths: dict[int, str] = {}
-
-    def __enter__(self):
-        real, me = os, self
-
-        class Proxy(types.ModuleType):
-            def __getattr__(self, name):
-                return getattr(real, name)
-
-        proxy = Proxy("os")
-
-        def event(kind, path):
-            if me.dead:
-                raise SimulatedKill(f"already dead at {kind} {path}")
-            me.log.append((kind, path))
-            if me.fail and kind in ("write", "fsync") and me.fail[0] in path:
-                raise OSError(me.fail[1], os.strerror(me.fail[1]))
-            if me.kill_at is not None and len(me.log) - 1 == me.kill_at:
-                me.dead = True
-                raise SimulatedKill(f"killed at {kind} {path}")
-
-        def open_(path, flags, mode=0o777):
-            fd = real.open(path, flags, mode)
-            me._paths[fd] = str(path)
-            return fd
-
-        def close(fd):
-            me._paths.pop(fd, None)
-            return real.close(fd)
-
-        def fsync(fd):
-            event("fsync", me._paths.get(fd, _fd_path(fd)))
-            return real.fsync(fd)
-
-        def write(fd, data):
-            path = me._paths.get(fd, _fd_path(fd))
-            event("write", path)
-            return real.write(fd, data)
-
-        def replace(src, dst):
-            event("replace", str(dst))
-            return real.replace(src, dst)
-
-        def unlink(path):  # a dead process removes nothing
-            if me.dead:
-                raise SimulatedKill("dead")
-            return real.unlink(path)
-
-        def ftruncate(fd, size):
-            if me.dead:
-                raise SimulatedKill("dead")
-            return real.ftruncate(fd, size)
-
-        proxy.open, proxy.fsync, proxy.write, proxy.replace = open_, fsync, write, replace
-        proxy.unlink, proxy.ftruncate, proxy.close = unlink, ftruncate, close
-        self._saved = eco.files.os
-        eco.files.os = proxy
-        return self
-
-    def __exit__(self, *exc):
-        eco.files.os = self._saved
-        return False
-
-
-def _fd_path(fd: int) -> str:
-    try:
-        return os.readlink(f"/proc/self/fd/{fd}")
-    except OSError:
-        return f"fd {fd}"
-
-
 def kill_points(log) -> list[int]:
     """Every event of generation 1 and of creation, plus the last events (finish)."""
     picked = []
@@ -233,25 +138,26 @@ def kill_points(log) -> list[int]:
 
 
 @pytest.mark.slow  # about 30 s on a loaded 2-core machine: 17 killed runs and their resumes
-def test_kill_at_every_file_event_then_resume_equals_the_uninterrupted_run(tmp_path, config, reference):
+def test_kill_at_every_file_event_then_resume_equals_the_uninterrupted_run(tmp_path, config, reference, faults):
     history, log = reference
     points = kill_points(log)
     assert len(points) >= 12
     for k in points:
-        out = tmp_path / f"kill-{k}"
-        with FileEvents(kill_at=k) as events, pytest.raises(SimulatedKill):
-            loop.Run.start(config, out).run()
-        kind, path = events.log[-1]
-        if not (out / "config.yaml").is_file():
-            # killed while the directory was being made: nothing at --out, and --out starts it again
-            assert not out.exists() or not any(out.iterdir())
-            run = loop.Run.start(config, out)
-        else:
-            run = loop.Run.resume(out)
-        resumed = scientific(run.run())
-        assert resumed == history, f"kill at event {k} ({kind} {path})"
-        assert temporaries(out) == [], f"kill at event {k}: temporary files left"
-        assert json.loads((out / "run.json").read_text())["status"] == "finished"
+        with faults.case("kill-run-file-events", f"event {k} ({log[k][0]} {Path(log[k][1]).name})"):
+            out = tmp_path / f"kill-{k}"
+            with FileEvents(kill_at=k) as events, pytest.raises(SimulatedKill):
+                loop.Run.start(config, out).run()
+            kind, path = events.log[-1]
+            if not (out / "config.yaml").is_file():
+                # killed while the directory was being made: nothing at --out, and --out starts it again
+                assert not out.exists() or not any(out.iterdir())
+                run = loop.Run.start(config, out)
+            else:
+                run = loop.Run.resume(out)
+            resumed = scientific(run.run())
+            assert resumed == history, f"kill at event {k} ({kind} {path})"
+            assert temporaries(out) == [], f"kill at event {k}: temporary files left"
+            assert json.loads((out / "run.json").read_text())["status"] == "finished"
 
 
 # ---- the checkpoint: bit flips, truncations, crafted files ------------------------------------------------
@@ -262,25 +168,97 @@ def finished(tmp_path, config, reference):
     return out
 
 
-def test_every_bit_flip_and_truncation_of_the_checkpoint_is_refused_and_changes_nothing(finished):
+def test_every_bit_flip_and_truncation_of_the_checkpoint_is_refused_and_changes_nothing(finished, faults):
     checkpoint = finished / "checkpoints" / "last.pt"
     good = checkpoint.read_bytes()
     before = files(finished)
-    rng = np.random.default_rng(0)
-    flips = sorted(rng.choice(len(good) * 8, size=10, replace=False).tolist()) + [0, 8 * 40 + 3, len(good) * 8 - 1]
-    cuts = [0, 10, 40, 100, len(good) // 2, len(good) - 1]
-    for bit in flips:
-        damaged = bytearray(good)
-        damaged[bit // 8] ^= 1 << (bit % 8)
-        checkpoint.write_bytes(bytes(damaged))
-        with pytest.raises(ConfigError, match="damaged|not an eco state file"):
-            loop.Run.resume(finished)
-    for size in cuts:
-        checkpoint.write_bytes(good[:size])
-        with pytest.raises(ConfigError, match="damaged|not an eco state file"):
-            loop.Run.resume(finished)
+    flips = bit_flips(good, 10, seed=0, extra=(0, 8 * 40 + 3, len(good) * 8 - 1))
+    for label, damaged in damages(good, flips, [0, 10, 40, 100, len(good) // 2, len(good) - 1]):
+        with faults.case("flip-run-checkpoint", label):
+            checkpoint.write_bytes(damaged)
+            with pytest.raises(ConfigError, match="damaged|not an eco state file") as err:
+                loop.Run.resume(finished)
+            assert "\n" not in str(err.value) and str(checkpoint) in str(err.value)
+            assert files(finished) == dict(before, **{"checkpoints/last.pt": damaged})
     checkpoint.write_bytes(good)
     assert files(finished) == before
+
+
+def _resume_and_release(path: Path) -> None:
+    loop.Run.resume(path).dir.release()
+
+
+def _first_digit_after(text: str, key: str) -> int:
+    """Offset of the first digit after ``key`` in ``text``."""
+    at = text.index(key) + len(key)
+    return next(i for i in range(at, len(text)) if text[i].isdigit())
+
+
+def test_bit_flips_and_cuts_of_the_history_lose_no_record(finished, faults):
+    """A flip anywhere in history.jsonl, also one that leaves valid JSON (a digit, a letter of a key,
+    the line's digest), and a cut at any length: the resume puts back every line verbatim."""
+    path = finished / "history.jsonl"
+    good = path.read_bytes()
+    text = good.decode()
+    lines = text.split("\n")[:-1]
+    special = (8 * text.index("\n"), 8 * _first_digit_after(text, '"best_fitness": '), 8 * (text.index('"digest"') + 3) + 1,
+               8 * (text.index('"digest": "') + 13), 8 * _first_digit_after(text, '"generation": ') + 1)
+    for label, damaged in damages(good, bit_flips(good, 16, seed=3, extra=special), cuts(good, seed=3, count=2)):
+        with faults.case("flip-run-history", label):
+            path.write_bytes(damaged)
+            (finished / "history.removed.jsonl").unlink(missing_ok=True)
+            _resume_and_release(finished)
+            assert path.read_text().split("\n") == lines + [""]
+            removed = finished / "history.removed.jsonl"
+            moved = removed.read_text().split("\n")[:-1] if removed.is_file() else []  # lines whole lost: none
+            assert set(moved) <= set(damaged.decode("utf-8", errors="replace").split("\n")), moved  # verbatim
+    path.write_bytes(good)
+
+
+@pytest.mark.slow  # about 60 resumes: 10-20 s
+def test_bit_flips_and_cuts_of_a_generation_file_never_rebuild_a_wrong_record(finished, faults, capsys):
+    """Generation 1's history line is lost and its npz damaged (a flip in the compressed data or in any
+    field of the zip's headers, a cut): the resume rebuilds the record exactly or says it cannot."""
+    history = finished / "history.jsonl"
+    lines = history.read_text().splitlines()
+    path = finished / "generations" / "gen_00001.npz"
+    good = path.read_bytes()
+    bits = sorted(set(bit_flips(good, 12, seed=4, extra=(0, 8 * len(good) - 1)) + zip_field_bits(good, seed=4)))
+    for label, damaged in damages(good, bits, cuts(good, seed=4)):
+        with faults.case("flip-run-generation", label):
+            path.write_bytes(damaged)
+            history.write_text(lines[0] + "\n" + lines[2] + "\n")
+            capsys.readouterr()
+            _resume_and_release(finished)
+            err = capsys.readouterr().err
+            after = history.read_text().splitlines()
+            if after == lines:  # rebuilt exactly from the copy of its line the npz keeps
+                assert "generation(s) 1 although" in err and "(exact)" in err, err
+            else:  # never another record in its place
+                assert after == [lines[0], lines[2]], after[1][:200]
+                assert "no record of generation 1" in err and "cannot be rebuilt" in err and str(path) in err, err
+            assert path.read_bytes() == damaged
+    path.write_bytes(good)
+    history.write_text("\n".join(lines) + "\n")
+
+
+def test_bit_flips_and_cuts_of_run_json_are_refused_in_one_line(finished, faults):
+    path = finished / "run.json"
+    good = path.read_bytes()
+    before = files(finished)
+    for label, damaged in damages(good, bit_flips(good, 16, seed=5, extra=(0,)), cuts(good, seed=5)):
+        with faults.case("flip-run-status", label):
+            path.write_bytes(damaged)
+            if damaged == good[:-1]:  # only the final newline is gone: the same status, still whole
+                _resume_and_release(finished)
+                assert json.loads(path.read_text())["status"] == "running"
+                continue
+            with pytest.raises(RunDirectoryError) as err:
+                loop.Run.resume(finished)
+            message = str(err.value)
+            assert "\n" not in message and str(path) in message and "restore it from a copy, or delete it" in message
+            assert files(finished) == dict(before, **{"run.json": damaged})
+    path.write_bytes(good)
 
 
 class _Payload:
@@ -317,6 +295,7 @@ def _add_raw_key(checkpoint: Path, key: str, value) -> None:
     checkpoint.write_bytes(statefile.MAGIC + hashlib.sha256(body).digest() + body)
 
 
+@pytest.mark.fault("crafted-run-checkpoint")
 @pytest.mark.parametrize("craft", ["pickle-file", "pickle-in-key", "reduce-key", "forged-cma-fields", "generation--3",
                                    "generation-10**6", "generation-true", "cma-generation-mismatch", "cma-alias-ask",
                                    "cma-view-ask", "nan-weights", "inf-optimiser-state"])
@@ -375,6 +354,7 @@ def test_crafted_checkpoints_are_refused_and_run_nothing(finished, craft, tmp_pa
 
 
 # ---- history damage and power cuts ----------------------------------------------------------------------------
+@pytest.mark.fault("damaged-run-history")
 def test_a_damaged_history_line_loses_no_intact_record(tmp_path, config, reference, capsys):
     from eco.run.config import load_run_config
 
@@ -401,6 +381,7 @@ def test_a_history_line_is_synced_before_the_checkpoint_that_counts_it(tmp_path,
     assert names == ["history", "checkpoint"] * GENERATIONS
 
 
+@pytest.mark.fault("damaged-run-history")
 def test_a_checkpoint_without_its_history_line_gets_the_record_back(finished, capsys):
     lines = (finished / "history.jsonl").read_text().splitlines()
     (finished / "history.jsonl").write_text("\n".join(lines[:-1]) + "\n")  # a power cut lost the last line
@@ -410,6 +391,7 @@ def test_a_checkpoint_without_its_history_line_gets_the_record_back(finished, ca
     assert (finished / "history.jsonl").read_text().splitlines() == lines
 
 
+@pytest.mark.fault("damaged-run-history")
 def test_a_cut_off_last_history_line_is_moved_aside_and_its_record_rebuilt(finished, reference, capsys):
     lines = (finished / "history.jsonl").read_text().splitlines()
     cut = lines[-1][: len(lines[-1]) // 3]
@@ -420,6 +402,7 @@ def test_a_cut_off_last_history_line_is_moved_aside_and_its_record_rebuilt(finis
     assert scientific(run.run()) == reference[0]  # nothing left to run; the whole history is there
 
 
+@pytest.mark.fault("damaged-run-history")
 def test_a_history_record_of_the_wrong_type_is_moved_aside_and_rebuilt(finished, capsys):
     from eco.run.__main__ import summary
 
@@ -434,6 +417,7 @@ def test_a_history_record_of_the_wrong_type_is_moved_aside_and_rebuilt(finished,
     assert "run directory" in summary(run.run(), finished)
 
 
+@pytest.mark.fault("damaged-run-history")
 def test_a_record_of_an_older_run_is_rebuilt_from_its_arrays(finished, capsys):
     from eco.run.__main__ import summary
 
@@ -455,6 +439,7 @@ def test_a_record_of_an_older_run_is_rebuilt_from_its_arrays(finished, capsys):
     assert "run directory" in summary(history, finished)  # a record without sigma prints too
 
 
+@pytest.mark.fault("damaged-run-status")
 @pytest.mark.parametrize("content", [b"[1, 2, 3]", b"\xff\xfe\x00garbage", b"{\"status\": ", b"42"])
 def test_a_damaged_run_json_is_refused_in_one_line_and_changes_nothing(finished, content):
     (finished / "run.json").write_bytes(content)
@@ -477,6 +462,7 @@ def test_out_naming_a_file_is_not_told_to_resume(tmp_path, config):
     assert out.read_text() == "mine"
 
 
+@pytest.mark.fault("damaged-run-history")
 def test_a_lost_record_whose_arrays_are_gone_too_is_named(finished, capsys):
     lines = (finished / "history.jsonl").read_text().splitlines()
     (finished / "history.jsonl").write_text("\n".join([lines[0]] + lines[2:]) + "\n")
@@ -487,6 +473,7 @@ def test_a_lost_record_whose_arrays_are_gone_too_is_named(finished, capsys):
 
 
 # ---- one writer -----------------------------------------------------------------------------------------------
+@pytest.mark.fault("writers-run")
 def test_a_second_writer_is_refused_naming_the_holder(finished):
     holder = subprocess.Popen(
         [sys.executable, "-c", "import sys, time; from eco.run.rundir import RunDirectory as R; "
@@ -504,6 +491,7 @@ def test_a_second_writer_is_refused_naming_the_holder(finished):
     loop.Run.resume(finished).dir.release()  # the dead holder's lock is gone
 
 
+@pytest.mark.fault("writers-run")
 def test_two_writers_in_one_process_are_refused_too(finished):
     first = loop.Run.resume(finished)
     with pytest.raises(RunDirectoryError, match=f"pid {os.getpid()}"):
@@ -511,6 +499,7 @@ def test_two_writers_in_one_process_are_refused_too(finished):
     first.dir.release()
 
 
+@pytest.mark.fault("writers-run")
 def test_concurrent_starts_on_one_directory_make_one_run(tmp_path, config):
     out = tmp_path / "race"
     a = loop.Run.start(config, out)
@@ -520,6 +509,7 @@ def test_concurrent_starts_on_one_directory_make_one_run(tmp_path, config):
 
 
 # ---- creation, fragments -----------------------------------------------------------------------------------------
+@pytest.mark.fault("creation-interrupted")
 def test_an_interrupted_creation_of_an_older_eco_is_accepted_by_out(tmp_path, config):
     out = tmp_path / "half"
     for sub in ("generations", "rollouts", "checkpoints"):
@@ -530,6 +520,7 @@ def test_an_interrupted_creation_of_an_older_eco_is_accepted_by_out(tmp_path, co
     assert (out / "config.yaml").is_file()
 
 
+@pytest.mark.fault("fragments")
 def test_fragments_of_killed_writes_are_swept_on_resume(finished, capsys):
     fragment = finished / "checkpoints" / ".last.pt.abcd1234.tmp"
     fragment.write_bytes(b"\0" * 2_000_000)
@@ -541,6 +532,7 @@ def test_fragments_of_killed_writes_are_swept_on_resume(finished, capsys):
 
 
 # ---- file modes ----------------------------------------------------------------------------------------------
+@pytest.mark.fault("umask")
 def test_every_file_gets_the_umask_mode(tmp_path, config):
     old = os.umask(0o027)
     try:
@@ -554,29 +546,39 @@ def test_every_file_gets_the_umask_mode(tmp_path, config):
 
 
 # ---- a full disk --------------------------------------------------------------------------------------------
-def test_disk_full_stops_the_run_with_one_line_and_resume_works_once_space_is_freed(tmp_path, config, reference):
+# (what fails: a path part and how many such writes/fsyncs succeed first, the file named, generations on disk after it)
+FULL_POINTS = [
+    ("generations/.gen_00001", 0, "generations/gen_00001.npz", [0]),  # (atomic writes go to .NAME.XXXXXXXX.tmp)
+    ("rollouts/.gen_00001", 0, "rollouts/gen_00001.npz", [0]),
+    ("history.jsonl", 2, "history.jsonl", [0]),  # generation 0's write and fsync pass, generation 1's write fails
+    ("last.pt", 0, "checkpoints/last.pt", [0]),  # the first checkpoint: generation 0's line is there, not counted
+    ("last.pt", 1, "checkpoints/last.pt", [0, 1]),
+    ("run.json", 1, "run.json", [0, 1, 2]),  # the finish: run.json cannot be written, not even "stopped"
+]
+
+
+@pytest.mark.parametrize("part, skip, named, left", FULL_POINTS, ids=[f"{p[0]}-{p[1]}" for p in FULL_POINTS])
+def test_disk_full_stops_the_run_with_one_line_and_resume_works_once_space_is_freed(tmp_path, config, reference, faults,
+                                                                                     part, skip, named, left):
     history, _ = reference
-    out = tmp_path / "full"
-    with FileEvents(fail=("gen_00001", errno.ENOSPC)):
-        run = loop.Run.start(config, out)
-        with pytest.raises(DiskFullError) as caught:
-            run.run()
-    assert str(caught.value).startswith("disk full at ") and "gen_00001.npz" in str(caught.value)
-    assert "\n" not in str(caught.value)
-    status = json.loads((out / "run.json").read_text())
-    assert status["status"] == "stopped" and status["reason"].startswith("disk full at ")
-    assert [r["generation"] for r in RunDirectory(out).read_history()] == [0]  # what was written stays
-    assert temporaries(out) == []
-    assert scientific(loop.Run.resume(out).run()) == history
-
-
-def test_disk_full_while_appending_history_leaves_no_partial_line(tmp_path, config):
-    out = tmp_path / "full-history"
-    with FileEvents(fail=("history.jsonl", errno.ENOSPC)):
-        run = loop.Run.start(config, out)
-        with pytest.raises(DiskFullError, match="disk full at .*history.jsonl"):
-            run.run()
-    assert (out / "history.jsonl").read_text() == ""
+    with faults.case("full-run", f"ENOSPC at {part} (after {skip})"):
+        out = tmp_path / "full"
+        with FileEvents(fail=(part, errno.ENOSPC, skip)):
+            run = loop.Run.start(config, out)
+            with pytest.raises(DiskFullError) as caught:
+                run.run()
+        message = str(caught.value)
+        assert message.startswith(f"disk full at {out / named}") and "\n" not in message, message
+        status = json.loads((out / "run.json").read_text())
+        if named == "run.json":  # the disk is too full for the stop to be written: run.json stays as it was
+            assert status["status"] == "running"
+        else:
+            assert status["status"] == "stopped" and status["reason"].startswith("disk full at ")
+        intact, damaged = RunDirectory(out).scan_history()
+        assert [r["generation"] for _, _, r in intact] == left and damaged == []  # what was written stays, whole
+        assert temporaries(out) == []
+        assert scientific(loop.Run.resume(out).run()) == history
+        assert json.loads((out / "run.json").read_text())["status"] == "finished"
 
 
 UNSHARE = shutil.which("unshare")
@@ -591,6 +593,7 @@ def _can_mount_tmpfs() -> bool:
 
 
 @pytest.mark.slow
+@pytest.mark.fault("full-run-tmpfs")
 @pytest.mark.skipif(not _can_mount_tmpfs(), reason="no unprivileged user+mount namespace for a small tmpfs")
 def test_a_real_full_filesystem(tmp_path):
     """A 5 MB tmpfs (user namespace, no root): the run stops with "disk full at", resume works after
@@ -630,6 +633,7 @@ EOF
 
 
 # ---- eco.export -------------------------------------------------------------------------------------------
+@pytest.mark.fault("export-failed")
 def test_a_failed_export_leaves_the_existing_file_as_it_was(tmp_path, monkeypatch):
     from eco.morph import compile_robot, demo_design
     from eco.viewer import usd

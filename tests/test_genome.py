@@ -472,7 +472,7 @@ def test_valid_only_training_filters_batches_and_latent_stats_not_the_heldout_se
     assert load_vae(tmp_path / "run" / "checkpoint.pt").genome_config.train.valid_only
 
 
-def test_export_keeps_the_lineage_of_staged_training(tmp_path):
+def test_export_keeps_the_lineage_of_staged_training(tmp_path, capsys):
     import json
 
     from eco.genome.export import main as export_main
@@ -494,9 +494,13 @@ def test_export_keeps_the_lineage_of_staged_training(tmp_path):
     assert b["lineage"][1]["metrics"]["occupied_iou"] == b["metrics"]["occupied_iou"]
     c = export("c", "--lineage", str(tmp_path / "b.json"))
     assert [s["run"] for s in c["lineage"]] == ["a", "b", "c"] and c["lineage"][:2] == b["lineage"]
-    with pytest.raises(SystemExit, match="cannot read it as a JSON sidecar"):
-        export("d", "--lineage", str(tmp_path / "missing.json"))
-    assert not (tmp_path / "d.pt").exists()  # refused before anything was written
+    (tmp_path / "list.json").write_text("[1, 2]\n")
+    for bad, message in (("missing.json", "does not exist"), ("list.json", "holds a JSON list")):
+        capsys.readouterr()
+        assert export_main([str(source), str(tmp_path / "d.pt"), "--lineage", str(tmp_path / bad)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and err.startswith("eco genome export: error: --lineage: ") and message in err, err
+        assert not (tmp_path / "d.pt").exists()  # refused before anything was written
 
 
 def _random_orthonormal(d: int, seed: int) -> np.ndarray:

@@ -16,6 +16,8 @@ from types import SimpleNamespace
 import pytest
 import yaml
 
+from eco.files import DIGEST_KEY
+from eco.run.rundir import RunDirectory
 from eco.sweep.__main__ import main as sweep_main
 from eco.sweep.spec import SweepError, load_sweep
 
@@ -65,9 +67,9 @@ def sweep_here(*args) -> SimpleNamespace:
 
 
 def scientific(run_dir: Path) -> list[dict]:
-    """A trial's history without its wall times."""
+    """A trial's history without its wall times (and the lines' digests, which cover them)."""
     lines = (run_dir / "history.jsonl").read_text().splitlines()
-    return [{k: v for k, v in json.loads(line).items() if k not in TIMING_FIELDS} for line in lines]
+    return [{k: v for k, v in json.loads(line).items() if k not in TIMING_FIELDS + (DIGEST_KEY,)} for line in lines]
 
 
 def snapshot(folder: Path) -> dict[Path, tuple[bytes, int]]:
@@ -231,8 +233,7 @@ def test_trial_directories_are_planned_from_what_they_hold(local_sweep, tmp_path
     plan(t, expected)
     assert (t.action, t.state, t.generation) == ("skip", "finished", 2)
     assert t.best_fitness == max(r["best_fitness"] for r in scientific(run) if r["best_fitness"] is not None)
-    status = json.loads((run / "run.json").read_text())
-    (run / "run.json").write_text(json.dumps({**status, "status": "running"}))
+    RunDirectory(run).write_status(status="running")  # as its writer marks it (run.json carries a digest)
     plan(t, expected)
     assert t.action == "resume"
     plan(t, normal(condition.resolve(1)))

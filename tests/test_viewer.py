@@ -10,7 +10,6 @@ it, so that there a missing browser fails instead).
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import shutil
@@ -23,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from eco.run.rundir import RunDirectory
 from eco.viewer.browser import BrowserError, Chromium, find_chromium
 from eco.viewer.demo_run import write_demo_run
 
@@ -157,8 +157,8 @@ def test_live_mode_follows_a_run_being_written(chromium, run_dir, tmp_path):
     (live / "generations").mkdir(parents=True)
     (live / "rollouts").mkdir()
     shutil.copy(run_dir / "config.yaml", live / "config.yaml")
-    status = json.loads((run_dir / "run.json").read_text())
-    (live / "run.json").write_text(json.dumps(dict(status, status="running")))
+    shutil.copy(run_dir / "run.json", live / "run.json")
+    RunDirectory(live).write_status(status="running")  # as the run's writer does (run.json carries a digest)
     history = (run_dir / "history.jsonl").read_text().splitlines()
     shutil.copy(run_dir / "generations" / "gen_00000.npz", live / "generations")
     (live / "history.jsonl").write_text(history[0] + "\n" + history[1][:20])  # a half-written line
@@ -180,7 +180,7 @@ def test_live_mode_follows_a_run_being_written(chromium, run_dir, tmp_path):
             # a broken generation file: a note in the page, no crash
             (live / "generations" / "gen_00002.npz").write_bytes(b"not an npz file")
             browser.wait_for("document.querySelector('#eco-status').innerText.includes('cannot be read')", 60)
-            (live / "run.json").write_text(json.dumps(dict(status, status="finished")))
+            RunDirectory(live).write_status(status="finished")
             browser.wait_for("document.querySelector('#eco-status').dataset.status === 'finished'", 30)
     finally:
         server.close()

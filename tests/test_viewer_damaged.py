@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from eco.files import DIGEST_KEY
 from eco.viewer.demo_run import write_demo_run
 from eco.viewer.rundata import RunView, check_rollout, read_history_lines
 
@@ -54,9 +55,17 @@ def _history_line(run: Path, text: bytes) -> None:
 
 
 def _record(run: Path, **changes) -> bytes:
+    """Line 1's record with ``changes``, as a line written by hand or by an eco from before the lines'
+    digests (none: with line 1's digest the edit would be caught as damage, ``history-edited-digest``)."""
     record = json.loads((run / "history.jsonl").read_bytes().splitlines()[0])
+    record.pop(DIGEST_KEY)
     record.update(changes)
     return json.dumps(record).encode()
+
+
+def _edited(run: Path) -> bytes:
+    """Line 1 with a value changed and its digest kept (a bit flip that leaves valid JSON)."""
+    return (run / "history.jsonl").read_bytes().splitlines()[0].replace(b'"generation": 0', b'"generation": 1')
 
 
 G0, R0 = "generations/gen_00000.npz", "rollouts/gen_00000.npz"
@@ -72,6 +81,9 @@ DAMAGES = [
     ("history-bool-generation", lambda r: _history_line(r, _record(r, generation=True)), "has generation True"),
     ("history-string-generation", lambda r: _history_line(r, _record(r, generation="one")), "has generation 'one'"),
     ("history-negative-generation", lambda r: _history_line(r, _record(r, generation=-4)), "has generation -4"),
+    ("history-edited-digest", lambda r: _history_line(r, _edited(r)), "history.jsonl line 2 does not match its digest"),
+    ("status-edited-digest", lambda r: (r / "run.json").write_text((r / "run.json").read_text().replace('"grid": 16', '"grid": 32')),
+     "run.json does not match its digest"),
     ("history-usage-strings", lambda r: _history_line(r, _record(r, generation=1, expert_usage=["a", "b"])), "expert_usage not a number"),
     ("history-usage-dict", lambda r: _history_line(r, _record(r, generation=1, expert_usage={"a": 1})), "expert_usage not a number"),
     ("history-directory", lambda r: ((r / "history.jsonl").unlink(), (r / "history.jsonl").mkdir()), "history.jsonl cannot be read"),
@@ -121,6 +133,7 @@ def _damaged(pristine: Path, tmp_path: Path, damage) -> Path:
     return run
 
 
+@pytest.mark.fault("damaged-files-viewer")
 @pytest.mark.parametrize("name, damage, note", DAMAGES, ids=[d[0] for d in DAMAGES])
 def test_viewer_starts_on_a_damaged_run_with_a_note(pristine, tmp_path, name, damage, note):
     from eco.viewer.app import serve
@@ -144,6 +157,7 @@ def test_viewer_starts_on_a_damaged_run_with_a_note(pristine, tmp_path, name, da
         server.stop()
 
 
+@pytest.mark.fault("damaged-files-export")
 @pytest.mark.parametrize("name, damage, note", DAMAGES, ids=[d[0] for d in DAMAGES])
 def test_export_on_a_damaged_run_is_one_line_or_works(pristine, tmp_path, capsys, name, damage, note):
     from eco.viewer.export_cli import main as export_main
@@ -183,9 +197,10 @@ def test_history_reader_keeps_good_lines_and_skips_a_line_being_written(tmp_path
 
 RESUME_CASES = ["history-json-list", "history-invalid-utf8", "history-string-generation", "history-directory",
                 "status-list", "status-invalid-json", "config-invalid-yaml", "config-binary", "config-list",
-                "config-wrong-types"]
+                "config-wrong-types", "history-edited-digest", "status-edited-digest"]
 
 
+@pytest.mark.fault("damaged-files-resume")
 @pytest.mark.parametrize("name", RESUME_CASES)
 def test_resume_of_a_damaged_run_is_one_line_or_resumes(pristine, tmp_path, capsys, name):
     """``eco run --resume`` on a damaged run directory: either it resumes (the damage is in a file

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from eco.files import strip_digest
 from eco.morph import compile_robot
 from eco.morph.compiler import check_label_grid
 from eco.morph.spec import FIRST_BONE, MAX_BONE_LABELS
@@ -95,13 +96,15 @@ def _first_line(err: BaseException) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
 
-def read_history_lines(path: Path) -> tuple[list[dict[str, Any]], list[str]]:
+def read_history_lines(path: Path, being_written: bool = True) -> tuple[list[dict[str, Any]], list[str]]:
     """The usable records of a history.jsonl and a note per damaged line (naming the file and line).
 
-    A record must be a JSON object with a non-negative integer ``generation``; a field of
+    A record must be a JSON object with a non-negative integer ``generation`` whose line digest,
+    where it has one, matches (``eco.files.strip_digest``); a field of
     ``NUMBER_FIELDS`` that is not a number (or null) becomes None, an ``expert_usage`` that is not
     a list of numbers is dropped, both with a note. A last line without its newline that does not
-    parse is a line being written: skipped without a note.
+    parse is a line being written: skipped without a note while ``being_written`` (the run says it
+    is running), else noted as cut off.
     """
     name = path.name
     try:
@@ -122,11 +125,14 @@ def read_history_lines(path: Path) -> tuple[list[dict[str, Any]], list[str]]:
             notes.append(f"{name} line {number} is not UTF-8 text; it is skipped.")
             continue
         except ValueError:
-            if not last:
-                notes.append(f"{name} line {number} is not valid JSON; it is skipped.")
+            if not (last and being_written):
+                notes.append(f"{name} line {number} is not valid JSON{' (cut off)' if last else ''}; it is skipped.")
             continue
         if not isinstance(record, dict):
             notes.append(f"{name} line {number} is a JSON {type(record).__name__}, not a record; it is skipped.")
+            continue
+        if strip_digest(record) is False:
+            notes.append(f"{name} line {number} does not match its digest (damaged); it is skipped.")
             continue
         generation = record.get("generation")
         if isinstance(generation, bool) or not isinstance(generation, int) or generation < 0:
@@ -155,6 +161,8 @@ def _read_json_object(path: Path) -> tuple[dict[str, Any], str | None]:
         return {}, f"{path.name} cannot be read ({_first_line(err)[:160]}); its fields are left out."
     if not isinstance(data, dict):
         return {}, f"{path.name} holds a JSON {type(data).__name__}, not an object; its fields are left out."
+    if strip_digest(data) is False:
+        return {}, f"{path.name} does not match its digest (damaged); its fields are left out."
     return data, None
 
 
@@ -355,7 +363,7 @@ class RunView:
         self.status, note = _read_json_object(self.dir.status_path)
         if note:
             self._file_notes["status"] = note
-        self.history, self._history_notes = read_history_lines(self.dir.history_path)
+        self.history, self._history_notes = read_history_lines(self.dir.history_path, self.running)
         self.config = self._read_config()
         self.generations = gens
         return True
@@ -506,8 +514,11 @@ class RunView:
             notes.append("No generation has been written yet.")
         recorded = {r.get("generation") for r in self.history}
         pending = [g for g in self.generations if g not in recorded]
-        if pending:
+        if pending and self.running:
             notes.append(f"Generation {pending[-1]} is being written (arrays on disk, history line not yet).")
+        elif pending:
+            notes.append(f"history.jsonl has no record of generation(s) {', '.join(map(str, pending))} although their "
+                         "arrays are on disk: the file is cut off or damaged (a resume rebuilds the records).")
         notes.extend(self._history_notes)
         notes.extend(self._bad.values())
         notes.extend(self._rollout_notes.values())

@@ -23,7 +23,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from eco.run.rundir import CONFIG_FILE, HISTORY_FILE, RunDirectory
+from eco.files import strip_digest
+from eco.run.rundir import CONFIG_FILE, HISTORY_FILE, RunDirectory, RunDirectoryError
 
 __all__ = ["Condition", "GenerationData", "Sweep", "Trial", "load_sweeps", "load_trial"]
 
@@ -264,7 +265,11 @@ class Trial:
 
     def _read(self) -> None:
         self._read_config()
-        self.status = self.dir.read_status()
+        try:
+            self.status = self.dir.read_status(strict=True)
+        except RunDirectoryError as err:  # damaged or replaced: a note, and no status
+            self.notes.append(f"{err}; read without it")
+            self.status = {}
         self._read_history()
         on_disk = self.dir.generations_on_disk()
         for g in sorted(set(on_disk) | set(self.history)):
@@ -316,15 +321,21 @@ class Trial:
                 continue
             try:
                 record = json.loads(line)
+                if strip_digest(record) is False:
+                    raise ValueError("the line does not match its digest")
                 g = int(record["generation"])
             except Exception:
                 # the last line of a run being written may be partial: not worth a note
-                if number < len(lines) or text.endswith("\n"):
+                if number < len(lines) or text.endswith("\n") or not self.running:
                     bad.append(number)
                 continue
             self.history[g] = record
         if bad:
-            self.notes.append(f"{self._rel(path)}: line(s) {_ranges(bad)} are not JSON records; skipped")
+            self.notes.append(f"{self._rel(path)}: line(s) {_ranges(bad)} are not JSON records or do not match their digest; skipped")
+        lacking = sorted(set(self.dir.generations_on_disk()) - set(self.history))
+        if lacking and not self.running:
+            self.notes.append(f"{self._rel(path)}: no record of generation(s) {_ranges(lacking)} whose arrays are on disk "
+                              "(cut off or damaged); their values come from the generation files")
 
     def _read_generation(self, g: int, on_disk: bool) -> GenerationData | None:
         arrays: dict[str, np.ndarray] = {}

@@ -33,6 +33,7 @@ import yaml
 
 from eco.analysis.compact import _copy
 from eco.analysis.load import _seed_key
+from eco.files import strip_digest
 from eco.run.rundir import CONFIG_FILE, HISTORY_FILE, RunDirectory
 
 __all__ = ["PretrainTrial", "Selection", "compact_pretrain_sweep", "load_pretrain_sweep", "main", "select", "selection_markdown"]
@@ -103,10 +104,12 @@ def _read_trial(path: Path, condition: str, seed: str, notes: list[str]) -> Pret
     if warm.exists():
         try:
             record = json.loads(warm.read_text())
+            if not isinstance(record, dict) or strip_digest(record) is False:
+                raise ValueError("not the JSON object the warm start wrote (damaged)")
             if isinstance(record.get("validation"), dict):
                 validations.append((0, record["validation"]))
         except (OSError, ValueError) as err:
-            notes.append(f"{condition}/{seed}: {WARM_START_FILE} unreadable ({type(err).__name__})")
+            notes.append(f"{condition}/{seed}: {WARM_START_FILE} unreadable ({type(err).__name__}); its validation is left out")
     done, cpu = 0, None
     intact, damaged = RunDirectory(path).scan_history()
     for n, _ in damaged:

@@ -102,12 +102,17 @@ def lineage_stage(run: str, note: str, designs: int | None, train_command: str, 
 
 
 def previous_lineage(path: str | Path) -> list[dict]:
-    """The ``lineage`` of the sidecar at ``path``; a sidecar without one is a single stage."""
+    """The ``lineage`` of the sidecar at ``path``; a sidecar without one is a single stage. ValueError
+    naming the file when it is missing or damaged (not a JSON object, a lineage that is no list)."""
+    from eco.genome.usage import read_sidecar
+
     try:
-        sidecar = json.loads(Path(path).read_text())
-    except (OSError, json.JSONDecodeError) as err:
-        raise SystemExit(f"--lineage {path}: cannot read it as a JSON sidecar ({err}); pass the .json next to the --init checkpoint") from err
+        sidecar = read_sidecar(path)
+    except ValueError as err:
+        raise ValueError(f"--lineage: {err}; pass the .json next to the --init checkpoint") from None
     if "lineage" in sidecar:
+        if not isinstance(sidecar["lineage"], list):
+            raise ValueError(f"--lineage {path}: its lineage is a {type(sidecar['lineage']).__name__}, not a list (damaged)")
         return list(sidecar["lineage"])
     return [lineage_stage(Path(sidecar.get("checkpoint", path)).stem, sidecar.get("note", ""), None,
                           sidecar.get("train_command", ""), sidecar.get("export_command", ""), sidecar.get("metrics", {}))]
@@ -175,7 +180,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--workers must be >= 0 (0: generate in this process)")
     if args.threads:
         torch.set_num_threads(args.threads)
-    earlier = previous_lineage(args.lineage) if args.lineage else None  # read first: a bad path loses nothing
+    try:
+        earlier = previous_lineage(args.lineage) if args.lineage else None  # read first: a bad path loses nothing
+    except ValueError as err:
+        return cli.fail("genome export", err)
     status = cli.guarded("genome export", lambda: _checked(args.source))
     if status:
         return status

@@ -96,12 +96,32 @@ def latent_usage(vae, designs: np.ndarray, thresholds=USAGE_THRESHOLDS, top: int
     return out
 
 
-def write_sidecar(checkpoint: str | Path, record: dict) -> Path:
-    """Set ``latent_usage`` in the JSON sidecar of ``checkpoint`` (its other keys kept, in order)."""
+def read_sidecar(checkpoint: str | Path) -> dict:
+    """The JSON sidecar of ``checkpoint`` (``.json`` beside it); ValueError naming the file when it
+    is missing, unreadable or not a JSON object (damaged)."""
     path = Path(checkpoint).with_suffix(".json")
-    sidecar = json.loads(path.read_text())
+    try:
+        sidecar = json.loads(path.read_bytes().decode("utf-8"))
+    except FileNotFoundError:
+        raise ValueError(f"{path} does not exist (the sidecar eco genome export writes)") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
+        raise ValueError(f"{path} cannot be read as a JSON sidecar ({' '.join(str(err).split())[:120]}): it is damaged; "
+                         "restore it, or write it again with eco genome export") from None
+    if not isinstance(sidecar, dict):
+        raise ValueError(f"{path} holds a JSON {type(sidecar).__name__}, not the object of a sidecar: it is damaged; "
+                         "restore it, or write it again with eco genome export")
+    return sidecar
+
+
+def write_sidecar(checkpoint: str | Path, record: dict) -> Path:
+    """Set ``latent_usage`` in the JSON sidecar of ``checkpoint`` (its other keys kept, in order),
+    atomically (``eco.files``); ValueError naming the file when the sidecar is damaged."""
+    from eco.files import atomic_write_text
+
+    path = Path(checkpoint).with_suffix(".json")
+    sidecar = read_sidecar(checkpoint)
     sidecar["latent_usage"] = record
-    path.write_text(json.dumps(sidecar, indent=1) + "\n")
+    atomic_write_text(path, json.dumps(sidecar, indent=1) + "\n")
     return path
 
 
@@ -124,9 +144,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
 
-    sidecar = Path(args.checkpoint).with_suffix(".json")
-    if args.write_sidecar and not sidecar.is_file():
-        return cli.fail("genome usage", f"--write-sidecar: {sidecar} does not exist (the sidecar eco genome export writes)")
+    if args.write_sidecar:  # before any work: a damaged or missing sidecar is one line
+        try:
+            read_sidecar(args.checkpoint)
+        except ValueError as err:
+            return cli.fail("genome usage", f"--write-sidecar: {err}")
 
     def body() -> int:
         from eco.genome.checkpoint import load_vae

@@ -23,7 +23,6 @@ import torch
 from eco import statefile
 from eco.config import ConfigError, to_dict
 from eco.evo import LatentSearch
-from eco.files import to_json_line
 from eco.genome import CheckpointError, demo_prior, load_vae, shipped_checkpoint
 from eco.morph import demo_design
 from eco.policy import Critic, MixturePolicy
@@ -36,7 +35,7 @@ from eco.run.process import (check_device, create_run_directory, prepare_process
                              rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
                              tensorboard_writer)
 from eco.run.progress import Progress
-from eco.run.rundir import RunDirectory
+from eco.run.rundir import RunDirectory, history_line
 
 CHECKPOINT_VERSION = 2
 CHECKPOINT_FORMAT = "eco.run.checkpoint/2"
@@ -260,7 +259,7 @@ class Run:
             mass_bias=result.mass_bias,
             **{k: getattr(result, k) for k in ("mass_bias_m", "mass_bias_fraction") if getattr(result, k) is not None},
             joint_count=result.joint_count,
-            record=np.asarray(to_json_line(record)),  # the history line, so that a lost one is rebuilt exactly
+            record=np.asarray(history_line(record)),  # the history line, so that a lost one is rebuilt exactly
         )
         if result.rollout is not None:
             self.dir.save_rollout(g, index=np.int64(result.best), **result.rollout)

@@ -5,7 +5,7 @@ Layout (``G`` generation number, five digits)::
     RUN/
       config.yaml            the resolved config (every field, defaults included)
       run.json               status: "running" | "finished", eco version, start time, command
-      history.jsonl          one JSON object per completed generation
+      history.jsonl          one JSON object per completed generation, each carrying its own digest
       generations/gen_G.npz  latents, label grids, fitness, validity, reasons, routing, metrics, and
                              ``record``: a copy of the generation's history line (JSON text)
       rollouts/gen_G.npz     recorded rollout of the generation's best design (viewer playback)
@@ -46,7 +46,10 @@ or cut off by a power failure, resumes from the last checkpoint and drops any hi
 written after it; a history line is on disk before the checkpoint that counts it. A counted
 generation whose line is lost or damaged (cut off, edited into a wrong type) gets its record back
 on resume from the copy in ``generations/gen_G.npz`` (``RunDirectory.rebuild_record``): a record
-is never skipped.
+is never skipped. Each history line and run.json carry a digest of their content (``digest``: the
+first 16 hex digits of a SHA-256, ``eco.files.with_digest``), so that every reader tells a damaged
+line or status file that is still JSON (a digit or a letter of a key flipped) from an intact one;
+lines and files written by an eco from before the digests carry none and are read as before.
 
 One writer per run: ``Run.start`` and ``Run.resume`` hold an OS lock on ``.lock`` (released
 when the process ends, however it ends); a second writer is refused with the holder's pid and
@@ -68,8 +71,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-from eco.files import (append_line, atomic_savez, atomic_write_json, atomic_write_text, fsync_directory, to_json_line,
-                       umask)
+from eco.files import (append_line, atomic_savez, atomic_write_json, atomic_write_text, fsync_directory, strip_digest,
+                       to_json_line, umask, with_digest)
 
 CONFIG_FILE = "config.yaml"
 STATUS_FILE = "run.json"
@@ -86,6 +89,13 @@ class RunDirectoryError(ValueError):
 
 def generation_name(generation: int) -> str:
     return f"gen_{generation:05d}.npz"
+
+
+def history_line(record: dict[str, Any]) -> str:
+    """The history line of ``record``: ``to_json_line`` with its digest (``eco.files.with_digest``).
+    What the loop appends to history.jsonl and keeps as the record's copy (``generations/gen_G.npz``,
+    a pretraining's ``records/``)."""
+    return to_json_line(with_digest(record))
 
 
 class RunLock:
@@ -311,12 +321,12 @@ class RunDirectory:
 
     # ---- status ------------------------------------------------------------------------------
     def write_status(self, drop: tuple[str, ...] = (), **fields: Any) -> None:
-        """Update run.json with ``fields``, removing the keys in ``drop``."""
+        """Update run.json with ``fields``, removing the keys in ``drop`` (written with its digest)."""
         status = self.read_status()
         status.update(fields)
         for key in drop:
             status.pop(key, None)
-        atomic_write_json(self.status_path, status)
+        atomic_write_json(self.status_path, with_digest(status))
 
     def stop_for(self, err: BaseException, resume: str) -> "DiskFullError | None":
         """After ``err`` ended a run: a full disk or an interruption (Ctrl-C) marks run.json ``stopped``,
@@ -337,8 +347,9 @@ class RunDirectory:
         return full
 
     def read_status(self, strict: bool = False) -> dict[str, Any]:
-        """run.json as a dict; {} when there is none. A run.json that is not a JSON object (garbage
-        bytes, a list, a number, cut off) reads as {}, or with ``strict`` (a resume, before it takes
+        """run.json as a dict (without its digest); {} when there is none. A run.json that is not a
+        JSON object (garbage bytes, a list, a number, cut off) or does not match its digest (a bit
+        flip that left it JSON, an edit) reads as {}, or with ``strict`` (a resume, before it takes
         the run) is refused (``RunDirectoryError``) with what to do."""
         try:
             raw = self.status_path.read_bytes()
@@ -354,6 +365,8 @@ class RunDirectory:
             status, what = None, f"is not JSON text ({len(raw)} bytes)"
         else:
             what = f"holds a JSON {_json_kind(status)}, not an object"
+        if strip_digest(status) is False:
+            status, what = None, "does not match its digest (damaged, or edited by hand)"
         if not isinstance(status, dict):
             if not strict:
                 return {}
@@ -367,8 +380,9 @@ class RunDirectory:
     # ---- history -----------------------------------------------------------------------------
     def scan_history(self) -> tuple[list[tuple[int, str, dict[str, Any]]], list[tuple[int, str]]]:
         """Every line of ``history.jsonl``: ``(intact, damaged)``, intact ``(line number, text, record)``
-        (a JSON object with an integer ``generation`` whose ``NUMBER_FIELDS`` are numbers or null and
-        ``LIST_FIELDS`` lists), damaged ``(line number, text)``; lines from 1."""
+        (a JSON object with an integer ``generation`` whose ``NUMBER_FIELDS`` are numbers or null,
+        ``LIST_FIELDS`` lists, and whose digest, where it has one, matches; the record without
+        its digest), damaged ``(line number, text)``; lines from 1."""
         if not self.history_path.is_file():
             return [], []
         intact, damaged = [], []
@@ -382,7 +396,7 @@ class RunDirectory:
                 record = None
             generation = record.get("generation") if isinstance(record, dict) else None
             if isinstance(generation, int) and not isinstance(generation, bool) and generation >= 0 \
-                    and well_typed(record):
+                    and strip_digest(record) is not False and well_typed(record):
                 intact.append((number, line, record))
             else:
                 damaged.append((number, line))
@@ -394,8 +408,9 @@ class RunDirectory:
         return [record for _, _, record in self.scan_history()[0]]
 
     def append_history(self, record: dict[str, Any]) -> None:
-        """Append one record and fsync it (before the checkpoint that counts it is written)."""
-        append_line(self.history_path, to_json_line(record))
+        """Append one record's line (``history_line``: with its digest) and fsync it (before the
+        checkpoint that counts it is written)."""
+        append_line(self.history_path, history_line(record))
 
     def truncate_history(self, generations: int,
                          rebuild: Callable[[int], tuple[dict[str, Any] | None, str]] | None = None,
@@ -438,7 +453,7 @@ class RunDirectory:
                 lost.append((g, how))
                 continue
             (exact if how == "exact" else partial).append(g)
-            line = to_json_line(record)
+            line = history_line(record)
             at = next((i for i, (h, _) in enumerate(kept) if h > g), len(kept))
             kept.insert(at, (g, line))
         if exact:
@@ -473,7 +488,8 @@ class RunDirectory:
                 record = json.loads(str(text))
             except (json.JSONDecodeError, RecursionError):
                 record = None
-            if isinstance(record, dict) and record.get("generation") == generation and well_typed(record):
+            if isinstance(record, dict) and strip_digest(record) is not False and record.get("generation") == generation \
+                    and well_typed(record):
                 return record, "exact"
         try:
             return _record_from_arrays(generation, arrays), "partial"

@@ -47,12 +47,12 @@ import torch
 
 from eco import statefile
 from eco.config import ConfigError, to_dict
-from eco.files import atomic_write_json, atomic_write_text, to_json_line
+from eco.files import atomic_write_json, atomic_write_text, strip_digest, with_digest
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
 from eco.run.pretrain.reward import TERMS, reward_components, upright, weighted_terms
 from eco.run.process import (prepare_process, resume_run_directory, rng_states, set_rng_states, start_run_directory,
                              tensorboard_writer)
-from eco.run.rundir import RunDirectory, well_typed
+from eco.run.rundir import RunDirectory, history_line, well_typed
 
 CHECKPOINT_VERSION = 2
 CHECKPOINT_FORMAT = "eco.pretrain.checkpoint/2"
@@ -277,7 +277,7 @@ class Pretraining:
             record = json.loads(text)
         except (json.JSONDecodeError, RecursionError):
             record = None
-        if not (isinstance(record, dict) and record.get("generation") == generation
+        if not (isinstance(record, dict) and strip_digest(record) is not False and record.get("generation") == generation
                 and record.get("iteration") == generation + 1 and well_typed(record)):
             return None, f"{path} is damaged (not the JSON record of iteration {generation + 1})"
         return record, "exact"
@@ -338,7 +338,7 @@ class Pretraining:
         record["cpu_seconds_total"] = self.cpu_seconds
         if validation.get("kept"):
             self._write_expert(validation)
-        atomic_write_json(self.dir.path / WARM_START_FILE, record)
+        atomic_write_json(self.dir.path / WARM_START_FILE, with_digest(record))  # its validation competes (eco.analysis.pretrain)
         self.warm_started = True
         self._save_checkpoint()
         return record
@@ -411,7 +411,7 @@ class Pretraining:
     def _write(self, record: dict[str, Any], last: bool) -> None:
         if record["validation"] is not None and record["validation"].get("kept"):
             self._write_expert(record["validation"])
-        line = to_json_line(record)
+        line = history_line(record)  # with its digest, as history.jsonl's
         atomic_write_text(self.record_path(self.iteration), line + "\n")  # the copy a resume rebuilds a lost line from
         self.dir.append_history(record)
         writer = self._writer_()

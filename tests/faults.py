@@ -26,6 +26,8 @@ import contextlib
 import dataclasses
 import random
 import struct
+import subprocess
+import sys
 import types
 from pathlib import Path
 from typing import Iterator
@@ -52,15 +54,15 @@ KILL, FLIP, DAMAGE, WRITERS, FULL, OTHER = ("kill", "bit flips and truncations",
 
 ROWS: dict[str, Row] = {
     # -- kills
-    "kill-run-file-events": Row(KILL, "`eco run` (3 generations) killed at a file event (the process dies at an "
-                                "`eco.files` primitive: no later write, no clean-up): creation, every event of "
-                                "generation 1, the finish",
+    "kill-run-file-events": Row(KILL, "`eco run` (3 generations) killed at each file event of the run (the process "
+                                "dies at an `eco.files` primitive: no later write, no clean-up, its lock released): "
+                                "creation, every write, fsync and rename of the three generations, the finish",
                                 "resumed (or restarted, when killed while creating) history equals the uninterrupted "
                                 "run's record for record; no temporary file left; status finished"),
     "kill-run-process": Row(KILL, "kill -9 of the real `eco run` process inside generation 1",
                             "`--resume` exits 0 and its history equals the uninterrupted run's"),
-    "kill-pretrain-file-events": Row(KILL, "`python -m eco.run.pretrain` (3 iterations) killed at a file event: "
-                                     "creation, every event of iterations 1-3, the finish",
+    "kill-pretrain-file-events": Row(KILL, "`python -m eco.run.pretrain` (3 iterations) killed at each file event: "
+                                     "creation, every write, fsync and rename of the three iterations, the finish",
                                      "resumed (or restarted) history, `expert.pt` and `expert.json`'s validation equal "
                                      "the uninterrupted run's; no temporary file left; status finished"),
     "kill-sweep-trial": Row(KILL, "kill -9 of an `eco sweep` trial inside its generation 1",
@@ -114,12 +116,14 @@ ROWS: dict[str, Row] = {
                     "digest, the last bit; cuts", "`load_vae` refuses in one line naming the file, and `eco run "
                     "vae_checkpoint=FILE` exits 2 with that line and no run folder; the file unchanged"),
     "flip-vae-sidecar": Row(FLIP, "a VAE's `.json` sidecar: random bits; cuts; a list",
-                            "`eco genome usage --write-sidecar` writes a whole sidecar or exits 2 with one line "
-                            "naming it; the checkpoint still loads"),
-    "flip-sweep-files": Row(FLIP, "a finished sweep's `status.json` and a trial's attempt file "
+                            "`eco genome usage --write-sidecar` writes a whole sidecar (a flip that leaves valid JSON "
+                            "is kept: a sidecar carries no digest) or exits 2 with one line naming it, before any "
+                            "work; the checkpoint still loads"),
+    "flip-sweep-files": Row(FLIP, "a finished sweep's `status.json` and a trial's attempt record "
                             "(`logs/C/seed-K.json`): random bits; cuts; a list",
                             "the rerun exits 0, skips the finished trial and writes a whole status.json; the trial "
-                            "directory unchanged; `eco.analysis.compact` completes"),
+                            "directory unchanged; the attempt record read as written or as none; "
+                            "`eco.analysis.compact` completes"),
     "flip-statefile": Row(FLIP, "every 7th bit of a 201-byte state file", "refused (`tests/test_statefile.py`)"),
     # -- damaged or crafted content
     "crafted-run-checkpoint": Row(DAMAGE, "crafted run checkpoints: a torch pickle with a `__reduce__` payload; pickle "
@@ -139,14 +143,15 @@ ROWS: dict[str, Row] = {
     "damaged-pretrain-history": Row(DAMAGE, "`history.jsonl` of a pretraining run: a torn line after the checkpoint, "
                                     "a bit-flipped and a cut-off counted line", "every intact record kept verbatim, "
                                     "the damaged lines moved aside verbatim, the records rebuilt"),
-    "damaged-files-viewer": Row(DAMAGE, "41 damaged run files (history lines of wrong types, run.json / config.yaml "
-                                "garbage, npz arrays of wrong shapes, ranges, dtypes) into the viewer",
+    "damaged-files-viewer": Row(DAMAGE, "damaged run files into the viewer: history lines of wrong types or edited "
+                                "under their digest, run.json / config.yaml garbage, lists or edited, npz arrays of "
+                                "wrong shapes, ranges, dtypes, cut off",
                                 "the viewer starts, shows every generation and rollout, a note names the file "
                                 "(`tests/test_viewer_damaged.py`)"),
-    "damaged-files-export": Row(DAMAGE, "the same 41 damaged run files into `eco export`",
+    "damaged-files-export": Row(DAMAGE, "the same damaged run files into `eco export`",
                                 "exit 0 with the file written, or exit 2 in one line and nothing written"),
-    "damaged-files-resume": Row(DAMAGE, "10 of them into `eco run --resume`", "resumes, or exits 2 in one line "
-                                "`cannot resume DIR: ...`"),
+    "damaged-files-resume": Row(DAMAGE, "those of them in history.jsonl, run.json and config.yaml into `eco run "
+                                "--resume`", "resumes, or exits 2 in one line `cannot resume DIR: ...`"),
     "damaged-vae": Row(DAMAGE, "bad VAE files (int weights, NaN weights, a text step, no `state_dict`, a version-1 "
                        "pickle, a directory, ...) into `eco run` and `eco genome train --init`",
                        "one line naming the file, exit 2, no run folder (`tests/test_config_fuzz.py`)"),
@@ -307,6 +312,23 @@ def temporaries(path: Path) -> list[Path]:
     return [p for p in path.rglob("*.tmp")] + [p for p in path.parent.glob(f".{path.name}.creating-*")]
 
 
+# ---- another writer -----------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def held_by_another_process(run_dir: Path) -> Iterator[subprocess.Popen]:
+    """A process of its own holding ``run_dir``'s writer lock (``RunDirectory.lock``) until the block
+    ends (it is killed then, and with it the lock); yields it (its ``pid`` is what a refusal names)."""
+    holder = subprocess.Popen(
+        [sys.executable, "-c", "import sys, time; from eco.run.rundir import RunDirectory as R; "
+         "d = R.open(sys.argv[1]); d.lock(); print('locked', flush=True); time.sleep(120)", str(run_dir)],
+        cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        yield holder
+    finally:
+        holder.kill()
+        holder.wait()
+
+
 # ---- file events and kills ----------------------------------------------------------------------------------
 class SimulatedKill(BaseException):
     """The process died here (BaseException: no ``except Exception`` clean-up may catch it)."""
@@ -317,7 +339,9 @@ class FileEvents:
     a temporary file or of an appended one, os.replace, os.write of an append) and can kill the
     process at the ``kill_at``-th event, or fail the write/fsync of a path containing
     ``fail[0]`` with errno ``fail[1]`` (how ENOSPC is injected without a full filesystem), from its
-    ``fail[2]``-th such event on (counted from 0; default 0)."""
+    ``fail[2]``-th such event on (counted from 0; default 0). The writer locks (``RunLock``)
+    taken inside are released when the context ends after a kill, as the kernel releases a dead
+    process's locks."""
 
     EVENTS = ("fsync", "replace", "write")
 
@@ -327,11 +351,21 @@ class FileEvents:
         self.dead = False
         self._paths: dict[int, str] = {}
         self._matched = 0
+        self._locks: list = []
 
     def __enter__(self):
         import os
 
+        from eco.run.rundir import RunLock
+
         real, me = os, self
+        self._acquire = RunLock.acquire
+
+        def acquire(lock, *args, **kwargs):
+            me._locks.append(lock)
+            return me._acquire(lock, *args, **kwargs)
+
+        RunLock.acquire = acquire
 
         class Proxy(types.ModuleType):
             def __getattr__(self, name):
@@ -390,7 +424,13 @@ class FileEvents:
         return self
 
     def __exit__(self, *exc):
+        from eco.run.rundir import RunLock
+
         eco.files.os = self._saved
+        RunLock.acquire = self._acquire
+        if self.dead:
+            for lock in self._locks:
+                lock.release()
         return False
 
 

@@ -260,6 +260,7 @@ def _vae_cases(folder: Path) -> list[tuple[Path, str]]:
     return cases
 
 
+@pytest.mark.fault("damaged-expert")
 def test_a_pretrained_expert_with_nan_weights_is_one_line(tmp_path, capsys):
     from eco.genome import load_vae, shipped_checkpoint
     from eco.policy import GraphTransformerExpert
@@ -276,29 +277,31 @@ def test_a_pretrained_expert_with_nan_weights_is_one_line(tmp_path, capsys):
     assert "holds NaN or infinite values" in line and str(path) in line, line
 
 
-def test_genome_train_init_from_a_file_without_weights_is_one_line_and_writes_nothing(tmp_path, capsys):
+def test_genome_train_init_from_a_file_without_weights_is_one_line_and_writes_nothing(tmp_path, capsys, faults):
     from eco.genome.train import main as train_main
 
     for path, expected in _vae_cases(tmp_path / "vae"):
         if path.is_dir():
             continue
-        out = tmp_path / "never"
-        capsys.readouterr()
-        code = train_main(["--config", str(ROOT / "configs" / "vae" / "grid16.yaml"), "--init", str(path),
-                           "--out", str(out), "train.steps=1"])
-        err = capsys.readouterr().err.strip()
-        assert code == 2 and len(err.splitlines()) == 1 and err.startswith("eco genome train: error:"), (path.name, err)
-        assert expected in err and str(path) in err, (path.name, err)
-        assert not out.exists(), path.name
+        with faults.case("damaged-vae", f"eco genome train --init {path.name}"):
+            out = tmp_path / "never"
+            capsys.readouterr()
+            code = train_main(["--config", str(ROOT / "configs" / "vae" / "grid16.yaml"), "--init", str(path),
+                               "--out", str(out), "train.steps=1"])
+            err = capsys.readouterr().err.strip()
+            assert code == 2 and len(err.splitlines()) == 1 and err.startswith("eco genome train: error:"), (path.name, err)
+            assert expected in err and str(path) in err, (path.name, err)
+            assert not out.exists(), path.name
 
 
-def test_bad_vae_files_are_one_line_naming_the_file(tmp_path, capsys):
+def test_bad_vae_files_are_one_line_naming_the_file(tmp_path, capsys, faults):
     for path, expected in _vae_cases(tmp_path / "vae"):
-        line = refused(tmp_path, capsys, ["--config", str(SMOKE), f"vae_checkpoint={path}"])
-        assert expected in line and str(path) in line, (path.name, line)
+        with faults.case("damaged-vae", f"eco run vae_checkpoint={path.name}"):
+            line = refused(tmp_path, capsys, ["--config", str(SMOKE), f"vae_checkpoint={path}"])
+            assert expected in line and str(path) in line, (path.name, line)
 
 
-def test_bad_expert_files_are_one_line_naming_the_file(tmp_path, capsys):
+def test_bad_expert_files_are_one_line_naming_the_file(tmp_path, capsys, faults):
     from eco import statefile
     from eco.policy import GraphTransformerExpert, tiny_policy_config
     from eco.policy.expert import EXPERT_FILE_FORMAT
@@ -319,8 +322,9 @@ def test_bad_expert_files_are_one_line_naming_the_file(tmp_path, capsys):
         (folder, "is a directory"),
     ]
     for path, expected in cases:
-        line = refused(tmp_path, capsys, ["--config", str(SMOKE), f"demo.pretrained_expert={path}"])
-        assert expected in line and str(path) in line, (path.name, line)
+        with faults.case("damaged-expert", path.name):
+            line = refused(tmp_path, capsys, ["--config", str(SMOKE), f"demo.pretrained_expert={path}"])
+            assert expected in line and str(path) in line, (path.name, line)
 
 
 def test_genome_tools_on_a_truncated_checkpoint_print_one_line(tmp_path, capsys):

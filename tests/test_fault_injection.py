@@ -33,7 +33,7 @@ from eco.files import DiskFullError
 from eco.run import loop
 from eco.run.generation import GenerationResult
 from eco.run.rundir import RunDirectory, RunDirectoryError
-from faults import FileEvents, SimulatedKill, bit_flips, cuts, damages, files, temporaries, zip_field_bits
+from faults import FileEvents, SimulatedKill, bit_flips, cuts, damages, files, held_by_another_process, temporaries, zip_field_bits
 
 ROOT = Path(__file__).resolve().parents[1]
 GENERATIONS = 3
@@ -124,25 +124,12 @@ def reference(tmp_path_factory, config):
 
 
 # ---- file events and kills -------------------------------------------------------------------------------
-def kill_points(log) -> list[int]:
-    """Every event of generation 1 and of creation, plus the last events (finish)."""
-    picked = []
-    for i, (_kind, path) in enumerate(log):
-        if "gen_00001" in path or "creating" in path or i >= len(log) - 2:
-            picked.append(i)
-    # the history append and checkpoint of generation 1: the ones after its rollout
-    seen_rollout = [i for i, (_, p) in enumerate(log) if "rollouts" in p and "gen_00001" in p]
-    after = seen_rollout[-1] + 1 if seen_rollout else 0
-    picked += list(range(after, min(after + 5, len(log))))
-    return sorted(set(picked))
-
-
-@pytest.mark.slow  # about 30 s on a loaded 2-core machine: 17 killed runs and their resumes
+@pytest.mark.slow  # about a minute on a loaded 2-core machine: every event of the run killed, and its resume
 def test_kill_at_every_file_event_then_resume_equals_the_uninterrupted_run(tmp_path, config, reference, faults):
     history, log = reference
-    points = kill_points(log)
-    assert len(points) >= 12
-    for k in points:
+    written = " ".join(path for _, path in log)
+    assert all(name in written for name in ("creating", "gen_00001", "rollouts", "history.jsonl", "last.pt", "run.json"))
+    for k in range(len(log)):
         with faults.case("kill-run-file-events", f"event {k} ({log[k][0]} {Path(log[k][1]).name})"):
             out = tmp_path / f"kill-{k}"
             with FileEvents(kill_at=k) as events, pytest.raises(SimulatedKill):
@@ -475,19 +462,11 @@ def test_a_lost_record_whose_arrays_are_gone_too_is_named(finished, capsys):
 # ---- one writer -----------------------------------------------------------------------------------------------
 @pytest.mark.fault("writers-run")
 def test_a_second_writer_is_refused_naming_the_holder(finished):
-    holder = subprocess.Popen(
-        [sys.executable, "-c", "import sys, time; from eco.run.rundir import RunDirectory as R; "
-         "d = R.open(sys.argv[1]); d.lock(); print('locked', flush=True); time.sleep(120)", str(finished)],
-        cwd=ROOT, stdout=subprocess.PIPE, text=True)
-    try:
-        assert holder.stdout.readline().strip() == "locked"
+    with held_by_another_process(finished) as holder:
         before = files(finished)
         with pytest.raises(RunDirectoryError, match=f"pid {holder.pid} on host"):
             loop.Run.resume(finished)
         assert files(finished) == before
-    finally:
-        holder.kill()
-        holder.wait()
     loop.Run.resume(finished).dir.release()  # the dead holder's lock is gone
 
 
@@ -757,3 +736,92 @@ def test_a_deciding_key_on_the_command_line_rederives_what_it_decides(finished):
     assert config.fitness.task == "upright" and config.sim.terrain == "flat" and config.ppo.seed == derived_values(config)["ppo.seed"]
     with pytest.raises(ConfigError, match="fitness.task"):  # set against its decider on the command line: still refused
         load_run_config(finished / "config.yaml", {"task": "upright", "fitness": {"task": "flat"}})
+
+
+# ---- a sweep's own files: status.json, attempt records, its lock -------------------------------------------
+@pytest.fixture
+def finished_sweep(tmp_path):
+    """A sweep of one condition and one seed (the smoke config, 3 generations) whose trial finished:
+    the trial run here with the fast stand-in, status.json written by a rerun, an attempt record as
+    ``run_trial_process`` leaves it. Returns (sweep file, sweep directory, trial directory)."""
+    import yaml
+
+    from eco.run.config import load_run_config
+    from eco.sweep.spec import load_sweep
+    from eco.sweep.sweepdir import SweepDirectory
+    from eco.sweep.trials import _write_json
+
+    sweep_file = tmp_path / "one.yaml"
+    sweep_file.write_text(yaml.safe_dump({"description": "fault test", "base": str(ROOT / "configs" / "smoke.yaml"),
+                                          "seeds": [5], "overrides": {"generations": GENERATIONS},
+                                          "conditions": {"c": {"overrides": {}}}}))
+    out = tmp_path / "sweep"
+    directory = SweepDirectory(out)
+    directory.write(load_sweep(sweep_file))
+    trial = directory.trial_dir("c", 5)
+    loop.Run.start(load_run_config(directory.condition_config("c"), {"seed": 5}), trial).run()
+    attempt = directory.attempt_path("c", 5)
+    attempt.parent.mkdir(parents=True)
+    _write_json(attempt, {"pid": 4242, "host": "elsewhere", "started": 1.0, "returncode": 0, "ended": 2.0})
+    assert _sweep(sweep_file, out)[0] == 0
+    return sweep_file, out, trial
+
+
+def _sweep(sweep_file: Path, out: Path) -> tuple[int, str]:
+    import contextlib
+    import io
+
+    from eco.sweep.__main__ import main as sweep_main
+
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+        code = sweep_main([str(sweep_file), "--out", str(out)])
+    return code, printed.getvalue()
+
+
+def test_damaged_status_and_attempt_files_of_a_sweep_are_rewritten_or_never_read(finished_sweep, tmp_path, faults):
+    from eco.analysis.compact import main as compact_main
+    from eco.sweep.trials import read_attempt_file
+
+    sweep_file, out, trial = finished_sweep
+    status, attempt = out / "status.json", out / "logs" / "c" / "seed-5.json"
+    kept = files(trial)
+    for path in (status, attempt):
+        good = path.read_bytes()
+        cases = damages(good, bit_flips(good, 10, seed=6), cuts(good, seed=6, count=1)) + [("a JSON list", b"[1, 2]\n")]
+        for i, (label, damaged) in enumerate(cases):
+            with faults.case("flip-sweep-files", f"{path.name} {label}"):
+                path.write_bytes(damaged)
+                code, printed = _sweep(sweep_file, out)
+                assert code == 0 and "1 skip" in printed and "Traceback" not in printed, printed[-2000:]
+                rows = json.loads(status.read_text())["trials"]  # written whole again
+                assert [(r["condition"], r["seed"], r["state"]) for r in rows] == [("c", 5, "finished")]
+                assert files(trial) == kept
+                if path == attempt:
+                    assert attempt.read_bytes() == damaged  # a skipped trial's record is not read (a rerun replaces it)
+                    record = read_attempt_file(attempt)  # what a running sweep reads of it: the record as written, or none
+                    assert record is None or record == json.loads(damaged), record
+                if i % 6 == 0:
+                    status.write_bytes(damaged if path == status else status.read_bytes())
+                    copy = tmp_path / f"copy-{path.name}-{i}"
+                    assert compact_main([str(out), "--out", str(copy)]) == 0
+                    assert (copy / "c" / "seed-5" / "history.jsonl.gz").is_file()
+        path.write_bytes(good)
+
+
+def test_a_second_sweep_into_a_held_sweep_directory_is_refused_in_one_line(finished_sweep, faults, capsys):
+    from eco.sweep.sweepdir import SweepDirectory
+
+    sweep_file, out, trial = finished_sweep
+    before = files(out)
+    holder = SweepDirectory(out)
+    holder.lock()  # another eco sweep writing into it (an flock on its own open file: refused here as anywhere)
+    try:
+        with faults.case("writers-sweep", "a second eco sweep into the same --out"):
+            code, printed = _sweep(sweep_file, out)
+            lines = printed.strip().splitlines()
+            assert code == 2 and len(lines) == 1 and f"(pid {os.getpid()}) is running into {out}" in lines[0], printed
+            assert files(out) == before
+    finally:
+        holder._lock.close()
+    assert _sweep(sweep_file, out)[0] == 0  # the holder has ended: accepted

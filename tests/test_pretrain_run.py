@@ -94,6 +94,7 @@ def test_kept_expert_is_the_best_validation_checkpoint(straight):
 
 
 @pytest.mark.slow
+@pytest.mark.fault("damaged-pretrain-history")
 def test_resume_continues_bit_identically(straight, tmp_path, capsys):
     out, history = straight
     cut = tmp_path / "cut"
@@ -275,7 +276,7 @@ def test_validation_selection_prefers_upright_then_return():
         load_pretrain_config(None, {"validation": {"min_upright_fraction": 1.5}})
 
 
-def test_a_second_pretraining_writer_is_refused_in_one_line_naming_the_holder(tmp_path, capsys):
+def test_a_second_pretraining_writer_is_refused_in_one_line_naming_the_holder(tmp_path, capsys, faults):
     out = tmp_path / "locked"
     first = Pretraining.start(load_pretrain_config(None, dict(TINY, iterations=1)), out)  # holds the writer lock
     try:
@@ -283,14 +284,19 @@ def test_a_second_pretraining_writer_is_refused_in_one_line_naming_the_holder(tm
         # the command: one line, exit 2, the holder named, nothing in the directory changed (the
         # lock is an flock on its own open file, so a second opener is refused in this process as
         # in any other; tests/test_fault_injection.py has a holder in another process)
-        code, err = pretrain_cli(capsys, "--resume", out)
-        assert code == 2 and len(err) == 1, err
-        assert f"is being written by pid {os.getpid()} on host" in err[0] and "one writer" in err[0]
-        with pytest.raises(RunDirectoryError, match=f"pid {os.getpid()}"):
-            Pretraining.resume(out)
-        with pytest.raises(RunDirectoryError, match="already exists"):
-            Pretraining.start(load_pretrain_config(None, TINY), out)
-        assert files(out) == before
+        with faults.case("writers-pretrain", "a second --resume (the command)"):
+            code, err = pretrain_cli(capsys, "--resume", out)
+            assert code == 2 and len(err) == 1, err
+            assert f"is being written by pid {os.getpid()} on host" in err[0] and "one writer" in err[0]
+            assert files(out) == before
+        with faults.case("writers-pretrain", "a second Pretraining.resume"):
+            with pytest.raises(RunDirectoryError, match=f"pid {os.getpid()}"):
+                Pretraining.resume(out)
+            assert files(out) == before
+        with faults.case("writers-pretrain", "a second Pretraining.start"):
+            with pytest.raises(RunDirectoryError, match="already exists"):
+                Pretraining.start(load_pretrain_config(None, TINY), out)
+            assert files(out) == before
         first.run()  # finishes and releases the lock
     finally:
         first.dir.release()
@@ -299,40 +305,7 @@ def test_a_second_pretraining_writer_is_refused_in_one_line_naming_the_holder(tm
     assert again.iteration == 1 and [r["iteration"] for r in again.dir.read_history()] == [1]
 
 
-@pytest.mark.slow
-def test_a_full_disk_stops_the_pretraining_in_one_line_and_resume_finishes_it(straight, tmp_path, capsys, monkeypatch):
-    """ENOSPC while writing iteration 3's history line: run.json says stopped (why, and how to resume), the
-    command exits 3 with one line, and once space is back --resume ends where the uninterrupted run did."""
-    import errno
-
-    from eco.run.pretrain.__main__ import main
-    from eco.run.rundir import RunDirectory
-
-    out, history = straight
-    real = RunDirectory.append_history
-
-    def append(self, record):
-        if record["iteration"] == 3:
-            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(self.history_path))
-        real(self, record)
-
-    monkeypatch.setattr(RunDirectory, "append_history", append)
-    full = tmp_path / "full"
-    args = ["--out", str(full), *[f"{k}={json.dumps(v) if isinstance(v, dict) else v}" for k, v in TINY.items()]]
-    capsys.readouterr()
-    assert main(args) == 3
-    err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("[eco] iteration")]
-    assert len(err) == 1 and err[0].startswith(f"error: disk full at {full / 'history.jsonl'}"), err
-    assert err[0].endswith(f"python -m eco.run.pretrain --resume {full}")
-    status = json.loads((full / "run.json").read_text())
-    assert status["status"] == "stopped" and status["reason"].startswith("disk full at ")
-    assert status["resume"] == f"python -m eco.run.pretrain --resume {full}"
-    assert [r["iteration"] for r in RunDirectory(full).read_history()] == [1, 2]  # what was written stays
-    monkeypatch.setattr(RunDirectory, "append_history", real)  # space freed
-    assert main(["--resume", str(full)]) == 0
-    assert scientific(RunDirectory(full).read_history()) == scientific(history)
-
-
+@pytest.mark.fault("damaged-pretrain-history")
 def test_a_damaged_counted_history_line_is_kept_apart_and_its_record_rebuilt(tmp_path, capsys):
     """Lines of iterations the checkpoint counts, damaged (a bit flip in line 2, the last line cut
     off): each is moved verbatim to history.removed.jsonl and its record rebuilt from the copy the

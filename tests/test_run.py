@@ -92,6 +92,7 @@ def test_best_rollout_is_recorded(smoke_run):
 
 
 @pytest.mark.slow
+@pytest.mark.fault("kill-run-process")
 def test_killed_run_resumes_to_the_same_history(tmp_path, smoke_run, capsys):
     reference, _ = smoke_run
     out = tmp_path / "killed"

@@ -11,6 +11,7 @@ import torch
 
 from eco import statefile
 from eco.evo import LatentSearch, LatentSearchConfig, cma_state
+from faults import flipped
 
 
 def fitness(x, g):
@@ -59,13 +60,11 @@ def test_values_that_could_carry_code_or_are_unknown_are_refused_when_written(va
         statefile.dumps({"x": value}, "t")
 
 
-def test_every_single_bit_flip_is_refused():
-    raw = bytearray(statefile.dumps({"a": torch.arange(4.0), "b": [1, 2]}, "t"))
+def test_every_single_bit_flip_is_refused(faults):
+    raw = statefile.dumps({"a": torch.arange(4.0), "b": [1, 2]}, "t")
     for bit in range(0, len(raw) * 8, 7):
-        flipped = raw.copy()
-        flipped[bit // 8] ^= 1 << (bit % 8)
-        with pytest.raises(statefile.StateFileError):
-            statefile.loads(bytes(flipped), "t")
+        with faults.case("flip-statefile", f"bit {bit}"), pytest.raises(statefile.StateFileError):
+            statefile.loads(flipped(raw, bit), "t")
 
 
 def test_truncations_and_pickles_are_refused_with_what_they_are(tmp_path):
@@ -100,6 +99,7 @@ def _forge(header: dict, blob: bytes = b"") -> bytes:
     ({"format": "t", "tree": {"__reduce__": ["os.system", "echo"]}, "arrays": []}, "unknown tag"),
     ({"format": "t", "tree": {"__float__": "1e999"}, "arrays": []}, "non-finite"),
 ], ids=["reference", "object-dtype", "library", "outside", "size", "reduce-tag", "float"])
+@pytest.mark.fault("forged-statefile")
 def test_forged_headers_with_a_valid_digest_are_refused(header, message):
     with pytest.raises(statefile.StateFileError, match=message):
         statefile.loads(_forge(header, b"\0" * 8), "t")

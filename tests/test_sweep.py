@@ -182,6 +182,7 @@ def test_ray_cluster_runs_the_same_trials(local_sweep, tiny, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.fault("kill-sweep-trial")
 def test_killed_trial_is_resumed_to_the_uninterrupted_history(local_sweep, tmp_path):
     reference, _ = local_sweep
     sweep = write_sweep(tmp_path / "one.yaml", {**TINY, "seeds": [1], "conditions": {"moe": TINY["conditions"]["moe"]}})

@@ -75,7 +75,16 @@ def _main(args: argparse.Namespace) -> int:
     from eco.sweep.spec import SweepError, load_sweep, trial_resources
     from eco.sweep.sweepdir import SweepDirectory, normal
     from eco.sweep.table import StatusView
-    from eco.sweep.trials import Trial, clear_for_restart, failure_note, finished_elsewhere, plan, read_progress, trial_argv
+    from eco.sweep.trials import (
+        Trial,
+        clear_for_restart,
+        failure_note,
+        finished_elsewhere,
+        plan,
+        read_attempt_file,
+        read_progress,
+        trial_argv,
+    )
 
     if args.workers is not None and args.workers < 1:
         raise SweepError(f"--workers must be at least 1, got {args.workers}")
@@ -163,11 +172,8 @@ def _main(args: argparse.Namespace) -> int:
             trial.generation, trial.best_fitness = read_progress(trial.path)
 
     def read_attempt(trial: Trial) -> None:
-        import json
-
-        try:
-            data = json.loads(trial.attempt.read_text())
-        except (OSError, ValueError):
+        data = read_attempt_file(trial.attempt)
+        if data is None:
             return
         if trial.state == "pending" and data.get("pid") is not None:
             trial.pid, trial.host, trial.started = data["pid"], data.get("host"), data.get("started")

@@ -172,6 +172,22 @@ def trial_argv(trial: Trial, condition_config: Path, device: str | None) -> list
 
 
 # ---- running one trial (inside an executor) ------------------------------------------------------------
+def read_attempt_file(path: Path) -> dict[str, Any] | None:
+    """The latest attempt's record (``run_trial_process`` writes it): ``pid`` (an int or None), ``host``,
+    ``started``...; None while it is not there or when it is not such a record (damaged, cut off, not
+    an object, a pid that is no positive integer): a damaged record names no process to signal."""
+    try:
+        data = json.loads(Path(path).read_bytes().decode("utf-8"))
+    except (OSError, ValueError, RecursionError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    pid = data.get("pid")
+    if pid is not None and (isinstance(pid, bool) or not isinstance(pid, int) or pid <= 0):
+        return None
+    return data
+
+
 def _write_json(path: Path, data: dict[str, Any]) -> None:
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     tmp.write_text(json.dumps(data) + "\n")

@@ -98,6 +98,7 @@ ROWS: dict[str, Row] = {
                                     "the last bit; cuts", "`python -m eco.run.pretrain --resume` exits 2 with one "
                                     "line naming the file; no file changed"),
     "flip-pretrain-history": Row(FLIP, "`history.jsonl` of a pretraining run: random bits; cuts",
+                                 "`eco.analysis.pretrain` reads the same validations or notes the damaged line; "
                                  "`--resume` restores every line verbatim (the record rebuilt from "
                                  "`records/iteration_N.json`)"),
     "flip-pretrain-records": Row(FLIP, "`records/iteration_000002.json` with iteration 2's history line cut off: "

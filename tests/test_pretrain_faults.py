@@ -114,12 +114,20 @@ def test_bit_flips_and_cuts_of_the_pretraining_checkpoint_are_refused_in_one_lin
 
 
 def test_bit_flips_and_cuts_of_the_pretraining_history_lose_no_record(finished, faults):
+    """Read first by eco.analysis.pretrain (the validations it selects by, or a note naming the
+    damaged line), then resumed (every line back verbatim)."""
+    from eco.analysis.pretrain import load_pretrain_sweep
+
     path = finished / "history.jsonl"
     good = path.read_bytes()
     lines = good.decode().split("\n")
+    (reference_trial,), _ = load_pretrain_sweep(finished)
     for label, damaged in damages(good, bit_flips(good, 16, seed=12), cuts(good, seed=12, count=2)):
         with faults.case("flip-pretrain-history", label):
             path.write_bytes(damaged)
+            (trial,), notes = load_pretrain_sweep(finished)
+            same = (trial.validations, trial.iterations_done) == (reference_trial.validations, reference_trial.iterations_done)
+            assert same or any("history.jsonl" in n for n in notes), notes
             _resume_and_release(finished)
             assert path.read_text().split("\n") == lines
     path.write_bytes(good)

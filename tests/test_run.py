@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from eco.files import DIGEST_KEY
+
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke.yaml"
 
@@ -37,7 +39,9 @@ def scientific(history):
 
 
 def read_history(run_dir):
-    return [json.loads(line) for line in (Path(run_dir) / "history.jsonl").read_text().splitlines()]
+    """The records of ``run_dir``'s history.jsonl, each without its line's digest (which covers the wall times too)."""
+    lines = (Path(run_dir) / "history.jsonl").read_text().splitlines()
+    return [{k: v for k, v in json.loads(line).items() if k != DIGEST_KEY} for line in lines]
 
 
 @pytest.fixture(scope="module")

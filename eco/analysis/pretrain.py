@@ -41,6 +41,8 @@ __all__ = ["PretrainTrial", "Selection", "compact_pretrain_sweep", "load_pretrai
 #: The file the gait warm start writes (``eco.run.pretrain.trainer.WARM_START_FILE``); its
 #: validation competes for the kept expert as iteration 0.
 WARM_START_FILE = "warm_start.json"
+#: Where a pretraining run keeps a copy of each iteration's history line (``eco.run.pretrain.trainer.RECORDS_FOLDER``).
+RECORDS_FOLDER = "records"
 #: What a compact copy of a pretraining trial keeps (``compact_pretrain_sweep``): its config,
 #: history, warm start, kept expert's sidecar and status, not the weights or checkpoints.
 TRIAL_FILES = (CONFIG_FILE, HISTORY_FILE, WARM_START_FILE, "expert.json", "run.json")
@@ -119,6 +121,13 @@ def _read_trial(path: Path, condition: str, seed: str, notes: list[str]) -> Pret
         cpu = record.get("cpu_seconds", cpu)
         if isinstance(record.get("validation"), dict):
             validations.append((int(record["iteration"]), record["validation"]))
+    # what the run says it did: run.json's iterations_done (at its finish), the copies of its records
+    said = RunDirectory(path).read_status().get("iterations_done")
+    copies = len(list((path / RECORDS_FOLDER).glob("iteration_*.json")))
+    expected = max(said if isinstance(said, int) and not isinstance(said, bool) else 0, copies)
+    if len(intact) < expected:
+        notes.append(f"{condition}/{seed}: {HISTORY_FILE} holds {len(intact)} intact record(s) of the {expected} "
+                     f"iterations the run wrote (cut off or damaged; a resume rebuilds them from {RECORDS_FOLDER}/)")
     return PretrainTrial(condition, seed, config, validations, done, cpu)
 
 

@@ -86,10 +86,12 @@ def _session_facts(session, exitstatus: int) -> dict:
         torch_version = torch.__version__
     except ImportError:
         torch_version = None
-    model = ""
+    model, virtual = "", False
     try:
         with open("/proc/cpuinfo") as f:
-            model = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), "")
+            info = f.read().splitlines()
+        model = next((line.split(":", 1)[1].strip() for line in info if line.startswith("model name")), "")
+        virtual = any(line.startswith("flags") and " hypervisor" in line for line in info)
     except OSError:
         pass
     args = session.config.invocation_params.args
@@ -99,7 +101,8 @@ def _session_facts(session, exitstatus: int) -> dict:
         "modified": [line[3:] for line in git("status", "--porcelain", "--untracked-files=no").splitlines()],
         "python": platform.python_version(),
         "torch": torch_version,
-        "machine": f"{os.cpu_count()} CPU cores{f' ({model})' if model else ''}, {platform.system()} {platform.machine()}",
+        "machine": f"{'a virtual machine of ' if virtual else ''}{os.cpu_count()} CPU cores{f' ({model})' if model else ''}, "
+                   f"{platform.system()} {platform.machine()}",
         "command": "python -m pytest " + " ".join(str(a) for a in args),
         "exit_status": exitstatus,
         "tests_failed": session.testsfailed,

@@ -125,7 +125,7 @@ ROWS: dict[str, Row] = {
                             "the rerun exits 0, skips the finished trial and writes a whole status.json; the trial "
                             "directory unchanged; the attempt record read as written or as none; "
                             "`eco.analysis.compact` completes"),
-    "flip-statefile": Row(FLIP, "every 7th bit of a 201-byte state file", "refused (`tests/test_statefile.py`)"),
+    "flip-statefile": Row(FLIP, "every 7th bit of a 201-byte state file", "`eco.statefile.loads` refuses it"),
     # -- damaged or crafted content
     "crafted-run-checkpoint": Row(DAMAGE, "crafted run checkpoints: a torch pickle with a `__reduce__` payload; pickle "
                                   "bytes as a uint8 array; a key naming `os.system` (digest re-sealed); forged CMA-ES "
@@ -134,7 +134,7 @@ ROWS: dict[str, Row] = {
                                   "refused in one line, nothing ran (marker file absent), no file changed"),
     "forged-statefile": Row(DAMAGE, "forged state-file headers with a valid digest (a bad array reference, object "
                             "dtype, unknown library, bytes outside the blob, wrong size, a `__reduce__` tag, a bad "
-                            "float)", "refused (`tests/test_statefile.py`)"),
+                            "float)", "`eco.statefile.loads` refuses it, naming what is wrong"),
     "damaged-run-history": Row(DAMAGE, "`history.jsonl` of `eco run`: a line cut in the middle, a lost line, a cut-off "
                                "last line, a value of the wrong type, the line of an older run's generation, a lost "
                                "line whose npz is gone too", "every intact record kept verbatim, the damaged line "
@@ -147,18 +147,17 @@ ROWS: dict[str, Row] = {
     "damaged-files-viewer": Row(DAMAGE, "damaged run files into the viewer: history lines of wrong types or edited "
                                 "under their digest, run.json / config.yaml garbage, lists or edited, npz arrays of "
                                 "wrong shapes, ranges, dtypes, cut off",
-                                "the viewer starts, shows every generation and rollout, a note names the file "
-                                "(`tests/test_viewer_damaged.py`)"),
+                                "the viewer starts, shows every generation and rollout, a note names the file"),
     "damaged-files-export": Row(DAMAGE, "the same damaged run files into `eco export`",
                                 "exit 0 with the file written, or exit 2 in one line and nothing written"),
     "damaged-files-resume": Row(DAMAGE, "those of them in history.jsonl, run.json and config.yaml into `eco run "
                                 "--resume`", "resumes, or exits 2 in one line `cannot resume DIR: ...`"),
     "damaged-vae": Row(DAMAGE, "bad VAE files (int weights, NaN weights, a text step, no `state_dict`, a version-1 "
                        "pickle, a directory, ...) into `eco run` and `eco genome train --init`",
-                       "one line naming the file, exit 2, no run folder (`tests/test_config_fuzz.py`)"),
+                       "one line naming the file, exit 2, no run folder"),
     "damaged-expert": Row(DAMAGE, "bad expert files (truncated, a pickle, a torch file, text, another format, not an "
                           "expert, a directory, NaN weights) into `eco run demo.pretrained_expert=FILE`",
-                          "one line naming the file, exit 2 (`tests/test_config_fuzz.py`)"),
+                          "one line naming the file, exit 2, nothing written"),
     # -- two writers
     "writers-run": Row(WRITERS, "`eco run`: another process holding the lock; a second `Run.resume` in the same "
                        "process; a second `Run.start` on the same `--out`",

@@ -38,7 +38,14 @@ def test_the_committed_table_is_the_rendering_of_the_committed_summary():
 
 def test_update_replaces_only_the_block_and_refuses_a_document_without_markers(tmp_path, capsys):
     table = _table()
-    summary = json.loads(SUMMARY.read_text())
+    recorder = faults.Recorder()
+    recorder.add("umask", "tests/test_x.py::test_y", True)
+    recorder.add("umask", "tests/test_x.py::test_z", False, "AssertionError")
+    summary = recorder.summary({"date": "today", "commit": "abc", "modified": [], "machine": "m", "python": "3",
+                                "torch": "2", "command": "python -m pytest", "exit_status": 1, "tests_failed": 1})
+    block = table.render(summary)
+    assert "| other | umask 027 over every file of a run | 2 | **1** |" in block and "Not handled (1):" in block
+    assert "Not run in this session: " in block and "In all: 2 cases tried, 1 handled." in block
     (tmp_path / "summary.json").write_text(json.dumps(summary))
     doc = tmp_path / "doc.md"
     doc.write_text(f"# Title\n\nbefore\n\n{table.BEGIN}\nold table\n{table.END}\n\nafter\n")

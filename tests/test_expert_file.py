@@ -110,3 +110,21 @@ def test_an_older_torch_expert_file_converts_exactly_once_trusted(tmp_path, caps
     assert converted.config == expert.config and _same(converted, expert)
     assert upgrade_main([str(old), "--trust"]) == 2  # nothing left to convert
     assert "already an expert file" in capsys.readouterr().err
+
+
+def test_a_checkpoint_without_a_newer_setting_reads_it_as_its_default():
+    """A checkpoint written before a setting existed (here ``encoder.unet_dtype``) loads into an
+    expert with that setting at its default, and is refused, naming the setting, by one that
+    asks for another value."""
+    import dataclasses
+
+    from eco.policy.expert import expert_state
+
+    expert = _expert()
+    old = expert.checkpoint()
+    del old["config"]["encoder"]["unet_dtype"]
+    same = GraphTransformerExpert(expert.config)
+    assert set(expert_state(old, same, "expert 0")) == set(expert.state_dict())
+    other = dataclasses.replace(expert.config, encoder=dataclasses.replace(expert.config.encoder, unet_dtype="bfloat16"))
+    with pytest.raises(ValueError, match="unet_dtype"):
+        expert_state(old, GraphTransformerExpert(other), "expert 0")

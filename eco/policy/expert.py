@@ -150,6 +150,9 @@ def expert_state(source: "GraphTransformerExpert | Mapping[str, Any] | str | Pat
                          "retrain it (python -m eco.run.pretrain) or restore it")
     if config is not None:
         mine, theirs = _flatten(to_dict(target.config)), _flatten(config)
+        # a setting added after the checkpoint was written reads as its default there
+        for key, default in _flatten(to_dict(type(target.config)())).items():
+            theirs.setdefault(key, default)
         for key in sorted(set(mine) | set(theirs)):
             if mine.get(key) != theirs.get(key):
                 raise ValueError(f"{what}: setting {key!r} is {theirs.get(key)!r} in the checkpoint but {mine.get(key)!r} in the mixture")

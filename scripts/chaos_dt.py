@@ -36,12 +36,12 @@ def sequences(J, periods, seed):
 def rollout(sim, seq, perturb=0.0, seed=0):
     sim.reset()
     if perturb:
-        v = sim.v[0].numpy()
-        soft = sim.layout_np.voxel_bone < 0
+        v = sim.states[0].v.numpy()
+        soft = sim.model.layout.voxel_bone < 0
         d = np.random.default_rng(seed).standard_normal(v.shape)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
         v[soft] = (perturb * d[soft]).astype(np.float32)
-        sim.v[0].assign(v)
+        sim.states[0].v.assign(v)
     com = [sim.obs.robot_com.double().numpy().copy()]
     for p in range(seq.shape[0]):
         sim.step(torch.as_tensor(seq[p], dtype=torch.float32))
@@ -71,7 +71,7 @@ def main():
     for k in [int(f) for f in a.factors.split(",")]:
         t0 = time.time()
         sim = build_simulation(specs, SimConfig(voxel_size=A, terrain=a.terrain, gravity=a.gravity, dt=dt0 / k), device="cpu")
-        seqs = sequences(sim.joint_count, periods, 1)
+        seqs = sequences(sim.model.joint_count, periods, 1)
         for name, seq in seqs.items():
             com, d, fr = rollout(sim, seq)
             results[f"d_{name}_k{k}"], results[f"frozen_{name}_k{k}"] = d, fr
@@ -80,7 +80,7 @@ def main():
                 comp, dp, _ = rollout(sim, seq, perturb=1e-9, seed=7)
                 results[f"dp_{name}_k{k}"] = dp
                 results[f"sep_{name}_k{k}"] = np.linalg.norm(comp - com, axis=2)  # (R, T+1)
-        print(f"k {k} dt {sim.dt:.3e} {time.time() - t0:.0f} s", flush=True)
+        print(f"k {k} dt {sim.model.dt:.3e} {time.time() - t0:.0f} s", flush=True)
         for name in seqs:
             d = results[f"d_{name}_k{k}"]
             frozen = results[f"frozen_{name}_k{k}"].sum()

@@ -85,7 +85,7 @@ def main(argv=None):
         kw[k] = None if v == "None" else (float(v) if k not in ("mass_matrix_interval",) else int(v))
     cfg = SimConfig(voxel_size=A, terrain=a.terrain, **kw)
     sim = build_simulation(specs, cfg, device="cpu", capture=False)
-    J = sim.joint_count
+    J = sim.model.joint_count
     rng = np.random.default_rng(a.seed + 1000)
     periods = int(round(a.seconds * cfg.control_hz))
     angles = np.array([-1.4, -0.7, 0.0, 0.7, 1.4])
@@ -98,11 +98,11 @@ def main(argv=None):
         seq = np.array([np.where(((p // 2) + phase) % 2 == 0, 1.4, -1.4) for p in range(periods)])
     t0 = time.time()
     res = run_audit(sim, lambda p: seq[p], periods, record_every=a.every)
-    lay = sim.layout_np
+    lay = sim.model.layout
     ex = res.excess
     out = []
     e0 = res.energy[0]
-    for r in range(sim.robot_count):
+    for r in range(sim.model.robot_count):
         m = lay.voxel_mass[lay.voxel_robot == r].sum()
         k = int(np.argmax(ex[:, r]))
         rec = dict(robot=r, voxels=int((lay.voxel_robot == r).sum()), mass=float(m), joints=int((lay.joint_robot == r).sum()),
@@ -116,7 +116,7 @@ def main(argv=None):
         print(json.dumps(rec))
     print("SUMMARY max_excess %.4g  min_excess %.4g  max_work %.4g" % (max(o["max_excess"] for o in out),
           min(o["min_excess"] for o in out), max(o["work_max"] for o in out)))
-    print(f"seconds {time.time() - t0:.1f} dt {sim.dt:.3e} substeps {sim.substeps}", file=sys.stderr)
+    print(f"seconds {time.time() - t0:.1f} dt {sim.model.dt:.3e} substeps {sim.model.substeps}", file=sys.stderr)
     if a.json:
         np.savez(a.json, time=res.time, energy=res.energy, work=res.work, com_z=res.com_z,
                  kinetic=np.stack([p.kinetic for p in res.parts]), gravity=np.stack([p.gravity for p in res.parts]),

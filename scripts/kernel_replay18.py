@@ -41,8 +41,8 @@ def main() -> int:
     t0 = time.process_time()
     for _ in range(10):
         sim.step()
-    print(f"{sim.node_count} nodes, {sim.substeps} substeps/period: replayed period "
-          f"{1e6 * (time.process_time() - t0) / 10 / sim.substeps:.0f} CPU us per substep")
+    print(f"{sim.model.node_count} nodes, {sim.model.substeps} substeps/period: replayed period "
+          f"{1e6 * (time.process_time() - t0) / 10 / sim.model.substeps:.0f} CPU us per substep")
     calls, launch = [], wp.launch
 
     def record(kernel, *a, **k):
@@ -51,13 +51,14 @@ def main() -> int:
 
     wp.launch = record
     try:
-        sim._launch_block()
+        for k in range(sim.model.capture_substeps):
+            sim.substep(k)
     finally:
         wp.launch = launch
     per: dict[str, float] = collections.defaultdict(float)
     repeats = 40
     for kernel, a, k in calls:
-        with wp.ScopedCapture(device=sim.device) as cap:
+        with wp.ScopedCapture(device=sim.model.device) as cap:
             for _ in range(repeats):
                 launch(kernel, *a, **k)
         wp.capture_launch(cap.graph)
@@ -66,7 +67,7 @@ def main() -> int:
             t0 = time.process_time()
             wp.capture_launch(cap.graph)
             best = min(best, time.process_time() - t0)
-        per[getattr(kernel, "key", str(kernel))] += best / repeats / sim.capture_substeps
+        per[getattr(kernel, "key", str(kernel))] += best / repeats / sim.model.capture_substeps
     total = sum(per.values())
     for name, seconds in sorted(per.items(), key=lambda kv: -kv[1]):
         print(f"  {name[:50]:50s} {1e6 * seconds:8.1f} us/substep {seconds / total:6.1%}")

@@ -49,7 +49,7 @@ def save(out: str) -> None:
         rng = np.random.default_rng(1)
         x, pose, rest = [], [], []
         for _ in range(20):
-            sim.step(torch.as_tensor(choices[rng.integers(0, 5, sim.joint_count)]))
+            sim.step(torch.as_tensor(choices[rng.integers(0, 5, sim.model.joint_count)]))
             o = sim.obs
             x.append(o.voxel_position.numpy().copy())
             pose.append(o.bone_pose.numpy().copy())
@@ -59,8 +59,8 @@ def save(out: str) -> None:
         np.save(f"{out}/{name}_x.npy", np.stack(x))
         np.save(f"{out}/{name}_bq.npy", np.stack(pose))
         np.save(f"{out}/{name}_obs.npy", np.stack(rest))
-        print(f"{name}: {sim.substeps} substeps of {sim.dt:.3g} s, graph {sim.graph is not None}, "
-              f"frozen {int(sim.robot_frozen.numpy().sum())}, max displacement {float(np.abs(x[-1] - x[0]).max()):.3f} m")
+        print(f"{name}: {sim.model.substeps} substeps of {sim.model.dt:.3g} s, graph {sim.graph is not None}, "
+              f"frozen {int(sim.obs.robot_frozen.sum())}, max displacement {float(np.abs(x[-1] - x[0]).max()):.3f} m")
 
 
 def compare(a: str, b: str) -> bool:

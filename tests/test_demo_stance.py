@@ -34,7 +34,7 @@ def test_quadruped_demos_stand_at_zero_action(grid):
     sim.reset()
     root = sim.layout.root_bone
     weights = DemoRewardConfig()
-    zero = torch.zeros(sim.joint_count)
+    zero = torch.zeros(sim.model.joint_count)
     poses = [sim.obs.bone_pose[root].double().numpy().copy()]
     for _ in range(int(round(SECONDS * config.sim.control_hz))):
         sim.step(zero)

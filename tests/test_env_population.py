@@ -199,14 +199,14 @@ def learner(seed=0):
 
 
 def random_actions(sim, g):
-    return torch.randint(0, 3, (sim.joint_count,), generator=g)
+    return torch.randint(0, 3, (sim.model.joint_count,), generator=g)
 
 
 def test_contract_shapes_dtypes_dones_and_reset(population):
     sim, sample, latent = population
     env = PopulationEnv(sim, sample, latent, STEPS, TaskReward(FitnessConfig(voxel_size=0.04)))
     first = env.reset()
-    assert first.robot_count == ROBOTS and first.total_joint_count == sim.joint_count
+    assert first.robot_count == ROBOTS and first.total_joint_count == sim.model.joint_count
     g = torch.Generator().manual_seed(3)
     plan = [random_actions(sim, g) for _ in range(STEPS)]
     outputs = []
@@ -236,14 +236,14 @@ def test_bad_actions_get_a_one_line_error(population):
     sim, sample, latent = population
     env = PopulationEnv(sim, sample, latent, STEPS)
     with pytest.raises(RuntimeError, match="call reset"):
-        env.step(torch.zeros(sim.joint_count, dtype=torch.int64))
+        env.step(torch.zeros(sim.model.joint_count, dtype=torch.int64))
     env.reset()
-    for bad in (torch.zeros(sim.joint_count + 1, dtype=torch.int64), torch.zeros(ROBOTS, sim.joint_count, dtype=torch.int64),
-                torch.zeros(sim.joint_count), np.zeros(sim.joint_count, np.int64)):
+    for bad in (torch.zeros(sim.model.joint_count + 1, dtype=torch.int64), torch.zeros(ROBOTS, sim.model.joint_count, dtype=torch.int64),
+                torch.zeros(sim.model.joint_count), np.zeros(sim.model.joint_count, np.int64)):
         with pytest.raises(ValueError) as err:
             env.step(bad)
         message = str(err.value)
-        assert "\n" not in message and f"({sim.joint_count},)" in message and "action indices" in message
+        assert "\n" not in message and f"({sim.model.joint_count},)" in message and "action indices" in message
     assert env.step_index == 0  # a refused step changes nothing
     with pytest.raises(ValueError, match="at least one control step"):
         PopulationEnv(sim, sample, latent, 0)

@@ -47,6 +47,6 @@ def test_builder_batches_equal_observation_batch_at_every_step():
             moved = moved or not torch.equal(built.voxel_velocity, first.voxel_velocity)
         else:
             first = built
-        sim.step(torch.as_tensor(rng.uniform(-1, 1, sim.joint_count), dtype=torch.float32))
+        sim.step(torch.as_tensor(rng.uniform(-1, 1, sim.model.joint_count), dtype=torch.float32))
     assert moved, "the features did not change: the test would not see stale ones"
     assert built.voxel_count.tolist() == [min(40, int(n)) for n in (sim.layout.voxel_offset[1:] - sim.layout.voxel_offset[:-1])]

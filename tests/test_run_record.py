@@ -16,7 +16,7 @@ def test_record_cut_from_the_population_equals_the_design_replayed_alone():
     sim = build_simulation(specs, config.sim, device="cpu")
     sim.reset()
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-1.2, 1.2, size=(5, sim.joint_count)).astype(np.float32)
+    actions = rng.uniform(-1.2, 1.2, size=(5, sim.model.joint_count)).astype(np.float32)
     frames = [sim.obs.voxel_position.clone()]
     for t in range(actions.shape[0]):
         sim.step(torch.as_tensor(actions[t]))

@@ -16,6 +16,7 @@ import pytest
 import torch
 
 from eco.sim import SimConfig, build_simulation
+from eco.sim.energy import total_linear_momentum
 from eco.sim.examples import a_frame_robot, chain_robot, column_robot, synthetic_robots
 
 GRAVITY = 9.81
@@ -176,13 +177,13 @@ def test_tissue_damping_conserves_momentum_in_free_space():
     for c in (0.0, 200.0):
         config = SimConfig(gravity=0.0, terrain="none", dt=2.5e-5, mass_matrix_interval=1, tissue_damping=c)
         sim = build_simulation(specs, config, device="cpu")
-        lay = sim.layout_np
+        lay = sim.model.layout
         peak = 0.0
         for t in range(3):
             sim.step(targets[t].astype(np.float32))
             speed = np.linalg.norm(sim.obs.voxel_velocity.numpy(), axis=1)
             peak = max(peak, float((lay.voxel_mass * speed).sum()))
-        momentum.append(np.linalg.norm(sim.total_linear_momentum(), axis=1).max())
+        momentum.append(np.linalg.norm(total_linear_momentum(sim), axis=1).max())
         scale.append(peak)
     assert scale[0] > 1e-2, "nothing moved: the test would be vacuous"
     # with the momentum projection (kernels/momentum.py) both stay at float32 rounding (~3e-8 and

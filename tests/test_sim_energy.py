@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from eco.sim import SimConfig, build_simulation
-from eco.sim.energy import run_audit
+from eco.sim.energy import run_audit, total_linear_momentum
 from eco.sim.examples import a_frame_robot, chain_robot, column_robot
 from eco.sim.hinge_inertia import skeleton_hinge_inertia
 from eco.sim.layout import build_layout
@@ -46,13 +46,13 @@ def test_hinge_inertia_bounds_the_simulated_response_to_a_torque():
     specs = [bare_pair(), chain_robot(3, 4, 2, 0, ("y", "z"), voxel_size=A), a_frame_robot(voxel_size=A)]
     sim = build_simulation(specs, SimConfig(voxel_size=A, **FREE_CONSERVATIVE), device="cpu", capture=False)
     sim.reset()
-    sim.target.assign(np.full(sim.joint_count, 1.4, np.float32))
-    sim._substep(0)
-    tau = sim.control.joint_f.numpy()[sim.joint_dof.numpy()]
-    qd = sim.states[1].joint_qd.numpy()[sim.joint_dof.numpy()]
-    single = [int(sim.layout_np.joint_offset[0]), int(sim.layout_np.joint_offset[2])]  # one-hinge robots
-    simulated = tau[single] * sim.dt / qd[single]
-    bound = sim.layout_np.joint_inertia[single] + sim.config.joint_armature
+    sim.control.target.assign(np.full(sim.model.joint_count, 1.4, np.float32))
+    sim.substep(0)
+    tau = sim.solver.featherstone_control.joint_f.numpy()[sim.model.joint_dof.numpy()]
+    qd = sim.states[1].body.joint_qd.numpy()[sim.model.joint_dof.numpy()]
+    single = [int(sim.model.layout.joint_offset[0]), int(sim.model.layout.joint_offset[2])]  # one-hinge robots
+    simulated = tau[single] * sim.model.dt / qd[single]
+    bound = sim.model.layout.joint_inertia[single] + sim.model.config.joint_armature
     assert np.all(bound <= simulated * (1 + 1e-4)), (bound, simulated)
     assert bound[0] == pytest.approx(simulated[0], rel=1e-3)  # the pair: exact
 
@@ -100,7 +100,7 @@ def test_default_physics_creates_no_energy_and_flipped_damping_is_caught(terrain
         # 10 N m motors on potholes, as the Potholes task has them (eco.tasks.potholes)
         config = SimConfig(voxel_size=A, terrain=terrain, damping_ratio=ratio, torque_limit=10.0 if terrain == "potholes" else None)
         sim = build_simulation(designs(), config, device="cpu", capture=False)
-        seq = random_targets(sim.joint_count, 15, seed=3)
+        seq = random_targets(sim.model.joint_count, 15, seed=3)
         res = run_audit(sim, lambda p, seq=seq: seq[p], periods=15, record_every=2)
         worst = np.nanmax(res.excess)  # a blown-up robot turns non-finite before it freezes
         if should_pass:
@@ -116,7 +116,7 @@ def test_a_passive_drop_loses_energy():
     # motors only hold the pose: their work is counted and is small)
     config = SimConfig(voxel_size=A, start_gap=0.02)
     sim = build_simulation(designs(), config, device="cpu", capture=False)
-    res = run_audit(sim, np.zeros(sim.joint_count), periods=8, record_every=2)
+    res = run_audit(sim, np.zeros(sim.model.joint_count), periods=8, record_every=2)
     assert np.all(res.energy - res.energy[0] <= np.maximum(res.work, 0.0) + 0.02)
     assert np.all(res.energy[-1] < res.energy[0] - 0.1)  # the landing dissipated energy
 
@@ -137,12 +137,12 @@ def test_free_robots_do_not_swim_under_a_square_wave(projection, bound):
     config = SimConfig(voxel_size=A, gravity=0.0, terrain="none", momentum_projection=projection)
     sim = build_simulation(specs, config, device="cpu")
     start = sim.obs.robot_com.double().numpy().copy()
-    for targets in square_wave(sim.joint_count, 40):
+    for targets in square_wave(sim.model.joint_count, 40):
         sim.step(targets)
     drift = np.linalg.norm(sim.obs.robot_com.double().numpy() - start, axis=1)
     assert not sim.obs.robot_frozen.any()
     if bound is not None:
         assert np.all(drift < bound), drift
-        assert np.abs(sim.total_linear_momentum()).max() < 1e-3
+        assert np.abs(total_linear_momentum(sim)).max() < 1e-3
     else:
         assert drift.max() > 0.1, drift

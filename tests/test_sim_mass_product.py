@@ -5,11 +5,12 @@ same P and H and, over a rollout, the same trajectory, bit for bit."""
 import numpy as np
 import torch
 import warp as wp
+from newton.solvers import SolverFeatherstone
 
 from eco.kernels import articulation
 from eco.sim import SimConfig, build_simulation
 from eco.sim.examples import synthetic_robots
-from eco.sim.mass_matrix import MassMatrixStructure
+from eco.sim.mass_matrix import MassMatrixStructure, StructuredFeatherstone
 
 
 def _rollout(sim, actions):
@@ -24,7 +25,7 @@ def _rollout(sim, actions):
 def _dense_sim():
     specs = synthetic_robots(3, 16, seed=2, voxel_size=0.04)
     sim = build_simulation(specs, SimConfig(voxel_size=0.04, block_mass_product=False), device="cpu")
-    sim.step(torch.full((sim.joint_count,), 0.5))  # M and J of a moved pose
+    sim.step(torch.full((sim.model.joint_count,), 0.5))  # M and J of a moved pose
     return sim
 
 
@@ -35,11 +36,11 @@ def _articulation(solver, name, flat, a, rows, cols):
 
 def test_structured_products_equal_newtons_dense_products():
     sim = _dense_sim()
-    solver = sim.solver
-    assert sim.sim_solver.mass_structure is None  # block_mass_product=False: Newton's own launches
+    solver = sim.solver.featherstone
+    assert type(solver) is SolverFeatherstone  # block_mass_product=False: Newton's own launches
     dense_P, dense_H = solver.P.numpy().copy(), solver.H.numpy().copy()
     assert np.count_nonzero(dense_P) > 0 and np.count_nonzero(dense_H) > 0
-    structure = MassMatrixStructure(sim.model, solver)
+    structure = MassMatrixStructure(sim.model.newton, solver)
     P, H = wp.zeros_like(solver.P), wp.zeros_like(solver.H)
     wp.launch(articulation.sparse_mass_product, dim=P.shape[0], device="cpu",
               inputs=[structure.p_terms, solver.M, solver.J], outputs=[P])
@@ -49,7 +50,7 @@ def test_structured_products_equal_newtons_dense_products():
     np.testing.assert_array_equal(H.numpy(), dense_H)
     # and by hand in float64: M block diagonal, J zero outside the ancestor dofs, H = J^T M J
     M, J = solver.M.numpy(), solver.J.numpy()
-    for a in range(sim.model.articulation_count):
+    for a in range(sim.model.newton.articulation_count):
         rows, cols = int(solver.articulation_J_rows.numpy()[a]), int(solver.articulation_J_cols.numpy()[a])
         Ma = _articulation(solver, "M", M, a, rows, rows).astype(np.float64)
         Ja = _articulation(solver, "J", J, a, rows, cols).astype(np.float64)
@@ -65,7 +66,7 @@ def test_structure_lists_only_the_shared_ancestor_bodies():
     """A chain root -> 1 -> 2 has H's (root dof, last hinge) entry fed by body 2 alone and
     the (hinge 1, hinge 1) entry by bodies 1 and 2; P's hinge columns vanish on the root body."""
     sim = _dense_sim()
-    solver, model = sim.solver, sim.model
+    solver, model = sim.solver.featherstone, sim.model.newton
     structure = MassMatrixStructure(model, solver)
     ancestor = model.joint_ancestor.numpy()
     art_start = model.articulation_start.numpy()
@@ -109,9 +110,10 @@ def test_rollouts_with_either_product_are_bit_identical():
     specs = synthetic_robots(3, 16, seed=2, voxel_size=0.04)
     block = build_simulation(specs, SimConfig(voxel_size=0.04), device="cpu")
     dense = build_simulation(specs, SimConfig(voxel_size=0.04, block_mass_product=False), device="cpu")
-    assert block.sim_solver.mass_structure is not None
-    actions = np.random.default_rng(5).uniform(-1.2, 1.2, size=(3, block.joint_count)).astype(np.float32)
+    assert isinstance(block.solver.featherstone, StructuredFeatherstone)
+    actions = np.random.default_rng(5).uniform(-1.2, 1.2, size=(3, block.model.joint_count)).astype(np.float32)
     for (xa, pa, qa), (xb, pb, qb) in zip(_rollout(block, actions), _rollout(dense, actions)):
         assert torch.equal(xa, xb) and torch.equal(pa, pb) and torch.equal(qa, qb)
-    assert not torch.equal(xa, torch.as_tensor(block.x_initial.numpy())), "nothing moved"
-    np.testing.assert_array_equal(block.solver.H.numpy(), dense.solver.H.numpy())
+    assert not torch.equal(xa, torch.as_tensor(block.model.x_initial.numpy())), "nothing moved"
+    np.testing.assert_array_equal(block.solver.featherstone.H.numpy(), dense.solver.featherstone.H.numpy())
+    assert block.solver.featherstone.product_launches > 0, "the structure-aware kernels did not run"

@@ -15,7 +15,7 @@ from eco.sim.layout import spec_voxel_size
 from eco.sim.model import SimModel, resolve_config
 from eco.sim.period import PeriodEnd
 from eco.sim.solver import SimSolver
-from eco.sim.state import RobotHealth, SimControl, SimState
+from eco.sim.state import SimControl, SimState
 from eco.sim.terrain import contact_params
 
 wp.config.quiet = True
@@ -25,13 +25,13 @@ def test_voxel_size_comes_from_the_specs():
     specs = [chain_robot(voxel_size=0.04), column_robot(voxel_size=0.04)]
     assert spec_voxel_size(specs) == 0.04
     sim = build_simulation(specs, SimConfig(voxel_size=None), device="cpu", capture=False)
-    assert sim.config.voxel_size == 0.04 and sim.sim_model.voxel_size == 0.04
+    assert sim.model.config.voxel_size == 0.04 and sim.model.voxel_size == 0.04
     at = SimConfig(voxel_size=0.04)
-    assert sim.dt == at.substep_dt() and sim.substeps == at.substeps_per_period()
+    assert sim.model.dt == at.substep_dt() and sim.model.substeps == at.substeps_per_period()
     # a 4 cm soft node weighs rho a^3
-    soft = sim.layout_np.voxel_bone < 0
-    assert np.allclose(sim.layout_np.voxel_mass[soft], at.soft_density * 0.04**3)
-    assert sim.sim_model.contact.radius == pytest.approx(0.02)
+    soft = sim.model.layout.voxel_bone < 0
+    assert np.allclose(sim.model.layout.voxel_mass[soft], at.soft_density * 0.04**3)
+    assert sim.model.contact.radius == pytest.approx(0.02)
 
 
 def test_voxel_size_mismatches_are_refused_with_a_message():
@@ -59,8 +59,7 @@ def test_one_solver_substep_of_a_free_falling_robot_is_one_symplectic_euler_step
     (to the float32 rounding of the rest lengths, whose spring forces are ~1e-4 of gravity)."""
     config = SimConfig(terrain="none")
     model = SimModel([chain_robot()], config, "cpu")
-    health = RobotHealth(model)
-    solver = SimSolver(model, health)
+    solver = SimSolver(model)
     a, b, control = SimState(model), SimState(model), SimControl(model)
     dt = 1.0e-4
     solver.step(a, b, control, dt)
@@ -74,14 +73,18 @@ def test_one_solver_substep_of_a_free_falling_robot_is_one_symplectic_euler_step
 
 
 def test_solver_steps_by_hand_replay_the_simulation_bit_for_bit():
+    """The parts driven by hand replay ``Simulation.step`` bit for bit, with two states that each
+    own their contact history and health (the solver carries them from ``state_in`` to
+    ``state_out``) where the simulation's share one."""
     specs = [chain_robot(), chain_robot(bone_count=3, axes=("z", "y"))]
     config = SimConfig()
     sim = build_simulation(specs, config, device="cpu", capture=False)
+    assert sim.states[1].contact is sim.states[0].contact and sim.states[1].health is sim.states[0].health
     model = SimModel(specs, config, "cpu")
-    health = RobotHealth(model)
-    solver = SimSolver(model, health)
+    solver = SimSolver(model)
     states, control = [SimState(model), SimState(model)], SimControl(model)
-    end = PeriodEnd(model, health)
+    assert states[1].contact is not states[0].contact
+    end = PeriodEnd(model)
     # the simulation ran one block and one period end before its reset (kernel loading): so do we,
     # so that Featherstone's mass-matrix rebuild counter is in the same phase
     for k in range(model.capture_substeps):
@@ -90,7 +93,6 @@ def test_solver_steps_by_hand_replay_the_simulation_bit_for_bit():
     for s in states:
         s.reset(model)
     solver.reset()
-    health.reset(model)
     end.launch(states[0])
     rng = np.random.default_rng(0)
     for _ in range(3):
@@ -100,9 +102,10 @@ def test_solver_steps_by_hand_replay_the_simulation_bit_for_bit():
         for k in range(model.substeps):
             solver.step(states[k % 2], states[1 - k % 2], control, model.dt)
         end.launch(states[0])
-        assert np.array_equal(sim.x[0].numpy(), states[0].x.numpy())
-        assert np.array_equal(sim.states[0].body_q.numpy(), states[0].body.body_q.numpy())
-        assert np.array_equal(sim.joint_angle.numpy(), end.joint_angle.numpy())
+        assert np.array_equal(sim.states[0].x.numpy(), states[0].x.numpy())
+        assert np.array_equal(sim.states[0].body.body_q.numpy(), states[0].body.body_q.numpy())
+        assert np.array_equal(sim.states[0].contact.anchor.numpy(), states[0].contact.anchor.numpy())
+        assert np.array_equal(sim.period_end.joint_angle.numpy(), end.joint_angle.numpy())
     assert not np.array_equal(states[0].x.numpy(), model.x_initial.numpy()), "nothing moved"
 
 
@@ -112,13 +115,13 @@ def test_vbd_benchmark_builds_our_bones_and_hinges():
     specs = [chain_robot(), chain_robot(bone_count=3, axes=("z", "y"))]
     sim = build_simulation(specs, SimConfig(), device="cpu", capture=False)
     vbd, _ = _build_vbd(specs, "cpu")
-    ours = sim.model
+    ours = sim.model.newton
     for name in ("body_mass", "body_inertia", "body_q", "joint_type", "joint_parent", "joint_child", "joint_X_p",
                  "joint_X_c", "joint_axis", "joint_limit_lower", "joint_limit_upper", "joint_q_start",
                  "articulation_start"):
         assert np.array_equal(getattr(ours, name).numpy(), getattr(vbd, name).numpy()), name
     assert list(ours.body_label) == list(vbd.body_label)
     # the gains differ by design: ours applies its PD as joint_f, VBD through Newton's targets
-    dofs = sim.joint_dof.numpy()
+    dofs = sim.model.joint_dof.numpy()
     assert np.all(ours.joint_target_ke.numpy()[dofs] == 0.0)
     assert np.allclose(vbd.joint_target_ke.numpy()[dofs], SimConfig().joint_target_ke)

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from eco.sim import SimConfig, build_simulation
+from eco.sim.energy import total_linear_momentum
 from eco.sim.examples import chain_robot, demo_robot, synthetic_robots
 
 GRAVITY = 9.81
@@ -21,7 +22,7 @@ def test_free_fall_follows_g_t2_over_2_before_contact():
     start = sim.obs.robot_com[:, 2].clone()
     for period in range(1, 5):
         sim.step()
-        t = period * sim.period
+        t = period * sim.model.period
         drop = (start - sim.obs.robot_com[:, 2]).double()
         expected = 0.5 * GRAVITY * t * t
         assert torch.all((drop - expected).abs() < 0.01 * expected), (t, drop, expected)
@@ -62,15 +63,15 @@ def test_actuation_without_gravity_contact_or_world_damping_conserves_linear_mom
     specs = [chain_robot(), chain_robot(bone_count=3, axes=("z", "y")), chain_robot(bone_count=2, bone_width=3)]
     sim = build_simulation(specs, SimConfig(gravity=0.0, terrain="none", dt=2.5e-5, mass_matrix_interval=1),
                            device="cpu")
-    lay = sim.layout_np
+    lay = sim.model.layout
     targets = 0.3 * torch.tensor([1.0, -1.0, 1.0, 1.0, -1.0])
-    peak = np.zeros(sim.robot_count)
+    peak = np.zeros(sim.model.robot_count)
     for _ in range(2):
         sim.step(targets)
-        mass_speed = np.zeros(sim.robot_count)
+        mass_speed = np.zeros(sim.model.robot_count)
         np.add.at(mass_speed, lay.voxel_robot, lay.voxel_mass * np.linalg.norm(sim.obs.voxel_velocity.numpy(), axis=1))
         peak = np.maximum(peak, mass_speed)
-        relative = np.linalg.norm(sim.total_linear_momentum(), axis=1) / peak
+        relative = np.linalg.norm(total_linear_momentum(sim), axis=1) / peak
         assert np.all(relative < 1e-3), relative
     assert peak.min() > 1e-3, "the joints did not move the bodies: the test would be vacuous"
     assert sim.obs.joint_angle.abs().max() > 0.2
@@ -84,7 +85,7 @@ def random_rollout():
     generator = torch.Generator().manual_seed(1)
     angles, finite, frozen = [], [], []
     for _ in range(50):
-        sim.step(ACTION_CHOICES[torch.randint(0, 5, (sim.joint_count,), generator=generator)])
+        sim.step(ACTION_CHOICES[torch.randint(0, 5, (sim.model.joint_count,), generator=generator)])
         obs = sim.obs
         finite.append(bool(torch.isfinite(obs.voxel_position).all() and torch.isfinite(obs.voxel_velocity).all()
                            and torch.isfinite(obs.bone_pose).all() and torch.isfinite(obs.bone_twist).all()))
@@ -116,7 +117,7 @@ def test_targets_beyond_the_limits_are_held_at_the_limits():
     sim = build_simulation([chain_robot(bone_width=3)], SimConfig(terrain="none", gravity=0.0), device="cpu")
     for sign in (1.0, -1.0):
         for _ in range(5):
-            sim.step(torch.full((sim.joint_count,), 10.0 * sign))
+            sim.step(torch.full((sim.model.joint_count,), 10.0 * sign))
             assert torch.all(sim.obs.joint_angle.abs() <= 1.5 + 0.05), sim.obs.joint_angle
         assert torch.all(sim.obs.joint_angle * sign > 1.2), "the hinges should be pushed to their limits"
 
@@ -127,7 +128,7 @@ def test_potholes_terrain_keeps_the_robot_out_of_the_ground():
     sim = build_simulation([spec], config, device="cpu")
     generator = torch.Generator().manual_seed(2)
     for _ in range(10):
-        sim.step(ACTION_CHOICES[torch.randint(0, 5, (sim.joint_count,), generator=generator)])
+        sim.step(ACTION_CHOICES[torch.randint(0, 5, (sim.model.joint_count,), generator=generator)])
         z = sim.obs.voxel_position[:, 2]
         assert torch.isfinite(sim.obs.voxel_position).all()
         # pit floors are at -0.1 m: nothing sinks through them

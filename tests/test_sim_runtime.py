@@ -42,7 +42,7 @@ def test_two_runs_with_the_same_inputs_are_bit_identical():
     specs = _specs()
     first = build_simulation(specs, SimConfig(), device="cpu")
     second = build_simulation(specs, SimConfig(), device="cpu")
-    actions = _actions(first.joint_count, 4, seed=7)
+    actions = _actions(first.model.joint_count, 4, seed=7)
     run_a, run_b = _rollout(first, actions), _rollout(second, actions)
     for period, (a, b) in enumerate(zip(run_a, run_b)):
         for name in a:
@@ -65,9 +65,9 @@ def test_graph_replay_matches_direct_launches(interval):
     captured = build_simulation(specs, config, device="cpu", capture=True)
     direct = build_simulation(specs, config, device="cpu", capture=False)
     assert captured.graph is not None and direct.graph is None
-    assert captured.capture_substeps == (2 if interval is None else 6)
-    assert captured.substeps % captured.capture_substeps == 0
-    actions = _actions(captured.joint_count, 2, seed=3)
+    assert captured.model.capture_substeps == (2 if interval is None else 6)
+    assert captured.model.substeps % captured.model.capture_substeps == 0
+    actions = _actions(captured.model.joint_count, 2, seed=3)
     for a, b in zip(_rollout(captured, actions), _rollout(direct, actions)):
         for name in a:
             assert torch.equal(a[name], b[name]), name
@@ -77,7 +77,7 @@ def test_non_finite_input_freezes_only_that_robot():
     specs = _specs()
     reference = build_simulation(specs, SimConfig(), device="cpu")
     faulty = build_simulation(specs, SimConfig(), device="cpu")
-    actions = _actions(reference.joint_count, 4, seed=9)
+    actions = _actions(reference.model.joint_count, 4, seed=9)
     poisoned = [a.clone() for a in actions]
     bad_robot = 2
     j0, j1 = (int(x) for x in faulty.layout.joint_offset[bad_robot : bad_robot + 2])
@@ -85,7 +85,7 @@ def test_non_finite_input_freezes_only_that_robot():
     expected = _rollout(reference, actions)
     got = _rollout(faulty, poisoned)
     lay = faulty.layout
-    healthy = torch.ones(faulty.robot_count, dtype=torch.bool)
+    healthy = torch.ones(faulty.model.robot_count, dtype=torch.bool)
     healthy[bad_robot] = False
     voxel_healthy = healthy[lay.voxel_robot]
     bone_healthy = healthy[lay.bone_robot]
@@ -94,7 +94,7 @@ def test_non_finite_input_freezes_only_that_robot():
         assert torch.equal(g["bone_pose"][bone_healthy], e["bone_pose"][bone_healthy]), period
         assert torch.equal(g["robot_com"][healthy], e["robot_com"][healthy]), period
         # the faulty robot is flagged within the period that received the NaN, and stays flagged
-        assert g["robot_frozen"].tolist() == [int(period >= 1 and r == bad_robot) for r in range(faulty.robot_count)]
+        assert g["robot_frozen"].tolist() == [int(period >= 1 and r == bad_robot) for r in range(faulty.model.robot_count)]
         for name, value in g.items():
             assert torch.isfinite(value.float()).all(), (period, name)
     # frozen: the bad robot no longer moves, and its state is the last healthy one (end of period 0)
@@ -119,35 +119,35 @@ def test_corrupted_state_is_detected_and_frozen():
 
 def test_torch_views_alias_the_warp_arrays():
     sim = build_simulation(_specs()[:2], SimConfig(), device="cpu")
-    s0 = sim.states[0]
+    s0 = sim.states[0].body
     pairs = {
-        "voxel_position": sim.x[0],
-        "voxel_velocity": sim.v[0],
-        "voxel_strain": sim.voxel_strain,
+        "voxel_position": sim.states[0].x,
+        "voxel_velocity": sim.states[0].v,
+        "voxel_strain": sim.period_end.voxel_strain,
         "bone_pose": s0.body_q,
         "bone_twist": s0.body_qd,
-        "bone_mass": sim.model.body_mass,
-        "joint_angle": sim.joint_angle,
-        "joint_anchor": sim.joint_anchor,
-        "joint_axis": sim.joint_axis,
-        "robot_com": sim.robot_com,
-        "robot_low_fraction": sim.robot_low_fraction,
-        "robot_frozen": sim.robot_frozen,
+        "bone_mass": sim.model.newton.body_mass,
+        "joint_angle": sim.period_end.joint_angle,
+        "joint_anchor": sim.period_end.joint_anchor,
+        "joint_axis": sim.period_end.joint_axis,
+        "robot_com": sim.period_end.robot_com,
+        "robot_low_fraction": sim.period_end.robot_low_fraction,
+        "robot_frozen": sim.states[0].health.frozen,
     }
     for name, array in pairs.items():
         view = getattr(sim.obs, name)
         assert view.data_ptr() == array.ptr, name
         assert view.shape[0] == array.shape[0], name
     assert sim.obs.bone_com.data_ptr() == s0.body_q.ptr
-    assert sim.actions.data_ptr() == sim.target.ptr
+    assert sim.actions.data_ptr() == sim.control.target.ptr
     # writes through the torch view are what the kernels read
     sim.actions.fill_(0.7)
-    assert (sim.target.numpy() == 0.7).all()
+    assert (sim.control.target.numpy() == 0.7).all()
     before = sim.obs.voxel_position.clone()
     sim.step()
     assert not torch.equal(before, sim.obs.voxel_position)
-    assert sim.obs.voxel_position.data_ptr() == sim.x[0].ptr, "buffers must not be reallocated by stepping"
-    assert wp.to_torch(sim.x[0]).data_ptr() == sim.obs.voxel_position.data_ptr()
+    assert sim.obs.voxel_position.data_ptr() == sim.states[0].x.ptr, "buffers must not be reallocated by stepping"
+    assert wp.to_torch(sim.states[0].x).data_ptr() == sim.obs.voxel_position.data_ptr()
 
 
 def test_layout_index_vectors_are_consistent():
@@ -155,7 +155,7 @@ def test_layout_index_vectors_are_consistent():
     sim = build_simulation(specs, SimConfig(), device="cpu")
     lay = sim.layout
     assert lay.voxel_offset.tolist() == [0] + torch.tensor([s.voxel_count for s in specs]).cumsum(0).tolist()
-    assert lay.joint_offset[-1] == sim.joint_count == sim.actions.shape[0]
+    assert lay.joint_offset[-1] == sim.model.joint_count == sim.actions.shape[0]
     for r, spec in enumerate(specs):
         v0, v1 = lay.voxel_offset[r], lay.voxel_offset[r + 1]
         assert torch.all(lay.voxel_robot[v0:v1] == r)
@@ -179,7 +179,7 @@ def test_layout_index_vectors_are_consistent():
     # start pose: every robot's COM over its world origin, resting just above z = 0
     assert sim.obs.robot_com[:, :2].abs().max() < 1e-5
     z_min = torch.stack([sim.obs.voxel_position[lay.voxel_offset[r]:lay.voxel_offset[r + 1], 2].min()
-                         for r in range(sim.robot_count)])
+                         for r in range(sim.model.robot_count)])
     assert torch.allclose(z_min, torch.full_like(z_min, 0.005 + SimConfig().start_gap), atol=1e-6)
     # initial anchors sit where the compiler put them (shifted into the world)
     assert torch.all(sim.obs.joint_axis.norm(dim=1).sub(1).abs() < 1e-5)
@@ -190,8 +190,8 @@ def test_both_spring_evaluation_paths_agree_and_are_deterministic():
     once = build_simulation(specs, SimConfig(spring_evaluation="once"), device="cpu")
     both = build_simulation(specs, SimConfig(spring_evaluation="both_ends"), device="cpu")
     both_again = build_simulation(specs, SimConfig(spring_evaluation="both_ends"), device="cpu")
-    assert (once.spring_evaluation, both.spring_evaluation) == ("once", "both_ends")
-    actions = _actions(once.joint_count, 2, seed=4)
+    assert (once.model.spring_evaluation, both.model.spring_evaluation) == ("once", "both_ends")
+    actions = _actions(once.model.joint_count, 2, seed=4)
     run_once, run_both, run_again = _rollout(once, actions), _rollout(both, actions), _rollout(both_again, actions)
     for a, b, c in zip(run_once, run_both, run_again):
         for name in a:
@@ -213,12 +213,12 @@ def test_the_cell_lookup_gives_the_link_list_gather_bit_for_bit():
     specs = _specs()[:3]
     both = build_simulation(specs, SimConfig(spring_evaluation="both_ends"), device="cpu")
     cells = build_simulation(specs, SimConfig(spring_evaluation="cells"), device="cpu")
-    assert cells.spring_evaluation == "cells"
-    actions = _actions(both.joint_count, 2, seed=5)
+    assert cells.model.spring_evaluation == "cells"
+    actions = _actions(both.model.joint_count, 2, seed=5)
     for a, b in zip(_rollout(both, actions), _rollout(cells, actions)):
         for name in a:
             assert torch.equal(a[name], b[name]), name
-    lay = cells.sim_model.layout
+    lay = cells.model.layout
     found = []
     for i in range(len(lay.voxel_robot)):
         packed = lay.cell_node[lay.node_cell[i] + lay.robot_neighbour_offset[lay.voxel_robot[i]]]

@@ -51,7 +51,7 @@ def test_soft_column_on_two_small_bones_sags_by_the_elastic_closed_form(width, h
     assert spec.bone_count == 2 and (spec.voxel_bone >= 0).sum() == 4
     sim = build_simulation([spec], DEFAULT, device="cpu")
     sag = settled_sag(sim)
-    expected = column_sag_closed_form(sim.config, voxel, height)  # 4.7 mm at 2 cm, 5.0 mm at 1 cm
+    expected = column_sag_closed_form(sim.model.config, voxel, height)  # 4.7 mm at 2 cm, 5.0 mm at 1 cm
     assert sag == pytest.approx(expected, rel=0.2), (sag, expected)
 
 
@@ -87,13 +87,13 @@ def run_random_targets(specs, device: str, seconds: float = 10.0, seed: int = 0)
     robots frozen at the end, and each robot's peak node speed [m/s]."""
     sim = build_simulation(specs, DEFAULT, device=device)
     rng = np.random.default_rng(seed)
-    robot = sim.layout_np.voxel_robot
+    robot = sim.model.layout.voxel_robot
     peak = np.zeros(len(specs))
-    for _ in range(int(round(seconds / sim.period))):
-        sim.step(rng.choice(ACTIONS, size=sim.joint_count))
-        speed = np.linalg.norm(sim.v[0].numpy(), axis=1)
+    for _ in range(int(round(seconds / sim.model.period))):
+        sim.step(rng.choice(ACTIONS, size=sim.model.joint_count))
+        speed = np.linalg.norm(sim.states[0].v.numpy(), axis=1)
         np.maximum.at(peak, robot, np.nan_to_num(speed, nan=np.inf))
-    return sim, sim.robot_frozen.numpy() != 0, peak
+    return sim, sim.states[0].health.frozen.numpy() != 0, peak
 
 
 def check_adversarial(device: str) -> None:
@@ -102,7 +102,7 @@ def check_adversarial(device: str) -> None:
     sim, frozen, peak = run_random_targets(list(bodies.values()), device)
     names = list(bodies)
     assert not frozen.any(), [names[i] for i in np.flatnonzero(frozen)]
-    assert np.isfinite(sim.x[0].numpy()).all() and np.isfinite(sim.states[0].body_qd.numpy()).all()
+    assert np.isfinite(sim.states[0].x.numpy()).all() and np.isfinite(sim.states[0].body.body_qd.numpy()).all()
     # a limb swinging at a few rad/s moves its tissue at ~1 m/s; the fault threshold is 50 m/s
     assert peak.max() < 10.0, dict(zip(names, peak))
     assert sim.sim_time == pytest.approx(10.0)
@@ -125,13 +125,13 @@ def test_adversarial_bodies_stay_finite_on_cuda():
 def test_soft_column_sags_by_the_closed_form_on_cuda(width, height, voxel):
     sim = build_simulation([soft_column_robot(width, height, voxel)], DEFAULT, device="cuda")
     sag = settled_sag(sim)
-    assert sag == pytest.approx(column_sag_closed_form(sim.config, voxel, height), rel=0.2)
+    assert sag == pytest.approx(column_sag_closed_form(sim.model.config, voxel, height), rel=0.2)
 
 
 def hinge_angles_from_poses(sim, state) -> np.ndarray:
     """(J,) hinge angles [rad] measured on the bones' poses (not the joint coordinates): the
     rotation of the child relative to the parent about the hinge axis (rest pose: 0)."""
-    lay = sim.layout_np
+    lay = sim.model.layout
     q = state.body_q.numpy()[:, 3:7].astype(np.float64)  # (x, y, z, w)
     parent, child = lay.joint_parent, lay.joint_child
     qp, qc = q[parent], q[child]
@@ -139,7 +139,7 @@ def hinge_angles_from_poses(sim, state) -> np.ndarray:
     pv, pw, cv, cw = -qp[:, :3], qp[:, 3], qc[:, :3], qc[:, 3]
     w = pw * cw - (pv * cv).sum(axis=1)
     v = pw[:, None] * cv + cw[:, None] * pv + np.cross(pv, cv)
-    axis = sim.joint_axis_local.numpy().astype(np.float64)
+    axis = sim.model.joint_axis_local.numpy().astype(np.float64)
     return 2.0 * np.arctan2((v * axis).sum(axis=1), w)
 
 
@@ -152,18 +152,18 @@ def worst_limit_excess(grid: int, hz: float, seconds: float, device: str = "cpu"
     spec = demo_robot("quadruped-radial-8dof", grid=grid, voxel_size=voxel)
     sim = build_simulation([spec, spec], SimConfig(voxel_size=voxel, control_hz=hz), device=device, capture=False)
     amplitude = np.repeat([1.4, 10.0], spec.joint_count)
-    upper = sim.joint_upper.numpy()
+    upper = sim.model.joint_upper.numpy()
     rng = np.random.default_rng(grid)
     worst, reached = -np.inf, 0.0
     for _ in range(int(round(seconds * hz))):
-        sim.target.assign((rng.choice([-1.0, 1.0], size=sim.joint_count) * amplitude).astype(np.float32))
-        for k in range(sim.substeps):
-            sim.sim_solver.step(sim.buffers[k % 2], sim.buffers[1 - k % 2], sim.sim_control, sim.dt)
-            angle = hinge_angles_from_poses(sim, sim.buffers[1 - k % 2].body)
+        sim.control.target.assign((rng.choice([-1.0, 1.0], size=sim.model.joint_count) * amplitude).astype(np.float32))
+        for k in range(sim.model.substeps):
+            sim.substep(k)
+            angle = hinge_angles_from_poses(sim, sim.states[1 - k % 2].body)
             worst = max(worst, float((np.abs(angle) - upper).max()))
             reached = max(reached, float(np.abs(angle).max()))
-        sim.period_end.launch(sim.buffers[0])
-    assert not sim.robot_frozen.numpy().any()
+        sim.end_period()
+    assert not sim.states[0].health.frozen.numpy().any()
     return worst, reached
 
 
@@ -178,13 +178,13 @@ def test_hinges_hold_their_limits_under_bang_bang_and_saturated_motors(grid, hz,
 def skeleton_and_tissue_angular_momentum(sim) -> tuple[float, float]:
     """|total angular momentum| of robot 0 about the origin (soft nodes + bones) [kg m^2/s], and
     the scale sum m |r - mean| |v| of its soft nodes."""
-    lay = sim.layout_np
+    lay = sim.model.layout
     soft = lay.voxel_bone < 0
     m = lay.voxel_mass[soft, None]
-    x, v = sim.x[0].numpy().astype(np.float64)[soft], sim.v[0].numpy().astype(np.float64)[soft]
+    x, v = sim.states[0].x.numpy().astype(np.float64)[soft], sim.states[0].v.numpy().astype(np.float64)[soft]
     total = (m * np.cross(x, v)).sum(axis=0)
-    q, qd = sim.states[0].body_q.numpy().astype(np.float64), sim.states[0].body_qd.numpy().astype(np.float64)
-    mass, inertia = sim.model.body_mass.numpy(), sim.model.body_inertia.numpy().astype(np.float64)
+    q, qd = sim.states[0].body.body_q.numpy().astype(np.float64), sim.states[0].body.body_qd.numpy().astype(np.float64)
+    mass, inertia = sim.model.newton.body_mass.numpy(), sim.model.newton.body_inertia.numpy().astype(np.float64)
     for b in range(len(mass)):
         qx, qy, qz, qw = q[b, 3:7]
         R = np.array([[1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qz * qw), 2 * (qx * qz + qy * qw)],
@@ -205,7 +205,7 @@ def test_hinge_stops_keep_a_free_robots_angular_momentum():
     rng = np.random.default_rng(0)
     worst, scale, reached = 0.0, 0.0, 0.0
     for _ in range(30):
-        sim.step(rng.choice([-10.0, 10.0], size=sim.joint_count).astype(np.float32))
+        sim.step(rng.choice([-10.0, 10.0], size=sim.model.joint_count).astype(np.float32))
         momentum, s = skeleton_and_tissue_angular_momentum(sim)
         worst, scale = max(worst, momentum), max(scale, s)
         reached = max(reached, float(sim.obs.joint_angle.abs().max()))

@@ -112,7 +112,7 @@ class Sideways(Task):
         self.fitness_values: list[np.ndarray] = []
 
     def reward(self, config: FitnessConfig, sim):
-        self.torque_limits.append(sim.config.effective_torque_limit())
+        self.torque_limits.append(sim.model.config.effective_torque_limit())
 
         def step_reward(view: StepView) -> torch.Tensor:
             self.reward_steps += 1

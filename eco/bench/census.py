@@ -64,17 +64,17 @@ def simulate_census(specs, seconds: float, seed: int, device: str = "cpu", batch
         part = specs[start : start + batch]
         sim = build_simulation(part, SimConfig(voxel_size=None), device=device)
         top = np.zeros(len(part))
-        robot = sim.layout_np.voxel_robot
-        for _ in range(int(round(seconds / sim.period))):
-            sim.step(rng.choice(ACTION_CHOICES, size=sim.joint_count).astype(np.float32))
-            speed = np.linalg.norm(sim.v[0].numpy(), axis=1)
+        robot = sim.model.layout.voxel_robot
+        for _ in range(int(round(seconds / sim.model.period))):
+            sim.step(rng.choice(ACTION_CHOICES, size=sim.model.joint_count).astype(np.float32))
+            speed = np.linalg.norm(sim.states[0].v.numpy(), axis=1)
             np.maximum.at(top, robot, np.nan_to_num(speed, nan=np.inf))
-        frozen = sim.robot_frozen.numpy() != 0
-        x, v = sim.x[0].numpy(), sim.v[0].numpy()
+        frozen = sim.states[0].health.frozen.numpy() != 0
+        x, v = sim.states[0].x.numpy(), sim.states[0].v.numpy()
         bad = ~np.isfinite(x).all(axis=1) | ~np.isfinite(v).all(axis=1)
         finite = np.ones(len(part), bool)
         np.logical_and.at(finite, robot, ~bad)
-        gone = frozen | ~finite | ~np.isfinite(sim.states[0].body_q.numpy()).all()
+        gone = frozen | ~finite | ~np.isfinite(sim.states[0].body.body_q.numpy()).all()
         diverged.extend(bool(g) for g in gone)
         peak.extend(float(p) for p in top)
         log(f"designs {start:4d}-{start + len(part) - 1:4d}: {int(gone.sum())} diverged, peak node speed "

@@ -76,14 +76,15 @@ def launch_counts(work: Callable[[], None]) -> dict[str, int]:
 
 def substep_launches(sim) -> dict[str, float]:
     """``{kernel name: launches per substep}`` of an ``eco.sim.Simulation``'s ``SimSolver.step``,
-    averaged over one captured block (``sim.capture_substeps`` substeps, the phase of the
-    mass-matrix rebuilds included), launched directly. The substeps are real: they advance the
-    simulation's buffers, contact history and faults (measure after the work that counts)."""
-    solver, buffers, block = sim.sim_solver, sim.buffers, sim.capture_substeps
+    averaged over one captured block (``sim.model.capture_substeps`` substeps, the phase of the
+    mass-matrix rebuilds included), launched directly (``Simulation.substep``). The substeps are
+    real: they advance the simulation's states, contact history and faults (measure after the
+    work that counts)."""
+    block = sim.model.capture_substeps
 
     def steps():
         for k in range(block):
-            solver.step(buffers[k % 2], buffers[1 - k % 2], sim.sim_control, sim.dt)
+            sim.substep(k)
 
     return {name: n / block for name, n in launch_counts(steps).items()}
 

@@ -103,7 +103,7 @@ def _run_ours(args) -> dict:
     # loaded, so that build_s is the population's own build, not kernel compilation
     t0 = time.perf_counter()
     warm = build_simulation(specs[:1], config, device=str(device), capture=not args.no_capture)
-    warm.step(wp.zeros(warm.joint_count, dtype=wp.float32, device=device))
+    warm.step(wp.zeros(warm.model.joint_count, dtype=wp.float32, device=device))
     wp.synchronize_device(device)
     kernel_load_s = time.perf_counter() - t0
     del warm
@@ -111,10 +111,11 @@ def _run_ours(args) -> dict:
     sim = build_simulation(specs, config, device=str(device), capture=not args.no_capture)
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0
-    periods = max(1, round(args.seconds * sim.config.control_hz))
+    m = sim.model
+    periods = max(1, round(args.seconds * m.config.control_hz))
     rng = np.random.default_rng(args.seed)
     # the action sequence lives on the device up front: one device-to-device copy per period
-    actions = [wp.array(TARGET_ANGLES[rng.integers(0, len(TARGET_ANGLES), sim.joint_count)], dtype=wp.float32, device=device)
+    actions = [wp.array(TARGET_ANGLES[rng.integers(0, len(TARGET_ANGLES), m.joint_count)], dtype=wp.float32, device=device)
                for _ in range(periods + 1)]
     sim.step(actions[-1])  # warm-up period, not timed
     wp.synchronize_device(device)
@@ -124,24 +125,24 @@ def _run_ours(args) -> dict:
     wp.synchronize_device(device)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     profile = _profile(sim, actions[0], device) if args.profile else None
-    frozen = sim.robot_frozen.numpy()
-    finite = bool(np.isfinite(sim.x[0].numpy()).all())
+    frozen = sim.states[0].health.frozen.numpy()
+    finite = bool(np.isfinite(sim.states[0].x.numpy()).all())
     launches = sum(substep_launches(sim).values())  # after the readings: these substeps run for real
     return {
         "stack": "ours",
-        "robots": sim.robot_count,
-        "nodes": sim.node_count,
-        "bones": sim.model.body_count,
-        "hinges": sim.joint_count,
-        "springs": sim.spring_count,
-        "dt": sim.dt,
-        "substeps_per_period": sim.substeps,
+        "robots": m.robot_count,
+        "nodes": m.node_count,
+        "bones": m.body_count,
+        "hinges": m.joint_count,
+        "springs": m.spring_count,
+        "dt": m.dt,
+        "substeps_per_period": m.substeps,
         "graph": sim.graph is not None,
-        "spring_evaluation": sim.spring_evaluation,
+        "spring_evaluation": m.spring_evaluation,
         "launches_per_substep": launches,
         "kernel_load_s": kernel_load_s,
         "build_s": build_s,
-        **throughput(sim.node_count, sim.substeps, periods, sim.config.control_hz, wall, cpu, device),
+        **throughput(m.node_count, m.substeps, periods, m.config.control_hz, wall, cpu, device),
         "torch_views": sim.obs is not None,
         "diverged": bool(frozen.any()) or not finite,
         "diverged_robots": int(frozen.sum()),
@@ -155,13 +156,13 @@ def _profile(sim, actions, device) -> dict:
 
     from eco.bench.profile import kernel_times, profile_rows
 
-    wp.copy(sim.target, actions)
+    wp.copy(sim.control.target, actions)
     wp.synchronize_device(device)
     t0 = time.perf_counter()
     totals = kernel_times(sim.launch_period, device)
     wp.synchronize_device(device)
-    return {"profile": profile_rows(totals, sim.substeps),
-            "profile_wall_us_per_substep": 1e6 * (time.perf_counter() - t0) / sim.substeps}
+    return {"profile": profile_rows(totals, sim.model.substeps),
+            "profile_wall_us_per_substep": 1e6 * (time.perf_counter() - t0) / sim.model.substeps}
 
 
 def _build_vbd(specs, device):

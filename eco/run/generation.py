@@ -288,7 +288,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
             sim.reset()
             sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(rng))
             latent = torch.as_tensor(latents[valid_index], dtype=torch.float32, device=device)
-            simulated_nodes, substeps = sim.node_count, sim.substeps
+            simulated_nodes, substeps = sim.model.node_count, sim.model.substeps
             steps = config.control_steps
             env = population_env(sim, sample, latent, steps, config, clock=clock, phase="learn_rollout")  # every episode
 
@@ -311,7 +311,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
                     progress.phase(f"learn {epoch + 1}/{config.ppo.learning_epochs}")
 
         every = max(1, config.record.frame_every)
-        frame_bytes = 12 * sim.node_count * (steps // every + 1)
+        frame_bytes = 12 * sim.model.node_count * (steps // every + 1)
         keep = every if config.record.best_rollout and frame_bytes <= EVALUATION_FRAMES_MAX_BYTES else 0
         with phase("evaluate"):
             trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=True,

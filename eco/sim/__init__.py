@@ -9,11 +9,15 @@ Usage::
         sim.step()                       # one control period, one graph launch
         obs = sim.obs                    # torch views of the Warp buffers (zero copy)
 
-Parts, split the way Newton splits its solvers (``Simulation`` owns them, the captured graphs and
-the torch views): ``SimModel`` (``model.py``: fixed data from the specs, the voxel size theirs),
-``SimState`` / ``ContactState`` / ``RobotHealth`` / ``SimControl`` (``state.py``),
-``SimSolver.step(state_in, state_out, control, dt)`` (``solver.py``: one substep) and
-``PeriodEnd`` (``period.py``: fault checks and observations at a period's end).
+Parts, split the way Newton splits its solvers (``Simulation`` is their driver: it owns them, the
+captured graphs and the torch views, each under one name): ``sim.model`` (``SimModel``,
+``model.py``: fixed data from the specs, the voxel size theirs; Newton's model at
+``sim.model.newton``), ``sim.states`` (two ``SimState``, ``state.py``: nodes, bones, and the
+contact history and robot health they share), ``sim.control`` (``SimControl``: the hinge
+targets), ``sim.solver`` (``SimSolver.step(state_in, state_out, control, dt)``, ``solver.py``:
+one substep) and ``sim.period_end`` (``PeriodEnd``, ``period.py``: fault checks and observations
+at a period's end). ``sim.substep(k)`` and ``sim.end_period()`` launch the parts of a period one
+at a time (what the graphs replay).
 
 Layout (flat over the population, no padding; ``sim.layout``, int64 index vectors):
 R robots, V voxels, B bones, J hinges. Robot r owns voxels ``voxel_offset[r]:voxel_offset[r+1]``

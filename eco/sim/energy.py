@@ -1,4 +1,5 @@
-"""Energy audit of a ``Simulation``: mechanical energy per robot and the actuators' work.
+"""Energy audit of a ``Simulation``: mechanical energy per robot and the actuators' work (and the
+population's linear momentum, ``total_linear_momentum``).
 
 The substep is one symplectic-Euler step of every degree of freedom (soft nodes and
 Featherstone's joint coordinates) with all forces evaluated at the start of the substep, so with
@@ -71,14 +72,16 @@ class EnergyAudit:
     spring geometry, the rigid bodies' configuration-dependent inertia). Every quantity of state
     n is therefore known one substep later (``energy`` lags ``substep`` by one).
 
-    ``sim`` must be freshly reset; the audit reads the Warp buffers on the host after every
-    substep, so it is a tool for tests and audits (CPU, a few robots), not for training.
+    ``sim`` must be freshly reset; the audit steps it with ``Simulation.substep`` and
+    ``Simulation.end_period`` and reads the Warp buffers on the host after every substep, so it
+    is a tool for tests and audits (CPU, a few robots), not for training.
     """
 
     def __init__(self, sim):
         self.sim = sim
-        lay, model = sim.layout_np, sim.model
-        self.R = sim.robot_count
+        m = sim.model
+        lay, model, cfg = m.layout, m.newton, m.config
+        self.R = m.robot_count
         self.soft = lay.voxel_bone < 0
         self.mass = lay.voxel_mass.astype(np.float64)
         self.voxel_robot = lay.voxel_robot.astype(np.int64)
@@ -86,23 +89,23 @@ class EnergyAudit:
         self.bone_mass = model.body_mass.numpy().astype(np.float64)
         self.bone_inertia = model.body_inertia.numpy().astype(np.float64).reshape(-1, 3, 3)
         self.spring_a, self.spring_b = lay.spring_a.astype(np.int64), lay.spring_b.astype(np.int64)
-        lat = sim.config.lattice_constants()
+        lat = cfg.lattice_constants()
         kind = lay.spring_kind.astype(np.int64)
         self.spring_rest = np.asarray(lat["rest"])[kind]
         self.spring_k = np.asarray(lat["stiffness"])[kind]
         self.spring_robot = self.voxel_robot[self.spring_a]
-        self.joint_coord = sim.joint_coord.numpy().astype(np.int64)
-        self.joint_dof = sim.joint_dof.numpy().astype(np.int64)
+        self.joint_coord = m.joint_coord.numpy().astype(np.int64)
+        self.joint_dof = m.joint_dof.numpy().astype(np.int64)
         self.joint_robot = lay.joint_robot.astype(np.int64)
         self.armature = model.joint_armature.numpy().astype(np.float64)
-        self.dof_robot = sim.dof_robot.numpy().astype(np.int64)
-        self.limit_ke = np.asarray(sim.limit_ke, np.float64)
+        self.dof_robot = m.dof_robot.numpy().astype(np.int64)
+        self.limit_ke = np.asarray(m.limit_ke, np.float64)
         self.lower = lay.joint_lower.astype(np.float64)
         self.upper = lay.joint_upper.astype(np.float64)
-        self.g = float(sim.config.gravity)
-        self.k_contact = float(sim.config.contact_stiffness())
-        self.radius = contact_radius(sim.config.voxel_size)
-        self.has_terrain = sim.config.terrain != "none"
+        self.g = float(cfg.gravity)
+        self.k_contact = float(cfg.contact_stiffness())
+        self.radius = contact_radius(cfg.voxel_size)
+        self.has_terrain = cfg.terrain != "none"
         self.cur = 0
         self.steps = 0
         self.work = np.zeros(self.R)
@@ -112,14 +115,14 @@ class EnergyAudit:
 
     def _snapshot(self) -> dict:
         """Host copy (float64) of the current state, bone nodes placed on their bones."""
-        sim, c = self.sim, self.cur
-        s = sim.states[c]
-        wp.launch(coupling.bone_node_kinematics, dim=sim.bone_node.shape[0], device=sim.device,
-                  inputs=[sim.bone_node, sim.node_body, sim.node_local, s.body_q, s.body_qd],
-                  outputs=[sim.x[c], sim.v[c]])
+        m, state = self.sim.model, self.sim.states[self.cur]
+        s = state.body
+        wp.launch(coupling.bone_node_kinematics, dim=m.bone_node.shape[0], device=m.device,
+                  inputs=[m.bone_node, m.node_body, m.node_local, s.body_q, s.body_qd],
+                  outputs=[state.x, state.v])
         get = lambda a: a.numpy().astype(np.float64)  # noqa: E731
-        return {"x": get(sim.x[c]), "v": get(sim.v[c]), "body_q": get(s.body_q), "body_qd": get(s.body_qd),
-                "joint_q": get(s.joint_q), "joint_qd": get(s.joint_qd), "anchor": get(sim.contact_anchor)}
+        return {"x": get(state.x), "v": get(state.v), "body_q": get(s.body_q), "body_qd": get(s.body_qd),
+                "joint_q": get(s.joint_q), "joint_qd": get(s.joint_qd), "anchor": get(state.contact.anchor)}
 
     def _kinetic(self, a: dict, b: dict) -> np.ndarray:
         """(R,) 1/2 m v_a . v_b over soft nodes, bones (translation and rotation, inertia at a's
@@ -144,7 +147,7 @@ class EnergyAudit:
         elastic = _per_robot(0.5 * self.spring_k * stretch**2, self.spring_robot, R)
         contact = np.zeros(R)
         if self.has_terrain:
-            dist, normal = terrain_distance(x, self.sim.config)
+            dist, normal = terrain_distance(x, self.sim.model.config)
             depth = np.maximum(self.radius - dist.astype(np.float64), 0.0)
             anchor = a["anchor"]
             touching = (anchor[:, 3] > 0.5) & (depth > 0.0)
@@ -163,8 +166,9 @@ class EnergyAudit:
         (the lag of the leapfrog bookkeeping; None after the first substep) and brings
         ``work`` up to that state."""
         sim = self.sim
-        sim._substep(self.cur)
-        tau = sim.control.joint_f.numpy()[self.joint_dof].astype(np.float64)  # torque from the previous state
+        sim.substep(self.cur)
+        # the PD torques the substep applied, from the previous state
+        tau = sim.solver.featherstone_control.joint_f.numpy()[self.joint_dof].astype(np.float64)
         self.cur = 1 - self.cur
         self.steps += 1
         new = self._snapshot()
@@ -182,11 +186,11 @@ class EnergyAudit:
         period is even, so the double buffers are back at 0 as ``Simulation.step`` leaves them."""
         if self.cur != 0:
             raise RuntimeError("end_period needs an even number of substeps since the last period")
-        self.sim._end_of_period()
+        self.sim.end_period()
 
     def frozen(self) -> np.ndarray:
         """(R,) bool: robots the simulation froze (their audit is meaningless after the freeze)."""
-        return self.sim.robot_frozen.numpy().astype(bool)
+        return self.sim.states[0].health.frozen.numpy().astype(bool)
 
 
 def _rotations(quat_xyzw: np.ndarray) -> np.ndarray:
@@ -223,22 +227,38 @@ def run_audit(sim, targets, periods: int, record_every: int = 1) -> AuditResult:
     The last recorded state is one substep before the end (the bookkeeping's lag)."""
     sim.reset()
     audit = EnergyAudit(sim)
-    lay = sim.layout_np
+    m = sim.model
+    lay = m.layout
     robot = lay.voxel_robot.astype(np.int64)
-    mass_robot = _per_robot(lay.voxel_mass.astype(np.float64), robot, sim.robot_count)
+    mass_robot = _per_robot(lay.voxel_mass.astype(np.float64), robot, m.robot_count)
     parts, times, works, coms = [], [], [], []
     for p in range(periods):
         t = targets(p) if callable(targets) else targets
-        sim.target.assign(np.asarray(t, dtype=np.float32).reshape(-1))
-        for k in range(sim.substeps):
+        sim.control.target.assign(np.asarray(t, dtype=np.float32).reshape(-1))
+        for k in range(m.substeps):
             state = audit._prev
             e = audit.substep()
             n = audit.steps - 1  # the index of the state whose energy e is
             if n % record_every == 0:
                 parts.append(e)
-                times.append(n * sim.dt)
+                times.append(n * m.dt)
                 works.append(audit.work.copy())
-                coms.append(_per_robot(lay.voxel_mass * state["x"][:, 2], robot, sim.robot_count) / mass_robot)
+                coms.append(_per_robot(lay.voxel_mass * state["x"][:, 2], robot, m.robot_count) / mass_robot)
         audit.end_period()
     energy = np.stack([e.total for e in parts])
     return AuditResult(np.asarray(times), energy, np.stack(works), np.stack(coms), parts, audit.frozen())
+
+
+def total_linear_momentum(sim) -> np.ndarray:
+    """(R, 3) linear momentum of each robot of ``sim`` [kg m/s]: its soft nodes' sum of m v plus
+    its bones' M v_com, from ``states[0]`` (host copy, float64)."""
+    m = sim.model
+    lay = m.layout
+    soft = lay.voxel_bone < 0
+    state = sim.states[0]
+    mv = (lay.voxel_mass[:, None] * state.v.numpy().astype(np.float64)) * soft[:, None]
+    p = np.zeros((m.robot_count, 3))
+    np.add.at(p, lay.voxel_robot, mv)
+    bone = m.newton.body_mass.numpy()[:, None] * state.body.body_qd.numpy()[:, :3].astype(np.float64)
+    np.add.at(p, lay.bone_robot, bone)
+    return p

@@ -1,4 +1,4 @@
-"""The sparsity of Featherstone's joint-space mass matrix products, as index arrays (host side).
+"""Featherstone's joint-space mass matrix from its nonzero terms: the index arrays and the solver.
 
 Newton's ``SolverFeatherstone`` forms H = J^T M J per articulation in two dense products,
 P = M J and H = J^T P (``J`` (6B, n) row-major, B bodies = joints, n dofs; ``M`` (6B, 6B)
@@ -14,12 +14,35 @@ kernels of ``eco/kernels/articulation.py``:
 
 Every skipped term of the dense sums is an exact zero (0 x finite), so both products equal
 Newton's dense ones bit for bit while J, M are finite (``tests/test_sim_mass_product.py``).
+
+``StructuredFeatherstone`` is Newton's ``SolverFeatherstone`` with those two products formed by
+the kernels of ``eco/kernels/articulation.py``. Newton 1.8 has no method to override for them:
+``SolverFeatherstone.step`` (one method of about 680 lines) launches ``eval_dense_gemm_batched``
+twice, inline, between building M and J and the Cholesky factorisation, with no call back into
+the solver in between. So the subclass runs Newton's own ``step`` (its code object, not a copy) in a
+namespace where the module name ``wp`` is ``_SolverLaunches``: Warp itself for every name but
+``launch``, which goes through ``StructuredFeatherstone.launch``. That method sends the two
+launches whose arguments are exactly Newton's P = M J and H = J^T P (kernel, every input and the
+output, compared by identity) to the structure-aware kernels and every other launch to
+``wp.launch`` unchanged. Nothing global is patched: other solvers, threads and Warp's own
+``launch`` are untouched.
 """
 
 from __future__ import annotations
 
+import types
+import weakref
+
+import newton
 import numpy as np
 import warp as wp
+
+from eco.kernels import articulation
+
+try:  # the module whose ``step`` forms P and H (the name ``wp`` and the dense kernel live there)
+    from newton._src.solvers.featherstone import solver_featherstone as _newton_featherstone
+except ImportError:  # pragma: no cover - another Newton layout: StructuredFeatherstone.supported() is False
+    _newton_featherstone = None
 
 
 class MassMatrixStructure:
@@ -91,3 +114,93 @@ class MassMatrixStructure:
         """(len(H) + 1,) CSR start of each H entry's shared bodies."""
         self.h_body_row = wp.array(h_body_row.astype(np.int32), dtype=wp.int32, device=dev)
         """J row offsets 6 b n of the shared bodies, ascending per entry."""
+
+
+class _SolverLaunches:
+    """``wp`` as Newton's Featherstone ``step`` sees it inside a ``StructuredFeatherstone``: every
+    attribute is Warp's except ``launch``, which is the solver's (``StructuredFeatherstone.launch``).
+    It holds the solver by a weak reference: the solver holds it (through its rebound ``step``),
+    and a cycle would keep a dropped solver's device arrays until the garbage collector ran."""
+
+    def __init__(self, solver: StructuredFeatherstone):
+        self._solver = weakref.ref(solver)
+
+    def launch(self, *args, **kwargs):
+        return self._solver().launch(*args, **kwargs)
+
+    def __getattr__(self, name: str):
+        return getattr(wp, name)
+
+
+class StructuredFeatherstone(newton.solvers.SolverFeatherstone):
+    """Newton's Featherstone solver whose mass-matrix products P = M J and H = J^T P are formed
+    one thread per entry from their nonzero terms (the module docstring says how and why this way).
+
+    Keywords go to ``SolverFeatherstone``. ``structure`` is the ``MassMatrixStructure`` of the
+    model and this solver's offsets; ``product_launches`` counts the products formed here (host
+    side, at launch or capture time): tests use it to know that the structure-aware kernels ran.
+    """
+
+    @staticmethod
+    def supported() -> bool:
+        """Whether the installed Newton forms P and H the way this class expects: its Featherstone
+        ``step`` reads the module names ``wp`` and ``eval_dense_gemm_batched`` (otherwise use
+        ``SolverFeatherstone``)."""
+        if _newton_featherstone is None:
+            return False
+        names = newton.solvers.SolverFeatherstone.step.__code__.co_names
+        return "wp" in names and "eval_dense_gemm_batched" in names
+
+    def __init__(self, model: newton.Model, **kwargs):
+        if not self.supported():
+            raise RuntimeError("this Newton's SolverFeatherstone does not form P = M J with eval_dense_gemm_batched")
+        super().__init__(model, **kwargs)
+        if not model.joint_count:
+            raise ValueError("StructuredFeatherstone needs a model with joints (it has no mass matrix)")
+        self.structure = MassMatrixStructure(model, self)
+        """Index arrays of P = M J and H = J^T P for this model."""
+        self.product_launches = 0
+        """Products formed by the structure-aware kernels so far (P and H count one each)."""
+        newton_step = newton.solvers.SolverFeatherstone.step
+        namespace = dict(vars(_newton_featherstone), wp=_SolverLaunches(self))
+        self._newton_step = types.FunctionType(newton_step.__code__, namespace, newton_step.__name__,
+                                               newton_step.__defaults__, newton_step.__closure__)
+        self._newton_step.__kwdefaults__ = newton_step.__kwdefaults__
+        self._dense_gemm = _newton_featherstone.eval_dense_gemm_batched
+
+    def step(self, state_in, state_out, control, contacts, dt: float, **kwargs) -> None:
+        """``SolverFeatherstone.step`` (Newton's code), its P and H from ``launch``."""
+        self._newton_step(self, state_in, state_out, control, contacts, dt, **kwargs)
+
+    def _product_inputs(self) -> tuple[tuple, tuple]:
+        """The inputs of Newton's two ``eval_dense_gemm_batched`` launches, as it passes them:
+        P = M J (rows of M, columns of J, rows of J, no transposes, the M, J and P offsets, M, J)
+        and H = J^T P (J transposed; the J, P and H offsets; J, P)."""
+        p = (self.articulation_M_rows, self.articulation_J_cols, self.articulation_J_rows, False, False,
+             self.articulation_M_start, self.articulation_J_start, self.articulation_J_start, self.M, self.J)
+        h = (self.articulation_J_cols, self.articulation_J_cols, self.articulation_J_rows, True, False,
+             self.articulation_J_start, self.articulation_J_start, self.articulation_H_start, self.J, self.P)
+        return p, h
+
+    def launch(self, kernel, *args, **kwargs):
+        """``wp.launch`` for Newton's ``step``: its P = M J and H = J^T P launches (recognised by
+        the kernel and by every argument being this solver's own, ``_product_inputs``) run the
+        structure-aware kernels on the same arrays; any other launch goes to ``wp.launch`` as is."""
+        if kernel is self._dense_gemm and not args:
+            inputs, outputs = tuple(kwargs.get("inputs", ())), tuple(kwargs.get("outputs", ()))
+            p_inputs, h_inputs = self._product_inputs()
+            s, device = self.structure, kwargs.get("device")
+            if _same(outputs, (self.P,)) and _same(inputs, p_inputs):
+                self.product_launches += 1
+                return wp.launch(articulation.sparse_mass_product, dim=self.P.shape[0], device=device,
+                                 inputs=[s.p_terms, self.M, self.J], outputs=[self.P])
+            if _same(outputs, (self.H,)) and _same(inputs, h_inputs):
+                self.product_launches += 1
+                return wp.launch(articulation.sparse_mass_matrix, dim=self.H.shape[0], device=device,
+                                 inputs=[s.h_terms, s.h_body_start, s.h_body_row, self.J, self.P], outputs=[self.H])
+        return wp.launch(kernel, *args, **kwargs)
+
+
+def _same(a: tuple, b: tuple) -> bool:
+    """The two argument lists hold the same objects, position by position."""
+    return len(a) == len(b) and all(x is y for x, y in zip(a, b))

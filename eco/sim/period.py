@@ -2,8 +2,8 @@
 
 ``PeriodEnd.launch(state)`` (on the period's final ``SimState``): bone nodes are placed on their
 bones, robots with a non-finite or exploded node or bone are flagged, the flags latch into
-``RobotHealth.frozen``, healthy robots are saved and frozen ones restored, and the observation
-buffers are refreshed (strain, hinge angles / anchors / axes in the world, per-robot centre of
+``state.health.frozen``, healthy robots are saved (``state.health``) and frozen ones restored,
+and the observation buffers are refreshed (strain, hinge angles / anchors / axes in the world, per-robot centre of
 mass and low-voxel fraction).
 
 Buffers (float32, SI units; R robots, V nodes, J hinges, K node chunks): ``voxel_strain`` (V,)
@@ -20,15 +20,14 @@ import warp as wp
 from eco.kernels import coupling, joints, lattice, robots
 
 from .model import SimModel
-from .state import RobotHealth, SimState
+from .state import SimState
 
 
 class PeriodEnd:
     """The end-of-period kernels of a model and their output buffers (module docstring)."""
 
-    def __init__(self, model: SimModel, health: RobotHealth):
+    def __init__(self, model: SimModel):
         self.model = model
-        self.health = health
         dev, R, J, V = model.device, model.robot_count, model.joint_count, model.node_count
         self.voxel_strain = wp.zeros(V, wp.float32, device=dev)
         self.joint_angle = wp.zeros(J, wp.float32, device=dev)
@@ -40,8 +39,9 @@ class PeriodEnd:
         self.summary_low = wp.zeros(model.chunk_count, wp.int32, device=dev)
 
     def launch(self, state: SimState) -> None:
-        """Fault checks, freeze / restore, observations of ``state`` (see the module docstring)."""
-        m, health, dev, cfg = self.model, self.health, self.model.device, self.model.config
+        """Fault checks, freeze / restore (``state.health``), observations of ``state`` (see the
+        module docstring)."""
+        m, health, dev, cfg = self.model, state.health, self.model.device, self.model.config
         s, x, v = state.body, state.x, state.v
         newton_model = m.newton
         wp.launch(coupling.bone_node_kinematics, dim=m.bone_node.shape[0], device=dev,

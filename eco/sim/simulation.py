@@ -1,20 +1,23 @@
-"""The batched simulator: a thin object over the model, state, control and solver (``model.py``,
+"""The batched simulator: a thin driver over the model, states, control and solver (``model.py``,
 ``state.py``, ``solver.py``, ``period.py``), split the way Newton splits its solvers.
 
 - ``SimModel``: fixed data built from the specs (layout, masses, springs, gains, contact
   constants, the Newton model of the bones; the voxel size from the specs),
-- ``SimState`` x 2: the double-buffered time levels (node positions and velocities, bone states),
-  plus the in-place ``ContactState`` (the solver's) and ``RobotHealth`` (faults, frozen robots),
+- ``SimState`` x 2: the double-buffered time levels (node positions and velocities, bone states)
+  and the history they share, updated in place: the contact history (``ContactState``) and the
+  robots' health (``RobotHealth``: faults, frozen robots, last healthy states),
 - ``SimControl``: the hinge target angles,
 - ``SimSolver.step(state_in, state_out, control, dt)``: one substep (lattice kernels, bone
-  coupling, PD, Featherstone, momentum projection, frozen robots held),
+  coupling, PD, Featherstone, momentum projection, frozen robots held); it reads only its
+  arguments and the model,
 - ``PeriodEnd``: the end-of-period fault checks and observation buffers.
 
-``Simulation`` owns those, the captured graphs (a block of substeps and the end of a period) and
-the torch views of the observation and action buffers; its public API (``build_simulation``,
-``step``, ``reset``, ``obs``, ``actions``, ``layout``, ``launch_period``, ...) is what the rest of
-eco uses. At the end of a period the observation buffers are refreshed, robots with non-finite
-or exploded states are flagged and frozen (restored to the last healthy state of the previous
+``Simulation`` owns those (``model``, ``states``, ``control``, ``solver``, ``period_end``), the
+captured graphs (``graph``: a block of substeps, ``end_graph``: the end of a period) and the
+torch views (``obs``, ``actions``, ``layout``); ``step`` advances one control period,
+``substep`` / ``end_period`` launch the parts of one directly (the energy audit's and tests'
+hook). At the end of a period the observation buffers are refreshed, robots with non-finite or
+exploded states are flagged and frozen (restored to the last healthy state of the previous
 period).
 """
 
@@ -30,11 +33,10 @@ import warp as wp
 from eco.morph.spec import RobotSpec
 
 from .config import SimConfig
-from .layout import PopulationLayout
 from .model import SimModel
 from .period import PeriodEnd
 from .solver import SimSolver
-from .state import RobotHealth, SimControl, SimState
+from .state import SimControl, SimState
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,50 +121,48 @@ class Observations:
 
 
 class Simulation:
-    """A population of endoskeletal soft robots on one device. Build with ``build_simulation``.
+    """A population of endoskeletal soft robots on one device: the driver of its parts (build
+    with ``build_simulation``), as a Newton example drives its model, states, control and solver.
 
-    ``actions`` is a (J,) float32 torch view of the hinge target angles [rad]: write into it in
-    place (or pass ``step(actions)``); each ``step()`` advances one control period with them.
+    ``actions`` is a (J,) float32 torch view of the hinge target angles [rad] (``control.target``):
+    write into it in place (or pass ``step(actions)``); each ``step()`` advances one control
+    period with them. ``obs`` holds the observations (torch views), ``layout`` the index vectors.
 
-    Parts (see the module docstring): ``sim_model`` (``SimModel``), ``buffers`` (two
-    ``SimState``), ``sim_control`` (``SimControl``), ``health`` (``RobotHealth``), ``sim_solver``
-    (``SimSolver``), ``period_end`` (``PeriodEnd``). The older flat names stay as aliases of the
-    same arrays: ``model`` (Newton's model), ``solver`` (Newton's Featherstone solver),
-    ``states`` / ``x`` / ``v`` (the two buffers' bone states, node positions, velocities),
-    ``control`` (Newton's control, ``joint_f``), ``target``, ``robot_frozen``, ...
+    Parts (each under one name): ``model`` (``SimModel``: the fixed data, Newton's model at
+    ``model.newton``, the numpy layout at ``model.layout``, the resolved config, dt and substeps),
+    ``states`` (the two ``SimState`` of the double buffer; ``states[0]`` holds the state at every
+    period's end, and both share one contact history and robot health), ``control``
+    (``SimControl``), ``solver`` (``SimSolver``: one substep), ``period_end`` (``PeriodEnd``:
+    fault checks and the observation buffers), ``graph`` / ``end_graph`` (the captured launches).
     """
 
     def __init__(self, specs: list[RobotSpec], config: SimConfig, device: str | None = None, capture: bool = True):
         t0 = time.perf_counter()
-        self.sim_model = m = SimModel(specs, config, device)
-        self.config: SimConfig = m.config
-        """The config with the specs' voxel size (``SimModel.config``)."""
-        self.device = m.device
-        self.layout_np: PopulationLayout = m.layout
-        self.robot_count = m.robot_count
-        self.substeps = m.substeps
-        self.dt = m.dt
-        self.period = m.period
-        self.torque_limit = m.torque_limit
-        self.health = RobotHealth(m)
-        self.sim_solver = SimSolver(m, self.health)
-        self.buffers = [SimState(m), SimState(m)]
-        self.sim_control = SimControl(m)
-        self.period_end = PeriodEnd(m, self.health)
-        self._aliases()
+        self.model = m = SimModel(specs, config, device)
+        """The fixed data of the population (``SimModel``)."""
+        self.solver = SimSolver(m)
+        """Advances ``states[k % 2]`` into ``states[1 - k % 2]`` by one substep (``SimSolver``)."""
+        first = SimState(m)
+        self.states: tuple[SimState, SimState] = (first, SimState(m, share_history_with=first))
+        """The double buffer: substep k reads ``states[k % 2]`` and writes the other; a period has
+        an even number of substeps, so every period starts and ends in ``states[0]``."""
+        self.control = SimControl(m)
+        """The hinge target angles of the current period (``SimControl``)."""
+        self.period_end = PeriodEnd(m)
+        """The end-of-period fault checks and observation buffers (``PeriodEnd``)."""
         self._make_torch_views()
         self.sim_time = 0.0
+        """Simulated time since the last ``reset`` [s]."""
         # A period is ``substeps / capture_substeps`` repeats of the same block of substeps (the
         # double buffers and Featherstone's mass-matrix rebuilds both return to their phase after
         # lcm(2, interval) substeps; ``substeps_per_period`` is a multiple of it), then the
         # end-of-period kernels. Capturing one block and the end once, instead of the whole
         # period, records the same launches in the same order (bit-identical replay) at a
         # fraction of the capture cost, which is paid at every build (once per generation).
-        self.capture_substeps = m.capture_substeps
-        if self.substeps % self.capture_substeps:
-            raise RuntimeError(f"{self.substeps} substeps per period is not a multiple of {self.capture_substeps}")
+        if m.substeps % m.capture_substeps:
+            raise RuntimeError(f"{m.substeps} substeps per period is not a multiple of {m.capture_substeps}")
         self.graph = None
-        """The captured block of ``capture_substeps`` substeps (None: launched directly)."""
+        """The captured block of ``model.capture_substeps`` substeps (None: launched directly)."""
         self.end_graph = None
         """The captured end-of-period kernels (fault checks, observations)."""
         self.capture_error: str | None = None
@@ -170,65 +170,32 @@ class Simulation:
         # one block and the end of a period uncaptured: loads every kernel and lets the solver
         # allocate its buffers
         self._launch_block()
-        self._end_of_period()
+        self.end_period()
         self.reset()
         if capture:
             try:
-                with wp.ScopedCapture(device=self.device) as cap:
+                with wp.ScopedCapture(device=m.device) as cap:
                     self._launch_block()
-                with wp.ScopedCapture(device=self.device) as end:
-                    self._end_of_period()
+                with wp.ScopedCapture(device=m.device) as end:
+                    self.end_period()
                 self.graph, self.end_graph = cap.graph, end.graph
             except Exception as err:  # pragma: no cover - depends on the Warp build
                 self.graph = self.end_graph = None
                 self.capture_error = repr(err)
             self.reset()
-        wp.synchronize_device(self.device)
+        wp.synchronize_device(m.device)
         self.build_seconds = time.perf_counter() - t0
-
-    def _aliases(self) -> None:
-        """The flat attribute names of the single-class simulator, as aliases of the parts' arrays
-        (tools, tests and the energy audit read them)."""
-        m, solver, health, end = self.sim_model, self.sim_solver, self.health, self.period_end
-        self.model = m.newton
-        self.solver = solver.featherstone
-        self.control = solver.control
-        self.states = [b.body for b in self.buffers]
-        self.x = [b.x for b in self.buffers]
-        self.v = [b.v for b in self.buffers]
-        self.target = self.sim_control.target
-        for name in ("robot_fault", "robot_frozen"):
-            setattr(self, name, getattr(health, name.removeprefix("robot_")))
-        for name in ("x_saved", "joint_q_saved", "body_q_saved"):
-            setattr(self, name, getattr(health, name))
-        self.contact_anchor = solver.contact.anchor
-        self.body_contact_mass = solver.contact.carried_mass
-        self.contact_params = m.contact
-        for name in ("node_force", "spring_force", "wrench_partial", "partial_contacts", "momentum_predicted"):
-            setattr(self, name, getattr(solver, name))
-        for name in ("voxel_strain", "joint_angle", "joint_anchor", "joint_axis", "robot_com", "robot_low_fraction",
-                     "summary_weighted", "summary_low"):
-            setattr(self, name, getattr(end, name))
-        for name in ("joint_ke_np", "joint_kd_np", "limit_ke", "limit_kd", "revolute_joint_ids", "root_joint_ids",
-                     "joint_coord", "joint_dof", "root_dof", "bone_start", "coord_robot", "dof_robot", "node_count",
-                     "node_mass", "node_robot", "node_body", "node_attached", "wrench_node", "node_local", "link_start",
-                     "link_packed", "spring_evaluation", "spring_count", "spring_start", "spring_packed",
-                     "node_link", "bone_node", "chunk_body", "chunk_start", "body_chunk_start", "body_robot",
-                     "joint_robot", "joint_ke", "joint_kd", "joint_lower", "joint_upper", "joint_parent_body",
-                     "joint_anchor_local", "joint_axis_local", "voxel_start", "node_chunk_start", "robot_chunk_start",
-                     "link_rest", "link_stiffness", "link_damping", "x_initial", "joint_q_initial", "body_q_initial",
-                     "joint_count", "voxel_size"):
-            setattr(self, name, getattr(m, name))
+        """Wall time of the build, graph capture included [s]."""
 
     def _make_torch_views(self) -> None:
         """Torch views (zero copy) of the observation buffers and the action buffer.
 
         Without a torch build that sees the device (CPU-only torch on a GPU machine) ``obs`` and
         ``actions`` are None and ``layout`` lives on the CPU; ``step`` then takes numpy or Warp
-        actions and the Warp buffers (``x``, ``states``, ...) are the outputs.
+        actions and the Warp buffers (``states``, ``period_end``) are the outputs.
         """
-        lay = self.layout_np
-        if self.device.is_cuda and not torch.cuda.is_available():
+        lay = self.model.layout
+        if self.model.device.is_cuda and not torch.cuda.is_available():
             self.obs = None
             self.actions = None
             tdev = torch.device("cpu")
@@ -237,7 +204,7 @@ class Simulation:
             tdev = self.actions.device
         i64 = lambda x: torch.as_tensor(np.asarray(x, dtype=np.int64), device=tdev)  # noqa: E731
         self.layout = Layout(
-            robot_count=self.robot_count,
+            robot_count=self.model.robot_count,
             voxel_offset=i64(lay.voxel_offset),
             bone_offset=i64(lay.bone_offset),
             joint_offset=i64(lay.joint_offset),
@@ -251,87 +218,93 @@ class Simulation:
             joint_child=i64(lay.joint_child),
             root_bone=i64(lay.root_bone),
         )
+        """Index vectors of the flat population (torch, int64)."""
 
     def _make_observations(self) -> None:
-        t = wp.to_torch
-        s0 = self.states[0]
-        pose, twist = t(s0.body_q), t(s0.body_qd)
+        t, m, end, s0 = wp.to_torch, self.model, self.period_end, self.states[0]
+        pose, twist = t(s0.body.body_q), t(s0.body.body_qd)
         self.obs = Observations(
-            voxel_position=t(self.x[0]),
-            voxel_velocity=t(self.v[0]),
-            voxel_strain=t(self.voxel_strain),
+            voxel_position=t(s0.x),
+            voxel_velocity=t(s0.v),
+            voxel_strain=t(end.voxel_strain),
             bone_pose=pose,
             bone_com=pose[:, 0:3],
             bone_orientation=pose[:, 3:7],
             bone_twist=twist,
             bone_linear_velocity=twist[:, 0:3],
             bone_angular_velocity=twist[:, 3:6],
-            bone_mass=t(self.model.body_mass),
-            joint_angle=t(self.joint_angle),
-            joint_anchor=t(self.joint_anchor),
-            joint_axis=t(self.joint_axis),
-            joint_lower=t(self.joint_lower),
-            joint_upper=t(self.joint_upper),
-            robot_com=t(self.robot_com),
-            robot_low_fraction=t(self.robot_low_fraction),
-            robot_frozen=t(self.robot_frozen),
+            bone_mass=t(m.newton.body_mass),
+            joint_angle=t(end.joint_angle),
+            joint_anchor=t(end.joint_anchor),
+            joint_axis=t(end.joint_axis),
+            joint_lower=t(m.joint_lower),
+            joint_upper=t(m.joint_upper),
+            robot_com=t(end.robot_com),
+            robot_low_fraction=t(end.robot_low_fraction),
+            robot_frozen=t(s0.health.frozen),
         )
-        self.actions = t(self.target)
+        """The observations (torch views of ``states[0]`` and ``period_end``'s buffers)."""
+        self.actions = t(self.control.target)
+        """(J,) float32 torch view of ``control.target`` [rad]."""
 
     # ---- stepping -----------------------------------------------------------------------
-    def _substep(self, cur: int) -> None:
-        """One substep from buffer ``cur`` into buffer ``1 - cur`` (``SimSolver.step``)."""
-        self.sim_solver.step(self.buffers[cur], self.buffers[1 - cur], self.sim_control, self.dt)
+    def substep(self, k: int) -> None:
+        """Substep ``k`` of a period, launched directly: ``solver.step`` from ``states[k % 2]``
+        into ``states[1 - k % 2]`` with ``control``, dt ``model.dt`` [s]. The graphs replay these
+        launches; the energy audit and tests step with it one substep at a time."""
+        cur = k % 2
+        self.solver.step(self.states[cur], self.states[1 - cur], self.control, self.model.dt)
 
-    def _end_of_period(self) -> None:
-        """Fault checks and observations of buffer 0 (``PeriodEnd.launch``)."""
-        self.period_end.launch(self.buffers[0])
+    def end_period(self) -> None:
+        """The end of a period, launched directly: fault checks, freezing and observations of
+        ``states[0]`` (``PeriodEnd.launch``); call it after an even number of substeps."""
+        self.period_end.launch(self.states[0])
 
     def _launch_block(self) -> None:
-        """Launch ``capture_substeps`` substeps directly (the block the graph holds)."""
-        for k in range(self.capture_substeps):
-            self._substep(k % 2)
+        """Launch ``model.capture_substeps`` substeps directly (the block the graph holds)."""
+        for k in range(self.model.capture_substeps):
+            self.substep(k)
 
     def launch_period(self) -> None:
         """Launch one control period's kernels directly: what the captured graphs replay (``step``
         uses the graphs when there are some; profiling launches the kernels one by one)."""
-        for k in range(self.substeps):
-            self._substep(k % 2)
-        self._end_of_period()
+        for k in range(self.model.substeps):
+            self.substep(k)
+        self.end_period()
 
     def _replay_period(self) -> None:
         """One control period from the captured graphs: the substep block, then the end."""
-        for _ in range(self.substeps // self.capture_substeps):
+        for _ in range(self.model.substeps // self.model.capture_substeps):
             wp.capture_launch(self.graph)
         wp.capture_launch(self.end_graph)
 
     def step(self, actions: torch.Tensor | np.ndarray | wp.array | None = None) -> None:
-        """Advance one control period (``substeps`` substeps of ``dt``) with the current actions.
+        """Advance one control period (``model.substeps`` substeps of ``model.dt``) with the current actions.
 
         ``actions``: optional (J,) hinge target angles [rad] (torch, numpy or Warp), copied into
-        the action buffer (``self.actions``) first.
+        the action buffer (``control.target``) first.
         Targets are clamped to the hinge limits; a non-finite target freezes its robot.
         No host synchronisation happens here (the period is one graph launch).
         """
         if actions is not None:
             if isinstance(actions, wp.array):
-                wp.copy(self.target, actions)
+                wp.copy(self.control.target, actions)
             elif self.actions is None:
-                self.target.assign(np.asarray(actions, dtype=np.float32).reshape(-1))
+                self.control.target.assign(np.asarray(actions, dtype=np.float32).reshape(-1))
             else:
                 self.actions.copy_(torch.as_tensor(actions).reshape(-1))
         torch_stream = self._torch_stream()
         if torch_stream is not None:
             # order Warp's stream after torch's (actions written there) and torch's after Warp's
             # (observations read there): device-side waits, no host synchronisation
-            wp.get_stream(self.device).wait_stream(torch_stream)
+            wp.get_stream(self.model.device).wait_stream(torch_stream)
         if self.graph is not None:
             self._replay_period()
         else:
             self.launch_period()
         if torch_stream is not None:
-            torch_stream.wait_stream(wp.get_stream(self.device))
-        self.sim_time += self.period
+            torch_stream.wait_stream(wp.get_stream(self.model.device))
+        self.sim_time += self.model.period
 
     def _torch_stream(self):
         """Torch's current CUDA stream as a Warp stream (None on the CPU or without torch views).
@@ -339,40 +312,22 @@ class Simulation:
         Warp's own streams are blocking, so they already order against torch's legacy default
         stream; the explicit waits keep the order when torch runs on another stream too.
         """
-        if self.device.is_cuda and self.actions is not None:
+        if self.model.device.is_cuda and self.actions is not None:
             return wp.stream_from_torch(torch.cuda.current_stream(self.actions.device))
         return None
 
     def reset(self) -> None:
-        """Every robot back at its start pose, at rest, not frozen; actions zero."""
-        m = self.sim_model
-        for buffer in self.buffers:
-            buffer.reset(m)
-        self.sim_solver.reset()
-        self.health.reset(m)
-        self.sim_control.reset()
-        self._end_of_period()
+        """Every robot back at its start pose, at rest, not frozen, no contact; actions zero."""
+        m = self.model
+        for state in self.states:
+            state.reset(m)
+        self.solver.reset()
+        self.control.reset()
+        self.end_period()
         torch_stream = self._torch_stream()
         if torch_stream is not None:  # observations are read on torch's stream right after a reset
-            torch_stream.wait_stream(wp.get_stream(self.device))
+            torch_stream.wait_stream(wp.get_stream(m.device))
         self.sim_time = 0.0
-
-    # ---- conveniences ---------------------------------------------------------------------
-    @property
-    def node_substeps_per_period(self) -> int:
-        """Lattice nodes x substeps in one control period."""
-        return self.node_count * self.substeps
-
-    def total_linear_momentum(self) -> np.ndarray:
-        """Sum of soft-node m v plus bone M v_com over the population [kg m/s], shape (R, 3) (host copy)."""
-        lay = self.layout_np
-        soft = lay.voxel_bone < 0
-        mv = (lay.voxel_mass[:, None] * self.v[0].numpy().astype(np.float64)) * soft[:, None]
-        p = np.zeros((self.robot_count, 3))
-        np.add.at(p, lay.voxel_robot, mv)
-        bone = self.model.body_mass.numpy()[:, None] * self.states[0].body_qd.numpy()[:, :3].astype(np.float64)
-        np.add.at(p, lay.bone_robot, bone)
-        return p
 
 
 def build_simulation(specs: list[RobotSpec], config: SimConfig | None = None, device: str | None = None,

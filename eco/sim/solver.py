@@ -18,8 +18,10 @@ A substep (``SimSolver.step``), every launch on the model's device:
    torques toward ``control.target``, clamped to the torque limit, go into ``joint_f``, and the
    bones' linear momentum after the step is predicted from their forces (``kernels/momentum.py``,
    ``SimConfig.momentum_projection``),
-5. Newton's ``SolverFeatherstone`` advances the articulations from ``state_in`` to ``state_out``
-   (its dense mass-matrix products replaced by structure-aware ones, ``_featherstone_step``),
+5. Newton's Featherstone solver advances the articulations from ``state_in`` to ``state_out``
+   (``StructuredFeatherstone``, ``mass_matrix.py``: Newton's step with its two dense
+   mass-matrix products formed from their nonzero terms; ``SolverFeatherstone`` itself when
+   ``SimConfig.block_mass_product`` is False),
 6. one thread per robot (``hinge_stops``): the skeleton's angular momentum is recorded, then a hinge
    past its limit is put back on it with its outward rate zeroed (a hard stop behind
    Featherstone's limit spring, which the explicit bound k <= I / dt^2 keeps too soft to hold the
@@ -30,10 +32,13 @@ A substep (``SimSolver.step``), every launch on the model's device:
    Featherstone's O(dt^2)-per-step error in the bones' linear momentum is projected out (onto the
    prediction of 4); a frozen robot instead is held at its last healthy state.
 
-The solver owns what only a substep needs: the contact history (``ContactState``, updated in
-place), Newton's Featherstone solver and its ``Control`` (``joint_f`` (dofs,) [N m], the PD torques
-of 4), and scratch buffers. It reads the robots' health (``RobotHealth``) and writes
-their faults.
+A substep reads only its arguments and the model: ``state_in`` (nodes, bones, and the contact
+history and robot health it carries, ``state.py``) and ``control.target``; it writes
+``state_out`` and, in place, the history (``state_out.contact``, the faults of
+``state_out.health``), the bone nodes and ``body_f`` of ``state_in``. The solver owns only what
+a substep computes and then forgets: Newton's Featherstone solver (with its mass matrix, which
+Newton reuses for ``SimConfig.mass_matrix_interval`` substeps), its ``Control``
+(``featherstone_control.joint_f`` (dofs,) [N m], the PD torques of 4) and scratch buffers.
 """
 
 from __future__ import annotations
@@ -41,17 +46,11 @@ from __future__ import annotations
 import newton
 import warp as wp
 
-from eco.kernels import articulation, coupling, lattice, substep
+from eco.kernels import coupling, lattice, substep
 
-from .mass_matrix import MassMatrixStructure
+from .mass_matrix import StructuredFeatherstone
 from .model import SimModel
-from .state import ContactState, RobotHealth, SimControl, SimState
-
-try:  # Newton's dense batched GEMM of the Featherstone mass matrix (see SimSolver._featherstone_step)
-    from newton._src.solvers.featherstone.kernels import eval_dense_gemm_batched as _DENSE_GEMM
-except ImportError:  # pragma: no cover - another Newton layout: its launches run unchanged
-    _DENSE_GEMM = None
-
+from .state import SimControl, SimState
 
 #: Warp types of the bone-wrench reduction's five sums, in the kernels' argument order.
 WRENCH_SUM_TYPES = (wp.spatial_vector, wp.int32, wp.vec4, wp.mat33, wp.spatial_vector)
@@ -65,15 +64,17 @@ def _wrench_sums(count: int, device) -> list:
 class SimSolver:
     """Advances a ``SimState`` by one substep (see the module docstring)."""
 
-    def __init__(self, model: SimModel, health: RobotHealth):
+    def __init__(self, model: SimModel):
         self.model = model
-        self.health = health
-        self.featherstone = newton.solvers.SolverFeatherstone(
+        structured = model.config.block_mass_product and StructuredFeatherstone.supported()
+        featherstone = StructuredFeatherstone if structured else newton.solvers.SolverFeatherstone
+        self.featherstone: newton.solvers.SolverFeatherstone = featherstone(
             model.newton, angular_damping=0.0, update_mass_matrix_interval=model.mass_matrix_interval)
-        """Newton's Featherstone solver of the bones (its mass matrix ``M`` and Jacobian ``J``)."""
-        self.control = model.newton.control()
-        """Newton's control: ``joint_f`` (dofs,) generalized forces [N m], the PD torques."""
-        self.contact = ContactState(model)
+        """Newton's Featherstone solver of the bones (its mass matrix ``M`` and Jacobian ``J``):
+        a ``StructuredFeatherstone`` when ``SimConfig.block_mass_product`` (and Newton allows it)."""
+        self.featherstone_control = model.newton.control()
+        """Newton's control of ``featherstone``: ``joint_f`` (dofs,) generalized forces [N m],
+        the PD torques of the last substep."""
         dev, lay = model.device, model.layout
         keep = model.spring_evaluation == "once"
         self.spring_force = wp.zeros(model.spring_count if keep else 0, wp.vec3, device=dev)
@@ -96,21 +97,20 @@ class SimSolver:
         """(B,) each bone's implicit twist of the tissue damping (``bone_wrench_sum``) [m/s, rad/s]."""
         self.momentum_predicted = wp.zeros(model.robot_count, wp.vec3, device=dev)
         """(R,) the bones' linear momentum after the step that the forces predict [kg m/s]."""
-        fs = self.featherstone
-        structured = model.config.block_mass_product and _DENSE_GEMM is not None and hasattr(fs, "M")
-        self.mass_structure = MassMatrixStructure(model.newton, fs) if structured else None
-        """Index arrays of the structure-aware P = M J and H = J^T P (None: Newton's dense products)."""
 
     def reset(self) -> None:
-        """No contact history, no generalized forces."""
-        self.contact.reset(self.model)
-        self.control.joint_f.zero_()
+        """No generalized forces."""
+        self.featherstone_control.joint_f.zero_()
 
     def step(self, state_in: SimState, state_out: SimState, control: SimControl, dt: float) -> None:
         """Advance ``state_in`` by one substep of ``dt`` [s] into ``state_out`` (the model's gains
-        are capped for ``model.dt``); also writes the bone nodes of ``state_in``, the bones'
-        ``body_f``, the contact history and the robots' faults."""
-        m, dev, health, contact = self.model, self.model.device, self.health, self.contact
+        are capped for ``model.dt``). ``state_out`` carries ``state_in``'s contact history and
+        health on (shared, or copied first: ``SimState.carry_history``) and the substep updates
+        them in place (anchors, carried masses, faults); it also writes the bone nodes and the
+        bones' ``body_f`` of ``state_in``."""
+        state_out.carry_history(state_in)
+        m, dev = self.model, self.model.device
+        health, contact, joint_f = state_out.health, state_out.contact, self.featherstone_control.joint_f
         s_in, s_out = state_in.body, state_out.body
         x, v = state_in.x, state_in.v
         wp.launch(coupling.bone_node_kinematics, dim=m.bone_node.shape[0], device=dev,
@@ -156,8 +156,8 @@ class SimSolver:
                   inputs=[m.joint_start, control.target, m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper,
                           health.frozen, s_in.joint_q, s_in.joint_qd, m.joint_ke, m.joint_kd, m.torque_limit,
                           project, m.bone_start, body_mass, s_in.body_qd, s_in.body_f, m.gravity, dt],
-                  outputs=[health.fault, self.control.joint_f, self.momentum_predicted])
-        self._featherstone_step(s_in, s_out, dt)
+                  outputs=[health.fault, joint_f, self.momentum_predicted])
+        self.featherstone.step(s_in, s_out, self.featherstone_control, None, dt)
         # hinge stops: angles back on their limits, outward rates zeroed, the bones' poses and
         # twists from the joints, and the skeleton's angular momentum as it was (an internal stop)
         wp.launch(substep.hinge_stops, dim=m.robot_count, device=dev,
@@ -171,41 +171,3 @@ class SimSolver:
                           self.angular_before_stop, self.robot_stopped, project, self.momentum_predicted,
                           health.frozen, health.joint_q_saved, health.body_q_saved],
                   outputs=[s_out.body_q, s_out.body_qd, s_out.joint_q, s_out.joint_qd])
-
-    def _featherstone_step(self, s_in, s_out, dt: float) -> None:
-        """Newton's Featherstone step, with its two dense mass-matrix products, P = M J and
-        H = J^T P, replaced by the structure-aware ones (``kernels/articulation.py``, one thread
-        per entry, only the nonzero terms of the dense sums, in their order: the same P and H
-        bit for bit). Only those two launches, recognised by their kernel, flags and the
-        solver's own M, J, P, H and offsets, are redirected; any other (or a Newton that forms
-        H differently) runs as Newton launches it. ``SimConfig.block_mass_product`` False leaves
-        the solver alone."""
-        solver, structure = self.featherstone, self.mass_structure
-        if structure is None:
-            solver.step(s_in, s_out, self.control, None, dt)
-            return
-        launch = wp.launch
-
-        def redirected(kernel, dim=None, inputs=(), *args, **kwargs):
-            outputs = kwargs.get("outputs") or [None]
-            if kernel is _DENSE_GEMM and len(inputs) == 10 and inputs[4] is False and not args:
-                starts = inputs[5:8]
-                if (inputs[3] is False and inputs[8] is solver.M and inputs[9] is solver.J
-                        and outputs[0] is solver.P and starts[0] is solver.articulation_M_start
-                        and starts[1] is solver.articulation_J_start and starts[2] is starts[1]):
-                    return launch(articulation.sparse_mass_product, dim=solver.P.shape[0],
-                                  inputs=[structure.p_terms, solver.M, solver.J], outputs=[solver.P],
-                                  device=kwargs.get("device"))
-                if (inputs[3] is True and inputs[8] is solver.J and inputs[9] is solver.P
-                        and outputs[0] is solver.H and starts[0] is solver.articulation_J_start
-                        and starts[1] is starts[0] and starts[2] is solver.articulation_H_start):
-                    return launch(articulation.sparse_mass_matrix, dim=solver.H.shape[0],
-                                  inputs=[structure.h_terms, structure.h_body_start, structure.h_body_row,
-                                          solver.J, solver.P], outputs=[solver.H], device=kwargs.get("device"))
-            return launch(kernel, dim, inputs, *args, **kwargs)
-
-        wp.launch = redirected
-        try:
-            solver.step(s_in, s_out, self.control, None, dt)
-        finally:
-            wp.launch = launch

@@ -59,9 +59,9 @@ def main() -> None:
     for structured in (True, False):
         t0 = time.perf_counter()
         sims[structured] = build_simulation(specs, SimConfig(block_mass_product=structured), device=args.device)
-        emit({"built": structured, "build_s": time.perf_counter() - t0, "nodes": sims[structured].node_count,
-              "substeps": sims[structured].substeps, "graph": sims[structured].graph is not None,
-              "mass_matrix_interval": sims[structured].solver.update_mass_matrix_interval})
+        emit({"built": structured, "build_s": time.perf_counter() - t0, "nodes": sims[structured].model.node_count,
+              "substeps": sims[structured].model.substeps, "graph": sims[structured].graph is not None,
+              "mass_matrix_interval": sims[structured].solver.featherstone.update_mass_matrix_interval})
     rng = np.random.default_rng(0)
     sim = sims[True]
     lo, hi = sim.obs.joint_lower.cpu().numpy(), sim.obs.joint_upper.cpu().numpy()
@@ -71,25 +71,25 @@ def main() -> None:
         s.reset()
         for t in targets:
             s.step(t)
-        wp.synchronize_device(s.device)
+        wp.synchronize_device(s.model.device)
     a, b = sims[True], sims[False]
     emit({"equal": {"voxel_position": bool(torch.equal(a.obs.voxel_position, b.obs.voxel_position)),
                     "bone_pose": bool(torch.equal(a.obs.bone_pose, b.obs.bone_pose)),
-                    "H": bool(np.array_equal(a.solver.H.numpy(), b.solver.H.numpy())),
+                    "H": bool(np.array_equal(a.solver.featherstone.H.numpy(), b.solver.featherstone.H.numpy())),
                     "max_abs_dx": float((a.obs.voxel_position - b.obs.voxel_position).abs().max())}})
     best = {True: float("inf"), False: float("inf")}
     for _ in range(args.repeats):
         for structured, s in sims.items():
             s.reset()
-            wp.synchronize_device(s.device)
+            wp.synchronize_device(s.model.device)
             t0 = time.perf_counter()
             for t in targets:
                 s.step(t)
-            wp.synchronize_device(s.device)
-            best[structured] = min(best[structured], (time.perf_counter() - t0) / (len(targets) * s.substeps) * 1e6)
+            wp.synchronize_device(s.model.device)
+            best[structured] = min(best[structured], (time.perf_counter() - t0) / (len(targets) * s.model.substeps) * 1e6)
     emit({"timing_us_per_substep": {"structured": best[True], "dense": best[False]}})
     for structured, s in sims.items():
-        rows = profile_rows(kernel_times(s.launch_period, s.device), s.substeps)
+        rows = profile_rows(kernel_times(s.launch_period, s.model.device), s.model.substeps)
         emit({"profile": "structured" if structured else "dense", "rows": rows[:12]})
 
 

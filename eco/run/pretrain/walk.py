@@ -65,7 +65,7 @@ def walk_report(expert_path: str | Path, demo: str, grid: int = 16, robots: int 
     voxel_size = 0.64 / grid
     spec = compile_robot(demo_design(demo, grid), voxel_size=voxel_size)
     sim = build_simulation([spec] * robots, SimConfig(voxel_size=voxel_size, terrain="flat"), device=device)
-    steps = round(seconds * sim.config.control_hz)
+    steps = round(seconds * sim.model.config.control_hz)
     joints = int(sim.layout.joint_robot.shape[0])
     expert = GraphTransformerExpert.load(expert_path).to(device).eval()
     sim.reset()

@@ -117,3 +117,22 @@ def test_rollouts_with_either_product_are_bit_identical():
     assert not torch.equal(xa, torch.as_tensor(block.model.x_initial.numpy())), "nothing moved"
     np.testing.assert_array_equal(block.solver.featherstone.H.numpy(), dense.solver.featherstone.H.numpy())
     assert block.solver.featherstone.product_launches > 0, "the structure-aware kernels did not run"
+
+
+def test_a_dropped_simulation_frees_its_structured_solver_without_the_garbage_collector():
+    """The solver's rebound Newton step reaches it only through a weak reference: no cycle keeps
+    a dropped generation's device arrays (M, J, P, H, the Newton model) alive."""
+    import gc
+    import weakref
+
+    from eco.sim.examples import chain_robot
+
+    sim = build_simulation([chain_robot()], SimConfig(), device="cpu")
+    solver = weakref.ref(sim.solver.featherstone)
+    assert isinstance(solver(), StructuredFeatherstone) and solver().product_launches > 0
+    gc.disable()
+    try:
+        del sim
+        assert solver() is None
+    finally:
+        gc.enable()

@@ -23,7 +23,8 @@ E (per robot, [J]):
 
 W_motor (per robot, [J]): the sum over substeps and hinges of the trapezoid
 1/2 (tau_n + tau_{n+1}) (q_{n+1} - q_n), tau_n the PD torque of ``hinge_pd_torque``
-(``kernels/joints.py``) computed from state n (``control.joint_f``); see ``EnergyAudit`` for why the trapezoid and the kinetic energy
+(``kernels/joints.py``) computed from state n (``sim.solver.featherstone_control.joint_f``); see
+``EnergyAudit`` for why the trapezoid and the kinetic energy
 1/2 m v_n . v_{n+1} together make the balance exact for linear forces.
 """
 

@@ -25,7 +25,8 @@ namespace where the module name ``wp`` is ``_SolverLaunches``: Warp itself for e
 launches whose arguments are exactly Newton's P = M J and H = J^T P (kernel, every input and the
 output, compared by identity) to the structure-aware kernels and every other launch to
 ``wp.launch`` unchanged. Nothing global is patched: other solvers, threads and Warp's own
-``launch`` are untouched.
+``launch`` are untouched (a profiler that wraps ``wp.launch`` still sees every launch). The
+namespace is a copy of Newton's module namespace taken when the solver is built.
 """
 
 from __future__ import annotations

@@ -4,17 +4,29 @@ Every config in eco is a frozen dataclass whose fields carry a docstring (a stri
 after the field). ``from_dict`` builds one from a nested mapping and refuses unknown keys and
 wrong value types with a message that names the key, the valid keys and the expected type, so
 that a typo in a YAML file fails before any work is done.
+
+What a field's value may be is declared on the field, and one walk, ``check_fields``, checks
+it. ``x: float = checked(1.0, POSITIVE)`` is an input rule: every config read from a file or
+overrides (``from_dict``) and every run config that is finalized must pass it, along with
+"every float is finite"; code may build a config outside it on purpose (a fault injection's
+negative damping, a frozen learner's zero learning rate). ``x: int = invariant(1, AT_LEAST_1)``
+is a rule without which the config cannot be used (a layer of width 0): every config family
+calls ``check_fields(self, construction=True)`` from its ``__post_init__``, so no instance
+breaks it. A broken rule is a ``FieldError``, a ``ConfigError`` whose one line is
+``KEY = VALUE ALLOWED`` (``ppo.actor_lr = 0.0 must be positive``). ``ConfigError`` is the only
+exception a config check raises.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 import re
 import types
 import typing
 from pathlib import Path
-from typing import Any, Mapping, TypeVar
+from typing import Any, Callable, Mapping, TypeVar
 
 T = TypeVar("T")
 
@@ -25,6 +37,184 @@ DEVICE_PATTERN = re.compile(r"^(cpu|cuda(:[0-9]+)?)$")
 
 class ConfigError(ValueError):
     """A configuration value or key is invalid; the message says which and how to fix it."""
+
+
+# ---- field rules: what a config field's value may be, declared on the field -----------------------
+
+#: The metadata keys under which ``checked`` / ``invariant`` store a field's rules and their kind.
+RULES = "eco.rules"
+INVARIANT = "eco.invariant"
+
+
+@dataclasses.dataclass(frozen=True)
+class Rule:
+    """What one config field allows. ``test(value)`` must be true; ``allowed`` completes the
+    message ``KEY = VALUE ALLOWED`` (e.g. ``must be positive``). A None value (an optional field
+    left unset) is never tested.
+
+    ``relation``: the bound involves other fields of the same config: ``test(value, config)``,
+    and ``allowed`` is a template formatted with ``c`` (the config) and ``at`` (its key prefix,
+    ``"train."``: write ``{at}batch_size`` to name a sibling), or a callable ``allowed(c, at)``.
+    ``each``: the test applies to every entry of a tuple and the message names ``KEY[i]``."""
+
+    test: Callable[..., bool]
+    allowed: str | Callable[[Any, str], str]
+    relation: bool = False
+    each: bool = False
+
+    def passes(self, value: Any, config: Any) -> bool:
+        """Whether ``value`` passes; a test that cannot compare the value (a string where a number
+        belongs, in a config built in code) fails instead of raising."""
+        try:
+            return bool(self.test(value, config) if self.relation else self.test(value))
+        except (TypeError, ValueError, AttributeError, ArithmeticError):
+            return False
+
+    def text(self, config: Any, at: str) -> str:
+        """What the value must be, with the config's numbers filled in."""
+        if callable(self.allowed):
+            return self.allowed(config, at)
+        return self.allowed.format(c=config, at=at) if self.relation else self.allowed
+
+
+def rule(test: Callable[[Any], bool], allowed: str) -> Rule:
+    """A bound on a value alone: ``rule(lambda v: v % 2 == 0, "must be even")``."""
+    return Rule(test, allowed)
+
+
+def relation(test: Callable[[Any, Any], bool], allowed: str | Callable[[Any, str], str]) -> Rule:
+    """A bound that reads other fields of the config: ``test(value, config)``; see ``Rule``."""
+    return Rule(test, allowed, relation=True)
+
+
+def each(bound: Rule) -> Rule:
+    """``bound`` applied to every entry of a tuple-valued field."""
+    return dataclasses.replace(bound, each=True)
+
+
+def at_least(low: float, note: str = "") -> Rule:
+    """``value >= low`` (``note``: why, appended to the message)."""
+    return Rule(lambda v: v >= low, f"must be at least {low}{note}")
+
+
+def between(low: float, high: float, *, open_low: bool = False, open_high: bool = False, note: str = "") -> Rule:
+    """``low <= value <= high``, either end open on request: ``[0, 1]``, ``(0, 1]``, ``(0, 1)``."""
+    def test(v: Any) -> bool:
+        return (v > low if open_low else v >= low) and (v < high if open_high else v <= high)
+
+    shown = f"{'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
+    return Rule(test, f"must be in {shown}{note}")
+
+
+def one_of(choices: tuple[Any, ...] | Callable[[], Any]) -> Rule:
+    """``value in choices``; ``choices`` may be a callable giving them (a registry read when checked)."""
+    def names() -> list[Any]:
+        return list(choices() if callable(choices) else choices)
+
+    return Rule(lambda v: v in names(), lambda c, at: f"is not one of {', '.join(map(str, names()))}")
+
+
+POSITIVE = rule(lambda v: v > 0, "must be positive")
+NON_NEGATIVE = rule(lambda v: v >= 0, "must be zero or positive")
+AT_LEAST_1 = at_least(1)
+AT_LEAST_2 = at_least(2)
+FRACTION = between(0, 1)
+#: Every float of every config (checked by ``check_fields`` without being declared).
+FINITE = rule(math.isfinite, "is not a finite number; give a finite value")
+#: ``cpu``, ``cuda`` or ``cuda:N``.
+DEVICE = rule(lambda v: DEVICE_PATTERN.match(v) is not None, "is not cpu, cuda or cuda:N (N a GPU index, e.g. cuda:0)")
+
+
+def checked(default: Any, *rules: Rule) -> Any:
+    """A dataclass field with ``default`` whose value, read from input, must pass ``rules`` (kept in
+    the field's metadata for ``check_fields``): ``actor_lr: float = checked(6e-5, POSITIVE)``."""
+    return dataclasses.field(default=default, metadata={RULES: rules, INVARIANT: False})
+
+
+def invariant(default: Any, *rules: Rule) -> Any:
+    """A dataclass field with ``default`` whose value must pass ``rules`` in every instance, built
+    in code or read from input (``check_fields(..., construction=True)``)."""
+    return dataclasses.field(default=default, metadata={RULES: rules, INVARIANT: True})
+
+
+def shown(value: Any) -> str:
+    """A value as the user wrote it in YAML: ``true``, ``null``, ``[32, 0]``, ``'cpu:abc'``, ``-1.0``."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if value is None:
+        return "null"
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(shown(v) for v in value) + "]"
+    return repr(value)
+
+
+class FieldError(ConfigError):
+    """A config field's value breaks a rule declared on it (``check_fields``); the message is
+    ``KEY = VALUE ALLOWED``, the key under the prefix ``at`` (``under`` moves it)."""
+
+    def __init__(self, config: Any, name: str, value: Any, bound: Rule, at: str = "", index: int | None = None):
+        self.config, self.name, self.value, self.bound, self.index = config, name, value, bound, index
+        self.key = f"{at}{name}" + (f"[{index}]" if index is not None else "")
+        super().__init__(f"{self.key} = {shown(value)} {bound.text(config, at)}")
+
+    def under(self, where: str) -> "FieldError":
+        """The same error with its key under ``where`` (``"ppo"``: ``ppo.actor_lr``)."""
+        at = f"{where}." if where else getattr(type(self.config), "key_prefix", "")
+        return FieldError(self.config, self.name, self.value, self.bound, at, self.index)
+
+    def __reduce__(self):  # the rule holds lambdas: a pickled copy (a worker's refusal) is its line
+        return ConfigError, (str(self),)
+
+
+def check_fields(config: Any, *, construction: bool = False) -> None:
+    """Refuse a field of the dataclass ``config`` that breaks a rule declared on it: a ``FieldError``.
+
+    ``construction`` (a config family's ``__post_init__``): only the fields with invariants
+    (``invariant``); otherwise (``from_dict``, ``check_config``) every field. A float value (or a
+    float entry of a tuple) of a checked field must be finite, whatever its rules; then the fields'
+    own bounds are checked, in declaration order,
+    then the relations between fields (which may then rely on each field being in range). Nested
+    configs are not entered (``check_config`` does). Keys are named under the class's
+    ``key_prefix`` (a ClassVar, e.g. ``"model."``; default none); ``from_dict`` names them under
+    the key path it builds the config at."""
+    at = getattr(type(config), "key_prefix", "")
+    fields = [f for f in dataclasses.fields(config) if not construction or f.metadata.get(INVARIANT)]
+    for field in fields:
+        value = getattr(config, field.name)
+        values = list(enumerate(value)) if isinstance(value, tuple) else [(None, value)]
+        for index, item in values:
+            if isinstance(item, float) and not math.isfinite(item):
+                raise FieldError(config, field.name, item, FINITE, at, index)
+    for relations in (False, True):
+        for field in fields:
+            value = getattr(config, field.name)
+            if value is None:
+                continue
+            for bound in field.metadata.get(RULES, ()):
+                if bound.relation != relations:
+                    continue
+                if not bound.each:
+                    if not bound.passes(value, config):
+                        raise FieldError(config, field.name, value, bound, at)
+                    continue
+                if not isinstance(value, (tuple, list)):
+                    raise FieldError(config, field.name, value, bound, at)
+                for index, item in enumerate(value):
+                    if not bound.passes(item, config):
+                        raise FieldError(config, field.name, item, bound, at, index)
+
+
+def check_config(config: Any, where: str = "") -> None:
+    """``check_fields`` on ``config`` and on every config nested in it, each key named by its path
+    (``sim.dt``): what a config built in code must pass to run as one read from a file would."""
+    try:
+        check_fields(config)
+    except FieldError as err:
+        raise err.under(where) from None
+    for field in dataclasses.fields(config):
+        value = getattr(config, field.name)
+        if dataclasses.is_dataclass(value):
+            check_config(value, f"{where}.{field.name}" if where else field.name)
 
 
 def _type_name(tp: Any) -> str:
@@ -110,7 +300,8 @@ def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
     """Build the frozen dataclass ``cls`` from a (nested) mapping, strictly.
 
     Unknown keys raise ``ConfigError`` naming the key and the valid ones; values are type-checked
-    against the field annotations (nested dataclasses recurse).
+    against the field annotations (nested dataclasses recurse) and then against every rule
+    declared on the fields (``check_fields``), a ``FieldError`` naming the key under ``where``.
     """
     if not dataclasses.is_dataclass(cls):
         raise TypeError(f"{cls!r} is not a dataclass")
@@ -128,12 +319,16 @@ def from_dict(cls: type[T], data: Mapping[str, Any], where: str = "") -> T:
         key = f"{where}.{name}" if where else name
         kwargs[name] = _coerce(value, hints[name], key)
     try:
-        return cls(**kwargs)
+        config = cls(**kwargs)
+        check_fields(config)  # every rule of its own fields (nested configs were checked when built)
+    except FieldError as err:  # name the key under where the config was built
+        raise err.under(where) from None
     except ConfigError:
         raise
     except (ValueError, TypeError) as err:
-        # a dataclass's own __post_init__ check: say which config it was
+        # a dataclass's own __post_init__ check that raised something else: say which config it was
         raise ConfigError(f"{where or cls.__name__}: {err}") from err
+    return config
 
 
 def to_dict(config: Any) -> dict[str, Any]:

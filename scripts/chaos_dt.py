@@ -19,7 +19,7 @@ import torch
 sys.path.insert(0, __file__.rsplit("/", 1)[0])
 from energy_audit import vae_designs  # noqa: E402
 
-from eco.sim import SimConfig, build_simulation  # noqa: E402
+from eco.sim import SimConfig, build_simulation, control_steps  # noqa: E402
 
 A = 0.04
 
@@ -66,7 +66,7 @@ def main():
     specs = vae_designs(a.designs, 0)
     base = SimConfig(voxel_size=A, terrain=a.terrain, gravity=a.gravity)
     dt0 = base.substep_dt()
-    periods = int(round(a.seconds * base.control_hz))
+    periods = control_steps(a.seconds, base.control_hz)
     results = {}
     for k in [int(f) for f in a.factors.split(",")]:
         t0 = time.time()

@@ -14,7 +14,7 @@ import torch
 from eco.genome import load_vae, shipped_checkpoint
 from eco.morph import compile_robot
 from eco.morph.compiler import InvalidDesign
-from eco.sim import SimConfig, build_simulation
+from eco.sim import SimConfig, build_simulation, control_steps
 from eco.sim.energy import run_audit
 
 A = 0.04
@@ -87,7 +87,7 @@ def main(argv=None):
     sim = build_simulation(specs, cfg, device="cpu", capture=False)
     J = sim.model.joint_count
     rng = np.random.default_rng(a.seed + 1000)
-    periods = int(round(a.seconds * cfg.control_hz))
+    periods = control_steps(a.seconds, cfg.control_hz)
     angles = np.array([-1.4, -0.7, 0.0, 0.7, 1.4])
     if a.mode == "passive":
         seq = np.zeros((periods, J))

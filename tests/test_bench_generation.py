@@ -67,8 +67,8 @@ def test_tiny_generation_record_matches_hand_counts(tiny_record):
     config = load_run_config(SMOKE, parse_overrides(TINY))
     assert r["designs"] == 3 and r["compiled"] == 3  # synthetic designs all compile
     assert r["control_steps"] == 3 and r["learning_epochs"] == 1 and r["latent_dim"] == 512  # the shipped 16^3 VAE's
-    labels = synthetic_labels(3, 16, config.resolved_voxel_size, seed=config.seed)
-    nodes = sum(compile_robot(l, voxel_size=config.resolved_voxel_size).voxel_coords.shape[0] for l in labels)
+    labels = synthetic_labels(3, 16, config.voxel_size, seed=config.seed)
+    nodes = sum(compile_robot(l, voxel_size=config.voxel_size).voxel_coords.shape[0] for l in labels)
     assert r["nodes"] == nodes
     assert r["substeps_per_period"] == config.sim.substeps_per_period()
     # learning rollout + evaluation rollout, 3 control periods each

@@ -76,20 +76,20 @@ OVERRIDE_CASES = [
     ("min_valid_fraction=2", "min_valid_fraction = 2.0 must be in [0, 1]"),
     ("record.frame_every=0", "record.frame_every"),
     ("ppo.actor_lr=0", "ppo.actor_lr = 0.0 must be positive"),
-    ("ppo.clip_ratio=2", "ppo: clip_ratio must be in (0, 1)"),
-    ("ppo.batch_size=0", "ppo: batch_size must be >= 1"),
+    ("ppo.clip_ratio=2", "ppo.clip_ratio = 2.0 must be in (0, 1)"),
+    ("ppo.batch_size=0", "ppo.batch_size = 0 must be at least 1"),
     ("device=cpu:abc", "device = 'cpu:abc' is not cpu, cuda or cuda:N"),
     ("device=gpu", "device = 'gpu' is not cpu, cuda or cuda:N"),
     ("device=cuda:x", "device = 'cuda:x'"),
     ("policy.expert.head_widths=[-4]", "head_widths[0] = -4"),
     ("policy.expert.encoder.graph_widths=[32,0]", "graph_widths[1] = 0"),
-    ("policy.expert.encoder.graph_widths=[]", "graph_widths needs at least one layer"),
-    ("policy.critic.head_widths=[-1]", "policy.critic: head_widths[0] = -1"),
-    ("policy.expert_count=0", "expert_count must be at least 1"),
-    ("policy.latent_dim=-2", "policy.latent_dim = -2 must be a positive integer"),
-    ("policy.expert.action_count=9", "action_count must be 5"),
+    ("policy.expert.encoder.graph_widths=[]", "policy.expert.encoder.graph_widths = [] needs at least one layer"),
+    ("policy.critic.head_widths=[-1]", "policy.critic.head_widths[0] = -1 must be at least 1"),
+    ("policy.expert_count=0", "policy.expert_count = 0 must be at least 1"),
+    ("policy.latent_dim=-2", "policy.latent_dim = -2 must be at least 1"),
+    ("policy.expert.action_count=9", "policy.expert.action_count = 9 must be 5"),
     ("policy.nonsense=1", "unknown config key policy.nonsense"),
-    ("policy_preset=huge", "policy_preset 'huge' is not one of"),
+    ("policy_preset=huge", "policy_preset = 'huge' is not one of paper-1, paper-2, paper-4, paper-8, reduced-1"),
     ("policy=3", "policy: expected dict"),
     # keys that finalize derives: refused, naming the key that decides them
     ("sim.terrain=potholes", "sim.terrain = 'potholes' is set, but the key that decides it is task"),
@@ -123,7 +123,7 @@ OVERRIDE_CASES = [
     ("unknown_key=1", "unknown config key unknown_key"),
     ("vae_checkpoint=/nonexistent/vae.pt", "VAE checkpoint /nonexistent/vae.pt does not exist"),
     ("demo.pretrained_expert=/nonexistent/e.pt", "expert file /nonexistent/e.pt does not exist"),
-    ("demo.predesign=true", "demo.predesign is true but demo.name is not set"),
+    ("demo.predesign=true", "demo.predesign = true but demo.name is not set"),
 ]
 
 
@@ -200,7 +200,7 @@ def test_empty_file_is_the_defaults_and_good_configs_still_load(tmp_path):
             load_pretrain_config(path)
             continue
         config = load_run_config(path)  # the shipped configs pass every check
-        assert config.sim.voxel_size == config.resolved_voxel_size, path
+        assert config.sim.voxel_size == config.voxel_size == config.fitness.voxel_size, path
 
 
 def test_override_parser_unit_cases():
@@ -303,15 +303,15 @@ def test_bad_vae_files_are_one_line_naming_the_file(tmp_path, capsys, faults):
 
 def test_bad_expert_files_are_one_line_naming_the_file(tmp_path, capsys, faults):
     from eco import statefile
-    from eco.policy import GraphTransformerExpert, tiny_policy_config
+    from eco.policy import GraphTransformerExpert, PolicyConfig
     from eco.policy.expert import EXPERT_FILE_FORMAT
 
     folder = tmp_path / "experts"
     folder.mkdir()
     good = folder / "good.pt"
-    GraphTransformerExpert(tiny_policy_config(expert_count=1, latent_dim=4).expert).save(good)
+    GraphTransformerExpert(PolicyConfig.tiny(expert_count=1, latent_dim=4).expert).save(good)
     old = io.BytesIO()
-    torch.save(GraphTransformerExpert(tiny_policy_config(expert_count=1, latent_dim=4).expert).checkpoint(), old)
+    torch.save(GraphTransformerExpert(PolicyConfig.tiny(expert_count=1, latent_dim=4).expert).checkpoint(), old)
     cases = [
         (_write(folder / "truncated.pt", good.read_bytes()[:100]), "cannot be read as an expert checkpoint"),
         (_write(folder / "foreign.pt", pickle.dumps({"x": Path("foreign")})), "older torch expert file"),
@@ -351,11 +351,11 @@ def test_resolved_controller_config_is_in_the_config():
     """The controller config (preset plus overrides) is part of the resolved config, and reading it
     back resolves to the same controller and the same config."""
     from eco.config import to_dict
-    from eco.policy import tiny_policy_config
+    from eco.policy import PolicyConfig
     from eco.run.config import config_from_dict, policy_config
 
     config = load_run_config(SMOKE)
-    expected = to_dict(tiny_policy_config(expert_count=4, latent_dim=8, voxel_pooling="sparse", width=32))
+    expected = to_dict(PolicyConfig.tiny(expert_count=4, latent_dim=8, voxel_pooling="sparse", width=32))
     expected["expert"]["head_widths"] = [16]  # the smoke config's override
     expected.pop("latent_dim")
     assert config.policy == expected

@@ -152,8 +152,8 @@ def test_learning_and_evaluation_rollouts_never_synchronise_with_the_host():
 
     config = load_run_config(ROOT / "configs" / "paper" / "upright-moe.yaml",
                              {"grid": 16, "device": "cuda", "episode_seconds": 0.5, "voxel_samples": 512})
-    labels = synthetic_labels(3, 16, config.resolved_voxel_size, seed=0)
-    specs = [compile_robot(grid, voxel_size=config.resolved_voxel_size) for grid in labels]
+    labels = synthetic_labels(3, 16, config.voxel_size, seed=0)
+    specs = [compile_robot(grid, voxel_size=config.voxel_size) for grid in labels]
     sim = build_simulation(specs, config.sim, device="cuda")
     sim.reset()
     sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(np.random.default_rng(0)))
@@ -214,10 +214,10 @@ def test_a_replayed_acting_step_is_the_eager_step_bit_for_bit():
     policy, critic = MixturePolicy(controller).cuda(), Critic(controller.critic).cuda()
     eager = PPO(policy, critic, config.ppo, cuda_graphs=False)
     graphed = PPO(copy.deepcopy(policy), copy.deepcopy(critic), config.ppo, cuda_graphs=True)
-    labels = synthetic_labels(4, 16, config.resolved_voxel_size, seed=0)
+    labels = synthetic_labels(4, 16, config.voxel_size, seed=0)
 
     def env_of(count: int):
-        specs = [compile_robot(grid, voxel_size=config.resolved_voxel_size) for grid in labels[:count]]
+        specs = [compile_robot(grid, voxel_size=config.voxel_size) for grid in labels[:count]]
         sim = build_simulation(specs, config.sim, device="cuda")
         sim.reset()
         sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(np.random.default_rng(count)))

@@ -29,7 +29,7 @@ SECONDS = 3.0
 def test_quadruped_demos_stand_at_zero_action(grid):
     config = load_run_config(None, {"grid": grid})
     assert config.sim.voxel_size == pytest.approx(0.64 / grid)
-    specs = [compile_robot(demo_design(name, grid), voxel_size=config.resolved_voxel_size) for name in QUADRUPED_DEMOS]
+    specs = [compile_robot(demo_design(name, grid), voxel_size=config.voxel_size) for name in QUADRUPED_DEMOS]
     sim = build_simulation(specs, config.sim, device="cpu")
     sim.reset()
     root = sim.layout.root_bone

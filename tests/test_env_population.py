@@ -14,7 +14,7 @@ import torch
 from eco import tasks
 from eco.env import PopulationEnv, StepView, Trajectory
 from eco.env.observe import ObservationBuilder, fixed_voxel_sample
-from eco.policy import Critic, MixturePolicy, action_angles, tiny_policy_config
+from eco.policy import Critic, MixturePolicy, PolicyConfig, action_angles
 from eco.rl import PPO, PPOConfig, RolloutStorage
 from eco.run.generation import population_env, run_episode, store_rollout
 from eco.sim import SimConfig, build_simulation
@@ -194,7 +194,7 @@ def population():
 
 def learner(seed=0):
     torch.manual_seed(seed)
-    config = tiny_policy_config(expert_count=2, latent_dim=LATENT, width=8)
+    config = PolicyConfig.tiny(expert_count=2, latent_dim=LATENT, width=8)
     return PPO(MixturePolicy(config), Critic(config.critic), PPOConfig(batch_size=4, steps_per_epoch=2))
 
 

@@ -11,7 +11,7 @@ import pytest
 import torch
 
 from eco import statefile
-from eco.policy import GraphTransformerExpert, MixturePolicy, tiny_policy_config
+from eco.policy import GraphTransformerExpert, MixturePolicy, PolicyConfig
 from eco.policy.expert import EXPERT_FILE_FORMAT, read_expert_file
 from eco.run.upgrade import main as upgrade_main
 
@@ -20,7 +20,7 @@ torch.set_num_threads(1)
 
 def _expert(seed: int = 3) -> GraphTransformerExpert:
     torch.manual_seed(seed)
-    return GraphTransformerExpert(tiny_policy_config(expert_count=1, latent_dim=4).expert)
+    return GraphTransformerExpert(PolicyConfig.tiny(expert_count=1, latent_dim=4).expert)
 
 
 def _same(a: GraphTransformerExpert, b: GraphTransformerExpert) -> bool:
@@ -45,7 +45,7 @@ def test_an_expert_file_is_a_state_file_read_without_torch_load(tmp_path, monkey
     monkeypatch.setattr(pickle, "loads", no_unpickling)
     loaded = GraphTransformerExpert.load(path)
     assert loaded.config == expert.config and _same(loaded, expert)
-    policy = MixturePolicy(tiny_policy_config(expert_count=2, latent_dim=4))
+    policy = MixturePolicy(PolicyConfig.tiny(expert_count=2, latent_dim=4))
     policy.load_expert(0, path)  # the path demo.pretrained_expert takes
     assert _same(policy.experts[0], expert) and policy.frozen.tolist() == [True, False]
 
@@ -90,7 +90,7 @@ def test_torch_and_pickle_files_are_refused_without_being_unpickled(tmp_path):
             GraphTransformerExpert.load(bad)
         assert f"python -m eco.run.upgrade {bad} --trust" in str(err.value) and "\n" not in str(err.value)
         with pytest.raises(ValueError, match="older torch expert file"):
-            MixturePolicy(tiny_policy_config(expert_count=2, latent_dim=4)).load_expert(0, bad)
+            MixturePolicy(PolicyConfig.tiny(expert_count=2, latent_dim=4)).load_expert(0, bad)
     assert not marker.exists()
 
 

@@ -157,19 +157,19 @@ def test_a_damaged_run_file_exports_the_same_design_or_is_one_line(pristine, tmp
 def test_a_damaged_expert_file_is_refused_in_one_line_naming_it(tmp_path, capsys, faults):
     import torch
 
-    from eco.policy import GraphTransformerExpert, MixturePolicy, tiny_policy_config
+    from eco.policy import GraphTransformerExpert, MixturePolicy, PolicyConfig
     from test_config_fuzz import SMOKE, refused
 
     torch.manual_seed(3)
     path = tmp_path / "expert.pt"
-    GraphTransformerExpert(tiny_policy_config(expert_count=1, latent_dim=4).expert).save(path)
+    GraphTransformerExpert(PolicyConfig.tiny(expert_count=1, latent_dim=4).expert).save(path)
     good = path.read_bytes()
     cases = damages(good, bit_flips(good, 24, seed=8, extra=(0, 8 * 7, 8 * len(good) - 1)), cuts(good, seed=8))
     for i, (label, damaged) in enumerate(cases):
         with faults.case("flip-expert", label):
             path.write_bytes(damaged)
             loads = [lambda: GraphTransformerExpert.load(path),
-                     lambda: MixturePolicy(tiny_policy_config(expert_count=2, latent_dim=4)).load_expert(0, path)]
+                     lambda: MixturePolicy(PolicyConfig.tiny(expert_count=2, latent_dim=4)).load_expert(0, path)]
             for load in loads:
                 with pytest.raises(ValueError) as err:
                     load()

@@ -26,7 +26,7 @@ def _pair(seed: int = 0) -> tuple[VAE, VAE]:
 
 def test_resample_configs_are_checked_and_share_the_network():
     assert COARSE.network_grid == 8 and COARSE.bottleneck == 4 and COARSE.network() == SMALL
-    with pytest.raises(ConfigError, match="resample must be >= 1"):
+    with pytest.raises(ConfigError, match="model.resample = 0 must be at least 1"):
         VAEConfig(grid=16, resample=0)
     with pytest.raises(ConfigError, match="divisible by model.resample = 3"):
         VAEConfig(grid=16, resample=3, levels=1)

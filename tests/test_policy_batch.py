@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from eco.policy import Critic, GraphBatch, GraphTransformerExpert, MixturePolicy, joint_edge_features, tiny_policy_config
+from eco.policy import Critic, GraphBatch, GraphTransformerExpert, MixturePolicy, PolicyConfig, joint_edge_features
 from eco.policy.graph import TransformerConv
 from eco.policy.segment import gather_segments, segment_max, segment_mean, segment_softmax, segment_sum
 from eco.policy.synthetic import random_batch, random_robot
@@ -111,7 +111,7 @@ def test_batched_outputs_equal_each_robot_alone(pooling):
     g = torch.Generator().manual_seed(3)
     batch = random_batch(g, 4, 6, bone_range=(2, 7), voxel_range=(5, 40))
     assert len(set(batch.bone_count.tolist())) > 1
-    config = tiny_policy_config(expert_count=3, latent_dim=6, voxel_pooling=pooling)
+    config = PolicyConfig.tiny(expert_count=3, latent_dim=6, voxel_pooling=pooling)
     torch.manual_seed(0)
     policy, critic = MixturePolicy(config), Critic(config.critic)
     with torch.no_grad():
@@ -130,7 +130,7 @@ def test_batched_outputs_equal_each_robot_alone(pooling):
 
 def test_dense_grid_ignores_voxels_outside_the_grid():
     """Voxels beyond the grid's half-width are dropped: the robot reads the same as with no voxels."""
-    config = tiny_policy_config(expert_count=1, latent_dim=2, voxel_pooling="unet")
+    config = PolicyConfig.tiny(expert_count=1, latent_dim=2, voxel_pooling="unet")
     torch.manual_seed(0)
     expert = GraphTransformerExpert(config.expert)
     g = torch.Generator().manual_seed(4)

@@ -8,7 +8,7 @@ import math
 import pytest
 import torch
 
-from eco.policy import MixturePolicy, segment, tiny_policy_config
+from eco.policy import MixturePolicy, PolicyConfig, segment
 from eco.policy.segment import (
     deterministic_segments,
     is_deterministic,
@@ -143,7 +143,7 @@ def test_controller_gives_the_same_actions_and_gradients_in_both_forms():
     g = torch.Generator().manual_seed(0)
     batch = random_batch(g, robot_count=3, latent_dim=4)
     torch.manual_seed(0)
-    policy = MixturePolicy(tiny_policy_config(expert_count=2, latent_dim=4))
+    policy = MixturePolicy(PolicyConfig.tiny(expert_count=2, latent_dim=4))
     results = {}
     for deterministic in (False, True):
         policy.zero_grad()

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from eco.config import replace
-from eco.policy import GraphTransformerExpert, MixturePolicy, action_angles, routing_diversity_loss, tiny_policy_config
+from eco.policy import GraphTransformerExpert, MixturePolicy, PolicyConfig, action_angles, routing_diversity_loss
 from eco.policy.config import ExpertConfig
 from eco.policy.synthetic import random_batch
 
@@ -17,7 +17,7 @@ torch.set_num_threads(1)
 
 def _policy(expert_count=2, latent_dim=4, seed=0):
     torch.manual_seed(seed)
-    return MixturePolicy(tiny_policy_config(expert_count=expert_count, latent_dim=latent_dim))
+    return MixturePolicy(PolicyConfig.tiny(expert_count=expert_count, latent_dim=latent_dim))
 
 
 def _batch(robot_count=3, latent_dim=4, seed=0):
@@ -143,10 +143,10 @@ def test_loading_a_mismatched_expert_names_the_parameter():
 
 def test_policy_configs_round_trip_strictly():
     from eco.config import ConfigError, from_dict, to_dict
-    from eco.policy import PolicyConfig, paper_policy_config
+    from eco.policy import PolicyConfig
 
     for expert_count in (1, 2, 4, 8):
-        config = paper_policy_config(expert_count)
+        config = PolicyConfig.paper(expert_count)
         assert from_dict(PolicyConfig, to_dict(config)) == config
     with pytest.raises(ConfigError, match="unknown config key expert.encoder.graph_width;"):
         from_dict(PolicyConfig, {"expert": {"encoder": {"graph_width": [8]}}})

@@ -14,7 +14,7 @@ import torch
 from scipy import stats
 
 from eco.config import ConfigError, from_dict, parse_overrides
-from eco.policy import MixtureDistribution, MixturePolicy, PolicyConfig, tiny_policy_config
+from eco.policy import MixtureDistribution, MixturePolicy, PolicyConfig
 from eco.policy.synthetic import random_batch
 
 torch.set_num_threads(1)
@@ -24,7 +24,7 @@ ACTIONS = 5
 
 def _policy(form, expert_count=3, seed=0):
     torch.manual_seed(seed)
-    return MixturePolicy(dataclasses.replace(tiny_policy_config(expert_count=expert_count, latent_dim=4), mixture_form=form))
+    return MixturePolicy(dataclasses.replace(PolicyConfig.tiny(expert_count=expert_count, latent_dim=4), mixture_form=form))
 
 
 def _batch(seed=0, latent_dim=4):

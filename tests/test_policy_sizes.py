@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from eco.policy import Critic, GraphTransformerExpert, MixturePolicy, paper_policy_config
+from eco.policy import Critic, GraphTransformerExpert, MixturePolicy, PolicyConfig
 from eco.policy.config import PAPER_CRITIC, PAPER_EXPERTS
 from eco.policy.sizes import expert_parameter_count, parameter_count, size_rows
 
@@ -30,13 +30,13 @@ def test_expert_sizes_match_the_paper(expert_count):
 
 
 def test_critic_size_matches_the_paper_for_every_variant():
-    counts = {k: parameter_count(_meta(lambda k=k: MixturePolicy(paper_policy_config(k)))) for k in PAPER_EXPERTS}
+    counts = {k: parameter_count(_meta(lambda k=k: MixturePolicy(PolicyConfig.paper(k)))) for k in PAPER_EXPERTS}
     critic = parameter_count(_meta(lambda: Critic(PAPER_CRITIC)))
     assert abs(critic / PAPER_CRITIC_PARAMETERS - 1) <= TOLERANCE, critic
     for k, total in counts.items():
         # The mixture is K experts plus the gate (512 * K + K); its critic is the same for every K.
         assert total == k * expert_parameter_count(PAPER_EXPERTS[k]) + 513 * k
-        assert paper_policy_config(k).critic == PAPER_CRITIC
+        assert PolicyConfig.paper(k).critic == PAPER_CRITIC
 
 
 def test_the_size_command_gates_on_the_same_bar_and_table():
@@ -67,7 +67,7 @@ def _meta(build):
 
 # ---- the reduced presets (issue 17): the paper's proportions at a CPU-sized scale -----------------------
 def test_reduced_presets_keep_the_papers_proportions():
-    from eco.policy.config import REDUCED_CRITIC, REDUCED_EXPERTS, reduced_policy_config
+    from eco.policy.config import REDUCED_CRITIC, REDUCED_EXPERTS, PolicyConfig
     from eco.policy.sizes import critic_parameter_count
 
     totals = {k: k * expert_parameter_count(REDUCED_EXPERTS[k]) for k in REDUCED_EXPERTS}
@@ -77,7 +77,7 @@ def test_reduced_presets_keep_the_papers_proportions():
         assert abs(ratio / paper - 1) <= TOLERANCE, (k, ratio, paper)
         # and within 5% of each other, as the paper's are
         assert abs(total / totals[1] - 1) <= 0.1, (k, total)
-        config = reduced_policy_config(k)
+        config = PolicyConfig.reduced(k)
         assert config.expert_count == k and config.critic == REDUCED_CRITIC
         assert parameter_count(_meta(lambda config=config: MixturePolicy(config))) == total + 513 * k
     # the critic is the same for every K, in about the paper's proportion to the 1-expert policy (2.038/2.563)

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from eco.config import ConfigError, from_dict
-from eco.policy import Critic, GraphTransformerExpert, MixturePolicy, tiny_policy_config
+from eco.policy import Critic, GraphTransformerExpert, MixturePolicy, PolicyConfig
 from eco.policy.synthetic import random_batch
 from eco.rl import PPO, PPOConfig, RolloutStorage, approx_kl, clip_fraction, clipped_surrogate_loss, explained_variance
 from eco.rl.toy import toy_configs, train_toy
@@ -54,7 +54,7 @@ def test_config_is_strict_and_checked():
 
 def _learner(expert_count=3, seed=0, **ppo):
     torch.manual_seed(seed)
-    config = tiny_policy_config(expert_count=expert_count, latent_dim=4, width=8)
+    config = PolicyConfig.tiny(expert_count=expert_count, latent_dim=4, width=8)
     return PPO(MixturePolicy(config), Critic(config.critic), PPOConfig(**{"batch_size": 8, "steps_per_epoch": 4, **ppo}))
 
 

@@ -54,7 +54,7 @@ def test_a_still_gait_scores_the_standing_reward_in_closed_form():
     from eco.morph import compile_robot, demo_design
 
     config = load_pretrain_config(None, WARM)
-    spec = compile_robot(demo_design(config.demo, config.grid), voxel_size=config.resolved_voxel_size)
+    spec = compile_robot(demo_design(config.demo, config.grid), voxel_size=config.voxel_size)
     joints = int(spec.joint_count)
     still = OpenLoopGait(4, (0.0,) * joints, (0.0,) * joints, (0.0,) * joints)
     swing = OpenLoopGait(4, (1.4,) * joints, (0.0,) * joints, (0.0,) * joints)
@@ -76,7 +76,7 @@ def test_search_prefers_upright_gaits_and_is_deterministic():
     config = load_pretrain_config(None, WARM)
     from eco.morph import compile_robot, demo_design
 
-    spec = compile_robot(demo_design(config.demo, config.grid), voxel_size=config.resolved_voxel_size)
+    spec = compile_robot(demo_design(config.demo, config.grid), voxel_size=config.voxel_size)
     gait, summary = search_gait(spec, config)
     again, summary2 = search_gait(spec, config)
     assert gait == again and summary["score"] == summary2["score"]

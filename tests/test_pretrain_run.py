@@ -144,9 +144,9 @@ def test_validation_seeds_are_held_out_from_the_training_streams():
 def test_config_errors_name_the_key():
     with pytest.raises(ConfigError, match="reward.w_stand"):
         load_pretrain_config(None, {"reward": {"w_stand": 0.01}})
-    with pytest.raises(ConfigError, match="demo 'tripod'"):
+    with pytest.raises(ConfigError, match="demo = 'tripod' is not one of"):
         load_pretrain_config(None, {"demo": "tripod"})
-    with pytest.raises(ConfigError, match="iterations must be at least 1"):
+    with pytest.raises(ConfigError, match="iterations = 0 must be at least 1"):
         load_pretrain_config(None, {"iterations": 0})
     with pytest.raises(ConfigError, match="eta_cos"):
         load_pretrain_config(None, {"reward": {"eta_cos": 1.5}})

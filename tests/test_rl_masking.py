@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from eco.policy import Critic, MixturePolicy, tiny_policy_config
+from eco.policy import Critic, MixturePolicy, PolicyConfig
 from eco.policy.synthetic import random_batch
 from eco.rl import PPO, PPOConfig, RolloutStorage, learning_advantages
 
@@ -23,7 +23,7 @@ INVALID_ROBOTS = (1, 4)
 
 def _learner(seed=0, **ppo):
     torch.manual_seed(seed)
-    config = tiny_policy_config(expert_count=2, latent_dim=4, width=8)
+    config = PolicyConfig.tiny(expert_count=2, latent_dim=4, width=8)
     settings = {"batch_size": 5, "steps_per_epoch": 6, "actor_lr": 1e-2, "critic_lr": 1e-2, **ppo}
     return PPO(MixturePolicy(config), Critic(config.critic), PPOConfig(**settings))
 

@@ -12,7 +12,7 @@ from eco.sim.examples import synthetic_robots
 
 def test_record_cut_from_the_population_equals_the_design_replayed_alone():
     config = load_run_config(None, {"record": {"frame_every": 2}})
-    specs = synthetic_robots(3, 16, seed=0, voxel_size=config.resolved_voxel_size)
+    specs = synthetic_robots(3, 16, seed=0, voxel_size=config.voxel_size)
     sim = build_simulation(specs, config.sim, device="cpu")
     sim.reset()
     rng = np.random.default_rng(0)

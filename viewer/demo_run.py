@@ -11,7 +11,15 @@ from pathlib import Path
 
 import numpy as np
 
-from eco.morph import compile_robot, demo_design, demo_names, effective_limb_count, generate_body_plans, mass_bias_magnitude
+from eco.morph import (
+    compile_robot,
+    demo_design,
+    demo_names,
+    design_voxel_size,
+    effective_limb_count,
+    generate_body_plans,
+    mass_bias_magnitude,
+)
 from eco.run.rundir import RunDirectory
 
 
@@ -66,7 +74,7 @@ def write_demo_run(path: str | Path, *, grid: int = 16, generations: int = 3, po
     import yaml
 
     rng = np.random.default_rng(seed)
-    voxel_size = 0.64 / grid
+    voxel_size = design_voxel_size(grid)
     run = RunDirectory.create(path)
     config = {"task": "flat", "grid": grid, "voxel_size": None, "generations": planned or generations, "seed": seed}
     run.config_path.write_text(yaml.safe_dump(config, sort_keys=False))

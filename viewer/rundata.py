@@ -26,7 +26,7 @@ import numpy as np
 from eco.files import strip_digest
 from eco.morph import compile_robot
 from eco.morph.compiler import check_label_grid
-from eco.morph.spec import FIRST_BONE, MAX_BONE_LABELS
+from eco.morph.spec import FIRST_BONE, MAX_BONE_LABELS, design_voxel_size
 from eco.run.rundir import RunDirectory, RunDirectoryError
 
 __all__ = ["Generation", "RunView", "RunDirectoryError", "read_history_lines", "check_generation_arrays", "check_rollout"]
@@ -374,7 +374,7 @@ class RunView:
             v = source.get("voxel_size")
             if _is_number(v) and np.isfinite(v) and v > 0:
                 return float(v)
-        return 0.64 / self.grid
+        return design_voxel_size(self.grid)
 
     @property
     def grid(self) -> int:
@@ -437,7 +437,7 @@ class RunView:
             return None
         self._bad.pop(number, None)
         known = any(_is_number(src.get(k)) for src in (self.status, self.config) for k in ("voxel_size", "grid"))
-        voxel_size = self.voxel_size if known else 0.64 / arrays["labels"].shape[1]  # the run's default rule
+        voxel_size = self.voxel_size if known else design_voxel_size(arrays["labels"].shape[1])  # the run's default rule
         gen = Generation(number, arrays, voxel_size)
         self._cache[number] = (stamp, gen)
         self._cache.move_to_end(number)

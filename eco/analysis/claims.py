@@ -61,6 +61,7 @@ from eco.analysis.stats import (
     rank_sorted,
     tost,
 )
+from eco.morph.spec import design_voxel_size
 
 LATE = 10
 """Generations at the end of the shared range over which routing and morphology are averaged."""
@@ -362,7 +363,7 @@ def _evaluate_form(claim: Claim, steered: Condition, task_conditions: list[Condi
     at = f"generation {length - 1}"
     trial = steered.trials[0]
     grid = trial.grid or 16
-    voxel = trial.voxel_size or 0.64 / grid
+    voxel = trial.voxel_size or design_voxel_size(grid)
     reference = demo_reference(steered.demo_name or "", grid, voxel)
     if isinstance(reference, str):
         return ClaimResult(claim, reference, "not run")

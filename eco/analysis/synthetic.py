@@ -15,7 +15,7 @@ from typing import Callable
 
 import numpy as np
 
-from eco.morph import compile_robot, demo_design, demo_names, effective_limb_count, mass_bias_magnitude, revoxelize
+from eco.morph import compile_robot, demo_design, demo_names, design_voxel_size, effective_limb_count, mass_bias_magnitude, revoxelize
 
 __all__ = ["planar_path", "write_sweep", "write_trial"]
 
@@ -86,7 +86,7 @@ def write_trial(
     path = Path(path)
     rng = np.random.default_rng([seed, zlib.crc32(path.parent.name.encode())])
     fitness_mean = fitness_mean or (lambda g: 0.1 + 0.02 * g)
-    voxel_size = 0.64 / grid
+    voxel_size = design_voxel_size(grid)
     path_fn = path_fn or (lambda g: planar_path(generations)[g])
     if plane is None:
         plane = np.zeros((2, latent_dim))

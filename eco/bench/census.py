@@ -18,6 +18,7 @@ import json
 import time
 
 from eco import cli
+from eco.morph.spec import design_voxel_size
 
 ACTION_CHOICES = (-1.4, -0.7, 0.0, 0.7, 1.4)
 
@@ -34,7 +35,7 @@ def valid_decoded_specs(grid: int, count: int, seed: int, vae_path=None, device:
     vae = load_vae(vae_path or shipped_checkpoint(grid), expect_grid=grid, device=device)
     rng = np.random.default_rng(seed)
     specs, drawn = [], 0
-    voxel = 0.64 / grid
+    voxel = design_voxel_size(grid)
     while len(specs) < count:
         z = rng.standard_normal((batch, vae.config.latent_size)).astype(np.float32)
         drawn += batch
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     diverged, peak = simulate_census(specs, args.seconds, args.seed + 1, args.device, args.batch)
     figures = {
         "grid": args.grid,
-        "voxel_size": 0.64 / args.grid,
+        "voxel_size": design_voxel_size(args.grid),
         "device": args.device,
         "machine": platform.machine(),
         "designs": len(specs),

@@ -149,7 +149,7 @@ class GenerationBench:
         mean, std = (np.zeros(size), np.ones(size)) if vae is None else vae.latent_prior()
         self.design_count = config.evo.population_size + config.evo.elite_count
         if synthetic:
-            labels = synthetic_labels(self.design_count, config.grid, config.resolved_voxel_size, seed=config.seed)
+            labels = synthetic_labels(self.design_count, config.grid, config.voxel_size, seed=config.seed)
             self.designs = SyntheticDesigns(labels, mean, std)
         else:
             self.designs = vae

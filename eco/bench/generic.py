@@ -72,6 +72,7 @@ import numpy as np
 import warp as wp
 
 from eco.bench.measure import capture_period, particle_health, period_substeps, throughput, timed_periods, worker_setup
+from eco.sim.config import control_steps
 
 #: ``--generic-dt`` default [s]: the largest dt of ``DT_SERIES`` at which the generic stack kept
 #: 2 synthetic 16^3 robots (seed 0) stable over 0.2 simulated s under random targets (1.5625e-5
@@ -367,7 +368,7 @@ def probe_dt(specs, device, seconds: float, seed: int, series=DT_SERIES, control
     for dt in series:
         stack.set_dt(dt)
         stack.reset()
-        periods = max(1, round(seconds * stack.control_hz))
+        periods = control_steps(seconds, stack.control_hz)
         health = None
         rng = np.random.default_rng(seed)
         for k in range(periods):  # noqa: B007 (k is read after the loop)
@@ -408,7 +409,7 @@ def run_generic(args, solver: str = "semi_implicit") -> dict:
     graph = capture_period(stack.period, device, args.no_capture, "generic")
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0 - probe_s
-    periods = max(1, round(args.seconds * stack.control_hz))
+    periods = control_steps(args.seconds, stack.control_hz)
     model = stack.gen.model
     wall, cpu = timed_periods(model, stack.control, stack.period, graph, periods, np.random.default_rng(args.seed), device)
     return {

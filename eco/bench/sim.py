@@ -49,6 +49,7 @@ from eco.bench.measure import (
     timed_periods,
     worker_setup,
 )
+from eco.sim.config import control_steps
 
 #: the stacks ``--stacks`` can name
 STACKS = ("ours", "vbd", "generic", "generic_xpbd")
@@ -120,7 +121,7 @@ def _run_ours(args) -> dict:
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0
     m = sim.model
-    periods = max(1, round(args.seconds * m.config.control_hz))
+    periods = control_steps(args.seconds, m.config.control_hz)
     rng = np.random.default_rng(args.seed)
     # the action sequence lives on the device up front: one device-to-device copy per period
     actions = [wp.array(TARGET_ANGLES[rng.integers(0, len(TARGET_ANGLES), m.joint_count)], dtype=wp.float32, device=device)
@@ -246,7 +247,7 @@ def _run_vbd(args) -> dict:
     wp.synchronize_device(device)
     build_s = time.perf_counter() - t0
     seconds = args.vbd_seconds if args.vbd_seconds is not None else args.seconds
-    periods = max(1, round(seconds * control_hz))
+    periods = control_steps(seconds, control_hz)
     wall, cpu = timed_periods(model, control, period, graph, periods, np.random.default_rng(args.seed), device)
     return {
         "stack": "vbd",

@@ -27,6 +27,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from eco.config import AT_LEAST_2, NON_NEGATIVE, POSITIVE, check_fields, checked, invariant
 from eco.evo import cma_state
 
 with warnings.catch_warnings():
@@ -39,13 +40,13 @@ with warnings.catch_warnings():
 class LatentSearchConfig:
     """Settings of the latent CMA-ES."""
 
-    population_size: int = 64
+    population_size: int = invariant(64, AT_LEAST_2)
     """New samples per generation (the paper: 64)."""
-    elite_count: int = 4
+    elite_count: int = checked(4, NON_NEGATIVE)
     """Best designs of the previous generation re-evaluated alongside (the paper: 4, no clones)."""
-    sigma0: float = 1.0
+    sigma0: float = checked(1.0, POSITIVE)
     """Initial step size, in units of the per-dimension latent std."""
-    bound_stds: float = 6.0
+    bound_stds: float = checked(6.0, POSITIVE)
     """Box bounds at mean +- bound_stds * std per dimension."""
     fitness_signal: Literal["peak", "evaluation"] = "peak"
     """What CMA-ES (and the elite choice) is told per design: ``peak`` (the paper's) the maximum of
@@ -54,6 +55,9 @@ class LatentSearchConfig:
     diverged in the evaluation rollout is invalid under both; one that diverged only in learning
     rollouts has as peak the maximum over the rollouts it survived. Under evo by demo the chosen
     signal is the F of F * c^alpha (Eq. 9)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, construction=True)
 
 
 class LatentSearch:
@@ -69,8 +73,6 @@ class LatentSearch:
             raise ValueError(f"latent mean and std differ in size: {mean.shape} vs {std.shape}")
         if not np.all(np.isfinite(mean)) or not np.all(np.isfinite(std)) or np.any(std <= 0):
             raise ValueError("latent mean must be finite and latent std finite and positive")
-        if config.population_size < 2:
-            raise ValueError(f"population_size must be at least 2, got {config.population_size}")
         self.config = config
         self.mean0 = mean
         self.std0 = std

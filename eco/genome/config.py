@@ -8,48 +8,64 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Any, Literal, Mapping
+from typing import Any, ClassVar, Literal, Mapping
 
-from eco.config import ConfigError, from_dict, load_yaml
+from eco.config import AT_LEAST_1, NON_NEGATIVE, at_least, check_fields, from_dict, invariant, load_yaml, relation
 
 #: Labels per voxel: 0 empty, 1 soft, 2..9 bone id (K = 8 bones, K + 2 = 10 classes).
 LABEL_COUNT = 10
+
+
+def _grid_levels_text(c: "VAEConfig", at: str) -> str:
+    what = "" if c.resample == 1 else f", and its network grid (grid / resample = {c.network_grid})"
+    return f"must be >= 8{what} and divisible by 2**levels = {2**c.levels}"
+
+
+#: ``VAEConfig.grid``: a whole number of resample blocks, at least 8 network voxels a side ...
+RESAMPLED_GRID = relation(lambda v, c: c.resample == 1 or (v % c.resample == 0 and v // c.resample >= 8),
+                          "must be divisible by {at}resample = {c.resample} into a network grid of at least 8")
+#: ... and a network grid that halves ``levels`` times.
+LEVELLED_GRID = relation(lambda v, c: v >= 8 and c.network_grid % 2**c.levels == 0, _grid_levels_text)
 
 
 @dataclasses.dataclass(frozen=True)
 class VAEConfig:
     """Shape of the VAE (the reference: grid 64, latent 512, width 32, 3 levels, bottleneck 8³)."""
 
-    grid: int = 16
+    key_prefix: ClassVar[str] = "model."
+    """Where a genome config file holds this block (``check_fields`` names keys under it)."""
+
+    grid: int = invariant(16, RESAMPLED_GRID, LEVELLED_GRID)
     """Voxels per side of the label grid G; must be divisible by 2**levels."""
-    latent_size: int = 512
+    latent_size: int = invariant(512, AT_LEAST_1)
     """Dimension d of the latent genotype z."""
-    width: int = 16
+    width: int = invariant(16, AT_LEAST_1)
     """Channels after the encoder stem; level l has width * 2**l channels (reference: 32)."""
-    channels: tuple[int, ...] = ()
+    channels: tuple[int, ...] = invariant((), relation(lambda v, c: not v or (len(v) == c.levels + 1 and min(v) >= 1), lambda c, at: (
+        f"must hold levels + 1 = {c.levels + 1} positive counts (level 0 first), or be empty for width * 2**level")))
     """Channels of each level 0..levels when not the doubling rule width * 2**l (empty: the rule;
     ``width`` is then unused). A compact large-grid model keeps few channels at full resolution,
     where the voxels are most numerous, and a model grown from one of half the grid
     (``eco.genome.grow``) has that model's channels at its levels 1..levels."""
-    top_blocks: int = -1
+    top_blocks: int = invariant(-1, at_least(-1, " (-1: model.blocks)"))
     """Residual blocks at full resolution in the encoder and the decoder (-1: ``blocks``); 0 makes
     the stem's output go straight to the first stride-2 conv (a strided early layer)."""
-    levels: int = 2
+    levels: int = invariant(2, AT_LEAST_1)
     """Stride-2 down/up-sampling levels; the bottleneck grid is G / 2**levels (reference: 3)."""
-    blocks: int = 1
+    blocks: int = invariant(1, AT_LEAST_1)
     """Residual blocks per level in the encoder and the decoder."""
-    pool_channels: int = 256
+    pool_channels: int = invariant(256, NON_NEGATIVE)
     """Channels of a 1x1 conv before the global max-pool (reference: 256, the deepest width); it
     widens the pooled code when width * 2**levels is small (0: pool the deepest features as they are)."""
     coordinates: bool = False
     """Append 3 voxel-coordinate channels in [-1, 1] to the encoder input (CoordConv): the global
     max-pool is translation invariant, so without them the encoder sees positions only through
     the zero padding."""
-    label_count: int = LABEL_COUNT
+    label_count: int = invariant(LABEL_COUNT, at_least(3, " (empty, soft, one bone)"))
     """Classes per voxel (K + 2); the morphology pipeline's convention is 10."""
-    groups: int = 8
+    groups: int = invariant(8, AT_LEAST_1)
     """GroupNorm groups (capped at the channel count); GroupNorm keeps outputs batch-independent."""
-    resample: int = 1
+    resample: int = invariant(1, at_least(1, " (1: the network works at the design's grid)"))
     """Design voxels per network voxel along each axis: the network works on a grid of
     G / resample. Above 1 (a coarse model) the encoder reads the design mode-pooled over
     resample³ blocks and the decoder's logits are trilinearly upsampled back to G³, so a 64³ model
@@ -57,31 +73,7 @@ class VAEConfig:
     no learned layer at full resolution, which bounds its IoU (docs/benchmarks.md, issue 19)."""
 
     def __post_init__(self) -> None:
-        if self.resample < 1:
-            raise ConfigError(f"model.resample must be >= 1 (1: the network works at the design's grid), got {self.resample}")
-        if self.resample > 1 and (self.grid % self.resample or self.grid // self.resample < 8):
-            raise ConfigError(
-                f"model.grid = {self.grid} must be divisible by model.resample = {self.resample} into a network grid of at least 8"
-            )
-        if self.grid < 8 or self.levels < 1 or self.network_grid % (2**self.levels):
-            what = "" if self.resample == 1 else f", and its network grid (grid / resample = {self.network_grid})"
-            raise ConfigError(
-                f"model.grid = {self.grid} must be >= 8{what} and divisible by 2**levels = {2**max(self.levels, 0)}"
-            )
-        if self.pool_channels < 0:
-            raise ConfigError(f"model.pool_channels must be >= 0, got {self.pool_channels}")
-        if self.channels and (len(self.channels) != self.levels + 1 or min(self.channels) < 1):
-            raise ConfigError(
-                f"model.channels = {list(self.channels)} must hold levels + 1 = {self.levels + 1} positive counts (level 0 first), "
-                "or be empty for width * 2**level"
-            )
-        if self.top_blocks < -1:
-            raise ConfigError(f"model.top_blocks must be >= -1 (-1: model.blocks), got {self.top_blocks}")
-        for name in ("latent_size", "width", "blocks", "groups"):
-            if getattr(self, name) < 1:
-                raise ConfigError(f"model.{name} must be >= 1, got {getattr(self, name)}")
-        if self.label_count < 3:
-            raise ConfigError(f"model.label_count must be >= 3 (empty, soft, one bone), got {self.label_count}")
+        check_fields(self, construction=True)
 
     @property
     def widths(self) -> list[int]:
@@ -112,6 +104,9 @@ class VAEConfig:
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """One training run: fresh synthetic body plans every step, AdamW, periodic held-out evaluation."""
+
+    key_prefix: ClassVar[str] = "train."
+    """Where a genome config file holds this block (``check_fields`` names keys under it)."""
 
     steps: int = 20000
     """Optimizer steps in the whole run (a resumed run continues up to this count)."""
@@ -165,13 +160,14 @@ class TrainConfig:
     designs per kept one). The periodic and final held-out metrics stay on the unfiltered
     held-out designs, comparable with runs without it; ``eco.genome.evaluate`` also reports the
     reconstruction metrics on valid held-out designs."""
-    reuse: int = 1
+    reuse: int = invariant(1, relation(lambda v, c: v >= 1 and c.batch_size % v == 0, (
+        "must be >= 1 and divide {at}batch_size = {c.batch_size} (each step takes batch_size / reuse fresh designs)")))
     """Presentations per generated design (1: every design once, the plain stream). With R > 1 each
     step takes batch_size / R fresh designs (stream item t, so the data workers need to deliver only
     1/R of the model's rate) and fills the rest of the batch with designs drawn uniformly from a
     pool of the last ``pool_size`` fresh ones (``eco.genome.pool``); a design is presented R times
     on average. batch_size must be divisible by R."""
-    pool_size: int = 0
+    pool_size: int = invariant(0, NON_NEGATIVE)
     """Designs kept for reuse (``reuse`` > 1); 0: 256 fresh batches' worth. On the training device."""
     augment: bool = False
     """Apply an independent random symmetry of the cube (one of the 48 axis permutations and flips)
@@ -186,13 +182,7 @@ class TrainConfig:
     floating-point rounding)."""
 
     def __post_init__(self) -> None:
-        if self.reuse < 1 or self.batch_size % self.reuse:
-            raise ConfigError(
-                f"train.reuse = {self.reuse} must be >= 1 and divide train.batch_size = {self.batch_size} "
-                "(each step takes batch_size / reuse fresh designs)"
-            )
-        if self.pool_size < 0:
-            raise ConfigError(f"train.pool_size must be >= 0 designs, got {self.pool_size}")
+        check_fields(self, construction=True)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -17,6 +17,7 @@ from eco.morph.metrics import (
 )
 from eco.morph.spec import (
     BONE_DENSITY,
+    DESIGN_EXTENT,
     EMPTY,
     FIRST_BONE,
     JOINT_LIMIT,
@@ -26,6 +27,7 @@ from eco.morph.spec import (
     InvalidDesign,
     InvalidReason,
     RobotSpec,
+    design_voxel_size,
 )
 
 __all__ = [
@@ -45,6 +47,7 @@ __all__ = [
     "revoxelize",
     "root_bone",
     "BONE_DENSITY",
+    "DESIGN_EXTENT",
     "EMPTY",
     "FIRST_BONE",
     "JOINT_LIMIT",
@@ -54,4 +57,5 @@ __all__ = [
     "InvalidDesign",
     "InvalidReason",
     "RobotSpec",
+    "design_voxel_size",
 ]

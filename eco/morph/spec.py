@@ -28,6 +28,17 @@ SOFT_DENSITY = 800.0
 BONE_DENSITY = 1500.0
 #: Hinge limits [rad].
 JOINT_LIMIT = 1.5
+#: Edge of the design cube [m] when a config leaves the voxel size unset: a G^3 design then has
+#: voxels of ``DESIGN_EXTENT / G`` (1 cm at 64^3, 4 cm at 16^3), so a body has the same size at
+#: every grid.
+DESIGN_EXTENT = 0.64
+
+
+def design_voxel_size(grid: int) -> float:
+    """The voxel edge [m] of a ``grid``^3 design whose config leaves it unset: ``DESIGN_EXTENT / grid``.
+    The one place this rule is written; run and pretraining configs resolve their ``voxel_size``
+    with it, and readers of run directories that lack the value fall back to it."""
+    return DESIGN_EXTENT / grid
 
 
 class InvalidReason(str, enum.Enum):

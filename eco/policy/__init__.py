@@ -9,13 +9,11 @@ from eco.policy.config import (
     MIXTURE_FORMS,
     PAPER_CRITIC,
     PAPER_EXPERTS,
+    POLICY_PRESETS,
     CriticConfig,
     ExpertConfig,
     GraphEncoderConfig,
     PolicyConfig,
-    paper_policy_config,
-    reduced_policy_config,
-    tiny_policy_config,
 )
 from eco.policy.critic import Critic
 from eco.policy.expert import GraphTransformerExpert
@@ -23,8 +21,9 @@ from eco.policy.mixture import MixtureDistribution, MixturePolicy, action_angles
 from eco.policy.observe import graph_batch_from_population, nearest_bones, sample_voxels
 
 __all__ = [
-    "ACTION_ANGLES", "BONE_FEATURE_DIM", "EDGE_FEATURE_DIM", "MIXTURE_FORMS", "PAPER_CRITIC", "PAPER_EXPERTS", "Critic",
+    "ACTION_ANGLES", "BONE_FEATURE_DIM", "EDGE_FEATURE_DIM", "MIXTURE_FORMS", "PAPER_CRITIC", "PAPER_EXPERTS", "POLICY_PRESETS",
+    "Critic",
     "CriticConfig", "ExpertConfig", "GraphBatch", "GraphEncoderConfig", "GraphTransformerExpert",
     "MixtureDistribution", "MixturePolicy", "PolicyConfig", "RobotObservation", "action_angles",
-    "graph_batch_from_population", "joint_edge_features", "nearest_bones", "paper_policy_config", "reduced_policy_config", "sample_voxels", "routing_diversity_loss", "tiny_policy_config",
+    "graph_batch_from_population", "joint_edge_features", "nearest_bones", "sample_voxels", "routing_diversity_loss",
 ]

@@ -21,7 +21,7 @@ import torch
 
 from eco.config import replace
 from eco.policy.batch import GraphBatch
-from eco.policy.config import PAPER_EXPERTS, paper_policy_config
+from eco.policy.config import PAPER_EXPERTS, PolicyConfig
 from eco.policy.critic import Critic
 from eco.policy.mixture import MixturePolicy
 from eco.policy.segment import deterministic_segments
@@ -29,7 +29,7 @@ from eco.policy.synthetic import random_robot
 
 
 def _variant(expert_count: int, pooling: str, grid: int):
-    config = paper_policy_config(expert_count)
+    config = PolicyConfig.paper(expert_count)
     def encoder(e):
         return replace(e, voxel_pooling=pooling, grid_cells=grid)
     return replace(

@@ -1,40 +1,54 @@
 """Controller configs: frozen dataclasses (the schema; YAML only overrides via ``eco.config.from_dict``).
 
-The paper's named configs (``PAPER_EXPERTS``, ``PAPER_CRITIC``) set width and depth so that each
-variant matches the parameter budget of the ECo-MoE paper's Table 3 (``python -m eco.policy.sizes``
-prints the table). ``reduced_policy_config`` is the paper's family scaled down for CPU reproductions
-at 16^3 (``REDUCED_EXPERTS``, ``REDUCED_CRITIC``); ``tiny_policy_config`` is a small variant for
-tests and CPU smoke runs.
+The presets are named constructors of ``PolicyConfig``: ``PolicyConfig.paper(expert_count)`` sets
+width and depth so that each variant matches the parameter budget of the ECo-MoE paper's Table 3
+(``PAPER_EXPERTS``, ``PAPER_CRITIC``; ``python -m eco.policy.sizes`` prints the table);
+``PolicyConfig.reduced`` is the paper's family scaled down for CPU reproductions at 16^3
+(``REDUCED_EXPERTS``, ``REDUCED_CRITIC``); ``PolicyConfig.small`` is the CPU-sized controller of the
+smoke and default runs and ``PolicyConfig.tiny`` a smaller one for tests. A run config names a
+preset as ``policy_preset: paper-4``; ``POLICY_PRESETS`` is the one table from those names to the
+constructors. Every value range is declared on its field (``eco.config.invariant``: no controller
+config can be built outside them).
 """
 
 from __future__ import annotations
 
 import dataclasses
-from typing import Literal
+import functools
+from typing import Callable, Literal
+
+from eco.config import AT_LEAST_1, POSITIVE, ConfigError, at_least, check_fields, each, invariant, one_of, rule
 
 #: Target joint angles [rad] of the categorical action (index 0..4).
 ACTION_ANGLES = (-1.4, -0.7, 0.0, 0.7, 1.4)
 #: The two readings of Eq. 4 (``PolicyConfig.mixture_form``).
 MIXTURE_FORMS = ("per_joint", "whole_action")
 
+#: The U-Net's compute types (``GraphEncoderConfig.unet_dtype``).
+UNET_DTYPES = ("float32", "bfloat16")
+#: Every layer width of every network [features].
+WIDTH = at_least(1, " (a layer width)")
+
 
 @dataclasses.dataclass(frozen=True)
 class GraphEncoderConfig:
     """Voxel branch + graph-transformer trunk shared by experts and the critic."""
 
-    voxel_mlp_widths: tuple[int, ...] = (64,)
+    voxel_mlp_widths: tuple[int, ...] = invariant(
+        (64,), rule(len, "needs at least one layer (its last width is the voxel feature width)"), each(WIDTH))
     """Hidden/output widths of the per-voxel MLP on (velocity, strain); the last is the voxel feature width."""
     voxel_pooling: Literal["unet", "sparse"] = "unet"
     """How voxel features reach the bones: "unet" = scatter-max into a dense grid around the robot COM,
     a 2-level 3D U-Net, each bone reads the cell of its COM (the reference); "sparse" = segment-max of
     the voxel features onto each voxel's bone (no grid, much cheaper)."""
-    unet_channels: tuple[int, int] = (64, 128)
+    unet_channels: tuple[int, int] = invariant(
+        (64, 128), rule(lambda v: len(v) == 2, "needs 2 entries (full, half resolution)"), each(WIDTH))
     """U-Net channels at full and half resolution; the bone reads ``unet_channels[0]`` features."""
-    grid_cells: int = 64
+    grid_cells: int = invariant(64, rule(lambda v: v >= 2 and v % 2 == 0, "must be even and at least 2"))
     """Cells per side of the dense voxel grid (even; "unet" only)."""
-    grid_half_width: float = 0.384
+    grid_half_width: float = invariant(0.384, POSITIVE)
     """Half the side of the dense grid [m], centred on the robot COM ("unet" only)."""
-    unet_dtype: Literal["float32", "bfloat16"] = "float32"
+    unet_dtype: Literal["float32", "bfloat16"] = invariant("float32", one_of(UNET_DTYPES))
     """"unet" only: the precision of the U-Net's convolutions. ``bfloat16`` runs them under
     ``torch.autocast`` (weights and gradients stay float32, the output is cast back to float32):
     on a GPU the convolutions use tensor cores; values agree with float32 to bfloat16's 8-bit
@@ -42,31 +56,11 @@ class GraphEncoderConfig:
     sparse_position_input: bool = True
     """"sparse" only: also feed each voxel's position relative to its bone's COM to the voxel MLP
     (the dense grid encodes where a voxel is; segment pooling would otherwise lose it)."""
-    graph_widths: tuple[int, ...] = (256, 512, 512)
+    graph_widths: tuple[int, ...] = invariant((256, 512, 512), rule(len, "needs at least one layer"), each(WIDTH))
     """Output width of each transformer-convolution layer (depth = number of entries)."""
 
     def __post_init__(self) -> None:
-        if len(self.unet_channels) != 2:
-            raise ValueError(f"unet_channels needs 2 entries (full, half resolution), got {self.unet_channels}")
-        if not self.graph_widths:
-            raise ValueError("graph_widths needs at least one layer")
-        if not self.voxel_mlp_widths:
-            raise ValueError("voxel_mlp_widths needs at least one layer (its last width is the voxel feature width)")
-        for name in ("voxel_mlp_widths", "unet_channels", "graph_widths"):
-            _check_widths(name, getattr(self, name))
-        if self.grid_cells < 2 or self.grid_cells % 2:
-            raise ValueError(f"grid_cells must be even and at least 2, got {self.grid_cells}")
-        if not self.grid_half_width > 0:
-            raise ValueError(f"grid_half_width must be positive [m], got {self.grid_half_width}")
-        if self.unet_dtype not in ("float32", "bfloat16"):
-            raise ValueError(f"unet_dtype must be float32 or bfloat16, got {self.unet_dtype!r}")
-
-
-def _check_widths(name: str, widths: tuple[int, ...]) -> None:
-    """Refuse a layer width below 1 (torch would fail deep inside a layer constructor)."""
-    for i, width in enumerate(widths):
-        if width < 1:
-            raise ValueError(f"{name}[{i}] = {width}: every layer width must be at least 1")
+        check_fields(self, construction=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -75,15 +69,14 @@ class ExpertConfig:
 
     encoder: GraphEncoderConfig = GraphEncoderConfig()
     """The voxel branch and graph trunk."""
-    head_widths: tuple[int, ...] = (256,)
+    head_widths: tuple[int, ...] = invariant((256,), each(WIDTH))
     """Hidden widths of the per-joint head MLP on [layer-1 feature of both bones, pooled feature]."""
-    action_count: int = len(ACTION_ANGLES)
+    action_count: int = invariant(len(ACTION_ANGLES), rule(
+        lambda v: v == len(ACTION_ANGLES), f"must be {len(ACTION_ANGLES)}, the number of target angles {list(ACTION_ANGLES)} [rad]"))
     """Number of categorical target angles per joint."""
 
     def __post_init__(self) -> None:
-        _check_widths("head_widths", self.head_widths)
-        if self.action_count != len(ACTION_ANGLES):
-            raise ValueError(f"action_count must be {len(ACTION_ANGLES)}, the number of target angles {ACTION_ANGLES}, got {self.action_count}")
+        check_fields(self, construction=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -93,26 +86,26 @@ class CriticConfig:
     encoder: GraphEncoderConfig = GraphEncoderConfig(unet_channels=(56, 120), graph_widths=(240, 472, 472))
     """The voxel branch and graph trunk (separate from every expert's); default: the reference's
     widths times 0.925, which matches the paper's 2.038M critic."""
-    head_widths: tuple[int, ...] = (240,)
+    head_widths: tuple[int, ...] = invariant((240,), each(WIDTH))
     """Hidden widths of the value MLP on the pooled feature."""
 
     def __post_init__(self) -> None:
-        _check_widths("head_widths", self.head_widths)
+        check_fields(self, construction=True)
 
 
 @dataclasses.dataclass(frozen=True)
 class PolicyConfig:
     """The ECo-MoE controller: K experts mixed by a linear gate on the latent genotype, plus the critic."""
 
-    expert_count: int = 4
+    expert_count: int = invariant(4, AT_LEAST_1)
     """Number of experts K (1 = the non-modular baseline)."""
-    latent_dim: int = 512
+    latent_dim: int = invariant(512, AT_LEAST_1)
     """Width of the latent genotype z read by the gate."""
     expert: ExpertConfig = ExpertConfig()
     """Architecture of every expert (all experts share it)."""
     critic: CriticConfig = CriticConfig()
     """Architecture of the critic (the same for every expert count)."""
-    mixture_form: Literal["per_joint", "whole_action"] = "per_joint"
+    mixture_form: Literal["per_joint", "whole_action"] = invariant("per_joint", one_of(MIXTURE_FORMS))
     """How Eq. 4, pi(a | s, z) = sum_k w_k(z) pi^k(a | s), reads its action a (``eco.policy.mixture``).
     "per_joint": a is one joint's target angle; each joint's categorical is the w-weighted mixture
     of the experts' categoricals and the robot's action is the product over its joints (the
@@ -123,12 +116,63 @@ class PolicyConfig:
     all the weight."""
 
     def __post_init__(self) -> None:
-        if self.expert_count < 1:
-            raise ValueError(f"expert_count must be at least 1, got {self.expert_count}")
-        if self.latent_dim < 1:
-            raise ValueError(f"latent_dim must be at least 1, got {self.latent_dim}")
-        if self.mixture_form not in MIXTURE_FORMS:
-            raise ValueError(f"mixture_form must be one of {', '.join(MIXTURE_FORMS)}, got {self.mixture_form!r}")
+        check_fields(self, construction=True)
+
+    # ---- presets: named constructors (``POLICY_PRESETS`` maps a run config's names to them) ----
+    @classmethod
+    def paper(cls, expert_count: int = 4, latent_dim: int = 512) -> "PolicyConfig":
+        """The paper's controller (Table 3) with ``expert_count`` in {1, 2, 4, 8} experts
+        (``PAPER_EXPERTS``; the critic ``PAPER_CRITIC``, about 2.04M parameters, for every count);
+        ``latent_dim`` the width of z [features]."""
+        return cls(expert_count=expert_count, latent_dim=latent_dim, critic=PAPER_CRITIC,
+                   expert=_preset_expert(PAPER_EXPERTS, expert_count, "the paper has"))
+
+    @classmethod
+    def reduced(cls, expert_count: int = 4, latent_dim: int = 512) -> "PolicyConfig":
+        """The paper's controller scaled down for 16^3 CPU runs (``REDUCED_EXPERTS``): ``expert_count``
+        in {1, 2, 4, 8}, the same critic for all, total actor parameters in Table 3's proportions."""
+        return cls(expert_count=expert_count, latent_dim=latent_dim, critic=REDUCED_CRITIC,
+                   expert=_preset_expert(REDUCED_EXPERTS, expert_count, "the reduced presets have"))
+
+    @classmethod
+    def small(cls, expert_count: int = 4, latent_dim: int = 512) -> "PolicyConfig":
+        """The CPU-sized controller of the smoke and default runs: ``tiny`` at width 32 with
+        "sparse" voxel pooling, ``expert_count`` experts."""
+        return cls.tiny(expert_count=expert_count, latent_dim=latent_dim, voxel_pooling="sparse", width=32)
+
+    @classmethod
+    def tiny(cls, expert_count: int = 2, latent_dim: int = 8, voxel_pooling: str = "sparse", width: int = 16) -> "PolicyConfig":
+        """A small controller for tests and CPU smoke runs: every layer ``width`` wide (the graph's
+        second layer and the U-Net's half resolution 2 x ``width``), an 8^3 grid of half width 0.2 m
+        when ``voxel_pooling="unet"``; the critic has the experts' encoder."""
+        encoder = GraphEncoderConfig(
+            voxel_mlp_widths=(width,),
+            voxel_pooling=voxel_pooling,
+            unet_channels=(width, 2 * width),
+            grid_cells=8,
+            grid_half_width=0.2,
+            graph_widths=(width, 2 * width),
+        )
+        return cls(
+            expert_count=expert_count,
+            latent_dim=latent_dim,
+            expert=ExpertConfig(encoder=encoder, head_widths=(width,)),
+            critic=CriticConfig(encoder=encoder, head_widths=(width,)),
+        )
+
+    @classmethod
+    def preset(cls, name: str, latent_dim: int) -> "PolicyConfig":
+        """The preset a run config's ``policy_preset`` names (``POLICY_PRESETS``: ``paper-4`` is
+        ``PolicyConfig.paper(4, latent_dim)``); a ``ConfigError`` listing the valid names if none."""
+        if name not in POLICY_PRESETS:
+            raise ConfigError(f"policy_preset = {name!r} is not one of {', '.join(POLICY_PRESETS)}")
+        return POLICY_PRESETS[name](latent_dim)
+
+
+def _preset_expert(table: dict[int, "ExpertConfig"], expert_count: int, family: str) -> "ExpertConfig":
+    if expert_count not in table:
+        raise ConfigError(f"{family} configs for {sorted(table)} experts, not {expert_count}")
+    return table[expert_count]
 
 
 # Paper budgets (Table 3): per-expert parameters for 1, 2, 4, 8 experts and the critic. The
@@ -163,13 +207,6 @@ PAPER_CRITIC = CriticConfig()
 """The paper's critic (about 2.04M parameters for every expert count)."""
 
 
-def paper_policy_config(expert_count: int = 4, latent_dim: int = 512) -> PolicyConfig:
-    """The paper's controller with ``expert_count`` in {1, 2, 4, 8} experts."""
-    if expert_count not in PAPER_EXPERTS:
-        raise ValueError(f"the paper has configs for {sorted(PAPER_EXPERTS)} experts, not {expert_count}")
-    return PolicyConfig(expert_count=expert_count, latent_dim=latent_dim, expert=PAPER_EXPERTS[expert_count], critic=PAPER_CRITIC)
-
-
 # Reduced presets (issue 17: the paper's claims at reduced scale on CPU). Every width of the paper's
 # K-expert preset (PAPER_EXPERTS[K]) and of its critic divided by 4, rounded to a multiple of 4 (the
 # direction of each rounding chosen so that the totals keep Table 3's proportions); the voxel MLP
@@ -195,27 +232,13 @@ REDUCED_CRITIC = CriticConfig(encoder=_reduced_encoder((60, 120, 120)), head_wid
 """The reduced critic (the paper's 240-472-472, 240 divided by 4), the same for every K."""
 
 
-def reduced_policy_config(expert_count: int = 4, latent_dim: int = 512) -> PolicyConfig:
-    """The paper's controller scaled down for 16^3 CPU runs (``REDUCED_EXPERTS``): ``expert_count`` in
-    {1, 2, 4, 8}, the same critic for all, total actor parameters in Table 3's proportions."""
-    if expert_count not in REDUCED_EXPERTS:
-        raise ValueError(f"the reduced presets have configs for {sorted(REDUCED_EXPERTS)} experts, not {expert_count}")
-    return PolicyConfig(expert_count=expert_count, latent_dim=latent_dim, expert=REDUCED_EXPERTS[expert_count], critic=REDUCED_CRITIC)
-
-
-def tiny_policy_config(expert_count: int = 2, latent_dim: int = 8, voxel_pooling: str = "sparse", width: int = 16) -> PolicyConfig:
-    """A small controller for tests and CPU smoke runs (8^3 grid when ``voxel_pooling="unet"``)."""
-    encoder = GraphEncoderConfig(
-        voxel_mlp_widths=(width,),
-        voxel_pooling=voxel_pooling,
-        unet_channels=(width, 2 * width),
-        grid_cells=8,
-        grid_half_width=0.2,
-        graph_widths=(width, 2 * width),
-    )
-    return PolicyConfig(
-        expert_count=expert_count,
-        latent_dim=latent_dim,
-        expert=ExpertConfig(encoder=encoder, head_widths=(width,)),
-        critic=CriticConfig(encoder=encoder, head_widths=(width,)),
-    )
+#: A run config's ``policy_preset`` names -> the constructor each stands for, called with the VAE's
+#: latent size: ``paper-K`` ``PolicyConfig.paper(K)``, ``reduced-K`` ``PolicyConfig.reduced(K)``,
+#: ``small-K`` ``PolicyConfig.small(K)``, ``custom`` the class defaults (the run's ``policy``
+#: block then says the rest). The only place a preset name is read.
+POLICY_PRESETS: dict[str, Callable[[int], PolicyConfig]] = {
+    **{f"paper-{k}": functools.partial(PolicyConfig.paper, k) for k in sorted(PAPER_EXPERTS)},
+    **{f"reduced-{k}": functools.partial(PolicyConfig.reduced, k) for k in sorted(REDUCED_EXPERTS)},
+    **{f"small-{k}": functools.partial(PolicyConfig.small, k) for k in (1, 4)},
+    "custom": lambda latent_dim: PolicyConfig(latent_dim=latent_dim),
+}

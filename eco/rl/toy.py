@@ -17,7 +17,7 @@ import sys
 import torch
 
 from eco.policy.batch import GraphBatch
-from eco.policy.config import PolicyConfig, tiny_policy_config
+from eco.policy.config import PolicyConfig
 from eco.policy.critic import Critic
 from eco.policy.mixture import MixturePolicy
 from eco.policy.segment import segment_mean
@@ -119,7 +119,7 @@ def train_toy(
 
 def toy_configs(expert_count: int = 4, diversity_weight: float = 0.05) -> tuple[PolicyConfig, PPOConfig]:
     """The small controller and the (faster than the paper's) PPO settings used for the toy task."""
-    policy_config = tiny_policy_config(expert_count=expert_count, latent_dim=8, width=16)
+    policy_config = PolicyConfig.tiny(expert_count=expert_count, latent_dim=8, width=16)
     ppo_config = PPOConfig(actor_lr=3e-3, critic_lr=3e-3, batch_size=32, steps_per_epoch=8, diversity_weight=diversity_weight, seed=0)
     return policy_config, ppo_config
 

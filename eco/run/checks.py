@@ -1,91 +1,18 @@
-"""Range checks of a run config, in one place: every value a run would crash on (or silently
-misread) is refused here with a ``ConfigError`` naming its key path, before anything is written.
+"""Feasibility checks of a run config: values each within their field's rules (declared on the
+fields, ``eco.config.check_config``) that together make a run impossible, refused with a
+``ConfigError`` that gives the estimate.
 
-``check_ranges(config)`` walks the whole ``RunConfig`` tree: every float must be finite, and the
-keys in ``RULES`` must satisfy their bound. ``check_memory(config)`` refuses a population or an
-episode whose rollout storage cannot fit the machine, with the estimate; ``check_feasible(config)``
-refuses more elites than samples and a substep below ``MIN_SUBSTEP``, with the estimate.
+``check_memory(config)`` refuses a population or an episode whose rollout storage cannot fit the
+machine; ``check_feasible(config)`` refuses more elites than samples and a substep below
+``MIN_SUBSTEP``.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import os
-from typing import Any, Callable
+from typing import Any
 
-from eco.config import DEVICE_PATTERN, ConfigError
-
-
-def _rule(test: Callable[[Any], bool], text: str) -> tuple[Callable[[Any], bool], str]:
-    return test, text
-
-
-POSITIVE = _rule(lambda v: v > 0, "must be positive")
-NON_NEGATIVE = _rule(lambda v: v >= 0, "must be zero or positive")
-AT_LEAST_1 = _rule(lambda v: v >= 1, "must be at least 1")
-AT_LEAST_2 = _rule(lambda v: v >= 2, "must be at least 2")
-FRACTION = _rule(lambda v: 0 <= v <= 1, "must be in [0, 1]")
-SAFETY = _rule(lambda v: 0 < v <= 1, "must be in (0, 1] (above 1 the explicit integrator is unstable)")
-GRID = _rule(lambda v: v >= 16, "must be at least 16 (the smallest shipped VAE)")
-
-#: Key path -> (test, what it must be). A None value (an optional key left unset) is not tested.
-RULES: dict[str, tuple[Callable[[Any], bool], str]] = {
-    "seed": NON_NEGATIVE,
-    "generations": AT_LEAST_1,
-    "grid": GRID,
-    "voxel_size": POSITIVE,
-    "episode_seconds": POSITIVE,
-    "voxel_samples": AT_LEAST_1,
-    "torch_threads": NON_NEGATIVE,
-    "min_valid_fraction": FRACTION,
-    "demo.prior_count": AT_LEAST_1,
-    "demo.alpha": NON_NEGATIVE,
-    "record.frame_every": AT_LEAST_1,
-    "evo.population_size": AT_LEAST_2,
-    "evo.elite_count": NON_NEGATIVE,
-    "evo.sigma0": POSITIVE,
-    "evo.bound_stds": POSITIVE,
-    "ppo.actor_lr": POSITIVE,
-    "ppo.critic_lr": POSITIVE,
-    "ppo.weight_decay": NON_NEGATIVE,
-    "ppo.value_weight": NON_NEGATIVE,
-    "ppo.diversity_weight": NON_NEGATIVE,
-    "ppo.max_grad_norm": POSITIVE,
-    "fitness.voxel_size": POSITIVE,
-    "fitness.still_threshold": NON_NEGATIVE,
-    "fitness.upright_scale": POSITIVE,
-    "sim.voxel_size": POSITIVE,
-    "sim.youngs_modulus": POSITIVE,
-    "sim.soft_density": POSITIVE,
-    "sim.bone_density": POSITIVE,
-    "sim.damping_ratio": NON_NEGATIVE,
-    "sim.tissue_damping": NON_NEGATIVE,
-    "sim.pothole_cell": POSITIVE,
-    "sim.pothole_depth": NON_NEGATIVE,
-    "sim.pothole_field": POSITIVE,
-    "sim.static_friction": NON_NEGATIVE,
-    "sim.dynamic_friction": NON_NEGATIVE,
-    "sim.contact_stiffness_factor": POSITIVE,
-    "sim.contact_damping_ratio": NON_NEGATIVE,
-    "sim.torque_limit": POSITIVE,
-    "sim.joint_target_ke": NON_NEGATIVE,
-    "sim.joint_target_kd": NON_NEGATIVE,
-    "sim.joint_limit_ke": NON_NEGATIVE,
-    "sim.joint_limit_kd": NON_NEGATIVE,
-    "sim.joint_armature": NON_NEGATIVE,
-    "sim.control_hz": POSITIVE,
-    "sim.dt": POSITIVE,
-    "sim.dt_safety": SAFETY,
-    "sim.mass_matrix_interval": AT_LEAST_1,
-    "sim.mass_matrix_max_age": POSITIVE,
-    "sim.start_gap": NON_NEGATIVE,
-    "sim.wrench_chunk": AT_LEAST_1,
-    "sim.wrench_group": AT_LEAST_1,
-    "sim.wrench_threads": AT_LEAST_1,
-    "sim.fault_max_speed": POSITIVE,
-    "sim.fault_max_distance": POSITIVE,
-}
+from eco.config import ConfigError
 
 #: Shortest substep a run accepts [s]. The explicit integrator's stable substep (``SimConfig.stable_dt``)
 #: falls as 1 / sqrt(Young's modulus / density) x voxel size: at the defaults it is ~2 ms at 4 cm
@@ -117,7 +44,7 @@ def check_substep(config: Any) -> None:
     sim = config.sim
     dt = sim.dt if sim.dt is not None else sim.stable_dt()
     if not dt >= MIN_SUBSTEP:
-        per_period = 1.0 / sim.control_hz / dt
+        per_period = sim.control_period / dt
         per_episode = per_period * config.control_steps
         if sim.dt is not None:
             cause = f"sim.dt = {sim.dt:.3g} s"
@@ -138,30 +65,6 @@ def check_substep(config: Any) -> None:
 #: Bytes one sampled voxel adds to the rollout storage per control step: robot and bone index
 #: (int64 each) + position and velocity (3 float32 each) + strain (1 float32) = 8 + 8 + 12 + 12 + 4.
 VOXEL_STEP_BYTES = 44
-
-
-def _leaves(config: Any, prefix: str = ""):
-    """(key path, value) of every non-dataclass field of ``config``, depth first."""
-    for field in dataclasses.fields(config):
-        value = getattr(config, field.name)
-        key = f"{prefix}{field.name}"
-        if dataclasses.is_dataclass(value):
-            yield from _leaves(value, key + ".")
-        else:
-            yield key, value
-
-
-def check_ranges(config: Any) -> None:
-    """Refuse a non-finite float anywhere and a value outside its ``RULES`` bound (``ConfigError``
-    naming the key path, the value and the bound); ``device`` must match ``DEVICE_PATTERN``."""
-    for key, value in _leaves(config):
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ConfigError(f"{key} = {value} is not a finite number; give a finite value")
-        rule = RULES.get(key)
-        if rule is not None and value is not None and not rule[0](value):
-            raise ConfigError(f"{key} = {value!r} {rule[1]}")
-    if not DEVICE_PATTERN.match(config.device):
-        raise ConfigError(f"device = {config.device!r} is not cpu, cuda or cuda:N (N a GPU index, e.g. cuda:0)")
 
 
 def memory_limit(device: str) -> tuple[int, str]:

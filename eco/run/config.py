@@ -20,12 +20,14 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
-from eco.config import ConfigError, from_dict, load_yaml, merge, to_dict
-from eco.run.checks import check_feasible, check_memory, check_ranges
+from eco.config import (AT_LEAST_1, DEVICE, FRACTION, NON_NEGATIVE, POSITIVE, ConfigError, FieldError, at_least, check_config,
+                        check_fields, checked, from_dict, load_yaml, merge, one_of, relation, to_dict)
+from eco.run.checks import check_feasible, check_memory
 from eco.evo import LatentSearchConfig
-from eco.policy import PolicyConfig, paper_policy_config, reduced_policy_config, tiny_policy_config
+from eco.morph.spec import design_voxel_size
+from eco.policy import POLICY_PRESETS, PolicyConfig
 from eco.rl import PPOConfig
-from eco.sim import SimConfig
+from eco.sim import SimConfig, control_steps
 from eco import tasks
 from eco.tasks import FitnessConfig
 
@@ -46,9 +48,8 @@ def config_path(path: str | Path) -> Path:
             return shipped
     return path
 
-POLICY_PRESETS = (
-    "paper-1", "paper-2", "paper-4", "paper-8", "reduced-1", "reduced-2", "reduced-4", "reduced-8", "small-1", "small-4", "custom",
-)
+#: The smallest design grid a run accepts: the smallest shipped VAE's.
+GRID = at_least(16, " (the smallest shipped VAE)")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,16 +102,20 @@ class DemoConfig:
 
     name: str | None = None
     """Demo body plan (``eco.morph.demo_names()``) for the latent prior; None: no demo."""
-    predesign: bool = False
+    predesign: bool = checked(False, relation(
+        lambda v, c: not v or c.name is not None, "but {at}name is not set; name a demo (eco.morph.demo_names())"))
     """Start CMA-ES at the demo's latent prior (Eq. 8) instead of the VAE's latent statistics."""
-    prior_count: int = 128
+    prior_count: int = checked(128, AT_LEAST_1)
     """Revoxelisations encoded for the prior (the paper: 128)."""
     pretrained_expert: str | None = None
     """Path of a pretrained expert (``GraphTransformerExpert.save``, e.g. a pretraining run's
     ``expert.pt``) frozen in as expert 0; relative paths are taken from the current directory.
     ``shipped``: the expert that ships for ``name`` at ``grid`` (``shipped_expert``)."""
-    alpha: float = 2.0
+    alpha: float = checked(2.0, NON_NEGATIVE)
     """Exponent of the compatibility score in the augmented fitness F * c^alpha (Eq. 9)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, construction=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,46 +124,51 @@ class RecordConfig:
 
     best_rollout: bool = True
     """Replay each generation's best design alone and store its voxel frames."""
-    frame_every: int = 1
+    frame_every: int = checked(1, AT_LEAST_1)
     """Store one frame every this many control steps of the replay."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, construction=True)
 
 
 @dataclasses.dataclass(frozen=True)
 class RunConfig:
     """One co-optimisation run (Eqs. 1-2): CMA-ES over latents, PPO on the mixture."""
 
-    seed: int = 0
+    seed: int = checked(0, NON_NEGATIVE)
     """Seed of everything: every random stream of the run is derived from it (``run_seeds``:
     CMA-ES, PPO's generator, the voxel samples, torch's, Python's and numpy's global generators,
     the demo prior). ``ppo.seed`` follows it and may not be set otherwise."""
-    device: str = "cpu"
+    device: str = checked("cpu", DEVICE)
     """cpu, cuda or cuda:N (N a GPU index)."""
     task: str = "flat"
     """The task, by its registered name (``eco.tasks``: flat Flat Ground, upright Upright Locomotion,
     potholes Potholes, demo the pretraining reward); ``sim.terrain`` and ``fitness.task`` follow it,
     and the task's torque limit applies where ``sim.torque_limit`` is unset."""
-    generations: int = 10
+    generations: int = checked(10, AT_LEAST_1)
     """Generations to run (a resumed run continues up to this number). Safe to change on a resume
     (edit the run's config.yaml), as are ``device``, ``torch_threads`` and ``cuda_graphs`` (``RESUME_MAY_CHANGE``);
     a resume refuses an edit of any other key: they define the experiment."""
-    grid: int = 16
+    grid: int = checked(16, GRID)
     """Voxel grid of the designs; must equal the VAE's."""
-    voxel_size: float | None = None
+    voxel_size: float | None = checked(None, POSITIVE)
     """Voxel edge [m]; None: 0.64 m / grid (a 64^3 body at 1 cm has the same size at any grid)."""
     vae_checkpoint: str = "shipped"
     """Path of the VAE checkpoint; ``shipped``: the one that ships for ``grid``."""
-    episode_seconds: float = 10.0
+    episode_seconds: float = checked(10.0, POSITIVE)
     """Length of every rollout [s] (the reference: 10 s, 100 control steps at 10 Hz)."""
-    voxel_samples: int = 5000
+    voxel_samples: int = checked(5000, AT_LEAST_1)
     """Voxels per robot fed to the controller (a fixed random sample, the reference: 5000)."""
-    policy_preset: str = "small-4"
+    policy_preset: str = checked("small-4", one_of(tuple(POLICY_PRESETS)))
     """Controller preset: paper-1/2/4/8 (the paper's sizes, Table 3), reduced-1/2/4/8 (the paper's
     widths / 4 in Table 3's proportions, for 16^3 CPU reproductions), small-1/small-4 (CPU sized),
     or custom (``policy`` as given). ``policy`` keys in the YAML override the preset."""
     policy: dict = dataclasses.field(default_factory=dict)
     """Overrides of the controller config (``eco.policy.PolicyConfig`` fields). The resolved
     config holds the whole controller config here (the preset with these overrides applied; the
-    VAE's ``latent_dim`` is left out unless set), so a run directory's config.yaml says what ran."""
+    VAE's ``latent_dim`` is left out unless set), so a run directory's config.yaml says what ran.
+    A mapping, not a ``PolicyConfig``: its keys apply on top of the preset, not of the class
+    defaults, and the latent size is the VAE's; ``policy_config`` gives the typed config."""
     ppo: PPOConfig = PPOConfig()
     """PPO (the paper: 5 learning epochs, batch 128, 40 steps per epoch)."""
     evo: LatentSearchConfig = LatentSearchConfig()
@@ -171,7 +181,7 @@ class RunConfig:
     """Evo by demo."""
     record: RecordConfig = RecordConfig()
     """Recording for the viewer."""
-    torch_threads: int = 1
+    torch_threads: int = checked(1, NON_NEGATIVE)
     """CPU threads of torch; 0 keeps torch's default. One is fastest for this controller's many
     small segment operations (measured: 20x faster per scatter than two threads on a busy
     2-core machine), and it leaves the other cores to the simulation."""
@@ -187,17 +197,18 @@ class RunConfig:
     bits. Costs controller time (``python -m eco.policy.bench --deterministic`` prints how much).
     The values agree with the default form up to float rounding; on the CPU the default is
     already reproducible at one torch thread."""
-    min_valid_fraction: float = 0.5
+    min_valid_fraction: float = checked(0.5, FRACTION)
     """Below this fraction of valid designs the generation is recorded as degenerate (the
     reference refused such generations); it still runs on the valid designs it has."""
 
-    @property
-    def resolved_voxel_size(self) -> float:
-        return self.voxel_size if self.voxel_size is not None else 0.64 / self.grid
+    def __post_init__(self) -> None:
+        check_fields(self, construction=True)
 
     @property
     def control_steps(self) -> int:
-        return max(1, round(self.episode_seconds * self.sim.control_hz))
+        """Control steps of every episode [-]: ``episode_seconds`` at ``sim.control_hz``
+        (``eco.sim.control_steps``)."""
+        return control_steps(self.episode_seconds, self.sim.control_hz)
 
 
 EXPERTS_DIR = Path(__file__).resolve().parents[1] / "assets" / "experts"
@@ -226,21 +237,15 @@ def pretrained_expert_path(config: "RunConfig") -> Path | None:
     return Path(value)
 
 
-def _preset_policy(preset: str, latent_dim: int) -> PolicyConfig:
-    if preset.startswith("paper-"):
-        return paper_policy_config(int(preset.split("-")[1]), latent_dim)
-    if preset.startswith("reduced-"):
-        return reduced_policy_config(int(preset.split("-")[1]), latent_dim)
-    if preset.startswith("small-"):
-        return tiny_policy_config(expert_count=int(preset.split("-")[1]), latent_dim=latent_dim, voxel_pooling="sparse", width=32)
-    return PolicyConfig(latent_dim=latent_dim)
-
-
 def policy_config(config: RunConfig, latent_dim: int) -> PolicyConfig:
-    """The controller config: the preset, the run's ``policy`` overrides, the VAE's latent size."""
-    if config.policy_preset not in POLICY_PRESETS:
-        raise ConfigError(f"policy_preset {config.policy_preset!r} is not one of {', '.join(POLICY_PRESETS)}")
-    base = to_dict(_preset_policy(config.policy_preset, latent_dim))
+    """The typed controller config: the preset ``config.policy_preset`` names
+    (``PolicyConfig.preset``), the config's ``policy`` overrides on top, the VAE's latent size
+    ``latent_dim`` (a ``policy.latent_dim`` that differs is refused). ``config`` is a run's or a
+    pretraining's."""
+    try:
+        base = to_dict(PolicyConfig.preset(config.policy_preset, latent_dim))
+    except FieldError as err:  # a policy.latent_dim out of range (the one value that reaches the preset)
+        raise err.under("policy") from None
     merged = merge(base, dict(config.policy))
     if merged.get("latent_dim", latent_dim) != latent_dim:
         raise ConfigError(f"policy.latent_dim = {merged['latent_dim']} but the VAE's latent size is {latent_dim}; drop the key")
@@ -267,8 +272,10 @@ DERIVED_KEYS = {
 
 
 def derived_values(config: RunConfig) -> dict[str, Any]:
-    """The value of every ``DERIVED_KEYS`` key that ``config``'s deciding keys give."""
-    a = config.resolved_voxel_size
+    """The value of every ``DERIVED_KEYS`` key that ``config``'s deciding keys give: the one place
+    they are computed (``finalize`` writes them into the config, and everything downstream reads
+    them from there). The voxel size [m] is ``voxel_size``, or ``design_voxel_size(grid)``."""
+    a = config.voxel_size if config.voxel_size is not None else design_voxel_size(config.grid)
     return {
         "sim.terrain": run_task(config).terrain,
         "sim.voxel_size": a,
@@ -305,13 +312,12 @@ def check_derived(config: RunConfig, given: Mapping[str, Any] | None = None) -> 
             raise _derived_error(key, value, config, derived)
 
 
-def _check_policy(config: RunConfig) -> dict[str, Any]:
+def resolved_policy(config: RunConfig) -> dict[str, Any]:
     """The resolved controller config (preset + ``policy`` overrides) as a dict without
-    ``latent_dim`` (the VAE's, known once it is loaded) unless the user set it; refuses a bad preset,
-    key, type or width here, before any work."""
-    latent_dim = config.policy.get("latent_dim", 8)
-    if isinstance(latent_dim, bool) or not isinstance(latent_dim, int) or latent_dim < 1:
-        raise ConfigError(f"policy.latent_dim = {latent_dim!r} must be a positive integer (or left out: the VAE's)")
+    ``latent_dim`` (the VAE's, known once it is loaded) unless the user set it; refuses a bad
+    key, type or width here, before any work (``from_dict`` and the fields' rules). ``config``
+    is a run's or a pretraining's."""
+    latent_dim = config.policy.get("latent_dim", 8)  # a stand-in: the VAE decides it
     resolved = to_dict(policy_config(config, latent_dim))
     if "latent_dim" not in config.policy:
         resolved.pop("latent_dim")
@@ -319,13 +325,13 @@ def _check_policy(config: RunConfig) -> dict[str, Any]:
 
 
 def finalize(config: RunConfig) -> RunConfig:
-    """Check every range (``eco.run.checks``), refuse derived keys set against their deciding key,
-    fill in the derived keys (terrain and fitness follow the task, voxel size, ``ppo.seed``) and the
-    resolved controller config (``policy``: the preset with its overrides applied), so that the
-    config written to a run directory says exactly what ran."""
-    check_ranges(config)
-    if config.demo.predesign and config.demo.name is None:
-        raise ConfigError("demo.predesign is true but demo.name is not set; name a demo (eco.morph.demo_names())")
+    """Refuse derived keys set against their deciding key and an infeasible run (``eco.run.checks``),
+    fill in the derived keys (``derived_values``: terrain and fitness follow the task, the voxel
+    size, ``ppo.seed``) and the resolved controller config (``policy``: the preset with its
+    overrides applied), so that the config written to a run directory says exactly what ran.
+    Every field's rule is checked first (``eco.config.check_config``: a config read by ``from_dict``
+    passed them already, one built in code may not have)."""
+    check_config(config)
     check_derived(config)
     check_memory(config)
     derived = derived_values(config)
@@ -334,7 +340,7 @@ def finalize(config: RunConfig) -> RunConfig:
     return dataclasses.replace(
         config,
         voxel_size=a,
-        policy=_check_policy(config),
+        policy=resolved_policy(config),
         ppo=dataclasses.replace(config.ppo, seed=derived["ppo.seed"]),
         sim=dataclasses.replace(config.sim, terrain=derived["sim.terrain"], voxel_size=a),
         fitness=dataclasses.replace(config.fitness, task=config.task, voxel_size=a),
@@ -355,7 +361,6 @@ def _from_data(data: Mapping[str, Any]) -> RunConfig:
     ``sim.terrain``, ...) that its deciding key does not give, even one equal to the default
     (which ``finalize`` alone cannot tell from a value left out)."""
     config = from_dict(RunConfig, data)
-    check_ranges(config)
     check_derived(config, data)
     return finalize(config)
 
@@ -436,7 +441,7 @@ def check_resume_config(data: Mapping[str, Any], started: Mapping[str, Any] | No
         then = {status_keys[k]: v for k, v in status.items() if k in status_keys}
         keys = list(then)
         if "voxel_size" in then and now.get("voxel_size") is None:
-            now["voxel_size"] = config.resolved_voxel_size
+            now["voxel_size"] = design_voxel_size(config.grid)
     missing = object()
     changed = [k for k in keys if k not in may_change and now.get(k, missing) != then.get(k, missing)]
     changed = [k for k in changed if not (k in derived and derived[k] in changed)]

@@ -118,7 +118,7 @@ def decode_and_compile(latents: np.ndarray, vae, config: RunConfig, clock: Phase
     with clock("decode"):
         labels = vae.decode(latents)
     with clock("compile"):
-        specs = [compile_robot(l, voxel_size=config.resolved_voxel_size) for l in labels]
+        specs = [compile_robot(l, voxel_size=config.voxel_size) for l in labels]
     return labels, specs
 
 

@@ -115,7 +115,7 @@ class Run:
         # directory is created
         return start_run_directory(out, lambda run_dir: cls(config, run_dir), lambda run: dict(
             latent_dim=run.latent_dim, expert_count=run.policy_config.expert_count, grid=config.grid,
-            voxel_size=config.resolved_voxel_size, task=config.task))
+            voxel_size=config.voxel_size, task=config.task))
 
     @classmethod
     def resume(cls, path: str | Path, device: str | None = None) -> "Run":

@@ -38,7 +38,7 @@ Observations (``sim.obs``, float32 unless noted, world frame, SI units):
 
 import importlib
 
-from eco.sim.config import SimConfig
+from eco.sim.config import SimConfig, control_steps
 
 _LAZY = {"Layout": "eco.sim.simulation", "Observations": "eco.sim.simulation", "Simulation": "eco.sim.simulation",
          "build_simulation": "eco.sim.simulation", "terrain_distance": "eco.sim.terrain", "SimModel": "eco.sim.model",
@@ -47,7 +47,7 @@ _LAZY = {"Layout": "eco.sim.simulation", "Observations": "eco.sim.simulation", "
 Newton, so a command that only checks or shows a config, or refuses one, starts in a fraction of the time."""
 
 __all__ = ["Layout", "Observations", "SimConfig", "SimControl", "SimModel", "SimSolver", "SimState", "Simulation",
-           "build_simulation", "terrain_distance"]
+           "build_simulation", "control_steps", "terrain_distance"]
 
 
 def __getattr__(name: str):

@@ -6,11 +6,21 @@ import dataclasses
 import math
 from typing import Literal
 
+from eco.config import AT_LEAST_1, NON_NEGATIVE, POSITIVE, ConfigError, between, check_fields, checked
 from eco.morph.spec import BONE_DENSITY, SOFT_DENSITY
 
 DEFAULT_TORQUE_LIMIT = 6.0
 """Motor torque limit [N m] of a simulation whose config leaves ``torque_limit`` None and that no
 task set (the reference's motors on flat ground; a task's own default comes from ``eco.tasks``)."""
+
+#: ``dt_safety``: a fraction of the explicit stability limit.
+SAFETY = between(0, 1, open_low=True, note=" (above 1 the explicit integrator is unstable)")
+
+
+def control_steps(seconds: float, control_hz: float) -> int:
+    """Control steps [-] in ``seconds`` [s] at ``control_hz`` [Hz]: round(seconds x control_hz),
+    at least 1. The one place an episode's length in seconds becomes a step count."""
+    return max(1, round(seconds * control_hz))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -23,24 +33,24 @@ class SimConfig:
     0.35 has no field here. Load from YAML with ``eco.config.from_dict(SimConfig, mapping)``.
     """
 
-    voxel_size: float | None = 0.01
+    voxel_size: float | None = checked(0.01, POSITIVE)
     """Edge length of one voxel [m]. The simulator takes the voxel size from the specs it
     simulates (``eco.sim.layout.spec_voxel_size``; its ``SimModel.config`` carries that value);
     a value here must agree with them (it is a check, and the size the config-only helpers such
     as ``stable_dt`` use before any spec exists). None: whatever the specs say."""
-    youngs_modulus: float = 3.0e4
+    youngs_modulus: float = checked(3.0e4, POSITIVE)
     """Young's modulus of soft tissue and of soft-bone links [Pa]. Lattice spring stiffnesses are
     ``c * youngs_modulus * voxel_size`` (c from the cubic-lattice elasticity fit), so the bulk
     material has this modulus whatever the voxel size."""
-    soft_density: float = SOFT_DENSITY
+    soft_density: float = checked(SOFT_DENSITY, POSITIVE)
     """Density of soft tissue [kg/m^3] (mass of a soft lattice node = density * voxel_size^3)."""
-    bone_density: float = BONE_DENSITY
+    bone_density: float = checked(BONE_DENSITY, POSITIVE)
     """Density of bone [kg/m^3]. Bone node masses use it, and each spec's bone masses and inertias
     are rescaled by ``bone_density / spec.bone_density``."""
-    damping_ratio: float = 0.1
+    damping_ratio: float = checked(0.1, NON_NEGATIVE)
     """Damping ratio of every lattice spring: c = 2 * ratio * sqrt(k * m_soft / 2) [-]. Internal
     (relative-velocity) damping only, so it conserves momentum."""
-    tissue_damping: float = 10.0
+    tissue_damping: float = checked(10.0, NON_NEGATIVE)
     """Mass-proportional damping of soft tissue relative to its bone [1/s]: each soft node feels
     ``-tissue_damping * m (v - v_b(x))``, v_b the velocity of the rigid motion of the bone nearest
     to it, and that bone the opposite force at the node (momentum is conserved). It damps every
@@ -58,56 +68,56 @@ class SimConfig:
     terrain: Literal["flat", "potholes", "none"] = "flat"
     """Ground: ``flat`` plane z = 0; ``potholes`` 0.1 m checkerboard cells alternating 0 and -0.1 m
     over a 10 m x 10 m field centred on each robot's origin (flat at 0 outside); ``none`` no contact."""
-    pothole_cell: float = 0.1
+    pothole_cell: float = checked(0.1, POSITIVE)
     """Edge length of one pothole cell [m]."""
-    pothole_depth: float = 0.1
+    pothole_depth: float = checked(0.1, NON_NEGATIVE)
     """Depth of a pothole cell below the ground [m]."""
-    pothole_field: float = 10.0
+    pothole_field: float = checked(10.0, POSITIVE)
     """Edge length of the square pothole field [m]."""
-    static_friction: float = 1.0
+    static_friction: float = checked(1.0, NON_NEGATIVE)
     """Coulomb static friction coefficient between a node and the terrain [-]. A touching node is
     held by an elastic tangential anchor (stiffness = the normal contact stiffness) until the
     anchor force exceeds ``static_friction`` times the normal force; then it slides."""
-    dynamic_friction: float = 0.8
+    dynamic_friction: float = checked(0.8, NON_NEGATIVE)
     """Coulomb dynamic (sliding) friction coefficient [-]."""
-    contact_stiffness_factor: float = 2.0
+    contact_stiffness_factor: float = checked(2.0, POSITIVE)
     """Contact penalty stiffness per node, as a multiple of ``youngs_modulus * voxel_size`` [-]
     (k_n = factor * E * a [N/m]), so penetration in voxels is independent of the voxel size."""
-    contact_damping_ratio: float = 0.5
+    contact_damping_ratio: float = checked(0.5, NON_NEGATIVE)
     """Damping ratio of the node-terrain contact (normal and tangential) relative to the mass the
     contact carries: a soft node's own mass, a bone node's share of its bone's mass among the
     bone's touching nodes (``kernels/contact.py``) [-]."""
-    torque_limit: float | None = None
+    torque_limit: float | None = checked(None, POSITIVE)
     """Motor torque limit [N m]; None: the task's (``eco.tasks``: 6 N m, 10 N m on Potholes, the
     reference's), which a run fills in when it builds its simulations (``Task.sim_config``); a
     simulation built from a ``SimConfig`` alone uses ``DEFAULT_TORQUE_LIMIT``."""
-    joint_target_ke: float = 10.0
+    joint_target_ke: float = checked(10.0, NON_NEGATIVE)
     """PD proportional gain toward the target angle [N m / rad]; capped per hinge at
     0.09 I / dt^2 (omega dt <= 0.3) with I the hinge's effective inertia (armature included)."""
-    joint_target_kd: float = 0.1
+    joint_target_kd: float = checked(0.1, NON_NEGATIVE)
     """PD derivative gain on the joint velocity [N m s / rad]; capped at 0.25 I / dt."""
-    joint_limit_ke: float = 2000.0
+    joint_limit_ke: float = checked(2000.0, NON_NEGATIVE)
     """Penalty stiffness of the hinge limits [N m / rad] (Featherstone limit spring); capped at
     I / dt^2 (omega dt <= 1). Behind it, every substep puts a hinge that is still past its limit
     back on it and zeroes its outward rate (``kernels/joints.py: hinge_limit_stop``): the capped
     spring alone let the tissue of 16^3 limbs push hinges 0.16 rad past their limits."""
-    joint_limit_kd: float = 0.05
+    joint_limit_kd: float = checked(0.05, NON_NEGATIVE)
     """Penalty damping of the hinge limits [N m s / rad]; capped at 0.25 I / dt."""
-    joint_armature: float = 1.0e-4
+    joint_armature: float = checked(1.0e-4, NON_NEGATIVE)
     """Rotor inertia of each hinge motor [kg m^2] (Featherstone armature). It bounds the hinge's
     effective inertia from below, so that the PD and limit gains stay explicitly stable at the
     substep even for bones of a few voxels; it is negligible for bones of 100+ voxels."""
-    control_hz: float = 10.0
+    control_hz: float = checked(10.0, POSITIVE)
     """Control frequency [Hz]: actions are read once per control period."""
-    dt: float | None = None
+    dt: float | None = checked(None, POSITIVE)
     """Substep [s]; None derives it from the stiffest node: dt = safety * 2 / omega_max."""
-    dt_safety: float = 0.5
+    dt_safety: float = checked(0.5, SAFETY)
     """Safety factor on the explicit stability limit 2 / omega_max when ``dt`` is None [-]."""
-    mass_matrix_interval: int | None = None
+    mass_matrix_interval: int | None = checked(None, AT_LEAST_1)
     """Featherstone rebuilds the articulations' joint-space mass matrix (and its Cholesky factor)
     every this many substeps [-]; in between the last one is reused (1 is exact). None derives it
     from ``mass_matrix_max_age``: the largest interval whose reuse spans at most that long."""
-    mass_matrix_max_age: float = 1.0e-3
+    mass_matrix_max_age: float = checked(1.0e-3, POSITIVE)
     """Longest time a mass matrix is reused when ``mass_matrix_interval`` is None [s]. The reuse
     error grows with this age, not with the substep count (measured: free robots under random
     actions drift the same at one age whatever the dt; docs/benchmarks.md), on top of the
@@ -124,7 +134,7 @@ class SimConfig:
     (``kernels/momentum.py``). Without it the semi-implicit joint-space step leaks momentum at
     O(dt): at 4 cm voxels free robots (no gravity, no ground) under a +-1.4 rad square wave drifted
     0.22 m on average, up to 1.8 m, in 4 s, as much as they travel on the ground."""
-    start_gap: float = 0.001
+    start_gap: float = checked(0.001, NON_NEGATIVE)
     """Height of the lowest voxel's bottom face above the terrain at reset [m]."""
     low_height: float = 0.05
     """Height under which a voxel counts as "low" for the low-voxel fraction [m]."""
@@ -134,25 +144,28 @@ class SimConfig:
     springs, its neighbours looked up in its robot's box of cells (no per-spring buffer through
     memory: faster on GPUs); ``auto`` picks ``once`` on CPU and ``both_ends`` on CUDA. Same
     physics; results differ only by floating-point summation order."""
-    wrench_chunk: int = 64
+    wrench_chunk: int = checked(64, AT_LEAST_1)
     """Nodes per chunk of the bone-wrench reduction (its first level, one thread per chunk): a
     tiling of the device's work; another value changes only the order of the float sums."""
-    wrench_group: int = 32
+    wrench_group: int = checked(32, AT_LEAST_1)
     """Chunks per group of the reduction's middle level (one thread per group; a bone's groups are
     then added by one thread per bone): a tiling, like ``wrench_chunk``."""
-    wrench_threads: int = 1
+    wrench_threads: int = checked(1, AT_LEAST_1)
     """Threads per chunk of the reduction's first level: 1, one thread sums a chunk's nodes in
     order (``bone_wrench_partial``); more, a block of that many threads strides over the chunk
     and adds its lanes' sums in a tree (``bone_wrench_partial_block``; on the CPU a block is one
     thread, so the same bits as 1). Like the tiling, it changes only the order of the sums."""
-    fault_max_speed: float = 50.0
+    fault_max_speed: float = checked(50.0, POSITIVE)
     """A robot whose node or bone moves faster than this [m/s] is flagged as exploded."""
-    fault_max_distance: float = 50.0
+    fault_max_distance: float = checked(50.0, POSITIVE)
     """A robot whose node or bone is further than this from its origin [m] is flagged."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, construction=True)
 
     def _voxel(self) -> float:
         if self.voxel_size is None:
-            raise ValueError("SimConfig.voxel_size is None (the specs' voxel size): use the SimModel's config "
+            raise ConfigError("SimConfig.voxel_size is None (the specs' voxel size): use the SimModel's config "
                              "(``eco.sim.model.resolve_config(specs, config)``) or set voxel_size")
         return self.voxel_size
 
@@ -213,15 +226,20 @@ class SimConfig:
             return max(1, int(self.mass_matrix_interval))
         return max(1, int(math.floor(self.mass_matrix_max_age / self._requested_dt() + 1e-9)))
 
+    @property
+    def control_period(self) -> float:
+        """One control period [s]: 1 / ``control_hz``."""
+        return 1.0 / self.control_hz
+
     def substeps_per_period(self) -> int:
         """Substeps per control period: at least period / dt, rounded up to a multiple of
         2 (the double buffers return home) and of the mass-matrix interval (every captured period
         replays the same rebuild pattern)."""
-        period = 1.0 / self.control_hz
+        period = self.control_period
         multiple = math.lcm(2, self.effective_mass_matrix_interval())
         n = max(1, math.ceil(period / self._requested_dt() - 1e-9))
         return multiple * math.ceil(n / multiple)
 
     def substep_dt(self) -> float:
         """The substep actually used [s]: control period / substeps_per_period()."""
-        return 1.0 / self.control_hz / self.substeps_per_period()
+        return self.control_period / self.substeps_per_period()

@@ -65,7 +65,7 @@ class SimModel:
         """Substeps per control period."""
         self.dt: float = cfg.substep_dt()
         """Substep [s]."""
-        self.period: float = 1.0 / cfg.control_hz
+        self.period: float = cfg.control_period
         """Control period [s]."""
         self.mass_matrix_interval: int = cfg.effective_mass_matrix_interval()
         """Substeps between Featherstone's mass-matrix rebuilds."""

@@ -36,25 +36,38 @@ from typing import Any, Mapping
 
 import yaml
 
-from eco.config import ConfigError, from_dict, merge, to_dict
+from eco.config import NON_NEGATIVE, POSITIVE, ConfigError, check_fields, checked, from_dict, merge, one_of, rule, to_dict
 
 CONDITION_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9._-]{0,99}$")
 RESERVED_NAMES = frozenset({"logs", "sweep.yaml", "status.json"})
 """Names the sweep directory uses itself (``DIR/logs/``, ``DIR/sweep.yaml``, ``DIR/status.json``)."""
 
 
-class SweepError(ValueError):
+class SweepError(ConfigError):
     """The sweep file, or the sweep directory, is not usable; the one-line message says why and how to fix it."""
+
+
+PROGRAMS = {"run": "eco.run", "pretrain": "eco.run.pretrain"}
+"""Sweep ``program`` -> the module each trial runs."""
+
+#: ``SweepEntry.seeds``: a count of at least 1, or a non-empty list of distinct non-negative seeds.
+SEEDS = (rule(lambda v: not isinstance(v, int) or v >= 1, "must be at least 1 (a count of seeds)"),
+         rule(lambda v: isinstance(v, int) or len(v) > 0, "is an empty list; give a count or at least one seed"),
+         rule(lambda v: isinstance(v, int) or min(v) >= 0, "must hold non-negative seeds"),
+         rule(lambda v: isinstance(v, int) or len(set(v)) == len(v), "lists a seed twice"))
 
 
 @dataclasses.dataclass(frozen=True)
 class Resources:
     """What one trial takes from a Ray cluster (and, for ``num_cpus``, from the local pool)."""
 
-    num_cpus: float | None = None
+    num_cpus: float | None = checked(None, POSITIVE)
     """CPU cores per trial; None: the largest ``torch_threads`` of the conditions (1 by default)."""
-    num_gpus: float | None = None
+    num_gpus: float | None = checked(None, NON_NEGATIVE)
     """GPUs per trial; None: 1 when the trials run on cuda, else 0. Fractions share a GPU (Ray)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, construction=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -77,12 +90,12 @@ class SweepEntry:
     """Free text, kept in the resolved sweep file."""
     source: str = ""
     """Informational: the file a resolved sweep (``DIR/sweep.yaml``) was written from."""
-    program: str = "run"
+    program: str = checked("run", one_of(tuple(PROGRAMS)))
     """What each trial runs: ``run`` (``python -m eco.run``, RunConfig bases) or ``pretrain``
     (``python -m eco.run.pretrain``, PretrainConfig bases: the paper's pretraining sweeps)."""
     base: str | None = None
     """Base config of every condition without its own (relative to the sweep file)."""
-    seeds: int | list[int] = 1
+    seeds: int | list[int] = checked(1, *SEEDS)
     """Trials per condition (seeds 0..n-1) or the list of seeds (required)."""
     baseline: str | None = None
     """The condition the others are compared with (``eco.analysis``'s default ``--baseline``); None: every pair."""
@@ -92,6 +105,9 @@ class SweepEntry:
     """Condition name -> ``ConditionEntry``; the name is the condition's directory (required)."""
     resources: Resources = Resources()
     """What one trial takes."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, construction=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -118,10 +134,6 @@ class Condition:
         """The config of the trial with ``seed``, as ``python -m eco.run --seed`` (or
         ``eco.run.pretrain``) resolves it."""
         return config_loader(self.program)(merge(self.data, {"seed": seed}))
-
-
-PROGRAMS = {"run": "eco.run", "pretrain": "eco.run.pretrain"}
-"""Sweep ``program`` -> the module each trial runs."""
 
 
 def config_loader(program: str):
@@ -252,12 +264,12 @@ def _validate_run_config(name: str, base: Path, overrides: dict[str, Any], seeds
     for seed in seeds:
         try:
             resolved = config_from_dict(merge(data, {"seed": seed}))
-        except (ConfigError, ValueError, TypeError) as err:
+        except ConfigError as err:
             raise SweepError(f"{where}{' (seed ' + str(seed) + ')' if config is not None else ''}: {err}") from None
         config = config or resolved
     try:
         policy_config(config, int(config.policy.get("latent_dim", 32)))
-    except (ConfigError, ValueError, TypeError) as err:
+    except ConfigError as err:
         raise SweepError(f"{where}: {err}") from None
     if config.vae_checkpoint == "shipped":
         from eco.genome import CheckpointError, shipped_checkpoint
@@ -306,31 +318,13 @@ def _load_sweep(path: Path) -> Sweep:
         entry = from_dict(SweepEntry, data)
     except ConfigError as err:
         raise SweepError(str(err).replace("config key", "sweep key")) from None
-    if entry.program not in PROGRAMS:
-        raise SweepError(f"program: {entry.program!r} is not one of {', '.join(PROGRAMS)}")
     if "conditions" not in data:
         raise SweepError("missing key conditions (a mapping: condition name -> {base, overrides, description})")
     if not entry.conditions:
         raise SweepError("conditions is empty; name at least one condition")
     if "seeds" not in data:
         raise SweepError("missing key seeds (a count, e.g. 5 for seeds 0..4, or a list of seeds)")
-    if isinstance(entry.seeds, int):
-        if entry.seeds < 1:
-            raise SweepError(f"seeds: a count must be at least 1, got {entry.seeds}")
-        seeds = tuple(range(entry.seeds))
-    else:
-        seeds = tuple(entry.seeds)
-        if not seeds:
-            raise SweepError("seeds: the list is empty")
-        if any(s < 0 for s in seeds):
-            raise SweepError(f"seeds: seeds must be non-negative, got {list(seeds)}")
-        duplicate = next((s for s in seeds if seeds.count(s) > 1), None)
-        if duplicate is not None:
-            raise SweepError(f"seeds: seed {duplicate} is listed twice")
-    for key in ("num_cpus", "num_gpus"):
-        value = getattr(entry.resources, key)
-        if value is not None and (value < 0 or (key == "num_cpus" and value == 0)):
-            raise SweepError(f"resources.{key}: must be {'positive' if key == 'num_cpus' else 'non-negative'}, got {value}")
+    seeds = tuple(range(entry.seeds)) if isinstance(entry.seeds, int) else tuple(entry.seeds)
     common = expand_overrides(entry.overrides, "overrides")
     sweep_dir = path.resolve().parent
     default_base = _base_path(entry.base, sweep_dir, "base") if entry.base is not None else None

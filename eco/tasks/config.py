@@ -11,6 +11,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Literal
 
+from eco.config import NON_NEGATIVE, POSITIVE, between, check_fields, checked, invariant
+
 
 @dataclasses.dataclass(frozen=True)
 class FitnessConfig:
@@ -20,11 +22,11 @@ class FitnessConfig:
     """The registered task (``eco.tasks.names()``: flat Flat Ground, upright Upright Locomotion (flat
     ground, posture term), potholes Potholes, demo the pretraining reward); a run sets it from its
     ``task``."""
-    voxel_size: float = 0.01
+    voxel_size: float = checked(0.01, POSITIVE)
     """Progress is counted in voxels [m per voxel]."""
     reward_floor: float = -0.1
     """Lower bound of the per-step progress reward."""
-    still_threshold: float = 1e-3
+    still_threshold: float = checked(1e-3, NON_NEGATIVE)
     """A step in which the COM moves less than this [m] is punished."""
     still_penalty: float = -10.0
     """The reward of such a step."""
@@ -36,8 +38,11 @@ class FitnessConfig:
     """Voxels below this height [m] count as low (Upright)."""
     upright_fitness: Literal["continuous", "reference"] = "continuous"
     """Upright fitness form (see ``eco.tasks.upright``)."""
-    upright_scale: float = 0.25
+    upright_scale: float = checked(0.25, POSITIVE)
     """c of the continuous Upright fitness d * c / (f + c)."""
+
+    def __post_init__(self) -> None:
+        check_fields(self, construction=True)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,7 +59,7 @@ class DemoRewardConfig:
     act: float = 1e-4
     """w_act: weight of the action-smoothness penalty -||a_t - a_{t-1}||^2 [1/rad^2] (the paper's
     sweep: 1e-4, 5e-4)."""
-    eta_cos: float = 0.9
+    eta_cos: float = invariant(0.9, between(-1, 1, note=" (a cosine)"))
     """cos of the largest torso tilt still counted as upright (0.9: about 26 degrees). The paper
     gives no value."""
     h_min: float = 0.15
@@ -62,5 +67,4 @@ class DemoRewardConfig:
     demos' 0.20 m start). Used as given, whatever the voxel size."""
 
     def __post_init__(self) -> None:
-        if not -1.0 <= self.eta_cos <= 1.0:
-            raise ValueError(f"reward.eta_cos must be a cosine in [-1, 1], got {self.eta_cos}")
+        check_fields(self, construction=True)

@@ -40,7 +40,7 @@ class Demo(Task):
         """Eq. 10 under this task's weights for ``sim``'s joints and control period (``config`` unused)."""
         from eco.tasks.demo_reward import DemoReward  # torch, loaded where a reward is made
 
-        return DemoReward(self.weights, 1.0 / sim.model.config.control_hz, sim.layout.joint_robot)
+        return DemoReward(self.weights, sim.model.config.control_period, sim.layout.joint_robot)
 
     def episode_fitness(self, trajectory, config: FitnessConfig | None = None) -> np.ndarray:
         """The episode's return sum_t r_t of each robot, from ``trajectory.rewards`` (..., T)."""

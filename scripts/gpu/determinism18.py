@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[2]))  # the repository's
 
 from eco.config import replace
 from eco.policy.batch import GraphBatch
-from eco.policy.config import paper_policy_config
+from eco.policy.config import PolicyConfig
 from eco.policy.critic import Critic
 from eco.policy.mixture import MixturePolicy
 from eco.policy.segment import deterministic_segments
@@ -38,7 +38,7 @@ from eco.policy.synthetic import random_robot
 
 
 def _config(pooling: str, grid: int, experts: int):
-    config = paper_policy_config(experts)
+    config = PolicyConfig.paper(experts)
 
     def encoder(e):
         return replace(e, voxel_pooling=pooling, grid_cells=grid)

@@ -45,7 +45,7 @@ def main() -> int:
     quiet_warp()
     torch.set_num_threads(1)
     config = load_run_config(None, {"device": args.device, "voxel_samples": 128})
-    specs = synthetic_robots(args.robots, config.grid, seed=0, voxel_size=config.resolved_voxel_size)
+    specs = synthetic_robots(args.robots, config.grid, seed=0, voxel_size=config.voxel_size)
     sim = build_simulation(specs, config.sim, device=args.device)
     sim.reset()
     sample = fixed_voxel_sample(sim, config.voxel_samples, voxel_sample_generator(np.random.default_rng(0)))

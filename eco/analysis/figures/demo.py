@@ -19,6 +19,7 @@ from eco.analysis.figures.common import (DEMO_REFERENCE_COLOR, FigureResult, ban
 from eco.analysis.figures.fitness import cumulative_fitness, field_phrase
 from eco.analysis.load import Condition, Sweep
 from eco.analysis.stats import BootstrapSettings, mean_ci
+from eco.morph.spec import design_voxel_size
 
 
 @dataclasses.dataclass
@@ -68,7 +69,7 @@ def plot_demo(group: DemoGroup, settings: BootstrapSettings, colors: dict[str, s
     references = {}
     for t in group.variants[0].trials if group.variants else []:
         grid = t.grid or (t.labels(0).shape[1] if t.labels(0) is not None else None)
-        voxel = t.voxel_size or (0.64 / grid if grid else None)
+        voxel = t.voxel_size or (design_voxel_size(grid) if grid else None)
         if grid and voxel and (grid, voxel) not in references:
             references[(grid, voxel)] = demo_reference(group.demo, grid, voxel)
     metrics = [("effective_limb_count", "effective limb count $N_{eff}$", "E"),

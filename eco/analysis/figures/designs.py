@@ -21,7 +21,7 @@ from eco.analysis.figures.common import BONE_COLORS, DPI, SOFT_ALPHA, SOFT_COLOR
 from eco.analysis.figures.fitness import field_phrase
 from eco.analysis.figures.routing import representative
 from eco.analysis.load import Trial
-from eco.morph import compile_robot
+from eco.morph import compile_robot, design_voxel_size
 
 #: Largest grid drawn at full resolution; larger ones are coarsened by an integer factor.
 DRAW_GRID = 32
@@ -184,7 +184,7 @@ def plot_top_designs(trial: Trial, condition_text: str, out: Path, name: str, to
                          fontsize=8, color="0.5")
                 continue
             ax = fig.add_axes((x0, y0 + 0.17 * h, w, 0.72 * h), projection="3d")
-            draw_design(ax, part_grid(labels[i], voxel or 0.64 / grid))
+            draw_design(ax, part_grid(labels[i], voxel or design_voxel_size(grid)))
             ax.set_rasterized(True)
             fig.text(x0 + 0.03 * w, y0 + 0.93 * h, f"{tag}", fontsize=9, fontweight="bold", va="center")
             fig.text(x0 + 0.16 * w, y0 + 0.93 * h, f"#{j + 1}  fitness {gen.fitness[i]:.3f}", fontsize=7, va="center")
@@ -239,7 +239,7 @@ def rollout_colors(trial: Trial, generation: int, rollout: dict[str, np.ndarray]
     if index is not None and "voxel_coords" in rollout:
         grids = trial.labels(generation)
         if grids is not None and 0 <= index < grids.shape[0]:
-            spec = compile_robot(grids[index], trial.voxel_size or 0.64 / grids.shape[1])
+            spec = compile_robot(grids[index], trial.voxel_size or design_voxel_size(grids.shape[1]))
             if spec and np.array_equal(spec.voxel_coords, rollout["voxel_coords"]):
                 owner = spec.voxel_bone
     return part_colors(np.asarray(owner))

@@ -18,6 +18,7 @@ import numpy as np
 from eco.analysis.figures.common import FigureResult, save
 from eco.analysis.figures.designs import draw_design, part_grid
 from eco.analysis.load import Sweep, _nested
+from eco.morph.spec import design_voxel_size
 
 #: Latent dimensions shown in panel C (the paper shows 32 of 512).
 SHOWN_DIMENSIONS = 32
@@ -34,7 +35,7 @@ def prior_demos(sweep: Sweep) -> tuple[list[str], int, float, str, int] | None:
         return None
     first = trials[0]
     grid = first.grid or 16
-    voxel = first.voxel_size or 0.64 / grid
+    voxel = first.voxel_size or design_voxel_size(grid)
     checkpoint = str(first.config.get("vae_checkpoint") or "shipped")
     count = int(_nested(first.config, "demo.prior_count", 128) or 128)
     used = list(dict.fromkeys(t.demo_name for t in trials))

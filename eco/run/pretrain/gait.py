@@ -38,6 +38,7 @@ import torch
 
 from eco.policy.config import ACTION_ANGLES
 from eco.run.pretrain.config import GaitWarmStart
+from eco.sim.config import control_steps
 from eco.tasks.demo_reward import TERMS, DemoReward, weighted_terms
 
 
@@ -115,7 +116,7 @@ def score_gaits(spec, gaits: list[OpenLoopGait], config, steps: int) -> list[dic
     com1 = obs.robot_com.double().cpu().numpy()
     frozen = obs.robot_frozen.cpu().numpy().astype(bool)
     trajectory = SimpleNamespace(root_pose=np.stack(poses, axis=1), actions=np.stack(angles))
-    reward = DemoReward(config.reward, 1.0 / config.sim.control_hz, joint_robot)
+    reward = DemoReward(config.reward, config.sim.control_period, joint_robot)
     components = reward.episode_components(trajectory.root_pose, trajectory.actions)
     terms = weighted_terms(components, config.reward)
     total = sum(terms[name] for name in TERMS)
@@ -132,7 +133,7 @@ def search_gait(spec, config) -> tuple[OpenLoopGait, dict[str, Any]]:
     summary of the search: the winner's score, the candidates' return quantiles, cost."""
     settings = config.warm_start
     rng = np.random.default_rng(warm_start_seeds(config.seed)[0])
-    steps = max(1, round(settings.search_seconds * config.sim.control_hz))
+    steps = control_steps(settings.search_seconds, config.sim.control_hz)
     wall, cpu = time.perf_counter(), time.process_time()
     gaits, scores = [], []
     remaining = settings.candidates
@@ -206,7 +207,7 @@ def imitate(run) -> dict[str, Any]:
     wall, cpu = time.perf_counter(), time.process_time()
     gait, search = search_gait(run.spec, config)
     _, noise_seed, batch_seed = warm_start_seeds(config.seed)
-    steps = max(1, round(settings.imitation_seconds * config.sim.control_hz))
+    steps = control_steps(settings.imitation_seconds, config.sim.control_hz)
     samples, _trajectory = imitation_rollout(run, gait, steps, np.random.default_rng(noise_seed))
     pool = samples.valid_index
     if len(pool) == 0:

@@ -104,7 +104,7 @@ def _rollout_summary(trajectory, config: PretrainConfig, joint_robot: np.ndarray
     """Per-episode means over the robots that did not freeze: return, each weighted term's episode
     sum, each component's per-step mean, torso and whole-body forward displacement [m], upright
     fraction (the paper's test), torso height [m]."""
-    period = 1.0 / config.sim.control_hz
+    period = config.sim.control_period
     components = DemoReward(config.reward, period, joint_robot).episode_components(trajectory.root_pose, trajectory.actions)
     terms = weighted_terms(components, config.reward)
     alive = ~np.asarray(trajectory.frozen, dtype=bool)
@@ -140,7 +140,7 @@ class Pretraining:
         self.dir = run_dir
         self.seeds = prepare_process(config)  # device check, torch threads, seeds, global streams
         self.latent_dim = int(load_run_vae(config).latent_mean.shape[0])
-        self.spec = compile_robot(demo_design(config.demo, config.grid), voxel_size=config.resolved_voxel_size)
+        self.spec = compile_robot(demo_design(config.demo, config.grid), voxel_size=config.voxel_size)
         if not self.spec:
             raise ConfigError(f"demo {config.demo} does not compile at grid {config.grid}: {self.spec.reason.value}")
         single = dataclasses.replace(policy_config(config, self.latent_dim), expert_count=1)
@@ -187,7 +187,7 @@ class Pretraining:
         # everything that can refuse the config (device, demo body, VAE) runs before the directory is created
         return start_run_directory(out, lambda run_dir: cls(config, run_dir), lambda run: dict(
             kind="pretrain", command=command, demo=config.demo, joint_count=int(run.spec.joint_count), grid=config.grid,
-            voxel_size=config.resolved_voxel_size))
+            voxel_size=config.voxel_size))
 
     @classmethod
     def resume(cls, path: str | Path, device: str | None = None) -> "Pretraining":

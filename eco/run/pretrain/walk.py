@@ -59,13 +59,14 @@ def walk_report(expert_path: str | Path, demo: str, grid: int = 16, robots: int 
     """Roll out the expert, zero action and a random policy; see the module docstring."""
     from eco.env.observe import fixed_voxel_sample, observation_batch
     from eco.morph import compile_robot, demo_design
+    from eco.morph.spec import design_voxel_size
     from eco.policy import GraphTransformerExpert, action_angles
-    from eco.sim import SimConfig, build_simulation
+    from eco.sim import SimConfig, build_simulation, control_steps
 
-    voxel_size = 0.64 / grid
+    voxel_size = design_voxel_size(grid)
     spec = compile_robot(demo_design(demo, grid), voxel_size=voxel_size)
     sim = build_simulation([spec] * robots, SimConfig(voxel_size=voxel_size, terrain="flat"), device=device)
-    steps = round(seconds * sim.model.config.control_hz)
+    steps = control_steps(seconds, sim.model.config.control_hz)
     joints = int(sim.layout.joint_robot.shape[0])
     expert = GraphTransformerExpert.load(expert_path).to(device).eval()
     sim.reset()

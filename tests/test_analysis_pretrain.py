@@ -6,6 +6,7 @@ import pytest
 import yaml
 
 from eco.analysis.pretrain import load_pretrain_sweep, main, select, selection_json
+from eco.rundata import IterationRecord
 
 
 def _validation(move: float, ret: float, upright: float, kept: bool = False) -> dict:
@@ -25,7 +26,7 @@ def _trial(root, condition, seed, validations, stand=0.01, warm=None, iterations
     lines = []
     for i in range(1, iterations + 1):
         v = validations.get(i)
-        lines.append(json.dumps({"iteration": i, "generation": i - 1, "validation": v, "cpu_seconds": 60.0 * i}))
+        lines.append(IterationRecord.new(iteration=i, generation=i - 1, validation=v, cpu_seconds=60.0 * i).to_json_line())
     path.joinpath("history.jsonl").write_text("\n".join([*lines, *extra_lines]) + "\n")
     if warm is not None:
         path.joinpath("warm_start.json").write_text(json.dumps({"validation": warm}))

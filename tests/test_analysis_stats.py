@@ -147,20 +147,22 @@ def test_the_planned_reading_is_the_claims_table_value(tmp_path):
 
 def test_search_spread_reads_sigma_per_generation(tmp_path):
     """The latent-spread figure's data: each trial's recorded CMA-ES sigma per generation; none recorded, a line."""
-    import json as _json
+    import dataclasses
 
     from eco.analysis.figures.latent import plot_search_spread, search_spread
     from eco.analysis.load import load_sweeps
     from eco.analysis.synthetic import write_sweep
+    from eco.rundata import GenerationRecord
 
     root = write_sweep(tmp_path / "s", {"flat-moe4": dict(generations=3, population=4)}, seeds=2)
     paths = [root / "flat-moe4" / f"seed-{seed}" / "history.jsonl" for seed in (0, 1)]
-    records = [[_json.loads(line) for line in path.read_text().splitlines()] for path in paths]
-    for path, rows in zip(paths, records):
-        path.write_text("".join(_json.dumps({k: v for k, v in r.items() if k != "sigma"}) + "\n" for r in rows))
+    records = [[GenerationRecord.from_json_line(line) for line in path.read_text().splitlines()] for path in paths]
+    for path, rows in zip(paths, records):  # lines without sigma (an older eco's)
+        path.write_text("".join(dataclasses.replace(r, absent=r.absent | {"sigma"}).to_json_line() + "\n" for r in rows))
     assert isinstance(plot_search_spread(load_sweeps([root]), BootstrapSettings(n_resamples=199), {}, tmp_path), str)
     for seed, (path, rows) in enumerate(zip(paths, records)):
-        path.write_text("".join(_json.dumps(dict(r, sigma=1.0 + 0.1 * r["generation"] + seed)) + "\n" for r in rows))
+        path.write_text("".join(dataclasses.replace(r, sigma=1.0 + 0.1 * r.generation + seed).to_json_line() + "\n"
+                                for r in rows))
     _, length, values = search_spread(load_sweeps([root]), "flat")
     assert length == 3
     np.testing.assert_allclose(values["flat-moe4"], [[1.0, 1.1, 1.2], [2.0, 2.1, 2.2]])

@@ -60,7 +60,8 @@ ROOT = Path(__file__).resolve().parents[1]
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("eco",),  # the package's face: its version, nothing imported
     ("eco.files", "eco.provenance", "eco.config"),  # atomic files, provenance, the config schema
-    ("eco.statefile", "eco.cli"),  # state files (eco.files), the command-line convention (eco.config)
+    ("eco.statefile", "eco.cli", "eco.rundata"),  # state files (eco.files), the command-line convention (eco.config),
+    # run records: history lines and generation files (eco.files)
     ("eco.morph",),  # numpy only: label grids -> RobotSpec
     ("eco.genome", "eco.kernels"),  # the VAE genome; the Warp kernels
     ("eco.sim",),

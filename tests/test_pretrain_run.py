@@ -32,8 +32,8 @@ def straight(tmp_path_factory):
 
     def step_and_keep_weights():
         record = step()
-        if record["validation"] is not None:
-            VALIDATED_WEIGHTS[record["iteration"]] = {k: v.detach().clone() for k, v in run.policy.experts[0].state_dict().items()}
+        if record.validation is not None:
+            VALIDATED_WEIGHTS[record.iteration] = {k: v.detach().clone() for k, v in run.policy.experts[0].state_dict().items()}
         return record
 
     run.step = step_and_keep_weights  # run() calls self.step(); what it computes and writes is unchanged

@@ -13,6 +13,7 @@ import numpy as np
 
 from eco.morph import compile_robot, demo_design, demo_names, effective_limb_count, generate_body_plans, mass_bias_magnitude
 from eco.run.rundir import RunDirectory
+from eco.rundata import GenerationRecord
 
 
 def _rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -101,16 +102,16 @@ def write_demo_run(path: str | Path, *, grid: int = 16, generations: int = 3, po
             run.save_rollout(g, index=np.int64(best), **fake_rollout(specs[best]))
         finite = fitness[np.isfinite(fitness)]
         usage = routing.mean(axis=0)
-        run.append_history({
-            "generation": g,
-            "best_fitness": float(finite.max()),
-            "mean_fitness": float(finite.mean()),
-            "best_index": best,
-            "valid_fraction": float(valid.mean()),
-            "effective_limb_count": float(np.nanmean([effective_limb_count(s) for s in specs if s])),
-            "mass_bias": float(np.nanmean([mass_bias_magnitude(s) for s in specs if s])),
-            "expert_usage": usage.tolist(),
-            "gate_entropy": float(-(routing * np.log(routing)).sum(axis=1).mean()),
-        })
+        run.append_history(GenerationRecord.new(
+            generation=g,
+            best_fitness=float(finite.max()),
+            mean_fitness=float(finite.mean()),
+            best_index=best,
+            valid_fraction=float(valid.mean()),
+            effective_limb_count=float(np.nanmean([effective_limb_count(s) for s in specs if s])),
+            mass_bias=float(np.nanmean([mass_bias_magnitude(s) for s in specs if s])),
+            expert_usage=usage.tolist(),
+            gate_entropy=float(-(routing * np.log(routing)).sum(axis=1).mean()),
+        ))
     run.write_status(status=status)
     return run

@@ -5,7 +5,7 @@ compiled only when it is asked for (``Generation.specs()`` is a lazy sequence), 
 file whose arrays would exceed ``MAX_GENERATION_BYTES`` decompressed or ``MAX_DESIGNS`` designs
 is not loaded (a note says so): such a file is not one ``python -m eco.run`` writes.
 
-numpy, eco.morph and eco.run.rundir only (never eco.rl / eco.evo).
+numpy, eco.morph, eco.rundata and eco.run.rundir only (never eco.rl / eco.evo).
 """
 
 from __future__ import annotations
@@ -28,6 +28,8 @@ from eco.morph import compile_robot
 from eco.morph.compiler import check_label_grid
 from eco.morph.spec import FIRST_BONE, MAX_BONE_LABELS
 from eco.run.rundir import RunDirectory, RunDirectoryError
+from eco.rundata import NUMBER_FIELDS, HistoryLineError, parse_history_line
+from eco.rundata import is_number as _is_number
 
 __all__ = ["Generation", "RunView", "RunDirectoryError", "read_history_lines", "check_generation_arrays", "check_rollout"]
 
@@ -83,15 +85,6 @@ def generation_file_size(path: Path) -> tuple[int, int]:
                 designs = int(shape[0])
     return total, designs
 
-#: History fields the page plots or prints: each must be a number (or null).
-NUMBER_FIELDS = ("best_fitness", "mean_fitness", "mean_peak_fitness", "valid_fraction", "sigma",
-                 "effective_limb_count", "mass_bias")
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
 def _first_line(err: BaseException) -> str:
     return " ".join(str(err).split()) or type(err).__name__
 
@@ -120,24 +113,17 @@ def read_history_lines(path: Path, being_written: bool = True) -> tuple[list[dic
             continue
         last = number == len(lines)  # no newline after it: maybe being written
         try:
-            record = json.loads(line.decode("utf-8"))
+            record = parse_history_line(line)
         except UnicodeDecodeError:
             notes.append(f"{name} line {number} is not UTF-8 text; it is skipped.")
             continue
-        except ValueError:
-            if not (last and being_written):
+        except HistoryLineError as err:
+            if err.kind != "json":
+                notes.append(f"{name} line {number} {err}; it is skipped.")
+            elif not (last and being_written):
                 notes.append(f"{name} line {number} is not valid JSON{' (cut off)' if last else ''}; it is skipped.")
             continue
-        if not isinstance(record, dict):
-            notes.append(f"{name} line {number} is a JSON {type(record).__name__}, not a record; it is skipped.")
-            continue
-        if strip_digest(record) is False:
-            notes.append(f"{name} line {number} does not match its digest (damaged); it is skipped.")
-            continue
-        generation = record.get("generation")
-        if isinstance(generation, bool) or not isinstance(generation, int) or generation < 0:
-            notes.append(f"{name} line {number} has generation {generation!r}, not a generation number; it is skipped.")
-            continue
+        generation = record["generation"]
         bad = [k for k in NUMBER_FIELDS if record.get(k) is not None and not _is_number(record[k])]
         for key in bad:
             record[key] = None

@@ -44,6 +44,7 @@ import numpy as np
 from eco.analysis.figures.common import generation_points
 from eco.analysis.figures.designs import pick_trial
 from eco.analysis.load import Trial, load_sweeps
+from eco.rundata import read_generation_arrays, write_generation_arrays
 
 #: Designs per figure generation whose label grids and latents are kept (the figure's ``top``).
 TOP = 5
@@ -129,12 +130,11 @@ def _in_record(array: np.ndarray, value) -> bool:
 
 
 def _slim_generation(source: Path, target: Path, shown: set[int] | None, full_latents: bool, record: dict) -> None:
-    with np.load(source, allow_pickle=False) as data:
-        arrays = {k: np.asarray(data[k]) for k in data.files if k not in DROPPED}
-        # arrays the history record holds exactly are not stored twice
-        arrays = {k: v for k, v in arrays.items() if not _in_record(v, record.get(k))}
-        labels = np.asarray(data["labels"]) if "labels" in data.files else None
-        latents = np.asarray(data["latents"]) if "latents" in data.files else None
+    data = read_generation_arrays(source)
+    arrays = {k: v for k, v in data.items() if k not in DROPPED}
+    # arrays the history record holds exactly are not stored twice
+    arrays = {k: v for k, v in arrays.items() if not _in_record(v, record.get(k))}
+    labels, latents = data.get("labels"), data.get("latents")
     if latents is not None and latents.ndim == 2:
         if full_latents:
             arrays["latents"] = latents
@@ -146,8 +146,7 @@ def _slim_generation(source: Path, target: Path, shown: set[int] | None, full_la
             if 0 <= i < labels.shape[0]:
                 slim[i] = labels[i]
         arrays["labels"] = slim
-    target.parent.mkdir(parents=True, exist_ok=True)
-    np.savez_compressed(target, **arrays)
+    write_generation_arrays(target, **arrays)
 
 
 def _copy(source: Path, target: Path) -> None:

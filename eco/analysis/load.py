@@ -16,15 +16,14 @@ from __future__ import annotations
 
 import dataclasses
 import gzip
-import json
 import re
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
-from eco.files import strip_digest
 from eco.run.rundir import CONFIG_FILE, HISTORY_FILE, RunDirectory, RunDirectoryError
+from eco.rundata import HistoryLineError, parse_history_line, read_generation_arrays
 
 __all__ = ["Condition", "GenerationData", "Sweep", "Trial", "load_sweeps", "load_trial"]
 
@@ -198,8 +197,7 @@ class Trial:
         z = None
         path = self.dir.generation_path(generation)
         try:
-            with np.load(path, allow_pickle=False) as data:
-                z = np.asarray(data["latents"], dtype=np.float64)
+            z = np.asarray(read_generation_arrays(path, keys=("latents",), require=("latents",))["latents"], dtype=np.float64)
             if z.ndim != 2:
                 raise ValueError(f"latents have shape {z.shape}, expected (n, d)")
         except Exception as err:  # missing, truncated, no such key: a note, not a crash
@@ -212,8 +210,7 @@ class Trial:
         """Label grids of a generation, shape (n, G, G, G), uint8; None (with a note) when unreadable."""
         path = self.dir.generation_path(generation)
         try:
-            with np.load(path, allow_pickle=False) as data:
-                labels = np.asarray(data["labels"])
+            labels = read_generation_arrays(path, keys=("labels",), require=("labels",))["labels"]
             if labels.ndim != 4:
                 raise ValueError(f"labels have shape {labels.shape}, expected (n, G, G, G)")
             return labels
@@ -227,8 +224,7 @@ class Trial:
         if not path.is_file():
             return None
         try:
-            with np.load(path, allow_pickle=False) as data:
-                out = {k: np.asarray(data[k]) for k in data.files}
+            out = read_generation_arrays(path)
             for key in ("com", "offset", "labels"):
                 if key not in out:
                     raise ValueError(f"it has no {key!r} array")
@@ -319,11 +315,9 @@ class Trial:
             if not line.strip():
                 continue
             try:
-                record = json.loads(line)
-                if strip_digest(record) is False:
-                    raise ValueError("the line does not match its digest")
-                g = int(record["generation"])
-            except Exception:
+                record = parse_history_line(line)
+                g = record["generation"]
+            except HistoryLineError:
                 # the last line of a run being written may be partial: not worth a note
                 if number < len(lines) or text.endswith("\n") or not self.running:
                     bad.append(number)
@@ -341,12 +335,7 @@ class Trial:
         path = self.dir.generation_path(g)
         if on_disk:
             try:
-                with np.load(path, allow_pickle=False) as data:
-                    for key in data.files:
-                        if key not in ("labels", "latents", "reason"):
-                            arrays[key] = np.asarray(data[key])
-                    if "labels" not in data.files:
-                        raise ValueError("it has no label grids")
+                arrays = read_generation_arrays(path, skip=("labels", "latents", "reason"), require=("labels",))
             except Exception as err:
                 self.notes.append(f"{self._rel(path)}: cannot be read ({_short(err)}); using its history record")
                 arrays = {}

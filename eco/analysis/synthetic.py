@@ -16,6 +16,7 @@ from typing import Callable
 import numpy as np
 
 from eco.morph import compile_robot, demo_design, demo_names, effective_limb_count, mass_bias_magnitude, revoxelize
+from eco.rundata import GenerationRecord, generation_name, write_generation_arrays
 
 __all__ = ["planar_path", "write_sweep", "write_trial"]
 
@@ -141,18 +142,18 @@ def write_trial(
             peak_fit = fit + 0.05  # the peak over an episode is at least its final value
             arrays["peak_fitness"] = peak_fit
             record["peak_fitness"] = [None if not np.isfinite(v) else float(v) for v in peak_fit]
-        np.savez_compressed(path / "generations" / f"gen_{g:05d}.npz", **arrays)
+        write_generation_arrays(path / "generations" / generation_name(g), **arrays)
         spec = specs[best]
         frames = rollout_frames
         com = np.stack([np.linspace(0, 0.3, frames), np.zeros(frames), np.full(frames, 0.2)], axis=1)
         base = spec.voxel_positions - spec.voxel_positions.mean(axis=0)
         wobble = 0.01 * np.sin(np.linspace(0, 2 * np.pi, frames))[:, None, None]
         offset = (base[None] + wobble * np.array([0.0, 0.0, 1.0])).astype(np.float16)
-        np.savez_compressed(path / "rollouts" / f"gen_{g:05d}.npz", index=np.int64(best), com=com.astype(np.float32),
-                            offset=offset, labels=spec.voxel_labels, voxel_coords=spec.voxel_coords,
-                            frame_dt=np.float64(0.1))
-        history.append(record)
-    (path / "history.jsonl").write_text("".join(json.dumps(r) + "\n" for r in history))
+        write_generation_arrays(path / "rollouts" / generation_name(g), index=np.int64(best), com=com.astype(np.float32),
+                                offset=offset, labels=spec.voxel_labels, voxel_coords=spec.voxel_coords,
+                                frame_dt=np.float64(0.1))
+        history.append(GenerationRecord.new(**record))
+    (path / "history.jsonl").write_text("".join(r.to_json_line() + "\n" for r in history))
     return path
 
 

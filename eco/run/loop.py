@@ -35,7 +35,8 @@ from eco.run.process import (check_device, create_run_directory, prepare_process
                              rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
                              tensorboard_writer)
 from eco.run.progress import Progress
-from eco.run.rundir import RunDirectory, history_line
+from eco.rundata import GenerationRecord
+from eco.run.rundir import RunDirectory
 
 CHECKPOINT_VERSION = 2
 CHECKPOINT_FORMAT = "eco.run.checkpoint/2"
@@ -196,7 +197,7 @@ class Run:
             self._writer = tensorboard_writer(self.dir.tensorboard_path, self.generation)
         return self._writer or None
 
-    def step(self, progress: Progress | None = None) -> dict[str, Any]:
+    def step(self, progress: Progress | None = None) -> GenerationRecord:
         """Run one generation; returns its history record."""
         g = self.generation
         start = time.perf_counter()
@@ -210,7 +211,8 @@ class Run:
         self._write(g, latents, population, result, record)
         return record
 
-    def _record(self, g: int, latents, population: int, result: GenerationResult, wall: float) -> dict[str, Any]:
+    def _record(self, g: int, latents, population: int, result: GenerationResult, wall: float) -> GenerationRecord:
+        """The generation's history record (``wall``: its wall time [s])."""
         fitness = result.raw_fitness
         finite = fitness[np.isfinite(fitness)]
         peak = result.peak_fitness[result.valid]
@@ -240,9 +242,9 @@ class Run:
             "seconds": dict(result.seconds, total=wall),
         }
         record.update(routing_summary(result.routing))
-        return record
+        return GenerationRecord.new(**record)
 
-    def _write(self, g: int, latents, population: int, result: GenerationResult, record: dict[str, Any]) -> None:
+    def _write(self, g: int, latents, population: int, result: GenerationResult, record: GenerationRecord) -> None:
         self.dir.save_generation(
             g,
             latents=latents.astype(np.float32),
@@ -259,7 +261,7 @@ class Run:
             mass_bias=result.mass_bias,
             **{k: getattr(result, k) for k in ("mass_bias_m", "mass_bias_fraction") if getattr(result, k) is not None},
             joint_count=result.joint_count,
-            record=np.asarray(history_line(record)),  # the history line, so that a lost one is rebuilt exactly
+            record=np.asarray(record.to_json_line()),  # the history line, so that a lost one is rebuilt exactly
         )
         if result.rollout is not None:
             self.dir.save_rollout(g, index=np.int64(result.best), **result.rollout)
@@ -268,14 +270,14 @@ class Run:
         if writer is not None:
             for key in ("best_fitness", "mean_fitness", "mean_peak_fitness", "valid_fraction", "sigma", "gate_entropy", "effective_limb_count", "mass_bias", "mass_bias_m", "mass_bias_fraction"):
                 if record.get(key) is not None:
-                    writer.add_scalar(f"evo/{key}", record[key], g)
-            for k, usage in enumerate(record["expert_usage"]):
-                writer.add_scalar(f"routing/expert_{k}", usage, g)
-            if record["ppo"]:
-                for key, value in record["ppo"][-1].items():
+                    writer.add_scalar(f"evo/{key}", record.get(key), g)
+            for k, usage in enumerate(record.expert_usage):  # None: NaN in the record (JSON null)
+                writer.add_scalar(f"routing/expert_{k}", float("nan") if usage is None else usage, g)
+            if record.ppo:
+                for key, value in record.ppo[-1].items():
                     if isinstance(value, (int, float)) and np.isfinite(value):
                         writer.add_scalar(f"ppo/{key}", value, g)
-            for key, value in record["seconds"].items():
+            for key, value in record.seconds.items():
                 writer.add_scalar(f"seconds/{key}", value, g)
             writer.flush()
         self._save_checkpoint()
@@ -291,10 +293,10 @@ class Run:
         try:
             while self.generation < self.config.generations:
                 record = self.step(progress)
-                best = record["best_fitness"]
+                best = record.best_fitness
                 unit = tasks.get(self.config.task).fitness_unit
                 head = f"best {best:.4f}{' ' + unit if unit else ''}" if best is not None else "no valid design"
-                progress.generation_done(f"{head}, valid {record['valid_fraction']:.2f}")
+                progress.generation_done(f"{head}, valid {record.valid_fraction:.2f}")
         except BaseException as err:
             full = self.dir.stop_for(err, resume=f"python -m eco.run --resume {self.dir.path}")
             if full is not None:

@@ -55,6 +55,9 @@ One writer per run: ``Run.start`` and ``Run.resume`` hold an OS lock on ``.lock`
 when the process ends, however it ends); a second writer is refused with the holder's pid and
 host. A new run directory is built as a hidden sibling ``.NAME.creating-XXXX`` and renamed into
 place once its config and status are written, so a kill never leaves a half-made directory.
+The records and array files themselves are read and written by ``eco.rundata`` (the typed
+``GenerationRecord``, ``parse_history_line``, ``write_generation_arrays`` / ``read_generation_arrays``);
+this module owns the directory: paths, lock, status, and the repair of history.jsonl on resume.
 numpy only: the viewer imports this module.
 """
 
@@ -71,8 +74,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from eco.files import (append_line, atomic_savez, atomic_write_json, atomic_write_text, fsync_directory, strip_digest,
-                       to_json_line, umask, with_digest)
+from eco.files import append_line, atomic_write_json, atomic_write_text, fsync_directory, strip_digest, umask, with_digest
+from eco.rundata import (LIST_FIELDS, NUMBER_FIELDS, GenerationRecord, HistoryLineError, LineRecord,  # noqa: F401
+                         generation_name,
+                         history_line, parse_history_line, read_generation_arrays, record_from_arrays, stored_record,
+                         well_typed, write_generation_arrays)
 
 CONFIG_FILE = "config.yaml"
 STATUS_FILE = "run.json"
@@ -85,17 +91,6 @@ SUBDIRS = ("generations", "rollouts", "checkpoints")
 
 class RunDirectoryError(ValueError):
     """A path is not a usable run directory; the message says why and what to do."""
-
-
-def generation_name(generation: int) -> str:
-    return f"gen_{generation:05d}.npz"
-
-
-def history_line(record: dict[str, Any]) -> str:
-    """The history line of ``record``: ``to_json_line`` with its digest (``eco.files.with_digest``).
-    What the loop appends to history.jsonl and keeps as the record's copy (``generations/gen_G.npz``,
-    a pretraining's ``records/``)."""
-    return to_json_line(with_digest(record))
 
 
 class RunLock:
@@ -391,12 +386,10 @@ class RunDirectory:
             if not line.strip():
                 continue
             try:
-                record = json.loads(line)
-            except (json.JSONDecodeError, RecursionError):
+                record = parse_history_line(line)
+            except HistoryLineError:
                 record = None
-            generation = record.get("generation") if isinstance(record, dict) else None
-            if isinstance(generation, int) and not isinstance(generation, bool) and generation >= 0 \
-                    and strip_digest(record) is not False and well_typed(record):
+            if record is not None and well_typed(record):
                 intact.append((number, line, record))
             else:
                 damaged.append((number, line))
@@ -407,10 +400,16 @@ class RunDirectory:
         partial last one) is skipped without losing the records after it."""
         return [record for _, _, record in self.scan_history()[0]]
 
-    def append_history(self, record: dict[str, Any]) -> None:
-        """Append one record's line (``history_line``: with its digest) and fsync it (before the
-        checkpoint that counts it is written)."""
-        append_line(self.history_path, history_line(record))
+    def read_records(self, kind: type[LineRecord] = GenerationRecord) -> list[LineRecord]:
+        """``read_history`` as typed records: ``eco.rundata.GenerationRecord`` (a run's),
+        ``IterationRecord`` (a pretraining's) or ``LineRecord`` (generation and best fitness of either)."""
+        return [kind.from_dict(record) for record in self.read_history()]
+
+    def append_history(self, record: "LineRecord | dict[str, Any]") -> None:
+        """Append one record's line (``LineRecord.to_json_line``: with its digest) and fsync it
+        (before the checkpoint that counts it is written)."""
+        line = record.to_json_line() if isinstance(record, LineRecord) else history_line(record)
+        append_line(self.history_path, line)
 
     def truncate_history(self, generations: int,
                          rebuild: Callable[[int], tuple[dict[str, Any] | None, str]] | None = None,
@@ -482,34 +481,28 @@ class RunDirectory:
             arrays = self.load_generation(generation)
         except Exception as err:  # noqa: BLE001 (a damaged npz: zip, header or value errors of any kind)
             return None, f"{path} cannot be read ({type(err).__name__})"
-        text = arrays.get("record")
-        if text is not None and text.dtype.kind == "U" and text.ndim == 0:
-            try:
-                record = json.loads(str(text))
-            except (json.JSONDecodeError, RecursionError):
-                record = None
-            if isinstance(record, dict) and strip_digest(record) is not False and record.get("generation") == generation \
-                    and well_typed(record):
-                return record, "exact"
+        record = stored_record(arrays, generation)
+        if record is not None:
+            return record, "exact"
         try:
-            return _record_from_arrays(generation, arrays), "partial"
+            return record_from_arrays(generation, arrays), "partial"
         except (KeyError, ValueError, TypeError, IndexError) as err:
             return None, f"{path} lacks what a record needs ({type(err).__name__}: {str(err)[:120]})"
 
     # ---- per-generation arrays -----------------------------------------------------------------
     def save_generation(self, generation: int, **arrays: np.ndarray) -> None:
-        atomic_savez(self.generation_path(generation), **arrays)
+        """``generations/gen_G.npz`` (``eco.rundata.write_generation_arrays``)."""
+        write_generation_arrays(self.generation_path(generation), **arrays)
 
-    def load_generation(self, generation: int) -> dict[str, np.ndarray]:
-        with np.load(self.generation_path(generation), allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
+    def load_generation(self, generation: int, **options: Any) -> dict[str, np.ndarray]:
+        """The arrays of ``generations/gen_G.npz`` (``eco.rundata.read_generation_arrays``: ``keys``, ``skip``)."""
+        return read_generation_arrays(self.generation_path(generation), **options)
 
     def save_rollout(self, generation: int, **arrays: np.ndarray) -> None:
-        atomic_savez(self.rollout_path(generation), **arrays)
+        write_generation_arrays(self.rollout_path(generation), **arrays)
 
     def load_rollout(self, generation: int) -> dict[str, np.ndarray]:
-        with np.load(self.rollout_path(generation), allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
+        return read_generation_arrays(self.rollout_path(generation))
 
     def generations_on_disk(self) -> list[int]:
         """Generation numbers whose array file exists, sorted."""
@@ -523,64 +516,6 @@ class RunDirectory:
             except (IndexError, ValueError):
                 continue
         return sorted(out)
-
-
-#: History fields that must be a number or null, and fields that must be a list, where present: a
-#: record with another value there is damaged (``scan_history``).
-NUMBER_FIELDS = ("best_fitness", "mean_fitness", "mean_peak_fitness", "valid_fraction", "sigma",
-                 "effective_limb_count", "mass_bias", "mass_bias_m", "mass_bias_fraction")
-LIST_FIELDS = ("fitness", "told_fitness", "peak_fitness", "valid", "reason", "routing", "is_elite")
-
-
-def _is_number(value: Any) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool)
-
-
-def well_typed(record: dict[str, Any]) -> bool:
-    """Whether a history record's ``NUMBER_FIELDS`` are numbers or null and its ``LIST_FIELDS`` lists."""
-    return (all(record.get(k) is None or _is_number(record[k]) for k in NUMBER_FIELDS)
-            and all(k not in record or isinstance(record[k], list) for k in LIST_FIELDS))
-
-
-def _mean(values: np.ndarray) -> float | None:
-    values = np.asarray(values, np.float64)
-    return float(np.mean(values[np.isfinite(values)])) if np.any(np.isfinite(values)) else None
-
-
-def _record_from_arrays(generation: int, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
-    """What a history record says that a generation's arrays tell (``rebuild_record``'s partial form)."""
-    fitness = np.asarray(arrays["fitness"], np.float64)
-    valid = np.asarray(arrays["valid"], bool)
-    if fitness.ndim != 1 or valid.shape != fitness.shape:
-        raise ValueError(f"fitness {fitness.shape} and valid {valid.shape} are not one vector per design")
-    finite = fitness[np.isfinite(fitness)]
-    peak = np.asarray(arrays.get("peak_fitness", fitness), np.float64)
-    reason = [str(r) for r in arrays["reason"]] if "reason" in arrays else [""] * len(fitness)
-    record: dict[str, Any] = {
-        "generation": generation,
-        "rebuilt": "from generations/" + generation_name(generation) + " (no ppo, sigma or seconds)",
-        "fitness": fitness,
-        "told_fitness": arrays.get("told_fitness", fitness),
-        "peak_fitness": peak,
-        "valid": valid,
-        "reason": reason,
-        "best_fitness": float(finite.max()) if finite.size else None,
-        "mean_fitness": float(finite.mean()) if finite.size else None,
-        "mean_peak_fitness": _mean(peak[valid]),
-        "best_index": int(np.nanargmax(fitness)) if finite.size else -1,
-        "valid_fraction": float(np.mean(valid)) if valid.size else 0.0,
-        "diverged": int(sum(r == "diverged" for r in reason)),
-        "sigma": None,
-        "ppo": [],
-        "seconds": {},
-    }
-    for key in ("rollout_fitness", "is_elite", "routing"):
-        if key in arrays:
-            record[key] = arrays[key]
-    for key in ("effective_limb_count", "mass_bias", "mass_bias_m", "mass_bias_fraction"):
-        if key in arrays:
-            record[key] = _mean(arrays[key])
-    return record
 
 
 def _json_kind(value: Any) -> str:

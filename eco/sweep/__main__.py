@@ -181,7 +181,7 @@ def _main(args: argparse.Namespace) -> int:
             view.event(trial, f"{trial.state} (pid {trial.pid} on {trial.host}; log {trial.log})")
 
     def finish(trial: Trial, returncode: int | None, error: str | None) -> None:
-        from eco.run.rundir import RunDirectory
+        from eco.run.rundir import LineRecord, RunDirectory
 
         trial.returncode, trial.ended = returncode, time.time()
         trial.started = trial.started or trial.ended
@@ -189,7 +189,7 @@ def _main(args: argparse.Namespace) -> int:
         update_progress(trial)
         run = RunDirectory(trial.path)
         complete = (run.read_status().get("status") == "finished"
-                    and [int(r["generation"]) for r in run.read_history()] == list(range(trial.generations)))
+                    and [r.generation for r in run.read_records(LineRecord)] == list(range(trial.generations)))
         if error is None and returncode == 0 and complete:
             trial.state = "finished"
             trial.note = {"resume": "resumed and finished", "restart": "restarted and finished"}.get(trial.action, "")

@@ -71,10 +71,10 @@ class Trial:
 # ---- reading a trial directory ----------------------------------------------------------------------
 def read_progress(path: Path) -> tuple[int, float | None]:
     """(generations completed, best fitness over them) from a trial's history.jsonl."""
-    from eco.run.rundir import RunDirectory
+    from eco.run.rundir import LineRecord, RunDirectory
 
-    history = RunDirectory(path).read_history()
-    best = [r.get("best_fitness") for r in history if r.get("best_fitness") is not None]
+    history = RunDirectory(path).read_records(LineRecord)  # a run's or a pretraining's
+    best = [r.best_fitness for r in history if r.best_fitness is not None]
     return len(history), (max(best) if best else None)
 
 
@@ -86,7 +86,7 @@ def plan(trial: Trial, expected: dict[str, Any]) -> None:
     """
     import yaml
 
-    from eco.run.rundir import RunDirectory
+    from eco.run.rundir import LineRecord, RunDirectory
     from eco.sweep.spec import first_difference
     from eco.sweep.sweepdir import normal
 
@@ -111,7 +111,7 @@ def plan(trial: Trial, expected: dict[str, Any]) -> None:
         trial.action, trial.note = "restart", "restart: no completed generation"
         trial.generation, trial.best_fitness = 0, None
         return
-    done = [int(r["generation"]) for r in run.read_history()]
+    done = [r.generation for r in run.read_records(LineRecord)]
     if run.read_status().get("status") == "finished" and done == list(range(trial.generations)):
         trial.action, trial.state, trial.note = "skip", "finished", "finished before: skipped"
         return
@@ -130,6 +130,7 @@ def finished_elsewhere(trial: Trial, expected: dict[str, Any], roots: list[Path]
 
     import yaml
 
+    from eco.rundata import parse_history_line
     from eco.sweep.spec import first_difference
     from eco.sweep.sweepdir import normal
 
@@ -140,7 +141,7 @@ def finished_elsewhere(trial: Trial, expected: dict[str, Any], roots: list[Path]
             status = json.loads((path / "run.json").read_text())
             plain, packed = path / "history.jsonl", path / "history.jsonl.gz"
             text = plain.read_text() if plain.is_file() else gzip.decompress(packed.read_bytes()).decode()
-            done = [int(json.loads(line)["generation"]) for line in text.splitlines() if line.strip()]
+            done = [parse_history_line(line)["generation"] for line in text.splitlines() if line.strip()]
         except (OSError, ValueError, KeyError, TypeError, EOFError, yaml.YAMLError):
             continue
         if (first_difference(config, expected) is None and status.get("status") == "finished"

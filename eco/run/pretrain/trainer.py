@@ -37,7 +37,6 @@ and the same expert as one never interrupted.
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -47,12 +46,13 @@ import torch
 
 from eco import statefile
 from eco.config import ConfigError, to_dict
-from eco.files import atomic_write_json, atomic_write_text, strip_digest, with_digest
+from eco.files import atomic_write_json, atomic_write_text, with_digest
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
 from eco.tasks.demo_reward import TERMS, DemoReward, weighted_terms
 from eco.run.process import (prepare_process, resume_run_directory, rng_states, set_rng_states, start_run_directory,
                              tensorboard_writer)
-from eco.run.rundir import RunDirectory, history_line, well_typed
+from eco.run.rundir import RunDirectory
+from eco.rundata import HistoryLineError, IterationRecord, parse_history_line, well_typed
 
 CHECKPOINT_VERSION = 2
 CHECKPOINT_FORMAT = "eco.pretrain.checkpoint/2"
@@ -275,11 +275,11 @@ class Pretraining:
         except (OSError, UnicodeDecodeError) as err:
             return None, f"{path} cannot be read ({type(err).__name__})"
         try:
-            record = json.loads(text)
-        except (json.JSONDecodeError, RecursionError):
+            record = parse_history_line(text)
+        except HistoryLineError:
             record = None
-        if not (isinstance(record, dict) and strip_digest(record) is not False and record.get("generation") == generation
-                and record.get("iteration") == generation + 1 and well_typed(record)):
+        if not (record is not None and record["generation"] == generation and record.get("iteration") == generation + 1
+                and well_typed(record)):
             return None, f"{path} is damaged (not the JSON record of iteration {generation + 1})"
         return record, "exact"
 
@@ -345,7 +345,7 @@ class Pretraining:
         """Whether the iteration about to end is the run's last (``iterations`` or the time limit)."""
         return self.iteration == self.config.iterations or self.out_of_time()
 
-    def step(self) -> dict[str, Any]:
+    def step(self) -> IterationRecord:
         """One iteration: rollout, PPO update, validation when due; returns its history record."""
         from eco.rl import RolloutStorage
         from eco.run.generation import run_episode
@@ -371,7 +371,7 @@ class Pretraining:
         end = time.perf_counter()
         self.cpu_seconds += time.process_time() - cpu
         self.wall_seconds += end - wall
-        record = {
+        record = IterationRecord.from_dict({  # every field
             "iteration": self.iteration,
             # the keys eco.sweep reads a trial's progress by: 0-based index, best score so far
             "generation": self.iteration - 1,
@@ -385,8 +385,8 @@ class Pretraining:
             "wall_seconds": self.wall_seconds,
             "seconds": {"rollout": t_update - wall, "update": t_validation - t_update,
                         "validation": end - t_validation, "total": end - wall},
-        }
-        self._write(record, last)
+        })
+        self._write(record, last, validation)
         return record
 
     # ---- writing -------------------------------------------------------------------------------
@@ -401,27 +401,31 @@ class Pretraining:
             "torch_threads": self.config.torch_threads, "command": status.get("command", ""), "config": to_dict(self.config),
         })
 
-    def _write(self, record: dict[str, Any], last: bool) -> None:
-        if record["validation"] is not None and record["validation"].get("kept"):
-            self._write_expert(record["validation"])
-        line = history_line(record)  # with its digest, as history.jsonl's
+    def _write(self, record: IterationRecord, last: bool, validation: dict[str, Any] | None = None) -> None:
+        """Write the iteration: expert (when kept), the record's copy, history line, TensorBoard,
+        checkpoint. ``validation``: the validation summary as computed (the sidecar gets its
+        values as they are, NaN included; the record holds them as JSON, NaN as null)."""
+        validation = validation if validation is not None else record.validation
+        if validation is not None and validation.get("kept"):
+            self._write_expert(dict(validation))
+        line = record.to_json_line()  # with its digest, as history.jsonl's
         atomic_write_text(self.record_path(self.iteration), line + "\n")  # the copy a resume rebuilds a lost line from
         self.dir.append_history(record)
         writer = self._writer_()
         if writer is not None:
             i = self.iteration
             for part in ("train", "validation"):
-                summary = record[part] or {}
+                summary = record.get(part) or {}
                 for key, value in summary.items():
                     if isinstance(value, dict):
                         for name, x in value.items():
                             writer.add_scalar(f"{part}/{key}/{name}", x, i)
                     elif isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value):
                         writer.add_scalar(f"{part}/{key}", value, i)
-            for key, value in record["ppo"].items():
+            for key, value in record.ppo.items():
                 if isinstance(value, (int, float)) and np.isfinite(value):
                     writer.add_scalar(f"ppo/{key}", value, i)
-            for key, value in record["seconds"].items():
+            for key, value in record.seconds.items():
                 writer.add_scalar(f"seconds/{key}", value, i)
             writer.flush()
         if self.iteration % self.config.checkpoint_every == 0 or last:
@@ -444,10 +448,10 @@ class Pretraining:
                 print(warm_start_line(record), flush=True)
             while self.iteration < self.config.iterations:
                 record = self.step()
-                train = record["train"]
+                train = record.train or {}
                 text = f"return {train['episode_return']:.3f}" if train.get("episode_return") is not None else "all frozen"
-                if record["best_validation_return"] is not None:
-                    text += f", best validation {record['best_validation_return']:.3f}"
+                if record.best_validation_return is not None:
+                    text += f", best validation {record.best_validation_return:.3f}"
                 progress.generation_done(text)
                 if self.stopping and self.iteration < self.config.iterations:
                     stopped = "time_limit"

@@ -118,7 +118,6 @@ class LineRecord:
     extra: Mapping[str, Any] = _dict_field("keys the record's class does not know, as read")
     absent: frozenset = _field("known fields the line did not hold", frozenset())
 
-
     @classmethod
     def _names(cls) -> set[str]:
         return {f.name for f in dataclasses.fields(cls)} - {"extra", "absent"}

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from eco.files import DIGEST_KEY
+from eco.rundata import parse_history_line
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke.yaml"
@@ -39,9 +39,10 @@ def scientific(history):
 
 
 def read_history(run_dir):
-    """The records of ``run_dir``'s history.jsonl, each without its line's digest (which covers the wall times too)."""
+    """The records of ``run_dir``'s history.jsonl, each checked against its line's digest (which covers the
+    wall times too) and without it (``eco.rundata.parse_history_line``)."""
     lines = (Path(run_dir) / "history.jsonl").read_text().splitlines()
-    return [{k: v for k, v in json.loads(line).items() if k != DIGEST_KEY} for line in lines]
+    return [parse_history_line(line) for line in lines]
 
 
 @pytest.fixture(scope="module")

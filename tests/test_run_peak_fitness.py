@@ -2,7 +2,6 @@
 generation, what CMA-ES is told (evo.fitness_signal), and where the arrays are stored."""
 
 import dataclasses
-import json
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +15,7 @@ from eco.run.config import load_run_config
 from eco.run.generation import rollout_fitness, told_fitness
 from eco.run.loop import Run
 from eco.run.rundir import RunDirectory
+from eco.rundata import parse_history_line
 
 ROOT = Path(__file__).resolve().parents[1]
 SMOKE = ROOT / "configs" / "smoke.yaml"
@@ -149,9 +149,9 @@ def one_generation(tmp_path, name, **overrides):
     run = Run.start(config, tmp_path / name)
     told = spy_tell(run)
     run.step()
-    history = [json.loads(line) for line in (run.dir.path / "history.jsonl").read_text().splitlines()]
+    history = [parse_history_line(line) for line in (run.dir.path / "history.jsonl").read_text().splitlines()]
     assert len(history) == 1
-    return run, history[0], told  # the record as written (JSON: null where NaN)
+    return run, history[0], told  # the record as written (JSON: null where NaN), its digest checked
 
 
 def test_peak_and_rollout_fitness_of_a_generation_are_stored_and_told(tmp_path, scripted):

@@ -17,6 +17,7 @@ from eco import tasks
 from eco.config import ConfigError
 from eco.run.config import load_run_config
 from eco.run.loop import Run
+from eco.rundata import parse_history_line
 from eco.sim import SimConfig
 from eco.tasks import FitnessConfig, StepView, Task
 
@@ -139,7 +140,7 @@ def test_a_task_defined_here_runs_a_generation_by_name(tmp_path, sideways):
     assert (config.task, config.fitness.task, config.sim.terrain) == ("test-sideways", "test-sideways", "flat")
     run = Run.start(config, tmp_path / "sideways")
     run.step()
-    record = json.loads((run.dir.path / "history.jsonl").read_text().splitlines()[0])
+    record = parse_history_line((run.dir.path / "history.jsonl").read_text().splitlines()[0])
     rollouts = config.ppo.learning_epochs + 1  # the learning rollouts and the evaluation rollout
     steps = config.control_steps
     # the simulation was built with the task's motors, the reward called once per step of every rollout

@@ -35,6 +35,7 @@ from eco.analysis.compact import _copy
 from eco.analysis.load import _seed_key
 from eco.files import strip_digest
 from eco.run.rundir import CONFIG_FILE, HISTORY_FILE, RunDirectory
+from eco.rundata import IterationRecord
 
 __all__ = ["PretrainTrial", "Selection", "compact_pretrain_sweep", "load_pretrain_sweep", "main", "select", "selection_markdown"]
 
@@ -116,11 +117,11 @@ def _read_trial(path: Path, condition: str, seed: str, notes: list[str]) -> Pret
     intact, damaged = RunDirectory(path).scan_history()
     for n, _ in damaged:
         notes.append(f"{condition}/{seed}: {HISTORY_FILE} line {n} is not JSON or not a history record; skipped")
-    for _, _, record in intact:
-        done = max(done, int(record.get("iteration", 0)))
+    for record in (IterationRecord.from_dict(line) for _, _, line in intact):
+        done = max(done, int(record.get("iteration", 0)))  # an older line may lack a field: get, not the attribute
         cpu = record.get("cpu_seconds", cpu)
         if isinstance(record.get("validation"), dict):
-            validations.append((int(record["iteration"]), record["validation"]))
+            validations.append((int(record.iteration), record.get("validation")))
     # what the run says it did: run.json's iterations_done (at its finish), the copies of its records
     said = RunDirectory(path).read_status().get("iterations_done")
     copies = len(list((path / RECORDS_FOLDER).glob("iteration_*.json")))

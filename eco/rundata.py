@@ -30,7 +30,7 @@ from eco.files import DIGEST_KEY, atomic_savez, strip_digest, to_json_line, with
 
 __all__ = ["GenerationRecord", "IterationRecord", "LineRecord", "HistoryLineError", "NUMBER_FIELDS", "LIST_FIELDS", "parse_history_line",
            "history_line", "well_typed", "is_number", "record_from_arrays", "write_generation_arrays",
-           "read_generation_arrays", "stored_record", "generation_name"]
+           "generation_arrays", "read_generation_arrays", "stored_record", "generation_name"]
 
 #: History fields that must be a number or null, and fields that must be a list, where present: a
 #: record with another value there is damaged (``well_typed``).
@@ -290,6 +290,32 @@ def write_generation_arrays(path: str | Path, **arrays: np.ndarray) -> None:
     ``routing`` (n, K) float32, the metrics (n,), ``joint_count`` (n,) and ``record`` (0-d str: the
     generation's history line). The arrays are written in the order given (the file's bytes depend on it)."""
     atomic_savez(path, **arrays)
+
+
+def generation_arrays(*, latents: np.ndarray, labels: np.ndarray, fitness: np.ndarray, told_fitness: np.ndarray,
+                      rollout_fitness: np.ndarray, peak_fitness: np.ndarray, valid: np.ndarray, reason: Iterable[str],
+                      is_elite: np.ndarray, routing: np.ndarray, effective_limb_count: np.ndarray, mass_bias: np.ndarray,
+                      joint_count: np.ndarray, record: "GenerationRecord", mass_bias_m: np.ndarray | None = None,
+                      mass_bias_fraction: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """The arrays of ``generations/gen_G.npz`` in the file's order and dtypes, for
+    ``write_generation_arrays``. n designs, d latent dimensions, G grid, E learning epochs, K experts:
+    ``latents`` (n, d) -> float32; ``labels`` (n, G, G, G) uint8; ``fitness``, ``told_fitness`` (n,)
+    float64 as given; ``rollout_fitness`` (n, E + 1) and ``peak_fitness`` (n,) -> float64 (NaN where
+    missing); ``valid`` (n,) bool; ``reason`` (n,) -> U32; ``is_elite`` (n,) bool; ``routing`` (n, K)
+    -> float32; ``effective_limb_count``, ``mass_bias`` [voxels], ``mass_bias_m`` [m] and
+    ``mass_bias_fraction`` [-] (n,) as given (the last two left out when None); ``joint_count`` (n,);
+    ``record``: the generation's history line (0-d str), from which a lost line is rebuilt exactly."""
+    arrays = dict(latents=np.asarray(latents).astype(np.float32), labels=labels, fitness=fitness,
+                  told_fitness=told_fitness, rollout_fitness=np.asarray(rollout_fitness).astype(np.float64),
+                  peak_fitness=np.asarray(peak_fitness).astype(np.float64), valid=valid,
+                  reason=np.asarray(list(reason), dtype="U32"), is_elite=is_elite,
+                  routing=np.asarray(routing).astype(np.float32), effective_limb_count=effective_limb_count,
+                  mass_bias=mass_bias)
+    for key, value in (("mass_bias_m", mass_bias_m), ("mass_bias_fraction", mass_bias_fraction)):
+        if value is not None:
+            arrays[key] = value
+    arrays.update(joint_count=joint_count, record=np.asarray(record.to_json_line()))
+    return arrays
 
 
 def read_generation_arrays(path: str | Path, keys: Iterable[str] | None = None, skip: Iterable[str] = (),

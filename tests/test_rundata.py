@@ -14,6 +14,7 @@ from eco.rundata import (
     HistoryLineError,
     IterationRecord,
     LineRecord,
+    generation_arrays,
     parse_history_line,
     read_generation_arrays,
     record_from_arrays,
@@ -117,3 +118,18 @@ def test_a_damaged_generation_file_raises_what_numpy_raises(tmp_path):
     path.write_bytes(b"PK\x03\x04 truncated")
     with pytest.raises(Exception):  # noqa: B017 (zip or value errors: each reader notes them its way)
         read_generation_arrays(path)
+
+
+def test_generation_arrays_are_in_the_file_order_and_dtypes():
+    record = GenerationRecord.new(**_loop_values())
+    n = 3
+    arrays = generation_arrays(
+        latents=np.zeros((n, 4)), labels=np.zeros((n, 2, 2, 2), np.uint8), fitness=np.zeros(n), told_fitness=np.zeros(n),
+        rollout_fitness=np.zeros((n, 2), np.float32), peak_fitness=np.zeros(n, np.float32), valid=np.ones(n, bool),
+        reason=["", "diverged", ""], is_elite=np.zeros(n, bool), routing=np.full((n, 2), 0.5), effective_limb_count=np.ones(n),
+        mass_bias=np.ones(n), joint_count=np.ones(n, np.int64), record=record, mass_bias_fraction=np.ones(n))
+    assert list(arrays) == ["latents", "labels", "fitness", "told_fitness", "rollout_fitness", "peak_fitness", "valid",
+                            "reason", "is_elite", "routing", "effective_limb_count", "mass_bias", "mass_bias_fraction",
+                            "joint_count", "record"]
+    assert (arrays["latents"].dtype, arrays["routing"].dtype, arrays["peak_fitness"].dtype) == (np.float32, np.float32, np.float64)
+    assert arrays["reason"].dtype == np.dtype("U32") and str(arrays["record"]) == record.to_json_line()

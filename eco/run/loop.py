@@ -35,7 +35,7 @@ from eco.run.process import (check_device, create_run_directory, prepare_process
                              rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
                              tensorboard_writer)
 from eco.run.progress import Progress
-from eco.rundata import GenerationRecord
+from eco.rundata import GenerationRecord, generation_arrays
 from eco.run.rundir import RunDirectory
 
 CHECKPOINT_VERSION = 2
@@ -245,24 +245,13 @@ class Run:
         return GenerationRecord.new(**record)
 
     def _write(self, g: int, latents, population: int, result: GenerationResult, record: GenerationRecord) -> None:
-        self.dir.save_generation(
-            g,
-            latents=latents.astype(np.float32),
-            labels=result.labels,
-            fitness=result.raw_fitness,
-            told_fitness=result.fitness,
-            rollout_fitness=result.rollout_fitness.astype(np.float64),
-            peak_fitness=result.peak_fitness.astype(np.float64),
-            valid=result.valid,
-            reason=np.asarray(result.reason, dtype="U32"),
-            is_elite=np.arange(len(latents)) >= population,
-            routing=result.routing.astype(np.float32),
-            effective_limb_count=result.effective_limb_count,
-            mass_bias=result.mass_bias,
-            **{k: getattr(result, k) for k in ("mass_bias_m", "mass_bias_fraction") if getattr(result, k) is not None},
-            joint_count=result.joint_count,
-            record=np.asarray(record.to_json_line()),  # the history line, so that a lost one is rebuilt exactly
-        )
+        self.dir.save_generation(g, **generation_arrays(
+            latents=latents, labels=result.labels, fitness=result.raw_fitness, told_fitness=result.fitness,
+            rollout_fitness=result.rollout_fitness, peak_fitness=result.peak_fitness, valid=result.valid,
+            reason=result.reason, is_elite=np.arange(len(latents)) >= population, routing=result.routing,
+            effective_limb_count=result.effective_limb_count, mass_bias=result.mass_bias,
+            mass_bias_m=result.mass_bias_m, mass_bias_fraction=result.mass_bias_fraction,
+            joint_count=result.joint_count, record=record))
         if result.rollout is not None:
             self.dir.save_rollout(g, index=np.int64(result.best), **result.rollout)
         self.dir.append_history(record)

@@ -32,7 +32,7 @@ EXPERT = EXPERTS_DIR / f"{DEMO}-16.pt"
 #: lengths], least upright fraction of the control steps, and the uprightness cosine threshold.
 MARGIN_BODY_LENGTHS, UPRIGHT_FRACTION, ETA_COS = 2.0, 0.8, 0.9
 
-MISSING = (f"{EXPERT} is missing: train it (scripts/gpu/pretrain22.sh, then scripts/gpu/unpack22.sh) or with "
+MISSING = (f"{EXPERT} is missing: train it (scripts/gpu/pretrain_demo_experts.sh, then scripts/gpu/unpack_demo_experts.sh) or with "
            "python -m eco.run.pretrain --config configs/pretrain/demo1-16.yaml, and copy RUN/expert.pt and RUN/expert.json "
            "to that name and its .json")
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Measure each VAE training choice's effect on the step rate (issue 19), one GPU call (~5-9 min).
+# Measure each VAE training choice's effect on the step rate, one GPU call (~5-9 min).
 #
 # The model step (eco.genome.bench: forward + backward + AdamW on a fixed batch, no data cost) of
 # the 32^3 recipe (configs/vae/grid32-grow.yaml, batch 256), the compact 64^3 one

@@ -1,10 +1,10 @@
-"""Bit-identity check of the simulator across a code change (issue 18's split), on the CPU.
+"""Bit-identity check of the simulator across a code change, on the CPU.
 
-    python scripts/sim_bit_identity18.py save DIR        # trajectories of the code on PYTHONPATH / cwd
-    python scripts/sim_bit_identity18.py compare A B     # np.array_equal of every saved array
+    python scripts/sim_bit_identity.py save DIR        # trajectories of the code on PYTHONPATH / cwd
+    python scripts/sim_bit_identity.py compare A B     # np.array_equal of every saved array
 
 To compare two code states: run ``save`` once with each (e.g. ``git archive REV | tar -x -C /tmp/base``
-and ``PYTHONPATH=/tmp/base python scripts/sim_bit_identity18.py save /tmp/ref``), then ``compare``.
+and ``PYTHONPATH=/tmp/base python scripts/sim_bit_identity.py save /tmp/ref``), then ``compare``.
 Three cases, 20 control periods each, random hinge targets (seeded): a mix of example robots and
 synthetic 16^3 designs with the default config (graph replay); two 4 cm synthetic designs on
 potholes with mass-matrix interval 3 launched directly; a chain and a column on the both-ends spring

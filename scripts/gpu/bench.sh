@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# Issue 18 (speed): every GPU measurement in one go on one H100. Expected run time: about 6-7
+# The speed measurements on the GPU in one go on one H100. Expected run time: about 6-7
 # minutes, never more than BUDGET (default 450 s = 7.5 min; every step runs under `timeout`).
 #
-#   OUT=/path/to/results bash scripts/gpu/bench18.sh       # on the device machine, repo as cwd
-#   SMOKE=1 OUT=/tmp/b18 PYTHON=.venv/bin/python bash scripts/gpu/bench18.sh   # tiny CPU rehearsal
+#   OUT=/path/to/results bash scripts/gpu/bench.sh       # on the device machine, repo as cwd
+#   SMOKE=1 OUT=/tmp/b18 PYTHON=.venv/bin/python bash scripts/gpu/bench.sh   # tiny CPU rehearsal
 #
 # Steps, in order; each one's output goes to "$OUT/<step>.txt" as it runs, its JSON record (the
 # last line) is appended to "$OUT/records.jsonl", and a failing step is logged in
@@ -12,7 +12,7 @@
 #   2. smoke       python -m eco.run --device cuda generations=2 (the embedded default) into a
 #                  temp dir: the CUDA path of eco.run, never run before; the history's per-phase
 #                  seconds are printed after it (its first generation compiles the CUDA kernels)
-#   2b. sync       scripts/gpu/sync18.py: the synchronising torch calls of a learning and an
+#   2b. sync       scripts/gpu/sync_calls.py: the synchronising torch calls of a learning and an
 #                  evaluation rollout (torch.cuda.set_sync_debug_mode("warn")), by source line
 #   3. generation  python -m eco.bench generation --config configs/paper/upright-moe.yaml
 #                  --device cuda --synthetic-designs episode_seconds=$EPISODE (default 2 s: 20
@@ -99,7 +99,7 @@ for line in open('$TMP/smoke/history.jsonl'):
   grep '^history' "$OUT/smoke.txt" | sed 's/^/    /' | cut -c1-600 | tee -a "$LOG"
 fi
 
-step sync 150 "$PY" scripts/gpu/sync18.py --device "$DEVICE" ${SYNC_ARGS[@]+"${SYNC_ARGS[@]}"}
+step sync 150 "$PY" scripts/gpu/sync_calls.py --device "$DEVICE" ${SYNC_ARGS[@]+"${SYNC_ARGS[@]}"}
 
 step generation 200 "$PY" -m eco.bench generation "${GEN_ARGS[@]}" --device "$DEVICE"
 

@@ -1,6 +1,6 @@
-"""CPU cost of each kernel of a substep, free of Python launch overhead (issue 18 profiling aid).
+"""CPU cost of each kernel of a substep, free of Python launch overhead (a profiling aid).
 
-    python scripts/kernel_replay18.py [--robots 14] [--grid 16] [--voxel-size 0.04] [--dense]
+    python scripts/kernel_replay.py [--robots 14] [--grid 16] [--voxel-size 0.04] [--dense]
 
 Records the launches of one captured block of substeps (``Simulation._launch_block``), then
 times each launch alone, replayed 40 times from its own captured graph (best of 3, process CPU

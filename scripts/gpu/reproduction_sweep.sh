@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
-# The reduced-scale reproduction sweep (configs/sweeps/repro-16.yaml, issue 17) on the CPU cores of
+# The reduced-scale reproduction sweep (configs/sweeps/repro-16.yaml) on the CPU cores of
 # a GPU machine, detached so that it runs on across calls while the machine stays warm:
 #
-#   setsid nohup bash scripts/gpu/repro16.sh /root/repro > /root/repro.log 2>&1 &
+#   setsid nohup bash scripts/gpu/reproduction_sweep.sh /root/repro > /root/repro.log 2>&1 &
 #
 # WORKERS trials at once (default 11 of the 16 cores: the rest are left to the GPU jobs of the same
 # calls), in ORDER (default conditions: every seed of the first condition, then the next, so that a
@@ -10,7 +10,7 @@
 # at the same time. Trials already finished in the committed compact copy (docs/reproduction/repro-16)
 # are skipped. Any later call collects what has finished:
 #
-#   bash scripts/gpu/repro16.sh --collect /root/repro $OUT
+#   bash scripts/gpu/reproduction_sweep.sh --collect /root/repro $OUT
 #
 # which writes $OUT/repro16-compact.tar.gz (the compact copy of the finished trials, the
 # docs/reproduction/repro-16 layout), $OUT/repro16-status.json and $OUT/repro16-sweep.log.

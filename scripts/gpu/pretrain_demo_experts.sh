@@ -1,17 +1,17 @@
 #!/usr/bin/env bash
-# Issue 22: pretrain the three demo experts at 16^3 on one GPU, then test that each walks.
+# Pretrain the three demo experts at 16^3 on one GPU, then test that each walks.
 # Expected run time: about 7 minutes (under 8) on one H100 with ~3 free CPU cores:
 #   ~0.5 min start-up and Warp's CUDA kernel builds, 4.5 min training (three processes side by side,
 #   one torch thread each, each stops itself at time_limit_minutes=4.5), 1-2.5 min walk reports
 #   (worst case, every timeout reached: 320 s + 150 s = 7.8 min).
-# Run from the repository root:  OUT=/some/dir bash scripts/gpu/pretrain22.sh
+# Run from the repository root:  OUT=/some/dir bash scripts/gpu/pretrain_demo_experts.sh
 # Results under $OUT (at most 8 files, one folder deep):
 #   pretrain22.log            this script's log (timings, each run's last lines)
 #   demoN.log                 each training run's progress lines (N = 1, 2, 3)
 #   walk22.json               the walk reports (expert vs zero action vs random, 10 s, CUDA and CPU)
 #   experts22.tar.gz          per demo: expert.pt (an eco.statefile of format eco.policy.expert/2, as
 #                             GraphTransformerExpert.save writes it), expert.json (sidecar), history.jsonl,
-#                             config.yaml, run.json; unpack into eco/assets/experts/ with scripts/gpu/unpack22.sh
+#                             config.yaml, run.json; unpack into eco/assets/experts/ with scripts/gpu/unpack_demo_experts.sh
 #                             (which checks each expert file's format before copying it)
 set -u
 OUT=${OUT:?set OUT to the results folder}

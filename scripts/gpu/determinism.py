@@ -1,4 +1,4 @@
-"""Issue 18: does ``deterministic: true`` make the controller reproducible on CUDA, and what does it cost?
+"""Does ``deterministic: true`` make the controller reproducible on CUDA, and what does it cost?
 
 For each voxel pooling (sparse, dense U-Net) and each form of the segment ops (default scatters,
 deterministic sorted segments) the paper's 4-expert controller + critic runs on one synthetic
@@ -12,7 +12,7 @@ batch (``--robots`` robots of ``--voxels`` voxels):
 - time per forward and per forward + backward [ms] (CUDA-synchronised, median of ``--repeats``).
 
 Each result is one JSON line appended to ``--out`` as soon as it exists (and printed).
-Usage: python scripts/gpu/determinism18.py --out OUT/determinism18.jsonl [--device cuda]
+Usage: python scripts/gpu/determinism.py --out OUT/determinism18.jsonl [--device cuda]
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Unpack the experts that scripts/gpu/pretrain22.sh trained into eco/assets/experts/:
-#   bash scripts/gpu/unpack22.sh RESULTS/experts22.tar.gz
+# Unpack the experts that scripts/gpu/pretrain_demo_experts.sh trained into eco/assets/experts/:
+#   bash scripts/gpu/unpack_demo_experts.sh RESULTS/experts22.tar.gz
 # per demo D (its config's demo name): D-16.pt (the expert) and D-16.json (its sidecar: command,
 # validation return, cost, the iteration kept). Each expert must be an expert file of this eco (an
 # eco.statefile, format eco.policy.expert/2, which opening cannot make run code); an older torch file

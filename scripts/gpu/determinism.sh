@@ -1,14 +1,14 @@
 #!/usr/bin/env bash
-# Issue 18: the run config's `deterministic` option on CUDA. Expected run time: about 1-2 minutes
+# The run config's `deterministic` option on CUDA. Expected run time: about 1-2 minutes
 # on one H100 (never more than 170 s: each step runs under `timeout`).
 #
-#   OUT=/path/to/results bash scripts/gpu/determinism18.sh        # on the device machine, repo as cwd
-#   SMOKE=1 OUT=/tmp/d18 PYTHON=.venv/bin/python bash scripts/gpu/determinism18.sh   # tiny CPU rehearsal
+#   OUT=/path/to/results bash scripts/gpu/determinism.sh        # on the device machine, repo as cwd
+#   SMOKE=1 OUT=/tmp/d18 PYTHON=.venv/bin/python bash scripts/gpu/determinism.sh   # tiny CPU rehearsal
 #
 # Steps (each one's output goes to "$OUT/<step>.txt" as it runs; a failing step is logged in
 # "$OUT/determinism18.log" and the next step still runs):
 #   1. env     nvidia-smi, Python, torch versions (into determinism18.log)
-#   2. repeat  scripts/gpu/determinism18.py: the paper's 4-expert controller + critic on 64
+#   2. repeat  scripts/gpu/determinism.py: the paper's 4-expert controller + critic on 64
 #              synthetic robots x 5000 voxels, sparse pooling and the dense U-Net (16^3), each
 #              with the default scatters and with the deterministic segment ops: max |difference|
 #              between two identical forward passes, two identical backward passes, two identical
@@ -37,6 +37,6 @@ step() {  # step NAME TIMEOUT COMMAND...
   echo "[$(date -u +%H:%M:%S)] $name: exit $rc" >>"$LOG"
 }
 { nvidia-smi 2>&1 | head -15; "$PY" -c "import sys, torch; print(sys.version); print('torch', torch.__version__, 'cuda', torch.version.cuda, torch.cuda.is_available())"; } >>"$LOG" 2>&1
-step repeat 120 "$PY" scripts/gpu/determinism18.py --out "$OUT/determinism18.jsonl" --device "$DEVICE" "${SIZE[@]}" "${REPEAT_EXTRA[@]}"
+step repeat 120 "$PY" scripts/gpu/determinism.py --out "$OUT/determinism18.jsonl" --device "$DEVICE" "${SIZE[@]}" "${REPEAT_EXTRA[@]}"
 step bench 55 "$PY" -m eco.policy.bench --device "$DEVICE" "${SIZE[@]}" --deterministic "${BENCH_EXTRA[@]}"
 echo "[$(date -u +%H:%M:%S)] done" >>"$LOG"

@@ -1,6 +1,6 @@
-"""Where a rollout synchronises the host with the GPU (issue 18: no host synchronisation inside a rollout).
+"""Where a rollout synchronises the host with the GPU (the goal: no host synchronisation inside a rollout).
 
-    python scripts/gpu/sync18.py --device cuda [--robots 8] [--steps 10]
+    python scripts/gpu/sync_calls.py --device cuda [--robots 8] [--steps 10]
 
 Builds the embedded default's controller and a population of synthetic 16^3 designs, then runs
 one learning rollout (sampled actions, PPO storage) and one evaluation rollout (modes) of

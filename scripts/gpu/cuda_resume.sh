@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Issue 20 on CUDA: the new run checkpoint (eco.statefile, no pickle) round-trips a CUDA run.
+# Resume on CUDA: the run checkpoint (eco.statefile, no pickle) round-trips a CUDA run.
 # Expected run time: 3-6 minutes on one H100 (two tiny smoke runs; warp compiles kernels once).
 # Writes under "$OUT": log.txt (everything), result.json (one record per check).
 # Checks: (1) a smoke run on cuda killed with SIGKILL right after generation 0's checkpoint

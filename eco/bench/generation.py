@@ -278,6 +278,3 @@ def main(argv: list[str] | None = None) -> int:
     print(json.dumps(record))
     return 0
 
-
-if __name__ == "__main__":
-    sys.exit(main())

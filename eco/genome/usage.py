@@ -175,6 +175,3 @@ def main(argv: list[str] | None = None) -> int:
 
     return cli.guarded("genome usage", body)
 
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -4,8 +4,9 @@ draw and the critic, replayed instead of launched operation by operation.
 Why: the controller's forward is some 2,700 small torch operations per control step (four graph-
 transformer experts with their voxel branches, the gate, the critic), so on a GPU an acting step is
 bound by the host launching them, not by the device running them (a paper generation's 28
-robots on an H200: 17 ms per control step eager, 6 ms replayed, observation included). A population's observation structure is fixed for a whole generation (the same bones,
-joints and voxel sample every step), so the step is captured once per structure and replayed.
+robots on an H200: 17 ms per control step eager, 6 ms replayed, observation included). A
+population's observation structure is fixed for a whole generation (the same bones, joints and
+voxel sample every step), so the step is captured once per structure and replayed.
 
 The PPO update is not captured: its minibatches hold different robots, so one graph needs them
 padded to one shape (the largest samples' bones together, three times a typical minibatch's in a

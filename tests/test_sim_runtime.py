@@ -201,20 +201,25 @@ def test_both_spring_evaluation_paths_agree_and_are_deterministic():
 
 
 def test_the_cell_lookup_finds_each_nodes_links_in_their_order():
-    """The both-ends lattice kernel finds each node's neighbours in its robot's box of cells
-    (``eco.sim.layout.cell_grid``): node by node, the links found through the cells (bone-bone
-    pairs skipped, as the kernel skips them) are the link list itself: no link missed, none
-    added, the same order, so each node sums the same springs in the link list's order (the
-    once-per-spring path reads that list; ``test_both_spring_evaluation_paths_agree...``)."""
+    """The layout's link list and the both-ends kernel's lookup both read each robot's box of
+    cells (``eco.sim.layout.cell_grid``). Against a search of the voxel coordinates themselves:
+    node by node, the cells give every voxel at Chebyshev distance 1 in ``NEIGHBOUR_OFFSETS``
+    order, bone-bone pairs skipped, with its kind (0 face, 1 edge, 2 corner), and that is exactly
+    the link list."""
     import numpy as np
 
-    from eco.sim.layout import NEIGHBOUR_KIND, build_layout
+    from eco.sim.layout import NEIGHBOUR_OFFSETS, build_layout
 
     lay = build_layout(_specs(), SimConfig())
-    found = []
-    for i in range(len(lay.voxel_robot)):
-        packed = lay.cell_node[lay.node_cell[i] + lay.robot_neighbour_offset[lay.voxel_robot[i]]]
+    where = {(int(r), *map(int, c)): i for i, (r, c) in enumerate(zip(lay.voxel_robot, lay.voxel_coords))}
+    expected, through_cells = [], []
+    for i, (r, c) in enumerate(zip(lay.voxel_robot, lay.voxel_coords)):
+        for offset in NEIGHBOUR_OFFSETS:
+            j = where.get((int(r), *map(int, c + offset)))
+            if j is not None and not (lay.voxel_bone[i] >= 0 and lay.voxel_bone[j] >= 0):
+                expected.append(j * 4 + int(np.abs(offset).sum()) - 1)
+        packed = lay.cell_node[lay.node_cell[i] + lay.robot_neighbour_offset[r]]
         keep = (packed >= 0) & ~((packed & 1).astype(bool) & (lay.voxel_bone[i] >= 0))
-        found.append((packed[keep] >> 1) * 4 + NEIGHBOUR_KIND[keep])
-    assert np.array_equal(np.concatenate(found), lay.link_packed)
-    assert lay.link_packed.size > 0
+        through_cells.extend(((packed[keep] >> 1) * 4 + np.abs(NEIGHBOUR_OFFSETS[keep]).sum(axis=1) - 1).tolist())
+    assert expected and through_cells == expected
+    assert lay.link_packed.tolist() == expected

@@ -101,37 +101,32 @@ def nearest_bone(spec: RobotSpec) -> np.ndarray:
     return np.where(spec.voxel_bone >= 0, spec.voxel_bone, nearest)
 
 
-def _links(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray]:
-    """CSR links of one robot (local indices): every 26-neighbour pair except bone-bone pairs."""
-    coords = spec.voxel_coords.astype(np.int64)
-    n = coords.shape[0]
-    lookup = np.full(tuple(coords.max(axis=0) + 3), -1, dtype=np.int64)
-    lookup[tuple((coords + 1).T)] = np.arange(n)
-    neighbour = np.stack([lookup[tuple((coords + 1 + o).T)] for o in NEIGHBOUR_OFFSETS], axis=1)  # (n, 26)
-    is_bone = spec.voxel_bone >= 0
-    valid = neighbour >= 0
-    both_bone = is_bone[:, None] & np.where(valid, is_bone[np.maximum(neighbour, 0)], False)
-    keep = valid & ~both_bone
-    counts = keep.sum(axis=1)
-    start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-    kind = np.broadcast_to(NEIGHBOUR_KIND[None, :], neighbour.shape)
-    return start, neighbour[keep], kind[keep]
+def _links(cells: np.ndarray, node_cell: np.ndarray, neighbour_offset: np.ndarray) -> tuple[np.ndarray, ...]:
+    """CSR links of one robot from its box of cells (``cell_grid``; local
+    indices): every 26-neighbour pair except bone-bone pairs, each node's in ``NEIGHBOUR_OFFSETS``
+    order. Returns (start (n+1,), neighbour (L,), kind (L,))."""
+    packed = cells[node_cell[:, None] + neighbour_offset[None, :]]  # (n, 26): node * 2 + bone, -1 empty
+    is_bone = (cells[node_cell] & 1).astype(bool)
+    keep = (packed >= 0) & ~(is_bone[:, None] & ((packed & 1) == 1))
+    start = np.concatenate([[0], np.cumsum(keep.sum(axis=1))]).astype(np.int64)
+    kind = np.broadcast_to(NEIGHBOUR_KIND[None, :], packed.shape)
+    return start, packed[keep] >> 1, kind[keep]
 
 
-def cell_grid(spec: RobotSpec, node_offset: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def cell_grid(spec: RobotSpec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """One robot's voxels in a box of cells one cell larger than its bounding box on every side,
-    so that every 26-neighbour of a voxel is a cell of the box: (cells (X*Y*Z,) int32 with
-    ``(node_offset + voxel) * 2 + (1 if a bone voxel)`` or -1 where empty, the cell of each voxel
-    (n,) int64 (into ``cells``), and the cell offset of each ``NEIGHBOUR_OFFSETS`` entry (26,)
-    int64). A node's neighbours found through it come in the CSR's order (``_links``), so the
-    gather over cells sums each node's springs in the same order as over ``link_packed``."""
+    so that every 26-neighbour of a voxel is a cell of the box: (cells (X*Y*Z,) int64 with
+    ``voxel * 2 + (1 if a bone voxel)`` or -1 where empty, the cell of each voxel (n,) int64
+    (into ``cells``), and the cell offset of each ``NEIGHBOUR_OFFSETS`` entry (26,) int64). The
+    link list is read from it (``_links``), so the both-ends gather over cells and the link list
+    visit each node's neighbours in one order."""
     coords = spec.voxel_coords.astype(np.int64)
     low = coords.min(axis=0)
     shape = coords.max(axis=0) - low + 3
     strides = np.array([shape[1] * shape[2], shape[2], 1], dtype=np.int64)
     node_cell = (coords - low + 1) @ strides
     cells = np.full(int(np.prod(shape)), -1, dtype=np.int64)
-    cells[node_cell] = (node_offset + np.arange(len(coords))) * 2 + (spec.voxel_bone >= 0)
+    cells[node_cell] = np.arange(len(coords)) * 2 + (spec.voxel_bone >= 0)
     return cells, node_cell, NEIGHBOUR_OFFSETS @ strides
 
 
@@ -191,7 +186,8 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         # lowest voxel bottom face start_gap above z = 0; centre = a/2 + gap
         shift = np.array([-com[0], -com[1], a / 2 + config.start_gap - pos[:, 2].min()])
         placements.append(RobotPlacement(shift=shift))
-        start, neighbour, kind = _links(spec)
+        cells, node_cell, neighbour_offset = cell_grid(spec)
+        start, neighbour, kind = _links(cells, node_cell, neighbour_offset)
         parts["voxel_robot"].append(np.full(spec.voxel_count, r, np.int32))
         parts["voxel_bone"].append(np.where(is_bone, new_index[np.maximum(spec.voxel_bone, 0)] + b0, -1).astype(np.int32))
         parts["voxel_attached"].append((new_index[nearest_bone(spec)] + b0).astype(np.int32))
@@ -201,8 +197,7 @@ def build_layout(specs: list[RobotSpec], config: SimConfig) -> PopulationLayout:
         parts["link_start"].append((start[:-1] + link_total).astype(np.int64))
         parts["link_packed"].append(((neighbour + v0) * 4 + kind).astype(np.int64))
         link_total += int(start[-1])
-        cells, node_cell, neighbour_offset = cell_grid(spec, v0)
-        parts["cell_node"].append(cells)
+        parts["cell_node"].append(np.where(cells >= 0, cells + 2 * v0, cells))  # global node indices
         parts["node_cell"].append(node_cell + cell_total)
         parts["robot_neighbour_offset"].append(neighbour_offset[None, :])
         cell_total += len(cells)

@@ -94,6 +94,58 @@ def add_wrench_node(
     return force, torque, touching, mass, first, second, linear, angular
 
 
+@wp.func
+def sum_chunk_nodes(
+    t: int,
+    end: int,
+    step: int,
+    com: wp.vec3,
+    wrench_node: wp.array(dtype=wp.int32),
+    node_body: wp.array(dtype=wp.int32),
+    node_mass: wp.array(dtype=float),
+    x: wp.array(dtype=wp.vec3),
+    v_free: wp.array(dtype=wp.vec3),
+    f: wp.array(dtype=wp.vec3),
+    anchor: wp.array(dtype=wp.vec4),
+):
+    """The eight bone-wrench partial sums (``add_wrench_node``) over the wrench nodes
+    ``wrench_node[t], wrench_node[t + step], ...`` before ``end``, in that order."""
+    force, torque, touching = wp.vec3(0.0), wp.vec3(0.0), int(0)
+    mass, first, second = float(0.0), wp.vec3(0.0), wp.mat33(0.0)
+    linear, angular = wp.vec3(0.0), wp.vec3(0.0)
+    while t < end:  # a while loop: Warp's runtime ``range`` costs more per iteration on CPUs
+        force, torque, touching, mass, first, second, linear, angular = add_wrench_node(
+            wrench_node[t], com, node_body, node_mass, x, v_free, f, anchor,
+            force, torque, touching, mass, first, second, linear, angular)
+        t += step
+    return force, torque, touching, mass, first, second, linear, angular
+
+
+@wp.func
+def store_partials(
+    c: int,
+    force: wp.vec3,
+    torque: wp.vec3,
+    touching: int,
+    mass: float,
+    first: wp.vec3,
+    second: wp.mat33,
+    linear: wp.vec3,
+    angular: wp.vec3,
+    partial: wp.array(dtype=wp.spatial_vector),
+    partial_contacts: wp.array(dtype=wp.int32),
+    partial_soft_mass: wp.array(dtype=wp.vec4),
+    partial_soft_second: wp.array(dtype=wp.mat33),
+    partial_soft_momentum: wp.array(dtype=wp.spatial_vector),
+):
+    """Chunk c's sums into the reduction's five arrays (the soft mass and first moment as a vec4)."""
+    partial[c] = wp.spatial_vector(force, torque)
+    partial_contacts[c] = touching
+    partial_soft_mass[c] = wp.vec4(first[0], first[1], first[2], mass)
+    partial_soft_second[c] = second
+    partial_soft_momentum[c] = wp.spatial_vector(linear, angular)
+
+
 @wp.kernel
 def bone_wrench_partial(
     chunk_body: wp.array(dtype=wp.int32),
@@ -118,28 +170,17 @@ def bone_wrench_partial(
     ``kernels.contact``), and the soft nodes' moments about the bone's COM for the implicit tissue
     damping: (sum m r, sum m) as a vec4, sum m (|r|^2 I - r r^T), and the spatial momentum
     (sum m v*, sum m r x v*), r = x - com, v* = ``v_free`` (their velocity before the damping).
-    One thread per chunk, in node order (``add_wrench_node``).
+    One thread per chunk, in node order (``sum_chunk_nodes``).
 
     Nodes are sorted by bone and chunks never straddle two bones; summing in a fixed order makes
     the reduction deterministic (no float atomics).
     """
     c = wp.tid()
     com = wp.transform_get_translation(body_q[chunk_body[c]])
-    force, torque, touching = wp.vec3(0.0), wp.vec3(0.0), int(0)
-    mass, first, second = float(0.0), wp.vec3(0.0), wp.mat33(0.0)
-    linear, angular = wp.vec3(0.0), wp.vec3(0.0)
-    t = chunk_start[c]
-    end = chunk_start[c + 1]
-    while t < end:  # a while loop: Warp's runtime ``range`` costs more per iteration on CPUs
-        force, torque, touching, mass, first, second, linear, angular = add_wrench_node(
-            wrench_node[t], com, node_body, node_mass, x, v_free, f, anchor,
-            force, torque, touching, mass, first, second, linear, angular)
-        t += 1
-    partial[c] = wp.spatial_vector(force, torque)
-    partial_contacts[c] = touching
-    partial_soft_mass[c] = wp.vec4(first[0], first[1], first[2], mass)
-    partial_soft_second[c] = second
-    partial_soft_momentum[c] = wp.spatial_vector(linear, angular)
+    force, torque, touching, mass, first, second, linear, angular = sum_chunk_nodes(
+        chunk_start[c], chunk_start[c + 1], 1, com, wrench_node, node_body, node_mass, x, v_free, f, anchor)
+    store_partials(c, force, torque, touching, mass, first, second, linear, angular, partial, partial_contacts,
+                   partial_soft_mass, partial_soft_second, partial_soft_momentum)
 
 
 @wp.kernel
@@ -167,16 +208,9 @@ def bone_wrench_partial_block(
     a block is one thread, so the sums are ``bone_wrench_partial``'s, bit for bit."""
     c, lane = wp.tid()
     com = wp.transform_get_translation(body_q[chunk_body[c]])
-    force, torque, touching = wp.vec3(0.0), wp.vec3(0.0), int(0)
-    mass, first, second = float(0.0), wp.vec3(0.0), wp.mat33(0.0)
-    linear, angular = wp.vec3(0.0), wp.vec3(0.0)
-    t = chunk_start[c] + lane
-    end = chunk_start[c + 1]
-    while t < end:
-        force, torque, touching, mass, first, second, linear, angular = add_wrench_node(
-            wrench_node[t], com, node_body, node_mass, x, v_free, f, anchor,
-            force, torque, touching, mass, first, second, linear, angular)
-        t += wp.block_dim()
+    force, torque, touching, mass, first, second, linear, angular = sum_chunk_nodes(
+        chunk_start[c] + lane, chunk_start[c + 1], wp.block_dim(), com, wrench_node, node_body, node_mass, x, v_free,
+        f, anchor)
     force = wp.tile_sum(wp.tile(force, preserve_type=True))[0]
     torque = wp.tile_sum(wp.tile(torque, preserve_type=True))[0]
     touching = wp.tile_sum(wp.tile(touching))[0]
@@ -186,11 +220,8 @@ def bone_wrench_partial_block(
     linear = wp.tile_sum(wp.tile(linear, preserve_type=True))[0]
     angular = wp.tile_sum(wp.tile(angular, preserve_type=True))[0]
     if lane == 0:
-        partial[c] = wp.spatial_vector(force, torque)
-        partial_contacts[c] = touching
-        partial_soft_mass[c] = wp.vec4(first[0], first[1], first[2], mass)
-        partial_soft_second[c] = second
-        partial_soft_momentum[c] = wp.spatial_vector(linear, angular)
+        store_partials(c, force, torque, touching, mass, first, second, linear, angular, partial, partial_contacts,
+                       partial_soft_mass, partial_soft_second, partial_soft_momentum)
 
 
 @wp.func

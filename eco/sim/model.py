@@ -118,7 +118,6 @@ class SimModel:
     def _allocate(self) -> None:
         lay, cfg, dev = self.layout, self.config, self.device
         arr = lambda x, dtype: wp.array(np.ascontiguousarray(x), dtype=dtype, device=dev)  # noqa: E731
-        empty_i32 = lambda: np.zeros(0, np.int32)  # noqa: E731
         model = self.newton
         q_start = model.joint_q_start.numpy()
         qd_start = model.joint_qd_start.numpy()
@@ -173,19 +172,19 @@ class SimModel:
         mode = cfg.spring_evaluation
         self.spring_evaluation: str = ("both_ends" if dev.is_cuda else "once") if mode == "auto" else mode
         """``once`` (springs into a buffer, then gathered) or ``both_ends`` (every node its own)."""
+        empty = np.zeros(0, np.int32)  # the arrays of the path not taken
         cells = self.spring_evaluation == "both_ends"
-        self.node_cell = arr(lay.node_cell if cells else empty_i32(), wp.int32)
+        self.node_cell = arr(lay.node_cell if cells else empty, wp.int32)
         """(V,) each node's cell in ``cell_node`` (the ``both_ends`` path only)."""
-        self.cell_node = arr(lay.cell_node if cells else empty_i32(), wp.int32)
+        self.cell_node = arr(lay.cell_node if cells else empty, wp.int32)
         """(cells,) each robot's box of cells: node * 2 + (1 if bone), -1 empty (the ``both_ends`` path only)."""
-        self.robot_neighbour_offset = arr(lay.robot_neighbour_offset.reshape(-1) if cells else empty_i32(), wp.int32)
+        self.robot_neighbour_offset = arr(lay.robot_neighbour_offset.reshape(-1) if cells else empty, wp.int32)
         """(R * 26,) cell offset of each of a robot's 26 neighbour directions (the ``both_ends`` path only)."""
         self.neighbour_kind = arr(NEIGHBOUR_KIND, wp.int32)
         """(26,) spring kind of each neighbour direction (0 face, 1 edge, 2 corner)."""
         self.spring_count = int(lay.spring_a.shape[0])
         # the once-per-spring path needs the spring list and its incidences
         keep = self.spring_evaluation == "once"
-        empty = np.zeros(0, np.int32)
         self.spring_start = arr(lay.spring_start if keep else empty, wp.int32)
         """(V+1,) CSR of the springs by first node: node a's are ``spring_start[a]:spring_start[a+1]``
         (empty on the both_ends path)."""

@@ -176,7 +176,7 @@ class PPO:
 
         self.policy.train()
         self.critic.train()
-        micro = config.micro_batch_size
+        actor_parameters, critic_parameters = self.policy.trainable_parameters(), list(self.critic.parameters())
         for index in self._minibatches(pool):
             self.actor_optimizer.zero_grad(set_to_none=True)
             self.critic_optimizer.zero_grad(set_to_none=True)
@@ -184,13 +184,31 @@ class PPO:
             diversity = self.policy.diversity_loss(samples.latent)
             (config.diversity_weight * diversity).backward()
             log("diversity_loss", diversity.detach())
-            for chunk in index.split(micro or len(index)):
+            micro = config.micro_batch_size or len(index)
+            for chunk in index.split(micro):
                 # Each chunk's mean loss weighted by its share: the accumulated gradient is the
                 # minibatch-mean gradient, whatever the micro-batch size.
-                for name, value in self._chunk_step(samples.select(chunk), len(chunk) / len(index)).items():
-                    log(name, value)
-            for name, value in self._clip_and_step().items():
-                log(name, value)
+                share = len(chunk) / len(index)
+                batch = samples.select(chunk)
+                distribution = self.policy(batch.observations)
+                log_prob = distribution.log_prob(batch.actions)
+                entropy = distribution.entropy()
+                policy_loss = clipped_surrogate_loss(log_prob, batch.log_probs, batch.advantages, config.clip_ratio)
+                # The entropy bonus is subtracted: minimising the loss raises the entropy.
+                (share * (policy_loss - config.entropy_weight * entropy.mean())).backward()
+                value = self.critic(batch.observations)
+                value_loss = config.value_weight * (value - batch.returns).pow(2).mean()
+                (share * value_loss).backward()
+                with torch.no_grad():
+                    log("policy_loss", share * policy_loss)
+                    log("value_loss", share * value_loss)
+                    log("entropy", share * entropy.mean())
+                    log("approx_kl", share * approx_kl(log_prob, batch.log_probs))
+                    log("clip_fraction", share * clip_fraction(log_prob, batch.log_probs, config.clip_ratio))
+            log("actor_grad_norm", nn.utils.clip_grad_norm_(actor_parameters, config.max_grad_norm))
+            log("critic_grad_norm", nn.utils.clip_grad_norm_(critic_parameters, config.max_grad_norm))
+            self.actor_optimizer.step()
+            self.critic_optimizer.step()
         self.update_count += 1
         totals = torch.stack(list(sums.values())).cpu().tolist()  # one host copy for every statistic
         logs.update({name: total / config.steps_per_epoch for name, total in zip(sums, totals)})
@@ -198,39 +216,6 @@ class PPO:
         with torch.no_grad():
             logs["gate_entropy"], logs["expert_usage"] = gate_statistics(self.policy.gate_weights(samples.latent))
         return logs
-
-    def _chunk_step(self, batch: RolloutSamples, share: float) -> dict[str, torch.Tensor]:
-        """Forward and backward of the policy and value losses on ``batch``, each loss weighted by
-        ``share`` (the chunk's part of its minibatch). Returns the weighted logs."""
-        config = self.config
-        distribution = self.policy(batch.observations)
-        log_prob = distribution.log_prob(batch.actions)
-        entropy = distribution.entropy()
-        old_log_prob = batch.log_probs
-        policy_loss = clipped_surrogate_loss(log_prob, old_log_prob, batch.advantages, config.clip_ratio)
-        # The entropy bonus is subtracted: minimising the loss raises the entropy.
-        (share * (policy_loss - config.entropy_weight * entropy.mean())).backward()
-        value = self.critic(batch.observations)
-        value_loss = config.value_weight * (value - batch.returns).pow(2).mean()
-        (share * value_loss).backward()
-        with torch.no_grad():
-            return {
-                "policy_loss": share * policy_loss,
-                "value_loss": share * value_loss,
-                "entropy": share * entropy.mean(),
-                "approx_kl": share * approx_kl(log_prob, old_log_prob),
-                "clip_fraction": share * clip_fraction(log_prob, old_log_prob, config.clip_ratio),
-            }
-
-    def _clip_and_step(self) -> dict[str, torch.Tensor]:
-        """Clip each network's gradient norm, step both optimisers; returns the norms before clipping."""
-        norms = {
-            "actor_grad_norm": nn.utils.clip_grad_norm_(self.policy.trainable_parameters(), self.config.max_grad_norm),
-            "critic_grad_norm": nn.utils.clip_grad_norm_(list(self.critic.parameters()), self.config.max_grad_norm),
-        }
-        self.actor_optimizer.step()
-        self.critic_optimizer.step()
-        return norms
 
     # ----------------------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict[str, Any]:

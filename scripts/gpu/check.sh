@@ -22,6 +22,9 @@
 #                     bfloat16 (policy.*.encoder.unet_dtype=bfloat16) -> generation-bf16.log
 #   generation-eager  (not in the default) bench-generation with cuda_graphs=false: the learner's
 #                     CUDA graphs' share of it -> generation-eager.log
+#   bench-policy      (not in the default) eco bench policy: one PPO minibatch (128 robots) of the paper-4
+#                     policy and critic with the 64^3 U-Net, float32 and bfloat16, with its 25 costliest
+#                     kernels -> policy.log
 #   census            (not in the default) eco bench census at CENSUS_GRIDS (default 16 32 64), 500 designs x 10 s -> census.log
 #   share             (not in the default) SHARE_TRIALS (default "2 4") concurrent one-generation trials
 #                     of configs/paper/upright-moe.yaml through eco sweep --device cuda --workers N,
@@ -86,13 +89,16 @@ for step in $steps; do
           [ -f "$t/history.jsonl" ] && echo "$t $(tail -1 "$t/history.jsonl" | $python -c 'import json,sys; r=json.loads(sys.stdin.read()); print(json.dumps(r.get("seconds")))')" >> "$results/share.log"
         done
       done ;;
+    bench-policy)
+      timeout "${POLICY_TIMEOUT:-600}" $python -m eco.cli bench policy --device cuda --robots 128 --grid 64 --experts 4 \
+        --pooling unet --unet-dtype float32,bfloat16 --repeats 3 --profile 25 > "$results/policy.log" 2>&1 ;;
     census)
       for grid in ${CENSUS_GRIDS:-16 32 64}; do
         timeout "${CENSUS_TIMEOUT:-900}" $python -m eco.cli bench census --grid $grid --designs 500 --seconds 10 \
           --batch 100 --device cuda >> "$results/census.log" 2>&1
       done ;;
     *)
-      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-tiling, generation-bf16, tests-slow, census, share)"; continue ;;
+      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-tiling, generation-bf16, bench-policy, tests-slow, census, share)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

@@ -182,6 +182,10 @@ class GenerationRecord(LineRecord):
     told_fitness: tuple = _tuple_field("(n,) what CMA-ES was told (peak or evaluation; Eq. 9 under evo by demo)")
     peak_fitness: tuple = _tuple_field("(n,) max over the design's finite rollout fitnesses; None where invalid")
     rollout_fitness: tuple = _tuple_field("(n, E + 1) fitness of every rollout, evaluation last; None where frozen")
+    rollout_distance: tuple = _tuple_field("(n, E + 1) d_T of every rollout, the COM's final horizontal distance from "
+                                           "its start [m], evaluation last; None where frozen (absent before 2026-12-25)")
+    rollout_low_fraction: tuple = _tuple_field("(n, E + 1) f of every rollout, the episode's mean fraction of voxels "
+                                               "below the low height [-]; None where frozen (absent before 2026-12-25)")
     valid: tuple = _tuple_field("(n,) bool: compiled and did not diverge")
     reason: tuple = _tuple_field("(n,) \"\" when valid, else the compiler's rule or \"diverged\"")
     is_elite: tuple = _tuple_field("(n,) bool: an elite re-evaluated (they follow the samples)")
@@ -272,7 +276,7 @@ def record_from_arrays(generation: int, arrays: Mapping[str, np.ndarray]) -> dic
         "ppo": [],
         "seconds": {},
     }
-    for key in ("rollout_fitness", "is_elite", "routing"):
+    for key in ("rollout_fitness", "rollout_distance", "rollout_low_fraction", "is_elite", "routing"):
         if key in arrays:
             record[key] = arrays[key]
     for key in ("effective_limb_count", "mass_bias", "mass_bias_m", "mass_bias_fraction"):
@@ -287,8 +291,10 @@ def write_generation_arrays(path: str | Path, **arrays: np.ndarray) -> None:
     ``eco.files.atomic_savez``). A generation file holds ``latents`` (n, d) float32, ``labels``
     (n, G, G, G) uint8, ``fitness``/``told_fitness``/``peak_fitness`` (n,) and ``rollout_fitness``
     (n, E + 1) float64 (NaN where missing), ``valid``/``is_elite`` (n,) bool, ``reason`` (n,) U32,
-    ``routing`` (n, K) float32, the metrics (n,), ``joint_count`` (n,) and ``record`` (0-d str: the
-    generation's history line). The arrays are written in the order given (the file's bytes depend on it)."""
+    ``routing`` (n, K) float32, the metrics (n,), ``rollout_distance`` [m] and ``rollout_low_fraction``
+    [-] (n, E + 1) float64 (each rollout's d_T and f; files from before 2026-12-25 lack them),
+    ``joint_count`` (n,) and ``record`` (0-d str: the generation's history line). The arrays are
+    written in the order given (the file's bytes depend on it)."""
     atomic_savez(path, **arrays)
 
 
@@ -296,14 +302,17 @@ def generation_arrays(*, latents: np.ndarray, labels: np.ndarray, fitness: np.nd
                       rollout_fitness: np.ndarray, peak_fitness: np.ndarray, valid: np.ndarray, reason: Iterable[str],
                       is_elite: np.ndarray, routing: np.ndarray, effective_limb_count: np.ndarray, mass_bias: np.ndarray,
                       joint_count: np.ndarray, record: "GenerationRecord", mass_bias_m: np.ndarray | None = None,
-                      mass_bias_fraction: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                      mass_bias_fraction: np.ndarray | None = None, rollout_distance: np.ndarray | None = None,
+                      rollout_low_fraction: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """The arrays of ``generations/gen_G.npz`` in the file's order and dtypes, for
     ``write_generation_arrays``. n designs, d latent dimensions, G grid, E learning epochs, K experts:
     ``latents`` (n, d) -> float32; ``labels`` (n, G, G, G) uint8; ``fitness``, ``told_fitness`` (n,)
     float64 as given; ``rollout_fitness`` (n, E + 1) and ``peak_fitness`` (n,) -> float64 (NaN where
     missing); ``valid`` (n,) bool; ``reason`` (n,) -> U32; ``is_elite`` (n,) bool; ``routing`` (n, K)
     -> float32; ``effective_limb_count``, ``mass_bias`` [voxels], ``mass_bias_m`` [m] and
-    ``mass_bias_fraction`` [-] (n,) as given (the last two left out when None); ``joint_count`` (n,);
+    ``mass_bias_fraction`` [-] (n,) as given (the last two left out when None); ``rollout_distance`` [m] and
+    ``rollout_low_fraction`` [-] (n, E + 1) -> float64 (each rollout's d_T and f; left out when None);
+    ``joint_count`` (n,);
     ``record``: the generation's history line (0-d str), from which a lost line is rebuilt exactly."""
     arrays = dict(latents=np.asarray(latents).astype(np.float32), labels=labels, fitness=fitness,
                   told_fitness=told_fitness, rollout_fitness=np.asarray(rollout_fitness).astype(np.float64),
@@ -314,6 +323,9 @@ def generation_arrays(*, latents: np.ndarray, labels: np.ndarray, fitness: np.nd
     for key, value in (("mass_bias_m", mass_bias_m), ("mass_bias_fraction", mass_bias_fraction)):
         if value is not None:
             arrays[key] = value
+    for key, value in (("rollout_distance", rollout_distance), ("rollout_low_fraction", rollout_low_fraction)):
+        if value is not None:
+            arrays[key] = np.asarray(value).astype(np.float64)
     arrays.update(joint_count=joint_count, record=np.asarray(record.to_json_line()))
     return arrays
 

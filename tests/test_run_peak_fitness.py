@@ -12,7 +12,7 @@ from eco.env import Trajectory
 from eco.evo import peak_fitness
 from eco.run import generation
 from eco.run.config import load_run_config
-from eco.run.generation import rollout_fitness, told_fitness
+from eco.run.generation import rollout_fitness, rollout_parts, told_fitness
 from eco.run.loop import Run
 from eco.run.rundir import RunDirectory
 from eco.rundata import parse_history_line
@@ -59,6 +59,19 @@ def test_rollout_fitness_is_the_episode_fitness_and_nan_where_frozen():
     upright = load_run_config(SMOKE, {"task": "upright"})
     low = np.array([[0.25, 0.25, 0.25], [0.0, 0.0, 0.0]])
     assert np.allclose(rollout_fitness(trajectory([0.4, 0.2], low=low), upright), [0.2, 0.2])
+
+
+def test_rollout_parts_are_the_final_distance_and_mean_low_fraction_nan_where_frozen():
+    low = np.array([[0.25, 0.25, 0.25], [0.0, 0.3, 0.6], [1.0, 1.0, 1.0]])
+    distance, mean_low = rollout_parts(trajectory([0.4, 0.2, 0.1], frozen=[False, False, True], low=low))
+    assert np.array_equal(distance, [0.4, 0.2, np.nan], equal_nan=True)
+    assert np.allclose(mean_low, [0.25, 0.3, np.nan], equal_nan=True)
+    # the upright fitness is made of exactly these: d_T c / (f + c)
+    upright = load_run_config(SMOKE, {"task": "upright"})
+    c = upright.fitness.upright_scale
+    assert np.allclose(rollout_fitness(trajectory([0.4, 0.2], low=low[:2]), upright), distance[:2] * c / (mean_low[:2] + c))
+    no_low = dataclasses.replace(trajectory([0.4]), low_fraction=None)
+    assert np.isnan(rollout_parts(no_low)[1]).all() and rollout_parts(no_low)[0][0] == 0.4
 
 
 def test_told_fitness_follows_the_signal_and_the_demo_augmentation_applies_to_it():
@@ -182,6 +195,14 @@ def test_peak_and_rollout_fitness_of_a_generation_are_stored_and_told(tmp_path, 
     assert np.allclose([v for v in h["peak_fitness"] if v is not None], peak[np.isfinite(peak)], atol=1e-12)
     assert h["mean_peak_fitness"] == pytest.approx(np.nanmean(peak), abs=1e-12)
     assert h["mean_peak_fitness"] > h["mean_fitness"]
+
+    # d_T and f of every rollout, apart: on Flat Ground d_T is the fitness, and both are missing where it is
+    for parts in (arrays, {k: np.array([[np.nan if v is None else v for v in row] for row in h[k]])
+                           for k in ("rollout_distance", "rollout_low_fraction")}):
+        assert parts["rollout_distance"].shape == parts["rollout_low_fraction"].shape == (n, EPOCHS + 1)
+        assert np.array_equal(parts["rollout_distance"], table, equal_nan=True)
+        low = parts["rollout_low_fraction"]
+        assert np.array_equal(np.isnan(low), np.isnan(table)) and np.all((low[~np.isnan(low)] >= 0) & (low[~np.isnan(low)] <= 1))
 
     # CMA-ES got the peaks of its samples (generation 0 has no elites)
     assert len(told) == 1

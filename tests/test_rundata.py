@@ -27,7 +27,8 @@ def _loop_values() -> dict:
     """A record as the loop builds it: numpy arrays, NaN for invalid designs."""
     fitness = np.array([0.25, np.nan, 1.5])
     return dict(generation=2, fitness=fitness, told_fitness=fitness, peak_fitness=fitness + 0.125,
-                rollout_fitness=np.stack([fitness, fitness], axis=1), valid=np.array([True, False, True]),
+                rollout_fitness=np.stack([fitness, fitness], axis=1), rollout_distance=np.stack([fitness, fitness], axis=1),
+                rollout_low_fraction=np.array([[0.25, 0.5], [np.nan, np.nan], [0.0, 0.125]]), valid=np.array([True, False, True]),
                 reason=["", "too_few_joints", ""], is_elite=[False, False, True],
                 routing=np.array([[0.5, 0.5], [1.0, 0.0], [0.25, 0.75]], np.float32), best_fitness=1.5,
                 mean_fitness=0.875, mean_peak_fitness=1.0, best_index=2, valid_fraction=2 / 3, degenerate=False,
@@ -133,3 +134,29 @@ def test_generation_arrays_are_in_the_file_order_and_dtypes():
                             "joint_count", "record"]
     assert (arrays["latents"].dtype, arrays["routing"].dtype, arrays["peak_fitness"].dtype) == (np.float32, np.float32, np.float64)
     assert arrays["reason"].dtype == np.dtype("U32") and str(arrays["record"]) == record.to_json_line()
+
+
+def test_a_line_before_the_fitness_parts_loads_without_them():
+    """A history line written before d_T and f were recorded apart (rollout_distance, rollout_low_fraction,
+    2026-12-25) loads: the fields read () and are ``absent``, so the record writes back the line it read;
+    a new record holds them as (n, E + 1) lists, null where missing."""
+    values = _loop_values()
+    old = {k: v for k, v in values.items() if k not in ("rollout_distance", "rollout_low_fraction")}
+    line = GenerationRecord.new(**old).to_json_line()
+    record = GenerationRecord.from_json_line(line)
+    assert record.rollout_distance == () and record.rollout_low_fraction == ()
+    assert {"rollout_distance", "rollout_low_fraction"} <= record.absent and record.to_json_line() == line
+    assert record.get("rollout_low_fraction") is None
+    new = GenerationRecord.from_json_line(GenerationRecord.new(**values).to_json_line())
+    assert new.to_dict()["rollout_low_fraction"] == [[0.25, 0.5], [None, None], [0.0, 0.125]]
+    np.testing.assert_array_equal(new.array("rollout_distance"), values["rollout_distance"])
+    arrays = generation_arrays(
+        latents=np.zeros((3, 4)), labels=np.zeros((3, 2, 2, 2), np.uint8), fitness=values["fitness"],
+        told_fitness=values["fitness"], rollout_fitness=values["rollout_fitness"], peak_fitness=values["peak_fitness"],
+        valid=values["valid"], reason=values["reason"], is_elite=np.zeros(3, bool), routing=values["routing"],
+        effective_limb_count=np.ones(3), mass_bias=np.ones(3), joint_count=np.ones(3, np.int64), record=new,
+        rollout_distance=values["rollout_distance"], rollout_low_fraction=values["rollout_low_fraction"].astype(np.float32))
+    assert list(arrays)[-4:] == ["rollout_distance", "rollout_low_fraction", "joint_count", "record"]
+    assert arrays["rollout_low_fraction"].dtype == np.float64
+    rebuilt = GenerationRecord.new(**record_from_arrays(2, arrays))
+    np.testing.assert_array_equal(rebuilt.array("rollout_low_fraction"), values["rollout_low_fraction"])

@@ -7,8 +7,9 @@ update) -> an evaluation rollout with the updated controller (Eq. 2: fitness und
 
 Every rollout's task fitness is kept per design (``rollout_fitness``, the evaluation rollout
 last), and with it each design's peak over the generation (``peak_fitness``, the paper's
-metric). Divergence: a design that diverges (freezes) in the evaluation rollout is invalid
-(reason "diverged"), as before, whatever its learning rollouts did; one that diverges only in
+metric), and the two parts a locomotion fitness is made of, d_T and f (``rollout_distance``,
+``rollout_low_fraction``: ``rollout_parts``), recorded only. Divergence: a design that diverges
+(freezes) in the evaluation rollout is invalid (reason "diverged"), as before, whatever its learning rollouts did; one that diverges only in
 some learning rollouts stays valid, those rollouts' entries are NaN and its peak is the maximum
 over the rollouts it survived. So the valid designs are the same under either fitness signal,
 and every valid design has a finite evaluation fitness and a finite peak. CMA-ES is told the
@@ -32,6 +33,7 @@ from eco.rl import PPO, RolloutStorage, gate_statistics
 from eco.run.clock import PhaseClock
 from eco.run.config import RunConfig
 from eco.sim import build_simulation
+from eco.tasks.locomotion import final_distance
 
 DIVERGED = "diverged"
 
@@ -42,6 +44,24 @@ def rollout_fitness(trajectory: Trajectory, config: RunConfig) -> np.ndarray:
     with np.errstate(all="ignore"):
         scores = np.asarray(tasks.get(config.fitness.task).episode_fitness(trajectory, config.fitness), dtype=np.float64)
     return np.where(np.asarray(trajectory.frozen, dtype=bool) | ~np.isfinite(scores), np.nan, scores)
+
+
+def rollout_parts(trajectory: Trajectory) -> tuple[np.ndarray, np.ndarray]:
+    """What a locomotion fitness is made of, per robot of one rollout, each shape (R,) float64: d_T,
+    the COM's final horizontal distance from its start [m] (``final_distance``), and f, the
+    episode's mean fraction of voxels below the low height [-] (NaN for every robot when the
+    trajectory holds no ``low_fraction``); both NaN where the robot froze. Recorded for every task
+    (``rollout_distance``, ``rollout_low_fraction``), so that an analysis can recompute a fitness
+    F' = g(d_T, f) (``eco.analysis.claims``) without new trials. Only reads the trajectory: nothing
+    that runs depends on it."""
+    frozen = np.asarray(trajectory.frozen, dtype=bool)
+    with np.errstate(all="ignore"):
+        distance = np.asarray(final_distance(trajectory.com), dtype=np.float64)
+        if trajectory.low_fraction is None:
+            low = np.full(distance.shape, np.nan)
+        else:
+            low = np.asarray(trajectory.low_fraction, dtype=np.float64).mean(axis=-1)
+    return np.where(frozen, np.nan, distance), np.where(frozen, np.nan, low)
 
 
 def told_fitness(evaluation: np.ndarray, peak: np.ndarray, routing: np.ndarray, config: RunConfig) -> np.ndarray:
@@ -109,6 +129,11 @@ class GenerationResult:
     """(n,) mass-bias magnitude [m] (comparable across grids; NaN where the design did not compile)."""
     mass_bias_fraction: np.ndarray | None = None
     """(n,) mass-bias magnitude / the body's largest bounding-box edge [-] (NaN where it did not compile)."""
+    rollout_distance: np.ndarray | None = None
+    """(n, learning_epochs + 1) d_T of every rollout [m] (``rollout_parts``), NaN where the design
+    did not compile or froze in that rollout."""
+    rollout_low_fraction: np.ndarray | None = None
+    """(n, learning_epochs + 1) f of every rollout, the episode's mean low-voxel fraction [-] (``rollout_parts``)."""
 
 
 def decode_and_compile(latents: np.ndarray, vae, config: RunConfig, clock: PhaseClock | None = None):
@@ -271,6 +296,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
     reason = ["" if s else s.reason.value for s in specs]
     fitness = np.full(n, np.nan)
     per_rollout = np.full((n, config.ppo.learning_epochs + 1), np.nan)
+    distance, low = np.full_like(per_rollout, np.nan), np.full_like(per_rollout, np.nan)  # rollout_parts
     limbs = np.array([effective_limb_count(s) if s else np.nan for s in specs])
     bias = np.array([mass_bias_magnitude(s) if s else np.nan for s in specs])
     bias_m = np.array([mass_bias_metres(s) if s else np.nan for s in specs])
@@ -301,6 +327,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
                     trajectory = run_episode(sim, learner, sample, latent, steps, config, deterministic=False,
                                              storage=storage, clock=clock, phase="learn_rollout", env=env)
                     per_rollout[valid_index, epoch] = rollout_fitness(trajectory, config)
+                    distance[valid_index, epoch], low[valid_index, epoch] = rollout_parts(trajectory)
                     samples = storage.finish(None, config.ppo.gamma, config.ppo.gae_lambda)
                 with clock("learn_update"):
                     logs = learner.update(samples)
@@ -318,6 +345,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
                                      clock=clock, phase="evaluate", keep_frames=keep, env=env)
             scores = rollout_fitness(trajectory, config)
         per_rollout[valid_index, -1] = scores
+        distance[valid_index, -1], low[valid_index, -1] = rollout_parts(trajectory)
         for k, i in enumerate(valid_index):
             if np.isfinite(scores[k]):
                 fitness[i] = scores[k]
@@ -346,7 +374,7 @@ def evaluate_generation(latents: np.ndarray, vae, learner: PPO, config: RunConfi
         raw_fitness=fitness, rollout_fitness=per_rollout, peak_fitness=peak, routing=routing,
         effective_limb_count=limbs, mass_bias=bias, joint_count=joints, ppo=ppo_logs, seconds=clock.as_dict(),
         best=best, rollout=rollout, simulated_nodes=int(simulated_nodes), substeps_per_period=int(substeps),
-        mass_bias_m=bias_m, mass_bias_fraction=bias_fraction,
+        mass_bias_m=bias_m, mass_bias_fraction=bias_fraction, rollout_distance=distance, rollout_low_fraction=low,
     )
 
 

@@ -222,6 +222,8 @@ class Run:
             "told_fitness": result.fitness,
             "peak_fitness": result.peak_fitness,
             "rollout_fitness": result.rollout_fitness,
+            "rollout_distance": result.rollout_distance,
+            "rollout_low_fraction": result.rollout_low_fraction,
             "valid": result.valid,
             "reason": result.reason,
             "is_elite": [i >= population for i in range(len(fitness))],
@@ -251,6 +253,7 @@ class Run:
             reason=result.reason, is_elite=np.arange(len(latents)) >= population, routing=result.routing,
             effective_limb_count=result.effective_limb_count, mass_bias=result.mass_bias,
             mass_bias_m=result.mass_bias_m, mass_bias_fraction=result.mass_bias_fraction,
+            rollout_distance=result.rollout_distance, rollout_low_fraction=result.rollout_low_fraction,
             joint_count=result.joint_count, record=record))
         if result.rollout is not None:
             self.dir.save_rollout(g, index=np.int64(result.best), **result.rollout)

@@ -28,6 +28,13 @@ Fitness fields, per design (n = samples + elites, E = ``ppo.learning_epochs``), 
 - ``peak_fitness`` (n,): the maximum over the design's finite rollout fitnesses, the paper's
   "peak fitness achieved by each design"; NaN where invalid. A design that froze only in learning
   rollouts is valid and its peak is over the rollouts it survived.
+- ``rollout_distance`` and ``rollout_low_fraction`` (n, E + 1): the two parts a locomotion fitness
+  is made of, per rollout as ``rollout_fitness``: d_T, the COM's final horizontal distance from its
+  start [m], and f, the episode's mean fraction of voxels below ``sim.low_height`` [-]; recorded
+  for every task (Flat Ground's fitness is d_T; Upright's is F(d_T, f)), read by nothing that runs,
+  so that an analysis can recompute the fitness under another F'(d_T, f) (``eco.analysis.claims``).
+  NaN where ``rollout_fitness`` is NaN for want of a simulation (not compiled, frozen). Runs from
+  before 2026-12-25 lack them (their records list them in ``absent``).
 - ``told_fitness`` (n,): what CMA-ES was told: ``peak_fitness`` or ``fitness`` as
   ``evo.fitness_signal`` chooses (default ``peak``), times c^alpha under evo by demo (Eq. 9).
 

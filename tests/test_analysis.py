@@ -163,6 +163,27 @@ def test_same_condition_in_two_sweeps_is_qualified(tmp_path):
     assert [c.name for c in single.conditions] == ["seed-0"] and single.trials[0].length == 2
 
 
+def test_one_condition_in_two_sweeps_with_other_seeds_is_pooled(tmp_path):
+    """More seeds of a condition run as a second sweep (repro-16 seeds 0-4, repro-16-seeds 5-14): the same
+    condition.yaml and no seed in both, so one condition with every trial, in seed order; a condition whose
+    config differs, or whose seed repeats, stays apart under each root's name."""
+    import yaml
+
+    config = {"task": "upright", "policy_preset": "reduced-4", "ppo": {"diversity_weight": 0.01}}
+    for sweep, seeds in (("first", (0, 1)), ("more", (2, 3, 4))):
+        for seed in seeds:
+            write_trial(tmp_path / sweep / "moe" / f"seed-{seed}", seed=seed, generations=2, population=3)
+            write_trial(tmp_path / sweep / "other" / f"seed-{seed}", seed=seed, generations=2, population=3)
+        write_trial(tmp_path / sweep / "twice" / "seed-9", seed=9, generations=2, population=3)
+        for name, data in (("moe", config), ("other", {**config, "grid": 16 if sweep == "first" else 32}), ("twice", config)):
+            (tmp_path / sweep / name / "condition.yaml").write_text(f"# condition {name} of sweep {sweep}\n" + yaml.safe_dump(data))
+    loaded = load_sweeps([tmp_path / "first", tmp_path / "more"])
+    by_name = {c.name: c for c in loaded.conditions}
+    assert set(by_name) == {"first/other", "first/twice", "more/other", "more/twice", "moe"}
+    assert [t.seed for t in by_name["moe"].trials] == [f"seed-{k}" for k in range(5)]
+    assert any("twice" in note and "seed repeats" in note for note in loaded.notes)
+
+
 # ---- loading and the report -----------------------------------------------------------------------------
 CONDITIONS = {
     "moe": dict(expert_count=4, fitness_mean=lambda g: 0.30 + 0.05 * g),

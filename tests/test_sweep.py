@@ -374,6 +374,19 @@ def test_shipped_sweep_files_are_valid():
     assert smoke.condition("predesign").config.demo.predesign and smoke.condition("baseline").config.ppo.diversity_weight == 0.0
 
 
+def test_the_more_seeds_sweep_is_repro_16s_claims_1_to_3_at_seeds_5_to_14():
+    """configs/sweeps/repro-16-seeds.yaml: the six conditions of claims 1-3 exactly as repro-16.yaml has them (the
+    same condition config, so eco.analysis pools their trials) and seeds 5..14, none of repro-16's."""
+    more = load_sweep(ROOT / "configs" / "sweeps" / "repro-16-seeds.yaml")
+    first = load_sweep(ROOT / "configs" / "sweeps" / "repro-16.yaml")
+    names = ["flat-moe4", "flat-baseline", "upright-moe4", "upright-baseline", "potholes-moe4", "potholes-baseline"]
+    assert [c.name for c in more.conditions] == names and more.seeds == tuple(range(5, 15))
+    assert not set(more.seeds) & set(first.seeds)
+    for name in names:
+        assert more.condition(name).data == first.condition(name).data, name
+        assert more.condition(name).resolve(7) == first.condition(name).resolve(7), name
+
+
 def test_unreachable_ray_address_is_refused_at_once(monkeypatch):
     """ray.init waits minutes on an address where nothing listens (and ignores SIGTERM meanwhile)."""
     from eco.sweep.executors import _check_reachable

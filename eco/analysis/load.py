@@ -582,6 +582,34 @@ def _sweeps_under(root: Path) -> list[Path]:
     return sweeps or [root]
 
 
+def _condition_file(path: Path) -> Any:
+    """A condition folder's ``condition.yaml`` (what ``python -m eco.sweep`` writes: the base config with the
+    condition's overrides, seeds apart) as data, comments aside; None when absent or unreadable."""
+    try:
+        import yaml
+
+        data = yaml.safe_load(path.read_text())
+    except Exception:
+        return None
+    return data if isinstance(data, dict) else None
+
+
+def _same_condition(cond: str, roots: set[Path], found: list[tuple[Path, str, str, Path]], notes: list[str]) -> bool:
+    """Whether condition ``cond``, found under several sweep roots, is one condition whose seeds were run
+    in several sweeps (e.g. ``repro-16`` seeds 0-4 and ``repro-16-seeds`` seeds 5-14): every root's
+    ``<cond>/condition.yaml`` reads as the same config and no seed folder is in two roots. Otherwise its
+    trials stay apart, each condition named after its root (a note says why when the configs agree)."""
+    configs = [_condition_file(root / cond / "condition.yaml") for root in sorted(roots)]
+    if any(c is None for c in configs) or any(c != configs[0] for c in configs[1:]):
+        return False
+    seeds = [seed for root, name, seed, _ in found if name == cond]
+    if len(set(seeds)) != len(seeds):
+        notes.append(f"condition {cond}: the same config under {', '.join(str(r) for r in sorted(roots))}, but a seed "
+                     "repeats across them; kept apart (named after each root)")
+        return False
+    return True
+
+
 def load_sweeps(roots: Iterable[str | Path]) -> Sweep:
     """Discover and read every trial under the given sweep directories.
 
@@ -589,7 +617,9 @@ def load_sweeps(roots: Iterable[str | Path]) -> Sweep:
     run directory, or ``ROOT`` itself a run directory (its folder name is the condition). A ROOT
     that is none of these but holds sweep directories (folders with a ``sweep.yaml``, e.g.
     ``docs/reproduction`` holding ``repro-16``) stands for those sweeps. A condition name found
-    under two roots is qualified with the root's folder name.
+    under two roots is one condition when its ``condition.yaml`` is the same config in each and no
+    seed repeats (more seeds of one condition, run as another sweep: its trials are pooled, in seed
+    order); otherwise it is qualified with the root's folder name.
     """
     roots = [sweep for r in roots for sweep in _sweeps_under(Path(r))]
     notes: list[str] = []
@@ -621,15 +651,18 @@ def load_sweeps(roots: Iterable[str | Path]) -> Sweep:
     owners: dict[str, set[Path]] = {}
     for root, cond, _, _ in found:
         owners.setdefault(cond, set()).add(root)
+    merged = {cond for cond, where in owners.items() if len(where) > 1 and _same_condition(cond, where, found, notes)}
     groups: dict[str, list[Trial]] = {}
     described: dict[str, str] = {}
     for root, cond, seed, path in found:
-        name = cond if len(owners[cond]) == 1 else f"{root.name}/{cond}"
+        name = cond if len(owners[cond]) == 1 or cond in merged else f"{root.name}/{cond}"
         groups.setdefault(name, []).append(Trial(path, name, seed))
         if (root, cond) in texts:
             described[name] = texts[(root, cond)]
     conditions = []
     for name, trials in groups.items():
+        if name in merged:
+            trials = sorted(trials, key=lambda t: _seed_key(t.seed))
         usable = [t for t in trials if t.length > 0]
         for t in trials:
             if t.length == 0:

@@ -3,6 +3,7 @@ measures against closed forms, and the block in docs/reproduction.md against its
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from types import SimpleNamespace
@@ -178,3 +179,87 @@ def test_no_difference_with_too_few_trials_to_show_one_is_inconclusive(tmp_path)
                                                         diversity_weight=0.0)}, seeds=3)
     (result,) = [r for r in claims.evaluate(load_sweeps([root]), FAST) if r.claim.number == 1]
     assert result.verdict == "inconclusive at this scale (3 vs 3 trials cannot reach p < 0.05)"
+
+
+# ---- the bounded Upright fitness F' = d_T f_max / clip(f, f_min, f_max), recomputed from d_T and f ----------
+@pytest.mark.parametrize("distance, low, expected", [
+    (1.0, 0.5, 1.0),  # f >= 0.25: d_T, as the reference
+    (1.0, 0.25, 1.0),  # continuous at 0.25 (the reference jumps from 4 d_T to d_T there)
+    (1.0, 0.1, 2.5),  # 0.25 / 0.1: the reference's d_T / f = 10, times 0.25
+    (2.0, 0.125, 4.0),  # 2 x 0.25 / 0.125
+    (1.0, 0.05, 5.0),  # f_min: the cap
+    (1.0, 0.0, 5.0),  # bounded below f_min (the reference's d_T / f is infinite at 0)
+    (0.0, 0.01, 0.0),
+    (np.nan, 0.1, np.nan), (1.0, np.nan, np.nan),  # a part missing: no fitness
+])
+def test_bounded_upright_fitness_hand_computed(distance, low, expected):
+    value = claims.bounded_upright_fitness(distance, low)
+    assert (np.isnan(value) and np.isnan(expected)) or value == pytest.approx(expected, rel=1e-15)
+
+
+def test_bounded_upright_fitness_pulls_as_the_reference_between_f_min_and_025():
+    f = np.linspace(0.05, 0.2499, 50)
+    ratio = claims.bounded_upright_fitness(1.0, f[:, None]) / claims.bounded_upright_fitness(1.0, f[None, :])
+    np.testing.assert_allclose(ratio, (1.0 / f[:, None]) / (1.0 / f[None, :]), rtol=1e-12)  # the reference's d_T / f
+    assert claims.UPRIGHT_CLEARANCE == (0.05, 0.25)
+
+
+def _upright_pair(low_moe, low_base, generations=4, population=4):
+    same = lambda g: 0.1 + 0.02 * g  # noqa: E731  the recorded fitness: the same for both conditions
+    return {"upright-moe4": dict(task="upright", fitness_mean=same, fitness_sd=0.0, low_fraction=low_moe,
+                                 generations=generations, population=population),
+            "upright-baseline": dict(task="upright", expert_count=1, fitness_mean=same, fitness_sd=0.0,
+                                     low_fraction=low_base, diversity_weight=0.0, generations=generations,
+                                     population=population)}
+
+
+def test_the_bounded_upright_reading_recomputes_the_fitness_from_recorded_parts(tmp_path):
+    """Both conditions record the same fitness, so the planned reading gives a difference of 0; their rollouts
+    recorded f = 0.1 (ECo-MoE) and 0.3 (the baseline), so under F' every ECo-MoE rollout counts 2.5 d_T and
+    every baseline rollout d_T. At the last generation (3) every valid design's rollouts have d_T = 0.16 and
+    0.21 (the synthetic peak, + 0.05): peaks 2.5 x 0.21 = 0.525 and 0.21, a difference of 0.315."""
+    flat = dict(fitness_mean=lambda g: 0.3, generations=4, population=4)
+    root = write_sweep(tmp_path, {**_upright_pair(0.1, 0.3), "flat-moe4": flat,
+                                  "flat-baseline": dict(flat, expert_count=1, diversity_weight=0.0)}, seeds=3)
+    sweep = load_sweeps([root])
+    by_name = {c.name: c for c in sweep.conditions}
+    reading = claims.READINGS[-1]
+    assert reading.refit == "upright-bounded" and claims.records_refit(by_name["upright-moe4"], 4)
+    np.testing.assert_allclose(claims.reading_fitness(by_name["upright-moe4"], 4, reading), [0.525] * 3, rtol=1e-12)
+    np.testing.assert_allclose(claims.reading_fitness(by_name["upright-baseline"], 4, reading), [0.21] * 3, rtol=1e-12)
+    evaluation = dataclasses.replace(reading, field="fitness")  # the evaluation rollout's d_T is the recorded fitness
+    np.testing.assert_allclose(claims.reading_fitness(by_name["upright-moe4"], 4, evaluation), [0.4] * 3, rtol=1e-12)
+    table = {claim.number: cells for claim, cells in claims.sensitivity(sweep, FAST)}
+    planned, refit = table[2][0], table[2][-1]
+    assert planned[1].difference == pytest.approx(0.0, abs=1e-12)
+    assert refit[0] is reading and refit[1].difference == pytest.approx(0.315, rel=1e-12)
+    assert refit[2].startswith("inconclusive")  # 3 vs 3 trials cannot reach p < 0.05
+    assert table[1][-1][1:3] == (None, claims.NOT_APPLICABLE)  # Flat Ground: F' does not apply
+    text = claims.sensitivity_markdown(sweep, FAST)
+    assert "0.315 [" in text and claims.NOT_APPLICABLE in text and claims.NOT_RECORDED in text  # (the note)
+
+
+def test_the_bounded_upright_reading_is_not_recorded_for_older_trials(tmp_path):
+    """Trials whose histories hold only F (runs before d_T and f were recorded apart): the cell says so, no value
+    is made up, and it does not count as a reading that changes the verdict."""
+    root = write_sweep(tmp_path, _upright_pair(None, None), seeds=3)
+    sweep = load_sweeps([root])
+    assert not claims.records_refit(sweep.conditions[0], 4)
+    assert np.isnan(claims.reading_fitness(sweep.conditions[0], 4, claims.READINGS[-1])).all()
+    ((claim, cells),) = claims.sensitivity(sweep, FAST)
+    assert claim.number == 2 and cells[-1][1:3] == (None, claims.NOT_RECORDED)
+    assert dict(claims._changes([(claim, cells)]))[claim] == []
+    row = next(line for line in claims.sensitivity_markdown(sweep, FAST).splitlines() if line.startswith("| 2 |"))
+    assert f"| {claims.NOT_RECORDED} | yes |" in row
+
+
+def test_the_bounded_upright_reading_survives_compaction(tmp_path):
+    from eco.analysis.compact import compact_sweep
+
+    root = write_sweep(tmp_path / "full", _upright_pair(0.1, 0.3), seeds=2)
+    compact_sweep(root, tmp_path / "compact")
+    full, compact = load_sweeps([root]), load_sweeps([tmp_path / "compact"])
+    for a, b in zip(full.conditions, compact.conditions):
+        assert claims.records_refit(b, 4)
+        np.testing.assert_array_equal(claims.reading_fitness(a, 4, claims.READINGS[-1]),
+                                      claims.reading_fitness(b, 4, claims.READINGS[-1]))

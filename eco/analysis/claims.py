@@ -35,7 +35,9 @@ two-sided permutation test of ``eco.analysis.stats.compare`` and the CI that inv
 and p never disagree). Beside the planned p: the Holm-adjusted p over the directional fitness claims
 (``HOLM_FAMILY``), and each two-condition claim's smallest difference detectable with 80% power
 (``eco.analysis.stats.detectable_difference``, the trials' pooled SD). ``sensitivity`` redoes every
-fitness claim under the readings the paper leaves open (``READINGS``).
+fitness claim under the readings the paper leaves open (``READINGS``), the last of which recomputes
+the Upright claims' fitness as ``bounded_upright_fitness`` (the reference's pull toward clearance,
+continuous and bounded) from each rollout's recorded d_T and f, where the trials recorded them.
 """
 
 from __future__ import annotations
@@ -421,6 +423,33 @@ class Reading:
     summary: str = "cummax"
     """``cummax``: the cumulative max of the population mean at the last generation; ``late``: the mean of
     the population means of the last ``LATE`` generations."""
+    refit: str | None = None
+    """None: the recorded fitness; ``upright-bounded``: every rollout's fitness recomputed as
+    ``bounded_upright_fitness(d_T, f)`` from the recorded ``rollout_distance`` and ``rollout_low_fraction``
+    (then ``field`` picks the peak over a design's rollouts or the evaluation rollout's, as for the recorded
+    fitness). Applies to Upright claims only; a trial whose records lack the two parts is not recorded."""
+
+
+UPRIGHT_CLEARANCE = (0.05, 0.25)
+"""(f_min, f_max) of ``bounded_upright_fitness``, fixed in advance (2026-12-25): f_max = 0.25 is the
+reference's threshold, f_min = 0.05 the cap on its pull (a 5x gain at most)."""
+
+
+def bounded_upright_fitness(distance, low_fraction, clearance: tuple[float, float] = UPRIGHT_CLEARANCE) -> np.ndarray:
+    """An Upright fitness whose pull toward clearance matches the reference's, made continuous and bounded:
+    F' = d_T f_max / clip(f, f_min, f_max), (f_min, f_max) = ``clearance`` (0.05, 0.25).
+
+    The reference's F = d_T / f when f < 0.25 else d_T jumps by 4x at f = 0.25 and is unbounded as f -> 0.
+    F' equals d_T for f >= f_max (as the reference there), is continuous at f_max (f_max / f_max = 1), and on
+    [f_min, f_max] is the reference's d_T / f times the constant f_max, so its relative pull toward low f is
+    the reference's there (F'(d, f1) / F'(d, f2) = f2 / f1, the same ratio, the same ranking of designs); below
+    f_min it stays at 5 d_T (bounded: d_T <= F' <= d_T f_max / f_min). ``distance`` d_T [m] and
+    ``low_fraction`` f [-] broadcast; NaN in either gives NaN. E.g. (d, f) = (1, 0.5) -> 1, (1, 0.25) -> 1,
+    (1, 0.1) -> 2.5, (1, 0.05) -> 5, (1, 0) -> 5, (2, 0.125) -> 4."""
+    f_min, f_max = clearance
+    distance = np.asarray(distance, dtype=np.float64)
+    low = np.asarray(low_fraction, dtype=np.float64)
+    return distance * f_max / np.clip(low, f_min, f_max)
 
 
 READINGS = (
@@ -429,13 +458,24 @@ READINGS = (
     Reading("elites out", elites="out"),
     Reading("evaluation fitness", field="fitness"),
     Reading(f"mean of the last {LATE} generations", summary="late"),
+    Reading(f"Upright F' = d_T {UPRIGHT_CLEARANCE[1]:g} / clip(f, {UPRIGHT_CLEARANCE[0]:g}, {UPRIGHT_CLEARANCE[1]:g})",
+            refit="upright-bounded"),
 )
 
+NOT_RECORDED = "not recorded"
+"""A cell whose reading needs fields the trials' records lack (``refit``: d_T and f apart)."""
+NOT_APPLICABLE = "does not apply"
+"""A cell whose reading does not apply to the claim (``refit`` outside Upright)."""
+REFIT_FIELDS = ("rollout_distance", "rollout_low_fraction")
+"""The per-rollout fields a ``refit`` reading recomputes the fitness from (``eco.rundata``, recorded since 2026-12-25)."""
+
 UPRIGHT_REFERENCE_NOTE = (
-    "An Upright fitness whose pull toward clearance matches the reference's (d_T / f below f = 0.25, made "
-    "continuous and bounded) cannot be recomputed from these trials: the histories hold each design's fitness "
-    "F = d_T c / (f + c) per rollout, not d_T and the low-voxel fraction f apart, so F cannot be re-weighted "
-    "(it needs new trials that record both).")
+    "Last column: an Upright fitness whose pull toward clearance matches the reference's (d_T / f below f = 0.25), "
+    f"made continuous and bounded, F' = d_T {UPRIGHT_CLEARANCE[1]:g} / clip(f, {UPRIGHT_CLEARANCE[0]:g}, "
+    f"{UPRIGHT_CLEARANCE[1]:g}) (f the rollout's mean low-voxel fraction; F' = d_T at f >= 0.25, at most 5 d_T), "
+    "recomputed for every rollout from its recorded d_T and f, then read as planned; "
+    f"\"{NOT_RECORDED}\" where the trials' histories hold only F = d_T c / (f + c) (runs before 2026-12-25 "
+    f"did not record d_T and f apart), \"{NOT_APPLICABLE}\" outside Upright.")
 
 
 def _record_array(record: dict, key: str, n: int | None = None) -> np.ndarray | None:
@@ -449,6 +489,47 @@ def _record_array(record: dict, key: str, n: int | None = None) -> np.ndarray | 
     return arr if arr.ndim == 1 and (n is None or arr.shape[0] == n) else None
 
 
+def _record_table(record: dict, key: str) -> np.ndarray | None:
+    """A (n, rollouts) list-of-lists field of a history record as float64 (None as NaN); None when absent or ragged."""
+    value = record.get(key)
+    if not isinstance(value, list) or not all(isinstance(row, list) for row in value):
+        return None
+    try:
+        arr = np.array([[np.nan if v is None else v for v in row] for row in value], dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    return arr if arr.ndim == 2 else None
+
+
+def refit_rollouts(record: dict, refit: str) -> np.ndarray | None:
+    """Every rollout's fitness recomputed under ``refit`` from a history record, shape (n, rollouts), NaN where
+    a part is missing (the design was not simulated or froze); None when the record lacks the parts."""
+    if refit != "upright-bounded":
+        raise ValueError(f"unknown refit {refit!r}")
+    distance, low = (_record_table(record, key) for key in REFIT_FIELDS)
+    if distance is None or low is None or distance.shape != low.shape:
+        return None
+    return bounded_upright_fitness(distance, low)
+
+
+def _refit_field(record: dict, reading: Reading) -> np.ndarray | None:
+    """The reading's per-design field (n,) from the recomputed rollout fitnesses: the peak over a valid design's
+    finite rollouts (``peak_fitness``, as ``eco.evo.peak_fitness``) or the evaluation (last) rollout's."""
+    table = refit_rollouts(record, reading.refit)
+    if table is None or table.shape[1] == 0:
+        return None
+    if reading.field == "fitness":
+        return table[:, -1]
+    finite = np.isfinite(table)
+    return np.where(finite.any(axis=1), np.where(finite, table, -np.inf).max(axis=1), np.nan)
+
+
+def records_refit(condition: Condition, length: int) -> bool:
+    """Whether every trial's records of generations < ``length`` hold the parts a ``refit`` reading needs."""
+    return all(all(isinstance(t.history.get(g, {}).get(key), list) for g in range(length) for key in REFIT_FIELDS)
+               for t in condition.trials)
+
+
 def reading_fitness(condition: Condition, length: int, reading: Reading) -> np.ndarray:
     """Each trial's fitness value under ``reading`` at generation ``length - 1``, shape (trials,), from the
     history records (NaN for a trial whose records lack the reading's field)."""
@@ -459,7 +540,7 @@ def reading_fitness(condition: Condition, length: int, reading: Reading) -> np.n
             record = trial.history.get(g)
             if record is None:
                 continue
-            f = _record_array(record, reading.field)
+            f = _record_array(record, reading.field) if reading.refit is None else _refit_field(record, reading)
             if f is None:
                 continue
             valid = _record_array(record, "valid", f.size)
@@ -489,9 +570,12 @@ def _short_verdict(verdict: str) -> str:
     return _SHORT.get(verdict, "inconclusive" if verdict.startswith("inconclusive") else verdict)
 
 
-def sensitivity(sweep: Sweep, settings: BootstrapSettings) -> list[tuple[Claim, list[tuple[Reading, Difference, str, str]]]]:
+def sensitivity(sweep: Sweep, settings: BootstrapSettings) -> list[tuple[Claim, list[tuple[Reading, Difference | None, str, str]]]]:
     """Every fitness claim's planned test under each of ``READINGS``: per claim, (reading, difference,
-    verdict, what the equivalence test adds) in ``READINGS``' order (the first is the planned reading)."""
+    verdict, what the equivalence test adds) in ``READINGS``' order (the first is the planned reading).
+    A ``refit`` reading (the bounded Upright fitness) outside Upright gives (reading, None, ``NOT_APPLICABLE``,
+    ""), and where a compared condition's trials lack d_T and f apart (``records_refit``) (reading, None,
+    ``NOT_RECORDED``, ""): no value is made up for them."""
     by_name = {c.name: c for c in sweep.conditions}
     out = []
     for claim in CLAIMS:
@@ -502,6 +586,12 @@ def sensitivity(sweep: Sweep, settings: BootstrapSettings) -> list[tuple[Claim, 
         length = min(t.length for c in task_conditions for t in c.trials)
         rows = []
         for reading in READINGS:
+            if reading.refit is not None:
+                skip = (NOT_APPLICABLE if any(c.task != "upright" for c in task_conditions)
+                        else NOT_RECORDED if not all(records_refit(c, length) for c in task_conditions) else None)
+                if skip is not None:
+                    rows.append((reading, None, skip, ""))
+                    continue
             if claim.kind == "demo":
                 values = {c.name: reading_fitness(c, length, reading) for c in task_conditions}
                 others = [c for c in task_conditions if c.name != named[0].name]
@@ -523,8 +613,8 @@ def _changes(table) -> list[tuple[Claim, list[str]]]:
     out = []
     for claim, cells in table:
         verdicts = [_short_verdict(v) for _, _, v, _ in cells]
-        out.append((claim, [f"{reading.label} -> {v}" for (reading, _, _, _), v in zip(cells[1:], verdicts[1:])
-                            if v != verdicts[0]]))
+        out.append((claim, [f"{reading.label} -> {v}" for (reading, d, _, _), v in zip(cells[1:], verdicts[1:])
+                            if d is not None and v != verdicts[0]]))  # a reading without a value changes nothing
     return out
 
 
@@ -537,16 +627,20 @@ def sensitivity_markdown(sweep: Sweep, settings: BootstrapSettings, table=None) 
             "Each fitness claim's planned test (the same rules) with one reading changed at a time: invalid designs "
             "counted as 0 (the worst fitness) instead of left out of the population mean; the re-evaluated elites "
             "left out; the evaluation rollout's fitness instead of the peak over a design's rollouts; the mean of the "
-            f"last {LATE} generations' population means instead of the cumulative max at the last generation. Cells: "
+            f"last {LATE} generations' population means instead of the cumulative max at the last generation; "
+            "the Upright fitness recomputed as F' (below). Cells: "
             "difference [95% CI], two-sided permutation p (claim 1 also TOST p), short verdict; claim 6: against the "
             "best other Upright condition under that reading. Survives: every reading gives the planned verdict (no "
-            "Holm correction here). " + UPRIGHT_REFERENCE_NOTE, "",
+            "Holm correction here; a reading without a value changes nothing). " + UPRIGHT_REFERENCE_NOTE, "",
             "| claim | " + " | ".join(r.label for r in READINGS) + " | survives |",
             "| --- | " + " | ".join("---" for _ in READINGS) + " | --- |"]
     rows = []
     for claim, cells in table:
         texts = []
         for _reading, d, verdict, extra in cells:
+            if d is None:
+                texts.append(verdict)
+                continue
             cell = f"{_f(d.difference)} [{_f(d.low)}, {_f(d.high)}], p {_p(d.p_value)}"
             if "TOST p" in extra:
                 cell += ", TOST " + extra[extra.index("TOST p") + 5:]

@@ -73,6 +73,7 @@ def write_trial(
     status: str = "finished",
     rollout_frames: int = 12,
     designs: tuple[str, ...] | None = None,
+    low_fraction: float | None = None,
 ) -> Path:
     """Write one run directory; returns its path.
 
@@ -82,7 +83,10 @@ def write_trial(
     orthonormal rows (default: the first two coordinate axes); routing ~ Dirichlet(concentration)
     of width ``expert_count`` (none when 1). The designs are revoxelized demo bodies, cycling through
     ``designs`` (demo names; default every demo), so their form is known: one name gives designs of that
-    demo's limb count and mass bias.
+    demo's limb count and mass bias. ``low_fraction`` f, when given: each record also holds two rollouts'
+    d_T and f apart (``rollout_distance`` [peak_fitness, fitness], or [fitness, fitness] without ``peak``: the evaluation rollout last, and
+    ``rollout_low_fraction`` f in both; null where invalid), as ``python -m eco.run`` records them, so that a
+    fitness recomputed from them (``eco.analysis.claims.bounded_upright_fitness``) is known.
     """
     path = Path(path)
     rng = np.random.default_rng([seed, zlib.crc32(path.parent.name.encode())])
@@ -142,6 +146,11 @@ def write_trial(
             peak_fit = fit + 0.05  # the peak over an episode is at least its final value
             arrays["peak_fitness"] = peak_fit
             record["peak_fitness"] = [None if not np.isfinite(v) else float(v) for v in peak_fit]
+        if low_fraction is not None:
+            distance = np.stack([fit + 0.05 if peak else fit, fit], axis=1)  # the evaluation rollout last
+            low = np.where(valid[:, None], float(low_fraction), np.nan) * np.ones_like(distance)
+            arrays.update(rollout_distance=distance, rollout_low_fraction=low)
+            record.update(rollout_distance=distance, rollout_low_fraction=low)
         write_generation_arrays(path / "generations" / generation_name(g), **arrays)
         spec = specs[best]
         frames = rollout_frames

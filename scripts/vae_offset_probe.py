@@ -7,7 +7,7 @@ and bone-id accuracy (on true bone voxels) over a grid of (e, b), on the reconst
 means) of the calibration designs (seed ``train.heldout_seed + 2``, never the held-out ones the
 quality bar is measured on). ``--random N`` also decodes N random latents (seed 0, the quality
 bar's draws) under each offset and prints the fraction that compiles and the two main reasons the
-rest do not. docs/benchmarks.md "Stages g32s2 and g32s3" and "Stage g32s7" have its figures.
+rest do not. docs/benchmarks.md "Decision thresholds" has its figures (docs/log.md the earlier probes).
 
     python scripts/vae_offset_probe.py eco/assets/vae/grid32.pt 200 [--empty=-0.5,0,0.5] [--bone=-1,0,1] [--random 1000]
 

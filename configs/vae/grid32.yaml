@@ -1,4 +1,4 @@
-# 32^3 VAE for one GPU. Measured on an H100 (2026-12-12, docs/benchmarks.md "32^3 model"): with
+# 32^3 VAE for one GPU. Measured on an H100 (2026-12-12, docs/benchmarks.md "The 32^3 lineage", row g32): with
 # train.steps=9333 train.data_workers=5, 14 minutes next to two 16^3 runs, occupied / bone IoU
 # 0.849 / 0.637, random-latent valid fraction 0.427; the 24000 x 64 designs here would take about 13 minutes alone
 # (estimate from the 2091 designs/s model step, with 14 data workers feeding it).

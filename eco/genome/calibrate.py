@@ -6,7 +6,7 @@ class's logit crosses the largest other one. One offset c added to the empty log
 max(other logits) - empty logit > c, so c < 0 grows bodies and c > 0 shrinks them; which class an
 occupied voxel gets is unchanged. A coarse model (``VAEConfig.resample`` > 1) interpolates logits
 it learned at half the resolution, and their crossing need not sit where the finer design's
-surface does: there the offset is worth calibrating (docs/benchmarks.md, issue 19).
+surface does: there the offset is worth calibrating (docs/benchmarks.md, "A coarse 64³ model").
 
 ``calibrate_empty_offset`` picks, from a grid of offsets, the one of the highest pooled occupied
 IoU over the reconstructions (posterior means) of ``count`` synthetic designs of seed
@@ -20,7 +20,7 @@ CE tilts the logits toward bone (ce + λ·wce is minimised by probabilities prop
 p_k (1 + λ w_k), the class weight w_k large for the rare bone ids), so reconstructions draw false bone and b < 0 raises
 bone IoU. But less bone also fails the compiler's rigid ratio more often, so the valid fraction of
 random latents falls with b: the two quality bars pull the threshold apart (docs/benchmarks.md,
-"A bone threshold"). ``calibrate_bone_offset`` takes, among the offsets whose random designs still
+"Decision thresholds"). ``calibrate_bone_offset`` takes, among the offsets whose random designs still
 compile at a given rate, the one of the highest bone IoU, both measured on data the evaluation
 never sees: the calibration designs above, and random latents drawn with seed
 ``heldout_seed + 2`` (the quality bar draws with seed 0).
@@ -28,7 +28,7 @@ never sees: the calibration designs above, and random latents drawn with seed
 It can search the empty offset jointly (``empty_offsets``), under a floor on occupied IoU: e > 0
 strips the bodies' outer tissue, which raises their bone fraction and so passes the compiler's
 rigid ratio more often. That buys back part of the validity a bone offset costs, paid in occupied
-IoU, the bar with the most room at 32³ (docs/benchmarks.md, "Stage g32s9").
+IoU, the bar with the most room at 32³ (docs/benchmarks.md, "Decision thresholds").
 """
 
 from __future__ import annotations

@@ -269,7 +269,7 @@ def training_forward(vae: VAE, compile: bool = False):
     call, again for a new batch shape) and the eps draw between them stays eager: it takes the
     trainer's seeded ``torch.Generator``, which a compiled graph would break at. The weights stay
     ``vae``'s own, so checkpoints and exports are unchanged. Measured on an H100 (docs/benchmarks.md,
-    "Each training choice's effect"): 1.28x the eager model step at 32^3 and 64^3.
+    "Training throughput"): 1.28x the eager model step at 32^3 and 64^3.
     """
     if not compile:
         return vae

@@ -7,7 +7,7 @@
 #    eco/assets/vae/grid32.pt; g32s8 on 2026-12-24) at R = 3 (its log rows give the presented
 #    designs/s and data_wait_fraction), then the model step eager and compiled
 #    (train.compile's path, eco.genome.bench). Run on an H200 on 2026-12-24 (fifth session): compiled
-#    training kept 3661-3734 designs/s there (docs/benchmarks.md "Stage g32s8").
+#    training kept 3661-3734 designs/s there (docs/benchmarks.md "Training throughput").
 # 2. Whether the data stream's speed-up of 2026-12-24 (1.8x per worker on the development VM) holds
 #    on this host: the valid-design stream of 1 and of 12 workers, alone; with BASE=DIR (a folder
 #    holding another version's eco package, e.g. b7447f5's, made before the call with

@@ -6,12 +6,15 @@ import dataclasses
 import math
 from typing import Literal
 
-from eco.config import AT_LEAST_1, NON_NEGATIVE, POSITIVE, ConfigError, between, check_fields, checked
+from eco.config import AT_LEAST_1, NON_NEGATIVE, POSITIVE, ConfigError, between, check_fields, checked, invariant, one_of
 from eco.morph.spec import BONE_DENSITY, SOFT_DENSITY
 
 DEFAULT_TORQUE_LIMIT = 6.0
 """Motor torque limit [N m] of a simulation whose config leaves ``torque_limit`` None and that no
 task set (the reference's motors on flat ground; a task's own default comes from ``eco.tasks``)."""
+
+#: ``rigid_solver``: the articulation solvers of step 5 of a substep (``eco/sim/solver.py``).
+RIGID_SOLVERS = ("newton", "fused")
 
 #: ``dt_safety``: a fraction of the explicit stability limit.
 SAFETY = between(0, 1, open_low=True, note=" (above 1 the explicit integrator is unstable)")
@@ -128,6 +131,15 @@ class SimConfig:
     blocks, J's ancestor-dof columns; ``kernels/articulation.py``, one thread per entry) instead
     of Newton's dense products (one thread per articulation): the same P and H, bit for bit, for
     B times fewer multiply-adds in P (B bodies of the articulation). False: Newton's own launches."""
+    rigid_solver: Literal["newton", "fused"] = invariant("newton", one_of(RIGID_SOLVERS))
+    """Who advances the skeletons in step 5 of a substep: ``newton``, Newton's
+    ``SolverFeatherstone`` (``block_mass_product`` picks how it forms H); ``fused``, eco's own
+    Featherstone step (``eco/sim/articulation_solver.py``, ``kernels/featherstone_fused.py``):
+    the same physics (FK, RNEA, the mass matrix reused for ``mass_matrix_interval`` substeps,
+    Cholesky, semi-implicit Euler, FK with Newton's velocity conventions) in one launch per
+    substep, one thread per robot, instead of Newton's ~15; results differ from ``newton`` by
+    float32 rounding (``tests/test_fused_featherstone.py``). Robots of more than ``MAX_BODIES``
+    (16) bones are refused."""
     momentum_projection: bool = True
     """After every Featherstone step, shift each robot's bones by one common velocity so that their
     total linear momentum changes by exactly dt x (the forces on them + gravity)

@@ -21,7 +21,9 @@ A substep (``SimSolver.step``), every launch on the model's device:
 5. Newton's Featherstone solver advances the articulations from ``state_in`` to ``state_out``
    (``StructuredFeatherstone``, ``mass_matrix.py``: Newton's step with its two dense
    mass-matrix products formed from their nonzero terms; ``SolverFeatherstone`` itself when
-   ``SimConfig.block_mass_product`` is False),
+   ``SimConfig.block_mass_product`` is False); with ``SimConfig.rigid_solver = "fused"`` eco's
+   ``FusedFeatherstone`` (``articulation_solver.py``) computes the same step in one launch
+   (one thread per robot) instead of Newton's ~15,
 6. one thread per robot (``hinge_stops``): the skeleton's angular momentum is recorded, then a hinge
    past its limit is put back on it with its outward rate zeroed (a hard stop behind
    Featherstone's limit spring, which the explicit bound k <= I / dt^2 keeps too soft to hold the
@@ -36,8 +38,8 @@ A substep reads only its arguments and the model: ``state_in`` (nodes, bones, an
 history and robot health it carries, ``state.py``) and ``control.target``; it writes
 ``state_out`` and, in place, the history (``state_out.contact``, the faults of
 ``state_out.health``), the bone nodes and ``body_f`` of ``state_in``. The solver owns only what
-a substep computes and then forgets: Newton's Featherstone solver (with its mass matrix, which
-Newton reuses for ``SimConfig.mass_matrix_interval`` substeps), its ``Control``
+a substep computes and then forgets: the Featherstone solver (with its mass matrix, which it
+reuses for ``SimConfig.mass_matrix_interval`` substeps), its ``Control``
 (``featherstone_control.joint_f`` (dofs,) [N m], the PD torques of 4) and scratch buffers.
 """
 
@@ -48,6 +50,7 @@ import warp as wp
 
 from eco.kernels import coupling, lattice, substep
 
+from .articulation_solver import FusedFeatherstone
 from .mass_matrix import StructuredFeatherstone
 from .model import SimModel
 from .state import SimControl, SimState
@@ -66,12 +69,17 @@ class SimSolver:
 
     def __init__(self, model: SimModel):
         self.model = model
-        structured = model.config.block_mass_product and StructuredFeatherstone.supported()
-        featherstone = StructuredFeatherstone if structured else newton.solvers.SolverFeatherstone
-        self.featherstone: newton.solvers.SolverFeatherstone = featherstone(
-            model.newton, angular_damping=0.0, update_mass_matrix_interval=model.mass_matrix_interval)
-        """Newton's Featherstone solver of the bones (its mass matrix ``M`` and Jacobian ``J``):
-        a ``StructuredFeatherstone`` when ``SimConfig.block_mass_product`` (and Newton allows it)."""
+        if model.config.rigid_solver == "fused":
+            self.featherstone = FusedFeatherstone(model.newton, update_mass_matrix_interval=model.mass_matrix_interval)
+        else:
+            structured = model.config.block_mass_product and StructuredFeatherstone.supported()
+            featherstone = StructuredFeatherstone if structured else newton.solvers.SolverFeatherstone
+            self.featherstone = featherstone(
+                model.newton, angular_damping=0.0, update_mass_matrix_interval=model.mass_matrix_interval)
+        """The Featherstone solver of the bones, ``step(state_in, state_out, control, None, dt)``:
+        Newton's (its mass matrix ``M`` and Jacobian ``J``; a ``StructuredFeatherstone`` when
+        ``SimConfig.block_mass_product`` and Newton allows it), or eco's ``FusedFeatherstone``
+        when ``SimConfig.rigid_solver`` is ``fused``."""
         self.featherstone_control = model.newton.control()
         """Newton's control of ``featherstone``: ``joint_f`` (dofs,) generalized forces [N m],
         the PD torques of the last substep."""

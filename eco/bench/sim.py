@@ -91,6 +91,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="chunks per group of the bone-wrench reduction (SimConfig.wrench_group; default the config's)")
     p.add_argument("--wrench-threads", type=int, default=None,
                    help="threads per chunk of the bone-wrench reduction (SimConfig.wrench_threads; default the config's)")
+    p.add_argument("--rigid-solver", default="newton", choices=["newton", "fused"],
+                   help="ours: who steps the skeletons (SimConfig.rigid_solver; newton: Newton's SolverFeatherstone, "
+                        "fused: eco's one-launch Featherstone step; default newton)")
     p.add_argument("--no-capture", action="store_true", help="launch kernels directly instead of graph replay")
     p.add_argument("--profile", action="store_true",
                    help="ours: after the timed run, one more period launched kernel by kernel, timed per kernel")
@@ -107,7 +110,7 @@ def _run_ours(args) -> dict:
     specs, device = worker_setup(args)
     tiling = {name: value for name, value in (("wrench_chunk", args.wrench_chunk), ("wrench_group", args.wrench_group),
                                               ("wrench_threads", args.wrench_threads)) if value is not None}
-    config = SimConfig(spring_evaluation=args.spring_evaluation, **tiling)
+    config = SimConfig(spring_evaluation=args.spring_evaluation, rigid_solver=args.rigid_solver, **tiling)
     # a one-robot build and period first: every kernel compiled (or read from Warp's cache) and
     # loaded, so that build_s is the population's own build, not kernel compilation
     t0 = time.perf_counter()
@@ -151,6 +154,7 @@ def _run_ours(args) -> dict:
         "wrench_chunk": config.wrench_chunk,
         "wrench_group": config.wrench_group,
         "wrench_threads": config.wrench_threads,
+        "rigid_solver": config.rigid_solver,
         "launches_per_substep": launches,
         "kernel_load_s": kernel_load_s,
         "build_s": build_s,

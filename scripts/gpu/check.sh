@@ -12,6 +12,8 @@
 #   bench-generation  eco bench generation --config configs/paper/upright-moe.yaml --device cuda
 #                     (the shipped 64^3 VAE decoding, 10 s episodes, no overrides) -> generation.log
 #   bench-sim         eco bench sim --device cuda --robots 64 --grid 64 --seconds 1 --profile -> sim.log
+#   bench-sim-fused   (not in the default) bench-sim with --rigid-solver fused (SimConfig.rigid_solver: eco's
+#                     one-launch Featherstone step instead of Newton's) -> fused.log
 #   tests-slow        pytest -m "cuda and slow" (every paper config for two generations) -> tests-slow.log
 #   tests-graphs      (not in the default) the learner's CUDA-graph tests and the rollouts' sync check
 #                     alone (tests/test_cuda.py -k "replayed or never_synchronise") -> tests-graphs.log
@@ -52,6 +54,9 @@ for step in $steps; do
     bench-sim)
       timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
         --profile --stacks ours > "$results/sim.log" 2>&1 ;;
+    bench-sim-fused)
+      timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \
+        --profile --stacks ours --rigid-solver fused > "$results/fused.log" 2>&1 ;;
     tests-graphs)
       timeout "${TESTS_TIMEOUT:-900}" $python -m pytest -m cuda -q -rs tests/test_cuda.py -k "replayed or never_synchronise" \
         > "$results/tests-graphs.log" 2>&1 ;;
@@ -92,7 +97,7 @@ for step in $steps; do
           --batch 100 --device cuda >> "$results/census.log" 2>&1
       done ;;
     *)
-      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-tiling, generation-bf16, tests-slow, census, share)"; continue ;;
+      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-fused, bench-sim-tiling, generation-bf16, tests-slow, census, share)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

@@ -71,6 +71,8 @@ def check_fused_articulations(model: newton.Model) -> None:
             raise ConfigError(f"rigid_solver 'fused': the root joint of articulation {a} must have 7 coordinates, 6 dofs")
     if len(np.unique(child)) != len(child):
         raise ConfigError("rigid_solver 'fused': every body must be the child of exactly one joint")
+    if np.any(model.body_world.numpy() < 0):
+        raise ConfigError("rigid_solver 'fused' needs every body in a world (its gravity is the world's)")
     if np.any(model.body_com.numpy() != 0.0):
         raise ConfigError("rigid_solver 'fused' needs every body's COM at its origin (body_com 0)")
     for name in ("joint_target_ke", "joint_target_kd", "joint_stiffness"):

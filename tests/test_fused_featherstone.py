@@ -155,9 +155,11 @@ def test_fused_step_fails_when_a_term_is_wrong():
 
 def _free_body_model(mass: float, inertia, height: float, gravity: float) -> newton.Model:
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, gravity))
+    builder.begin_world()  # the bodies in world 0, as eco builds them
     body = builder.add_link(xform=wp.transform(wp.vec3(0.0, 0.0, height), wp.quat_identity()), com=wp.vec3(),
                             inertia=wp.mat33(*np.diag(inertia).reshape(-1)), mass=mass)
     builder.add_articulation([builder.add_joint_free(body)])
+    builder.end_world()
     return builder.finalize(device="cpu")
 
 
@@ -201,6 +203,7 @@ def _double_pendulum() -> newton.Model:
     """A heavy free base (50 kg) held against gravity by ``body_f``, two 1 kg links of 0.2 m
     hinged in a row about y, horizontal at rest; no limits, damping or armature."""
     builder = newton.ModelBuilder(up_axis=newton.Axis.Z, gravity=(0.0, 0.0, -9.81))
+    builder.begin_world()
     rod = np.diag([1e-4, 0.04 / 12, 0.04 / 12])
     base = builder.add_link(xform=wp.transform(wp.vec3(0.0, 0.0, 1.0), wp.quat_identity()), com=wp.vec3(),
                             inertia=wp.mat33(*np.diag([5.0, 5.0, 5.0]).reshape(-1)), mass=50.0)
@@ -215,6 +218,7 @@ def _double_pendulum() -> newton.Model:
             child_xform=wp.transform(wp.vec3(-0.1, 0.0, 0.0), wp.quat_identity()), axis=wp.vec3(0.0, 1.0, 0.0),
             limit_lower=-1e6, limit_upper=1e6, limit_ke=0.0, limit_kd=0.0, armature=0.0))
     builder.add_articulation(joints)
+    builder.end_world()
     return builder.finalize(device="cpu")
 
 

@@ -107,7 +107,7 @@ def free_public_to_internal(v_com: wp.vec3, omega: wp.vec3, X_wpj: wp.transform,
     return v_com - wp.cross(omega, r)
 
 
-@wp.kernel
+@wp.kernel(enable_backward=False)
 def featherstone_step(
     articulation_start: wp.array(dtype=int),
     articulation_end: wp.array(dtype=int),

@@ -27,6 +27,10 @@
 #   bench-policy      (not in the default) eco bench policy: one PPO minibatch (128 robots) of the paper-4
 #                     policy and critic with the 64^3 U-Net, float32 and bfloat16, with its 25 costliest
 #                     kernels -> policy.log
+#   generation-tuned  (not in the default) bench-generation with the fused Featherstone step
+#                     (sim.rigid_solver=fused) and the fastest wrench tiling of tiling.log (run
+#                     bench-sim-tiling first; the default tiling without it) -> generation-tuned.log;
+#                     TUNED_ARGS adds overrides (e.g. the bfloat16 U-Nets)
 #   census            (not in the default) eco bench census at CENSUS_GRIDS (default 16 32 64), 500 designs x 10 s -> census.log
 #   share             (not in the default) SHARE_TRIALS (default "2 4") concurrent one-generation trials
 #                     of configs/paper/upright-moe.yaml through eco sweep --device cuda --workers N,
@@ -94,6 +98,29 @@ for step in $steps; do
           [ -f "$t/history.jsonl" ] && echo "$t $(tail -1 "$t/history.jsonl" | $python -c 'import json,sys; r=json.loads(sys.stdin.read()); print(json.dumps(r.get("seconds")))')" >> "$results/share.log"
         done
       done ;;
+    generation-tuned)
+      tuned=$($python - "$results/tiling.log" <<'PY'
+import json, sys
+best, tiling = None, None
+try:
+    lines = open(sys.argv[1]).read().splitlines()
+except OSError:
+    lines = []
+for line in lines:
+    if line.startswith("tiling "):
+        tiling = line.split()[1]
+    elif line.startswith("{") and tiling:
+        rate = json.loads(line)["stacks"]["ours"]["node_substeps_per_s"]
+        if best is None or rate > best[0]:
+            best = (rate, tiling)
+if best:
+    chunk, group, threads = best[1].split("/")
+    print(f"sim.wrench_chunk={chunk} sim.wrench_group={group} sim.wrench_threads={threads}")
+PY
+)
+      say "generation-tuned: sim.rigid_solver=fused $tuned ${TUNED_ARGS:-}"
+      timeout "${GENERATION_TIMEOUT:-900}" $python -m eco.cli bench generation --config configs/paper/upright-moe.yaml \
+        --device cuda sim.rigid_solver=fused $tuned ${TUNED_ARGS:-} > "$results/generation-tuned.log" 2>&1 ;;
     bench-policy)
       timeout "${POLICY_TIMEOUT:-600}" $python -m eco.cli bench policy --device cuda --robots 128 --grid 64 --experts 4 \
         --pooling unet --unet-dtype float32,bfloat16 --repeats 3 --profile 25 > "$results/policy.log" 2>&1 ;;
@@ -103,7 +130,7 @@ for step in $steps; do
           --batch 100 --device cuda >> "$results/census.log" 2>&1
       done ;;
     *)
-      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-fused, bench-sim-tiling, generation-bf16, bench-policy, tests-slow, census, share)"; continue ;;
+      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-fused, bench-sim-tiling, generation-bf16, generation-tuned, bench-policy, tests-slow, census, share)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

@@ -1,9 +1,10 @@
 """The one reader and writer of a run's records: history lines and generation array files.
 
 A generation's history line (``history.jsonl``, one per completed generation) is a
-``GenerationRecord``: ``GenerationRecord.to_json_line`` writes it (compact JSON, sorted keys, NaN
-and inf as null, its digest under ``digest``: ``eco.files.with_digest``), ``from_json_line`` and
-``from_dict`` read it back. A line written by an older eco that lacks newer fields still loads
+``GenerationRecord`` (a pretraining's iteration an ``IterationRecord``, a VAE training's logged
+step a ``TrainingStepRecord``; all ``LineRecord``): ``to_json_line`` writes it (compact JSON,
+sorted keys, NaN and inf as null, its digest under ``digest``: ``eco.files.with_digest``),
+``from_json_line`` and ``from_dict`` read it back. A line written by an older eco that lacks newer fields still loads
 (the fields read None and ``absent`` names them, so the record writes back without them); keys
 this eco does not know are kept in ``extra`` and written back as they were.
 
@@ -28,9 +29,9 @@ import numpy as np
 
 from eco.files import DIGEST_KEY, atomic_savez, strip_digest, to_json_line, with_digest
 
-__all__ = ["GenerationRecord", "IterationRecord", "LineRecord", "HistoryLineError", "NUMBER_FIELDS", "LIST_FIELDS", "parse_history_line",
-           "history_line", "well_typed", "is_number", "record_from_arrays", "write_generation_arrays",
-           "generation_arrays", "read_generation_arrays", "stored_record", "generation_name"]
+__all__ = ["GenerationRecord", "IterationRecord", "TrainingStepRecord", "LineRecord", "HistoryLineError", "NUMBER_FIELDS",
+           "LIST_FIELDS", "parse_history_line", "history_line", "well_typed", "is_number", "record_from_arrays",
+           "write_generation_arrays", "generation_arrays", "read_generation_arrays", "stored_record", "generation_name"]
 
 #: History fields that must be a number or null, and fields that must be a list, where present: a
 #: record with another value there is damaged (``well_typed``).
@@ -229,6 +230,28 @@ class IterationRecord(LineRecord):
     wall_seconds: float | None = _field("wall time spent so far [s]")
     seconds: Mapping[str, float] = _dict_field("wall time per phase of this iteration [s], ``total`` included")
 
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class TrainingStepRecord(LineRecord):
+    """One logged step of a VAE training's history line (``eco genome train``), typed: a record at
+    every ``log_every``-th step, every held-out evaluation and the last step. The loss terms are
+    those of the step's batch (``eco.genome.loss.vae_loss``) [nats/voxel; kl nats per latent
+    dimension]; the throughput is over the steps since the previous record. ``generation`` is
+    step - 1; ``best_fitness`` is absent."""
+
+    step: int = _field("training steps taken, this one included (from 1)", 1)
+    lr: float | None = _field("learning rate of the step")
+    beta: float | None = _field("KL weight of the step")
+    loss: float | None = _field("ce + weighted_ce * wce + beta * kl of the step's batch")
+    ce: float | None = _field("per-voxel cross-entropy of the step's batch")
+    wce: float | None = _field("the same, weighted by the batch's inverse class frequencies")
+    kl: float | None = _field("KL divergence to the prior per latent dimension")
+    designs_per_s: float | None = _field("designs presented per second since the previous record [1/s]")
+    fresh_designs_per_s: float | None = _field("freshly generated designs per second (designs_per_s / train.reuse) [1/s]")
+    data_wait_fraction: float | None = _field("share of the wall time the loop waited for the data stream [-]")
+    evaluation: Mapping[str, Any] | None = _field("the held-out evaluation after the step (``eco.genome.metrics.evaluate_vae``); "
+                                                  "None when not due")
 
 def _plain(value: Any) -> Any:
     if isinstance(value, tuple):

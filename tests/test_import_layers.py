@@ -62,6 +62,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("eco.files", "eco.provenance", "eco.config"),  # atomic files, provenance, the config schema
     ("eco.statefile", "eco.cli", "eco.rundata"),  # state files (eco.files), the command-line convention (eco.config),
     # run records: history lines and generation files (eco.files)
+    ("eco.rundir", "eco.progress"),  # run folders (lock, run.json, history repair; eco.rundata, eco.provenance);
+    # the progress bar: what eco.genome's trainer shares with eco.run's
     ("eco.morph",),  # numpy only: label grids -> RobotSpec
     ("eco.genome", "eco.kernels"),  # the VAE genome; the Warp kernels
     ("eco.sim",),

@@ -7,37 +7,30 @@ writer's side of a run directory (atomic creation, the one-writer lock, resume r
   generators from them; returns the seeds.
 - ``rng_states()`` / ``set_rng_states(states)``: those global generators' states, for a checkpoint
   (plain values and tensors, so an ``eco.statefile`` can hold them).
-- ``create_run_directory(out, config, **status)``: a new run directory, made atomically
-  (``RunDirectory.create``) with ``config.yaml`` (the resolved config) and ``run.json``, its writer
-  lock held; run.json's ``provenance`` says which code made it (``eco.provenance``), and each resume
-  adds one to ``provenance_resumed``.
-- ``start_run_directory(out, make, status)``: the run made first (what can refuse its config), then
-  its directory created as above; ``Run.start`` and ``Pretraining.start`` both use it.
-- ``resume_run_directory(path, device, make, counted)``: the lock first (a second writer is
-  refused in one line naming the holder), then the run and its checkpoint, then the repairs:
-  temporary files of killed writes removed, history lines the checkpoint does not count dropped,
-  damaged or repeated ones moved verbatim to ``history.removed.jsonl``, a counted record without an
-  intact line rebuilt from the copy the run keeps; each repair printed.
-- ``tensorboard_writer(path, purge_step)``: a ``SummaryWriter``, or None without tensorboard.
+- ``create_run_directory``, ``start_run_directory``, ``resume_run_directory``, ``tensorboard_writer``:
+  ``eco.rundir``'s (what every run folder shares, the VAE trainer's too), here for the run
+  directories of ``eco.run`` (``eco.run.rundir.RunDirectory``): atomic creation with
+  ``config.yaml`` and ``run.json`` (its ``provenance``), the writer lock, and on resume the lock
+  first, then the run and its checkpoint, then the repairs (temporary files removed, history lines
+  the checkpoint does not count dropped, damaged or repeated ones moved verbatim to
+  ``history.removed.jsonl``, a counted record without an intact line rebuilt from its copy), each
+  repair printed.
 """
 
 from __future__ import annotations
 
 import random
-import sys
-import time
 from pathlib import Path
 from typing import Any, Callable, TypeVar
 
 import numpy as np
 import torch
-import yaml
 
-from eco import provenance
-from eco.config import ConfigError, to_dict
-from eco.files import atomic_write_text, sweep_temporaries
+from eco import rundir
+from eco.config import ConfigError
 from eco.run.config import RunSeeds, run_seeds
 from eco.run.rundir import RunDirectory
+from eco.rundir import tensorboard_writer  # noqa: F401
 
 T = TypeVar("T")
 
@@ -95,82 +88,19 @@ def set_rng_states(states: dict[str, Any]) -> None:
 
 
 def create_run_directory(out: str | Path, config: Any, **status: Any) -> RunDirectory:
-    """A new run directory at ``out`` holding ``config.yaml`` (``config``, every field) and ``run.json``
-    (``status="running"``, the start time and ``status``), made atomically; it holds its writer lock
-    (release it when the run ends). Refused (``RunDirectoryError``) if ``out`` is not empty."""
-
-    def populate(run_dir: RunDirectory) -> None:
-        atomic_write_text(run_dir.config_path, yaml.safe_dump(to_dict(config), sort_keys=False))
-        run_dir.write_status(status="running", started=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                             provenance=provenance.capture(), **status)
-
-    return RunDirectory.create(out, populate, keep_lock=True)
+    """``eco.rundir.create_run_directory`` of an ``eco.run`` run directory (its writer lock held)."""
+    return rundir.create_run_directory(out, config, RunDirectory, **status)
 
 
 def start_run_directory(out: str | Path, make: Callable[[RunDirectory], T], status: Callable[[T], dict[str, Any]]) -> T:
-    """A new run in ``out``: refused (``RunDirectoryError``) if ``out`` is not empty, then the run is
-    made with ``make(RunDirectory(out))`` (everything that can refuse its config, the device, the
-    VAE, the body, runs before anything is written), then its directory is created
-    (``create_run_directory`` with ``run.config`` and ``status(run)``: atomically, its writer lock
-    held) and set as ``run.dir``. ``Run.start`` and ``Pretraining.start`` both start here."""
-    RunDirectory.check_new(out)
-    run = make(RunDirectory(out))
-    run.dir = create_run_directory(out, run.config, **status(run))  # type: ignore[attr-defined]
-    return run
+    """``eco.rundir.start_run_directory`` of an ``eco.run`` run directory: ``Run.start`` and
+    ``Pretraining.start`` both start here."""
+    return rundir.start_run_directory(out, make, status, RunDirectory)
 
 
 def resume_run_directory(path: str | Path, device: str | None, make: Callable[[dict[str, Any], RunDirectory], T],
                          counted: Callable[[T], int]) -> T:
-    """Reopen the run directory at ``path`` as its one writer; returns the run, its ``notes`` set.
-
-    Takes the writer lock first (``RunDirectoryError`` naming the holder if another process has
-    it; nothing is changed then), reads ``config.yaml`` (``device`` replaces its device when given),
-    makes the run with ``make(config_dict, run_dir)`` and, when ``checkpoints/last.pt`` exists,
-    calls its ``_load_checkpoint()``; if either raises, the lock is released and nothing is changed. Then: temporary files of killed writes
-    are removed, the history keeps the records of the ``counted(run)`` steps the checkpoint counts
-    (``RunDirectory.truncate_history``: every intact line verbatim, damaged or repeated ones moved
-    to ``history.removed.jsonl``, a counted record left without a line rebuilt from its copy:
-    ``run.rebuild_record(generation)`` where the run has one, else ``generations/gen_G.npz``), each
-    repair is printed to stderr as ``eco: NOTE`` and kept in
-    ``run.notes``, and ``run.json`` says ``running`` again."""
-    run_dir = RunDirectory.open(path)
-    run_dir.read_status(strict=True)  # a damaged run.json is refused before anything is touched
-    run_dir.lock(announce=False)  # the holder's name is written once the checkpoint is accepted
-    try:
-        data = yaml.safe_load(run_dir.config_path.read_text())
-        if device is not None:
-            data["device"] = device
-        run = make(data, run_dir)
-        if run_dir.checkpoint_path.is_file():
-            run._load_checkpoint()  # type: ignore[attr-defined]
-    except BaseException:
-        run_dir.release()
-        raise
-    run_dir.announce()
-    notes = []
-    swept = sweep_temporaries(run_dir.path)
-    if swept:
-        names = ", ".join(str(p.relative_to(run_dir.path)) for p in swept[:4]) + (" ..." if len(swept) > 4 else "")
-        notes.append(f"removed {len(swept)} temporary file(s) of interrupted writes: {names}")
-    # a run that keeps its records' copies elsewhere than generations/gen_G.npz (the pretraining's
-    # records/) names them: rebuild_record(generation) and records_kept_in
-    notes += run_dir.truncate_history(counted(run), getattr(run, "rebuild_record", None),
-                                      getattr(run, "records_kept_in", "generations/gen_G.npz"))
-    for note in notes:
-        print(f"eco: {note}", file=sys.stderr, flush=True)
-    resumed = run_dir.read_status().get("provenance_resumed")
-    resumed = (resumed if isinstance(resumed, list) else []) + [
-        dict(provenance.capture(), resumed=time.strftime("%Y-%m-%dT%H:%M:%S%z"))]  # a resume may run newer code
-    run_dir.write_status(status="running", drop=("stopped", "reason", "resume"), provenance_resumed=resumed)
-    run.notes = notes  # type: ignore[attr-defined]
-    return run
-
-
-def tensorboard_writer(path: Path, purge_step: int):
-    """A TensorBoard ``SummaryWriter`` on ``path`` that drops events from ``purge_step`` on (written
-    by an interrupted process after its last checkpoint); False when tensorboard is not installed."""
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except ImportError:  # tensorboard is optional at run time
-        return False
-    return SummaryWriter(str(path), purge_step=purge_step)
+    """``eco.rundir.resume_run_directory`` of an ``eco.run`` run directory (``checkpoints/last.pt``;
+    a counted record without a line rebuilt from ``run.rebuild_record(generation)`` where the run
+    has one, else from ``generations/gen_G.npz``)."""
+    return rundir.resume_run_directory(path, device, make, counted, RunDirectory)

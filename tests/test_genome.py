@@ -153,16 +153,17 @@ def test_training_lowers_heldout_loss(tmp_path):
     assert vae.step == 200
     # the latent stats were measured: not the initial zeros / ones
     assert vae.latent_std.min() > 0 and not torch.allclose(vae.latent_std, torch.ones(16))
-    # every log row says how fast designs were presented and what share of the wall time the loop
-    # spent blocked on the data stream (in-process generation here: all of it between steps)
-    import json
+    # every logged step's record says how fast designs were presented and what share of the wall time
+    # the loop spent blocked on the data stream (in-process generation here: all of it between steps)
+    from eco.genome.train import VAERunDirectory
+    from eco.rundata import TrainingStepRecord
 
-    rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
-    logged = [r for r in rows if "designs_per_s" in r]
-    assert [r["step"] for r in logged] == [50, 100, 150, 200]
+    logged = VAERunDirectory(tmp_path / "run").read_records(TrainingStepRecord)
+    assert [r.step for r in logged] == [50, 100, 150, 200]
     for r in logged:
-        assert r["designs_per_s"] > 0 and r["fresh_designs_per_s"] == r["designs_per_s"]  # reuse 1
-        assert 0.0 < r["data_wait_fraction"] < 1.0
+        assert r.designs_per_s > 0 and r.fresh_designs_per_s == r.designs_per_s  # reuse 1
+        assert 0.0 < r.data_wait_fraction < 1.0
+    assert logged[-1].evaluation["heldout_loss"] == trainer.metrics["heldout_loss"]  # the last step's evaluation
 
 
 def test_resume_continues_identically(tmp_path):
@@ -367,10 +368,12 @@ def test_demo_prior_is_finite_of_latent_size():
 
 
 def test_genome_imports_no_higher_layer():
+    """Nothing of eco.sim, eco.policy, eco.rl, eco.evo, eco.run, the kernels, Warp or Newton (whole
+    module names: eco.rundir and eco.rundata sit below eco.genome, eco.run above it)."""
     code = (
         "import sys, eco.genome, eco.genome.train, eco.genome.evaluate, eco.genome.export;"
-        "bad = [m for m in sys.modules if m.startswith(('eco.sim', 'eco.policy', 'eco.rl', 'eco.evo', 'eco.run', 'eco.kernels', "
-        "'warp', 'newton'))];"
+        "higher = ('eco.sim', 'eco.policy', 'eco.rl', 'eco.evo', 'eco.run', 'eco.kernels', 'warp', 'newton');"
+        "bad = [m for m in sys.modules if any(m == h or m.startswith(h + '.') for h in higher)];"
         "print(bad); sys.exit(1 if bad else 0)"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT)

@@ -3,10 +3,18 @@
     python -m eco.genome.train --config configs/vae/grid16.yaml --device cpu --out runs/vae16
     python -m eco.genome.train --config configs/vae/grid16.yaml --out runs/vae16 --resume --max-minutes 9
 
-The run folder ``--out`` receives ``config.yaml`` (resolved), ``metrics.jsonl`` (one JSON line
-per log or evaluation), ``tb/`` (TensorBoard) and ``checkpoint.pt`` (atomic; with the optimizer,
-so ``--resume`` continues bit-identically on the same device). ``--max-minutes`` stops cleanly,
-with a checkpoint, before a wall-time limit. ``--init CHECKPOINT`` starts from the weights of
+The run folder ``--out`` is an ``eco.rundir`` run folder (``VAERunDirectory``), as ``eco run``'s and
+``eco pretrain``'s: ``config.yaml`` (resolved), ``run.json`` (status, start time, the code that made
+it: ``provenance``), ``history.jsonl`` (one ``eco.rundata.TrainingStepRecord`` line per logged step,
+with its digest: the step's loss terms, lr and beta, throughput, and the held-out evaluation when
+one was due), ``tensorboard/``, ``.lock`` (one writer: a second process on the folder is refused,
+naming the holder) and ``checkpoint.pt`` (atomic; with the optimizer, so ``--resume`` continues
+bit-identically on the same device). A resume drops the history lines written after the
+checkpoint (the resumed run writes them again) and moves damaged ones, verbatim, to
+``history.removed.jsonl``; a full disk or Ctrl-C marks run.json ``stopped``. A folder of an older
+eco (``metrics.jsonl`` and ``tb/``, no run.json) resumes too: those files stay as they are and the
+new files continue from the checkpoint's step. Without ``--resume`` an existing non-empty
+``--out`` is refused. ``--max-minutes`` stops cleanly, with a checkpoint, before a wall-time limit. ``--init CHECKPOINT`` starts from the weights of
 another checkpoint of the same model config (a training checkpoint or an fp16 export such as the
 shipped one) with a fresh optimizer and schedule: a continuation that needs no optimizer state,
 e.g. across GPU sessions. With ``--resume`` too, an existing run checkpoint wins (a killed
@@ -42,10 +50,12 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import torch
 
 from eco.config import ConfigError, parse_overrides, to_dict
+from eco.files import DiskFullError, atomic_write_text
 from eco.genome.checkpoint import (
     CheckpointError,
     checkpoint_config,
@@ -64,8 +74,24 @@ from eco.genome.loss import vae_loss
 from eco.genome.metrics import evaluate_vae, latent_stats
 from eco.genome.model import VAE, training_forward
 from eco.genome.pool import ReusePool, fresh_per_step, pool_capacity
+from eco.progress import Progress
+from eco.rundata import TrainingStepRecord
+from eco.rundir import STATUS_FILE, RunDirectory, RunDirectoryError, resume_run_directory, start_run_directory, tensorboard_writer
 
 CHECKPOINT_NAME = "checkpoint.pt"
+OLDER_LOG = "metrics.jsonl"
+"""The log of a run folder an older eco wrote (one JSON line per log row or evaluation; no run.json):
+such a folder resumes, and this file and ``tb/`` stay as they were."""
+
+
+class VAERunDirectory(RunDirectory):
+    """A VAE training's run folder (``eco.rundir``): ``checkpoint.pt`` (``eco.genome.checkpoint``) at
+    its top, no subfolders but ``tensorboard/``, a history record per logged step only (a resume
+    drops and moves lines but rebuilds none)."""
+
+    CHECKPOINT_FILE = CHECKPOINT_NAME
+    WRITER = "eco genome train"
+    DENSE_HISTORY = False
 
 
 def learning_rate(config: GenomeConfig, step: int) -> float:
@@ -95,7 +121,13 @@ def check_fit_steps(config: GenomeConfig, max_minutes: float | None) -> None:
 
 
 class Trainer:
-    """The training state of one run folder; ``run`` trains until ``steps`` or the wall-time limit."""
+    """The training state of one run folder; ``run`` trains until ``steps`` or the wall-time limit.
+
+    Construction takes the folder as its one writer (``VAERunDirectory``, ``eco.rundir``): a new one
+    is created atomically once the starting weights are read and accepted (a refused ``--init``,
+    ``--grow`` or ``--resume`` writes nothing); with ``resume`` an existing one is reopened, its
+    checkpoint loaded and its history repaired (``eco.rundir.resume_run_directory``). ``run`` (or
+    ``close``) gives the folder back."""
 
     def __init__(
         self,
@@ -107,6 +139,7 @@ class Trainer:
         log=print,
         grow: str | Path | None = None,
         export: str | Path | None = None,
+        command: str = "",
     ):
         self.config, self.out, self.device, self.log = config, Path(out), torch.device(device), log
         torch.manual_seed(config.train.seed)
@@ -120,21 +153,50 @@ class Trainer:
         self.step = 0
         self.metrics: dict = {}
         self.steps_fitted = False  # train.steps was chosen by --fit-steps (kept on resume)
-        path = self.out / CHECKPOINT_NAME
         # what the run started from (a digest of the --init / --grow file), kept in every checkpoint
         self.start = _start_of(init if init is not None else grow, "init" if init is not None else "grow")
-        if resume and path.is_file():
-            payload = self._load_weights(path, "resume")
-            _check_resumable(path, payload, self.config.train, self.start)
-            self.start = payload.get("start", self.start)
-            if "optimizer" in payload:
-                self.optimizer.load_state_dict(payload["optimizer"])
-            self.step, self.metrics = int(payload["step"]), dict(payload.get("metrics", {}))
-            self.steps_fitted = bool(payload.get("steps_fitted", False))
-            if self.steps_fitted:  # keep the schedule that --fit-steps chose for this run
-                self._set_steps(checkpoint_config(payload).train.steps)
-            self.log(f"resumed {path} at step {self.step}")
-        elif grow is not None:
+        self.dir: VAERunDirectory
+        self.notes: list[str] = []
+        """What a resume repaired (also printed)."""
+        self._writer = None
+        if resume and self.out.is_dir() and any(self.out.iterdir()):
+            status = VAERunDirectory(self.out).read_status()  # {}: none (an older eco's folder) or damaged (refused below)
+            if status and (kind := status.get("kind")) != "vae":  # an eco run's (no kind) or an eco pretrain's
+                raise RunDirectoryError(
+                    f"{self.out} is not a VAE training's run folder (its {STATUS_FILE} says kind {kind!r}: written by "
+                    f"{'eco pretrain' if kind == 'pretrain' else 'eco run'}); give another --out to train a VAE"
+                )
+            older = not (self.out / STATUS_FILE).exists() and (self.out / OLDER_LOG).is_file()
+            # the lock first, then the checkpoint (_load_checkpoint), then the history's repairs
+            resume_run_directory(self.out, None, lambda _, run_dir: self._prepare(run_dir, init, grow, resume),
+                                 lambda trainer: trainer.step, VAERunDirectory)
+            atomic_write_text(self.dir.config_path, _yaml(to_dict(self.config)))  # e.g. a longer train.steps
+            if older:
+                self.dir.write_status(kind="vae", command=command, adopted=time.strftime("%Y-%m-%dT%H:%M:%S%z"))
+                self.log(f"{self.out}: a run folder of an older eco; its {OLDER_LOG} and tb/ (the log up to step {self.step}) "
+                         f"stay as they are, history.jsonl and tensorboard/ go on from step {self.step}")
+        else:
+            # everything that can refuse the starting weights runs before the folder is created
+            start_run_directory(self.out, lambda run_dir: self._prepare(run_dir, init, grow, resume),
+                                lambda trainer: dict(kind="vae", command=command, device=str(self.device),
+                                                     **({"start": self.start} if self.start else {})),
+                                VAERunDirectory)
+
+    def _prepare(self, run_dir: VAERunDirectory, init, grow, resume: bool) -> "Trainer":
+        """What ``start_run_directory`` / ``resume_run_directory`` make: the starting weights (unless a
+        checkpoint is to be resumed: ``_load_checkpoint`` then follows) and the fixed design sets."""
+        self.dir = run_dir
+        if not run_dir.checkpoint_path.is_file():
+            self._starting_weights(init, grow, resume)
+        t = self.config.train
+        self.heldout = heldout_designs(self.config.model.grid, t.eval_count, t.heldout_seed)
+        self.stats_designs = latent_stats_designs(self.config, workers=t.data_workers)
+        return self
+
+    def _starting_weights(self, init, grow, resume: bool) -> None:
+        """The weights of ``--grow`` or ``--init`` (else the random initial ones)."""
+        config = self.config
+        if grow is not None:
             payload = read_checkpoint(grow)
             small = payload_config(grow, payload)
             copied = grow_into(self.vae, payload["state_dict"], small.model)
@@ -152,15 +214,21 @@ class Trainer:
             self.log(f"initialised from {init} (its step {int(payload['step'])}); fresh optimizer and schedule")
         elif resume:
             self.log(f"--resume: no checkpoint in {self.out}, starting fresh")
-        t = self.config.train
-        self.heldout = heldout_designs(config.model.grid, t.eval_count, t.heldout_seed)
-        self.stats_designs = latent_stats_designs(config, workers=t.data_workers)
-        # the run folder is made once the starting weights are read and accepted: a refused --init,
-        # --grow or --resume writes nothing
-        self.out.mkdir(parents=True, exist_ok=True)
-        (self.out / "config.yaml").write_text(_yaml(to_dict(self.config)))
-        self.metrics_file = open(self.out / "metrics.jsonl", "a")
-        self.writer = _tensorboard(self.out / "tb")
+
+    def _load_checkpoint(self) -> None:
+        """Resume the folder's checkpoint: weights, optimizer, step, metrics, a fitted schedule
+        (refused under other training settings or other starting weights: ``_check_resumable``)."""
+        path = self.dir.checkpoint_path
+        payload = self._load_weights(path, "resume")
+        _check_resumable(path, payload, self.config.train, self.start)
+        self.start = payload.get("start", self.start)
+        if "optimizer" in payload:
+            self.optimizer.load_state_dict(payload["optimizer"])
+        self.step, self.metrics = int(payload["step"]), dict(payload.get("metrics", {}))
+        self.steps_fitted = bool(payload.get("steps_fitted", False))
+        if self.steps_fitted:  # keep the schedule that --fit-steps chose for this run
+            self._set_steps(checkpoint_config(payload).train.steps)
+        self.log(f"resumed {path} at step {self.step}")
 
     def _load_weights(self, path: Path, verb: str, same_network: bool = False) -> dict:
         """Read ``path``, check that its model config is the run's, load its weights; returns its payload.
@@ -196,19 +264,30 @@ class Trainer:
         steps = max(self.step + 1, self.step + int(rate * remaining_s * 0.97))
         self._set_steps(steps)
         self.steps_fitted = True
-        (self.out / "config.yaml").write_text(_yaml(to_dict(self.config)))
+        atomic_write_text(self.dir.config_path, _yaml(to_dict(self.config)))
         self.log(
             f"--fit-steps: {rate:.2f} steps/s ({rate * t.batch_size:.0f} designs/s) over the second half of the warm-up, "
             f"{remaining_s:.0f} s left: train.steps {t.steps} -> {steps}"
         )
 
-    def record(self, row: dict) -> None:
-        self.metrics_file.write(json.dumps(row) + "\n")
-        self.metrics_file.flush()
-        if self.writer is not None:
-            for k, v in row.items():
-                if k != "step" and isinstance(v, (int, float)) and math.isfinite(v):
-                    self.writer.add_scalar(k, v, row["step"])
+    def record(self, record: TrainingStepRecord) -> None:
+        """Append ``record``'s history line (with its digest, fsynced) and its scalars to TensorBoard
+        (``train/NAME``, ``evaluation/NAME``; events after the resumed checkpoint's step are purged)."""
+        self.dir.append_history(record)
+        if self._writer:
+            values = [(f"train/{k}", v) for k, v in record.to_dict().items() if k not in ("step", "generation", "evaluation")]
+            values += [(f"evaluation/{k}", v) for k, v in (record.evaluation or {}).items()]
+            for tag, value in values:
+                if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+                    self._writer.add_scalar(tag, value, record.step)
+            self._writer.flush()
+
+    def close(self) -> None:
+        """Close the TensorBoard writer and give the run folder back (its writer lock)."""
+        if self._writer:
+            self._writer.close()
+        self._writer = None
+        self.dir.release()
 
     def evaluate(self) -> dict:
         t = self.config.train
@@ -222,7 +301,7 @@ class Trainer:
         payload = training_payload(self.vae, self.config, self.step, self.metrics, self.optimizer)
         payload["steps_fitted"] = self.steps_fitted
         payload["start"] = self.start
-        save_checkpoint(self.out / CHECKPOINT_NAME, payload)
+        save_checkpoint(self.dir.checkpoint_path, payload)
         if self.export_path is not None:  # the weights as they ship (fp16, no optimizer), e.g. for a cut-off GPU call
             save_checkpoint(self.export_path, training_payload(self.vae, self.config, self.step, self.metrics, half=True))
 
@@ -247,12 +326,40 @@ class Trainer:
         """Train to ``train.steps`` (or until ``max_minutes`` of wall time); returns the last metrics.
 
         ``fit_steps`` (needs ``max_minutes``) first re-chooses ``train.steps`` at the end of the
-        warm-up so that the schedule ends at the deadline (see the module docstring).
+        warm-up so that the schedule ends at the deadline (see the module docstring). A history
+        record is written at every ``log_every``-th step, every evaluation and the last step. The
+        run folder is given back at the end (``close``): run.json says ``finished`` (``stopped``:
+        ``time_limit`` when the wall time ran out first); a full disk raises ``DiskFullError``
+        ("disk full at <path>") and an interruption (Ctrl-C) propagates, both after marking the
+        run ``stopped`` in run.json (what was written stays; resume with the same command and
+        ``--resume``).
         """
-        t, start_time = self.config.train, time.monotonic()
-        deadline = None if max_minutes is None else start_time + 60.0 * max_minutes
         if fit_steps:
             check_fit_steps(self.config, max_minutes)
+        bar = Progress(self.config.train.steps, start=self.step, unit="step", label="step", line_every_s=30.0)
+        try:
+            if self._writer is None:  # events of steps after the checkpoint (an interrupted process's) are dropped
+                self._writer = tensorboard_writer(self.dir.tensorboard_path, purge_step=self.step + 1) or False
+            stopped_early = self._train(max_minutes, log_every, fit_steps, bar)
+            self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                                  stopped="time_limit" if stopped_early else None, steps_done=self.step)
+        except BaseException as err:
+            full = self.dir.stop_for(err, resume=f"the run's training command with --resume {self.dir.path} (its settings: "
+                                                 "config.yaml)")
+            if full is not None:
+                raise full from err
+            raise
+        finally:
+            bar.close()
+            self.close()
+        self.log(f"{'stopped at the wall-time limit' if stopped_early else 'finished'} at step {self.step}; "
+                 f"checkpoint {self.dir.checkpoint_path}")
+        return self.metrics
+
+    def _train(self, max_minutes: float | None, log_every: int, fit_steps: bool, bar: Progress) -> bool:
+        """``run``'s loop; returns whether the wall-time limit stopped it before ``train.steps``."""
+        t, start_time = self.config.train, time.monotonic()
+        deadline = None if max_minutes is None else start_time + 60.0 * max_minutes
         fitting = fit_steps and not self.steps_fitted and self.step < t.warmup_steps // 2
         if fit_steps and not fitting and not self.steps_fitted:
             self.log(f"--fit-steps: resumed past the warm-up at step {self.step}; keeping train.steps {t.steps}")
@@ -262,7 +369,6 @@ class Trainer:
         pool = self._pool()
         fresh_n = fresh_per_step(t.batch_size, t.reuse)
         stream = batch_stream(self.config.model.grid, fresh_n, t.seed, self.step, stop, t.data_workers, t.permute_bones, t.valid_only)
-        bar = _progress(self.step, t.steps)
         fit_start = (t.warmup_steps // 2, None)  # (step, wall time) where the warm-up timing starts
         window_start, window_designs, last_save = time.monotonic(), 0, self.step
         # host time blocked on the data stream: with the device queue it tells a data-bound run from a
@@ -291,7 +397,7 @@ class Trainer:
             self.optimizer.step()
             self.step += 1
             window_designs += len(labels)
-            bar.update(1)
+            bar.advance(1)
             if fitting and self.step == fit_start[0]:
                 _sync(self.device)  # time what the device did, not how far the host queued ahead
                 fit_start = (self.step, time.monotonic())
@@ -302,27 +408,30 @@ class Trainer:
                 t, fitting = self.config.train, False
                 bar.set_total(t.steps)
             at_end = self.step == t.steps and not fitting
-            if self.step % log_every == 0 or at_end:
+            log_due, eval_due = self.step % log_every == 0 or at_end, self.step % t.eval_every == 0 or at_end
+            if log_due or eval_due:
                 now = time.monotonic()
-                row = {"step": self.step, "lr": lr, "beta": beta, **{k: float(v.detach()) for k, v in terms.items()}}
+                row: dict[str, Any] = {"step": self.step, "generation": self.step - 1, "lr": lr, "beta": beta,
+                                       **{k: float(v.detach()) for k, v in terms.items()}}
                 row["designs_per_s"] = window_designs / max(now - window_start, 1e-9)
                 row["fresh_designs_per_s"] = row["designs_per_s"] / t.reuse
                 row["data_wait_fraction"] = window_wait / max(now - window_start, 1e-9)
                 window_start, window_designs, window_wait = now, 0, 0.0
-                self.record(row)
-                bar.status(
-                    f"loss {row['loss']:.4f} ce {row['ce']:.4f} wce {row['wce']:.4f} kl {row['kl']:.4f} "
-                    f"{row['designs_per_s']:.0f} designs/s, {100 * row['data_wait_fraction']:.0f}% waiting for data"
-                )
-            if self.step % t.eval_every == 0 or at_end:
-                self.metrics = {"step": self.step, **self.evaluate()}
-                self.record(self.metrics)
-                m = self.metrics
-                self.log(
-                    f"step {self.step}: held-out loss {m['heldout_loss']:.4f}, occupied IoU {m['occupied_iou']:.3f}, "
-                    f"bone IoU {m['bone_iou']:.3f}, valid recon {m['valid_fraction_reconstructed']:.2f} "
-                    f"random {m['valid_fraction_random']:.2f} (data {m['valid_fraction_data']:.2f})"
-                )
+                if log_due:
+                    bar.status(
+                        f"loss {row['loss']:.4f} ce {row['ce']:.4f} wce {row['wce']:.4f} kl {row['kl']:.4f} "
+                        f"{row['designs_per_s']:.0f} designs/s, {100 * row['data_wait_fraction']:.0f}% waiting for data"
+                    )
+                if eval_due:
+                    self.metrics = {"step": self.step, **self.evaluate()}
+                    m = self.metrics
+                    self.log(
+                        f"step {self.step}: held-out loss {m['heldout_loss']:.4f}, occupied IoU {m['occupied_iou']:.3f}, "
+                        f"bone IoU {m['bone_iou']:.3f}, valid recon {m['valid_fraction_reconstructed']:.2f} "
+                        f"random {m['valid_fraction_random']:.2f} (data {m['valid_fraction_data']:.2f})"
+                    )
+                    row["evaluation"] = {k: v for k, v in m.items() if k != "step"}
+                self.record(TrainingStepRecord.new(**row))  # before the checkpoint that counts it
             if self.step - last_save >= t.checkpoint_every or at_end:
                 self.save()
                 last_save = self.step
@@ -332,61 +441,14 @@ class Trainer:
             if self.step >= t.steps and not fitting:
                 break
             wait_start = time.monotonic()
-        if self.step != last_save or not (self.out / CHECKPOINT_NAME).is_file():  # train.steps 0: the --init weights
+        if self.step != last_save or not self.dir.checkpoint_path.is_file():  # train.steps 0: the --init weights
             self.save()
-        bar.close()
-        self.log(f"{'stopped at the wall-time limit' if stopped_early else 'finished'} at step {self.step}; checkpoint {self.out / CHECKPOINT_NAME}")
-        self.metrics_file.close()
-        if self.writer is not None:
-            self.writer.close()
-        return self.metrics
+        return stopped_early
 
 
 def _sync(device: torch.device) -> None:
     if device.type == "cuda":
         torch.cuda.synchronize(device)
-
-
-class _progress:
-    """tqdm on a terminal; plain status lines (every 30 s) otherwise, e.g. in logs and CI."""
-
-    def __init__(self, initial: int, total: int):
-        self.tty = sys.stderr.isatty()
-        self.step, self.total, self.last = initial, total, 0.0
-        if self.tty:
-            from tqdm import tqdm
-
-            self.bar = tqdm(total=total, initial=initial, unit="step", dynamic_ncols=True)
-
-    def update(self, n: int) -> None:
-        self.step += n
-        if self.tty:
-            self.bar.update(n)
-
-    def set_total(self, total: int) -> None:
-        self.total = total
-        if self.tty:
-            self.bar.total = total
-            self.bar.refresh()
-
-    def status(self, text: str) -> None:
-        if self.tty:
-            self.bar.set_postfix_str(text)
-        elif time.monotonic() - self.last > 30.0:
-            self.last = time.monotonic()
-            print(f"step {self.step}/{self.total} {text}", flush=True)
-
-    def close(self) -> None:
-        if self.tty:
-            self.bar.close()
-
-
-def _tensorboard(path: Path):
-    try:
-        from torch.utils.tensorboard import SummaryWriter
-    except Exception:  # tensorboard is optional for training
-        return None
-    return SummaryWriter(str(path))
 
 
 def _yaml(data: dict) -> str:
@@ -444,7 +506,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = cli.parser("genome train", (__doc__ or "").split("\n\n")[0])
     parser.add_argument("--config", help="YAML overrides of GenomeConfig (configs/vae/*.yaml)")
     cli.add_device(parser)
-    parser.add_argument("--out", default=None, help="run folder (checkpoint.pt, metrics.jsonl, config.yaml, tb/)")
+    parser.add_argument("--out", default=None, help="run folder (checkpoint.pt, history.jsonl, run.json, config.yaml, tensorboard/)")
     parser.add_argument("--resume", nargs="?", const=True, default=None, metavar="DIR",
                         help="continue from DIR/checkpoint.pt if it exists (DIR: the run folder, else --out)")
     parser.add_argument("--init", default=None, metavar="CHECKPOINT", help="start from these weights (same model config), fresh optimizer")
@@ -479,10 +541,20 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.init and args.grow:
             raise ConfigError("--init and --grow both choose the starting weights: pass one of them")
-        trainer = Trainer(config, args.out, args.device, bool(args.resume), args.init, grow=args.grow, export=args.export)
-    except (ConfigError, CheckpointError) as err:  # a refused starting file: one line, exit 2, nothing written
-        return cli.fail("genome train", err)
-    metrics = trainer.run(args.max_minutes, fit_steps=args.fit_steps)
+        command = " ".join(["eco genome train", *(sys.argv[1:] if argv is None else argv)])
+        trainer = Trainer(config, args.out, args.device, bool(args.resume), args.init, grow=args.grow, export=args.export,
+                          command=command)
+    except (ConfigError, CheckpointError, RunDirectoryError) as err:  # a refused starting file or run folder (another
+        return cli.fail("genome train", err)  # writer holds it, or --out is not empty): one line, exit 2, nothing written
+    except DiskFullError as err:  # as eco run: one line, exit 3
+        print(f"eco genome train: error: {err}; free some space and run the same command again", file=sys.stderr)
+        return 3
+    try:
+        metrics = trainer.run(args.max_minutes, fit_steps=args.fit_steps)
+    except DiskFullError as err:  # run.json says "stopped"; what was written stays
+        print(f"eco genome train: error: {err}; the run is stopped: free some space, then run the same command with "
+              f"--resume {trainer.dir.path}", file=sys.stderr)
+        return 3
     print(json.dumps({k: v for k, v in metrics.items() if isinstance(v, (int, float))}, indent=1))
     return 0
 

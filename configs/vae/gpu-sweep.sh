@@ -51,7 +51,7 @@ train() {  # name config count overrides...
     --train-command "$cmd" \
     --note "$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null || echo cpu), $(date -u +%F), $(echo ${RUNS:-g16a g16b g32 g64} | wc -w) runs sharing one GPU and 16 cores for $min min" \
     > "$out/$name.export.log" 2>&1
-  cp "$out/runs/$name/metrics.jsonl" "$out/$name.metrics.jsonl"
+  cp "$out/runs/$name/history.jsonl" "$out/$name.history.jsonl"
 }
 want() { [[ " ${RUNS:-g16a g16b g32 g64} " == *" $1 "* ]]; }  # RUNS="g16a g32" picks runs
 c16="train.batch_size=${B16:-128} train.steps=$(steps ${S16:-3500}) train.warmup_steps=200 train.eval_every=$(steps 2000) train.checkpoint_every=$(steps 1000) train.stats_count=2000 train.data_workers=${W16:-2} model.coordinates=true"

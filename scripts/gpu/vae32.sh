@@ -21,7 +21,7 @@
 # cut-off call still returns the latest model:
 #   vae32.log       everything printed (benchmarks, training, export)
 #   bench.json      model-step designs/s per layout, data-stream designs/s, chosen R and layout
-#   metrics.jsonl   the training log rows and held-out (256) evaluations, copied every 20 s
+#   history.jsonl   the training log: a record per logged step (and its held-out (256) evaluation), copied every 20 s
 #   vae32.pt        fp16 weights (an export, ~8.5 MB), rewritten at every checkpoint (500 steps);
 #                   at the end the final export (latent stats re-measured, as the 16^3 model's)
 #   vae32.json      the sidecar: metrics on COUNT (1000) held-out designs, commands, lineage
@@ -129,12 +129,12 @@ fit="--fit-steps"; [ "$dev" = cpu ] && fit=""
 cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/$name.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.compile=$compile train.data_workers=$workers train.seed=$seed train.lr=$lr ${SET:-} $tiny"
 say "train: $cmd"
 started=$(mktemp); sleep 1  # the checkpoint must be newer than this to be this command's
-( while sleep 20; do cp "$run/metrics.jsonl" "$dir/metrics.jsonl" 2>/dev/null; done ) &
+( while sleep 20; do cp "$run/history.jsonl" "$dir/history.jsonl" 2>/dev/null; done ) &
 copier=$!
 $cmd 2>&1 | tee -a "$log"
 trained=${PIPESTATUS[0]}
 kill $copier 2>/dev/null
-cp "$run/metrics.jsonl" "$dir/metrics.jsonl"
+cp "$run/history.jsonl" "$dir/history.jsonl"
 # a failed command exports nothing unless it wrote a checkpoint (a run cut off in its steps); a refused
 # --resume (other settings) must not re-export the folder's old model as this command's
 if [ ! -e "$run/checkpoint.pt" ] || { [ "$trained" != 0 ] && [ ! "$run/checkpoint.pt" -nt "$started" ]; }; then

@@ -13,7 +13,7 @@
 #    holding another version's eco package, e.g. b7447f5's, made before the call with
 #    `mkdir -p .ab && git archive b7447f5 eco ':(exclude)eco/assets' | tar -x -C .ab`: untracked, so
 #    it travels with the tree, about 1 MB) the same streams of that version, interleaved.
-#   bash scripts/gpu/vae_step_check.sh $OUT      -> compiled-r3-metrics.jsonl (the loop's rows), step_check.jsonl (benchmarks), step_check.log
+#   bash scripts/gpu/vae_step_check.sh $OUT      -> compiled-r3-history.jsonl (the loop's records), step_check.jsonl (benchmarks), step_check.log
 set -u
 dir=${1:-${OUT:?give an output folder or set OUT}}
 py=${PYTHON:-python3}
@@ -26,7 +26,7 @@ rm -rf /tmp/c3check
 timeout 200 $py -m eco.genome.train --config $cfg --device cuda --out /tmp/c3check --max-minutes 1 --init "${INIT:-eco/assets/vae/grid32.pt}" \
   --set train.batch_size=255 train.reuse=3 train.compile=true train.data_workers=12 train.seed=31 train.lr=1e-4 \
   train.eval_every=100000 train.checkpoint_every=100000 2>&1 | tee -a "$log"
-cp /tmp/c3check/metrics.jsonl "$dir/compiled-r3-metrics.jsonl"
+cp /tmp/c3check/history.jsonl "$dir/compiled-r3-history.jsonl"
 for c in false true; do
   $py -m eco.genome.bench --config $cfg --device cuda --seconds 6 --set train.batch_size=255 train.reuse=1 train.compile=$c \
     2>>"$log" | tr -d '\n' | tee -a "$dir/step_check.jsonl"; echo >> "$dir/step_check.jsonl"

@@ -1,7 +1,11 @@
 """The command-line convention every ``eco`` command follows, and the ``eco`` console command.
 
-``eco <command> [options]`` dispatches to the command's ``main(argv)`` (``COMMANDS``); each is
-also ``python -m <module>``. One convention for all of them:
+``eco <command> [options]`` dispatches to the command's ``main(argv)`` (``COMMANDS``); a command
+with subcommands (``eco genome train``, ``eco analysis claims``, ``eco bench sim``, ``eco pretrain
+walk``) dispatches once more. The commands of a package are also ``python -m eco.<package>``
+(``python -m eco.run``, ``eco.sweep``, ``eco.analysis``, ``eco.bench``, ``eco.genome``,
+``eco.run.pretrain``, ``eco.view``, ``eco.export``); ``python -m eco.cli <command>`` is ``eco
+<command>`` in a source checkout. One convention for all of them:
 
 - ``--device cpu|cuda|cuda:N`` (``add_device``), ``--threads N`` torch CPU threads
   (``add_threads``), ``--resume DIR``;
@@ -33,6 +37,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "pretrain": ("eco.run.pretrain.__main__", "pretrain an expert on a demo body (evo by demo)"),
     "sizes": ("eco.policy.sizes", "parameter counts of the paper's controllers (Table 3)"),
     "toy": ("eco.rl.toy", "PPO on the mixture on a toy task (a smoke test of learning)"),
+    "upgrade": ("eco.run.upgrade", "convert a run checkpoint, expert file or VAE checkpoint of an older eco (a pickle)"),
 }
 
 
@@ -100,6 +105,35 @@ def add_overrides(p: argparse.ArgumentParser, example: str = "evo.population_siz
 def overrides(args: argparse.Namespace) -> list[str]:
     """The ``key=value`` items of ``add_overrides``'s two spellings, positional first."""
     return list(args.overrides) + [item for group in args.set_overrides for item in group]
+
+
+def add_show_config(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--show-config", action="store_true",
+                   help="print every config key (type, default, this config's value, docstring) and exit")
+
+
+def config_listing(rows: list[tuple[str, str, str, str]], config) -> str:
+    """``--show-config``'s text: one line ``key: type = default`` per row of ``eco.config.describe``
+    (with ``(this config: value)`` where ``config``'s value differs), its docstring indented below."""
+    from eco.config import to_dict
+
+    values = dict(_flat(to_dict(config)))
+    lines = []
+    for key, kind, default, doc in rows:
+        value = values.get(key)
+        shown = f"  (this config: {value})" if value is not None and str(value) != default and key in values else ""
+        lines.append(f"{key}: {kind} = {default}{shown}")
+        if doc:
+            lines.append(f"    {doc}")
+    return "\n".join(lines)
+
+
+def _flat(data, prefix=""):
+    for key, value in data.items():
+        if isinstance(value, dict):
+            yield from _flat(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}", "null" if value is None else str(value)
 
 
 def fail(command: str, message: object) -> int:

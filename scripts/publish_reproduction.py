@@ -2,9 +2,9 @@
 
     python scripts/publish_reproduction.py runs/repro-16        (and runs/repro-16-demo: claims 6-6d)
 
-1. ``python -m eco.analysis.compact SWEEP --out docs/reproduction/NAME --finished-only``, NAME the
+1. ``eco analysis compact SWEEP --out docs/reproduction/NAME --finished-only``, NAME the
    sweep directory's name (the compact copy: finished trials only, merged into what is committed);
-2. ``python -m eco.analysis.claims docs/reproduction --update docs/reproduction.md`` (the claims block);
+2. ``eco analysis claims docs/reproduction --update docs/reproduction.md`` (the claims block);
 3. ``python -m eco.analysis docs/reproduction --out runs/report --no-gif`` (every figure, report.md,
    claims.md), then every PNG copied to ``docs/reproduction/figures/`` as a 128-colour palette image
    (about a third of the size; the README's results section shows them) with report.md and claims.md.
@@ -52,8 +52,8 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 2
         copy = EVIDENCE / Path(args.sweep).resolve().name
-        _run("-m", "eco.analysis.compact", args.sweep, "--out", str(copy), "--finished-only")
-    _run("-m", "eco.analysis.claims", "docs/reproduction", "--update", "docs/reproduction.md")
+        _run("-m", "eco.analysis", "compact", args.sweep, "--out", str(copy), "--finished-only")
+    _run("-m", "eco.analysis", "claims", "docs/reproduction", "--update", "docs/reproduction.md")
     report = Path(args.report)
     if report.exists():
         shutil.rmtree(report)

@@ -131,7 +131,7 @@ def test_missing_conditions_are_not_run(tmp_path):
 def test_the_committed_claims_block_is_what_the_committed_results_give(tmp_path):
     """``python -m eco.analysis docs/reproduction --out DIR`` runs on the committed results and its
     claims table (DIR/claims.md, also a section of DIR/report.md) is docs/reproduction.md's generated
-    block: regenerate the block (``python -m eco.analysis.claims docs/reproduction``) whenever results
+    block: regenerate the block (``eco analysis claims docs/reproduction``) whenever results
     land."""
     from eco.analysis.__main__ import main as analysis_main
 

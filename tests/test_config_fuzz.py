@@ -232,7 +232,7 @@ def _vae_cases(folder: Path) -> list[tuple[Path, str]]:
         (_write(folder / "truncated.pt", shipped[: len(shipped) // 2]), "is corrupted or truncated"),
         (_write(folder / "short.pt", shipped[:20]), "is not an eco VAE checkpoint"),
         (_write(folder / "garbage.pt", b"not a checkpoint at all"), "is not an eco VAE checkpoint"),
-        (_write(folder / "foreign-pickle.pt", version_1(pickle.dumps({"x": Path("foreign")}))), "python -m eco.run.upgrade"),
+        (_write(folder / "foreign-pickle.pt", version_1(pickle.dumps({"x": Path("foreign")}))), "eco upgrade"),
         (_write(folder / "missing-keys.pt", framed({})), "lacks config and state_dict"),
         (_write(folder / "other-format.pt", statefile.dumps({"a": 1}, "something/9")), f"expected {FORMAT!r}"),
         (_write(folder / "bad-config.pt", framed({"config": {"nonsense": 1}, "state_dict": {}})), "unreadable config"),
@@ -315,7 +315,7 @@ def test_bad_expert_files_are_one_line_naming_the_file(tmp_path, capsys, faults)
     cases = [
         (_write(folder / "truncated.pt", good.read_bytes()[:100]), "cannot be read as an expert checkpoint"),
         (_write(folder / "foreign.pt", pickle.dumps({"x": Path("foreign")})), "older torch expert file"),
-        (_write(folder / "torch.pt", old.getvalue()), "python -m eco.run.upgrade"),
+        (_write(folder / "torch.pt", old.getvalue()), "eco upgrade"),
         (_write(folder / "text.pt", "hello\n"), "cannot be read as an expert checkpoint"),
         (_write(folder / "other-format.pt", statefile.dumps({"a": 1}, "eco.run.checkpoint/2")), f"expected {EXPERT_FILE_FORMAT!r}"),
         (_write(folder / "not-an-expert.pt", statefile.dumps({"a": 1, "b": "text"}, EXPERT_FILE_FORMAT)), "not an expert checkpoint"),
@@ -328,7 +328,7 @@ def test_bad_expert_files_are_one_line_naming_the_file(tmp_path, capsys, faults)
 
 
 def test_genome_tools_on_a_truncated_checkpoint_print_one_line(tmp_path, capsys):
-    """``eco genome evaluate`` / ``export`` (``python -m eco.genome.evaluate`` ...) on a truncated
+    """``eco genome evaluate`` / ``export`` (``eco genome evaluate`` ...) on a truncated
     file: one line, exit 2, no traceback, no output file."""
     from eco.cli import main as eco_main
     from eco.genome.evaluate import main as evaluate_main

@@ -61,7 +61,7 @@ def test_the_demo1_expert_walks(report):
 
 
 def test_walk_criterion_defaults_are_the_bar():
-    """``walks(report)`` and ``python -m eco.run.pretrain.walk`` judge by the defaults: the bar above."""
+    """``walks(report)`` and ``eco pretrain walk`` judge by the defaults: the bar above."""
     assert WalkCriterion() == WalkCriterion(margin_body_lengths=MARGIN_BODY_LENGTHS, upright_fraction=UPRIGHT_FRACTION,
                                             eta_cos=ETA_COS)
 

@@ -88,7 +88,7 @@ def test_torch_and_pickle_files_are_refused_without_being_unpickled(tmp_path):
     for bad in (crafted, plain):
         with pytest.raises(ValueError, match="older torch expert file") as err:
             GraphTransformerExpert.load(bad)
-        assert f"python -m eco.run.upgrade {bad} --trust" in str(err.value) and "\n" not in str(err.value)
+        assert f"eco upgrade {bad} --trust" in str(err.value) and "\n" not in str(err.value)
         with pytest.raises(ValueError, match="older torch expert file"):
             MixturePolicy(PolicyConfig.tiny(expert_count=2, latent_dim=4)).load_expert(0, bad)
     assert not marker.exists()

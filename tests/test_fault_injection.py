@@ -658,7 +658,7 @@ def test_a_trusted_version_1_checkpoint_is_upgraded_and_continues_exactly(tmp_pa
     state["search"] = {k: search[k] for k in ("config", "rng_state", "pending", "elite_latents", "elite_fitness", "mean0", "std0")}
     state["search"]["es"] = pickle.dumps(es)
     torch.save(state, out / "checkpoints" / "last.pt")
-    with pytest.raises(ConfigError, match="eco.run.upgrade"):
+    with pytest.raises(ConfigError, match="eco upgrade"):
         loop.Run.resume(out)
     assert upgrade_main([str(out)]) == 2  # without --trust nothing is loaded
     assert upgrade_main([str(out), "--trust"]) == 0

@@ -381,7 +381,7 @@ def test_genome_imports_no_higher_layer():
 def test_train_cli_smoke(tmp_path):
     out = tmp_path / "cli"
     cmd = [
-        sys.executable, "-m", "eco.genome.train", "--out", str(out), "--threads", "1", "--set",
+        sys.executable, "-m", "eco.genome", "train", "--out", str(out), "--threads", "1", "--set",
         "model.grid=8", "model.levels=1", "model.width=4", "model.latent_size=8", "model.groups=2",
         "train.steps=3", "train.batch_size=2", "train.eval_count=4", "train.stats_count=4", "train.eval_every=3",
     ]
@@ -389,7 +389,7 @@ def test_train_cli_smoke(tmp_path):
     assert result.returncode == 0, result.stderr
     assert (out / "checkpoint.pt").is_file() and (out / "config.yaml").is_file()
     assert '"occupied_iou"' in result.stdout
-    bad = subprocess.run(cmd[:5] + ["--set", "model.gird=8"], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    bad = subprocess.run(cmd[:6] + ["--set", "model.gird=8"], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert bad.returncode != 0 and "gird" in bad.stderr
 
 

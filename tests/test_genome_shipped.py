@@ -190,7 +190,7 @@ def test_a_grid_without_a_shipped_vae_is_refused_in_one_line_naming_only_jobs_th
     with pytest.raises(CheckpointError) as err:
         shipped_checkpoint(48)
     message = str(err.value)
-    assert "\n" not in message and "grid48.pt is missing" in message and "eco.genome.train" in message
+    assert "\n" not in message and "grid48.pt is missing" in message and "eco genome train" in message
     assert f"shipped grids: {', '.join(map(str, shipped_grids()))}" in message
     assert "vae48.sh" not in message  # no such GPU job
     for grid in GPU_JOB_GRIDS:  # the grids that have one: the scripts the message would name exist

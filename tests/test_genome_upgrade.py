@@ -75,7 +75,7 @@ def test_a_version_1_vae_file_is_refused_in_one_line_naming_the_conversion_comma
             read(old)
         message = str(refused.value)
         assert len(message.splitlines()) == 1, message
-        assert f"python -m eco.run.upgrade {old} --trust" in message and "version-1" in message
+        assert f"eco upgrade {old} --trust" in message and "version-1" in message
     assert old.read_bytes() == raw  # nothing changed
 
 
@@ -92,7 +92,7 @@ def test_a_version_1_pickle_is_never_unpickled_when_opened(tmp_path):
     data = pickle.dumps({"format": "eco.genome.vae/1", "x": Evil()})
     bad = tmp_path / "bad.pt"
     bad.write_bytes(MAGIC_V1 + hashlib.sha256(data).digest() + data)
-    with pytest.raises(CheckpointError, match="eco.run.upgrade"):
+    with pytest.raises(CheckpointError, match="eco upgrade"):
         load_vae(bad)
     assert not marker.exists()
 

@@ -53,7 +53,7 @@ def test_meta_count_equals_a_real_module():
 
 
 def test_size_table_command_prints_every_variant():
-    out = subprocess.run([sys.executable, "-m", "eco.policy.sizes"], capture_output=True, text=True, check=True, cwd=ROOT).stdout
+    out = subprocess.run([sys.executable, "-m", "eco.cli", "sizes"], capture_output=True, text=True, check=True, cwd=ROOT).stdout
     for k in (1, 2, 4, 8):
         assert any(line.split()[:1] == [str(k)] for line in out.splitlines())
     assert "2.038M" in out
@@ -92,6 +92,6 @@ def test_reduced_presets_are_run_presets():
         assert f"reduced-{k}" in POLICY_PRESETS
         config = policy_config(RunConfig(policy_preset=f"reduced-{k}"), latent_dim=512)
         assert config.expert_count == k and config.expert.encoder.voxel_pooling == "sparse"
-    out = subprocess.run([sys.executable, "-m", "eco.policy.sizes", "--reduced"], capture_output=True, text=True, check=True,
+    out = subprocess.run([sys.executable, "-m", "eco.cli", "sizes", "--reduced"], capture_output=True, text=True, check=True,
                          cwd=ROOT).stdout
     assert "0.127M" in out and "0.105M" in out

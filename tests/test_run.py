@@ -174,7 +174,7 @@ def test_resume_with_another_vae_file_is_refused_and_changes_nothing(tmp_path, c
     assert code == 2
     assert "was started with a VAE checkpoint of SHA-256" in err and str(vae) in err
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
-    # the same weights converted from a version-1 file (python -m eco.run.upgrade FILE --trust) carry
+    # the same weights converted from a version-1 file (eco upgrade FILE --trust) carry
     # the old file's digest as upgraded_from: the run that recorded it resumes
     from eco import statefile
     from eco.run.loop import CHECKPOINT_FORMAT

@@ -1,6 +1,6 @@
 """Screenshot of the viewer page in headless Chromium (for the README and test artifacts).
 
-    python -m eco.viewer.screenshot RUN_DIR OUT.png [--width 1400 --height 860 --settle 6]
+    eco view RUN_DIR --screenshot OUT.png [--width 1400 --height 860 --settle 6]
 
 Serves RUN_DIR on a free loopback port in this process, loads the page, waits for the population
 and the routing chart, lets the software renderer settle, and writes a palette PNG.
@@ -8,8 +8,6 @@ and the routing chart, lets the software renderer settle, and writes a palette P
 
 from __future__ import annotations
 
-import argparse
-import sys
 import time
 from pathlib import Path
 
@@ -42,19 +40,3 @@ def screenshot(run_dir: str, out: str | Path, width: int = 1400, height: int = 8
     raw.unlink()
     return out
 
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.viewer.screenshot", description=__doc__.split("\n\n")[0])
-    parser.add_argument("run_dir")
-    parser.add_argument("out")
-    parser.add_argument("--width", type=int, default=1400)
-    parser.add_argument("--height", type=int, default=860)
-    parser.add_argument("--settle", type=float, default=6.0, help="seconds to let the page render")
-    args = parser.parse_args(argv)
-    path = screenshot(args.run_dir, args.out, args.width, args.height, args.settle)
-    print(f"wrote {path} ({path.stat().st_size // 1024} KB)")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

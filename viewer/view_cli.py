@@ -1,4 +1,5 @@
-"""``eco view RUN_DIR [--port 8080] [--host 127.0.0.1]``: serve the viewer page of a run directory."""
+"""``eco view RUN_DIR [--port 8080] [--host 127.0.0.1]``: serve the viewer page of a run directory;
+``eco view RUN_DIR --screenshot OUT.png``: write a PNG of that page (headless Chromium) instead."""
 
 from __future__ import annotations
 
@@ -26,8 +27,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--generation", type=int, default=None, help="generation shown first (None: the last)")
     parser.add_argument("--poll", type=float, default=1.0, help="seconds between checks of the run directory (live mode)")
     parser.add_argument("--max-designs", type=int, default=256, help="most designs drawn per generation")
+    parser.add_argument("--screenshot", metavar="OUT.png", default=None,
+                        help="write a PNG of the page (headless Chromium, eco.viewer.screenshot) and exit instead of serving")
+    parser.add_argument("--width", type=int, default=1400, help="--screenshot: page width [px]")
+    parser.add_argument("--height", type=int, default=860, help="--screenshot: page height [px]")
+    parser.add_argument("--settle", type=float, default=6.0, help="--screenshot: seconds to let the page render")
     parser.add_argument("--exit-after", type=float, default=None, help=argparse.SUPPRESS)  # tests: stop by itself
     args = parser.parse_args(argv)
+    if args.screenshot:
+        from eco.viewer.screenshot import screenshot
+
+        try:
+            path = screenshot(args.run_dir, args.screenshot, args.width, args.height, args.settle)
+        except (RunDirectoryError, OSError, RuntimeError) as err:
+            return cli.fail("view", err)
+        print(f"wrote {path} ({path.stat().st_size // 1024} KB)")
+        return 0
     if args.host not in LOOPBACK:
         print(f"eco view: note: binding to {args.host}: the page needs the token in the URL printed below; anyone "
               "with that URL who can reach this address can see the run (the connection is not encrypted). The "

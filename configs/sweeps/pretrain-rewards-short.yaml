@@ -4,7 +4,7 @@
 # (measured 2026-12-23 on the 2-core VM: 8.9-11.3 CPU-min a trial, 3.0 CPU-hours in all; results in
 # docs/pretrain/rewards-short.md and docs/benchmarks.md):
 #   python -m eco.sweep configs/sweeps/pretrain-rewards-short.yaml --out runs/pretrain-rewards-short --workers 2
-#   python -m eco.analysis.pretrain runs/pretrain-rewards-short --out docs/pretrain/rewards-short.md \
+#   eco analysis pretrain runs/pretrain-rewards-short --out docs/pretrain/rewards-short.md \
 #     --copy-to docs/pretrain/rewards-short
 # The shipped Demo 1 expert's best validation came at iteration 45 of 100; here 10 of the 18 trials
 # were still improving at iteration 50, so the full sweep's 100 iterations could change the order.

@@ -1,7 +1,7 @@
 # Issue 17, claim (6) completed: evo by demo on Demo 1 with the pretrained expert, PretrainOnly and
 # CoSteering, at the sizes of repro-16.yaml (whose upright-predesign is the third variant, PredesignOnly):
 #   python -m eco.sweep configs/sweeps/repro-16-demo.yaml --out runs/repro-16-demo --workers 2
-# then python -m eco.analysis.compact runs/repro-16-demo --out docs/reproduction/repro-16-demo --finished-only;
+# then eco analysis compact runs/repro-16-demo --out docs/reproduction/repro-16-demo --finished-only;
 # python -m eco.analysis docs/reproduction reads both sweeps (claims 6 and 6b: eco.analysis.claims).
 # Needs the shipped Demo 1 expert at 16^3 (eco/assets/experts/quadruped-radial-8dof-16.pt, trained by
 # python -m eco.run.pretrain --config configs/pretrain/demo1-16.yaml; its sidecar says how), which

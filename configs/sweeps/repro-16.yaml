@@ -1,8 +1,8 @@
 # Issue 17: the paper's claims at reduced scale (16^3, CPU). 11 conditions x 5 seeds = 55 trials:
 #   python -m eco.sweep configs/sweeps/repro-16.yaml --out runs/repro-16 --workers 2
-# then python -m eco.analysis.compact runs/repro-16 --out docs/reproduction/repro-16 --finished-only (the compact copy to
+# then eco analysis compact runs/repro-16 --out docs/reproduction/repro-16 --finished-only (the compact copy to
 # commit; a later session continues with --skip-finished-in docs/reproduction/repro-16), python -m eco.analysis
-# docs/reproduction/repro-16 --out runs/report and python -m eco.analysis.claims docs/reproduction/repro-16.
+# docs/reproduction/repro-16 --out runs/report and eco analysis claims docs/reproduction/repro-16.
 #
 # Sizes (base: ../repro/base16.yaml), the paper's in brackets: 16^3 designs on the shipped VAE
 # (64^3 at 1 cm); 40 generations (120); CMA-ES population 16 + the 4 best of the previous

@@ -38,16 +38,16 @@ steps() { if [ $scale = 1 ]; then python3 -c "print(max(2, int($1 * $min / 6)))"
 if [ $scale = 1 ] && [ "${BENCH:-1}" = 1 ]; then
   nvidia-smi -L
   for g in 16 32 64; do
-    $py -m eco.genome.bench --config configs/vae/grid$g.yaml --device $dev --seconds ${BENCH_SECONDS:-4} \
+    $py -m eco.cli bench vae --config configs/vae/grid$g.yaml --device $dev --seconds ${BENCH_SECONDS:-4} \
       $( [ $g = 16 ] && echo --set train.batch_size=64 ) > "$out/bench$g.json" 2> "$out/bench$g.err"
   done
   cat "$out"/bench*.json
 fi
 train() {  # name config count overrides...
   local name=$1 config=$2 count=$3; shift 3
-  local cmd="$py -m eco.genome.train --config $config --device $dev --out $out/runs/$name --max-minutes $min ${INIT:-} --set $*"
+  local cmd="$py -m eco.cli genome train --config $config --device $dev --out $out/runs/$name --max-minutes $min ${INIT:-} --set $*"
   $cmd > "$out/$name.train.log" 2>&1
-  $py -m eco.genome.export "$out/runs/$name/checkpoint.pt" "$out/$name.pt" --device $dev --count "$count" ${LINEAGE:-} \
+  $py -m eco.cli genome export "$out/runs/$name/checkpoint.pt" "$out/$name.pt" --device $dev --count "$count" ${LINEAGE:-} \
     --train-command "$cmd" \
     --note "$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null || echo cpu), $(date -u +%F), $(echo ${RUNS:-g16a g16b g32 g64} | wc -w) runs sharing one GPU and 16 cores for $min min" \
     > "$out/$name.export.log" 2>&1

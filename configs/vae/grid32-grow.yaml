@@ -1,5 +1,5 @@
 # The 32^3 recipe of scripts/gpu/vae32.sh: the shipped 16^3 model grown by one level
-# (python -m eco.genome.train --grow eco/assets/vae/grid16.pt; eco/genome/grow.py), trained on
+# (eco genome train --grow eco/assets/vae/grid16.pt; eco/genome/grow.py), trained on
 # valid designs only, each reused and seen in random cube symmetries. Why, from the history in
 # docs/benchmarks.md:
 # - from scratch, 32^3 learns like 16^3 (g32: 0.849 / 0.637 after 597k designs; g16b: 0.846 /

@@ -3,7 +3,7 @@
 # 2^3 blocks, the decoder's logits are trilinearly upsampled to 64^3; eco/genome/model.py). Its
 # parameters are the 32^3 model's, so it starts as a trained 32^3 model (stage g32s1 lives in git's
 # history since 2026-12-23: git show db6de1a:stages/vae/grid32-s1.pt > stages/vae/grid32-s1.pt, and .json):
-#   python -m eco.genome.train --config configs/vae/grid64-coarse.yaml --init stages/vae/grid32-s1.pt \
+#   eco genome train --config configs/vae/grid64-coarse.yaml --init stages/vae/grid32-s1.pt \
 #     --out runs/vae64c --set train.steps=0 train.reuse=1 train.augment=false train.data_workers=0
 #   eco genome export runs/vae64c/checkpoint.pt eco/assets/vae/grid64.pt --calibrate-empty 500 \
 #     --lineage stages/vae/grid32-s1.json --train-command '...'

@@ -1,4 +1,6 @@
-"""``eco analysis SWEEP_DIR... [--out REPORT_DIR]``: the paper's figures and report.md from sweep trials."""
+"""``eco analysis SWEEP_DIR... [--out REPORT_DIR]`` (``python -m eco.analysis``): the paper's figures and
+report.md from sweep trials; ``eco analysis claims|compact|pretrain ...`` are its tools (``TOOLS``).
+"""
 
 from __future__ import annotations
 
@@ -7,14 +9,27 @@ from pathlib import Path
 
 from eco.analysis.stats import BootstrapSettings
 
+#: ``eco analysis <tool>`` -> (module with ``main(argv)``, what it does); any other first argument is a sweep directory
+TOOLS = {
+    "claims": ("eco.analysis.claims", "the paper's claims, one planned test each (the table of docs/reproduction.md)"),
+    "compact": ("eco.analysis.compact", "a compact copy of a sweep to commit (what the analysis reads, no checkpoints)"),
+    "pretrain": ("eco.analysis.pretrain", "the values a pretraining sweep (program: pretrain) selects"),
+}
+
 
 def main(argv: list[str] | None = None) -> int:
     from eco import cli
 
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in TOOLS:  # a sweep directory of that name: give it as ./NAME
+        return cli.dispatch("eco analysis", TOOLS, argv)
+    width = max(len(name) for name in TOOLS)
     parser = cli.parser(
         "analysis",
         "Turn sweep trials (DIR/<condition>/seed-<k>/ run directories) into the paper's figures "
                     "(PNG and SVG; a GIF of the best rollout) and report.md with the statistics.",
+        "tools (eco analysis <tool> --help for its options; a sweep directory of one of these names: ./NAME):\n"
+        + "\n".join(f"  {name:<{width}}  {what}" for name, (_, what) in TOOLS.items()),
     )
     parser.add_argument("sweeps", nargs="+", metavar="SWEEP_DIR", help="sweep directories (or single run directories)")
     parser.add_argument("--out", metavar="REPORT_DIR", default=None,

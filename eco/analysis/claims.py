@@ -1,6 +1,6 @@
-"""``python -m eco.analysis.claims SWEEP_DIR... [--out FILE]``: the paper's claims, one planned test each.
+"""``eco analysis claims SWEEP_DIR... [--out FILE]``: the paper's claims, one planned test each.
 
-The report (``python -m eco.analysis``) compares every pair of conditions of a task; a claim of the
+The report (``eco analysis``) compares every pair of conditions of a task; a claim of the
 paper is one planned comparison, so it is tested alone here, at the 5% level, without a correction
 over unrelated claims (each claim's comparison is stated in its row). The conditions are those of
 ``configs/sweeps/repro-16.yaml`` (``CLAIMS`` names them); a claim whose conditions are not in the
@@ -40,9 +40,7 @@ fitness claim under the readings the paper leaves open (``READINGS``).
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -73,7 +71,7 @@ EQUIVALENCE_MARGIN = 0.10
 HOLM_FAMILY = (2, 3, 6, "6c", "6d", 7)
 """The directional fitness claims over which the Holm-adjusted p is given beside the planned p."""
 
-BEGIN, END = "<!-- claims:begin (python -m eco.analysis.claims) -->", "<!-- claims:end -->"
+BEGIN, END = "<!-- claims:begin (eco analysis claims) -->", "<!-- claims:end -->"
 """Markers of the generated block in docs/reproduction.md (the regeneration test compares it)."""
 
 
@@ -602,7 +600,9 @@ def claims_markdown(roots: list[str | Path], settings: BootstrapSettings | None 
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.analysis.claims", description=__doc__.splitlines()[0])
+    from eco import cli
+
+    parser = cli.parser("analysis claims", "The paper's claims, one planned test each: the markdown block of docs/reproduction.md.")
     parser.add_argument("sweeps", nargs="+", help="sweep directories (full or compact copies)")
     parser.add_argument("--out", help="write the block here (default: print it)")
     parser.add_argument("--update", metavar="DOC", help="replace the block between the markers in DOC "
@@ -610,16 +610,14 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     for root in args.sweeps:
         if not Path(root).is_dir():
-            print(f"python -m eco.analysis.claims: error: {root} is not a directory", file=sys.stderr)
-            return 2
+            return cli.fail("analysis claims", f"{root} is not a directory")
     text = claims_markdown(args.sweeps)
     if args.update:
         doc = Path(args.update)
         old = doc.read_text() if doc.is_file() else ""
         if BEGIN not in old or END not in old[old.find(BEGIN):]:
-            print(f"python -m eco.analysis.claims: error: {doc} has no block between {BEGIN} and {END}; "
-                  "add the two marker lines where the table belongs", file=sys.stderr)
-            return 2
+            return cli.fail("analysis claims", f"{doc} has no block between {BEGIN} and {END}; "
+                            "add the two marker lines where the table belongs")
         start, end = old.index(BEGIN), old.index(END, old.index(BEGIN)) + len(END)
         tmp = doc.with_name(doc.name + ".tmp")
         tmp.write_text(old[:start] + text + old[end:])
@@ -630,7 +628,3 @@ def main(argv: list[str] | None = None) -> int:
     elif not args.update:
         print(text)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

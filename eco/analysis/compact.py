@@ -1,6 +1,6 @@
-"""``python -m eco.analysis.compact SWEEP_DIR --out DIR``: a compact copy of a sweep to commit.
+"""``eco analysis compact SWEEP_DIR --out DIR``: a compact copy of a sweep to commit.
 
-The copy is a sweep directory that ``python -m eco.analysis DIR`` reads as it reads the original,
+The copy is a sweep directory that ``eco analysis DIR`` reads as it reads the original,
 with the same tables and fitness, routing and morphology figures, at a few hundred kB per trial
 instead of megabytes (no checkpoints, no TensorBoard, no per-design latents or label grids).
 
@@ -9,7 +9,7 @@ Copied as they are: ``sweep.yaml``, each ``<condition>/condition.yaml`` and each
 analysis reads as it reads the plain file: the per-epoch PPO records make it ~7 kB a generation).
 ``status.json`` rows are merged by (condition, seed) into those an earlier copy left in ``--out``, so
 that a sweep run across machines or sessions (each run directory compacted where it ran, e.g.
-``python -m eco.sweep ... --skip-finished-in docs/reproduction/repro-16`` for the rest) accumulates
+``eco sweep ... --skip-finished-in docs/reproduction/repro-16`` for the rest) accumulates
 in one committed copy; an ``--out`` holding another sweep's copy (a different ``sweep.yaml``) is
 refused. Each ``generations/gen_*.npz`` is
 rewritten (compressed) with every per-design array the analysis reads that the history record does
@@ -32,7 +32,6 @@ one (it depends only on fitness).
 
 from __future__ import annotations
 
-import argparse
 import gzip
 import json
 import shutil
@@ -237,23 +236,20 @@ def _size(path: Path) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.analysis.compact", description=__doc__.splitlines()[0])
-    parser.add_argument("sweep", help="a sweep directory (python -m eco.sweep --out DIR)")
+    from eco import cli
+
+    parser = cli.parser("analysis compact", "A compact copy of a sweep to commit: what eco analysis reads, without checkpoints.")
+    parser.add_argument("sweep", help="a sweep directory (eco sweep --out DIR)")
     parser.add_argument("--out", required=True, help="where the compact copy goes (e.g. docs/reproduction/repro-16)")
     parser.add_argument("--finished-only", action="store_true", help="leave out trials that have not finished")
     args = parser.parse_args(argv)
     try:
         trials = compact_sweep(args.sweep, args.out, finished_only=args.finished_only)
     except ValueError as err:
-        print(f"python -m eco.analysis.compact: error: {err}", file=sys.stderr)
-        return 2
+        return cli.fail("analysis compact", err)
     sizes = [_size(t) for t in trials]
     total = _size(Path(args.out))
     mean = sum(sizes) / len(sizes) if sizes else 0
-    print(f"eco.analysis.compact: {len(trials)} trials into {args.out}: {total / 1e6:.2f} MB, "
+    print(f"eco analysis compact: {len(trials)} trials into {args.out}: {total / 1e6:.2f} MB, "
           f"{mean / 1e3:.0f} kB per trial on average (largest {max(sizes, default=0) / 1e3:.0f} kB)")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

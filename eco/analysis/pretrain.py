@@ -1,4 +1,4 @@
-"""``python -m eco.analysis.pretrain SWEEP_DIR [--out REPORT.md] [--copy-to DIR]``: the values a pretraining sweep selects.
+"""``eco analysis pretrain SWEEP_DIR [--out REPORT.md] [--copy-to DIR]``: the values a pretraining sweep selects.
 
 A pretraining sweep (``program: pretrain``: ``configs/sweeps/pretrain-rewards.yaml``, the paper's
 Table 4, and ``pretrain-ppo.yaml``, its Table 5) writes ``DIR/<condition>/seed-<k>/`` run
@@ -25,7 +25,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -278,7 +277,7 @@ def selection_json(selection: Selection) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     from eco import cli
 
-    parser = cli.parser("analysis.pretrain", "The values a pretraining sweep (program: pretrain) selects, "
+    parser = cli.parser("analysis pretrain", "The values a pretraining sweep (program: pretrain) selects, "
                                              "by the paper's rule (Appx. B): a markdown table, best first.")
     parser.add_argument("sweep", metavar="SWEEP_DIR", help="a pretraining sweep directory (or one run directory)")
     parser.add_argument("--out", metavar="REPORT.md", default=None, help="write the table here (None: print it)")
@@ -291,11 +290,11 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     root = Path(args.sweep)
     if not root.is_dir():
-        return cli.fail("analysis.pretrain", f"{root} is not a directory; give a pretraining sweep directory")
+        return cli.fail("analysis pretrain", f"{root} is not a directory; give a pretraining sweep directory")
     trials, notes = load_pretrain_sweep(root)
     if not trials:
-        return cli.fail("analysis.pretrain", f"{root} holds no pretraining trial (<condition>/seed-<k>/{CONFIG_FILE}); "
-                                             "run python -m eco.sweep on a program: pretrain sweep file first")
+        return cli.fail("analysis pretrain", f"{root} holds no pretraining trial (<condition>/seed-<k>/{CONFIG_FILE}); "
+                                             "run eco sweep on a program: pretrain sweep file first")
     selection = select(trials, args.by, notes)
     text = selection_markdown(selection, args.title or root.resolve().name)
     if args.out:
@@ -311,10 +310,6 @@ def main(argv: list[str] | None = None) -> int:
         try:
             copied = compact_pretrain_sweep(root, args.copy_to)
         except ValueError as err:
-            return cli.fail("analysis.pretrain", f"--copy-to: {err}")
+            return cli.fail("analysis pretrain", f"--copy-to: {err}")
         print(f"copied {copied / 2**20:.2f} MiB of {len(trials)} trial(s) to {args.copy_to}")
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

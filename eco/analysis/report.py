@@ -264,7 +264,7 @@ class _Builder:
         if block is not None:  # None: attempt() reported the failure
             (self.out / "claims.md").write_text(block + "\n")
             self.sections.append("\n".join(["## 6. The paper's claims", "",
-                                             "One planned test per claim (`python -m eco.analysis.claims`; also in "
+                                             "One planned test per claim (`eco analysis claims`; also in "
                                              "`claims.md`).", "", block]))
 
     def markdown(self, seconds: float) -> str:
@@ -272,7 +272,7 @@ class _Builder:
         head = [
             "# Sweep report", "",
             f"Sweeps: {roots}. {len(self.sweep.trials)} trials in {len(self.sweep.conditions)} conditions. "
-            f"Written by `python -m eco.analysis` in {seconds:.0f} s.", "",
+            f"Written by `eco analysis` in {seconds:.0f} s.", "",
             f"Statistics: the unit is the trial. Curves are means over a condition's trials; bands and whiskers are "
             f"{self.settings.describe()} (scipy.stats.bootstrap; where BCa is undefined for a generation, the "
             f"percentile interval stands in; a condition with one trial has no CI). Population means are over the "

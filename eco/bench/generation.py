@@ -1,8 +1,8 @@
-"""``python -m eco.bench generation``: the cost of one generation of a run config, phase by phase.
+"""``eco bench generation``: the cost of one generation of a run config, phase by phase.
 
-    python -m eco.bench generation --config configs/default.yaml --device cpu
-    python -m eco.bench generation --config configs/paper/upright-moe.yaml --device cuda --synthetic-designs
-    python -m eco.bench generation --config configs/smoke.yaml episode_seconds=0.5   # key=value overrides
+    eco bench generation --config configs/default.yaml --device cpu
+    eco bench generation --config configs/paper/upright-moe.yaml --device cuda --synthetic-designs
+    eco bench generation --config configs/smoke.yaml episode_seconds=0.5   # key=value overrides
 
 One generation (``eco.run.generation.evaluate_generation``, the function ``eco.run`` calls) of
 ``population_size + elite_count`` designs (a steady-state generation re-evaluates its elites)
@@ -49,19 +49,20 @@ DEFAULT_LATENT_DIM = 512
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m eco.bench generation", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--config", default=None, help="run config YAML (default: the embedded configs/default.yaml)")
-    p.add_argument("--device", default=None, help="cpu or cuda (default: the config's)")
-    p.add_argument("--seed", type=int, default=None, help="run seed (default: the config's)")
+    from eco import cli
+
+    p = cli.parser("bench generation", __doc__.split("\n\n")[0])
+    p.add_argument("--config", default=None, help="run config YAML (None: the embedded configs/default.yaml)")
+    cli.add_device(p, default=None, what="cpu, cuda or cuda:N")
+    p.add_argument("--seed", type=int, default=None, help="run seed (None: the config's)")
     p.add_argument("--synthetic-designs", action="store_true",
                    help="synthetic body plans of the config's grid instead of VAE-decoded designs")
     p.add_argument("--latent-dim", type=int, default=None,
                    help=f"latent size when the VAE checkpoint is absent (default {DEFAULT_LATENT_DIM}); "
                         "only with --synthetic-designs")
-    p.add_argument("--warmup", type=int, default=0, help="untimed generations before the timed one (default 0)")
+    p.add_argument("--warmup", type=int, default=0, help="untimed generations before the timed one")
     p.add_argument("--no-sync", action="store_true", help="CUDA: no device synchronisation at phase boundaries")
-    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides, e.g. episode_seconds=2")
+    cli.add_overrides(p, "episode_seconds=2")
     return p
 
 
@@ -216,6 +217,8 @@ PHASE_ORDER = ("decode", "compile", "build", "learn_rollout", "learn_rollout_phy
 
 
 def main(argv: list[str] | None = None) -> int:
+    from eco import cli
+
     args = _parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     from eco.config import ConfigError, parse_overrides
     from eco.run.config import load_run_config
@@ -227,7 +230,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ConfigError(f"--warmup must be >= 0, got {args.warmup}")
         if args.latent_dim is not None and args.latent_dim < 1:
             raise ConfigError(f"--latent-dim must be a positive integer, got {args.latent_dim}")
-        overrides = parse_overrides(args.overrides)
+        overrides = parse_overrides(cli.overrides(args))
         if args.device is not None:
             overrides["device"] = args.device
         if args.seed is not None:
@@ -259,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
     record = {
         "benchmark": "generation",
         "config": args.config or "configs/default.yaml",
-        "overrides": args.overrides,
+        "overrides": cli.overrides(args),
         "device": config.device,
         "device_name": torch.cuda.get_device_name() if config.device.startswith("cuda") else platform.processor() or platform.machine(),
         "synthetic_designs": bool(args.synthetic_designs),

@@ -278,7 +278,7 @@ def _worker(args) -> int:
 
 
 def _spawn(stack: str, argv: list[str]) -> dict:
-    cmd = [sys.executable, "-m", "eco.bench.sim", *argv, "--worker", stack]
+    cmd = [sys.executable, "-m", "eco.bench", "sim", *argv, "--worker", stack]
     proc = subprocess.run(cmd, capture_output=True, text=True, env=os.environ.copy())
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
     if proc.returncode != 0 or not lines:
@@ -375,7 +375,3 @@ def main(argv: list[str] | None = None) -> int:
                   f"{', DIVERGED' if results[name]['diverged'] else ''})")
     print(json.dumps(summary))
     return 0 if all("error" not in r for r in results.values()) else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

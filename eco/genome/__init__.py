@@ -36,7 +36,7 @@ def shipped_checkpoint(grid: int = SHIPPED_GRID) -> Path:
     a CheckpointError saying which grids ship and how to get the missing one otherwise."""
     path = ASSETS / f"grid{grid}.pt"
     if not path.is_file():
-        how = f"scripts/gpu/vae{grid}.sh on a GPU, or eco.genome.train" if grid in GPU_JOB_GRIDS else "eco.genome.train"
+        how = f"scripts/gpu/vae{grid}.sh on a GPU, or eco genome train" if grid in GPU_JOB_GRIDS else "eco genome train"
         raise CheckpointError(
             f"no shipped VAE checkpoint for grid {grid} ({path} is missing; shipped grids: "
             f"{', '.join(map(str, shipped_grids())) or 'none'}): train one ({how}) and place it there, "

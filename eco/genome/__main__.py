@@ -1,6 +1,6 @@
-"""``eco genome train|export|evaluate|usage`` (``python -m eco.genome ...``): the VAE genome's tools.
+"""``eco genome train|export|evaluate|usage|probe`` (``python -m eco.genome ...``): the VAE genome's tools.
 
-Each subcommand is also its own module: ``python -m eco.genome.train``, ``.export``, ``.evaluate``, ``.usage``.
+Each subcommand is the ``main(argv)`` of its module (``TOOLS``).
 """
 
 from __future__ import annotations
@@ -13,6 +13,7 @@ TOOLS = {
     "export": ("eco.genome.export", "export a training checkpoint for shipping (fp16 weights + JSON sidecar)"),
     "evaluate": ("eco.genome.evaluate", "quality metrics of a VAE checkpoint on held-out designs"),
     "usage": ("eco.genome.usage", "how much of its latent space a VAE uses: spread per dimension, active dimensions"),
+    "probe": ("eco.genome.probe", "capacity probe: how well a VAE config fits a fixed set of designs"),
 }
 
 

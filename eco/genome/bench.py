@@ -1,6 +1,6 @@
 """Throughput of VAE training, split into its two costs: making designs and the model step.
 
-    python -m eco.genome.bench --config configs/vae/grid32.yaml --device cuda [--seconds 20]
+    eco bench vae --config configs/vae/grid32.yaml --device cuda [--seconds 20]
 
 Prints JSON: ``generate_designs_per_s_per_core`` (the synthetic generator on one core; valid
 designs only with ``train.valid_only``), ``model_designs_per_s`` (forward + backward + AdamW on a
@@ -14,7 +14,6 @@ Timing only: nothing here is asserted in tests.
 from __future__ import annotations
 
 import json
-import sys
 import time
 
 import torch
@@ -128,7 +127,3 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(json.dumps(bench(config, args.device, args.seconds, args.precision, args.compile), indent=1))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

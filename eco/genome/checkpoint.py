@@ -9,7 +9,7 @@ only parses JSON and copies bytes into arrays, so it runs no code; a truncated o
 fails the digest with a message saying so.
 
 Version 1 (``MAGIC_V1`` + SHA-256 + a ``torch.save`` pickle) is refused in one line naming the
-command that converts a file you trust: ``python -m eco.run.upgrade FILE --trust``
+command that converts a file you trust: ``eco upgrade FILE --trust``
 (``eco.run.upgrade.upgrade_vae``; the only place a version-1 file is unpickled).
 """
 
@@ -40,7 +40,7 @@ class CheckpointError(ValueError):
 
 def upgrade_command(path: str | Path) -> str:
     """The command that converts the version-1 VAE checkpoint ``path`` (a file you trust)."""
-    return f"python -m eco.run.upgrade {path} --trust"
+    return f"eco upgrade {path} --trust"
 
 
 def save_checkpoint(path: str | Path, payload: dict[str, Any]) -> None:

@@ -1,6 +1,6 @@
 """Quality metrics of a VAE checkpoint on held-out synthetic designs.
 
-    python -m eco.genome.evaluate eco/assets/vae/grid16.pt [--count 1000] [--json metrics.json]
+    eco genome evaluate eco/assets/vae/grid16.pt [--count 1000] [--json metrics.json]
 
 Prints (and optionally writes) voxel accuracy, occupied and bone IoU, the valid fraction of
 reconstructions, of the held-out designs themselves (base rate) and of designs decoded from
@@ -14,7 +14,6 @@ the fraction of each set that each compiler rule (``eco.morph.spec.InvalidReason
 from __future__ import annotations
 
 import json
-import sys
 import time
 
 import torch
@@ -91,7 +90,3 @@ def main(argv: list[str] | None = None) -> int:
 
     return cli.guarded("genome evaluate", body)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

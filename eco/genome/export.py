@@ -1,7 +1,7 @@
 """Export a training checkpoint for shipping: weights only (fp16 by default), plus a JSON sidecar.
 
-    python -m eco.genome.export runs/vae16/checkpoint.pt eco/assets/vae/grid16.pt \
-        --train-command "python -m eco.genome.train ..."
+    eco genome export runs/vae16/checkpoint.pt eco/assets/vae/grid16.pt \
+        --train-command "eco genome train ..."
 
 The sidecar ``DEST`` with suffix ``.json`` holds the metrics of the *exported* weights on 1000
 held-out designs, the training command, this export command and the file's size. A model trained
@@ -225,7 +225,3 @@ def main(argv: list[str] | None = None) -> int:
     dest.with_suffix(".json").write_text(json.dumps(sidecar, indent=1) + "\n")
     print(json.dumps(sidecar, indent=1))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

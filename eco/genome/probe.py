@@ -1,6 +1,6 @@
 """Capacity probe: how well does a VAE config fit a fixed set of designs (scored on that set)?
 
-    python -m eco.genome.probe --config configs/vae/grid16.yaml --designs 256 --steps 2000
+    eco genome probe --config configs/vae/grid16.yaml --designs 256 --steps 2000
 
 The trainer draws fresh designs every step, so its held-out IoU measures generalisation. This
 probe trains the same model with the same loss on ``--designs`` fixed synthetic designs and
@@ -17,9 +17,7 @@ printout.
 
 from __future__ import annotations
 
-import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
@@ -98,28 +96,25 @@ def probe(config: GenomeConfig, designs: int = 256, steps: int = 2000, report_ev
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.genome.probe", description=__doc__.split("\n\n")[0])
+    from eco import cli
+
+    parser = cli.parser("genome probe", __doc__.split("\n\n")[0])
     parser.add_argument("--config", help="YAML overrides of GenomeConfig (configs/vae/*.yaml)")
-    parser.add_argument("--designs", type=int, default=256, help="fixed designs to fit (default 256)")
+    parser.add_argument("--designs", type=int, default=256, help="fixed designs to fit")
     parser.add_argument("--steps", type=int, default=2000)
     parser.add_argument("--report-every", type=int, default=250)
     parser.add_argument("--seed", type=int, default=5, help="generator seed of the fixed designs")
     parser.add_argument("--init", metavar="CHECKPOINT", help="start from these weights (same model config as --config)")
-    parser.add_argument("--threads", type=int, default=None, help="torch CPU threads")
-    parser.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="config overrides, e.g. train.beta=0.02")
+    cli.add_threads(parser)
+    cli.add_overrides(parser, "train.beta=0.02")
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     from eco.config import parse_overrides
 
-    config = load_genome_config(args.config, parse_overrides(args.set))
     try:
+        config = load_genome_config(args.config, parse_overrides(cli.overrides(args)))
         probe(config, args.designs, args.steps, args.report_every, args.seed, init=args.init)
     except (ConfigError, CheckpointError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        return cli.fail("genome probe", err)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

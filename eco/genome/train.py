@@ -1,7 +1,7 @@
 """Train the VAE on fresh synthetic body plans.
 
-    python -m eco.genome.train --config configs/vae/grid16.yaml --device cpu --out runs/vae16
-    python -m eco.genome.train --config configs/vae/grid16.yaml --out runs/vae16 --resume --max-minutes 9
+    eco genome train --config configs/vae/grid16.yaml --device cpu --out runs/vae16
+    eco genome train --config configs/vae/grid16.yaml --out runs/vae16 --resume --max-minutes 9
 
 The run folder ``--out`` receives ``config.yaml`` (resolved), ``metrics.jsonl`` (one JSON line
 per log or evaluation), ``tb/`` (TensorBoard) and ``checkpoint.pt`` (atomic; with the optimizer,
@@ -19,7 +19,7 @@ rate does not depend on ``steps``) and extrapolates; the fitted count is saved i
 and a resumed run keeps it (re-run with ``--set train.steps=N`` from the checkpoint's config to
 repeat the run exactly on other hardware).
 
-    python -m eco.genome.train --config configs/vae/grid16.yaml --device cuda --out runs/ft16 \
+    eco genome train --config configs/vae/grid16.yaml --device cuda --out runs/ft16 \
         --init eco/assets/vae/grid16.pt --resume --set train.seed=1 train.lr=5e-4
 
 ``--grow CHECKPOINT`` starts a model for twice the grid from a trained one (progressive growing,
@@ -30,7 +30,7 @@ latest model in a folder that comes back. ``train.reuse`` / ``train.augment`` fe
 a pool of reused designs in random cube symmetries (``eco.genome.pool``); the pool is rebuilt on
 ``--resume``, which stays bit-identical.
 
-    python -m eco.genome.train --config configs/vae/grid32-grow.yaml --device cuda --out runs/g32 \
+    eco genome train --config configs/vae/grid32-grow.yaml --device cuda --out runs/g32 \
         --grow eco/assets/vae/grid16.pt --max-minutes 18 --fit-steps --export runs/g32.pt
 """
 
@@ -458,8 +458,18 @@ def main(argv: list[str] | None = None) -> int:
         "--fit-steps", action="store_true", help="set train.steps from the warm-up's throughput so the schedule ends at --max-minutes"
     )
     cli.add_threads(parser)
+    cli.add_show_config(parser)
     cli.add_overrides(parser, "train.steps=100")
     args = parser.parse_args(argv)
+    if args.show_config:
+        from eco.config import describe
+
+        try:
+            config = load_genome_config(args.config, parse_overrides(cli.overrides(args)))
+        except ConfigError as err:
+            return cli.fail("genome train", err)
+        print(cli.config_listing(describe(GenomeConfig), config))
+        return 0
     if isinstance(args.resume, str):
         if args.out is not None and Path(args.out).resolve() != Path(args.resume).resolve():
             parser.error(f"--resume {args.resume} and --out {args.out} name different folders; give one")
@@ -485,7 +495,3 @@ def main(argv: list[str] | None = None) -> int:
     metrics = trainer.run(args.max_minutes, fit_steps=args.fit_steps)
     print(json.dumps({k: v for k, v in metrics.items() if isinstance(v, (int, float))}, indent=1))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

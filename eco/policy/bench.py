@@ -1,4 +1,4 @@
-"""``python -m eco.policy.bench``: forward / forward+backward time of the paper controllers.
+"""``eco bench policy``: forward / forward+backward time of the paper controllers.
 
 Times one PPO-sized pass (policy + critic) over a batch of synthetic robots for 1, 2, 4 and 8
 experts, with the sparse voxel branch and the dense U-Net (``--grid`` cells per side; the paper
@@ -112,7 +112,3 @@ def main(argv: list[str] | None = None) -> int:
             print(line)
     print(json.dumps(figures))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

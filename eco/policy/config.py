@@ -2,7 +2,7 @@
 
 The presets are named constructors of ``PolicyConfig``: ``PolicyConfig.paper(expert_count)`` sets
 width and depth so that each variant matches the parameter budget of the ECo-MoE paper's Table 3
-(``PAPER_EXPERTS``, ``PAPER_CRITIC``; ``python -m eco.policy.sizes`` prints the table);
+(``PAPER_EXPERTS``, ``PAPER_CRITIC``; ``eco sizes`` prints the table);
 ``PolicyConfig.reduced`` is the paper's family scaled down for CPU reproductions at 16^3
 (``REDUCED_EXPERTS``, ``REDUCED_CRITIC``); ``PolicyConfig.small`` is the CPU-sized controller of the
 smoke and default runs and ``PolicyConfig.tiny`` a smaller one for tests. A run config names a
@@ -212,7 +212,7 @@ PAPER_CRITIC = CriticConfig()
 # direction of each rounding chosen so that the totals keep Table 3's proportions); the voxel MLP
 # 64 / 4 = 16 for every K (as the paper keeps its voxel MLP at 64 for every K); "sparse" voxel
 # pooling instead of the dense 64-cell U-Net (which the CPU cannot afford per step), so there are
-# no U-Net parameters. Totals (``python -m eco.policy.sizes --reduced``): 1 x 127.0k, 2 x 59.0k =
+# no U-Net parameters. Totals (``eco sizes --reduced``): 1 x 127.0k, 2 x 59.0k =
 # 118.0k, 4 x 30.0k = 119.8k, 8 x 15.2k = 121.2k, i.e. 0.929 / 0.943 / 0.954 of the 1-expert total
 # where Table 3 has 2.337 / 2.388 / 2.439 over 2.563 = 0.912 / 0.932 / 0.952; critic 104.9k for
 # every K (the paper's critic is 0.795 of its 1-expert policy, this one 0.826).

@@ -8,7 +8,7 @@ An expert file (``GraphTransformerExpert.save``: a pretraining run's ``expert.pt
 ``eco.statefile`` of format ``EXPERT_FILE_FORMAT``: plain values and tensors, SHA-256 checked, so
 opening one runs no code. Version 1 was a ``torch.save`` pickle; it is refused (a crafted pickle
 can run code, and ``torch.load(weights_only=True)`` is a restricted unpickler, not a format that
-cannot carry code); ``python -m eco.run.upgrade FILE --trust`` converts a file you trust.
+cannot carry code); ``eco upgrade FILE --trust`` converts a file you trust.
 """
 
 from __future__ import annotations
@@ -116,7 +116,7 @@ def read_expert_file(path: str | Path) -> Any:
         raise ValueError(f"expert file {path} cannot be read ({err.strerror or err})") from None
     if is_pickle(raw):
         raise ValueError(f"expert file {path} is an older torch expert file (a pickle, which could run code, so it is not "
-                         f"loaded); if the file is yours, convert it once: python -m eco.run.upgrade {path} --trust")
+                         f"loaded); if the file is yours, convert it once: eco upgrade {path} --trust")
     try:
         return statefile.loads(raw, EXPERT_FILE_FORMAT, name=f"expert file {path}")
     except statefile.StateFileError as err:

@@ -1,4 +1,4 @@
-"""``python -m eco.policy.sizes``: parameter counts of the paper's controllers vs. the paper's Table 3.
+"""``eco sizes``: parameter counts of the paper's controllers vs. the paper's Table 3.
 
 Prints, for 1, 2, 4 and 8 experts, the per-expert, total policy (experts; the gate is listed
 apart, the paper leaves it out) and critic parameter counts next to the paper's, with the relative
@@ -161,7 +161,3 @@ def main(argv: list[str] | None = None) -> int:
             worst = max(worst, abs(ours / paper - 1.0))
     print(f"\nlargest deviation {100 * worst:.2f}% (tolerance {100 * TOLERANCE:.0f}%); the gate (latent 512) is not in the paper's counts")
     return 0 if worst <= TOLERANCE else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

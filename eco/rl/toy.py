@@ -6,7 +6,7 @@ are redrawn at random every step, so the observation carries no hint of the clus
 gate (which reads z) can tell the clusters apart, and a mixture solves the task only by routing
 the clusters to different experts. One step per episode; reward = fraction of correct joints.
 
-``python -m eco.rl.toy`` trains a 4-expert mixture on it and prints the progress (a smoke run).
+``eco toy`` trains a 4-expert mixture on it and prints the progress (a smoke run).
 """
 
 from __future__ import annotations
@@ -141,7 +141,3 @@ def main(argv: list[str] | None = None) -> int:
     print(f"success {result.initial_success:.3f} -> {result.final_success:.3f}")
     print("mean gate weights per cluster:\n", result.cluster_gate_weights)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

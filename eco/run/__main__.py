@@ -77,31 +77,16 @@ def summary(history: list[dict], run_dir: Path, unit: str = "m") -> str:
 
 
 def show_config(config) -> str:
-    """Every key of ``RunConfig`` (and of the controller config under ``policy.``): type, the
-    dataclass default, the value in ``config`` where it differs, and the docstring."""
-    from eco.config import describe, to_dict
+    """Every key of ``config``'s class (a ``RunConfig`` or a pretraining's ``PretrainConfig``) and of
+    the controller config under ``policy.``: type, the dataclass default, the value in ``config``
+    where it differs, and the docstring."""
+    from eco.cli import config_listing
+    from eco.config import describe
     from eco.policy import PolicyConfig
-    from eco.run.config import RunConfig
 
-    values = dict(_flat(to_dict(config)))
-    lines = []
-    rows = [r for r in describe(RunConfig) if r[0] != "policy"]
+    rows = [r for r in describe(type(config)) if r[0] != "policy"]
     rows += [(f"policy.{k}", t, d, doc) for k, t, d, doc in describe(PolicyConfig)]
-    for key, kind, default, doc in rows:
-        value = values.get(key)
-        shown = f"  (this config: {value})" if value is not None and str(value) != default and key in values else ""
-        lines.append(f"{key}: {kind} = {default}{shown}")
-        if doc:
-            lines.append(f"    {doc}")
-    return "\n".join(lines)
-
-
-def _flat(data, prefix=""):
-    for key, value in data.items():
-        if isinstance(value, dict):
-            yield from _flat(value, f"{prefix}{key}.")
-        else:
-            yield f"{prefix}{key}", "null" if value is None else str(value)
+    return config_listing(rows, config)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -194,7 +194,7 @@ class RunConfig:
     transformer and the pooling (``eco.policy.segment``) reduce sorted segments with
     ``torch.segment_reduce`` instead of scattering with float atomics, and cuDNN picks
     deterministic convolutions (the dense U-Net), so that two runs of one config give the same
-    bits. Costs controller time (``python -m eco.policy.bench --deterministic`` prints how much).
+    bits. Costs controller time (``eco bench policy --deterministic`` prints how much).
     The values agree with the default form up to float rounding; on the CPU the default is
     already reproducible at one torch thread."""
     min_valid_fraction: float = checked(0.5, FRACTION)

@@ -154,7 +154,7 @@ class Run:
         except statefile.StateFileError as err:
             if "pickle" in str(err):
                 raise ConfigError(f"checkpoint: {err}. If this run directory is yours, convert it once: "
-                                  f"python -m eco.run.upgrade {self.dir.path} --trust") from None
+                                  f"eco upgrade {self.dir.path} --trust") from None
             raise ConfigError(f"checkpoint: {err}; nothing was loaded or changed. Restore the file from a copy, "
                               f"or start the run again (python -m eco.run --config {self.dir.config_path} --out NEW_DIR)") from None
         if not isinstance(state, dict) or state.get("version") != CHECKPOINT_VERSION:

@@ -1,4 +1,4 @@
-"""``python -m eco.run.upgrade RUN_DIR|FILE --trust``: convert a version-1 run checkpoint, expert file or VAE checkpoint (a torch pickle) to version 2.
+"""``eco upgrade RUN_DIR|FILE --trust``: convert a version-1 run checkpoint, expert file or VAE checkpoint (a torch pickle) to version 2.
 
 Version 1 of ``checkpoints/last.pt`` was a ``torch.save`` pickle holding a pickled pycma object;
 loading it runs whatever code the file names, so ``--resume`` refuses it. For a run directory
@@ -22,10 +22,8 @@ payload as an ``eco.statefile`` (format ``eco.genome.vae/2``), recording the old
 
 from __future__ import annotations
 
-import argparse
 import os
 import pickle
-import sys
 from pathlib import Path
 
 
@@ -176,23 +174,20 @@ def upgrade_file(path: str | Path) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m eco.run.upgrade", description=__doc__.splitlines()[0])
+    from eco import cli
+
+    parser = cli.parser("upgrade", "Convert a version-1 run checkpoint, expert file or VAE checkpoint (a torch pickle) of an "
+                        "older eco to version 2 (an eco.statefile); the old file is kept beside it.")
     parser.add_argument("run_dir", metavar="RUN_DIR|FILE",
                         help="a run directory (its checkpoints/last.pt), an expert file (expert.pt) or a VAE checkpoint")
     parser.add_argument("--trust", action="store_true",
                         help="load the old checkpoint with pickle (it can run code: only for files you trust)")
     args = parser.parse_args(argv)
     if not args.trust:
-        print("error: a version-1 checkpoint, expert file or VAE checkpoint is a pickle and loading it can run code; pass --trust if "
-              "the file is yours", file=sys.stderr)
-        return 2
+        return cli.fail("upgrade", "a version-1 checkpoint, expert file or VAE checkpoint is a pickle and loading it can "
+                        "run code; pass --trust if the file is yours")
     try:
         print(upgrade_file(args.run_dir) if Path(args.run_dir).is_file() else upgrade(args.run_dir))
     except (ValueError, OSError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        return cli.fail("upgrade", err)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -124,7 +124,7 @@ def finished_elsewhere(trial: Trial, expected: dict[str, Any], roots: list[Path]
     or a compact copy's ``history.jsonl.gz``) holds every generation. None if no root does.
 
     This is how a sweep run across sessions or machines skips the trials whose results were already
-    compacted and committed (``python -m eco.analysis.compact``) where the run directories are gone.
+    compacted and committed (``eco analysis compact``) where the run directories are gone.
     """
     import gzip
 

@@ -14,7 +14,7 @@
 #              between two identical forward passes, two identical backward passes, two identical
 #              10-step Adam runs, and the time per pass; one JSON line per case in
 #              "$OUT/determinism18.jsonl"
-#   3. bench   python -m eco.policy.bench --device cuda --deterministic (1 and 4 experts, both
+#   3. bench   eco bench policy --device cuda --deterministic (1 and 4 experts, both
 #              poolings, 64 robots x 5000 voxels): the cost of the option, JSON as its last line
 # Files that come back: determinism18.log, determinism18.jsonl, repeat.txt, bench.txt.
 set -u
@@ -23,7 +23,7 @@ PY=${PYTHON:-python3}
 mkdir -p "$OUT"
 LOG="$OUT/determinism18.log"
 export PYTHONUNBUFFERED=1
-export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"  # the repository's eco for `-m eco.policy.bench` too
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"  # the repository's eco for `eco bench policy` too
 if [ "${SMOKE:-0}" = 1 ]; then
   DEVICE=cpu; SIZE=(--robots 2 --voxels 100); REPEAT_EXTRA=(--steps 2 --repeats 1 --grid 8 --experts 1); BENCH_EXTRA=(--grid 8 --repeats 1 --experts 1)
 else
@@ -38,5 +38,5 @@ step() {  # step NAME TIMEOUT COMMAND...
 }
 { nvidia-smi 2>&1 | head -15; "$PY" -c "import sys, torch; print(sys.version); print('torch', torch.__version__, 'cuda', torch.version.cuda, torch.cuda.is_available())"; } >>"$LOG" 2>&1
 step repeat 120 "$PY" scripts/gpu/determinism.py --out "$OUT/determinism18.jsonl" --device "$DEVICE" "${SIZE[@]}" "${REPEAT_EXTRA[@]}"
-step bench 55 "$PY" -m eco.policy.bench --device "$DEVICE" "${SIZE[@]}" --deterministic "${BENCH_EXTRA[@]}"
+step bench 55 "$PY" -m eco.cli bench policy --device "$DEVICE" "${SIZE[@]}" --deterministic "${BENCH_EXTRA[@]}"
 echo "[$(date -u +%H:%M:%S)] done" >>"$LOG"

@@ -46,7 +46,7 @@ for N in 1 2 3; do
   ( for DEV in $WALK_DEVICES; do
       LIMIT=60; [ $DEV = cpu ] && LIMIT=90   # the CPU report may build Warp's CPU kernels first
       LIMIT=${WALK_TIMEOUT:-$LIMIT}
-      timeout $LIMIT $PY -m eco.run.pretrain.walk "$WORK/demo$N/expert.pt" --demo "$DEMO" --device $DEV --robots 4 --seconds $WALK_SECONDS \
+      timeout $LIMIT $PY -m eco.cli pretrain walk "$WORK/demo$N/expert.pt" --demo "$DEMO" --device $DEV --robots 4 --seconds $WALK_SECONDS \
           > "$WORK/walk-demo$N-$DEV.json" 2>>"$WORK/walk-demo$N.err"
     done ) &
 done

@@ -18,7 +18,7 @@ set -uo pipefail
 if [ "${1:-}" = "--collect" ]; then
   dir=$2; out=$3
   rm -rf "$dir/compact" && mkdir -p "$out"
-  python3 -m eco.analysis.compact "$dir/repro-16" --out "$dir/compact" --finished-only
+  python3 -m eco.cli analysis compact "$dir/repro-16" --out "$dir/compact" --finished-only
   tar czf "$out/repro16-compact.tar.gz" -C "$dir/compact" .
   cp "$dir/repro-16/status.json" "$out/repro16-status.json" 2>/dev/null
   tail -c 200000 "$dir/sweep.log" > "$out/repro16-sweep.log" 2>/dev/null

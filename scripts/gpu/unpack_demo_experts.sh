@@ -4,7 +4,7 @@
 # per demo D (its config's demo name): D-16.pt (the expert) and D-16.json (its sidecar: command,
 # validation return, cost, the iteration kept). Each expert must be an expert file of this eco (an
 # eco.statefile, format eco.policy.expert/2, which opening cannot make run code); an older torch file
-# is refused here: convert it first with python -m eco.run.upgrade FILE --trust (your own files only).
+# is refused here: convert it first with eco upgrade FILE --trust (your own files only).
 set -eu
 TAR=${1:?give the path of experts22.tar.gz}
 PY=${PYTHON:-python}

@@ -90,10 +90,10 @@ say "$name: config=$config dir=$dir run=$run minutes=$minutes workers=$workers b
 if [ -z "${R:-}" ] || [ -z "${CL:-}" ]; then
   secs=20; msecs=6; mbatch=$batch
   if [ "$dev" = cpu ]; then secs=3; msecs=1; mbatch=2; fi
-  $py -m eco.genome.bench --config $config --data-only --workers "$workers" --seconds $secs > /tmp/$name-bench-data.json 2>>"$log" &
+  $py -m eco.cli bench vae --config $config --data-only --workers "$workers" --seconds $secs > /tmp/$name-bench-data.json 2>>"$log" &
   data_pid=$!
   for cl in false true; do
-    $py -m eco.genome.bench --config $config --device $dev --seconds $msecs --set train.batch_size=$mbatch train.reuse=1 train.channels_last=$cl train.compile=$compile \
+    $py -m eco.cli bench vae --config $config --device $dev --seconds $msecs --set train.batch_size=$mbatch train.reuse=1 train.channels_last=$cl train.compile=$compile \
       > /tmp/$name-bench-cl-$cl.json 2>>"$log" || echo '{"model_designs_per_s": 0}' > /tmp/$name-bench-cl-$cl.json
   done
   wait $data_pid || echo '{"stream_designs_per_s": 0}' > /tmp/$name-bench-data.json
@@ -126,7 +126,7 @@ say "chosen: channels_last=$CL reuse=$R batch=$batch (fresh designs per step $((
 if [ -n "${INIT:-}" ]; then start="--init $INIT"; lineage=${LINEAGE:-}; else start="--grow $grow"; lineage=${LINEAGE:-$grow_lineage}; fi
 [ -e "${INIT:-$grow}" ] || { say "missing ${INIT:-$grow}: the model to start from (GROW or INIT)"; touch "$dir/DONE"; exit 1; }
 fit="--fit-steps"; [ "$dev" = cpu ] && fit=""
-cmd="$py -m eco.genome.train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/$name.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.compile=$compile train.data_workers=$workers train.seed=$seed train.lr=$lr ${SET:-} $tiny"
+cmd="$py -m eco.cli genome train --config $config --device $dev --out $run --max-minutes $minutes $fit $start --resume --export $dir/$name.pt --set train.batch_size=$batch train.reuse=$R train.channels_last=$CL train.compile=$compile train.data_workers=$workers train.seed=$seed train.lr=$lr ${SET:-} $tiny"
 say "train: $cmd"
 started=$(mktemp); sleep 1  # the checkpoint must be newer than this to be this command's
 ( while sleep 20; do cp "$run/metrics.jsonl" "$dir/metrics.jsonl" 2>/dev/null; done ) &
@@ -147,7 +147,7 @@ say "training status $trained"
 note="$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || true), $(date -u +%F), scripts/gpu/$name.sh: $minutes min, $workers data workers, reuse $R, channels_last $CL, compile $compile"
 [ "$dev" = cpu ] && note="CPU dry run of scripts/gpu/$name.sh, $(date -u +%F)"
 say "export: $run/checkpoint.pt -> $dir/$name.pt"
-$py -m eco.genome.export "$run/checkpoint.pt" "$dir/$name.pt" --device $dev --count "$count" --remeasure-latent \
+$py -m eco.cli genome export "$run/checkpoint.pt" "$dir/$name.pt" --device $dev --count "$count" --remeasure-latent \
   --stats-count "$stats" --workers "$workers" ${lineage:+--lineage "$lineage"} --train-command "$cmd" --note "$note" 2>&1 |
   while IFS= read -r line; do echo "$(date -u +%T) $line"; done >> "$log"  # as it comes, so that a cut-off call shows how far it got
 status=${PIPESTATUS[0]}

@@ -37,7 +37,7 @@ measure() {
   local case=$1; shift
   say "$case: $*"
   local t0=$SECONDS
-  if timeout "${limit:-120}" $py -m eco.genome.bench "$@" > /tmp/vae-choice.json 2>>"$log"; then
+  if timeout "${limit:-120}" $py -m eco.cli bench vae "$@" > /tmp/vae-choice.json 2>>"$log"; then
     $py - "$case" "$((SECONDS - t0))" /tmp/vae-choice.json >> "$out" <<'EOF'
 import json, sys
 row = json.load(open(sys.argv[3]))

@@ -23,18 +23,18 @@ export PYTHONUNBUFFERED=1
 log="$dir/step_check.log"
 { nvidia-smi -L; date -u; $py -c "import numpy, scipy; print('numpy', numpy.__version__, 'scipy', scipy.__version__)"; } 2>&1 | tee -a "$log"
 rm -rf /tmp/c3check
-timeout 200 $py -m eco.genome.train --config $cfg --device cuda --out /tmp/c3check --max-minutes 1 --init "${INIT:-eco/assets/vae/grid32.pt}" \
+timeout 200 $py -m eco.cli genome train --config $cfg --device cuda --out /tmp/c3check --max-minutes 1 --init "${INIT:-eco/assets/vae/grid32.pt}" \
   --set train.batch_size=255 train.reuse=3 train.compile=true train.data_workers=12 train.seed=31 train.lr=1e-4 \
   train.eval_every=100000 train.checkpoint_every=100000 2>&1 | tee -a "$log"
 cp /tmp/c3check/metrics.jsonl "$dir/compiled-r3-metrics.jsonl"
 for c in false true; do
-  $py -m eco.genome.bench --config $cfg --device cuda --seconds 6 --set train.batch_size=255 train.reuse=1 train.compile=$c \
+  $py -m eco.cli bench vae --config $cfg --device cuda --seconds 6 --set train.batch_size=255 train.reuse=1 train.compile=$c \
     2>>"$log" | tr -d '\n' | tee -a "$dir/step_check.jsonl"; echo >> "$dir/step_check.jsonl"
 done
 for w in 1 12; do
   for tree in "$here" ${BASE:+"$BASE"}; do
     # python -m runs the eco package of the working directory
-    (cd "$tree" && $py -m eco.genome.bench --config "$here/$cfg" --data-only --workers $w --seconds 12 2>>"$log" |
+    (cd "$tree" && $py -m eco.cli bench vae --config "$here/$cfg" --data-only --workers $w --seconds 12 2>>"$log" |
       $py -c "import json, sys; r = json.load(sys.stdin); r['tree'] = sys.argv[1]; print(json.dumps(r))" "$tree") | tee -a "$dir/step_check.jsonl"
   done
 done

@@ -107,19 +107,20 @@ def walks(report: dict[str, Any], criterion: WalkCriterion = WalkCriterion()) ->
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m eco.run.pretrain.walk EXPERT --demo NAME``: print the walk report as JSON."""
-    import argparse
+    """``eco pretrain walk EXPERT --demo NAME``: print the walk report as JSON."""
     import json
 
+    from eco import cli
     from eco.run.progress import quiet_warp
 
-    parser = argparse.ArgumentParser(prog="python -m eco.run.pretrain.walk", description=main.__doc__.split(": ", 1)[1])
+    parser = cli.parser("pretrain walk", "Does a pretrained expert walk? Its rollout on its demo against zero-action and "
+                        "random policies (the walk report, as JSON; \"walks\": whether it meets WalkCriterion).")
     parser.add_argument("expert", help="expert file (RUN/expert.pt)")
     parser.add_argument("--demo", required=True, help="the demo it was trained on")
     parser.add_argument("--grid", type=int, default=16)
     parser.add_argument("--robots", type=int, default=2)
     parser.add_argument("--seconds", type=float, default=10.0)
-    parser.add_argument("--device", default="cpu")
+    cli.add_device(parser)
     args = parser.parse_args(argv)
     quiet_warp()
     torch.set_num_threads(1)
@@ -127,9 +128,3 @@ def main(argv: list[str] | None = None) -> int:
     report["walks"] = walks(report)
     print(json.dumps(report, indent=1))
     return 0
-
-
-if __name__ == "__main__":
-    import sys
-
-    sys.exit(main())

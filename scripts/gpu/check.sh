@@ -23,6 +23,14 @@
 #   generation-eager  (not in the default) bench-generation with cuda_graphs=false: the learner's
 #                     CUDA graphs' share of it -> generation-eager.log
 #   census            (not in the default) eco bench census at CENSUS_GRIDS (default 16 32 64), 500 designs x 10 s -> census.log
+#   bench-sim-generic (not in the default) ours vs Newton's generic stacks (particles + add_spring + bones on
+#                     SolverSemiImplicit and SolverXPBD), 16 robots x 64^3, each stack at the largest stable
+#                     dt its probe finds (--generic-probe) -> generic.log
+#   determinism       (not in the default) scripts/gpu/determinism.py (the run config's `deterministic`
+#                     option: repeat differences and cost of the controller's segment ops, 64 robots x
+#                     5000 voxels) -> determinism.jsonl, then eco bench policy --deterministic -> determinism.log
+#   mass-matrix       (not in the default) scripts/gpu/mass_matrix.py (the block mass-matrix products
+#                     against Newton's dense ones on CUDA: bit equality, time, profile) -> mass_matrix.jsonl
 #   share             (not in the default) SHARE_TRIALS (default "2 4") concurrent one-generation trials
 #                     of configs/paper/upright-moe.yaml through eco sweep --device cuda --workers N,
 #                     GPU memory sampled every second by nvidia-smi -> share.log, share-memory-N.csv
@@ -91,8 +99,18 @@ for step in $steps; do
         timeout "${CENSUS_TIMEOUT:-900}" $python -m eco.cli bench census --grid $grid --designs 500 --seconds 10 \
           --batch 100 --device cuda >> "$results/census.log" 2>&1
       done ;;
+    bench-sim-generic)
+      timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 16 --grid 64 --seconds 0.2 \
+        --generic-probe --stacks ours,generic,generic_xpbd > "$results/generic.log" 2>&1 ;;
+    determinism)
+      timeout 300 $python scripts/gpu/determinism.py --out "$results/determinism.jsonl" --device cuda --robots 64 \
+        --voxels 5000 > "$results/determinism.log" 2>&1
+      timeout 120 $python -m eco.cli bench policy --device cuda --robots 64 --voxels 5000 --deterministic \
+        --experts 1,4 --repeats 10 >> "$results/determinism.log" 2>&1 ;;
+    mass-matrix)
+      timeout 600 $python scripts/gpu/mass_matrix.py --out "$results/mass_matrix.jsonl" > "$results/mass_matrix.log" 2>&1 ;;
     *)
-      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-tiling, generation-bf16, tests-slow, census, share)"; continue ;;
+      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, bench-sim, bench-sim-tiling, bench-sim-generic, generation-bf16, tests-slow, census, share, determinism, mass-matrix)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

@@ -12,7 +12,7 @@ batch (``--robots`` robots of ``--voxels`` voxels):
 - time per forward and per forward + backward [ms] (CUDA-synchronised, median of ``--repeats``).
 
 Each result is one JSON line appended to ``--out`` as soon as it exists (and printed).
-Usage: python scripts/gpu/determinism.py --out OUT/determinism18.jsonl [--device cuda]
+Usage: python scripts/gpu/determinism.py --out OUT/determinism.jsonl [--device cuda] (scripts/gpu/check.sh's step determinism)
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ result to ``--out`` as soon as it exists:
 - ``timing``: captured-graph wall time per substep [us] of each, best of ``--repeats``, interleaved;
 - ``profile``: one period launched kernel by kernel under Warp's activity timing, us per substep.
 
-Usage (one H100, repo as cwd): python3 scripts/gpu/mass_matrix.py --out "$OUT/mass_matrix18.jsonl"
+Usage (one H100, repo as cwd; scripts/gpu/check.sh's step mass-matrix): python3 scripts/gpu/mass_matrix.py --out "$OUT/mass_matrix.jsonl"
 [--robots 64 --grid 64 --periods 5 --repeats 5]. Expected run time: about 5 minutes (two 64 x 64^3
 builds with their CUDA kernel compiles, ~1-2 min each, then a few simulated seconds).
 """

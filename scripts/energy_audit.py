@@ -1,4 +1,4 @@
-"""Energy audit of the 16^3 physics (issue: physics audit before the repro-16 sweep).
+"""Energy audit of the 16^3 physics: energy balance and COM rise of VAE designs under passive, random or square-wave targets.
 
 python scripts/energy_audit.py --designs 8 --seconds 2 --mode passive|random|square [--terrain flat]
 Prints per design: max excess E(t)-E(0)-W(t) [J], W at end, E(0), max COM rise, max voxel height.

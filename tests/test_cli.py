@@ -187,8 +187,8 @@ def test_errors_are_one_line_in_the_eco_command_form(capsys):
     ("eco.bench sim", "--robots"), ("eco.genome train", "--max-minutes"), ("eco.run.pretrain", "--resume"),
     ("eco.run.pretrain walk", "--demo"), ("eco.view", "--port"), ("eco.export", "--format")])
 def test_python_m_spellings_still_work(module, phrase):
-    """``python -m eco.<package> [<subcommand>] --help`` answers help (``eco toy --help`` once crashed,
-    and ``eco sizes --help`` once printed the size table instead)."""
+    """``python -m eco.<package> [<subcommand>] --help`` prints the help and does none of the command's
+    work (``eco sizes --help`` prints no size table)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = subprocess.run([sys.executable, "-m", *module.split(), "--help"], capture_output=True, text=True, cwd=ROOT,
                          env=env, timeout=120)

@@ -1,7 +1,7 @@
-"""The ``generic`` stacks of ``python -m eco.bench sim``: the robots as a Newton user would build them.
+"""The ``generic`` stacks of ``eco bench sim``: the robots as a Newton user would build them.
 
 What a user of Newton 1.8 would pick instead of our simulator when asked to simulate these soft
-robots with Newton's generic building blocks (issue 18):
+robots with Newton's generic building blocks:
 
 - every voxel is a Newton particle (``add_particles``: voxel centre, voxel mass, contact radius
   half a voxel), the same 26-neighbour pairs as ours are Newton springs (``add_spring``'s arrays,

@@ -6,7 +6,7 @@ class's logit crosses the largest other one. One offset c added to the empty log
 max(other logits) - empty logit > c, so c < 0 grows bodies and c > 0 shrinks them; which class an
 occupied voxel gets is unchanged. A coarse model (``VAEConfig.resample`` > 1) interpolates logits
 it learned at half the resolution, and their crossing need not sit where the finer design's
-surface does: there the offset is worth calibrating (docs/benchmarks.md, issue 19).
+surface does: there the offset is worth calibrating (docs/benchmarks.md).
 
 ``calibrate_empty_offset`` picks, from a grid of offsets, the one of the highest pooled occupied
 IoU over the reconstructions (posterior means) of ``count`` synthetic designs of seed

@@ -70,7 +70,7 @@ class VAEConfig:
     G / resample. Above 1 (a coarse model) the encoder reads the design mode-pooled over
     resample³ blocks and the decoder's logits are trilinearly upsampled back to G³, so a 64³ model
     with resample 2 costs a 32³ network and can start as a trained 32³ model (``--init``); it has
-    no learned layer at full resolution, which bounds its IoU (docs/benchmarks.md, issue 19)."""
+    no learned layer at full resolution, which bounds its IoU (docs/benchmarks.md)."""
 
     def __post_init__(self) -> None:
         check_fields(self, construction=True)

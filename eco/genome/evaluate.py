@@ -23,11 +23,11 @@ from eco.genome.config import TrainConfig
 from eco.genome.data import heldout_designs
 from eco.genome.metrics import evaluate_vae, reconstruction_metrics
 
-#: Targets of the shipped checkpoint (issue 4): the 16³ and 32³ bar.
+#: Targets of the shipped checkpoint: the 16³ and 32³ bar.
 QUALITY_BAR = {"occupied_iou": 0.90, "bone_iou": 0.75, "valid_fraction_random": 0.5}
 
-#: The bar a shipped model of each grid must meet on 1000 held-out designs (issue 19: 64³ at least
-#: 0.85 / 0.65 / 0.4, the 16³ bar being the goal).
+#: The bar a shipped model of each grid must meet on 1000 held-out designs (64³: at least
+#: 0.85 / 0.65 / 0.4; the 16³ bar is the goal there too).
 QUALITY_BARS = {16: QUALITY_BAR, 32: QUALITY_BAR, 64: {"occupied_iou": 0.85, "bone_iou": 0.65, "valid_fraction_random": 0.4}}
 
 

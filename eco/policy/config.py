@@ -207,7 +207,7 @@ PAPER_CRITIC = CriticConfig()
 """The paper's critic (about 2.04M parameters for every expert count)."""
 
 
-# Reduced presets (issue 17: the paper's claims at reduced scale on CPU). Every width of the paper's
+# Reduced presets (the paper's claims at reduced scale on CPU, docs/reproduction.md). Every width of the paper's
 # K-expert preset (PAPER_EXPERTS[K]) and of its critic divided by 4, rounded to a multiple of 4 (the
 # direction of each rounding chosen so that the totals keep Table 3's proportions); the voxel MLP
 # 64 / 4 = 16 for every K (as the paper keeps its voxel MLP at 64 for every K); "sparse" voxel

@@ -8,7 +8,7 @@ update) -> an evaluation rollout with the updated controller (Eq. 2: fitness und
 Every rollout's task fitness is kept per design (``rollout_fitness``, the evaluation rollout
 last), and with it each design's peak over the generation (``peak_fitness``, the paper's
 metric). Divergence: a design that diverges (freezes) in the evaluation rollout is invalid
-(reason "diverged"), as before, whatever its learning rollouts did; one that diverges only in
+(reason "diverged") whatever its learning rollouts did; one that diverges only in
 some learning rollouts stays valid, those rollouts' entries are NaN and its peak is the maximum
 over the rollouts it survived. So the valid designs are the same under either fitness signal,
 and every valid design has a finite evaluation fitness and a finite peak. CMA-ES is told the

@@ -49,7 +49,7 @@ on resume from the copy in ``generations/gen_G.npz`` (``RunDirectory.rebuild_rec
 is never skipped. Each history line and run.json carry a digest of their content (``digest``: the
 first 16 hex digits of a SHA-256, ``eco.files.with_digest``), so that every reader tells a damaged
 line or status file that is still JSON (a digit or a letter of a key flipped) from an intact one;
-lines and files written by an eco from before the digests carry none and are read as before.
+lines and files without a digest (written by an older eco) are read without the check.
 
 One writer per run: ``Run.start`` and ``Run.resume`` hold an OS lock on ``.lock`` (released
 when the process ends, however it ends); a second writer is refused with the holder's pid and

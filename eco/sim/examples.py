@@ -166,7 +166,7 @@ def column_robot(height: int = 20, width: int = 4, voxel_size: float = 0.01) -> 
 def soft_column_robot(width: int = 6, height: int = 10, voxel_size: float = 0.02) -> RobotSpec:
     """A free-standing soft column of ``width`` x ``width`` x ``height`` voxels whose only bones
     are two of two voxels each, side by side in the middle of its top layer, joined by a hinge
-    about y: a small skeleton under a large soft mass (issue 43). Standing on the ground it sags
+    about y: a small skeleton under a large soft mass. Standing on the ground it sags
     under its own weight by the elastic closed form rho g a^2 n (n - 1) / (2 E) (n = height).
     """
     coords = np.argwhere(np.ones((width, width, height), bool)).astype(np.int32)

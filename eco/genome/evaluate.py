@@ -1,6 +1,6 @@
 """Quality metrics of a VAE checkpoint on held-out synthetic designs.
 
-    python -m eco.genome.evaluate eco/assets/vae/grid16.pt [--count 1000] [--json metrics.json]
+    eco genome evaluate eco/assets/vae/grid16.pt [--count 1000] [--json metrics.json]
 
 Prints (and optionally writes) voxel accuracy, occupied and bone IoU, the valid fraction of
 reconstructions, of the held-out designs themselves (base rate) and of designs decoded from
@@ -14,7 +14,6 @@ the fraction of each set that each compiler rule (``eco.morph.spec.InvalidReason
 from __future__ import annotations
 
 import json
-import sys
 import time
 
 import torch
@@ -24,11 +23,11 @@ from eco.genome.config import TrainConfig
 from eco.genome.data import heldout_designs
 from eco.genome.metrics import evaluate_vae, reconstruction_metrics
 
-#: Targets of the shipped checkpoint (issue 4): the 16³ and 32³ bar.
+#: Targets of the shipped checkpoint: the 16³ and 32³ bar.
 QUALITY_BAR = {"occupied_iou": 0.90, "bone_iou": 0.75, "valid_fraction_random": 0.5}
 
-#: The bar a shipped model of each grid must meet on 1000 held-out designs (issue 19: 64³ at least
-#: 0.85 / 0.65 / 0.4, the 16³ bar being the goal).
+#: The bar a shipped model of each grid must meet on 1000 held-out designs (64³: at least
+#: 0.85 / 0.65 / 0.4; the 16³ bar is the goal there too).
 QUALITY_BARS = {16: QUALITY_BAR, 32: QUALITY_BAR, 64: {"occupied_iou": 0.85, "bone_iou": 0.65, "valid_fraction_random": 0.4}}
 
 
@@ -91,7 +90,3 @@ def main(argv: list[str] | None = None) -> int:
 
     return cli.guarded("genome evaluate", body)
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

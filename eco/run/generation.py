@@ -9,7 +9,7 @@ Every rollout's task fitness is kept per design (``rollout_fitness``, the evalua
 last), and with it each design's peak over the generation (``peak_fitness``, the paper's
 metric), and the two parts a locomotion fitness is made of, d_T and f (``rollout_distance``,
 ``rollout_low_fraction``: ``rollout_parts``), recorded only. Divergence: a design that diverges
-(freezes) in the evaluation rollout is invalid (reason "diverged"), as before, whatever its learning rollouts did; one that diverges only in
+(freezes) in the evaluation rollout is invalid (reason "diverged") whatever its learning rollouts did; one that diverges only in
 some learning rollouts stays valid, those rollouts' entries are NaN and its peak is the maximum
 over the rollouts it survived. So the valid designs are the same under either fitness signal,
 and every valid design has a finite evaluation fitness and a finite peak. CMA-ES is told the

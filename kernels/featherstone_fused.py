@@ -107,8 +107,71 @@ def free_public_to_internal(v_com: wp.vec3, omega: wp.vec3, X_wpj: wp.transform,
     return v_com - wp.cross(omega, r)
 
 
-@wp.kernel(enable_backward=False)
-def featherstone_step(
+@wp.func
+def hinge_child_state(X_parent: wp.transform, v_parent: wp.spatial_vector, X_pj: wp.transform, X_cj: wp.transform,
+                      axis: wp.vec3, q: float, qd: float):
+    """Pose and public twist (COM linear velocity, angular velocity, world) of a hinge's child body
+    from its parent's (``X_parent``, ``v_parent``; COMs at the body origins), the joint's parent and
+    child frames ``X_pj`` / ``X_cj``, its axis (joint frame), angle ``q`` [rad] and rate ``qd``
+    [rad/s]: Newton's ``eval_fk`` of a REVOLUTE joint, term for term."""
+    X_wpj = X_parent * X_pj
+    X_wcj = X_wpj * wp.transform(wp.vec3(), wp.quat_from_axis_angle(axis, q))
+    X_k = X_wcj * wp.transform_inverse(X_cj)
+    x_k = wp.transform_get_translation(X_k)
+    v_origin = velocity_at_point(v_parent, x_k - wp.transform_get_translation(X_parent))
+    w_joint = wp.transform_vector(X_wpj, axis * qd)
+    lin_joint = wp.transform_vector(X_wpj, wp.vec3()) + wp.cross(w_joint, x_k - wp.transform_get_translation(X_wcj))
+    return X_k, wp.spatial_vector(v_origin + lin_joint, wp.spatial_bottom(v_parent) + w_joint)
+
+
+@wp.func
+def articulation_fk(
+    a: int,
+    articulation_start: wp.array(dtype=int),
+    articulation_end: wp.array(dtype=int),
+    joint_q_start: wp.array(dtype=int),
+    joint_qd_start: wp.array(dtype=int),
+    joint_ancestor: wp.array(dtype=int),
+    joint_child: wp.array(dtype=int),
+    joint_X_p: wp.array(dtype=wp.transform),
+    joint_X_c: wp.array(dtype=wp.transform),
+    joint_axis: wp.array(dtype=wp.vec3),
+    joint_q: wp.array(dtype=float),
+    joint_qd: wp.array(dtype=float),
+    body_q: wp.array(dtype=wp.transform),
+    body_qd: wp.array(dtype=wp.spatial_vector),
+):
+    """Forward kinematics of articulation ``a`` from ``joint_q`` / ``joint_qd`` (Newton's public
+    convention: the free root's linear velocity is its COM's, world frame) into ``body_q`` and
+    ``body_qd`` (COM twists, world): what Newton's ``eval_fk`` writes for it, with the same
+    operations (the root's twist is its joint velocity in the root joint's parent frame; Newton's
+    COM / origin shifts add zeros, the COMs being at the body origins)."""
+    start = articulation_start[a]
+    c0 = joint_q_start[start]
+    d0 = joint_qd_start[start]
+    X_pj = joint_X_p[start]
+    X_j = wp.transform(
+        wp.vec3(joint_q[c0 + 0], joint_q[c0 + 1], joint_q[c0 + 2]),
+        wp.quat(joint_q[c0 + 3], joint_q[c0 + 4], joint_q[c0 + 5], joint_q[c0 + 6]),
+    )
+    root = joint_child[start]
+    body_q[root] = X_pj * X_j * wp.transform_inverse(joint_X_c[start])
+    body_qd[root] = wp.spatial_vector(
+        wp.transform_vector(X_pj, wp.vec3(joint_qd[d0 + 0], joint_qd[d0 + 1], joint_qd[d0 + 2])),
+        wp.transform_vector(X_pj, wp.vec3(joint_qd[d0 + 3], joint_qd[d0 + 4], joint_qd[d0 + 5])),
+    )
+    for i in range(start + 1, articulation_end[a]):
+        parent = joint_child[joint_ancestor[i]]
+        dof = joint_qd_start[i]
+        X_k, tw_k = hinge_child_state(body_q[parent], body_qd[parent], joint_X_p[i], joint_X_c[i], joint_axis[dof],
+                                      joint_q[joint_q_start[i]], joint_qd[dof])
+        body_q[joint_child[i]] = X_k
+        body_qd[joint_child[i]] = tw_k
+
+
+@wp.func
+def featherstone_articulation(
+    a: int,
     articulation_start: wp.array(dtype=int),
     articulation_end: wp.array(dtype=int),
     joint_q_start: wp.array(dtype=int),
@@ -142,12 +205,11 @@ def featherstone_step(
     body_q_out: wp.array(dtype=wp.transform),
     body_qd_out: wp.array(dtype=wp.spatial_vector),
 ):
-    """One Featherstone step of articulation ``a = tid`` (module docstring): reads ``joint_q``,
+    """One Featherstone step of articulation ``a`` (module docstring): reads ``joint_q``,
     ``joint_qd`` (public convention), ``body_f`` (COM wrenches, world) and ``joint_f`` (dofs)
     [SI]; writes ``body_q_in`` (the input's poses), ``L[a]`` (when ``refresh`` is 1: the
     Cholesky factor of H + armature, rows and columns 0..n-1) and the new ``joint_q_out``,
     ``joint_qd_out``, ``body_q_out``, ``body_qd_out``."""
-    a = wp.tid()
     start = articulation_start[a]
     end = articulation_end[a]
     nb = end - start
@@ -345,17 +407,8 @@ def featherstone_step(
         i = start + k
         p = joint_ancestor[i] - start
         dof = joint_qd_start[i]
-        q_k = joint_q_out[joint_q_start[i]]
-        axis = joint_axis[dof]
-        X_wpj = X[p] * joint_X_p[i]
-        X_wcj = X_wpj * wp.transform(wp.vec3(), wp.quat_from_axis_angle(axis, q_k))
-        X_k = X_wcj * wp.transform_inverse(joint_X_c[i])
-        x_k = wp.transform_get_translation(X_k)
-        v_p = v[p]
-        v_origin = velocity_at_point(v_p, x_k - wp.transform_get_translation(X[p]))
-        w_joint = wp.transform_vector(X_wpj, axis * joint_qd_out[dof])
-        lin_joint = wp.transform_vector(X_wpj, wp.vec3()) + wp.cross(w_joint, x_k - wp.transform_get_translation(X_wcj))
-        tw_k = wp.spatial_vector(v_origin + lin_joint, wp.spatial_bottom(v_p) + w_joint)
+        X_k, tw_k = hinge_child_state(X[p], v[p], joint_X_p[i], joint_X_c[i], joint_axis[dof],
+                                      joint_q_out[joint_q_start[i]], joint_qd_out[dof])
         X[k] = X_k
         v[k] = tw_k
         body_q_out[joint_child[i]] = X_k
@@ -367,3 +420,46 @@ def featherstone_step(
     for e in range(3):
         joint_qd_out[d0 + e] = v_pub[e]
         joint_qd_out[d0 + 3 + e] = omega_new[e]
+
+
+@wp.kernel(enable_backward=False)
+def featherstone_step(
+    articulation_start: wp.array(dtype=int),
+    articulation_end: wp.array(dtype=int),
+    joint_q_start: wp.array(dtype=int),
+    joint_qd_start: wp.array(dtype=int),
+    joint_ancestor: wp.array(dtype=int),
+    joint_child: wp.array(dtype=int),
+    joint_X_p: wp.array(dtype=wp.transform),
+    joint_X_c: wp.array(dtype=wp.transform),
+    joint_axis: wp.array(dtype=wp.vec3),
+    body_mass: wp.array(dtype=float),
+    body_inertia: wp.array(dtype=wp.mat33),
+    body_world: wp.array(dtype=wp.int32),
+    gravity: wp.array(dtype=wp.vec3),
+    joint_limit_lower: wp.array(dtype=float),
+    joint_limit_upper: wp.array(dtype=float),
+    joint_limit_ke: wp.array(dtype=float),
+    joint_limit_kd: wp.array(dtype=float),
+    joint_damping: wp.array(dtype=float),
+    joint_armature: wp.array(dtype=float),
+    joint_f: wp.array(dtype=float),
+    joint_q: wp.array(dtype=float),
+    joint_qd: wp.array(dtype=float),
+    body_f: wp.array(dtype=wp.spatial_vector),
+    dt: float,
+    refresh: int,
+    # outputs
+    body_q_in: wp.array(dtype=wp.transform),
+    L: wp.array3d(dtype=float),
+    joint_q_out: wp.array(dtype=float),
+    joint_qd_out: wp.array(dtype=float),
+    body_q_out: wp.array(dtype=wp.transform),
+    body_qd_out: wp.array(dtype=wp.spatial_vector),
+):
+    """One Featherstone step of articulation ``tid`` (``featherstone_articulation``)."""
+    featherstone_articulation(wp.tid(), articulation_start, articulation_end, joint_q_start, joint_qd_start,
+                              joint_ancestor, joint_child, joint_X_p, joint_X_c, joint_axis, body_mass, body_inertia,
+                              body_world, gravity, joint_limit_lower, joint_limit_upper, joint_limit_ke, joint_limit_kd,
+                              joint_damping, joint_armature, joint_f, joint_q, joint_qd, body_f, dt, refresh, body_q_in,
+                              L, joint_q_out, joint_qd_out, body_q_out, body_qd_out)

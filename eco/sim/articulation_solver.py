@@ -102,6 +102,23 @@ class FusedFeatherstone:
         """(A, MAX_DOFS, MAX_DOFS) Cholesky factor of each articulation's H + armature (lower
         triangle of its first n rows and columns, n its dofs), from the last rebuild."""
         self.launches = 0
+        self.model_inputs = [
+            model.articulation_start, model.articulation_end, model.joint_q_start, model.joint_qd_start,
+            model.joint_ancestor, model.joint_child, model.joint_X_p, model.joint_X_c, model.joint_axis,
+            model.body_mass, model.body_inertia, model.body_world, model.gravity, model.joint_limit_lower,
+            model.joint_limit_upper, model.joint_limit_ke, model.joint_limit_kd, model.joint_damping,
+            model.joint_armature]
+        """The model's arrays ``featherstone_articulation`` reads, in its argument order (from
+        ``articulation_start`` to ``joint_armature``)."""
+
+    def begin_step(self) -> int:
+        """Count one step (and one launch) and return its ``refresh`` argument: 1 when the mass
+        matrix is rebuilt in it. For a caller that runs ``featherstone_articulation`` inside its own
+        kernel (``kernels/substep.py: rigid_substep_fused``) with ``model_inputs`` and ``L``."""
+        refresh = int(self._step % self.update_mass_matrix_interval == 0)
+        self._step += 1
+        self.launches += 1
+        return refresh
 
     def step(self, state_in: newton.State, state_out: newton.State, control: newton.Control, contacts, dt: float) -> None:
         """Advance ``state_in`` by ``dt`` [s] into ``state_out`` with ``control.joint_f`` (dofs,)
@@ -112,14 +129,9 @@ class FusedFeatherstone:
         if state_in is state_out:
             raise ValueError("FusedFeatherstone steps from one state into another")
         m = self.model
-        refresh = int(self._step % self.update_mass_matrix_interval == 0)
+        refresh = self.begin_step()
         wp.launch(featherstone_fused.featherstone_step, dim=m.articulation_count, device=m.device,
-                  inputs=[m.articulation_start, m.articulation_end, m.joint_q_start, m.joint_qd_start, m.joint_ancestor,
-                          m.joint_child, m.joint_X_p, m.joint_X_c, m.joint_axis, m.body_mass, m.body_inertia,
-                          m.body_world, m.gravity, m.joint_limit_lower, m.joint_limit_upper, m.joint_limit_ke,
-                          m.joint_limit_kd, m.joint_damping, m.joint_armature, control.joint_f, state_in.joint_q,
-                          state_in.joint_qd, state_in.body_f, dt, refresh],
+                  inputs=[*self.model_inputs, control.joint_f, state_in.joint_q, state_in.joint_qd, state_in.body_f, dt,
+                          refresh],
                   outputs=[state_in.body_q, self.L, state_out.joint_q, state_out.joint_qd, state_out.body_q,
                            state_out.body_qd])
-        self.launches += 1
-        self._step += 1

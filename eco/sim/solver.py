@@ -106,6 +106,9 @@ class SimSolver:
         """(B,) each bone's implicit twist of the tissue damping (``bone_wrench_sum``) [m/s, rad/s]."""
         self.momentum_predicted = wp.zeros(model.robot_count, wp.vec3, device=dev)
         """(R,) the bones' linear momentum after the step that the forces predict [kg m/s]."""
+        self._one_rigid_launch = isinstance(self.featherstone, FusedFeatherstone)
+        """Steps 4-7 in one launch (``rigid_substep_fused``), with the fused solver; False (tests
+        only) launches them one by one around ``featherstone.step``, as with Newton's solver."""
 
     def reset(self) -> None:
         """No generalized forces."""
@@ -161,6 +164,19 @@ class SimSolver:
                       outputs=[state_out.x, state_out.v])
         project = int(m.config.momentum_projection)
         body_mass, body_inertia = m.newton.body_mass, m.newton.body_inertia
+        if self._one_rigid_launch:
+            fused = self.featherstone
+            refresh = fused.begin_step()
+            wp.launch(substep.rigid_substep_fused, dim=m.robot_count, device=dev,
+                      inputs=[m.bone_start, m.joint_start, m.coord_start, m.dof_start, m.root_bone, m.root_dof,
+                              m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper, m.joint_ke, m.joint_kd,
+                              m.torque_limit, project, m.gravity, control.target, health.frozen, health.joint_q_saved,
+                              health.body_q_saved, *fused.model_inputs, s_in.joint_q, s_in.joint_qd, s_in.body_qd,
+                              s_in.body_f, dt, refresh],
+                      outputs=[health.fault, joint_f, self.momentum_predicted, s_in.body_q, fused.L,
+                               self.angular_before_stop, self.robot_stopped, s_out.joint_q, s_out.joint_qd,
+                               s_out.body_q, s_out.body_qd])
+            return
         wp.launch(substep.pd_torques_and_predicted_momentum, dim=m.robot_count, device=dev,
                   inputs=[m.joint_start, control.target, m.joint_coord, m.joint_dof, m.joint_lower, m.joint_upper,
                           health.frozen, s_in.joint_q, s_in.joint_qd, m.joint_ke, m.joint_kd, m.torque_limit,

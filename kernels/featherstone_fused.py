@@ -1,6 +1,8 @@
 """Featherstone's articulated-body step in one launch, one thread per articulation (``@wp.kernel`` / ``@wp.func`` only).
 
-``featherstone_step`` computes what Newton's ``SolverFeatherstone.step`` computes for the
+``featherstone_step`` (a thin kernel around ``featherstone_articulation``, the step of one
+articulation, which ``kernels/substep.py: rigid_substep_fused`` calls too) computes what Newton's
+``SolverFeatherstone.step`` computes for the
 articulations eco builds (``eco/sim/articulation.py``: a FREE root joint whose parent is the
 world, then REVOLUTE joints in topological order, one body per joint, body COMs at the body
 origins, no PD targets in Newton, no joint stiffness; ``eco.sim.articulation_solver`` checks all of
@@ -26,6 +28,9 @@ bodies and ``MAX_DOFS`` dofs) instead of about fifteen launches that pass them t
    Newton's ``integrate_generalized_joints``),
 7. forward kinematics of the new coordinates with the bodies' public twists (COM linear velocity,
    angular velocity, world frame), and the root's internal velocity back to the public one.
+
+``articulation_fk`` is Newton's ``eval_fk`` of one articulation from its public coordinates and
+rates (the forward kinematics after the hinge stops); it and step 7 share ``hinge_child_state``.
 
 Spatial vectors are Newton's: (linear, angular) for twists, (force, torque) for wrenches.
 """

@@ -6,6 +6,9 @@ update_mass_matrix_interval=k).step`` computes for the articulations eco builds
 (``articulation.py``), one thread per articulation in one kernel
 (``kernels/featherstone_fused.py: featherstone_step``) instead of Newton's ~15 launches per
 substep, each a serial chain of a few dozen threads (``SimConfig.rigid_solver = "fused"``).
+``SimSolver`` runs the same step (``featherstone_articulation``) inside its one launch of
+steps 4-7 of a substep (``kernels/substep.py: rigid_substep_fused``), with ``begin_step`` and
+``model_inputs``; ``step`` is the step alone.
 
 It writes what Newton's step writes and eco reads: ``state_in.body_q`` (the forward kinematics of
 ``state_in.joint_q``), ``state_out.joint_q``, ``joint_qd`` (Newton's public convention: a free

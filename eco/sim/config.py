@@ -138,8 +138,9 @@ class SimConfig:
     the same physics (FK, RNEA, the mass matrix reused for ``mass_matrix_interval`` substeps,
     Cholesky, semi-implicit Euler, FK with Newton's velocity conventions) in one launch per
     substep, one thread per robot, instead of Newton's ~15; results differ from ``newton`` by
-    float32 rounding (``tests/test_fused_featherstone.py``). Robots of more than ``MAX_BODIES``
-    (16) bones are refused."""
+    float32 rounding (``tests/test_fused_featherstone.py``); with it the PD torques, hinge stops
+    and momentum corrections around the step join it in one launch (``rigid_substep_fused``).
+    Robots of more than ``MAX_BODIES`` (16) bones are refused."""
     momentum_projection: bool = True
     """After every Featherstone step, shift each robot's bones by one common velocity so that their
     total linear momentum changes by exactly dt x (the forces on them + gravity)

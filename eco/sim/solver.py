@@ -34,6 +34,12 @@ A substep (``SimSolver.step``), every launch on the model's device:
    Featherstone's O(dt^2)-per-step error in the bones' linear momentum is projected out (onto the
    prediction of 4); a frozen robot instead is held at its last healthy state.
 
+With ``rigid_solver = "fused"`` steps 4 to 7 are one launch (``rigid_substep_fused``, one thread
+per robot: articulation = robot): the same ``@wp.func`` as the separate kernels, in the same
+order, writing the same buffers, and the fused step's own forward kinematics
+(``articulation_fk``, Newton's ``eval_fk`` operation for operation) for the robots a stop moved;
+on the CPU it equals the separate launches bit for bit (``tests/test_fused_substep.py``).
+
 A substep reads only its arguments and the model: ``state_in`` (nodes, bones, and the contact
 history and robot health it carries, ``state.py``) and ``control.target``; it writes
 ``state_out`` and, in place, the history (``state_out.contact``, the faults of

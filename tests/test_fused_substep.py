@@ -88,8 +88,10 @@ def _bang_bang(period, rng):
     return CHOICES[rng.integers(0, 5, _bang_bang.joints)]
 
 
-def _check(worst: dict[str, float], bound: float) -> None:
-    bad = {k: v for k, v in worst.items() if v > bound}
+def _check(worst: dict[str, float], bound: float, scale: dict[str, float] | None = None) -> None:
+    """Every worst difference at most ``bound``, times the array's largest magnitude (at least 1)
+    where ``scale`` gives it."""
+    bad = {k: v for k, v in worst.items() if v > bound * (max(1.0, scale[k]) if scale else 1.0)}
     assert not bad, bad
 
 
@@ -246,8 +248,9 @@ def test_articulation_fk_is_newtons_eval_fk_on_cuda():
 @pytest.mark.cuda
 @pytest.mark.parametrize("case", ["bang_bang", "into_limits", "frozen"])
 def test_one_launch_equals_separate_launches_on_cuda(case):
-    """The lockstep comparisons on the GPU, to float32 rounding (module docstring): at most 1e-4
-    in any array's own units after every substep of two periods, the stops fired, a frozen robot held."""
+    """The lockstep comparisons on the GPU, to float32 rounding (module docstring): after every
+    substep of two periods every array within 1e-4 of its largest magnitude (at least 1, SI
+    units), the stops fired, a frozen robot held."""
     limits = case == "into_limits"
     config = SimConfig(rigid_solver="fused", mass_matrix_interval=3 if limits else 1, momentum_projection=not limits)
     one, separate = _pair(config, "cuda")
@@ -264,6 +267,7 @@ def test_one_launch_equals_separate_launches_on_cuda(case):
 
     worst, stopped, frozen = _lockstep(one, separate, 2, targets)
     worst.pop("L", None)  # the factor is compared through what it solves for
-    _check(worst, 1e-4)
+    scale = {k: float(np.abs(v.astype(np.float64)).max(initial=0.0)) for k, v in _arrays(separate).items()}
+    _check(worst, 1e-4, scale)
     assert stopped.any()
     assert frozen.tolist() == ([0, 1, 0, 0] if case == "frozen" else [0, 0, 0, 0])

@@ -236,13 +236,13 @@ def test_a_full_disk_stops_the_pretraining_in_one_line_and_resume_finishes_it(re
             code = main(args)
         err = [line for line in capsys.readouterr().err.strip().splitlines() if not line.startswith("[eco] iteration")]
         assert code == 3 and len(err) == 1 and err[0].startswith(f"error: disk full at {full / named}"), err
-        assert err[0].endswith(f"python -m eco.run.pretrain --resume {full}")
+        assert err[0].endswith(f"eco pretrain --resume {full}")
         status = json.loads((full / "run.json").read_text())
         if named == "run.json":  # too full to say so: run.json stays as it was
             assert status["status"] == "running"
         else:
             assert status["status"] == "stopped" and status["reason"].startswith("disk full at ")
-            assert status["resume"] == f"python -m eco.run.pretrain --resume {full}"
+            assert status["resume"] == f"eco pretrain --resume {full}"
         intact, damaged = RunDirectory(full).scan_history()
         assert [r["iteration"] for _, _, r in intact] == left and damaged == []  # what was written stays, whole
         assert temporaries(full) == []

@@ -343,7 +343,7 @@ def test_a_resume_refuses_an_edited_key_that_defines_the_pretraining(tmp_path, c
     before = files(out)
     code, err = pretrain_cli(capsys, "--resume", out)
     assert code == 2 and len(err) == 1, err
-    assert "robots: 2 when the run started, 3 now" in err[0] and "python -m eco.run.pretrain --config" in err[0]
+    assert "robots: 2 when the run started, 3 now" in err[0] and "eco pretrain --config" in err[0]
     assert files(out) == before
     config_path.write_text(yaml.safe_dump(dict(original, iterations=2), sort_keys=False))  # a longer run: allowed
     resumed = Pretraining.resume(out)
@@ -369,7 +369,7 @@ def test_ctrl_c_marks_the_pretraining_stopped_and_resume_finishes_it(tmp_path):
         run.run()
     status = json.loads((out / "run.json").read_text())
     assert status["status"] == "stopped" and status["reason"] == "interrupted"
-    assert status["resume"] == f"python -m eco.run.pretrain --resume {out}"
+    assert status["resume"] == f"eco pretrain --resume {out}"
     resumed = Pretraining.resume(out)  # the lock went with the interrupted run
     assert resumed.iteration == 1
     resumed.run()

@@ -209,7 +209,7 @@ class Pretraining:
             check_resume_config(data, started_config(run_dir, CHECKPOINT_FORMAT), run_dir.read_status(), run_dir.path,
                                 parse=config_from_dict, may_change=RESUME_MAY_CHANGE, status_keys=STATUS_KEYS,
                                 derived={"ppo.seed": "seed", "sim.voxel_size": "voxel_size"},
-                                command="python -m eco.run.pretrain")
+                                command="eco pretrain")
             return cls(config_from_dict(data), run_dir)
 
         return resume_run_directory(path, device, make, lambda run: run.iteration)
@@ -459,7 +459,7 @@ class Pretraining:
             self.dir.write_status(status="finished", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z"), stopped=stopped,
                                   iterations_done=self.iteration)
         except BaseException as err:
-            full = self.dir.stop_for(err, resume=f"python -m eco.run.pretrain --resume {self.dir.path}")
+            full = self.dir.stop_for(err, resume=f"eco pretrain --resume {self.dir.path}")
             if full is not None:
                 raise full from err
             raise

@@ -15,6 +15,7 @@
 #   bench-sim-fused   (not in the default) bench-sim with --rigid-solver fused (SimConfig.rigid_solver: eco's
 #                     one-launch Featherstone step instead of Newton's) -> fused.log
 #   tests-slow        pytest -m "cuda and slow" (every paper config for two generations) -> tests-slow.log
+#   tests-fused       (not in the default) the fused Featherstone step's CUDA tests alone -> tests-fused.log
 #   tests-graphs      (not in the default) the learner's CUDA-graph tests and the rollouts' sync check
 #                     alone (tests/test_cuda.py -k "replayed or never_synchronise") -> tests-graphs.log
 #   bench-sim-tiling  (not in the default) bench-sim (no profile) for each "chunk/group/threads" of
@@ -61,6 +62,9 @@ for step in $steps; do
   case "$step" in
     tests)
       timeout "${TESTS_TIMEOUT:-900}" $python -m pytest -m "cuda and not slow" -q -rs tests > "$results/tests.log" 2>&1 ;;
+    tests-fused)
+      timeout "${TESTS_TIMEOUT:-900}" $python -m pytest -m cuda -q -rs tests/test_fused_featherstone.py tests/test_fused_substep.py \
+        > "$results/tests-fused.log" 2>&1 ;;
     tests-slow)
       timeout "${SLOW_TIMEOUT:-1200}" $python -m pytest -m "cuda and slow" -q -rs tests > "$results/tests-slow.log" 2>&1 ;;
     bench-generation)
@@ -148,7 +152,7 @@ PY
     mass-matrix)
       timeout 600 $python scripts/gpu/mass_matrix.py --out "$results/mass_matrix.jsonl" > "$results/mass_matrix.log" 2>&1 ;;
     *)
-      say "unknown step $step (tests, tests-graphs, bench-generation, generation-eager, generation-bf16, generation-tuned, bench-sim, bench-sim-fused, bench-sim-tiling, bench-sim-generic, bench-policy, tests-slow, census, share, determinism, mass-matrix)"; continue ;;
+      say "unknown step $step (tests, tests-fused, tests-graphs, bench-generation, generation-eager, generation-bf16, generation-tuned, bench-sim, bench-sim-fused, bench-sim-tiling, bench-sim-generic, bench-policy, tests-slow, census, share, determinism, mass-matrix)"; continue ;;
   esac
   status=$?
   say "step $step exited $status"

@@ -80,7 +80,7 @@ for step in $steps; do
       timeout "${TESTS_TIMEOUT:-900}" $python -m pytest -m cuda -q -rs tests/test_cuda.py -k "replayed or never_synchronise" \
         > "$results/tests-graphs.log" 2>&1 ;;
     bench-sim-tiling)
-      for tiling in ${TILINGS:-64/32/1 16/32/1 32/32/1 64/64/1 128/32/1 256/16/64 512/16/128 1024/8/128}; do
+      for tiling in ${TILINGS:-64/32/1 256/16/64 512/16/128 1024/8/128 4096/4/256 65536/1/256}; do
         IFS=/ read -r chunk group threads <<< "$tiling"
         echo "tiling $tiling" >> "$results/tiling.log"
         timeout "${SIM_TIMEOUT:-600}" $python -m eco.cli bench sim --device cuda --robots 64 --grid 64 --seconds 1 \

@@ -32,9 +32,9 @@ from eco.run.config import (RunConfig, check_resume_config, config_from_dict, po
 from eco.run.generation import GenerationResult, evaluate_generation, routing_summary
 from eco.run.process import (check_device, create_run_directory, prepare_process, resume_run_directory,  # noqa: F401
                              start_run_directory,
-                             rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states,
-                             tensorboard_writer)
-from eco.run.progress import Progress
+                             rng_states as _rng_states, seed_global_streams, set_rng_states as _set_rng_states)
+from eco.progress import Progress
+from eco.rundir import tensorboard_writer
 from eco.rundata import GenerationRecord, generation_arrays
 from eco.run.rundir import RunDirectory
 

@@ -7,7 +7,7 @@ writer's side of a run directory (atomic creation, the one-writer lock, resume r
   generators from them; returns the seeds.
 - ``rng_states()`` / ``set_rng_states(states)``: those global generators' states, for a checkpoint
   (plain values and tensors, so an ``eco.statefile`` can hold them).
-- ``create_run_directory``, ``start_run_directory``, ``resume_run_directory``, ``tensorboard_writer``:
+- ``create_run_directory``, ``start_run_directory``, ``resume_run_directory``:
   ``eco.rundir``'s (what every run folder shares, the VAE trainer's too), here for the run
   directories of ``eco.run`` (``eco.run.rundir.RunDirectory``): atomic creation with
   ``config.yaml`` and ``run.json`` (its ``provenance``), the writer lock, and on resume the lock
@@ -30,7 +30,6 @@ from eco import rundir
 from eco.config import ConfigError
 from eco.run.config import RunSeeds, run_seeds
 from eco.run.rundir import RunDirectory
-from eco.rundir import tensorboard_writer  # noqa: F401
 
 T = TypeVar("T")
 

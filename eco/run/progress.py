@@ -1,9 +1,7 @@
-"""Progress display of ``eco run`` and ``eco pretrain``: ``eco.progress.Progress`` (shared with the
-VAE trainer), and Warp kept quiet so that its module-load lines do not drown it."""
+"""Warp kept quiet for ``eco run`` and ``eco pretrain``, so that its module-load lines do not drown
+their progress display (``eco.progress.Progress``, shared with the VAE trainer)."""
 
 from __future__ import annotations
-
-from eco.progress import Progress  # noqa: F401
 
 
 def quiet_warp() -> None:

@@ -49,9 +49,9 @@ from eco.config import ConfigError, to_dict
 from eco.files import atomic_write_json, atomic_write_text, with_digest
 from eco.run.pretrain.config import PretrainConfig, config_from_dict, validation_seeds
 from eco.tasks.demo_reward import TERMS, DemoReward, weighted_terms
-from eco.run.process import (prepare_process, resume_run_directory, rng_states, set_rng_states, start_run_directory,
-                             tensorboard_writer)
+from eco.run.process import prepare_process, resume_run_directory, rng_states, set_rng_states, start_run_directory
 from eco.run.rundir import RunDirectory
+from eco.rundir import tensorboard_writer
 from eco.rundata import HistoryLineError, IterationRecord, parse_history_line, well_typed
 
 CHECKPOINT_VERSION = 2
@@ -437,7 +437,7 @@ class Pretraining:
         A full disk raises ``DiskFullError`` ("disk full at <path>") after marking the run ``stopped``
         in run.json (what was written stays; resume once space is freed); an interruption (Ctrl-C)
         marks it ``stopped`` too."""
-        from eco.run.progress import Progress
+        from eco.progress import Progress
 
         own = progress is None
         progress = progress or Progress(self.config.iterations, start=self.iteration, unit="it", label="iteration", first=1)

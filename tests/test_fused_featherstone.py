@@ -23,6 +23,7 @@ import torch
 import warp as wp
 from newton.solvers import SolverFeatherstone
 
+from eco.bench.profile import launch_counts
 from eco.config import ConfigError, from_dict
 from eco.sim import SimConfig, build_simulation
 from eco.sim.articulation_solver import FusedFeatherstone
@@ -95,8 +96,10 @@ def _compare(model: SimModel, q0, qd0, body_f, joint_f, interval: int) -> list[d
     newton_solver = SolverFeatherstone(nm, angular_damping=0.0, update_mass_matrix_interval=interval)
     fused = FusedFeatherstone(nm, update_mass_matrix_interval=interval)
     ref = _run(newton_solver, nm, q0, qd0, body_f, joint_f, model.dt)
-    got = _run(fused, nm, q0, qd0, body_f, joint_f, model.dt)
-    assert fused.launches == len(body_f)  # one launch per step
+    got = []
+    launches = launch_counts(lambda: got.extend(_run(fused, nm, q0, qd0, body_f, joint_f, model.dt)))
+    assert launches.pop("featherstone_step") == len(body_f)  # one launch per step
+    assert max(launches.values(), default=0) <= 1  # besides it only the initial forward kinematics
     for r in ref:
         assert all(np.isfinite(v).all() for v in r.values())
     return [{name: _relative(r[name], g[name]) for name in r} for r, g in zip(ref, got)]

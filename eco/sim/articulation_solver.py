@@ -92,8 +92,7 @@ class FusedFeatherstone:
     """Newton's Featherstone step of ``model`` (a ``newton.Model``) in one launch (module docstring).
 
     ``update_mass_matrix_interval``: the mass matrix is rebuilt at every this-many-th ``step``
-    (the first included) and reused in between [-]; ``launches`` counts the kernel launches
-    (host side, at launch or capture time).
+    (the first included) and reused in between [-].
     """
 
     def __init__(self, model: newton.Model, *, update_mass_matrix_interval: int = 1):
@@ -104,7 +103,6 @@ class FusedFeatherstone:
         self.L = wp.zeros((model.articulation_count, MAX_DOFS, MAX_DOFS), dtype=float, device=model.device)
         """(A, MAX_DOFS, MAX_DOFS) Cholesky factor of each articulation's H + armature (lower
         triangle of its first n rows and columns, n its dofs), from the last rebuild."""
-        self.launches = 0
         self.model_inputs = [
             model.articulation_start, model.articulation_end, model.joint_q_start, model.joint_qd_start,
             model.joint_ancestor, model.joint_child, model.joint_X_p, model.joint_X_c, model.joint_axis,
@@ -115,12 +113,11 @@ class FusedFeatherstone:
         ``articulation_start`` to ``joint_armature``)."""
 
     def begin_step(self) -> int:
-        """Count one step (and one launch) and return its ``refresh`` argument: 1 when the mass
+        """Count one step and return its ``refresh`` argument: 1 when the mass
         matrix is rebuilt in it. For a caller that runs ``featherstone_articulation`` inside its own
         kernel (``kernels/substep.py: rigid_substep_fused``) with ``model_inputs`` and ``L``."""
         refresh = int(self._step % self.update_mass_matrix_interval == 0)
         self._step += 1
-        self.launches += 1
         return refresh
 
     def step(self, state_in: newton.State, state_out: newton.State, control: newton.Control, contacts, dt: float) -> None:

@@ -105,10 +105,9 @@ def main(argv: list[str] | None = None) -> int:
     forms = (False, True) if args.deterministic else (False,)
     variants = [(p, d) for p in poolings for d in (dtypes if p == "unet" else ["float32"])]
     for pooling, dtype in variants:
-        grid = args.grid
         for expert_count in experts:
             torch.manual_seed(0)
-            config = _variant(expert_count, pooling, grid, dtype)
+            config = _variant(expert_count, pooling, args.grid, dtype)
             policy, critic = MixturePolicy(config).to(device), Critic(config.critic).to(device)
 
             def forward():
@@ -121,7 +120,7 @@ def main(argv: list[str] | None = None) -> int:
                 loss = distribution.log_prob(distribution.mode()).sum() + distribution.entropy().sum() + critic(batch).sum()
                 loss.backward()
 
-            name = f"{pooling}{'' if pooling == 'sparse' else grid}{'' if dtype == 'float32' else '_bf16'}_k{expert_count}"
+            name = f"{pooling}{'' if pooling == 'sparse' else args.grid}{'' if dtype == 'float32' else '_bf16'}_k{expert_count}"
             figures[name] = {}
             for deterministic in forms:
                 prefix = "deterministic_" if deterministic else ""
